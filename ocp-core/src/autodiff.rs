@@ -1,0 +1,313 @@
+//! Automatic derivatives through `num-dual`: the user writes a function once, generic over
+//! [`Scalar`], and [`AutoDiff`] turns it into a solver-facing term with exact Jacobians and
+//! Hessians.
+//!
+//! Derivatives are taken in chunks of [`CHUNK`] directions with stack-allocated dual numbers
+//! ([`Jet`] for Jacobians, [`HyperJet`] for Hessian blocks), so the cost of a Jacobian is
+//! `ceil(n / CHUNK)` evaluations of the function and nothing is allocated per call: every
+//! buffer of dual numbers lives in an [`AdScratch`] made at set-up.
+
+use nalgebra::DMatrix;
+use num_dual::{DualNum, DualSVec64, HyperDualSVec64};
+
+/// The scalar type a user function is generic over: `f64` itself or one of `num-dual`'s dual
+/// numbers over `f64`.
+///
+/// Write arithmetic with `f64` data as `x * 2.0` (not `2.0 * x`), lift a constant with
+/// `D::from(c)`, and read a value with `x.re()`.
+pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
+impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
+
+/// Number of derivative directions carried by one dual number.
+pub const CHUNK: usize = 4;
+
+/// Dual number carrying [`CHUNK`] first-derivative directions.
+pub type Jet = DualSVec64<CHUNK>;
+/// Hyper-dual number carrying a `CHUNK x CHUNK` block of second derivatives.
+pub type HyperJet = HyperDualSVec64<CHUNK, CHUNK>;
+
+/// Buffers of dual numbers (and plain reals) used by automatic differentiation.
+///
+/// The solver makes one per node at set-up, sized by [`AdScratch::for_sizes`], so evaluating a
+/// term never allocates. A term that needs more grows the buffer once (it never shrinks).
+#[derive(Debug, Clone, Default)]
+pub struct AdScratch {
+    jets: Vec<Jet>,
+    hyper: Vec<HyperJet>,
+    reals: Vec<f64>,
+}
+
+impl AdScratch {
+    /// Scratch for functions of at most `n_in` inputs, `n_out` outputs and `n_tmp`
+    /// temporaries.
+    pub fn for_sizes(n_in: usize, n_out: usize, n_tmp: usize) -> Self {
+        let len = n_in + n_out + n_tmp;
+        Self {
+            jets: vec![Jet::from(0.0); len],
+            hyper: vec![HyperJet::from(0.0); len],
+            reals: vec![0.0; len],
+        }
+    }
+
+    fn jets(&mut self, len: usize) -> &mut [Jet] {
+        if self.jets.len() < len {
+            self.jets.resize(len, Jet::from(0.0));
+        }
+        &mut self.jets[..len]
+    }
+
+    fn hyper(&mut self, len: usize) -> &mut [HyperJet] {
+        if self.hyper.len() < len {
+            self.hyper.resize(len, HyperJet::from(0.0));
+        }
+        &mut self.hyper[..len]
+    }
+
+    /// A slice of `len` reals, for temporaries of an `f64` evaluation.
+    pub fn reals(&mut self, len: usize) -> &mut [f64] {
+        if self.reals.len() < len {
+            self.reals.resize(len, 0.0);
+        }
+        &mut self.reals[..len]
+    }
+}
+
+/// A vector function `out = g(x, u)` written once for any [`Scalar`]: the shape every
+/// automatic derivative in this crate is taken of.
+///
+/// `z = [x; u]` arrives as one slice; `tmp` is a buffer of `n_tmp()` scalars of the same type
+/// for intermediate values (an integrator's stages), so that generic code needs no
+/// allocation.
+pub trait VectorFn {
+    /// Length of `x` (the first part of `z`).
+    fn nx(&self) -> usize;
+    /// Length of `u` (the second part of `z`).
+    fn nu(&self) -> usize;
+    /// Length of `out`.
+    fn n_out(&self) -> usize;
+    /// Length of `tmp`.
+    fn n_tmp(&self) -> usize {
+        0
+    }
+    /// Evaluates `out = g(z)`.
+    fn eval<D: Scalar>(&self, z: &[D], out: &mut [D], tmp: &mut [D]);
+}
+
+#[inline]
+fn input(x: &[f64], u: &[f64], i: usize) -> f64 {
+    if i < x.len() {
+        x[i]
+    } else {
+        u[i - x.len()]
+    }
+}
+
+/// Value and Jacobian of `g` at `(x, u)`: `value = g`, `jx = dg/dx`, `ju = dg/du`.
+///
+/// Costs `ceil((nx + nu) / CHUNK)` evaluations of `g` in [`Jet`] arithmetic.
+#[allow(clippy::too_many_arguments)]
+pub fn jacobian<G: VectorFn>(
+    g: &G,
+    x: &[f64],
+    u: &[f64],
+    value: &mut [f64],
+    jx: &mut DMatrix<f64>,
+    ju: &mut DMatrix<f64>,
+    scratch: &mut AdScratch,
+) {
+    let (nx, nu, m, t) = (g.nx(), g.nu(), g.n_out(), g.n_tmp());
+    let n = nx + nu;
+    debug_assert_eq!((x.len(), u.len(), value.len()), (nx, nu, m));
+    debug_assert_eq!((jx.shape(), ju.shape()), ((m, nx), (m, nu)));
+    let buf = scratch.jets(n + m + t);
+    let (zd, rest) = buf.split_at_mut(n);
+    let (out, tmp) = rest.split_at_mut(m);
+    if n == 0 {
+        g.eval(zd, out, tmp);
+        for (v, o) in value.iter_mut().zip(out.iter()) {
+            *v = o.re;
+        }
+        return;
+    }
+    let mut start = 0;
+    while start < n {
+        let width = CHUNK.min(n - start);
+        for (i, zi) in zd.iter_mut().enumerate() {
+            let v = Jet::from(input(x, u, i));
+            *zi = if i >= start && i < start + width {
+                v.derivative(i - start)
+            } else {
+                v
+            };
+        }
+        g.eval(zd, out, tmp);
+        for (j, o) in out.iter().enumerate() {
+            if start == 0 {
+                value[j] = o.re;
+            }
+            for l in 0..width {
+                let d = o.eps.0.as_ref().map_or(0.0, |e| e[l]);
+                let col = start + l;
+                if col < nx {
+                    jx[(j, col)] = d;
+                } else {
+                    ju[(j, col - nx)] = d;
+                }
+            }
+        }
+        start += width;
+    }
+}
+
+/// Where [`weighted_hessian`] writes: gradient and Hessian blocks of a scalar of `(x, u)`.
+pub struct SecondOrderOut<'a> {
+    /// Value.
+    pub value: &'a mut f64,
+    /// Gradient with respect to `x` (skipped when `None`).
+    pub gx: Option<&'a mut [f64]>,
+    /// Gradient with respect to `u` (skipped when `None`).
+    pub gu: Option<&'a mut [f64]>,
+    /// `d2/dx2`.
+    pub hxx: &'a mut DMatrix<f64>,
+    /// `d2/du dx` (`nu x nx`).
+    pub hux: &'a mut DMatrix<f64>,
+    /// `d2/du2`.
+    pub huu: &'a mut DMatrix<f64>,
+}
+
+/// Value, gradient and Hessian of the weighted sum `s(x, u) = sum_j w_j g_j(x, u)`.
+///
+/// This is how the Hessian of a scalar cost (`w = [1]`), of a penalty's curvature term
+/// (`w = P'(h)`) or of the dynamics' Lagrangian term (`w = lambda`) is taken. Costs
+/// `nc (nc + 1) / 2` evaluations in [`HyperJet`] arithmetic with `nc = ceil((nx + nu) / CHUNK)`.
+pub fn weighted_hessian<G: VectorFn>(
+    g: &G,
+    x: &[f64],
+    u: &[f64],
+    w: &[f64],
+    out: SecondOrderOut<'_>,
+    scratch: &mut AdScratch,
+) {
+    let (nx, nu, m, t) = (g.nx(), g.nu(), g.n_out(), g.n_tmp());
+    let n = nx + nu;
+    debug_assert_eq!((x.len(), u.len(), w.len()), (nx, nu, m));
+    let buf = scratch.hyper(n + m + t);
+    let (zd, rest) = buf.split_at_mut(n);
+    let (vals, tmp) = rest.split_at_mut(m);
+    let weighted = |vals: &[HyperJet]| -> HyperJet {
+        let mut s = HyperJet::from(0.0);
+        for (o, wj) in vals.iter().zip(w) {
+            if *wj != 0.0 {
+                s += *o * *wj;
+            }
+        }
+        s
+    };
+    let SecondOrderOut {
+        value,
+        mut gx,
+        mut gu,
+        hxx,
+        hux,
+        huu,
+    } = out;
+    let mut put = |r: usize, c: usize, h: f64| {
+        // r, c index z = [x; u]; store both (r, c) and (c, r) in the right block.
+        match (r < nx, c < nx) {
+            (true, true) => {
+                hxx[(r, c)] = h;
+                hxx[(c, r)] = h;
+            }
+            (false, true) => hux[(r - nx, c)] = h,
+            (true, false) => hux[(c - nx, r)] = h,
+            (false, false) => {
+                huu[(r - nx, c - nx)] = h;
+                huu[(c - nx, r - nx)] = h;
+            }
+        }
+    };
+    if n == 0 {
+        g.eval(zd, vals, tmp);
+        *value = weighted(vals).re;
+        return;
+    }
+    let mut a = 0;
+    while a < n {
+        let wa = CHUNK.min(n - a);
+        let mut b = a;
+        while b < n {
+            let wb = CHUNK.min(n - b);
+            for (i, zi) in zd.iter_mut().enumerate() {
+                let mut v = HyperJet::from(input(x, u, i));
+                if i >= a && i < a + wa {
+                    v = v.derivative1(i - a);
+                }
+                if i >= b && i < b + wb {
+                    v = v.derivative2(i - b);
+                }
+                *zi = v;
+            }
+            g.eval(zd, vals, tmp);
+            let s = weighted(vals);
+            if a == 0 && b == 0 {
+                *value = s.re;
+            }
+            if a == b {
+                for l in 0..wa {
+                    let d = s.eps1.0.as_ref().map_or(0.0, |e| e[l]);
+                    if a + l < nx {
+                        if let Some(gx) = gx.as_deref_mut() {
+                            gx[a + l] = d;
+                        }
+                    } else if let Some(gu) = gu.as_deref_mut() {
+                        gu[a + l - nx] = d;
+                    }
+                }
+            }
+            for p in 0..wa {
+                for q in 0..wb {
+                    put(
+                        a + p,
+                        b + q,
+                        s.eps1eps2.0.as_ref().map_or(0.0, |e| e[(p, q)]),
+                    );
+                }
+            }
+            b += wb;
+        }
+        a += wa;
+    }
+}
+
+/// Wraps a user function written once over [`Scalar`] (a [`crate::DynamicsFn`],
+/// [`crate::CostFn`] or [`crate::ConstraintFn`]) into the solver-facing term
+/// ([`crate::Dynamics`], [`crate::Cost`], [`crate::Constraint`]) with exact automatic
+/// derivatives.
+///
+/// # Examples
+/// ```
+/// use ocp_core::{AutoDiff, CostFn, Cost, CostApprox, Scalar, StageContext, AdScratch};
+/// struct Bowl;
+/// impl CostFn for Bowl {
+///     fn nx(&self) -> usize { 1 }
+///     fn nu(&self) -> usize { 1 }
+///     fn cost<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D]) -> D {
+///         x[0] * x[0] * u[0]
+///     }
+/// }
+/// let term = AutoDiff(Bowl);
+/// let mut out = CostApprox::zeros(1, 1);
+/// let mut scratch = AdScratch::for_sizes(2, 1, 0);
+/// term.quadratic_approximation(&StageContext::at_time(0.0), &[3.0], &[2.0], &mut out, &mut scratch);
+/// assert_eq!(out.value, 18.0);
+/// assert_eq!(out.dfdx[0], 12.0); // 2 x u
+/// assert_eq!(out.dfdux[(0, 0)], 6.0); // 2 x
+/// ```
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AutoDiff<T>(pub T);
+
+/// Extracts the value of a scalar for diagnostics in generic code.
+#[inline]
+pub fn real<D: Scalar>(x: D) -> f64 {
+    x.re()
+}

@@ -1,0 +1,295 @@
+//! Vector constraints `h(x, u, t) >= 0` (made soft by a [`crate::Penalty`]).
+
+use crate::approx::{ConstraintApprox, HessianBlock};
+use crate::autodiff::{
+    jacobian, weighted_hessian, AdScratch, AutoDiff, Scalar, SecondOrderOut, VectorFn,
+};
+use crate::context::StageContext;
+use crate::error::OcpError;
+
+/// A vector constraint `h(x, u, t) >= 0` written once, generic over the scalar: the
+/// user-facing trait. Wrap it in [`AutoDiff`] to get a [`Constraint`].
+pub trait ConstraintFn: Send + Sync {
+    /// Number of states.
+    fn nx(&self) -> usize;
+    /// Number of inputs.
+    fn nu(&self) -> usize;
+    /// Number of constraint values.
+    fn nh(&self) -> usize;
+    /// Writes `h(x, u, t)`.
+    fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]);
+}
+
+/// Solver-facing vector constraint `h(x, u, t) >= 0`: object safe, `f64`.
+pub trait Constraint: Send + Sync {
+    /// Number of states.
+    fn nx(&self) -> usize;
+    /// Number of inputs (ignored at the terminal node, where `u` is empty).
+    fn nu(&self) -> usize;
+    /// Number of constraint values.
+    fn nh(&self) -> usize;
+    /// Writes `h(x, u, t)`.
+    fn value(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        h: &mut [f64],
+        scratch: &mut AdScratch,
+    );
+    /// Writes `h` and its Jacobians.
+    fn linear_approximation(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        out: &mut ConstraintApprox,
+        scratch: &mut AdScratch,
+    );
+    /// Writes the second derivatives of `sum_i w_i h_i(x, u)` into `out`.
+    ///
+    /// Returns `false` when the term provides no second-order information (the default); the
+    /// exact-Hessian solver then uses the Gauss-Newton approximation for it. Linear constraints
+    /// return `true` with zeros.
+    fn weighted_hessian(
+        &self,
+        _ctx: &StageContext,
+        _x: &[f64],
+        _u: &[f64],
+        _w: &[f64],
+        _out: &mut HessianBlock,
+        _scratch: &mut AdScratch,
+    ) -> bool {
+        false
+    }
+}
+
+struct ConstraintAsVectorFn<'a, T> {
+    f: &'a T,
+    ctx: &'a StageContext<'a>,
+    nu: usize,
+}
+
+impl<T: ConstraintFn> VectorFn for ConstraintAsVectorFn<'_, T> {
+    fn nx(&self) -> usize {
+        self.f.nx()
+    }
+    fn nu(&self) -> usize {
+        self.nu
+    }
+    fn n_out(&self) -> usize {
+        self.f.nh()
+    }
+    fn eval<D: Scalar>(&self, z: &[D], out: &mut [D], _tmp: &mut [D]) {
+        let (x, u) = z.split_at(self.f.nx());
+        self.f.constraint(self.ctx, x, u, out);
+    }
+}
+
+impl<T: ConstraintFn> Constraint for AutoDiff<T> {
+    fn nx(&self) -> usize {
+        self.0.nx()
+    }
+    fn nu(&self) -> usize {
+        self.0.nu()
+    }
+    fn nh(&self) -> usize {
+        self.0.nh()
+    }
+    fn value(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        h: &mut [f64],
+        _scratch: &mut AdScratch,
+    ) {
+        self.0.constraint(ctx, x, u, h)
+    }
+    fn linear_approximation(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        out: &mut ConstraintApprox,
+        scratch: &mut AdScratch,
+    ) {
+        let g = ConstraintAsVectorFn {
+            f: &self.0,
+            ctx,
+            nu: u.len(),
+        };
+        jacobian(
+            &g,
+            x,
+            u,
+            out.h.as_mut_slice(),
+            &mut out.dhdx,
+            &mut out.dhdu,
+            scratch,
+        );
+    }
+    fn weighted_hessian(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        w: &[f64],
+        out: &mut HessianBlock,
+        scratch: &mut AdScratch,
+    ) -> bool {
+        let g = ConstraintAsVectorFn {
+            f: &self.0,
+            ctx,
+            nu: u.len(),
+        };
+        let mut value = 0.0;
+        weighted_hessian(
+            &g,
+            x,
+            u,
+            w,
+            SecondOrderOut {
+                value: &mut value,
+                gx: None,
+                gu: None,
+                hxx: &mut out.dfdxx,
+                hux: &mut out.dfdux,
+                huu: &mut out.dfduu,
+            },
+            scratch,
+        );
+        true
+    }
+}
+
+/// Which variable a bound acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoundTarget {
+    /// State entry `x[i]`.
+    State(usize),
+    /// Input entry `u[i]`.
+    Input(usize),
+}
+
+/// Double-sided box bounds `lo <= z_i <= hi` on chosen state and input entries, as
+/// constraints `h = [z_i - lo, hi - z_i, ...] >= 0` (an infinite side is left out).
+///
+/// Linear, with analytic derivatives. Pair it with any [`crate::Penalty`] in a
+/// [`crate::SoftConstraint`].
+///
+/// # Examples
+/// ```
+/// use ocp_core::{BoxConstraint, BoundTarget, Constraint, StageContext, AdScratch};
+/// let b = BoxConstraint::new(2, 1, &[(BoundTarget::Input(0), -1.0, 1.0)]).unwrap();
+/// let mut h = [0.0; 2];
+/// b.value(&StageContext::at_time(0.0), &[0.0, 0.0], &[0.5], &mut h, &mut AdScratch::default());
+/// assert_eq!(h, [1.5, 0.5]);
+/// ```
+#[derive(Debug, Clone)]
+pub struct BoxConstraint {
+    nx: usize,
+    nu: usize,
+    // (target, sign, bound): h = sign * (z - bound)
+    rows: Vec<(BoundTarget, f64, f64)>,
+}
+
+impl BoxConstraint {
+    /// Bounds `(target, lo, hi)` for a problem of `nx` states and `nu` inputs.
+    ///
+    /// # Errors
+    /// When an index is out of range, `lo > hi`, a bound is NaN, or no side is finite.
+    pub fn new(nx: usize, nu: usize, bounds: &[(BoundTarget, f64, f64)]) -> Result<Self, OcpError> {
+        let mut rows = Vec::new();
+        for (n, &(target, lo, hi)) in bounds.iter().enumerate() {
+            let ok = match target {
+                BoundTarget::State(i) => i < nx,
+                BoundTarget::Input(i) => i < nu,
+            };
+            if !ok {
+                return Err(OcpError::invalid(
+                    format!("BoxConstraint bound {n}"),
+                    format!("{target:?} is out of range"),
+                ));
+            }
+            if lo.is_nan() || hi.is_nan() || lo > hi {
+                return Err(OcpError::invalid(
+                    format!("BoxConstraint bound {n}"),
+                    format!("needs lo <= hi, got [{lo}, {hi}]"),
+                ));
+            }
+            if lo.is_finite() {
+                rows.push((target, 1.0, lo));
+            }
+            if hi.is_finite() {
+                rows.push((target, -1.0, hi));
+            }
+        }
+        if rows.is_empty() {
+            return Err(OcpError::invalid("BoxConstraint", "has no finite bound"));
+        }
+        Ok(Self { nx, nu, rows })
+    }
+}
+
+impl Constraint for BoxConstraint {
+    fn nx(&self) -> usize {
+        self.nx
+    }
+    fn nu(&self) -> usize {
+        self.nu
+    }
+    fn nh(&self) -> usize {
+        self.rows.len()
+    }
+    fn value(
+        &self,
+        _ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        h: &mut [f64],
+        _scratch: &mut AdScratch,
+    ) {
+        for (hi, &(target, sign, bound)) in h.iter_mut().zip(&self.rows) {
+            let z = match target {
+                BoundTarget::State(i) => x[i],
+                BoundTarget::Input(i) => u.get(i).copied().unwrap_or(bound),
+            };
+            *hi = sign * (z - bound);
+        }
+    }
+    fn linear_approximation(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        out: &mut ConstraintApprox,
+        scratch: &mut AdScratch,
+    ) {
+        self.value(ctx, x, u, out.h.as_mut_slice(), scratch);
+        out.dhdx.fill(0.0);
+        out.dhdu.fill(0.0);
+        for (r, &(target, sign, _)) in self.rows.iter().enumerate() {
+            match target {
+                BoundTarget::State(i) => out.dhdx[(r, i)] = sign,
+                BoundTarget::Input(i) => {
+                    if i < out.dhdu.ncols() {
+                        out.dhdu[(r, i)] = sign
+                    }
+                }
+            }
+        }
+    }
+    fn weighted_hessian(
+        &self,
+        _: &StageContext,
+        _: &[f64],
+        _: &[f64],
+        _: &[f64],
+        out: &mut HessianBlock,
+        _: &mut AdScratch,
+    ) -> bool {
+        out.set_zero();
+        true
+    }
+}

@@ -1,0 +1,228 @@
+//! Scalar penalties `P(h)` that turn a constraint `h >= 0` into a cost.
+
+use crate::error::OcpError;
+
+/// A penalty's value and its first and second derivatives at one `h`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PenaltyValue {
+    /// `P(h)`.
+    pub value: f64,
+    /// `P'(h)`.
+    pub d1: f64,
+    /// `P''(h)` (never negative for the penalties of this crate, so the Gauss-Newton Hessian
+    /// `grad h^T P'' grad h` of eq. 53 is positive semi-definite).
+    pub d2: f64,
+}
+
+/// A scalar penalty on one constraint value `h` (the constraint asks for `h >= 0`).
+pub trait Penalty: Send + Sync {
+    /// `P(h)`.
+    fn value(&self, h: f64) -> f64 {
+        self.evaluate(h).value
+    }
+    /// `P(h)`, `P'(h)`, `P''(h)`.
+    fn evaluate(&self, h: f64) -> PenaltyValue;
+}
+
+/// The relaxed logarithmic barrier of eq. 47 (Hauser and Saccon 2006; Feller and Ebenbauer
+/// 2017): `-rho ln h` for `h >= eps`, extended below `eps` by the quadratic that matches it in
+/// value, slope and curvature, so it is `C^2` and defined for every `h`:
+///
+/// `P(h) = rho/2 (((h - 2 eps) / eps)^2 - 1) - rho ln eps` for `h < eps`.
+///
+/// # Examples
+/// ```
+/// use ocp_core::{Penalty, RelaxedBarrier};
+/// let p = RelaxedBarrier::new(0.8, 0.05).unwrap();
+/// assert!((p.value(1.0) - 0.0).abs() < 1e-15);
+/// assert!(p.value(-1.0).is_finite());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelaxedBarrier {
+    /// Scale `rho > 0`.
+    pub rho: f64,
+    /// Relaxation threshold `eps > 0`.
+    pub eps: f64,
+}
+
+impl RelaxedBarrier {
+    /// A relaxed barrier with scale `rho` and threshold `eps`.
+    ///
+    /// # Errors
+    /// When `rho` or `eps` is not positive and finite.
+    pub fn new(rho: f64, eps: f64) -> Result<Self, OcpError> {
+        if !(rho > 0.0 && rho.is_finite()) {
+            return Err(OcpError::invalid(
+                "RelaxedBarrier::rho",
+                format!("must be positive and finite, got {rho}"),
+            ));
+        }
+        if !(eps > 0.0 && eps.is_finite()) {
+            return Err(OcpError::invalid(
+                "RelaxedBarrier::eps",
+                format!("must be positive and finite, got {eps}"),
+            ));
+        }
+        Ok(Self { rho, eps })
+    }
+}
+
+impl Penalty for RelaxedBarrier {
+    fn evaluate(&self, h: f64) -> PenaltyValue {
+        let (rho, eps) = (self.rho, self.eps);
+        if h >= eps {
+            PenaltyValue {
+                value: -rho * h.ln(),
+                d1: -rho / h,
+                d2: rho / (h * h),
+            }
+        } else {
+            let r = (h - 2.0 * eps) / eps;
+            PenaltyValue {
+                value: 0.5 * rho * (r * r - 1.0) - rho * eps.ln(),
+                d1: rho * r / eps,
+                d2: rho / (eps * eps),
+            }
+        }
+    }
+}
+
+/// `P(h) = w/2 h^2`: pulls `h` to zero from both sides (a soft equality `h = 0`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QuadraticPenalty {
+    /// Weight `w > 0`.
+    pub weight: f64,
+}
+
+impl QuadraticPenalty {
+    /// A quadratic penalty of weight `weight`.
+    ///
+    /// # Errors
+    /// When `weight` is not positive and finite.
+    pub fn new(weight: f64) -> Result<Self, OcpError> {
+        if !(weight > 0.0 && weight.is_finite()) {
+            return Err(OcpError::invalid(
+                "QuadraticPenalty::weight",
+                format!("must be positive and finite, got {weight}"),
+            ));
+        }
+        Ok(Self { weight })
+    }
+}
+
+impl Penalty for QuadraticPenalty {
+    fn evaluate(&self, h: f64) -> PenaltyValue {
+        PenaltyValue {
+            value: 0.5 * self.weight * h * h,
+            d1: self.weight * h,
+            d2: self.weight,
+        }
+    }
+}
+
+/// `P(h) = w/2 min(h, 0)^2`: zero where the constraint holds, quadratic where it is violated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SquaredHinge {
+    /// Weight `w > 0`.
+    pub weight: f64,
+}
+
+impl SquaredHinge {
+    /// A squared hinge of weight `weight`.
+    ///
+    /// # Errors
+    /// When `weight` is not positive and finite.
+    pub fn new(weight: f64) -> Result<Self, OcpError> {
+        if !(weight > 0.0 && weight.is_finite()) {
+            return Err(OcpError::invalid(
+                "SquaredHinge::weight",
+                format!("must be positive and finite, got {weight}"),
+            ));
+        }
+        Ok(Self { weight })
+    }
+}
+
+impl Penalty for SquaredHinge {
+    fn evaluate(&self, h: f64) -> PenaltyValue {
+        if h >= 0.0 {
+            PenaltyValue {
+                value: 0.0,
+                d1: 0.0,
+                d2: 0.0,
+            }
+        } else {
+            PenaltyValue {
+                value: 0.5 * self.weight * h * h,
+                d1: self.weight * h,
+                d2: self.weight,
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relaxed_barrier_is_c2_at_eps_and_a_log_above() {
+        for &(rho, eps) in &[(0.8, 0.05), (0.1, 0.01), (1.0, 0.5)] {
+            let p = RelaxedBarrier::new(rho, eps).unwrap();
+            let above = p.evaluate(eps);
+            let below = p.evaluate(eps * (1.0 - 1e-12));
+            assert!((above.value - below.value).abs() < 1e-9, "value jumps");
+            assert!(
+                (above.d1 - below.d1).abs() < 1e-7 * above.d1.abs(),
+                "slope jumps"
+            );
+            assert!(
+                (above.d2 - below.d2).abs() < 1e-7 * above.d2,
+                "curvature jumps"
+            );
+            for &h in &[eps, 2.0 * eps, 1.0, 7.5] {
+                assert!((p.value(h) + rho * f64::ln(h)).abs() < 1e-14);
+            }
+            // Derivatives are the derivatives of the value on both sides (central differences).
+            for &h in &[-1.0, 0.0, 0.5 * eps, 1.5 * eps, 3.0] {
+                let d = 1e-6 * eps;
+                let fd1 = (p.value(h + d) - p.value(h - d)) / (2.0 * d);
+                let fd2 = (p.evaluate(h + d).d1 - p.evaluate(h - d).d1) / (2.0 * d);
+                let e = p.evaluate(h);
+                assert!((fd1 - e.d1).abs() < 1e-5 * (1.0 + e.d1.abs()), "d1 at {h}");
+                assert!((fd2 - e.d2).abs() < 1e-5 * (1.0 + e.d2.abs()), "d2 at {h}");
+            }
+        }
+    }
+
+    #[test]
+    fn penalties_reject_bad_parameters() {
+        assert!(RelaxedBarrier::new(0.0, 0.1).is_err());
+        assert!(RelaxedBarrier::new(1.0, f64::NAN).is_err());
+        assert!(QuadraticPenalty::new(-1.0).is_err());
+        assert!(SquaredHinge::new(f64::INFINITY).is_err());
+    }
+
+    #[test]
+    fn squared_hinge_is_zero_when_satisfied() {
+        let p = SquaredHinge::new(4.0).unwrap();
+        assert_eq!(
+            p.evaluate(0.3),
+            PenaltyValue {
+                value: 0.0,
+                d1: 0.0,
+                d2: 0.0
+            }
+        );
+        assert_eq!(
+            p.evaluate(-0.5),
+            PenaltyValue {
+                value: 0.5,
+                d1: -2.0,
+                d2: 4.0
+            }
+        );
+        let q = QuadraticPenalty::new(2.0).unwrap();
+        assert_eq!(q.evaluate(-0.5).value, 0.25);
+    }
+}

@@ -1,0 +1,232 @@
+//! The problem container: one dynamics, named costs and soft constraints, a reference and a
+//! parameter vector.
+
+use crate::autodiff::AdScratch;
+use crate::collection::TermSet;
+use crate::constraint::Constraint;
+use crate::cost::Cost;
+use crate::discretization::Integrator;
+use crate::dynamics::Dynamics;
+use crate::error::OcpError;
+use crate::penalty::Penalty;
+use crate::reference::ReferenceTrajectory;
+use crate::soft_constraint::SoftConstraint;
+
+/// An optimal-control problem
+///
+/// `min S(x_N, t_N) + sum_k dt [ l(x_k, u_k, t_k) + sum_j P_j(h_j(x_k, u_k, t_k)) ]`
+/// subject to `x_{k+1} = F(x_k, u_k, t_k)` and `x_0` given, without its horizon (that is the
+/// solver's setting).
+///
+/// Terms are held by name in [`TermSet`]s, so a user can switch one off (or reweight it)
+/// between solves without rebuilding anything.
+pub struct OcpProblem {
+    dynamics: Box<dyn Dynamics>,
+    /// How the continuous dynamics are discretised.
+    pub integrator: Integrator,
+    /// Stage costs `l`, multiplied by `dt` in the objective.
+    pub stage_costs: TermSet<dyn Cost>,
+    /// Terminal costs `S` (evaluated with an empty `u`).
+    pub terminal_costs: TermSet<dyn Cost>,
+    /// Penalised stage constraints, multiplied by `dt` in the objective.
+    pub stage_constraints: TermSet<SoftConstraint>,
+    /// Penalised terminal constraints (evaluated with an empty `u`).
+    pub terminal_constraints: TermSet<SoftConstraint>,
+    /// Reference seen by every term through [`crate::StageContext`].
+    pub reference: ReferenceTrajectory,
+    /// Parameters seen by every term through [`crate::StageContext::params`]; change them
+    /// between solves freely, but keep their number (it is checked at solver set-up).
+    pub parameters: Vec<f64>,
+}
+
+impl OcpProblem {
+    /// A problem with the given dynamics (RK4), no terms, a zero reference and no parameters.
+    pub fn new(dynamics: impl Dynamics + 'static) -> Self {
+        Self::from_boxed(Box::new(dynamics))
+    }
+
+    /// As [`OcpProblem::new`] from boxed dynamics.
+    pub fn from_boxed(dynamics: Box<dyn Dynamics>) -> Self {
+        let (nx, nu) = (dynamics.nx(), dynamics.nu());
+        Self {
+            dynamics,
+            integrator: Integrator::Rk4,
+            stage_costs: TermSet::new(),
+            terminal_costs: TermSet::new(),
+            stage_constraints: TermSet::new(),
+            terminal_constraints: TermSet::new(),
+            reference: ReferenceTrajectory::new(nx, nu, vec![], vec![], vec![])
+                .expect("empty reference is valid"),
+            parameters: Vec::new(),
+        }
+    }
+
+    /// The dynamics.
+    pub fn dynamics(&self) -> &dyn Dynamics {
+        self.dynamics.as_ref()
+    }
+
+    /// Number of states.
+    pub fn nx(&self) -> usize {
+        self.dynamics.nx()
+    }
+
+    /// Number of inputs.
+    pub fn nu(&self) -> usize {
+        self.dynamics.nu()
+    }
+
+    /// Adds a stage cost.
+    ///
+    /// # Errors
+    /// Duplicate name, or dimensions that differ from the dynamics'.
+    pub fn add_stage_cost(
+        &mut self,
+        name: &str,
+        cost: impl Cost + 'static,
+    ) -> Result<&mut Self, OcpError> {
+        check_dims(name, self.nx(), self.nu(), cost.nx(), Some(cost.nu()))?;
+        self.stage_costs.add(name, Box::new(cost))?;
+        Ok(self)
+    }
+
+    /// Adds a terminal cost.
+    ///
+    /// # Errors
+    /// Duplicate name, or a state dimension that differs from the dynamics'.
+    pub fn add_terminal_cost(
+        &mut self,
+        name: &str,
+        cost: impl Cost + 'static,
+    ) -> Result<&mut Self, OcpError> {
+        check_dims(name, self.nx(), self.nu(), cost.nx(), None)?;
+        self.terminal_costs.add(name, Box::new(cost))?;
+        Ok(self)
+    }
+
+    /// Adds a penalised stage constraint `h(x, u, t) >= 0`.
+    ///
+    /// # Errors
+    /// Duplicate name, or dimensions that differ from the dynamics'.
+    pub fn add_soft_constraint(
+        &mut self,
+        name: &str,
+        constraint: impl Constraint + 'static,
+        penalty: impl Penalty + 'static,
+    ) -> Result<&mut Self, OcpError> {
+        check_dims(
+            name,
+            self.nx(),
+            self.nu(),
+            constraint.nx(),
+            Some(constraint.nu()),
+        )?;
+        self.stage_constraints
+            .add(name, Box::new(SoftConstraint::new(constraint, penalty)))?;
+        Ok(self)
+    }
+
+    /// Adds a penalised terminal constraint `h(x, t) >= 0`.
+    ///
+    /// # Errors
+    /// Duplicate name, or a state dimension that differs from the dynamics'.
+    pub fn add_terminal_soft_constraint(
+        &mut self,
+        name: &str,
+        constraint: impl Constraint + 'static,
+        penalty: impl Penalty + 'static,
+    ) -> Result<&mut Self, OcpError> {
+        check_dims(name, self.nx(), self.nu(), constraint.nx(), None)?;
+        self.terminal_constraints
+            .add(name, Box::new(SoftConstraint::new(constraint, penalty)))?;
+        Ok(self)
+    }
+
+    /// Checks every term's dimensions against the dynamics and the reference's.
+    ///
+    /// # Errors
+    /// The first mismatch found, naming the term.
+    pub fn validate(&self) -> Result<(), OcpError> {
+        let (nx, nu) = (self.nx(), self.nu());
+        for t in &self.stage_costs {
+            check_dims(t.name(), nx, nu, t.term().nx(), Some(t.term().nu()))?;
+        }
+        for t in &self.terminal_costs {
+            check_dims(t.name(), nx, nu, t.term().nx(), None)?;
+        }
+        for t in &self.stage_constraints {
+            let c = t.term().constraint();
+            check_dims(t.name(), nx, nu, c.nx(), Some(c.nu()))?;
+        }
+        for t in &self.terminal_constraints {
+            check_dims(t.name(), nx, nu, t.term().constraint().nx(), None)?;
+        }
+        if self.reference.nx() != nx {
+            return Err(OcpError::DimensionMismatch {
+                term: "reference".into(),
+                what: "nx",
+                expected: nx,
+                found: self.reference.nx(),
+            });
+        }
+        if self.reference.nu() != nu {
+            return Err(OcpError::DimensionMismatch {
+                term: "reference".into(),
+                what: "nu",
+                expected: nu,
+                found: self.reference.nu(),
+            });
+        }
+        if let Some(i) = self.parameters.iter().position(|p| !p.is_finite()) {
+            return Err(OcpError::invalid(
+                format!("parameters[{i}]"),
+                "is not finite",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Largest number of values of any soft constraint.
+    pub fn max_nh(&self) -> usize {
+        self.stage_constraints
+            .iter()
+            .chain(self.terminal_constraints.iter())
+            .map(|t| t.term().nh())
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// Automatic-differentiation scratch large enough for every term of this problem.
+    pub fn make_scratch(&self) -> AdScratch {
+        let (nx, nu) = (self.nx(), self.nu());
+        AdScratch::for_sizes(nx + nu, nx.max(self.max_nh()).max(1), 5 * nx)
+    }
+}
+
+fn check_dims(
+    name: &str,
+    nx: usize,
+    nu: usize,
+    tnx: usize,
+    tnu: Option<usize>,
+) -> Result<(), OcpError> {
+    if tnx != nx {
+        return Err(OcpError::DimensionMismatch {
+            term: name.into(),
+            what: "nx",
+            expected: nx,
+            found: tnx,
+        });
+    }
+    if let Some(tnu) = tnu {
+        if tnu != nu {
+            return Err(OcpError::DimensionMismatch {
+                term: name.into(),
+                what: "nu",
+                expected: nu,
+                found: tnu,
+            });
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,159 @@
+//! Time-indexed reference trajectories, linearly interpolated.
+
+use crate::error::OcpError;
+
+/// Reference samples `(t_i, x_i, u_i)`; between samples the reference is linearly interpolated,
+/// outside them it is held at the first or last sample. An empty reference is zero.
+///
+/// # Examples
+/// ```
+/// use ocp_core::ReferenceTrajectory;
+/// let r = ReferenceTrajectory::new(1, 0, vec![0.0, 2.0], vec![0.0, 4.0], vec![]).unwrap();
+/// let mut x = [0.0];
+/// r.interpolate(0.5, &mut x, &mut []);
+/// assert_eq!(x, [1.0]);
+/// r.interpolate(9.0, &mut x, &mut []);
+/// assert_eq!(x, [4.0]);
+/// ```
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReferenceTrajectory {
+    nx: usize,
+    nu: usize,
+    times: Vec<f64>,
+    states: Vec<f64>,
+    inputs: Vec<f64>,
+}
+
+impl ReferenceTrajectory {
+    /// Samples at strictly increasing `times`, `states` stored sample after sample (`nx` each),
+    /// `inputs` likewise (`nu` each, or empty for a zero input reference).
+    ///
+    /// # Errors
+    /// When lengths do not match, times do not increase, or a value is not finite.
+    pub fn new(
+        nx: usize,
+        nu: usize,
+        times: Vec<f64>,
+        states: Vec<f64>,
+        inputs: Vec<f64>,
+    ) -> Result<Self, OcpError> {
+        let mut r = Self {
+            nx,
+            nu,
+            ..Self::default()
+        };
+        r.set(&times, &states, &inputs)?;
+        Ok(r)
+    }
+
+    /// A reference constant in time.
+    ///
+    /// # Errors
+    /// When a value is not finite.
+    pub fn constant(x: &[f64], u: &[f64]) -> Result<Self, OcpError> {
+        Self::new(x.len(), u.len(), vec![0.0], x.to_vec(), u.to_vec())
+    }
+
+    /// Replaces the samples, reusing the storage (no allocation when the number of samples
+    /// does not grow). Dimensions stay those given at construction.
+    ///
+    /// # Errors
+    /// As [`ReferenceTrajectory::new`]; the reference is unchanged on error.
+    pub fn set(&mut self, times: &[f64], states: &[f64], inputs: &[f64]) -> Result<(), OcpError> {
+        let n = times.len();
+        if states.len() != n * self.nx {
+            return Err(OcpError::invalid(
+                "reference states",
+                format!(
+                    "need {} values ({} samples x {}), got {}",
+                    n * self.nx,
+                    n,
+                    self.nx,
+                    states.len()
+                ),
+            ));
+        }
+        if !(inputs.is_empty() || inputs.len() == n * self.nu) {
+            return Err(OcpError::invalid(
+                "reference inputs",
+                format!("need 0 or {} values, got {}", n * self.nu, inputs.len()),
+            ));
+        }
+        if times.windows(2).any(|w| !(w[1] > w[0])) {
+            return Err(OcpError::invalid(
+                "reference times",
+                "must increase strictly",
+            ));
+        }
+        if times
+            .iter()
+            .chain(states)
+            .chain(inputs)
+            .any(|v| !v.is_finite())
+        {
+            return Err(OcpError::invalid("reference", "has a non-finite value"));
+        }
+        self.times.clear();
+        self.times.extend_from_slice(times);
+        self.states.clear();
+        self.states.extend_from_slice(states);
+        self.inputs.clear();
+        self.inputs.extend_from_slice(inputs);
+        Ok(())
+    }
+
+    /// State dimension.
+    pub fn nx(&self) -> usize {
+        self.nx
+    }
+
+    /// Input dimension.
+    pub fn nu(&self) -> usize {
+        self.nu
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    /// Whether there are no samples (the reference is zero).
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// Writes the reference at time `t` into `x` (and `u` unless it is empty).
+    pub fn interpolate(&self, t: f64, x: &mut [f64], u: &mut [f64]) {
+        let n = self.times.len();
+        if n == 0 {
+            x.fill(0.0);
+            u.fill(0.0);
+            return;
+        }
+        // segment i..i+1 and weight of the upper sample
+        let (i, w) = if t <= self.times[0] || n == 1 {
+            (0, 0.0)
+        } else if t >= self.times[n - 1] {
+            (n - 1, 0.0)
+        } else {
+            let i = self.times.partition_point(|&ti| ti <= t) - 1;
+            (i, (t - self.times[i]) / (self.times[i + 1] - self.times[i]))
+        };
+        let lerp = |data: &[f64], dim: usize, out: &mut [f64]| {
+            for (j, o) in out.iter_mut().enumerate().take(dim) {
+                let a = data[i * dim + j];
+                *o = if w > 0.0 {
+                    a + w * (data[(i + 1) * dim + j] - a)
+                } else {
+                    a
+                };
+            }
+        };
+        lerp(&self.states, self.nx, x);
+        if self.inputs.is_empty() {
+            u.fill(0.0);
+        } else if !u.is_empty() {
+            lerp(&self.inputs, self.nu, u);
+        }
+    }
+}

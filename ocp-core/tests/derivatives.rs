@@ -1,0 +1,285 @@
+//! Every built-in term's derivatives (automatic and analytic) against central differences on
+//! random points, and the RK4/Euler sensitivities.
+
+use nalgebra::DMatrix;
+use ocp_core::testing::{
+    check_constraint, check_cost, check_discrete_hessian, check_discrete_jacobian,
+    check_flow_jacobian,
+};
+use ocp_core::*;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+/// Cart-pole: x = [p, theta, pdot, thetadot], u = [force]; strongly nonlinear in theta.
+struct CartPole;
+impl DynamicsFn for CartPole {
+    fn nx(&self) -> usize {
+        4
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
+        let (mc, mp, l, g) = (1.0, 0.3, 0.5, 9.81);
+        let (s, c) = (x[1].sin(), x[1].cos());
+        let damp = ctx.params.first().copied().unwrap_or(0.0);
+        let den = (s * s) * mp + mc;
+        let pdd = (u[0] + s * mp * (x[3] * x[3] * l + c * g) - x[2] * damp) / den;
+        let tdd =
+            (-(u[0] * c) - c * s * (x[3] * x[3] * (mp * l)) - s * ((mc + mp) * g)) / (den * l);
+        xdot[0] = x[2];
+        xdot[1] = x[3];
+        xdot[2] = pdd;
+        xdot[3] = tdd;
+    }
+}
+
+/// A distance constraint `|p - o| - r >= 0` of a unicycle to an obstacle, plus a product term
+/// that depends on the input, so the Hessian has every block.
+struct Clearance;
+impl ConstraintFn for Clearance {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn nh(&self) -> usize {
+        2
+    }
+    fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        let (ox, oy, r) = (ctx.params[0], ctx.params[1], ctx.params[2]);
+        let dx = x[0] - ox;
+        let dy = x[1] - oy;
+        h[0] = (dx * dx + dy * dy).sqrt() - r;
+        h[1] = u[0] * x[2].cos() * u[1] + x[0].exp() * 0.1;
+    }
+}
+
+struct Smooth;
+impl CostFn for Smooth {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn cost<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D]) -> D {
+        x[0].sin() * x[1] * x[1] + (u[0] * u[1]).cosh() + (x[2] - u[0]).powi(4)
+    }
+}
+
+fn random_vec(rng: &mut StdRng, n: usize, scale: f64) -> Vec<f64> {
+    (0..n).map(|_| rng.random_range(-scale..scale)).collect()
+}
+
+const TOL: f64 = 1e-6;
+
+#[test]
+fn autodiff_flow_jacobian_matches_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(10);
+    let d = AutoDiff(CartPole);
+    let params = [0.3];
+    let ctx = StageContext {
+        params: &params,
+        ..StageContext::at_time(0.2)
+    };
+    for _ in 0..20 {
+        let x = random_vec(&mut rng, 4, 3.0);
+        let u = random_vec(&mut rng, 1, 10.0);
+        let c = check_flow_jacobian(&d, &ctx, &x, &u);
+        assert!(c.passed(TOL), "{c:?}");
+    }
+}
+
+#[test]
+fn rk4_and_euler_sensitivities_match_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(11);
+    let d = AutoDiff(CartPole);
+    let ctx = StageContext::at_time(0.0);
+    for integrator in [Integrator::Rk4, Integrator::Euler] {
+        for _ in 0..20 {
+            let x = random_vec(&mut rng, 4, 3.0);
+            let u = random_vec(&mut rng, 1, 10.0);
+            let c = check_discrete_jacobian(&d, integrator, &ctx, 0.05, &x, &u);
+            assert!(c.passed(TOL), "{integrator:?}: {c:?}");
+        }
+    }
+}
+
+#[test]
+fn discrete_lagrangian_hessian_matches_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(12);
+    let d = AutoDiff(CartPole);
+    let ctx = StageContext::at_time(0.0);
+    for integrator in [Integrator::Rk4, Integrator::Euler] {
+        for _ in 0..10 {
+            let x = random_vec(&mut rng, 4, 3.0);
+            let u = random_vec(&mut rng, 1, 10.0);
+            let lambda = random_vec(&mut rng, 4, 2.0);
+            let c = check_discrete_hessian(&d, integrator, &ctx, 0.05, &x, &u, &lambda)
+                .expect("AutoDiff gives curvature");
+            assert!(c.passed(1e-5), "{integrator:?}: {c:?}");
+        }
+    }
+}
+
+/// A finite-difference check that can fail: a wrong analytic Jacobian is caught.
+struct WrongJacobian;
+impl Dynamics for WrongJacobian {
+    fn nx(&self) -> usize {
+        1
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn flow(&self, _: &StageContext, x: &[f64], u: &[f64], xdot: &mut [f64]) {
+        xdot[0] = x[0] * x[0] + u[0];
+    }
+    fn flow_jacobian(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        out: &mut FlowJacobian,
+        _: &mut AdScratch,
+    ) {
+        self.flow(ctx, x, u, out.f.as_mut_slice());
+        out.dfdx[(0, 0)] = x[0]; // should be 2 x
+        out.dfdu[(0, 0)] = 1.0;
+    }
+}
+
+#[test]
+fn a_wrong_jacobian_fails_the_check() {
+    let c = check_flow_jacobian(&WrongJacobian, &StageContext::at_time(0.0), &[1.5], &[0.0]);
+    assert!(!c.passed(1e-3), "{c:?}");
+    assert!(c.worst.contains("df/d[x;u][0,0]"));
+}
+
+#[test]
+fn autodiff_cost_gradient_and_hessian_match_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(13);
+    let cost = AutoDiff(Smooth);
+    let ctx = StageContext::at_time(0.0);
+    for _ in 0..20 {
+        let x = random_vec(&mut rng, 3, 1.5);
+        let u = random_vec(&mut rng, 2, 1.5);
+        let c = check_cost(&cost, &ctx, &x, &u);
+        assert!(c.passed(TOL), "{c:?}");
+    }
+}
+
+#[test]
+fn quadratic_tracking_cost_derivatives_match_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(14);
+    let m = DMatrix::from_fn(3, 3, |_, _| rng.random_range(-1.0..1.0));
+    let q = &m * m.transpose();
+    let cost = QuadraticTrackingCost::new(q, DMatrix::from_diagonal_element(2, 2, 0.3)).unwrap();
+    let (xr, ur) = (random_vec(&mut rng, 3, 1.0), random_vec(&mut rng, 2, 1.0));
+    let ctx = StageContext {
+        x_ref: &xr,
+        u_ref: &ur,
+        ..StageContext::at_time(0.0)
+    };
+    for _ in 0..10 {
+        let x = random_vec(&mut rng, 3, 2.0);
+        let u = random_vec(&mut rng, 2, 2.0);
+        let c = check_cost(&cost, &ctx, &x, &u);
+        assert!(c.passed(TOL), "{c:?}");
+    }
+    // terminal form
+    let term = QuadraticTrackingCost::terminal(DMatrix::identity(3, 3)).unwrap();
+    let c = check_cost(&term, &ctx, &[0.1, 0.2, 0.3], &[]);
+    assert!(c.passed(TOL), "{c:?}");
+}
+
+#[test]
+fn constraint_jacobians_and_weighted_hessians_match_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(15);
+    let params = [0.7, -0.4, 0.5];
+    let ctx = StageContext {
+        params: &params,
+        ..StageContext::at_time(0.0)
+    };
+    let clearance = AutoDiff(Clearance);
+    let boxed = BoxConstraint::new(
+        3,
+        2,
+        &[
+            (BoundTarget::State(1), -1.0, 2.0),
+            (BoundTarget::Input(1), f64::NEG_INFINITY, 3.0),
+        ],
+    )
+    .unwrap();
+    for _ in 0..20 {
+        let x = random_vec(&mut rng, 3, 2.0);
+        let u = random_vec(&mut rng, 2, 2.0);
+        let w = random_vec(&mut rng, 2, 1.0);
+        let c = check_constraint(&clearance, &ctx, &x, &u, &w);
+        assert!(c.passed(TOL), "{c:?}");
+        let w3 = random_vec(&mut rng, 3, 1.0);
+        let c = check_constraint(&boxed, &ctx, &x, &u, &w3);
+        assert!(c.passed(TOL), "{c:?}");
+    }
+}
+
+#[test]
+fn soft_constraint_gradient_and_exact_hessian_match_finite_differences() {
+    // The penalised constraint as a cost: sum_i P(h_i). Its exact Hessian (Curvature::Exact)
+    // must match differences of its gradient; its Gauss-Newton Hessian must be PSD.
+    let mut rng = StdRng::seed_from_u64(16);
+    let params = [0.7, -0.4, 0.5];
+    let penalties: Vec<Box<dyn Fn() -> SoftConstraint>> = vec![
+        Box::new(|| {
+            SoftConstraint::new(AutoDiff(Clearance), RelaxedBarrier::new(0.8, 0.05).unwrap())
+        }),
+        Box::new(|| SoftConstraint::new(AutoDiff(Clearance), SquaredHinge::new(3.0).unwrap())),
+        Box::new(|| SoftConstraint::new(AutoDiff(Clearance), QuadraticPenalty::new(2.0).unwrap())),
+    ];
+    struct AsCost(SoftConstraint);
+    impl Cost for AsCost {
+        fn nx(&self) -> usize {
+            3
+        }
+        fn nu(&self) -> usize {
+            2
+        }
+        fn value(&self, ctx: &StageContext, x: &[f64], u: &[f64], scratch: &mut AdScratch) -> f64 {
+            let mut h = [0.0; 2];
+            self.0.value(ctx, x, u, &mut h, scratch)
+        }
+        fn quadratic_approximation(
+            &self,
+            ctx: &StageContext,
+            x: &[f64],
+            u: &[f64],
+            out: &mut CostApprox,
+            scratch: &mut AdScratch,
+        ) {
+            let mut buf = self.0.buffers(3, 2);
+            self.0
+                .quadratic_approximation(ctx, x, u, Curvature::Exact, &mut buf, out, scratch);
+        }
+    }
+    let ctx = StageContext {
+        params: &params,
+        ..StageContext::at_time(0.0)
+    };
+    for make in &penalties {
+        let cost = AsCost(make());
+        for _ in 0..20 {
+            // Stay away from h = 0 for the hinge's kink and from h = eps: both are fine, but
+            // differences straddling a C^1 kink are not exact.
+            let x = random_vec(&mut rng, 3, 2.0);
+            let u = random_vec(&mut rng, 2, 2.0);
+            let mut h = [0.0; 2];
+            AutoDiff(Clearance).value(&ctx, &x, &u, &mut h, &mut AdScratch::default());
+            if h.iter().any(|v| v.abs() < 1e-3 || (v - 0.05).abs() < 1e-3) {
+                continue;
+            }
+            let c = check_cost(&cost, &ctx, &x, &u);
+            assert!(c.passed(1e-5), "{c:?}");
+        }
+    }
+}
