@@ -1,0 +1,32 @@
+//! # ocp-sqp: multiple-shooting SQP with a Riccati recursion
+//!
+//! Solves problems defined with `ocp-core`,
+//!
+//! ```text
+//! min  S(x_N) + sum_k dt [ l(x_k, u_k, t_k) + sum_j P_j(h_j(x_k, u_k, t_k)) ]
+//! s.t. x_{k+1} = F(x_k, u_k, t_k),  x_0 = measured state,
+//! ```
+//!
+//! by sequential quadratic programming: each iteration linearises every stage (dynamics
+//! sensitivities, cost and penalty gradients, a Gauss-Newton or exact Lagrangian Hessian),
+//! solves the equality-constrained LQ subproblem by a backward Riccati recursion and a forward
+//! rollout ([`riccati`]), then takes a step by a backtracking line search on an exact-penalty
+//! merit function ([`linesearch`]). [`Mpc`] runs it as real-time model predictive control.
+//!
+//! After [`SqpSolver::new`], iterations allocate nothing on the heap (with one thread).
+#![warn(missing_docs)]
+
+mod linearize;
+pub mod linesearch;
+pub mod mpc;
+pub mod report;
+pub mod riccati;
+pub mod settings;
+pub mod solver;
+mod workspace;
+
+pub use mpc::{Mpc, MpcSettings, MpcTick, Plan};
+pub use report::{ConstraintReport, Failure, SqpReport, SqpStatus, SqpTimings};
+pub use riccati::{LqStage, LqTerminal, Riccati, RiccatiError};
+pub use settings::{HessianMode, SettingsError, SqpSettings};
+pub use solver::{SqpError, SqpSolver};

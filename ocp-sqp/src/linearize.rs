@@ -1,0 +1,413 @@
+//! Evaluation and linearisation of one node: the stage-wise work that may run in parallel.
+
+use crate::riccati::{LqStage, LqTerminal};
+use crate::settings::HessianMode;
+use crate::workspace::{NodeEval, NodeValues};
+use nalgebra::DVector;
+use ocp_core::linalg::project_to_min_eigenvalue;
+use ocp_core::{discrete_jacobian, discrete_step, Curvature, OcpProblem, StageContext};
+
+/// What a node evaluation needs besides the node's own storage.
+pub(crate) struct NodeInput<'a> {
+    pub problem: &'a OcpProblem,
+    pub k: usize,
+    pub t: f64,
+    pub dt: f64,
+    pub x: &'a [f64],
+    pub u: &'a [f64],
+    /// `x_{k+1}` (stage nodes only).
+    pub x_next: &'a [f64],
+}
+
+fn all_finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+fn curvature(mode: HessianMode) -> Curvature {
+    match mode {
+        HessianMode::GaussNewton => Curvature::GaussNewton,
+        HessianMode::Exact => Curvature::Exact,
+    }
+}
+
+/// Linearises stage `k`: dynamics sensitivities, defect, cost and penalty gradients and
+/// Hessians, written into `lq` (scaled by `dt`). Returns the node's values.
+pub(crate) fn linearize_stage(
+    input: &NodeInput,
+    mode: HessianMode,
+    node: &mut NodeEval,
+    lq: &mut LqStage,
+) -> NodeValues {
+    let NodeInput {
+        problem,
+        k,
+        t,
+        dt,
+        x,
+        u,
+        x_next,
+    } = *input;
+    let NodeEval {
+        reference,
+        buffers: b,
+        ..
+    } = node;
+    let ctx = StageContext {
+        t,
+        k,
+        dt,
+        params: &problem.parameters,
+        x_ref: reference.x_ref.as_slice(),
+        u_ref: reference.u_ref.as_slice(),
+    };
+    let mut values = NodeValues::default();
+    discrete_jacobian(
+        problem.dynamics(),
+        problem.integrator,
+        &ctx,
+        dt,
+        x,
+        u,
+        &mut b.step,
+        &mut b.disc,
+        &mut b.scratch,
+    );
+    if !all_finite(b.step.f.as_slice())
+        || !all_finite(b.step.dfdx.as_slice())
+        || !all_finite(b.step.dfdu.as_slice())
+    {
+        values.failure = Some("dynamics");
+        return values;
+    }
+    lq.A.copy_from(&b.step.dfdx);
+    lq.B.copy_from(&b.step.dfdu);
+    for i in 0..x.len() {
+        let d = b.step.f[i] - x_next[i];
+        lq.b[i] = d;
+        values.defect_inf = values.defect_inf.max(d.abs());
+        values.defect_l1 += d.abs();
+    }
+    b.total.set_zero();
+    for term in problem.stage_costs.iter() {
+        let w = term.effective_weight();
+        if w == 0.0 {
+            continue;
+        }
+        term.term()
+            .quadratic_approximation(&ctx, x, u, &mut b.term, &mut b.scratch);
+        b.total.add_scaled(w * dt, &b.term);
+    }
+    values.cost = b.total.value;
+    let curv = curvature(mode);
+    for (j, term) in problem.stage_constraints.iter().enumerate() {
+        let w = term.effective_weight();
+        let soft = term.term();
+        if w == 0.0 {
+            // Still report its values.
+            soft.constraint()
+                .value(&ctx, x, u, b.h[j].as_mut_slice(), &mut b.scratch);
+            continue;
+        }
+        soft.quadratic_approximation(
+            &ctx,
+            x,
+            u,
+            curv,
+            &mut b.soft[j],
+            &mut b.term,
+            &mut b.scratch,
+        );
+        b.h[j].copy_from(&b.soft[j].lin.h);
+        b.total.add_scaled(w * dt, &b.term);
+    }
+    values.penalty = b.total.value - values.cost;
+    let t = &b.total;
+    if !t.value.is_finite()
+        || !all_finite(t.dfdx.as_slice())
+        || !all_finite(t.dfdu.as_slice())
+        || !all_finite(t.dfdxx.as_slice())
+        || !all_finite(t.dfdux.as_slice())
+        || !all_finite(t.dfduu.as_slice())
+    {
+        values.failure = Some("cost or soft constraint");
+        return values;
+    }
+    lq.Q.copy_from(&t.dfdxx);
+    lq.S.copy_from(&t.dfdux);
+    lq.R.copy_from(&t.dfduu);
+    lq.q.copy_from(&t.dfdx);
+    lq.r.copy_from(&t.dfdu);
+    values
+}
+
+/// Exact-Hessian mode, second pass of stage `k`: adds `lambda' grad^2 F` with the adjoint
+/// `lambda = lambda_{k+1}`, then projects the stage block onto the positive-definite cone.
+pub(crate) fn add_curvature_and_project(
+    input: &NodeInput,
+    lambda: &DVector<f64>,
+    min_eigenvalue: f64,
+    node: &mut NodeEval,
+    lq: &mut LqStage,
+) -> usize {
+    let NodeInput {
+        problem,
+        k,
+        t,
+        dt,
+        x,
+        u,
+        ..
+    } = *input;
+    let NodeEval {
+        reference,
+        buffers: b,
+        ..
+    } = node;
+    let ctx = StageContext {
+        t,
+        k,
+        dt,
+        params: &problem.parameters,
+        x_ref: reference.x_ref.as_slice(),
+        u_ref: reference.u_ref.as_slice(),
+    };
+    if problem.dynamics().discrete_weighted_hessian(
+        &ctx,
+        problem.integrator,
+        dt,
+        x,
+        u,
+        lambda.as_slice(),
+        &mut b.dyn_hess,
+        &mut b.scratch,
+    ) && all_finite(b.dyn_hess.dfdxx.as_slice())
+        && all_finite(b.dyn_hess.dfdux.as_slice())
+        && all_finite(b.dyn_hess.dfduu.as_slice())
+    {
+        lq.Q += &b.dyn_hess.dfdxx;
+        lq.S += &b.dyn_hess.dfdux;
+        lq.R += &b.dyn_hess.dfduu;
+    }
+    let nx = x.len();
+    let nu = u.len();
+    for j in 0..nx {
+        for i in 0..nx {
+            b.block[(i, j)] = lq.Q[(i, j)];
+        }
+        for i in 0..nu {
+            b.block[(nx + i, j)] = lq.S[(i, j)];
+            b.block[(j, nx + i)] = lq.S[(i, j)];
+        }
+    }
+    for j in 0..nu {
+        for i in 0..nu {
+            b.block[(nx + i, nx + j)] = lq.R[(i, j)];
+        }
+    }
+    let raised =
+        project_to_min_eigenvalue(&mut b.block, &mut b.eigvec, &mut b.eigval, min_eigenvalue);
+    if raised > 0 {
+        for j in 0..nx {
+            for i in 0..nx {
+                lq.Q[(i, j)] = b.block[(i, j)];
+            }
+            for i in 0..nu {
+                lq.S[(i, j)] = b.block[(nx + i, j)];
+            }
+        }
+        for j in 0..nu {
+            for i in 0..nu {
+                lq.R[(i, j)] = b.block[(nx + i, nx + j)];
+            }
+        }
+    }
+    raised
+}
+
+/// Linearises the terminal node into `lq`; in exact mode projects its Hessian.
+pub(crate) fn linearize_terminal(
+    input: &NodeInput,
+    mode: HessianMode,
+    min_eigenvalue: f64,
+    node: &mut NodeEval,
+    lq: &mut LqTerminal,
+) -> NodeValues {
+    let NodeInput {
+        problem,
+        k,
+        t,
+        dt,
+        x,
+        ..
+    } = *input;
+    let NodeEval {
+        reference,
+        buffers: b,
+        ..
+    } = node;
+    let ctx = StageContext {
+        t,
+        k,
+        dt,
+        params: &problem.parameters,
+        x_ref: reference.x_ref.as_slice(),
+        u_ref: &[],
+    };
+    let mut values = NodeValues::default();
+    b.total.set_zero();
+    for term in problem.terminal_costs.iter() {
+        let w = term.effective_weight();
+        if w == 0.0 {
+            continue;
+        }
+        term.term()
+            .quadratic_approximation(&ctx, x, &[], &mut b.term, &mut b.scratch);
+        b.total.add_scaled(w, &b.term);
+    }
+    values.cost = b.total.value;
+    let curv = curvature(mode);
+    for (j, term) in problem.terminal_constraints.iter().enumerate() {
+        let w = term.effective_weight();
+        let soft = term.term();
+        if w == 0.0 {
+            soft.constraint()
+                .value(&ctx, x, &[], b.h[j].as_mut_slice(), &mut b.scratch);
+            continue;
+        }
+        soft.quadratic_approximation(
+            &ctx,
+            x,
+            &[],
+            curv,
+            &mut b.soft[j],
+            &mut b.term,
+            &mut b.scratch,
+        );
+        b.h[j].copy_from(&b.soft[j].lin.h);
+        b.total.add_scaled(w, &b.term);
+    }
+    values.penalty = b.total.value - values.cost;
+    if !b.total.value.is_finite()
+        || !all_finite(b.total.dfdx.as_slice())
+        || !all_finite(b.total.dfdxx.as_slice())
+    {
+        values.failure = Some("terminal cost or soft constraint");
+        return values;
+    }
+    lq.Q.copy_from(&b.total.dfdxx);
+    lq.q.copy_from(&b.total.dfdx);
+    if mode == HessianMode::Exact {
+        values.projected =
+            project_to_min_eigenvalue(&mut lq.Q, &mut b.eigvec, &mut b.eigval, min_eigenvalue);
+    }
+    values
+}
+
+/// Values only (no derivatives) of stage `k`: the line search's merit evaluation.
+pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValues {
+    let NodeInput {
+        problem,
+        k,
+        t,
+        dt,
+        x,
+        u,
+        x_next,
+    } = *input;
+    let NodeEval {
+        reference,
+        buffers: b,
+        ..
+    } = node;
+    let ctx = StageContext {
+        t,
+        k,
+        dt,
+        params: &problem.parameters,
+        x_ref: reference.x_ref.as_slice(),
+        u_ref: reference.u_ref.as_slice(),
+    };
+    let mut values = NodeValues::default();
+    discrete_step(
+        problem.dynamics(),
+        problem.integrator,
+        &ctx,
+        dt,
+        x,
+        u,
+        b.f_value.as_mut_slice(),
+        &mut b.disc,
+    );
+    for i in 0..x.len() {
+        let d = b.f_value[i] - x_next[i];
+        values.defect_inf = values.defect_inf.max(d.abs());
+        values.defect_l1 += d.abs();
+    }
+    if !values.defect_l1.is_finite() {
+        values.failure = Some("dynamics");
+    }
+    for term in problem.stage_costs.iter() {
+        let w = term.effective_weight();
+        if w != 0.0 {
+            values.cost += w * dt * term.term().value(&ctx, x, u, &mut b.scratch);
+        }
+    }
+    for (j, term) in problem.stage_constraints.iter().enumerate() {
+        let w = term.effective_weight();
+        let p = term
+            .term()
+            .value(&ctx, x, u, b.h[j].as_mut_slice(), &mut b.scratch);
+        if w != 0.0 {
+            values.penalty += w * dt * p;
+        }
+    }
+    if !(values.cost + values.penalty).is_finite() && values.failure.is_none() {
+        values.failure = Some("cost or soft constraint");
+    }
+    values
+}
+
+/// Values only of the terminal node.
+pub(crate) fn evaluate_terminal(input: &NodeInput, node: &mut NodeEval) -> NodeValues {
+    let NodeInput {
+        problem,
+        k,
+        t,
+        dt,
+        x,
+        ..
+    } = *input;
+    let NodeEval {
+        reference,
+        buffers: b,
+        ..
+    } = node;
+    let ctx = StageContext {
+        t,
+        k,
+        dt,
+        params: &problem.parameters,
+        x_ref: reference.x_ref.as_slice(),
+        u_ref: &[],
+    };
+    let mut values = NodeValues::default();
+    for term in problem.terminal_costs.iter() {
+        let w = term.effective_weight();
+        if w != 0.0 {
+            values.cost += w * term.term().value(&ctx, x, &[], &mut b.scratch);
+        }
+    }
+    for (j, term) in problem.terminal_constraints.iter().enumerate() {
+        let w = term.effective_weight();
+        let p = term
+            .term()
+            .value(&ctx, x, &[], b.h[j].as_mut_slice(), &mut b.scratch);
+        if w != 0.0 {
+            values.penalty += w * p;
+        }
+    }
+    if !(values.cost + values.penalty).is_finite() {
+        values.failure = Some("terminal cost or soft constraint");
+    }
+    values
+}

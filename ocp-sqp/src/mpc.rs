@@ -1,0 +1,202 @@
+//! Real-time iteration: the `Mpc` loop wrapper.
+
+use crate::report::SqpStatus;
+use crate::solver::{SqpError, SqpSolver};
+use nalgebra::{DMatrix, DVector};
+use std::time::Duration;
+
+/// Settings of the MPC loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MpcSettings {
+    /// SQP iterations per tick (1 is the real-time iteration scheme). Default 1.
+    pub iterations_per_tick: usize,
+}
+
+impl Default for MpcSettings {
+    fn default() -> Self {
+        Self {
+            iterations_per_tick: 1,
+        }
+    }
+}
+
+/// A plan: state and input trajectories on the grid `t0 + k dt` with the Riccati feedback
+/// gains of the solve that produced it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Time of node 0.
+    pub t0: f64,
+    /// Interval length.
+    pub dt: f64,
+    /// `x_0..x_N`.
+    pub states: Vec<DVector<f64>>,
+    /// `u_0..u_{N-1}`.
+    pub inputs: Vec<DVector<f64>>,
+    /// `K_0..K_{N-1}`: `u = u_k + K_k (x - x_k)`.
+    pub gains: Vec<DMatrix<f64>>,
+}
+
+impl Plan {
+    fn interval(&self, t: f64) -> (usize, f64) {
+        let n = self.inputs.len();
+        let s = ((t - self.t0) / self.dt).max(0.0);
+        let i = s.floor();
+        if i as usize >= n {
+            (n, 0.0)
+        } else {
+            (i as usize, s - i)
+        }
+    }
+
+    /// The planned state at time `t` (linear between nodes, held outside the horizon).
+    pub fn state_at(&self, t: f64, out: &mut [f64]) {
+        let (i, w) = self.interval(t);
+        let a = &self.states[i];
+        if i + 1 < self.states.len() && w > 0.0 {
+            let b = &self.states[i + 1];
+            for (j, o) in out.iter_mut().enumerate() {
+                *o = a[j] + w * (b[j] - a[j]);
+            }
+        } else {
+            out.copy_from_slice(a.as_slice());
+        }
+    }
+
+    /// The planned input at time `t` (held over each interval, the last one beyond the end).
+    pub fn input_at(&self, t: f64, out: &mut [f64]) {
+        let (i, _) = self.interval(t);
+        out.copy_from_slice(self.inputs[i.min(self.inputs.len() - 1)].as_slice());
+    }
+
+    /// The locally optimal feedback policy `u = u_k + K_k (x - x_k)` of the interval holding
+    /// `t`, with `x_k` the node state of that interval.
+    pub fn policy(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        let (i, _) = self.interval(t);
+        let i = i.min(self.inputs.len() - 1);
+        out.copy_from_slice(self.inputs[i].as_slice());
+        let k = &self.gains[i];
+        let xi = &self.states[i];
+        for c in 0..k.ncols() {
+            let e = x[c] - xi[c];
+            for (r, o) in out.iter_mut().enumerate() {
+                *o += k[(r, c)] * e;
+            }
+        }
+    }
+}
+
+/// What one tick did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MpcTick {
+    /// How the solve ended.
+    pub status: SqpStatus,
+    /// Iterations performed.
+    pub iterations: usize,
+    /// Whether the solve failed numerically and the previous plan was kept.
+    pub kept_previous_plan: bool,
+    /// Wall time of the tick.
+    pub solve_time: Duration,
+}
+
+/// Model predictive control by (real-time) SQP iterations.
+///
+/// Each [`Mpc::tick`] shifts the last plan to the new start time as warm start, runs a
+/// bounded number of SQP iterations from the measured state, and keeps the result as the new
+/// plan. A numerical failure never reaches the plan: it is reported and the previous plan kept.
+pub struct Mpc {
+    solver: SqpSolver,
+    settings: MpcSettings,
+    plan: Plan,
+    has_plan: bool,
+}
+
+impl Mpc {
+    /// Wraps a solver; its current iterate is the first tick's warm start.
+    pub fn new(solver: SqpSolver, settings: MpcSettings) -> Self {
+        let n = solver.horizon_nodes();
+        let (nx, nu) = (solver.problem().nx(), solver.problem().nu());
+        let plan = Plan {
+            t0: 0.0,
+            dt: solver.settings().dt,
+            states: solver.states().to_vec(),
+            inputs: solver.inputs().to_vec(),
+            gains: vec![DMatrix::zeros(nu, nx); n],
+        };
+        Self {
+            solver,
+            settings,
+            plan,
+            has_plan: false,
+        }
+    }
+
+    /// The solver (problem, settings, last report).
+    pub fn solver(&self) -> &SqpSolver {
+        &self.solver
+    }
+
+    /// The solver, mutably: update parameters and references between ticks.
+    pub fn solver_mut(&mut self) -> &mut SqpSolver {
+        &mut self.solver
+    }
+
+    /// The loop settings, mutably.
+    pub fn settings_mut(&mut self) -> &mut MpcSettings {
+        &mut self.settings
+    }
+
+    /// The current plan (the last successful one).
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// Whether a tick has produced a plan yet.
+    pub fn has_plan(&self) -> bool {
+        self.has_plan
+    }
+
+    /// One MPC tick at time `t` from the measured state `x`.
+    ///
+    /// # Errors
+    /// Misuse only (wrong state length, non-finite state, changed structure); the plan is
+    /// kept then as well.
+    pub fn tick(&mut self, t: f64, x: &[f64]) -> Result<MpcTick, SqpError> {
+        let start = std::time::Instant::now();
+        if self.has_plan {
+            let n = self.solver.horizon_nodes();
+            let dt = self.plan.dt;
+            let (xs, us) = self.solver.trajectories_mut();
+            for k in 0..=n {
+                self.plan.state_at(t + k as f64 * dt, xs[k].as_mut_slice());
+            }
+            for (k, u) in us.iter_mut().enumerate() {
+                self.plan.input_at(t + k as f64 * dt, u.as_mut_slice());
+            }
+        }
+        let max_iter = self.solver.settings().max_iterations;
+        self.solver.settings_mut().max_iterations = self.settings.iterations_per_tick.max(1);
+        let result = self.solver.solve(t, x).map(|r| (r.status, r.iterations));
+        self.solver.settings_mut().max_iterations = max_iter;
+        let (status, iterations) = result?;
+        let failed = status == SqpStatus::NumericalFailure;
+        if !failed {
+            self.plan.t0 = t;
+            for (p, s) in self.plan.states.iter_mut().zip(self.solver.states()) {
+                p.copy_from(s);
+            }
+            for (p, s) in self.plan.inputs.iter_mut().zip(self.solver.inputs()) {
+                p.copy_from(s);
+            }
+            for (k, g) in self.plan.gains.iter_mut().enumerate() {
+                g.copy_from(self.solver.feedback_gain(k));
+            }
+            self.has_plan = true;
+        }
+        Ok(MpcTick {
+            status,
+            iterations,
+            kept_previous_plan: failed,
+            solve_time: start.elapsed(),
+        })
+    }
+}

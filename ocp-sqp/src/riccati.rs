@@ -1,0 +1,293 @@
+//! Backward Riccati recursion and forward rollout for the equality-constrained LQ subproblem
+//!
+//! ```text
+//! min  sum_k [ 1/2 dx'Q dx + du'S dx + 1/2 du'R du + q'dx + r'du ] + 1/2 dx_N'Q_N dx_N + q_N'dx_N
+//! s.t. dx_{k+1} = A_k dx_k + B_k du_k + b_k,   dx_0 given.
+//! ```
+//!
+//! Backward: `P_N = Q_N`, `p_N = q_N`, and for `k = N-1..0`
+//! `Quu = R + B'PB`, `Qux = S + B'PA`, `Qxx = Q + A'PA`, `qu = r + B'(p + Pb)`,
+//! `qx = q + A'(p + Pb)`, `K = -Quu^{-1} Qux`, `k = -Quu^{-1} qu`, `P = Qxx + Qux'K`,
+//! `p = qx + Qux'k`. Forward: `du_k = K_k dx_k + k_k`, and the costates
+//! `lambda_k = P_k dx_k + p_k` are the multipliers of the dynamics constraints.
+#![allow(non_snake_case)]
+
+use nalgebra::{DMatrix, DVector};
+use ocp_core::linalg::{cholesky_in_place, cholesky_solve_in_place, gemm, gemv, symmetrize, Op};
+
+/// One stage of an LQ problem.
+#[derive(Debug, Clone)]
+pub struct LqStage {
+    /// `dF/dx`, `nx x nx`.
+    pub A: DMatrix<f64>,
+    /// `dF/du`, `nx x nu`.
+    pub B: DMatrix<f64>,
+    /// Affine term of the dynamics (the defect), length `nx`.
+    pub b: DVector<f64>,
+    /// State Hessian, `nx x nx`.
+    pub Q: DMatrix<f64>,
+    /// Mixed Hessian, `nu x nx`.
+    pub S: DMatrix<f64>,
+    /// Input Hessian, `nu x nu`.
+    pub R: DMatrix<f64>,
+    /// State gradient.
+    pub q: DVector<f64>,
+    /// Input gradient.
+    pub r: DVector<f64>,
+}
+
+impl LqStage {
+    /// Zeroed stage.
+    pub fn zeros(nx: usize, nu: usize) -> Self {
+        Self {
+            A: DMatrix::zeros(nx, nx),
+            B: DMatrix::zeros(nx, nu),
+            b: DVector::zeros(nx),
+            Q: DMatrix::zeros(nx, nx),
+            S: DMatrix::zeros(nu, nx),
+            R: DMatrix::zeros(nu, nu),
+            q: DVector::zeros(nx),
+            r: DVector::zeros(nu),
+        }
+    }
+}
+
+/// Terminal stage of an LQ problem.
+#[derive(Debug, Clone)]
+pub struct LqTerminal {
+    /// Terminal Hessian, `nx x nx`.
+    pub Q: DMatrix<f64>,
+    /// Terminal gradient.
+    pub q: DVector<f64>,
+}
+
+impl LqTerminal {
+    /// Zeroed terminal stage.
+    pub fn zeros(nx: usize) -> Self {
+        Self {
+            Q: DMatrix::zeros(nx, nx),
+            q: DVector::zeros(nx),
+        }
+    }
+}
+
+/// The input Hessian of a stage could not be made positive definite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("Riccati recursion failed at stage {stage}: input Hessian not positive definite (pivot {pivot})")]
+pub struct RiccatiError {
+    /// The stage.
+    pub stage: usize,
+    /// The failing Cholesky pivot.
+    pub pivot: usize,
+}
+
+#[derive(Debug, Clone)]
+struct StageWork {
+    K: DMatrix<f64>,
+    k: DVector<f64>,
+    P: DMatrix<f64>,
+    p: DVector<f64>,
+    Quu: DMatrix<f64>,
+    Qux: DMatrix<f64>,
+    AtP: DMatrix<f64>,
+    BtP: DMatrix<f64>,
+    pb: DVector<f64>,
+    diag: DVector<f64>,
+}
+
+/// Workspace and result of the Riccati recursion for a fixed horizon and size.
+#[derive(Debug, Clone)]
+pub struct Riccati {
+    work: Vec<StageWork>,
+    P_N: DMatrix<f64>,
+    p_N: DVector<f64>,
+    regularizations: usize,
+}
+
+impl Riccati {
+    /// Workspace for `n` stages of `nx` states and `nu` inputs.
+    pub fn new(nx: usize, nu: usize, n: usize) -> Self {
+        let w = StageWork {
+            K: DMatrix::zeros(nu, nx),
+            k: DVector::zeros(nu),
+            P: DMatrix::zeros(nx, nx),
+            p: DVector::zeros(nx),
+            Quu: DMatrix::zeros(nu, nu),
+            Qux: DMatrix::zeros(nu, nx),
+            AtP: DMatrix::zeros(nx, nx),
+            BtP: DMatrix::zeros(nu, nx),
+            pb: DVector::zeros(nx),
+            diag: DVector::zeros(nu),
+        };
+        Self {
+            work: vec![w; n],
+            P_N: DMatrix::zeros(nx, nx),
+            p_N: DVector::zeros(nx),
+            regularizations: 0,
+        }
+    }
+
+    /// Number of stages.
+    pub fn len(&self) -> usize {
+        self.work.len()
+    }
+
+    /// Whether there are no stages.
+    pub fn is_empty(&self) -> bool {
+        self.work.is_empty()
+    }
+
+    /// Feedback gain `K_k` of the last backward pass.
+    pub fn gain(&self, k: usize) -> &DMatrix<f64> {
+        &self.work[k].K
+    }
+
+    /// Feed-forward term `k_k` of the last backward pass.
+    pub fn feedforward(&self, k: usize) -> &DVector<f64> {
+        &self.work[k].k
+    }
+
+    /// Value-function Hessian `P_k` (`k = N` for the terminal one).
+    pub fn value_hessian(&self, k: usize) -> &DMatrix<f64> {
+        if k == self.work.len() {
+            &self.P_N
+        } else {
+            &self.work[k].P
+        }
+    }
+
+    /// Regularisations added in the last backward pass.
+    pub fn regularizations(&self) -> usize {
+        self.regularizations
+    }
+
+    /// Backward pass: value functions and the affine feedback policy.
+    ///
+    /// When a stage's input Hessian `Quu` is not positive definite it is regularised by
+    /// `mu I` (`mu` from `1e-9` times its scale, growing tenfold, at most 12 times).
+    ///
+    /// # Errors
+    /// [`RiccatiError`] when regularisation does not help (NaN in the data, for example).
+    pub fn backward(
+        &mut self,
+        stages: &[LqStage],
+        terminal: &LqTerminal,
+    ) -> Result<(), RiccatiError> {
+        debug_assert_eq!(stages.len(), self.work.len());
+        self.regularizations = 0;
+        self.P_N.copy_from(&terminal.Q);
+        symmetrize(&mut self.P_N);
+        self.p_N.copy_from(&terminal.q);
+        let n = stages.len();
+        for kk in (0..n).rev() {
+            let (head, tail) = self.work.split_at_mut(kk + 1);
+            let (P1, p1) = match tail.first() {
+                Some(w) => (&w.P, &w.p),
+                None => (&self.P_N, &self.p_N),
+            };
+            let w = &mut head[kk];
+            let s = &stages[kk];
+            // pb = p' + P' b
+            w.pb.copy_from(p1);
+            gemv(w.pb.as_mut_slice(), 1.0, P1, Op::N, s.b.as_slice(), 1.0);
+            gemm(&mut w.AtP, 1.0, &s.A, Op::T, P1, Op::N, 0.0);
+            gemm(&mut w.BtP, 1.0, &s.B, Op::T, P1, Op::N, 0.0);
+            // Quu = R + B'PB; Qux = S + B'PA; Qxx (into P) = Q + A'PA
+            w.Quu.copy_from(&s.R);
+            gemm(&mut w.Quu, 1.0, &w.BtP, Op::N, &s.B, Op::N, 1.0);
+            w.Qux.copy_from(&s.S);
+            gemm(&mut w.Qux, 1.0, &w.BtP, Op::N, &s.A, Op::N, 1.0);
+            w.P.copy_from(&s.Q);
+            gemm(&mut w.P, 1.0, &w.AtP, Op::N, &s.A, Op::N, 1.0);
+            // qu (into k) = r + B' pb; qx (into p) = q + A' pb
+            w.k.copy_from(&s.r);
+            gemv(w.k.as_mut_slice(), 1.0, &s.B, Op::T, w.pb.as_slice(), 1.0);
+            w.p.copy_from(&s.q);
+            gemv(w.p.as_mut_slice(), 1.0, &s.A, Op::T, w.pb.as_slice(), 1.0);
+            // Factor Quu, regularising if needed. K holds -Qux before the solve.
+            symmetrize(&mut w.Quu);
+            let nu = w.Quu.nrows();
+            let scale = (0..nu).map(|i| w.Quu[(i, i)].abs()).fold(1e-12, f64::max);
+            for i in 0..nu {
+                w.diag[i] = w.Quu[(i, i)];
+            }
+            let mut mu = 0.0;
+            let mut tries = 0;
+            // The factorisation overwrites the lower triangle and the diagonal only; on
+            // failure both are restored from the upper triangle and `diag`, plus `mu I`.
+            while let Err(pivot) = cholesky_in_place(&mut w.Quu) {
+                tries += 1;
+                if tries > 12 {
+                    return Err(RiccatiError { stage: kk, pivot });
+                }
+                self.regularizations += 1;
+                mu = if mu == 0.0 { 1e-9 * scale } else { mu * 10.0 };
+                for j in 0..nu {
+                    w.Quu[(j, j)] = w.diag[j] + mu;
+                    for i in (j + 1)..nu {
+                        w.Quu[(i, j)] = w.Quu[(j, i)];
+                    }
+                }
+            }
+            // K = -Quu^{-1} Qux, k = -Quu^{-1} qu
+            for j in 0..w.Qux.ncols() {
+                for i in 0..nu {
+                    w.K[(i, j)] = -w.Qux[(i, j)];
+                }
+                let col = &mut w.K.as_mut_slice()[j * nu..(j + 1) * nu];
+                cholesky_solve_in_place(&w.Quu, col);
+            }
+            w.k.neg_mut();
+            cholesky_solve_in_place(&w.Quu, w.k.as_mut_slice());
+            // P = Qxx + Qux' K ; p = qx + Qux' k
+            gemm(&mut w.P, 1.0, &w.Qux, Op::T, &w.K, Op::N, 1.0);
+            symmetrize(&mut w.P);
+            gemv(w.p.as_mut_slice(), 1.0, &w.Qux, Op::T, w.k.as_slice(), 1.0);
+        }
+        Ok(())
+    }
+
+    /// Forward pass from `dx[0]` (set by the caller): the step `dx`, `du` and the costates
+    /// `lambda`.
+    ///
+    /// `dx` and `lambda` have `N + 1` entries, `du` has `N`.
+    pub fn forward(
+        &self,
+        stages: &[LqStage],
+        dx: &mut [DVector<f64>],
+        du: &mut [DVector<f64>],
+        lambda: &mut [DVector<f64>],
+    ) {
+        let n = stages.len();
+        for k in 0..n {
+            let w = &self.work[k];
+            let s = &stages[k];
+            let (dxk, dxn) = dx.split_at_mut(k + 1);
+            let dxk = &dxk[k];
+            du[k].copy_from(&w.k);
+            gemv(du[k].as_mut_slice(), 1.0, &w.K, Op::N, dxk.as_slice(), 1.0);
+            lambda[k].copy_from(&w.p);
+            gemv(
+                lambda[k].as_mut_slice(),
+                1.0,
+                &w.P,
+                Op::N,
+                dxk.as_slice(),
+                1.0,
+            );
+            let next = &mut dxn[0];
+            next.copy_from(&s.b);
+            gemv(next.as_mut_slice(), 1.0, &s.A, Op::N, dxk.as_slice(), 1.0);
+            gemv(next.as_mut_slice(), 1.0, &s.B, Op::N, du[k].as_slice(), 1.0);
+        }
+        lambda[n].copy_from(&self.p_N);
+        gemv(
+            lambda[n].as_mut_slice(),
+            1.0,
+            &self.P_N,
+            Op::N,
+            dx[n].as_slice(),
+            1.0,
+        );
+    }
+}

@@ -1,0 +1,179 @@
+//! Solver settings with documented defaults.
+
+use thiserror::Error;
+
+/// How the Hessian of each stage's Lagrangian is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HessianMode {
+    /// Exact Hessians of the costs, `grad h^T P'' grad h` for penalties (eq. 53), dynamics
+    /// taken as locally linear. Every LQ subproblem is convex when the costs are.
+    #[default]
+    GaussNewton,
+    /// The Lagrangian's second derivatives: costs, penalties with their constraints'
+    /// curvature, and `lambda' grad^2 F` of the discretised dynamics, through `num-dual`.
+    /// Each stage block is projected onto the positive-definite cone (eigenvalues raised to
+    /// [`SqpSettings::min_hessian_eigenvalue`]). Converges in far fewer iterations where the
+    /// penalised constraints are far from linear.
+    Exact,
+}
+
+/// Settings of [`crate::SqpSolver`].
+///
+/// `horizon_nodes`, `dt` and `threads` are structural: they size the workspace and are fixed
+/// at construction. Everything else may change between solves through
+/// [`crate::SqpSolver::settings_mut`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqpSettings {
+    /// Number of shooting intervals `N` (structural). Default 50.
+    pub horizon_nodes: usize,
+    /// Interval length `dt` in seconds (structural). Default 0.1.
+    pub dt: f64,
+    /// Iteration limit of one `solve`. Default 50.
+    pub max_iterations: usize,
+    /// Converged when the infinity norm of the accepted step is below this (with the defect
+    /// below `tol_defect`). Default 1e-6.
+    pub tol_step: f64,
+    /// Converged when the relative change of the objective is below this (with the defect
+    /// below `tol_defect`). Default 1e-9.
+    pub tol_cost: f64,
+    /// Largest dynamics defect `|F(x_k, u_k) - x_{k+1}|_inf` counted as feasible. Default 1e-8.
+    pub tol_defect: f64,
+    /// Converged when the first-order optimality residual (`|grad_u L|_inf` with the adjoint
+    /// multipliers) is below this, with the defect below `tol_defect`. Default 1e-6.
+    pub tol_kkt: f64,
+    /// Hessian approximation. Default [`HessianMode::GaussNewton`].
+    pub hessian: HessianMode,
+    /// Smallest eigenvalue a stage block keeps after projection in [`HessianMode::Exact`].
+    /// Default 1e-6.
+    pub min_hessian_eigenvalue: f64,
+    /// Armijo constant of the merit line search (sufficient decrease). Default 1e-4.
+    pub armijo: f64,
+    /// Backtracking factor of the line search, in (0, 1). Default 0.5.
+    pub backtracking: f64,
+    /// Smallest step length tried before the line search gives up. Default 1e-4.
+    pub min_step_length: f64,
+    /// Initial weight of the defect's 1-norm in the merit function; raised as the multipliers
+    /// require within a solve. Default 1.
+    pub merit_penalty: f64,
+    /// Worker threads for the stage-wise linearisation (structural). 1 runs serially (and
+    /// allocation-free). Default 1.
+    pub threads: usize,
+    /// With `threads > 1`, stages are linearised in parallel only from this horizon length
+    /// on. Default 32.
+    pub parallel_min_nodes: usize,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        Self {
+            horizon_nodes: 50,
+            dt: 0.1,
+            max_iterations: 50,
+            tol_step: 1e-6,
+            tol_cost: 1e-9,
+            tol_defect: 1e-8,
+            tol_kkt: 1e-6,
+            hessian: HessianMode::GaussNewton,
+            min_hessian_eigenvalue: 1e-6,
+            armijo: 1e-4,
+            backtracking: 0.5,
+            min_step_length: 1e-4,
+            merit_penalty: 1.0,
+            threads: 1,
+            parallel_min_nodes: 32,
+        }
+    }
+}
+
+/// A setting out of its valid range.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[error("setting '{name}': {reason}")]
+pub struct SettingsError {
+    /// Field name.
+    pub name: &'static str,
+    /// Why the value is invalid.
+    pub reason: String,
+}
+
+fn positive(name: &'static str, v: f64) -> Result<(), SettingsError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(SettingsError {
+            name,
+            reason: format!("must be positive and finite, got {v}"),
+        })
+    }
+}
+
+impl SqpSettings {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// The first field out of range.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        if self.horizon_nodes == 0 {
+            return Err(SettingsError {
+                name: "horizon_nodes",
+                reason: "must be at least 1".into(),
+            });
+        }
+        positive("dt", self.dt)?;
+        positive("tol_step", self.tol_step)?;
+        positive("tol_cost", self.tol_cost)?;
+        positive("tol_defect", self.tol_defect)?;
+        positive("tol_kkt", self.tol_kkt)?;
+        positive("min_hessian_eigenvalue", self.min_hessian_eigenvalue)?;
+        positive("merit_penalty", self.merit_penalty)?;
+        if !(self.armijo > 0.0 && self.armijo < 0.5) {
+            return Err(SettingsError {
+                name: "armijo",
+                reason: format!("must be in (0, 0.5), got {}", self.armijo),
+            });
+        }
+        if !(self.backtracking > 0.0 && self.backtracking < 1.0) {
+            return Err(SettingsError {
+                name: "backtracking",
+                reason: format!("must be in (0, 1), got {}", self.backtracking),
+            });
+        }
+        if !(self.min_step_length > 0.0 && self.min_step_length <= 1.0) {
+            return Err(SettingsError {
+                name: "min_step_length",
+                reason: format!("must be in (0, 1], got {}", self.min_step_length),
+            });
+        }
+        if self.threads == 0 {
+            return Err(SettingsError {
+                name: "threads",
+                reason: "must be at least 1".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Sets the horizon (nodes and interval length).
+    pub fn with_horizon(mut self, nodes: usize, dt: f64) -> Self {
+        self.horizon_nodes = nodes;
+        self.dt = dt;
+        self
+    }
+
+    /// Sets the Hessian mode.
+    pub fn with_hessian(mut self, hessian: HessianMode) -> Self {
+        self.hessian = hessian;
+        self
+    }
+
+    /// Sets the iteration limit.
+    pub fn with_max_iterations(mut self, n: usize) -> Self {
+        self.max_iterations = n;
+        self
+    }
+
+    /// Sets the number of worker threads.
+    pub fn with_threads(mut self, threads: usize) -> Self {
+        self.threads = threads;
+        self
+    }
+}

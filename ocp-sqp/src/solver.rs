@@ -1,0 +1,795 @@
+//! The multiple-shooting SQP solver.
+
+use crate::linearize::{
+    add_curvature_and_project, evaluate_stage, evaluate_terminal, linearize_stage,
+    linearize_terminal, NodeInput,
+};
+use crate::linesearch::{armijo_accepts, updated_penalty, MeritPoint};
+use crate::report::{ConstraintReport, Failure, SqpReport, SqpStatus};
+use crate::riccati::{LqStage, LqTerminal, Riccati};
+use crate::settings::{HessianMode, SettingsError, SqpSettings};
+use crate::workspace::{NodeEval, NodeValues, Structure};
+use nalgebra::{DMatrix, DVector};
+use ocp_core::linalg::{gemv, Op};
+use ocp_core::{OcpError, OcpProblem};
+use rayon::prelude::*;
+use std::time::Instant;
+use thiserror::Error;
+
+/// Misuse of the solver, found before any iteration runs.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SqpError {
+    /// The problem definition is inconsistent.
+    #[error("invalid problem: {0}")]
+    Problem(#[from] OcpError),
+    /// A setting is out of range.
+    #[error("invalid settings: {0}")]
+    Settings(#[from] SettingsError),
+    /// An argument has the wrong length.
+    #[error("{what} has length {found}, expected {expected}")]
+    DimensionMismatch {
+        /// Which argument.
+        what: &'static str,
+        /// Needed length.
+        expected: usize,
+        /// Given length.
+        found: usize,
+    },
+    /// An argument holds NaN or an infinity.
+    #[error("{what} has a non-finite entry at index {index}")]
+    NonFinite {
+        /// Which argument.
+        what: &'static str,
+        /// First offending index.
+        index: usize,
+    },
+    /// The problem's terms or a structural setting changed since set-up.
+    #[error("{0} changed since the solver was set up; build a new solver")]
+    StructureChanged(&'static str),
+    /// The worker thread pool could not be built.
+    #[error("thread pool: {0}")]
+    ThreadPool(String),
+}
+
+fn check_finite(what: &'static str, v: &[f64]) -> Result<(), SqpError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(SqpError::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+/// A multiple-shooting SQP solver for an [`OcpProblem`] over a fixed horizon.
+///
+/// Each iteration linearises every stage, solves the LQ subproblem by a Riccati recursion,
+/// and takes a step along it by a backtracking line search on an exact-penalty merit function
+/// (see [`crate::linesearch`] for why). All storage is made in [`SqpSolver::new`]: with one
+/// thread, an iteration allocates nothing.
+///
+/// # Examples
+/// ```
+/// use ocp_core::*;
+/// use ocp_sqp::{SqpSolver, SqpSettings, SqpStatus};
+/// struct Integrator1;
+/// impl DynamicsFn for Integrator1 {
+///     fn nx(&self) -> usize { 1 }
+///     fn nu(&self) -> usize { 1 }
+///     fn flow<D: Scalar>(&self, _: &StageContext, _x: &[D], u: &[D], xdot: &mut [D]) { xdot[0] = u[0]; }
+/// }
+/// let mut problem = OcpProblem::new(AutoDiff(Integrator1));
+/// problem.add_stage_cost("track", QuadraticTrackingCost::diagonal(&[1.0], &[0.1]).unwrap()).unwrap();
+/// let mut solver = SqpSolver::new(problem, SqpSettings::default().with_horizon(20, 0.1)).unwrap();
+/// let report = solver.solve(0.0, &[1.0]).unwrap();
+/// assert_eq!(report.status, SqpStatus::Converged);
+/// assert!(solver.states()[20][0].abs() < 0.2); // driven towards the zero reference
+/// ```
+pub struct SqpSolver {
+    problem: OcpProblem,
+    settings: SqpSettings,
+    structural: (usize, f64, usize),
+    structure: Structure,
+    xs: Vec<DVector<f64>>,
+    us: Vec<DVector<f64>>,
+    cand_xs: Vec<DVector<f64>>,
+    cand_us: Vec<DVector<f64>>,
+    dxs: Vec<DVector<f64>>,
+    dus: Vec<DVector<f64>>,
+    costates: Vec<DVector<f64>>,
+    adjoint: Vec<DVector<f64>>,
+    lq: Vec<LqStage>,
+    lq_terminal: LqTerminal,
+    nodes: Vec<NodeEval>,
+    terminal: NodeEval,
+    riccati: Riccati,
+    pool: Option<rayon::ThreadPool>,
+    report: SqpReport,
+    t0: f64,
+}
+
+fn run_stages<F>(pool: Option<&rayon::ThreadPool>, nodes: &mut [NodeEval], lq: &mut [LqStage], f: F)
+where
+    F: Fn(usize, &mut NodeEval, &mut LqStage) + Send + Sync,
+{
+    match pool {
+        Some(pool) => pool.install(|| {
+            nodes
+                .par_iter_mut()
+                .zip(lq.par_iter_mut())
+                .enumerate()
+                .for_each(|(k, (n, l))| f(k, n, l));
+        }),
+        None => {
+            for (k, (n, l)) in nodes.iter_mut().zip(lq.iter_mut()).enumerate() {
+                f(k, n, l);
+            }
+        }
+    }
+}
+
+/// Sums the node values into a merit point; the first failure wins.
+fn sum_values(nodes: &[NodeEval], terminal: &NodeValues) -> (MeritPoint, Option<Failure>) {
+    let mut p = MeritPoint {
+        objective: terminal.cost + terminal.penalty,
+        penalty: terminal.penalty,
+        defect_l1: 0.0,
+        defect_inf: 0.0,
+    };
+    let mut failure = None;
+    for (k, n) in nodes.iter().enumerate() {
+        let v = &n.values;
+        p.objective += v.cost + v.penalty;
+        p.penalty += v.penalty;
+        p.defect_l1 += v.defect_l1;
+        p.defect_inf = p.defect_inf.max(v.defect_inf);
+        if failure.is_none() {
+            if let Some(what) = v.failure {
+                failure = Some(Failure { node: k, what });
+            }
+        }
+    }
+    if failure.is_none() {
+        if let Some(what) = terminal.failure {
+            failure = Some(Failure {
+                node: nodes.len(),
+                what,
+            });
+        }
+    }
+    (p, failure)
+}
+
+fn inf_norm(v: &[DVector<f64>]) -> f64 {
+    v.iter()
+        .flat_map(|x| x.iter())
+        .fold(0.0, |m, x| m.max(x.abs()))
+}
+
+impl SqpSolver {
+    /// Validates the problem and settings and makes every buffer.
+    ///
+    /// The initial guess is `x_k = 0`, `u_k = 0`; set another with
+    /// [`SqpSolver::set_initial_guess`].
+    ///
+    /// # Errors
+    /// [`SqpError::Problem`], [`SqpError::Settings`], [`SqpError::ThreadPool`].
+    pub fn new(problem: OcpProblem, settings: SqpSettings) -> Result<Self, SqpError> {
+        problem.validate()?;
+        settings.validate()?;
+        let (nx, nu, n) = (problem.nx(), problem.nu(), settings.horizon_nodes);
+        let vx = || vec![DVector::zeros(nx); n + 1];
+        let vu = || vec![DVector::zeros(nu); n];
+        let pool = if settings.threads > 1 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(settings.threads)
+                    .build()
+                    .map_err(|e| SqpError::ThreadPool(e.to_string()))?,
+            )
+        } else {
+            None
+        };
+        let names = |set: &ocp_core::TermSet<ocp_core::SoftConstraint>| {
+            set.iter().map(|t| t.name().to_string()).collect::<Vec<_>>()
+        };
+        let report = SqpReport::new(
+            names(&problem.stage_constraints),
+            names(&problem.terminal_constraints),
+        );
+        let node = NodeEval::new(&problem, false);
+        Ok(Self {
+            structure: Structure::of(&problem),
+            structural: (settings.horizon_nodes, settings.dt, settings.threads),
+            xs: vx(),
+            us: vu(),
+            cand_xs: vx(),
+            cand_us: vu(),
+            dxs: vx(),
+            dus: vu(),
+            costates: vx(),
+            adjoint: vx(),
+            lq: vec![LqStage::zeros(nx, nu); n],
+            lq_terminal: LqTerminal::zeros(nx),
+            nodes: vec![node; n],
+            terminal: NodeEval::new(&problem, true),
+            riccati: Riccati::new(nx, nu, n),
+            pool,
+            report,
+            settings,
+            problem,
+            t0: 0.0,
+        })
+    }
+
+    /// The problem (terms, reference, parameters).
+    pub fn problem(&self) -> &OcpProblem {
+        &self.problem
+    }
+
+    /// The problem, mutably: change parameters, the reference, term weights and active flags
+    /// between solves. Adding or removing terms makes the next solve return
+    /// [`SqpError::StructureChanged`]; build a new solver for that.
+    pub fn problem_mut(&mut self) -> &mut OcpProblem {
+        &mut self.problem
+    }
+
+    /// Gives the problem back.
+    pub fn into_problem(self) -> OcpProblem {
+        self.problem
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &SqpSettings {
+        &self.settings
+    }
+
+    /// The settings, mutably (tolerances, iteration limit, Hessian mode, line search; the
+    /// structural fields `horizon_nodes`, `dt`, `threads` must stay as they were).
+    pub fn settings_mut(&mut self) -> &mut SqpSettings {
+        &mut self.settings
+    }
+
+    /// Number of intervals `N`.
+    pub fn horizon_nodes(&self) -> usize {
+        self.xs.len() - 1
+    }
+
+    /// Start time of the last solve.
+    pub fn start_time(&self) -> f64 {
+        self.t0
+    }
+
+    /// Time of node `k` in the last solve.
+    pub fn node_time(&self, k: usize) -> f64 {
+        self.t0 + k as f64 * self.settings.dt
+    }
+
+    /// State trajectory `x_0..x_N` (the current iterate).
+    pub fn states(&self) -> &[DVector<f64>] {
+        &self.xs
+    }
+
+    /// Input trajectory `u_0..u_{N-1}` (the current iterate).
+    pub fn inputs(&self) -> &[DVector<f64>] {
+        &self.us
+    }
+
+    pub(crate) fn trajectories_mut(&mut self) -> (&mut [DVector<f64>], &mut [DVector<f64>]) {
+        (&mut self.xs, &mut self.us)
+    }
+
+    /// Costates `lambda_0..lambda_N` of the last LQ subproblem (multipliers of the dynamics).
+    pub fn costates(&self) -> &[DVector<f64>] {
+        &self.costates
+    }
+
+    /// Riccati feedback gain `K_k` of the last LQ solve: `u = u_k + K_k (x - x_k)` is the
+    /// locally optimal policy around the plan.
+    pub fn feedback_gain(&self, k: usize) -> &DMatrix<f64> {
+        self.riccati.gain(k)
+    }
+
+    /// The report of the last solve.
+    pub fn report(&self) -> &SqpReport {
+        &self.report
+    }
+
+    /// Sets the whole initial guess (`N + 1` states, `N` inputs).
+    ///
+    /// # Errors
+    /// Wrong lengths or non-finite entries; the guess is unchanged then.
+    pub fn set_initial_guess(
+        &mut self,
+        states: &[DVector<f64>],
+        inputs: &[DVector<f64>],
+    ) -> Result<(), SqpError> {
+        let n = self.horizon_nodes();
+        if states.len() != n + 1 {
+            return Err(SqpError::DimensionMismatch {
+                what: "state guess",
+                expected: n + 1,
+                found: states.len(),
+            });
+        }
+        if inputs.len() != n {
+            return Err(SqpError::DimensionMismatch {
+                what: "input guess",
+                expected: n,
+                found: inputs.len(),
+            });
+        }
+        for x in states {
+            if x.len() != self.structure.nx {
+                return Err(SqpError::DimensionMismatch {
+                    what: "state guess entry",
+                    expected: self.structure.nx,
+                    found: x.len(),
+                });
+            }
+            check_finite("state guess", x.as_slice())?;
+        }
+        for u in inputs {
+            if u.len() != self.structure.nu {
+                return Err(SqpError::DimensionMismatch {
+                    what: "input guess entry",
+                    expected: self.structure.nu,
+                    found: u.len(),
+                });
+            }
+            check_finite("input guess", u.as_slice())?;
+        }
+        for (d, s) in self.xs.iter_mut().zip(states) {
+            d.copy_from(s);
+        }
+        for (d, s) in self.us.iter_mut().zip(inputs) {
+            d.copy_from(s);
+        }
+        Ok(())
+    }
+
+    /// Sets the guess of one node's state.
+    ///
+    /// # Errors
+    /// Index out of range, wrong length or non-finite entries.
+    pub fn set_state_guess(&mut self, k: usize, x: &[f64]) -> Result<(), SqpError> {
+        if k >= self.xs.len() {
+            return Err(SqpError::DimensionMismatch {
+                what: "state node index",
+                expected: self.xs.len(),
+                found: k,
+            });
+        }
+        if x.len() != self.structure.nx {
+            return Err(SqpError::DimensionMismatch {
+                what: "state guess",
+                expected: self.structure.nx,
+                found: x.len(),
+            });
+        }
+        check_finite("state guess", x)?;
+        self.xs[k].as_mut_slice().copy_from_slice(x);
+        Ok(())
+    }
+
+    /// Sets the guess of one node's input.
+    ///
+    /// # Errors
+    /// Index out of range, wrong length or non-finite entries.
+    pub fn set_input_guess(&mut self, k: usize, u: &[f64]) -> Result<(), SqpError> {
+        if k >= self.us.len() {
+            return Err(SqpError::DimensionMismatch {
+                what: "input node index",
+                expected: self.us.len(),
+                found: k,
+            });
+        }
+        if u.len() != self.structure.nu {
+            return Err(SqpError::DimensionMismatch {
+                what: "input guess",
+                expected: self.structure.nu,
+                found: u.len(),
+            });
+        }
+        check_finite("input guess", u)?;
+        self.us[k].as_mut_slice().copy_from_slice(u);
+        Ok(())
+    }
+
+    /// Solves from state `x0` at time `t0`, starting at the current iterate (the initial
+    /// guess, or the previous solution: a warm start).
+    ///
+    /// Runs at most [`SqpSettings::max_iterations`] iterations. The returned report says how
+    /// it ended; the iterate always stays finite.
+    ///
+    /// # Errors
+    /// Misuse only: wrong `x0` length, non-finite `x0` or `t0`, a problem whose structure or
+    /// a structural setting changed since set-up, or invalid settings.
+    pub fn solve(&mut self, t0: f64, x0: &[f64]) -> Result<&SqpReport, SqpError> {
+        let start = Instant::now();
+        if x0.len() != self.structure.nx {
+            return Err(SqpError::DimensionMismatch {
+                what: "x0",
+                expected: self.structure.nx,
+                found: x0.len(),
+            });
+        }
+        check_finite("x0", x0)?;
+        check_finite("t0", &[t0])?;
+        if !self.structure.matches(&self.problem) {
+            return Err(SqpError::StructureChanged("the problem's terms"));
+        }
+        if (
+            self.settings.horizon_nodes,
+            self.settings.dt,
+            self.settings.threads,
+        ) != self.structural
+        {
+            return Err(SqpError::StructureChanged(
+                "a structural setting (horizon_nodes, dt, threads)",
+            ));
+        }
+        self.settings.validate()?;
+        if let Some(i) = self.problem.parameters.iter().position(|p| !p.is_finite()) {
+            return Err(SqpError::NonFinite {
+                what: "problem parameters",
+                index: i,
+            });
+        }
+        self.t0 = t0;
+        self.xs[0].as_mut_slice().copy_from_slice(x0);
+        self.fill_references();
+        let s = self.settings;
+        let n = self.horizon_nodes();
+        let report = &mut self.report;
+        report.status = SqpStatus::MaxIterations;
+        report.iterations = 0;
+        report.failure = None;
+        report.regularizations = 0;
+        report.projected_eigenvalues = 0;
+        report.step_norm = 0.0;
+        report.step_length = 0.0;
+        report.kkt_residual = f64::INFINITY;
+        report.timings = Default::default();
+        let mut mu = s.merit_penalty;
+        let mut current: Option<MeritPoint> = None;
+        let mut values_current = false;
+        for _iter in 0..s.max_iterations {
+            // 1. Linearise every node at the current iterate.
+            let tl = Instant::now();
+            let (point, failure, kkt, projected) =
+                self.linearize_all(s.hessian, s.min_hessian_eigenvalue, s.parallel(n));
+            self.report.timings.linearization += tl.elapsed();
+            if let Some(f) = failure {
+                self.report.status = SqpStatus::NumericalFailure;
+                self.report.failure = Some(f);
+                values_current = false;
+                break;
+            }
+            values_current = true;
+            current = Some(point);
+            self.report.kkt_residual = kkt;
+            self.report.projected_eigenvalues = projected;
+            if kkt <= s.tol_kkt && point.defect_inf <= s.tol_defect {
+                self.report.status = SqpStatus::Converged;
+                break;
+            }
+            // 2. LQ subproblem.
+            let tq = Instant::now();
+            let lq_ok = self.riccati.backward(&self.lq, &self.lq_terminal);
+            self.report.regularizations += self.riccati.regularizations();
+            if let Err(e) = lq_ok {
+                self.report.timings.lq_solve += tq.elapsed();
+                self.report.status = SqpStatus::NumericalFailure;
+                self.report.failure = Some(Failure {
+                    node: e.stage,
+                    what: "riccati",
+                });
+                break;
+            }
+            // x_0 is the measured state, so dx_0 = 0.
+            self.dxs[0].fill(0.0);
+            self.riccati
+                .forward(&self.lq, &mut self.dxs, &mut self.dus, &mut self.costates);
+            self.report.timings.lq_solve += tq.elapsed();
+            let step_norm = inf_norm(&self.dxs).max(inf_norm(&self.dus));
+            if !step_norm.is_finite() {
+                self.report.status = SqpStatus::NumericalFailure;
+                self.report.failure = Some(Failure {
+                    node: 0,
+                    what: "riccati",
+                });
+                break;
+            }
+            if step_norm <= s.tol_step && point.defect_inf <= s.tol_defect {
+                self.report.step_norm = step_norm;
+                self.report.status = SqpStatus::Converged;
+                break;
+            }
+            // 3. Line search on the merit function.
+            let ts = Instant::now();
+            let lambda_inf = inf_norm(&self.costates[1..]);
+            mu = updated_penalty(mu, lambda_inf);
+            let mut directional = -mu * point.defect_l1;
+            for k in 0..n {
+                directional += self.lq[k].q.dot(&self.dxs[k]) + self.lq[k].r.dot(&self.dus[k]);
+            }
+            directional += self.lq_terminal.q.dot(&self.dxs[n]);
+            let m0 = point.merit(mu);
+            let mut alpha = 1.0;
+            let mut accepted: Option<MeritPoint> = None;
+            while alpha >= s.min_step_length {
+                let trial = self.evaluate_candidate(alpha, s.parallel(n));
+                values_current = false;
+                if let Some(t) = trial {
+                    if armijo_accepts(m0, t.merit(mu), alpha, directional, s.armijo) {
+                        accepted = Some(t);
+                        break;
+                    }
+                }
+                alpha *= s.backtracking;
+            }
+            self.report.timings.line_search += ts.elapsed();
+            let Some(new_point) = accepted else {
+                self.report.status = SqpStatus::LineSearchFailed;
+                self.report.step_length = 0.0;
+                break;
+            };
+            std::mem::swap(&mut self.xs, &mut self.cand_xs);
+            std::mem::swap(&mut self.us, &mut self.cand_us);
+            values_current = true;
+            self.report.iterations += 1;
+            self.report.step_length = alpha;
+            self.report.step_norm = alpha * step_norm;
+            let old = current.replace(new_point).expect("set above");
+            let rel_change =
+                (new_point.objective - old.objective).abs() / old.objective.abs().max(1.0);
+            if new_point.defect_inf <= s.tol_defect
+                && (alpha * step_norm <= s.tol_step || rel_change <= s.tol_cost)
+            {
+                self.report.status = SqpStatus::Converged;
+                break;
+            }
+        }
+        if !values_current {
+            let p = self.evaluate_current(s.parallel(n));
+            current = Some(p.0);
+            if self.report.failure.is_none() {
+                self.report.failure = p.1;
+            }
+        }
+        if let Some(p) = current {
+            self.report.objective = p.objective;
+            self.report.penalty = p.penalty;
+            self.report.defect = p.defect_inf;
+        }
+        self.collect_constraint_reports();
+        self.report.timings.total = start.elapsed();
+        Ok(&self.report)
+    }
+
+    fn fill_references(&mut self) {
+        let dt = self.settings.dt;
+        for (k, node) in self.nodes.iter_mut().enumerate() {
+            let t = self.t0 + k as f64 * dt;
+            let r = &mut node.reference;
+            self.problem
+                .reference
+                .interpolate(t, r.x_ref.as_mut_slice(), r.u_ref.as_mut_slice());
+        }
+        let n = self.nodes.len();
+        let r = &mut self.terminal.reference;
+        self.problem.reference.interpolate(
+            self.t0 + n as f64 * dt,
+            r.x_ref.as_mut_slice(),
+            &mut [],
+        );
+    }
+
+    /// Linearises all nodes; returns the merit point, the first failure, the KKT residual and
+    /// the number of projected eigenvalues.
+    fn linearize_all(
+        &mut self,
+        mode: HessianMode,
+        min_eig: f64,
+        parallel: bool,
+    ) -> (MeritPoint, Option<Failure>, f64, usize) {
+        let n = self.nodes.len();
+        let Self {
+            problem,
+            settings,
+            xs,
+            us,
+            lq,
+            lq_terminal,
+            nodes,
+            terminal,
+            pool,
+            adjoint,
+            t0,
+            ..
+        } = self;
+        let dt = settings.dt;
+        let pool = if parallel { pool.as_ref() } else { None };
+        let problem = &*problem;
+        let (xs_r, us_r) = (&*xs, &*us);
+        let t0 = *t0;
+        run_stages(pool, nodes, lq, |k, node, lq| {
+            let input = NodeInput {
+                problem,
+                k,
+                t: t0 + k as f64 * dt,
+                dt,
+                x: xs_r[k].as_slice(),
+                u: us_r[k].as_slice(),
+                x_next: xs_r[k + 1].as_slice(),
+            };
+            node.values = linearize_stage(&input, mode, node, lq);
+        });
+        let input = NodeInput {
+            problem,
+            k: n,
+            t: t0 + n as f64 * dt,
+            dt,
+            x: xs[n].as_slice(),
+            u: &[],
+            x_next: &[],
+        };
+        terminal.values = linearize_terminal(&input, mode, min_eig, terminal, lq_terminal);
+        let (point, failure) = sum_values(nodes, &terminal.values);
+        if failure.is_some() {
+            return (point, failure, f64::INFINITY, 0);
+        }
+        // Adjoint multipliers at this point: lambda_N = q_N, lambda_k = q_k + A_k' lambda_{k+1};
+        // the KKT residual is max_k |r_k + B_k' lambda_{k+1}|_inf.
+        adjoint[n].copy_from(&lq_terminal.q);
+        let mut kkt: f64 = 0.0;
+        for k in (0..n).rev() {
+            let (head, tail) = adjoint.split_at_mut(k + 1);
+            let next = &tail[0];
+            let a = &mut head[k];
+            a.copy_from(&lq[k].q);
+            gemv(a.as_mut_slice(), 1.0, &lq[k].A, Op::T, next.as_slice(), 1.0);
+            // residual r + B' lambda, computed into costates' storage-free loop
+            let b = &lq[k].B;
+            for j in 0..b.ncols() {
+                let mut g = lq[k].r[j];
+                for i in 0..b.nrows() {
+                    g += b[(i, j)] * next[i];
+                }
+                kkt = kkt.max(g.abs());
+            }
+        }
+        let mut projected = terminal.values.projected;
+        if mode == HessianMode::Exact {
+            let adj = &*adjoint;
+            run_stages(pool, nodes, lq, |k, node, lq| {
+                let input = NodeInput {
+                    problem,
+                    k,
+                    t: t0 + k as f64 * dt,
+                    dt,
+                    x: xs_r[k].as_slice(),
+                    u: us_r[k].as_slice(),
+                    x_next: xs_r[k + 1].as_slice(),
+                };
+                node.values.projected =
+                    add_curvature_and_project(&input, &adj[k + 1], min_eig, node, lq);
+            });
+            projected += nodes.iter().map(|n| n.values.projected).sum::<usize>();
+        }
+        (point, None, kkt, projected)
+    }
+
+    /// Evaluates `x + alpha dx`, `u + alpha du` into the candidate trajectories.
+    fn evaluate_candidate(&mut self, alpha: f64, parallel: bool) -> Option<MeritPoint> {
+        for k in 0..self.xs.len() {
+            self.cand_xs[k].copy_from(&self.xs[k]);
+            self.cand_xs[k].axpy(alpha, &self.dxs[k], 1.0);
+        }
+        for k in 0..self.us.len() {
+            self.cand_us[k].copy_from(&self.us[k]);
+            self.cand_us[k].axpy(alpha, &self.dus[k], 1.0);
+        }
+        let (p, failure) = self.evaluate_trajectory(true, parallel);
+        if failure.is_some() {
+            None
+        } else {
+            Some(p)
+        }
+    }
+
+    fn evaluate_current(&mut self, parallel: bool) -> (MeritPoint, Option<Failure>) {
+        self.evaluate_trajectory(false, parallel)
+    }
+
+    fn evaluate_trajectory(
+        &mut self,
+        candidate: bool,
+        parallel: bool,
+    ) -> (MeritPoint, Option<Failure>) {
+        let n = self.nodes.len();
+        let Self {
+            problem,
+            settings,
+            xs,
+            us,
+            cand_xs,
+            cand_us,
+            lq,
+            nodes,
+            terminal,
+            pool,
+            t0,
+            ..
+        } = self;
+        let (xs, us) = if candidate {
+            (&*cand_xs, &*cand_us)
+        } else {
+            (&*xs, &*us)
+        };
+        let dt = settings.dt;
+        let pool = if parallel { pool.as_ref() } else { None };
+        let problem = &*problem;
+        let t0 = *t0;
+        run_stages(pool, nodes, lq, |k, node, _| {
+            let input = NodeInput {
+                problem,
+                k,
+                t: t0 + k as f64 * dt,
+                dt,
+                x: xs[k].as_slice(),
+                u: us[k].as_slice(),
+                x_next: xs[k + 1].as_slice(),
+            };
+            node.values = evaluate_stage(&input, node);
+        });
+        let input = NodeInput {
+            problem,
+            k: n,
+            t: t0 + n as f64 * dt,
+            dt,
+            x: xs[n].as_slice(),
+            u: &[],
+            x_next: &[],
+        };
+        terminal.values = evaluate_terminal(&input, terminal);
+        sum_values(nodes, &terminal.values)
+    }
+
+    fn collect_constraint_reports(&mut self) {
+        let fill = |reports: &mut [ConstraintReport],
+                    set: &ocp_core::TermSet<ocp_core::SoftConstraint>,
+                    nodes: &mut dyn Iterator<Item = (usize, &NodeEval)>| {
+            for (r, t) in reports.iter_mut().zip(set.iter()) {
+                r.active = t.active && t.weight > 0.0;
+                r.min_value = f64::INFINITY;
+            }
+            for (k, node) in nodes {
+                for (j, r) in reports.iter_mut().enumerate() {
+                    for (i, &h) in node.buffers.h[j].iter().enumerate() {
+                        if h < r.min_value || (h.is_nan() && !r.min_value.is_nan()) {
+                            r.min_value = h;
+                            r.node = k;
+                            r.index = i;
+                        }
+                    }
+                }
+            }
+        };
+        let n = self.nodes.len();
+        fill(
+            &mut self.report.constraints,
+            &self.problem.stage_constraints,
+            &mut self.nodes.iter().enumerate(),
+        );
+        fill(
+            &mut self.report.terminal_constraints,
+            &self.problem.terminal_constraints,
+            &mut std::iter::once((n, &self.terminal)),
+        );
+    }
+}
+
+impl SqpSettings {
+    fn parallel(&self, nodes: usize) -> bool {
+        self.threads > 1 && nodes >= self.parallel_min_nodes
+    }
+}
