@@ -28,5 +28,5 @@ mod workspace;
 pub use mpc::{Mpc, MpcSettings, MpcTick, Plan};
 pub use report::{ConstraintReport, Failure, SqpReport, SqpStatus, SqpTimings};
 pub use riccati::{LqStage, LqTerminal, Riccati, RiccatiError};
-pub use settings::{HessianMode, SettingsError, SqpSettings};
+pub use settings::{HessianMode, LineSearch, SettingsError, SqpSettings};
 pub use solver::{SqpError, SqpSolver};

@@ -17,6 +17,16 @@ pub enum HessianMode {
     Exact,
 }
 
+/// How a step length is accepted (see [`crate::linesearch`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LineSearch {
+    /// Filter on objective and defect with memory over the solve.
+    #[default]
+    Filter,
+    /// Armijo backtracking on the exact-penalty merit `Phi + mu |defects|_1`.
+    Merit,
+}
+
 /// Settings of [`crate::SqpSolver`].
 ///
 /// `horizon_nodes`, `dt` and `threads` are structural: they size the workspace and are fixed
@@ -46,6 +56,8 @@ pub struct SqpSettings {
     /// Smallest eigenvalue a stage block keeps after projection in [`HessianMode::Exact`].
     /// Default 1e-6.
     pub min_hessian_eigenvalue: f64,
+    /// Step acceptance rule. Default [`LineSearch::Filter`].
+    pub line_search: LineSearch,
     /// Armijo constant of the merit line search (sufficient decrease). Default 1e-4.
     pub armijo: f64,
     /// Backtracking factor of the line search, in (0, 1). Default 0.5.
@@ -55,6 +67,9 @@ pub struct SqpSettings {
     /// Initial weight of the defect's 1-norm in the merit function; raised as the multipliers
     /// require within a solve. Default 1.
     pub merit_penalty: f64,
+    /// Print one line per iteration to stderr (merit, slope, step length, step norm, KKT
+    /// residual, defect). Default false.
+    pub print_iterations: bool,
     /// Worker threads for the stage-wise linearisation (structural). 1 runs serially (and
     /// allocation-free). Default 1.
     pub threads: usize,
@@ -75,10 +90,12 @@ impl Default for SqpSettings {
             tol_kkt: 1e-6,
             hessian: HessianMode::GaussNewton,
             min_hessian_eigenvalue: 1e-6,
+            line_search: LineSearch::Filter,
             armijo: 1e-4,
             backtracking: 0.5,
             min_step_length: 1e-4,
             merit_penalty: 1.0,
+            print_iterations: false,
             threads: 1,
             parallel_min_nodes: 32,
         }

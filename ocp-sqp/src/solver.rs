@@ -4,10 +4,10 @@ use crate::linearize::{
     add_curvature_and_project, evaluate_stage, evaluate_terminal, linearize_stage,
     linearize_terminal, NodeInput,
 };
-use crate::linesearch::{armijo_accepts, updated_penalty, MeritPoint};
+use crate::linesearch::{armijo_accepts, updated_penalty, Filter, MeritPoint};
 use crate::report::{ConstraintReport, Failure, SqpReport, SqpStatus};
 use crate::riccati::{LqStage, LqTerminal, Riccati};
-use crate::settings::{HessianMode, SettingsError, SqpSettings};
+use crate::settings::{HessianMode, LineSearch, SettingsError, SqpSettings};
 use crate::workspace::{NodeEval, NodeValues, Structure};
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{gemv, Op};
@@ -102,6 +102,7 @@ pub struct SqpSolver {
     riccati: Riccati,
     pool: Option<rayon::ThreadPool>,
     report: SqpReport,
+    filter: Filter,
     t0: f64,
 }
 
@@ -213,6 +214,7 @@ impl SqpSolver {
             riccati: Riccati::new(nx, nu, n),
             pool,
             report,
+            filter: Filter::with_capacity(settings.max_iterations.max(64)),
             settings,
             problem,
             t0: 0.0,
@@ -449,6 +451,7 @@ impl SqpSolver {
         report.kkt_residual = f64::INFINITY;
         report.timings = Default::default();
         let mut mu = s.merit_penalty;
+        self.filter.clear();
         let mut current: Option<MeritPoint> = None;
         let mut values_current = false;
         for _iter in 0..s.max_iterations {
@@ -503,23 +506,36 @@ impl SqpSolver {
                 self.report.status = SqpStatus::Converged;
                 break;
             }
-            // 3. Line search on the merit function.
+            // 3. Line search (filter or merit function), backtracking from the full step.
             let ts = Instant::now();
+            let mut objective_slope = 0.0;
+            for k in 0..n {
+                objective_slope += self.lq[k].q.dot(&self.dxs[k]) + self.lq[k].r.dot(&self.dus[k]);
+            }
+            objective_slope += self.lq_terminal.q.dot(&self.dxs[n]);
             let lambda_inf = inf_norm(&self.costates[1..]);
             mu = updated_penalty(mu, lambda_inf);
-            let mut directional = -mu * point.defect_l1;
-            for k in 0..n {
-                directional += self.lq[k].q.dot(&self.dxs[k]) + self.lq[k].r.dot(&self.dus[k]);
-            }
-            directional += self.lq_terminal.q.dot(&self.dxs[n]);
+            let directional = objective_slope - mu * point.defect_l1;
             let m0 = point.merit(mu);
+            if self.filter.is_empty() {
+                self.filter.start(point.defect_l1);
+            }
             let mut alpha = 1.0;
             let mut accepted: Option<MeritPoint> = None;
             while alpha >= s.min_step_length {
                 let trial = self.evaluate_candidate(alpha, s.parallel(n));
                 values_current = false;
                 if let Some(t) = trial {
-                    if armijo_accepts(m0, t.merit(mu), alpha, directional, s.armijo) {
+                    let ok = match s.line_search {
+                        LineSearch::Merit => {
+                            armijo_accepts(m0, t.merit(mu), alpha, directional, s.armijo)
+                        }
+                        LineSearch::Filter => {
+                            self.filter
+                                .accepts(&point, &t, alpha, objective_slope, s.armijo)
+                        }
+                    };
+                    if ok {
                         accepted = Some(t);
                         break;
                     }
@@ -532,6 +548,9 @@ impl SqpSolver {
                 self.report.step_length = 0.0;
                 break;
             };
+            if s.print_iterations {
+                eprintln!("iter {} merit {m0:.6e} D {objective_slope:.3e} alpha {alpha} step {step_norm:.3e} kkt {:.3e} defect {:.3e} mu {mu:.3e} obj {:.6e} proj {} reg {}", self.report.iterations, self.report.kkt_residual, point.defect_inf, new_point.objective, self.report.projected_eigenvalues, self.riccati.regularizations());
+            }
             std::mem::swap(&mut self.xs, &mut self.cand_xs);
             std::mem::swap(&mut self.us, &mut self.cand_us);
             values_current = true;

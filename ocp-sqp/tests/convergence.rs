@@ -1,0 +1,119 @@
+//! Convergence on nonlinear problems with strongly nonlinear penalties (the examples'
+//! problems), in both Hessian modes.
+
+#[path = "../examples/cartpole.rs"]
+#[allow(dead_code)]
+mod cartpole;
+#[path = "../examples/unicycle.rs"]
+#[allow(dead_code)]
+mod unicycle;
+
+use ocp_sqp::*;
+use std::f64::consts::PI;
+
+#[test]
+fn cartpole_swing_up_converges_to_a_kkt_point() {
+    for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+        let (problem, settings, x0) = cartpole::build(hessian);
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        let report = solver.solve(0.0, &x0).unwrap().clone();
+        assert_eq!(
+            report.status,
+            SqpStatus::Converged,
+            "{hessian:?}: {report:?}"
+        );
+        assert!(
+            report.defect <= 1e-8,
+            "{hessian:?}: defect {}",
+            report.defect
+        );
+        let xn = &solver.states()[50];
+        assert!(
+            (xn[1] - PI).abs() < 0.02,
+            "{hessian:?}: pole ends at {} rad",
+            xn[1]
+        );
+        assert!(
+            xn[0].abs() < 0.05 && xn[2].abs() < 0.1 && xn[3].abs() < 0.1,
+            "{hessian:?}: final state {xn:?}"
+        );
+        // The force and rail limits are penalised, not hard: the report shows how far they
+        // are violated; with these barrier settings no more than a few percent of the bound.
+        let limits = &report.constraints[0];
+        assert!(limits.min_value > -0.5, "{hessian:?}: {limits:?}");
+    }
+}
+
+#[test]
+fn unicycle_goes_round_the_obstacles_in_both_hessian_modes() {
+    let mut objectives = Vec::new();
+    for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+        let (problem, settings, x0) = unicycle::build(hessian);
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        let report = solver.solve(0.0, &x0).unwrap().clone();
+        assert_eq!(
+            report.status,
+            SqpStatus::Converged,
+            "{hessian:?}: {report:?}"
+        );
+        assert!(
+            report.kkt_residual <= 1e-5 || report.step_norm <= 1e-6,
+            "{report:?}"
+        );
+        let clearance = &report.constraints[0];
+        assert_eq!(clearance.name, "clearance");
+        assert!(
+            clearance.min_value > 0.0,
+            "{hessian:?}: path enters an obstacle: {clearance:?}"
+        );
+        let xn = &solver.states()[60];
+        assert!(
+            (xn[0] - 5.0).abs() < 0.05 && xn[1].abs() < 0.05,
+            "{hessian:?}: ends at {xn:?}"
+        );
+        objectives.push(report.objective);
+    }
+    // Both modes find the same local optimum.
+    assert!(
+        (objectives[0] - objectives[1]).abs() < 1e-6 * objectives[0].abs().max(1.0),
+        "{objectives:?}"
+    );
+}
+
+#[test]
+fn merit_line_search_also_converges_on_the_unicycle() {
+    let (problem, mut settings, x0) = unicycle::build(HessianMode::GaussNewton);
+    settings.line_search = LineSearch::Merit;
+    let mut solver = SqpSolver::new(problem, settings).unwrap();
+    let report = solver.solve(0.0, &x0).unwrap();
+    assert_eq!(report.status, SqpStatus::Converged, "{report:?}");
+    assert!(report.constraints[0].min_value > 0.0);
+}
+
+#[test]
+fn switching_a_term_off_changes_the_solution_without_a_rebuild() {
+    let (problem, settings, x0) = unicycle::build(HessianMode::GaussNewton);
+    let mut solver = SqpSolver::new(problem, settings).unwrap();
+    solver
+        .problem_mut()
+        .stage_constraints
+        .set_active("clearance", false)
+        .unwrap();
+    let report = solver.solve(0.0, &x0).unwrap().clone();
+    assert_eq!(report.status, SqpStatus::Converged);
+    // Without the clearance penalty the straight line goes through the first obstacle, and the
+    // (inactive) term's report says so.
+    let c = &report.constraints[0];
+    assert!(!c.active);
+    assert!(c.min_value < 0.0, "{c:?}");
+    // A structural change is refused rather than mis-sized.
+    solver
+        .problem_mut()
+        .stage_constraints
+        .remove("clearance")
+        .unwrap();
+    assert!(matches!(
+        solver.solve(0.0, &x0),
+        Err(SqpError::StructureChanged(_))
+    ));
+}
