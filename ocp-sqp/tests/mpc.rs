@@ -1,0 +1,107 @@
+//! Real-time iteration: warm starts by shifting, bounded iterations, feedback gains.
+
+mod common;
+use common::*;
+use ocp_core::*;
+use ocp_sqp::*;
+use std::f64::consts::PI;
+
+fn upright_cartpole() -> SqpSolver {
+    let mut p = OcpProblem::new(AutoDiff(CartPole::default()));
+    p.reference = ReferenceTrajectory::constant(&[0.0, PI, 0.0, 0.0], &[0.0]).unwrap();
+    p.add_stage_cost(
+        "track",
+        QuadraticTrackingCost::diagonal(&[1.0, 5.0, 0.1, 0.1], &[0.01]).unwrap(),
+    )
+    .unwrap();
+    p.add_terminal_cost(
+        "final",
+        QuadraticTrackingCost::terminal(nalgebra::DMatrix::identity(4, 4) * 20.0).unwrap(),
+    )
+    .unwrap();
+    SqpSolver::new(p, SqpSettings::default().with_horizon(40, 0.05)).unwrap()
+}
+
+#[test]
+fn rti_stabilises_the_upright_cartpole_in_closed_loop() {
+    // Closed loop: one SQP iteration per 50 ms tick, the plant integrated with RK4 at 1 ms
+    // under the plan's feedback policy between ticks, from a 0.3 rad tilt.
+    let mut mpc = Mpc::new(upright_cartpole(), MpcSettings::default());
+    let plant = AutoDiff(CartPole::default());
+    let mut x = vec![0.0, PI - 0.3, 0.0, 0.0];
+    let mut buf = DiscretizationBuffers::new(4, 1);
+    let mut u = [0.0];
+    let mut next = [0.0; 4];
+    for tick in 0..80 {
+        let t = tick as f64 * 0.05;
+        let r = mpc.tick(t, &x).unwrap();
+        assert!(!r.kept_previous_plan);
+        assert_eq!(r.iterations, 1);
+        for step in 0..50 {
+            let ts = t + step as f64 * 1e-3;
+            mpc.plan().policy(ts, &x, &mut u);
+            discrete_step(
+                &plant,
+                Integrator::Rk4,
+                &StageContext::at_time(ts),
+                1e-3,
+                &x,
+                &u,
+                &mut next,
+                &mut buf,
+            );
+            x.copy_from_slice(&next);
+        }
+    }
+    assert!(
+        (x[1] - PI).abs() < 0.01 && x[0].abs() < 0.05,
+        "not stabilised: {x:?}"
+    );
+}
+
+#[test]
+fn the_shifted_warm_start_puts_one_iteration_next_to_the_optimum() {
+    let x0 = [0.0, PI - 0.2, 0.0, 0.0];
+    let mut mpc = Mpc::new(
+        upright_cartpole(),
+        MpcSettings {
+            iterations_per_tick: 30,
+        },
+    );
+    mpc.tick(0.0, &x0).unwrap();
+    assert_eq!(mpc.solver().report().status, SqpStatus::Converged);
+    let x1: Vec<f64> = mpc.plan().states[1].iter().copied().collect();
+    *mpc.settings_mut() = MpcSettings {
+        iterations_per_tick: 1,
+    };
+    mpc.tick(0.05, &x1).unwrap();
+    // The optimum of the new problem, solved to convergence from scratch.
+    let mut reference = upright_cartpole();
+    reference.settings_mut().max_iterations = 200;
+    assert_eq!(
+        reference.solve(0.05, &x1).unwrap().status,
+        SqpStatus::Converged
+    );
+    let warm_error = (0..=40)
+        .map(|k| (&mpc.plan().states[k] - &reference.states()[k]).abs().max())
+        .fold(0.0, f64::max);
+    // One iteration from a cold start, for contrast.
+    let mut cold = upright_cartpole();
+    cold.settings_mut().max_iterations = 1;
+    cold.solve(0.05, &x1).unwrap();
+    let cold_error = (0..=40)
+        .map(|k| (&cold.states()[k] - &reference.states()[k]).abs().max())
+        .fold(0.0, f64::max);
+    assert!(
+        warm_error < 1e-3,
+        "warm-started RTI is {warm_error} from the optimum"
+    );
+    assert!(
+        cold_error > 10.0 * warm_error,
+        "cold {cold_error} vs warm {warm_error}"
+    );
+    // Gains are those of the last Riccati pass: finite and nonzero.
+    let plan = mpc.plan();
+    assert!(plan.gains.iter().all(|g| g.iter().all(|v| v.is_finite())));
+    assert!(plan.gains[0].abs().max() > 0.0);
+}
