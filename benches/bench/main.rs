@@ -1,0 +1,91 @@
+//! Criterion benchmarks; ids as in `../shared/design/BENCHMARKS.md` and the issues.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nalgebra::{DMatrix, DVector};
+use ocp_sqp::{HessianMode, LqStage, LqTerminal, Riccati, SqpSolver};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use std::hint::black_box;
+
+fn random_lq(n: usize, nx: usize, nu: usize) -> (Vec<LqStage>, LqTerminal) {
+    let mut rng = StdRng::seed_from_u64(0);
+    let mut r = |a: usize, b: usize, s: f64| DMatrix::from_fn(a, b, |_, _| rng.random_range(-s..s));
+    let stages = (0..n)
+        .map(|_| {
+            let mq = r(nx, nx, 1.0);
+            let mr = r(nu, nu, 1.0);
+            LqStage {
+                A: DMatrix::identity(nx, nx) + r(nx, nx, 0.1),
+                B: r(nx, nu, 0.1),
+                b: DVector::from_column_slice(r(nx, 1, 0.01).as_slice()),
+                Q: &mq * mq.transpose() + DMatrix::identity(nx, nx) * 0.1,
+                S: DMatrix::zeros(nu, nx),
+                R: &mr * mr.transpose() + DMatrix::identity(nu, nu) * 0.1,
+                q: DVector::from_column_slice(r(nx, 1, 1.0).as_slice()),
+                r: DVector::from_column_slice(r(nu, 1, 1.0).as_slice()),
+            }
+        })
+        .collect();
+    (stages, LqTerminal { Q: DMatrix::identity(nx, nx), q: DVector::zeros(nx) })
+}
+
+/// `ocp/riccati/{50,200}`: backward and forward pass at B1's size (8 states, 4 inputs).
+fn riccati(c: &mut Criterion) {
+    let mut group = c.benchmark_group("ocp/riccati");
+    for n in [50usize, 200] {
+        let (stages, terminal) = random_lq(n, 8, 4);
+        let mut ric = Riccati::new(8, 4, n);
+        let mut dx = vec![DVector::zeros(8); n + 1];
+        let mut du = vec![DVector::zeros(4); n];
+        let mut lam = vec![DVector::zeros(8); n + 1];
+        group.bench_function(BenchmarkId::from_parameter(n), |b| {
+            b.iter(|| {
+                ric.backward(black_box(&stages), &terminal).unwrap();
+                ric.forward(&stages, &mut dx, &mut du, &mut lam);
+                black_box(&du);
+            })
+        });
+    }
+    group.finish();
+}
+
+/// One warm-started SQP iteration from a converged solution (`max_iterations = 1`).
+fn warm_iteration(c: &mut Criterion, id: &str, mut solver: SqpSolver, x0: &[f64]) {
+    solver.settings_mut().max_iterations = 300;
+    let status = solver.solve(0.0, x0).unwrap().status;
+    assert_eq!(status, ocp_sqp::SqpStatus::Converged, "{id}: the benchmark needs a converged start");
+    let xs = solver.states().to_vec();
+    let us = solver.inputs().to_vec();
+    solver.settings_mut().max_iterations = 1;
+    // Force one full iteration (the converged point would stop at the KKT test).
+    solver.settings_mut().tol_kkt = 1e-300;
+    solver.settings_mut().tol_step = 1e-300;
+    solver.settings_mut().tol_cost = 1e-300;
+    c.bench_function(id, |b| {
+        b.iter(|| {
+            solver.set_initial_guess(&xs, &us).unwrap();
+            black_box(solver.solve(0.0, x0).unwrap().iterations)
+        })
+    });
+}
+
+#[path = "../../ocp-sqp/examples/cartpole.rs"]
+#[allow(dead_code)]
+mod cartpole;
+
+/// `ocp/cartpole/sqp_iteration`: one iteration of the swing-up at its optimum.
+fn cartpole_iteration(c: &mut Criterion) {
+    let (problem, settings, x0) = cartpole::build(HessianMode::GaussNewton);
+    warm_iteration(c, "ocp/cartpole/sqp_iteration", SqpSolver::new(problem, settings).unwrap(), &x0);
+}
+
+/// `ocp/b1_size/sqp_iteration/{gauss_newton,exact}`: a generic problem of B1's size.
+fn b1_size_iteration(c: &mut Criterion) {
+    for (mode, name) in [(HessianMode::GaussNewton, "gauss_newton"), (HessianMode::Exact, "exact")] {
+        let (problem, settings, x0) = stack_benches::pushed_body::problem(mode);
+        warm_iteration(c, &format!("ocp/b1_size/sqp_iteration/{name}"), SqpSolver::new(problem, settings).unwrap(), &x0);
+    }
+}
+
+criterion_group!(benches, riccati, cartpole_iteration, b1_size_iteration);
+criterion_main!(benches);

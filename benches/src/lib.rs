@@ -1,0 +1,3 @@
+//! Problem instances shared by the benchmarks.
+
+pub mod pushed_body;
