@@ -39,6 +39,9 @@
 //! problem.validate().unwrap();
 //! ```
 #![warn(missing_docs)]
+// Index loops mirror the equations (and index several arrays at once) in numerical kernels;
+// stage functions take the node data they work on explicitly.
+#![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
 pub mod approx;
 pub mod autodiff;

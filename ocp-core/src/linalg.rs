@@ -183,7 +183,7 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), usize> {
             let l = v[k * n + j];
             d -= l * l;
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d.is_nan() || d <= 0.0 || d.is_infinite() {
             return Err(j);
         }
         let d = d.sqrt();

@@ -15,6 +15,9 @@
 //!
 //! After [`SqpSolver::new`], iterations allocate nothing on the heap (with one thread).
 #![warn(missing_docs)]
+// Index loops mirror the equations (and index several arrays at once) in numerical kernels;
+// stage functions take the node data they work on explicitly.
+#![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
 mod linearize;
 pub mod linesearch;

@@ -1,5 +1,7 @@
 //! After set-up, SQP iterations and MPC ticks allocate nothing on the heap: counted through a
 //! global allocator.
+// Both examples load the same SVG helper module.
+#![allow(clippy::duplicate_mod)]
 
 #[path = "../examples/cartpole.rs"]
 #[allow(dead_code)]

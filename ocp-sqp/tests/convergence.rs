@@ -1,5 +1,7 @@
 //! Convergence on nonlinear problems with strongly nonlinear penalties (the examples'
 //! problems), in both Hessian modes.
+// Both examples load the same SVG helper module.
+#![allow(clippy::duplicate_mod)]
 
 #[path = "../examples/cartpole.rs"]
 #[allow(dead_code)]

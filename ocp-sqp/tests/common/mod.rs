@@ -20,15 +20,15 @@ impl DynamicsFn for LinearDynamics {
         self.b.ncols()
     }
     fn flow<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
-        for i in 0..self.a.nrows() {
+        for (i, xd) in xdot.iter_mut().enumerate() {
             let mut s = D::from(0.0);
-            for j in 0..self.a.ncols() {
-                s += x[j] * self.a[(i, j)];
+            for (j, xj) in x.iter().enumerate() {
+                s += *xj * self.a[(i, j)];
             }
-            for j in 0..self.b.ncols() {
-                s += u[j] * self.b[(i, j)];
+            for (j, uj) in u.iter().enumerate() {
+                s += *uj * self.b[(i, j)];
             }
-            xdot[i] = s;
+            *xd = s;
         }
     }
 }
