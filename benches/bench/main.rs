@@ -26,7 +26,13 @@ fn random_lq(n: usize, nx: usize, nu: usize) -> (Vec<LqStage>, LqTerminal) {
             }
         })
         .collect();
-    (stages, LqTerminal { Q: DMatrix::identity(nx, nx), q: DVector::zeros(nx) })
+    (
+        stages,
+        LqTerminal {
+            Q: DMatrix::identity(nx, nx),
+            q: DVector::zeros(nx),
+        },
+    )
 }
 
 /// `ocp/riccati/{50,200}`: backward and forward pass at B1's size (8 states, 4 inputs).
@@ -53,7 +59,11 @@ fn riccati(c: &mut Criterion) {
 fn warm_iteration(c: &mut Criterion, id: &str, mut solver: SqpSolver, x0: &[f64]) {
     solver.settings_mut().max_iterations = 300;
     let status = solver.solve(0.0, x0).unwrap().status;
-    assert_eq!(status, ocp_sqp::SqpStatus::Converged, "{id}: the benchmark needs a converged start");
+    assert_eq!(
+        status,
+        ocp_sqp::SqpStatus::Converged,
+        "{id}: the benchmark needs a converged start"
+    );
     let xs = solver.states().to_vec();
     let us = solver.inputs().to_vec();
     solver.settings_mut().max_iterations = 1;
@@ -76,14 +86,27 @@ mod cartpole;
 /// `ocp/cartpole/sqp_iteration`: one iteration of the swing-up at its optimum.
 fn cartpole_iteration(c: &mut Criterion) {
     let (problem, settings, x0) = cartpole::build(HessianMode::GaussNewton);
-    warm_iteration(c, "ocp/cartpole/sqp_iteration", SqpSolver::new(problem, settings).unwrap(), &x0);
+    warm_iteration(
+        c,
+        "ocp/cartpole/sqp_iteration",
+        SqpSolver::new(problem, settings).unwrap(),
+        &x0,
+    );
 }
 
 /// `ocp/b1_size/sqp_iteration/{gauss_newton,exact}`: a generic problem of B1's size.
 fn b1_size_iteration(c: &mut Criterion) {
-    for (mode, name) in [(HessianMode::GaussNewton, "gauss_newton"), (HessianMode::Exact, "exact")] {
+    for (mode, name) in [
+        (HessianMode::GaussNewton, "gauss_newton"),
+        (HessianMode::Exact, "exact"),
+    ] {
         let (problem, settings, x0) = stack_benches::pushed_body::problem(mode);
-        warm_iteration(c, &format!("ocp/b1_size/sqp_iteration/{name}"), SqpSolver::new(problem, settings).unwrap(), &x0);
+        warm_iteration(
+            c,
+            &format!("ocp/b1_size/sqp_iteration/{name}"),
+            SqpSolver::new(problem, settings).unwrap(),
+            &x0,
+        );
     }
 }
 

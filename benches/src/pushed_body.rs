@@ -79,14 +79,46 @@ impl ConstraintFn for Clearances {
 
 /// Builds the problem (`N = 50`, `dt = 0.1`) and its initial state.
 pub fn problem(hessian: ocp_sqp::HessianMode) -> (OcpProblem, ocp_sqp::SqpSettings, Vec<f64>) {
-    let mut p = OcpProblem::new(AutoDiff(PushedBody { mass: 6.0, inertia: 1.0 }));
+    let mut p = OcpProblem::new(AutoDiff(PushedBody {
+        mass: 6.0,
+        inertia: 1.0,
+    }));
     p.parameters = vec![2.0, 2.3, 1.0, 0.9, 3.5, 1.5, 1.0, 0.9];
     let v = 2f64.sqrt() / 4.0;
     let times: Vec<f64> = vec![0.0, 5.0];
-    let states = vec![0.0, 0.0, 0.0, v, v, 0.0, 0.0, 0.0, 5.0 * v, 5.0 * v, 0.0, v, v, 0.0, 0.0, 0.0];
+    let states = vec![
+        0.0,
+        0.0,
+        0.0,
+        v,
+        v,
+        0.0,
+        0.0,
+        0.0,
+        5.0 * v,
+        5.0 * v,
+        0.0,
+        v,
+        v,
+        0.0,
+        0.0,
+        0.0,
+    ];
     p.reference = ReferenceTrajectory::new(8, 4, times, states, vec![]).unwrap();
-    p.add_stage_cost("track", QuadraticTrackingCost::diagonal(&[2.0, 2.2, 0.2, 0.3, 0.3, 0.1, 0.1, 0.1], &[0.01; 4]).unwrap()).unwrap();
-    p.add_terminal_cost("final", QuadraticTrackingCost::terminal(nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&[150.0, 150.0, 3.0, 3.0, 3.0, 8.0, 0.0, 0.0]))).unwrap()).unwrap();
+    p.add_stage_cost(
+        "track",
+        QuadraticTrackingCost::diagonal(&[2.0, 2.2, 0.2, 0.3, 0.3, 0.1, 0.1, 0.1], &[0.01; 4])
+            .unwrap(),
+    )
+    .unwrap();
+    p.add_terminal_cost(
+        "final",
+        QuadraticTrackingCost::terminal(nalgebra::DMatrix::from_diagonal(
+            &nalgebra::DVector::from_row_slice(&[150.0, 150.0, 3.0, 3.0, 3.0, 8.0, 0.0, 0.0]),
+        ))
+        .unwrap(),
+    )
+    .unwrap();
     let bounds = [
         (BoundTarget::Input(0), 0.0, 70.0),
         (BoundTarget::Input(1), 0.0, 70.0),
@@ -95,8 +127,21 @@ pub fn problem(hessian: ocp_sqp::HessianMode) -> (OcpProblem, ocp_sqp::SqpSettin
         (BoundTarget::State(6), -0.25, 0.25),
         (BoundTarget::State(7), -0.25, 0.25),
     ];
-    p.add_soft_constraint("bounds", BoxConstraint::new(8, 4, &bounds).unwrap(), RelaxedBarrier::new(0.1, 0.01).unwrap()).unwrap();
-    p.add_soft_constraint("clearances", AutoDiff(Clearances), RelaxedBarrier::new(0.8, 0.05).unwrap()).unwrap();
-    let settings = ocp_sqp::SqpSettings::default().with_horizon(50, 0.1).with_hessian(hessian).with_max_iterations(300);
+    p.add_soft_constraint(
+        "bounds",
+        BoxConstraint::new(8, 4, &bounds).unwrap(),
+        RelaxedBarrier::new(0.1, 0.01).unwrap(),
+    )
+    .unwrap();
+    p.add_soft_constraint(
+        "clearances",
+        AutoDiff(Clearances),
+        RelaxedBarrier::new(0.8, 0.05).unwrap(),
+    )
+    .unwrap();
+    let settings = ocp_sqp::SqpSettings::default()
+        .with_horizon(50, 0.1)
+        .with_hessian(hessian)
+        .with_max_iterations(300);
     (p, settings, vec![0.0; 8])
 }

@@ -79,7 +79,10 @@ impl ReferenceTrajectory {
                 format!("need 0 or {} values, got {}", n * self.nu, inputs.len()),
             ));
         }
-        if times.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater)) {
+        if times
+            .windows(2)
+            .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+        {
             return Err(OcpError::invalid(
                 "reference times",
                 "must increase strictly",

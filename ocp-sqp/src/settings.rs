@@ -74,7 +74,8 @@ pub struct SqpSettings {
     /// allocation-free). Default 1.
     pub threads: usize,
     /// With `threads > 1`, stages are linearised in parallel only from this horizon length
-    /// on. Default 32.
+    /// on. Default 32 (a placeholder: the break-even point is not measured yet, see
+    /// `docs/performance.md`).
     pub parallel_min_nodes: usize,
 }
 

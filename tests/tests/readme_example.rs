@@ -24,10 +24,24 @@ impl DynamicsFn for DoubleIntegrator {
 fn readme_example_parks_the_double_integrator() {
     let mut problem = OcpProblem::new(AutoDiff(DoubleIntegrator));
     problem.parameters = vec![2.0]; // mass, kg
-    problem.add_stage_cost("effort", QuadraticTrackingCost::diagonal(&[1.0, 0.1], &[0.01]).unwrap()).unwrap();
-    problem.add_terminal_cost("park", QuadraticTrackingCost::diagonal(&[100.0, 100.0], &[]).unwrap()).unwrap();
     problem
-        .add_soft_constraint("force", BoxConstraint::new(2, 1, &[(BoundTarget::Input(0), -1.0, 1.0)]).unwrap(), RelaxedBarrier::new(0.1, 0.01).unwrap())
+        .add_stage_cost(
+            "effort",
+            QuadraticTrackingCost::diagonal(&[1.0, 0.1], &[0.01]).unwrap(),
+        )
+        .unwrap();
+    problem
+        .add_terminal_cost(
+            "park",
+            QuadraticTrackingCost::diagonal(&[100.0, 100.0], &[]).unwrap(),
+        )
+        .unwrap();
+    problem
+        .add_soft_constraint(
+            "force",
+            BoxConstraint::new(2, 1, &[(BoundTarget::Input(0), -1.0, 1.0)]).unwrap(),
+            RelaxedBarrier::new(0.1, 0.01).unwrap(),
+        )
         .unwrap();
     let mut solver = SqpSolver::new(problem, SqpSettings::default().with_horizon(40, 0.1)).unwrap();
     let report = solver.solve(0.0, &[1.0, 0.0]).unwrap();
