@@ -17,6 +17,16 @@ pub struct CartPole {
     pub length: f64,
 }
 
+impl Default for CartPole {
+    fn default() -> Self {
+        Self {
+            cart_mass: 1.0,
+            pole_mass: 0.3,
+            length: 0.5,
+        }
+    }
+}
+
 impl DynamicsFn for CartPole {
     fn nx(&self) -> usize {
         4

@@ -42,40 +42,12 @@ pub fn random_spd(rng: &mut StdRng, n: usize, floor: f64) -> DMatrix<f64> {
     &m * m.transpose() + DMatrix::identity(n, n) * floor
 }
 
-/// Cart-pole: x = [p, theta, pdot, thetadot] (theta = 0 hanging down), u = [force].
-pub struct CartPole {
-    pub cart_mass: f64,
-    pub pole_mass: f64,
-    pub length: f64,
-}
-
-impl Default for CartPole {
-    fn default() -> Self {
-        Self {
-            cart_mass: 1.0,
-            pole_mass: 0.3,
-            length: 0.5,
-        }
-    }
-}
-
-impl DynamicsFn for CartPole {
-    fn nx(&self) -> usize {
-        4
-    }
-    fn nu(&self) -> usize {
-        1
-    }
-    fn flow<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
-        let (mc, mp, l, g) = (self.cart_mass, self.pole_mass, self.length, 9.81);
-        let (s, c) = (x[1].sin(), x[1].cos());
-        let den = s * s * mp + mc;
-        xdot[0] = x[2];
-        xdot[1] = x[3];
-        xdot[2] = (u[0] + s * mp * (x[3] * x[3] * l + c * g)) / den;
-        xdot[3] = (-(u[0] * c) - c * s * x[3] * x[3] * (mp * l) - s * ((mc + mp) * g)) / (den * l);
-    }
-}
+// The cart-pole of the example, shared rather than copied.
+#[path = "../../examples/cartpole.rs"]
+#[allow(dead_code)]
+mod cartpole_example;
+#[allow(unused_imports)]
+pub use cartpole_example::CartPole;
 
 pub fn seeded(seed: u64) -> StdRng {
     StdRng::seed_from_u64(seed)
