@@ -158,6 +158,31 @@ fn sum_values(nodes: &[NodeEval], terminal: &NodeValues) -> (MeritPoint, Option<
     (p, failure)
 }
 
+/// Checks index, length and finiteness, then copies `value` into `trajectory[k]`.
+fn set_node_guess(
+    trajectory: &mut [DVector<f64>],
+    k: usize,
+    value: &[f64],
+    what: (&'static str, &'static str),
+) -> Result<(), SqpError> {
+    let len = trajectory.len();
+    let node = trajectory.get_mut(k).ok_or(SqpError::DimensionMismatch {
+        what: what.0,
+        expected: len,
+        found: k,
+    })?;
+    if value.len() != node.len() {
+        return Err(SqpError::DimensionMismatch {
+            what: what.1,
+            expected: node.len(),
+            found: value.len(),
+        });
+    }
+    check_finite(what.1, value)?;
+    node.as_mut_slice().copy_from_slice(value);
+    Ok(())
+}
+
 fn inf_norm(v: &[DVector<f64>]) -> f64 {
     v.iter()
         .flat_map(|x| x.iter())
@@ -352,23 +377,7 @@ impl SqpSolver {
     /// # Errors
     /// Index out of range, wrong length or non-finite entries.
     pub fn set_state_guess(&mut self, k: usize, x: &[f64]) -> Result<(), SqpError> {
-        if k >= self.xs.len() {
-            return Err(SqpError::DimensionMismatch {
-                what: "state node index",
-                expected: self.xs.len(),
-                found: k,
-            });
-        }
-        if x.len() != self.structure.nx {
-            return Err(SqpError::DimensionMismatch {
-                what: "state guess",
-                expected: self.structure.nx,
-                found: x.len(),
-            });
-        }
-        check_finite("state guess", x)?;
-        self.xs[k].as_mut_slice().copy_from_slice(x);
-        Ok(())
+        set_node_guess(&mut self.xs, k, x, ("state node index", "state guess"))
     }
 
     /// Sets the guess of one node's input.
@@ -376,23 +385,7 @@ impl SqpSolver {
     /// # Errors
     /// Index out of range, wrong length or non-finite entries.
     pub fn set_input_guess(&mut self, k: usize, u: &[f64]) -> Result<(), SqpError> {
-        if k >= self.us.len() {
-            return Err(SqpError::DimensionMismatch {
-                what: "input node index",
-                expected: self.us.len(),
-                found: k,
-            });
-        }
-        if u.len() != self.structure.nu {
-            return Err(SqpError::DimensionMismatch {
-                what: "input guess",
-                expected: self.structure.nu,
-                found: u.len(),
-            });
-        }
-        check_finite("input guess", u)?;
-        self.us[k].as_mut_slice().copy_from_slice(u);
-        Ok(())
+        set_node_guess(&mut self.us, k, u, ("input node index", "input guess"))
     }
 
     /// Solves from state `x0` at time `t0`, starting at the current iterate (the initial
