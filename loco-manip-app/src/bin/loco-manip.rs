@@ -1,0 +1,6 @@
+//! The `loco-manip` command line (SCENARIOS.md).
+
+fn main() {
+    eprintln!("loco-manip: not built yet");
+    std::process::exit(1);
+}

@@ -1,0 +1,1 @@
+//! Scenario and push files (SCENARIOS.md): schema, defaults and validation.
