@@ -1,0 +1,104 @@
+//! `H(q)`, `C(q, qdot)` and the robots' wrench (eqs. 1-3, 32-33).
+
+use ocp_core::Scalar;
+
+use crate::robots::ContactSite;
+
+/// Inertial parameters `Psi_I = [m, I_p, m r_Gx, m r_Gy]` of SPEC 3.5, in which `H` and `C` are
+/// linear: mass, yaw inertia about `p`, and the first mass moment in the body frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InertialParams(pub [f64; 4]);
+
+impl InertialParams {
+    /// From mass `m`, yaw inertia about the COM `I_G` and COM offset `r_G` (body frame, from `p`).
+    pub fn from_physical(mass: f64, inertia_com: f64, com: [f64; 2]) -> Self {
+        let r2 = com[0] * com[0] + com[1] * com[1];
+        Self([mass, inertia_com + mass * r2, mass * com[0], mass * com[1]])
+    }
+
+    /// Mass `m`.
+    pub fn mass(&self) -> f64 {
+        self.0[0]
+    }
+
+    /// Yaw inertia about `p`.
+    pub fn inertia_p(&self) -> f64 {
+        self.0[1]
+    }
+
+    /// The COM offset `r_G` in the body frame.
+    pub fn com(&self) -> [f64; 2] {
+        [self.0[2] / self.0[0], self.0[3] / self.0[0]]
+    }
+
+    /// Yaw inertia about the COM, `I_p - m |r_G|^2`; must be positive for `H` to be invertible.
+    pub fn inertia_com(&self) -> f64 {
+        let [m, ip, mx, my] = self.0;
+        ip - (mx * mx + my * my) / m
+    }
+
+    /// Entry-wise sum (nominal plus adapted deviation).
+    pub fn plus(&self, delta: &[f64]) -> Self {
+        let mut p = self.0;
+        for (a, b) in p.iter_mut().zip(delta) {
+            *a += *b;
+        }
+        Self(p)
+    }
+}
+
+/// World-frame first mass moment `m c = R(theta) (m r_G)`.
+#[inline]
+fn mass_moment<D: Scalar>(psi: &InertialParams, theta: D) -> [D; 2] {
+    let (s, c) = (theta.sin(), theta.cos());
+    let [_, _, mx, my] = psi.0;
+    [c * mx - s * my, s * mx + c * my]
+}
+
+/// The mass matrix `H(q)` about `p` (SPEC 3.2).
+pub fn mass_matrix<D: Scalar>(psi: &InertialParams, theta: D) -> [[D; 3]; 3] {
+    let mc = mass_moment(psi, theta);
+    let m = D::from(psi.mass());
+    let zero = D::zero();
+    [
+        [m, zero, -mc[1]],
+        [zero, m, mc[0]],
+        [-mc[1], mc[0], D::from(psi.inertia_p())],
+    ]
+}
+
+/// `C(q, qdot) v` with `C = [[0, 0, -m omega c_x], [0, 0, -m omega c_y], [0, 0, 0]]`.
+pub fn coriolis_times<D: Scalar>(psi: &InertialParams, theta: D, omega: D, v: [D; 3]) -> [D; 3] {
+    let mc = mass_moment(psi, theta);
+    [-(mc[0] * omega * v[2]), -(mc[1] * omega * v[2]), D::zero()]
+}
+
+/// Solves `H(q) a = rhs` in closed form (`H` is positive definite whenever `I_G > 0`).
+pub fn solve_mass_matrix<D: Scalar>(psi: &InertialParams, theta: D, rhs: [D; 3]) -> [D; 3] {
+    let mc = mass_moment(psi, theta);
+    let m = psi.mass();
+    // Rows 1-2 give a_x, a_y in terms of alpha; row 3 then reads I_G alpha = rhs_3 + ...
+    let i_g = D::from(psi.inertia_p()) - (mc[0] * mc[0] + mc[1] * mc[1]) / m;
+    let alpha = (rhs[2] + (mc[1] * rhs[0] - mc[0] * rhs[1]) / m) / i_g;
+    let ax = (rhs[0] + mc[1] * alpha) / m;
+    let ay = (rhs[1] - mc[0] * alpha) / m;
+    [ax, ay, alpha]
+}
+
+/// The wrench `tau = [F_x, F_y, M_p]` of frictionless pushes `f_i n_i` at `r_i = r_io + d_i t_i`
+/// (eqs. 32-33): world-frame force and moment about `p`.
+pub fn robot_wrench<D: Scalar>(theta: D, sites: &[ContactSite], f: &[D], d: &[D]) -> [D; 3] {
+    let (s, c) = (theta.sin(), theta.cos());
+    let mut fb = [D::zero(); 2];
+    let mut moment = D::zero();
+    for (i, site) in sites.iter().enumerate() {
+        let n = site.normal;
+        let rx = d[i] * site.tangent[0] + site.origin[0];
+        let ry = d[i] * site.tangent[1] + site.origin[1];
+        fb[0] += f[i] * n[0];
+        fb[1] += f[i] * n[1];
+        // r x (f n) in the body frame equals the world-frame moment (rotation keeps it).
+        moment += (rx * n[1] - ry * n[0]) * f[i];
+    }
+    [c * fb[0] - s * fb[1], s * fb[0] + c * fb[1], moment]
+}

@@ -1,0 +1,126 @@
+//! Identities of the object model (SPEC 3.2-3.5).
+
+use approx::assert_relative_eq;
+use loco_manip_app::object::*;
+use loco_manip_app::robots::{ContactSite, Face};
+use num_dual::Dual64;
+use rand::{rngs::StdRng, Rng, SeedableRng};
+
+fn random_params(rng: &mut StdRng) -> InertialParams {
+    InertialParams::from_physical(
+        rng.random_range(1.0..20.0),
+        rng.random_range(0.1..2.0),
+        [rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2)],
+    )
+}
+
+fn v3(rng: &mut StdRng) -> [f64; 3] {
+    [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)]
+}
+
+fn coriolis_matrix(psi: &InertialParams, theta: f64, omega: f64) -> [[f64; 3]; 3] {
+    let mut c = [[0.0; 3]; 3];
+    for j in 0..3 {
+        let mut e = [0.0; 3];
+        e[j] = 1.0;
+        let col = coriolis_times(psi, theta, omega, e);
+        for i in 0..3 {
+            c[i][j] = col[i];
+        }
+    }
+    c
+}
+
+#[test]
+fn hdot_minus_two_c_is_skew_symmetric() {
+    let mut rng = StdRng::seed_from_u64(1);
+    for _ in 0..50 {
+        let psi = random_params(&mut rng);
+        let theta = rng.random_range(-3.0..3.0);
+        let omega = rng.random_range(-2.0..2.0);
+        // Hdot = dH/dtheta * omega, by a dual number in theta.
+        let h = mass_matrix(&psi, Dual64::from(theta).derivative());
+        let c = coriolis_matrix(&psi, theta, omega);
+        let mut n = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                n[i][j] = h[i][j].eps * omega - 2.0 * c[i][j];
+            }
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((n[i][j] + n[j][i]).abs() < 1e-12, "N + N^T = {} at ({i},{j})", n[i][j] + n[j][i]);
+            }
+        }
+        // And not trivially: C is not zero for a COM off p.
+        assert!(c[0][2].abs() + c[1][2].abs() > 0.0 || omega == 0.0);
+    }
+}
+
+#[test]
+fn inertial_regressor_reproduces_h_and_c() {
+    let mut rng = StdRng::seed_from_u64(2);
+    for _ in 0..100 {
+        let psi = random_params(&mut rng);
+        let theta = rng.random_range(-3.0..3.0);
+        let omega = rng.random_range(-2.0..2.0);
+        let (vr, ar) = (v3(&mut rng), v3(&mut rng));
+        let h = mass_matrix(&psi, theta);
+        let cv = coriolis_times(&psi, theta, omega, vr);
+        let y = inertial_regressor(theta, omega, vr, ar);
+        for i in 0..3 {
+            let direct: f64 = (0..3).map(|j| h[i][j] * ar[j]).sum::<f64>() + cv[i];
+            let by_regressor: f64 = (0..4).map(|j| y[i][j] * psi.0[j]).sum();
+            assert_relative_eq!(direct, by_regressor, epsilon = 1e-12, max_relative = 1e-12);
+        }
+    }
+}
+
+#[test]
+fn mass_matrix_solve_inverts_h() {
+    let mut rng = StdRng::seed_from_u64(3);
+    for _ in 0..50 {
+        let psi = random_params(&mut rng);
+        let theta = rng.random_range(-3.0..3.0);
+        let a = v3(&mut rng);
+        let h = mass_matrix(&psi, theta);
+        let rhs: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| h[i][j] * a[j]).sum());
+        let back = solve_mass_matrix(&psi, theta, rhs);
+        for i in 0..3 {
+            assert_relative_eq!(back[i], a[i], epsilon = 1e-10);
+        }
+    }
+}
+
+#[test]
+fn wrench_of_known_pushes() {
+    // Unit square footprint 0.5 m; push 10 N on -x at d = 0.1 (point (-0.25, 0.1)), 4 N on -y at d = 0.
+    let site = |face: Face| ContactSite {
+        normal: face.inward_normal(),
+        tangent: face.tangent(),
+        origin: face.centre(0.5, 0.5),
+        standoff: 0.35,
+    };
+    let sites = [site(Face::MinusX), site(Face::MinusY)];
+    let w = robot_wrench(0.0, &sites, &[10.0, 4.0], &[0.1, 0.0]);
+    // Force (10, 4); moment r x F: (-0.25, 0.1) x (10, 0) = -1.0; (0, -0.25) x (0, 4) = 0.
+    assert_relative_eq!(w[0], 10.0, epsilon = 1e-12);
+    assert_relative_eq!(w[1], 4.0, epsilon = 1e-12);
+    assert_relative_eq!(w[2], -1.0, epsilon = 1e-12);
+    // Rotating the object by 90 degrees rotates the force, keeps the moment.
+    let w = robot_wrench(std::f64::consts::FRAC_PI_2, &sites, &[10.0, 4.0], &[0.1, 0.0]);
+    assert_relative_eq!(w[0], -4.0, epsilon = 1e-12);
+    assert_relative_eq!(w[1], 10.0, epsilon = 1e-12);
+    assert_relative_eq!(w[2], -1.0, epsilon = 1e-12);
+}
+
+#[test]
+fn friction_regressor_is_a_smoothed_unit_direction() {
+    let y = friction_regressor([3.0, 4.0, -2.0]);
+    let n = (25.0f64 + FRICTION_SMOOTHING.powi(2)).sqrt();
+    assert_relative_eq!(y[0], 3.0 / n, epsilon = 1e-14);
+    assert_relative_eq!(y[1], 4.0 / n, epsilon = 1e-14);
+    assert!(y[2] < -0.99 && y[2] > -1.0);
+    let y0 = friction_regressor([0.0, 0.0, 0.0]);
+    assert_eq!(y0, [0.0, 0.0, 0.0]);
+}
