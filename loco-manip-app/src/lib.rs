@@ -12,7 +12,9 @@
 #![warn(missing_docs)]
 #![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
+pub mod b1;
 pub mod object;
+pub mod planner;
 pub mod robots;
 pub mod scenario;
 pub mod sim;

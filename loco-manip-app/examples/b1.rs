@@ -1,0 +1,118 @@
+//! B1 of BENCHMARKS.md: solves the planner's OCP from its cold start in both Hessian modes,
+//! times the cold solve and one warm-started real-time iteration, and prints the JSON line.
+//!
+//! `cargo run --release -p loco-manip-app --example b1 [-- gauss-newton|exact]`
+
+use std::time::Instant;
+
+use loco_manip_app::b1::{b1_problem, b1_settings};
+use nalgebra::DVector;
+use ocp_sqp::{HessianMode, SqpSolver};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+struct Result {
+    objective: f64,
+    iterations: usize,
+    status: String,
+    x_final: Vec<f64>,
+    solve_ms: f64,
+    rti_us: f64,
+    clearance: f64,
+}
+
+fn run(mode: HessianMode) -> Result {
+    let x0 = vec![0.0; 8];
+    let mut solver = SqpSolver::new(b1_problem().expect("B1 is well formed"), b1_settings(mode))
+        .expect("B1 settings are valid");
+    let cold_states = vec![DVector::from_vec(x0.clone()); 51];
+    let cold_inputs = vec![DVector::zeros(4); 50];
+    let mut times = Vec::new();
+    let mut report = None;
+    for _ in 0..5 {
+        solver
+            .set_initial_guess(&cold_states, &cold_inputs)
+            .unwrap();
+        let start = Instant::now();
+        let r = solver.solve(0.0, &x0).expect("B1 solves").clone();
+        times.push(start.elapsed().as_secs_f64() * 1e3);
+        report = Some(r);
+    }
+    let report = report.unwrap();
+    let states: Vec<_> = solver.states().to_vec();
+    let inputs: Vec<_> = solver.inputs().to_vec();
+    let clearance = report
+        .constraints
+        .iter()
+        .filter(|c| c.name.contains("cbf"))
+        .map(|c| c.min_value)
+        .fold(f64::INFINITY, f64::min);
+
+    // One real-time iteration from the converged solution shifted by one node.
+    let mut shifted_x: Vec<_> = states[1..].to_vec();
+    shifted_x.push(states[50].clone());
+    let mut shifted_u: Vec<_> = inputs[1..].to_vec();
+    shifted_u.push(inputs[49].clone());
+    let x1 = states[1].as_slice().to_vec();
+    solver.settings_mut().max_iterations = 1;
+    let mut rti = Vec::new();
+    for _ in 0..200 {
+        solver.set_initial_guess(&shifted_x, &shifted_u).unwrap();
+        let start = Instant::now();
+        solver.solve(0.0, &x1).expect("RTI step");
+        rti.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    Result {
+        objective: report.objective,
+        iterations: report.iterations,
+        status: format!("{:?}", report.status),
+        x_final: states[50].as_slice().to_vec(),
+        solve_ms: median(times),
+        rti_us: median(rti),
+        clearance,
+    }
+}
+
+fn main() {
+    let arg = std::env::args().nth(1);
+    let modes: Vec<HessianMode> = match arg.as_deref() {
+        Some("gauss-newton") => vec![HessianMode::GaussNewton],
+        Some("exact") => vec![HessianMode::Exact],
+        None => vec![HessianMode::GaussNewton, HessianMode::Exact],
+        Some(other) => {
+            eprintln!("b1: unknown mode {other:?} (gauss-newton | exact)");
+            std::process::exit(2);
+        }
+    };
+    let mut results = Vec::new();
+    for mode in modes {
+        let r = run(mode);
+        println!(
+            "{mode:?}: {} after {} iterations, objective {:.6}, cold solve {:.2} ms, RTI iteration {:.1} us, least CBF h {:.3}",
+            r.status, r.iterations, r.objective, r.solve_ms, r.rti_us, r.clearance
+        );
+        results.push((mode, r));
+    }
+    // The JSON line reports the mode that converged in fewer iterations (both are printed above).
+    let (mode, best) = results
+        .iter()
+        .min_by_key(|(_, r)| (r.status != "Converged", r.iterations))
+        .unwrap();
+    let hessian = match mode {
+        HessianMode::GaussNewton => "gauss_newton",
+        HessianMode::Exact => "exact",
+    };
+    let json = serde_json::json!({
+        "objective": best.objective,
+        "iterations": best.iterations,
+        "status": best.status,
+        "hessian": hessian,
+        "x_final": best.x_final,
+        "solve_ms": best.solve_ms,
+        "rti_iteration_us": best.rti_us,
+    });
+    println!("{json}");
+}

@@ -1,0 +1,10 @@
+//! The adaptive safety-critical planner (SPEC 3): model, constraints, reference, adaptation.
+
+pub mod config;
+pub mod model;
+pub mod problem;
+pub mod reference;
+
+pub use config::PlannerConfig;
+pub use model::{ClfConstraint, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf};
+pub use problem::{build_problem, PlannerLayout, TermNames};

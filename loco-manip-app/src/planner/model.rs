@@ -1,0 +1,316 @@
+//! The planner's prediction model and its penalised constraints (SPEC 3.4, 3.8), written once
+//! over [`Scalar`] so that `ocp-core` derives them exactly.
+//!
+//! State `x = [x, y, theta, vx, vy, omega, d_1..d_Nr]`, input `u = [f_1..f_Nr, ddot_1..ddot_Nr]`.
+//! The reference state of each stage (`ctx.x_ref`) is `[q_ref, qdot_ref, d_prev*]`; the
+//! parameter vector (`ctx.params`) follows [`ParamLayout`].
+
+use ocp_core::{ConstraintFn, DynamicsFn, Scalar, StageContext};
+
+use crate::object::{
+    coriolis_times, friction_regressor, inertial_regressor, robot_wrench, solve_mass_matrix,
+    InertialParams,
+};
+use crate::robots::ContactSite;
+
+/// Where each value sits in the problem's parameter vector (updated every tick, no rebuild).
+///
+/// `[Psi_hat_I (4), Psi_hat_f (3), t0, then per obstacle (O_x, O_y, V_x, V_y) at t0]`: the
+/// adapted inertial deviation and friction, and each obstacle's position and velocity at `t0`,
+/// from which the model predicts it at constant velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ParamLayout {
+    /// Number of obstacles.
+    pub obstacles: usize,
+}
+
+impl ParamLayout {
+    /// Offset of `Psi_hat_I`.
+    pub const PSI_I: usize = 0;
+    /// Offset of `Psi_hat_f`.
+    pub const PSI_F: usize = 4;
+    /// Offset of `t0`, the time the obstacle data refer to.
+    pub const T0: usize = 7;
+    /// Offset of the first obstacle's data.
+    pub const OBSTACLES: usize = 8;
+
+    /// Length of the parameter vector.
+    pub fn len(&self) -> usize {
+        Self::OBSTACLES + 4 * self.obstacles
+    }
+
+    /// Always false: the vector holds at least the adaptation estimate.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Writes obstacle `j`'s position and velocity at `t0`.
+    pub fn set_obstacle(params: &mut [f64], j: usize, position: [f64; 2], velocity: [f64; 2]) {
+        let o = Self::OBSTACLES + 4 * j;
+        params[o..o + 4].copy_from_slice(&[position[0], position[1], velocity[0], velocity[1]]);
+    }
+
+    /// Obstacle `j`'s predicted position and velocity at time `t` (constant velocity).
+    pub fn obstacle_at(params: &[f64], j: usize, t: f64) -> ([f64; 2], [f64; 2]) {
+        let o = Self::OBSTACLES + 4 * j;
+        let dt = t - params[Self::T0];
+        let v = [params[o + 2], params[o + 3]];
+        ([params[o] + v[0] * dt, params[o + 1] + v[1] * dt], v)
+    }
+}
+
+/// Everything the model, cost-free, knows about the object and the team: nominal inertial
+/// parameters, the contact sites, and the tracking gain `lambda`.
+#[derive(Debug, Clone)]
+pub struct ObjectModel {
+    /// Nominal inertial parameters `Psi_bar`.
+    pub nominal: InertialParams,
+    /// Contact site of each robot.
+    pub sites: Vec<ContactSite>,
+    /// Tracking-error gain `lambda` of `s = qdot_e + lambda q_e`.
+    pub lambda: f64,
+}
+
+/// Tracking quantities of one stage against its reference (SPEC 3.5).
+#[derive(Debug, Clone, Copy)]
+pub struct Tracking<D> {
+    /// `s = qdot_e + lambda q_e`.
+    pub s: [D; 3],
+    /// `qdot_r = qdot_d - lambda q_e`.
+    pub qdot_r: [D; 3],
+    /// `qddot_r = qddot_d - lambda qdot_e` (the stage reference has `qddot_d = 0`).
+    pub qddot_r: [D; 3],
+}
+
+impl ObjectModel {
+    /// Number of robots.
+    pub fn robots(&self) -> usize {
+        self.sites.len()
+    }
+
+    /// State dimension `6 + N_r`.
+    pub fn nx(&self) -> usize {
+        6 + self.sites.len()
+    }
+
+    /// Input dimension `2 N_r`.
+    pub fn nu(&self) -> usize {
+        2 * self.sites.len()
+    }
+
+    /// The prediction's inertial parameters `Psi_bar + Psi_hat_I`.
+    pub fn predicted_inertia(&self, params: &[f64]) -> InertialParams {
+        self.nominal
+            .plus(&params[ParamLayout::PSI_I..ParamLayout::PSI_I + 4])
+    }
+
+    /// `s`, `qdot_r`, `qddot_r` of the stage state against the stage reference.
+    pub fn tracking<D: Scalar>(&self, ctx: &StageContext, x: &[D]) -> Tracking<D> {
+        let r = ctx.x_ref;
+        let qe: [D; 3] = std::array::from_fn(|i| x[i] - r[i]);
+        let qde: [D; 3] = std::array::from_fn(|i| x[3 + i] - r[3 + i]);
+        Tracking {
+            s: std::array::from_fn(|i| qde[i] + qe[i] * self.lambda),
+            qdot_r: std::array::from_fn(|i| -(qe[i] * self.lambda) + r[3 + i]),
+            qddot_r: std::array::from_fn(|i| -(qde[i] * self.lambda)),
+        }
+    }
+
+    /// The robots' wrench `tau(x, u)` about `p`.
+    pub fn wrench<D: Scalar>(&self, x: &[D], u: &[D]) -> [D; 3] {
+        let n = self.sites.len();
+        robot_wrench(x[2], &self.sites, &u[..n], &x[6..6 + n])
+    }
+
+    /// Predicted acceleration (certainty equivalence, SPEC 3.4):
+    /// `H qddot = tau - C qdot - Y_f(qdot_r) Psi_hat_f` with `H`, `C` at `Psi_bar + Psi_hat_I`.
+    pub fn acceleration<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D]) -> [D; 3] {
+        let psi = self.predicted_inertia(ctx.params);
+        let tr = self.tracking(ctx, x);
+        let yf = friction_regressor(tr.qdot_r);
+        let pf = &ctx.params[ParamLayout::PSI_F..ParamLayout::PSI_F + 3];
+        let tau = self.wrench(x, u);
+        let cq = coriolis_times(&psi, x[2], x[5], [x[3], x[4], x[5]]);
+        let rhs: [D; 3] = std::array::from_fn(|i| tau[i] - cq[i] - yf[i] * pf[i]);
+        solve_mass_matrix(&psi, x[2], rhs)
+    }
+}
+
+/// The planner's dynamics `xdot = [qdot, qddot(x, u), ddot]`.
+#[derive(Debug, Clone)]
+pub struct PlannerDynamics(pub ObjectModel);
+
+impl DynamicsFn for PlannerDynamics {
+    fn nx(&self) -> usize {
+        self.0.nx()
+    }
+    fn nu(&self) -> usize {
+        self.0.nu()
+    }
+    fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
+        let n = self.0.robots();
+        let a = self.0.acceleration(ctx, x, u);
+        xdot[..3].copy_from_slice(&x[3..6]);
+        xdot[3..6].copy_from_slice(&a);
+        xdot[6..6 + n].copy_from_slice(&u[n..2 * n]);
+    }
+}
+
+/// The CLF constraint (eq. 44):
+/// `h = s^T [ -tau + H qddot_r + C qdot_r + Y_f Psi_hat_f ] - 1/2 s^T K_D s >= 0`, with `H`, `C`
+/// at the adapted inertia (so `Hbar qddot_r + Cbar qdot_r + Y_I Psi_hat_I` by linearity).
+#[derive(Debug, Clone)]
+pub struct ClfConstraint {
+    /// The shared object model.
+    pub model: ObjectModel,
+    /// `K_D` (diagonal).
+    pub k_d: [f64; 3],
+}
+
+impl ConstraintFn for ClfConstraint {
+    fn nx(&self) -> usize {
+        self.model.nx()
+    }
+    fn nu(&self) -> usize {
+        self.model.nu()
+    }
+    fn nh(&self) -> usize {
+        1
+    }
+    fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        let m = &self.model;
+        let psi = m.predicted_inertia(ctx.params);
+        let tr = m.tracking(ctx, x);
+        let y = inertial_regressor(x[2], x[5], tr.qdot_r, tr.qddot_r);
+        let yf = friction_regressor(tr.qdot_r);
+        let pf = &ctx.params[ParamLayout::PSI_F..ParamLayout::PSI_F + 3];
+        let tau = m.wrench(x, u);
+        let mut value = D::zero();
+        for i in 0..3 {
+            let mut feed = yf[i] * pf[i] - tau[i];
+            for j in 0..4 {
+                feed += y[i][j] * psi.0[j];
+            }
+            value += tr.s[i] * feed - tr.s[i] * tr.s[i] * (0.5 * self.k_d[i]);
+        }
+        h[0] = value;
+    }
+}
+
+/// Distance-type barrier `B = |e| - R` and its time derivatives for a relative position `e`,
+/// velocity `edot` and acceleration `eddot`: returns `(B, Bdot, Bddot)`.
+pub fn distance_barrier<D: Scalar>(
+    e: [D; 2],
+    edot: [D; 2],
+    eddot: [D; 2],
+    radius: f64,
+) -> (D, D, D) {
+    let dist = (e[0] * e[0] + e[1] * e[1]).sqrt();
+    let ee = e[0] * edot[0] + e[1] * edot[1];
+    let b = dist - radius;
+    let bdot = ee / dist;
+    let bddot = (edot[0] * edot[0] + edot[1] * edot[1] + e[0] * eddot[0] + e[1] * eddot[1]) / dist
+        - ee * ee / (dist * dist * dist);
+    (b, bdot, bddot)
+}
+
+/// Object CBFs of relative degree 2 (eqs. 45a, 46a), one per obstacle:
+/// `B = |O_j - p| - R_jm`, `h = Bddot + beta Bdot + alpha B`, `Bddot` through the predicted
+/// `qddot(x, u)` and the obstacle's constant-velocity motion.
+#[derive(Debug, Clone)]
+pub struct ObjectCbf {
+    /// The shared object model.
+    pub model: ObjectModel,
+    /// Barrier radius `R_jm` of each obstacle.
+    pub radii: Vec<f64>,
+    /// `alpha`.
+    pub alpha: f64,
+    /// `beta`.
+    pub beta: f64,
+}
+
+impl ConstraintFn for ObjectCbf {
+    fn nx(&self) -> usize {
+        self.model.nx()
+    }
+    fn nu(&self) -> usize {
+        self.model.nu()
+    }
+    fn nh(&self) -> usize {
+        self.radii.len()
+    }
+    fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        let a = self.model.acceleration(ctx, x, u);
+        for (j, &radius) in self.radii.iter().enumerate() {
+            let (o, v) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
+            let e = [x[0] - o[0], x[1] - o[1]];
+            let edot = [x[3] - v[0], x[4] - v[1]];
+            let (b, bd, bdd) = distance_barrier(e, edot, [a[0], a[1]], radius);
+            h[j] = bdd + bd * self.beta + b * self.alpha;
+        }
+    }
+}
+
+/// Robot CBFs of relative degree 1 (eqs. 45b, 46b), one per robot and obstacle (robot-major):
+/// `B = |O_j - Rc_i| - R_jr`, `h = Bdot + alpha B`, `Rc_i = p + R(theta) (r_i - l_i n_i)`.
+#[derive(Debug, Clone)]
+pub struct RobotCbf {
+    /// The shared object model.
+    pub model: ObjectModel,
+    /// Barrier radius `R_jr` for robot `i` and obstacle `j` at `[i][j]`.
+    pub radii: Vec<Vec<f64>>,
+    /// `alpha`.
+    pub alpha: f64,
+}
+
+impl RobotCbf {
+    /// Robot `i`'s centre `Rc_i` and its velocity.
+    pub fn robot_centre<D: Scalar>(site: &ContactSite, x: &[D], d: D, ddot: D) -> ([D; 2], [D; 2]) {
+        let (s, c) = (x[2].sin(), x[2].cos());
+        let cb = [
+            d * site.tangent[0] + site.origin[0] - site.standoff * site.normal[0],
+            d * site.tangent[1] + site.origin[1] - site.standoff * site.normal[1],
+        ];
+        let cw = [c * cb[0] - s * cb[1], s * cb[0] + c * cb[1]];
+        let tw = [
+            c * site.tangent[0] - s * site.tangent[1],
+            s * site.tangent[0] + c * site.tangent[1],
+        ];
+        let w = x[5];
+        let pos = [x[0] + cw[0], x[1] + cw[1]];
+        let vel = [
+            x[3] - w * cw[1] + tw[0] * ddot,
+            x[4] + w * cw[0] + tw[1] * ddot,
+        ];
+        (pos, vel)
+    }
+}
+
+impl ConstraintFn for RobotCbf {
+    fn nx(&self) -> usize {
+        self.model.nx()
+    }
+    fn nu(&self) -> usize {
+        self.model.nu()
+    }
+    fn nh(&self) -> usize {
+        self.radii.iter().map(Vec::len).sum()
+    }
+    fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        let n = self.model.robots();
+        let mut row = 0;
+        for (i, site) in self.model.sites.iter().enumerate() {
+            let (pos, vel) = Self::robot_centre(site, x, x[6 + i], u[n + i]);
+            for (j, &radius) in self.radii[i].iter().enumerate() {
+                let (o, v) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
+                let e = [pos[0] - o[0], pos[1] - o[1]];
+                let edot = [vel[0] - v[0], vel[1] - v[1]];
+                let dist = (e[0] * e[0] + e[1] * e[1]).sqrt();
+                let b = dist - radius;
+                let bdot = (e[0] * edot[0] + e[1] * edot[1]) / dist;
+                h[row] = bdot + b * self.alpha;
+                row += 1;
+            }
+        }
+    }
+}

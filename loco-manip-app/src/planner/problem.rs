@@ -1,0 +1,149 @@
+//! Assembles the planner's optimal-control problem (SPEC 3.7-3.8) on `ocp-core`.
+
+use nalgebra::DMatrix;
+use ocp_core::{
+    AutoDiff, BoundTarget, BoxConstraint, OcpError, OcpProblem, QuadraticTrackingCost,
+    ReferenceTrajectory, RelaxedBarrier,
+};
+
+use super::config::PlannerConfig;
+use super::model::{ClfConstraint, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf};
+
+/// Names of the problem's terms, for switching them with `TermSet::set_active`.
+pub struct TermNames;
+
+impl TermNames {
+    /// Stage tracking cost (Q, Qd, R).
+    pub const TRACKING: &'static str = "tracking";
+    /// Terminal cost (Qf).
+    pub const TERMINAL: &'static str = "terminal";
+    /// Input and contact-point bounds.
+    pub const BOUNDS: &'static str = "bounds";
+    /// Control Lyapunov function.
+    pub const CLF: &'static str = "clf";
+    /// Object-obstacle barriers.
+    pub const OBJECT_CBF: &'static str = "object_cbf";
+    /// Robot-obstacle barriers.
+    pub const ROBOT_CBF: &'static str = "robot_cbf";
+}
+
+/// The team and the obstacles as the planner sees them.
+#[derive(Debug, Clone)]
+pub struct PlannerLayout {
+    /// Object model with the contact sites.
+    pub model: ObjectModel,
+    /// Barrier radius `R_jm` of each obstacle.
+    pub object_radii: Vec<f64>,
+    /// Barrier radius `R_jr` of obstacle `j` for robot `i`, at `[i][j]`.
+    pub robot_radii: Vec<Vec<f64>>,
+    /// Largest push of each robot (N).
+    pub f_max: Vec<f64>,
+    /// Allowed `[d_lo, d_hi]` of each robot.
+    pub d_range: Vec<[f64; 2]>,
+}
+
+impl PlannerLayout {
+    /// Number of obstacles.
+    pub fn obstacles(&self) -> usize {
+        self.object_radii.len()
+    }
+
+    /// The parameter layout.
+    pub fn params(&self) -> ParamLayout {
+        ParamLayout {
+            obstacles: self.obstacles(),
+        }
+    }
+}
+
+/// The planner's OCP: dynamics (RK4), tracking and terminal costs, and the four penalised
+/// families, each active according to `config` (inactive terms stay in the problem, so a user
+/// can switch them on later). The reference is left constant at zero and the parameters at
+/// zero: the planner fills them every tick.
+///
+/// # Errors
+/// When a weight or penalty parameter is invalid.
+pub fn build_problem(
+    config: &PlannerConfig,
+    layout: &PlannerLayout,
+) -> Result<OcpProblem, OcpError> {
+    let model = &layout.model;
+    let (nx, nu, nr) = (model.nx(), model.nu(), model.robots());
+    let mut problem = OcpProblem::new(AutoDiff(PlannerDynamics(model.clone())));
+
+    let mut qd = config.q.to_vec();
+    qd.extend(std::iter::repeat_n(config.qd, nr));
+    problem.add_stage_cost(
+        TermNames::TRACKING,
+        QuadraticTrackingCost::diagonal(&qd, &vec![config.r; nu])?,
+    )?;
+    let mut qf = config.qf.to_vec();
+    qf.extend(std::iter::repeat_n(0.0, nr));
+    problem.add_terminal_cost(
+        TermNames::TERMINAL,
+        QuadraticTrackingCost::terminal(DMatrix::from_diagonal(&nalgebra::DVector::from_vec(qf)))?,
+    )?;
+
+    let mut bounds = Vec::with_capacity(3 * nr);
+    for i in 0..nr {
+        bounds.push((BoundTarget::Input(i), 0.0, layout.f_max[i]));
+    }
+    for i in 0..nr {
+        bounds.push((
+            BoundTarget::State(6 + i),
+            layout.d_range[i][0],
+            layout.d_range[i][1],
+        ));
+    }
+    for i in 0..nr {
+        bounds.push((BoundTarget::Input(nr + i), -config.v_max, config.v_max));
+    }
+    problem.add_soft_constraint(
+        TermNames::BOUNDS,
+        BoxConstraint::new(nx, nu, &bounds)?,
+        RelaxedBarrier::new(config.bound_rho, config.bound_eps)?,
+    )?;
+    problem.add_soft_constraint(
+        TermNames::CLF,
+        AutoDiff(ClfConstraint {
+            model: model.clone(),
+            k_d: [config.k_d; 3],
+        }),
+        RelaxedBarrier::new(config.clf_rho, config.clf_eps)?,
+    )?;
+    if layout.obstacles() > 0 {
+        problem.add_soft_constraint(
+            TermNames::OBJECT_CBF,
+            AutoDiff(ObjectCbf {
+                model: model.clone(),
+                radii: layout.object_radii.clone(),
+                alpha: config.cbf_alpha,
+                beta: config.cbf_beta,
+            }),
+            RelaxedBarrier::new(config.cbf_rho, config.cbf_eps)?,
+        )?;
+        problem.add_soft_constraint(
+            TermNames::ROBOT_CBF,
+            AutoDiff(RobotCbf {
+                model: model.clone(),
+                radii: layout.robot_radii.clone(),
+                alpha: config.cbf_alpha,
+            }),
+            RelaxedBarrier::new(config.cbf_rho, config.cbf_eps)?,
+        )?;
+        problem
+            .stage_constraints
+            .set_active(TermNames::OBJECT_CBF, config.object_cbf)?;
+        problem
+            .stage_constraints
+            .set_active(TermNames::ROBOT_CBF, config.robot_cbf)?;
+    }
+    problem
+        .stage_constraints
+        .set_active(TermNames::CLF, config.clf)?;
+
+    problem.reference = ReferenceTrajectory::constant(&vec![0.0; nx], &vec![0.0; nu])?;
+    problem.parameters = vec![0.0; layout.params().len()];
+    problem.validate()?;
+    Ok(problem)
+}
