@@ -1,10 +1,13 @@
 //! The adaptive safety-critical planner (SPEC 3): model, constraints, reference, adaptation.
 
+pub mod adaptive;
 pub mod config;
 pub mod model;
 pub mod problem;
 pub mod reference;
+pub mod runtime;
 
 pub use config::PlannerConfig;
 pub use model::{ClfConstraint, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf};
 pub use problem::{build_problem, PlannerLayout, TermNames};
+pub use runtime::{ObstacleObservation, Planner, PlannerSolverSettings, PlannerTick, RobotCommand};

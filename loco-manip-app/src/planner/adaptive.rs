@@ -1,0 +1,136 @@
+//! The adaptive law (eqs. 19-24, SPEC 3.5): `Psi_hat <- Psi_hat - dt (Gamma Y_r^T s + sigma Psi_hat)`,
+//! clamped to physically sensible bounds, frozen while the plan is blocked.
+
+use crate::object::{friction_regressor, inertial_regressor, InertialParams};
+
+/// Standard gravity (m/s^2).
+pub const GRAVITY: f64 = 9.81;
+
+/// Online estimate `Psi_hat = [Psi_hat_I (4), Psi_hat_f (3)]`: the inertial deviation from the
+/// nominal model and the ground-friction magnitudes.
+#[derive(Debug, Clone)]
+pub struct AdaptiveLaw {
+    /// Gains `Gamma` (diagonal), inertial then friction; zero entries switch a parameter off.
+    pub gamma: [f64; 7],
+    /// Leakage `sigma` (1/s).
+    pub sigma: f64,
+    /// Tracking gain `lambda`.
+    pub lambda: f64,
+    /// Nominal inertial parameters `Psi_bar`.
+    pub nominal: InertialParams,
+    lower: [f64; 7],
+    upper: [f64; 7],
+    psi_hat: [f64; 7],
+}
+
+/// The tracking error of one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackingError {
+    /// `s = qdot_e + lambda q_e`.
+    pub s: [f64; 3],
+    /// `q_e = q - q_d`.
+    pub q_e: [f64; 3],
+}
+
+impl AdaptiveLaw {
+    /// A law for an object of nominal parameters `nominal` whose footprint has half extents
+    /// `half` (m); the bounds follow SPEC 3.5.
+    pub fn new(gamma: [f64; 7], sigma: f64, lambda: f64, nominal: InertialParams, half: [f64; 2]) -> Self {
+        let m = nominal.mass();
+        let r_fp = half[0].hypot(half[1]);
+        let m_max = 2.0 * m;
+        let ip = nominal.inertia_p();
+        let mg = m * GRAVITY;
+        let lower = [
+            -0.5 * m,
+            0.2 * ip - ip,
+            -m_max * half[0] - nominal.0[2],
+            -m_max * half[1] - nominal.0[3],
+            0.0,
+            0.0,
+            0.0,
+        ];
+        let upper = [
+            1.0 * m,
+            (m_max * r_fp * r_fp).max(2.0 * ip) - ip,
+            m_max * half[0] - nominal.0[2],
+            m_max * half[1] - nominal.0[3],
+            1.5 * mg,
+            1.5 * mg,
+            1.5 * mg * r_fp,
+        ];
+        Self {
+            gamma,
+            sigma,
+            lambda,
+            nominal,
+            lower,
+            upper,
+            psi_hat: [0.0; 7],
+        }
+    }
+
+    /// The current estimate.
+    pub fn estimate(&self) -> &[f64; 7] {
+        &self.psi_hat
+    }
+
+    /// Tracking error of the measured motion `(q, qdot)` against the desired `(q_d, qdot_d)`.
+    pub fn tracking_error(&self, q: [f64; 3], qdot: [f64; 3], q_d: [f64; 3], qdot_d: [f64; 3]) -> TrackingError {
+        let q_e: [f64; 3] = std::array::from_fn(|i| q[i] - q_d[i]);
+        TrackingError {
+            s: std::array::from_fn(|i| qdot[i] - qdot_d[i] + self.lambda * q_e[i]),
+            q_e,
+        }
+    }
+
+    /// One update over `dt` against the desired motion `(q_d, qdot_d, qddot_d)`; `frozen`
+    /// skips the integration (the plan is blocked). Returns the tracking error.
+    pub fn update(
+        &mut self,
+        dt: f64,
+        q: [f64; 3],
+        qdot: [f64; 3],
+        q_d: [f64; 3],
+        qdot_d: [f64; 3],
+        qddot_d: [f64; 3],
+        frozen: bool,
+    ) -> TrackingError {
+        let err = self.tracking_error(q, qdot, q_d, qdot_d);
+        if frozen {
+            return err;
+        }
+        let qdot_r: [f64; 3] = std::array::from_fn(|i| qdot_d[i] - self.lambda * err.q_e[i]);
+        let qddot_r: [f64; 3] = std::array::from_fn(|i| qddot_d[i] - self.lambda * (qdot[i] - qdot_d[i]));
+        let yi = inertial_regressor(q[2], qdot[2], qdot_r, qddot_r);
+        let yf = friction_regressor(qdot_r);
+        let s = err.s;
+        for j in 0..7 {
+            let yts = if j < 4 {
+                (0..3).map(|i| yi[i][j] * s[i]).sum::<f64>()
+            } else {
+                yf[j - 4] * s[j - 4]
+            };
+            let step = if self.gamma[j] == 0.0 {
+                // Off: hold at zero (no leakage needed).
+                -self.psi_hat[j] / dt
+            } else {
+                self.gamma[j] * yts + self.sigma * self.psi_hat[j]
+            };
+            self.psi_hat[j] = (self.psi_hat[j] - dt * step).clamp(self.lower[j], self.upper[j]);
+        }
+        self.keep_inertia_positive();
+        err
+    }
+
+    /// Keeps `I_G = I_p - |m r_G|^2 / m` above a tenth of the nominal `I_p`.
+    fn keep_inertia_positive(&mut self) {
+        let p = self.nominal.plus(&self.psi_hat[..4]);
+        let floor = 0.1 * self.nominal.inertia_p();
+        if p.inertia_com() < floor {
+            let m = p.mass();
+            let need = (p.0[2] * p.0[2] + p.0[3] * p.0[3]) / m + floor;
+            self.psi_hat[1] = need - self.nominal.inertia_p();
+        }
+    }
+}

@@ -1,0 +1,338 @@
+//! The planner at run time: at each tick it updates the adaptation, the reference and the
+//! obstacle predictions, runs the real-time SQP iterations and hands each robot its command.
+
+use std::time::Duration;
+
+use nalgebra::DVector;
+use ocp_sqp::{HessianMode, Mpc, MpcSettings, Plan, SqpError, SqpSettings, SqpSolver, SqpStatus};
+
+use super::adaptive::AdaptiveLaw;
+use super::config::PlannerConfig;
+use super::model::{ParamLayout, RobotCbf};
+use super::problem::{build_problem, PlannerLayout};
+use super::reference::ReferenceGenerator;
+
+/// What the planner observes of an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObstacleObservation {
+    /// Position (m).
+    pub position: [f64; 2],
+    /// Velocity (m/s), extrapolated constant over the horizon.
+    pub velocity: [f64; 2],
+}
+
+/// One robot's command: the force, its contact point along the face and the point's motion.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RobotCommand {
+    /// Pushing force `f_i >= 0` (N) along the face's inward normal.
+    pub force_n: f64,
+    /// Contact coordinate `d_i` along the face (m).
+    pub d: f64,
+    /// Rate of `d_i` (m/s).
+    pub d_rate: f64,
+    /// Contact point in the world (m).
+    pub contact_world: [f64; 2],
+    /// Contact point's world velocity (m/s), the object's motion included.
+    pub contact_velocity_world: [f64; 2],
+    /// The robot's desired centre `Rc_i` in the world (m).
+    pub robot_centre_world: [f64; 2],
+    /// Desired robot yaw: facing the pushing direction (rad).
+    pub robot_yaw: f64,
+}
+
+/// What one tick did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerTick {
+    /// How the SQP iterations ended.
+    pub status: SqpStatus,
+    /// SQP iterations run.
+    pub iterations: usize,
+    /// Wall time of the whole tick (adaptation, reference, solve).
+    pub solve_time: Duration,
+    /// Whether the solve failed and the previous plan was kept.
+    pub failed: bool,
+    /// Whether the adaptation was frozen (plan blocked at a barrier).
+    pub adaptation_frozen: bool,
+    /// Tracking error `s` of the adaptive law (zero before the first plan).
+    pub s: [f64; 3],
+}
+
+/// Settings of the planner's solver and its first (cold) solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerSolverSettings {
+    /// Hessian approximation of the real-time iterations.
+    pub hessian: HessianMode,
+    /// Iteration limit of the first solve from rest (before the loop starts).
+    pub initial_iterations: usize,
+}
+
+impl Default for PlannerSolverSettings {
+    fn default() -> Self {
+        Self {
+            hessian: HessianMode::GaussNewton,
+            initial_iterations: 200,
+        }
+    }
+}
+
+/// The planner: the OCP in an [`Mpc`] with the adaptive law and the reference generator.
+pub struct Planner {
+    config: PlannerConfig,
+    layout: PlannerLayout,
+    mpc: Mpc,
+    adaptive: AdaptiveLaw,
+    reference: ReferenceGenerator,
+    goal: [f64; 3],
+    tolerance: [f64; 2],
+    initial_iterations: usize,
+    nodes: usize,
+    d_prev: Vec<f64>,
+    x0: Vec<f64>,
+    scratch: Vec<f64>,
+    commands: Vec<RobotCommand>,
+}
+
+impl Planner {
+    /// A planner for the team and obstacles of `layout`, steering to `goal` (x, y, yaw) with the
+    /// goal tolerances `[m, rad]`; `half` is half the object's footprint (for the adaptation
+    /// bounds).
+    ///
+    /// # Errors
+    /// When the configuration makes an invalid problem or invalid solver settings.
+    pub fn new(
+        config: PlannerConfig,
+        layout: PlannerLayout,
+        goal: [f64; 3],
+        tolerance: [f64; 2],
+        half: [f64; 2],
+        solver_settings: PlannerSolverSettings,
+    ) -> Result<Self, SqpError> {
+        let problem = build_problem(&config, &layout).map_err(SqpError::Problem)?;
+        let nodes = config.horizon_nodes();
+        let settings = SqpSettings::default()
+            .with_horizon(nodes, config.dt_s)
+            .with_hessian(solver_settings.hessian);
+        let solver = SqpSolver::new(problem, settings)?;
+        let mpc = Mpc::new(
+            solver,
+            MpcSettings {
+                iterations_per_tick: config.sqp_iterations_per_tick,
+            },
+        );
+        let on = |flag: bool| if flag && config.adaptive { 1.0 } else { 0.0 };
+        let gi = on(config.adapt_inertial);
+        let gf = on(config.adapt_friction);
+        let gamma = [
+            config.gamma_i[0] * gi,
+            config.gamma_i[1] * gi,
+            config.gamma_i[2] * gi,
+            config.gamma_i[3] * gi,
+            config.gamma_f[0] * gf,
+            config.gamma_f[1] * gf,
+            config.gamma_f[2] * gf,
+        ];
+        let adaptive = AdaptiveLaw::new(gamma, config.sigma, config.lambda, layout.model.nominal, half);
+        let nr = layout.model.robots();
+        Ok(Self {
+            reference: ReferenceGenerator::new(config.v_avg, config.omega_avg),
+            adaptive,
+            goal,
+            tolerance,
+            initial_iterations: solver_settings.initial_iterations,
+            nodes,
+            d_prev: vec![0.0; (nodes + 1) * nr],
+            x0: vec![0.0; layout.model.nx()],
+            scratch: vec![0.0; layout.model.nx()],
+            commands: vec![RobotCommand::default(); nr],
+            config,
+            layout,
+            mpc,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.config
+    }
+
+    /// The team and obstacle layout.
+    pub fn layout(&self) -> &PlannerLayout {
+        &self.layout
+    }
+
+    /// The current plan.
+    pub fn plan(&self) -> &Plan {
+        self.mpc.plan()
+    }
+
+    /// The MPC (solver, problem, last report).
+    pub fn mpc(&self) -> &Mpc {
+        &self.mpc
+    }
+
+    /// The adaptation estimate `[Psi_hat_I, Psi_hat_f]`.
+    pub fn estimate(&self) -> &[f64; 7] {
+        self.adaptive.estimate()
+    }
+
+    /// The commands of the last tick, one per robot.
+    pub fn commands(&self) -> &[RobotCommand] {
+        &self.commands
+    }
+
+    /// The goal pose.
+    pub fn goal(&self) -> [f64; 3] {
+        self.goal
+    }
+
+    /// One tick at time `t` from the measured object state `(q, qdot)` and the obstacles.
+    ///
+    /// # Errors
+    /// Misuse only (non-finite measurements, wrong number of obstacles); a failed solve is
+    /// reported in the tick and the previous plan kept.
+    pub fn tick(
+        &mut self,
+        t: f64,
+        q: [f64; 3],
+        qdot: [f64; 3],
+        obstacles: &[ObstacleObservation],
+    ) -> Result<PlannerTick, SqpError> {
+        let start = std::time::Instant::now();
+        let nr = self.layout.model.robots();
+        let nx = self.layout.model.nx();
+        if obstacles.len() != self.layout.obstacles() {
+            return Err(SqpError::DimensionMismatch {
+                what: "obstacle observations",
+                expected: self.layout.obstacles(),
+                found: obstacles.len(),
+            });
+        }
+        let has_plan = self.mpc.has_plan();
+
+        // Adaptive law against the previous plan's motion at this time.
+        let mut frozen = false;
+        let mut s = [0.0; 3];
+        if has_plan {
+            let plan = self.mpc.plan();
+            plan.state_at(t, &mut self.scratch);
+            let q_d = [self.scratch[0], self.scratch[1], self.scratch[2]];
+            let qdot_d = [self.scratch[3], self.scratch[4], self.scratch[5]];
+            let (k, _) = node_of(plan, t);
+            let a = &plan.states[k.min(self.nodes - 1)];
+            let b = &plan.states[(k + 1).min(self.nodes)];
+            let qddot_d: [f64; 3] = std::array::from_fn(|i| (b[3 + i] - a[3 + i]) / plan.dt);
+            frozen = self.plan_blocked(q);
+            let dt = 1.0 / self.config.rate_hz;
+            s = self.adaptive.update(dt, q, qdot, q_d, qdot_d, qddot_d, frozen).s;
+            // d and its reference from the previous plan.
+            for k in 0..=self.nodes {
+                plan.state_at(t + k as f64 * self.config.dt_s, &mut self.scratch);
+                self.d_prev[k * nr..(k + 1) * nr].copy_from_slice(&self.scratch[6..6 + nr]);
+            }
+        }
+        self.x0[..3].copy_from_slice(&q);
+        self.x0[3..6].copy_from_slice(&qdot);
+        self.x0[6..].copy_from_slice(&self.d_prev[..nr]);
+
+        // Reference, parameters.
+        let (times, states) = self.reference.fill(t, self.config.dt_s, self.nodes, q, self.goal, &self.d_prev);
+        let solver = self.mpc.solver_mut();
+        let problem = solver.problem_mut();
+        problem.reference.set(times, states, &[]).map_err(SqpError::Problem)?;
+        let params = &mut problem.parameters;
+        params[..7].copy_from_slice(self.adaptive.estimate());
+        params[ParamLayout::T0] = t;
+        for (j, o) in obstacles.iter().enumerate() {
+            ParamLayout::set_obstacle(params, j, o.position, o.velocity);
+        }
+
+        // The first tick solves from rest to convergence (the loop starts from a plan).
+        let (status, iterations, failed) = if has_plan {
+            let tick = self.mpc.tick(t, &self.x0)?;
+            (tick.status, tick.iterations, tick.kept_previous_plan)
+        } else {
+            let solver = self.mpc.solver_mut();
+            let states = vec![DVector::from_column_slice(&self.x0); self.nodes + 1];
+            let inputs = vec![DVector::zeros(2 * nr); self.nodes];
+            solver.set_initial_guess(&states, &inputs)?;
+            let per_tick = self.config.sqp_iterations_per_tick;
+            self.mpc.settings_mut().iterations_per_tick = self.initial_iterations;
+            let tick = self.mpc.tick(t, &self.x0);
+            self.mpc.settings_mut().iterations_per_tick = per_tick;
+            let tick = tick?;
+            (tick.status, tick.iterations, tick.kept_previous_plan)
+        };
+        self.update_commands(t, nx);
+        Ok(PlannerTick {
+            status,
+            iterations,
+            solve_time: start.elapsed(),
+            failed,
+            adaptation_frozen: frozen,
+            s,
+        })
+    }
+
+    /// The plan is blocked when it barely moves the object over its first second while the
+    /// object sits near an obstacle's barrier and outside the goal tolerance.
+    fn plan_blocked(&self, q: [f64; 3]) -> bool {
+        let plan = self.mpc.plan();
+        let steps = ((1.0 / plan.dt).round() as usize).min(plan.states.len() - 1);
+        let speed = plan.states[..=steps]
+            .iter()
+            .map(|x| x[3].hypot(x[4]))
+            .fold(0.0, f64::max);
+        let at_goal = (q[0] - self.goal[0]).hypot(q[1] - self.goal[1]) <= self.tolerance[0];
+        let params = &self.mpc.solver().problem().parameters;
+        let near_barrier = (0..self.layout.obstacles()).any(|j| {
+            let o = &params[ParamLayout::OBSTACLES + 4 * j..];
+            (q[0] - o[0]).hypot(q[1] - o[1]) - self.layout.object_radii[j] < 0.3
+        });
+        speed < 0.05 && near_barrier && !at_goal
+    }
+
+    fn update_commands(&mut self, t: f64, nx: usize) {
+        let nr = self.layout.model.robots();
+        let plan = self.mpc.plan();
+        let mut x = vec![0.0; nx];
+        let mut u = vec![0.0; 2 * nr];
+        plan.state_at(t, &mut x);
+        plan.input_at(t, &mut u);
+        for (i, site) in self.layout.model.sites.iter().enumerate() {
+            let cmd = command_for(site, &x, i, u[i], u[nr + i]);
+            self.commands[i] = cmd;
+        }
+    }
+}
+
+/// A robot's command from the planned state `x` and its input.
+pub fn command_for(
+    site: &crate::robots::ContactSite,
+    x: &[f64],
+    i: usize,
+    force: f64,
+    d_rate: f64,
+) -> RobotCommand {
+    let d = x[6 + i];
+    let (s, c) = x[2].sin_cos();
+    let r = site.point(d);
+    let rw = [c * r[0] - s * r[1], s * r[0] + c * r[1]];
+    let tw = [c * site.tangent[0] - s * site.tangent[1], s * site.tangent[0] + c * site.tangent[1]];
+    let w = x[5];
+    let (centre, _) = RobotCbf::robot_centre(site, x, d, d_rate);
+    let nw = [c * site.normal[0] - s * site.normal[1], s * site.normal[0] + c * site.normal[1]];
+    RobotCommand {
+        force_n: force.max(0.0),
+        d,
+        d_rate,
+        contact_world: [x[0] + rw[0], x[1] + rw[1]],
+        contact_velocity_world: [x[3] - w * rw[1] + tw[0] * d_rate, x[4] + w * rw[0] + tw[1] * d_rate],
+        robot_centre_world: centre,
+        robot_yaw: nw[1].atan2(nw[0]),
+    }
+}
+
+fn node_of(plan: &Plan, t: f64) -> (usize, f64) {
+    let s = ((t - plan.t0) / plan.dt).max(0.0);
+    (s.floor() as usize, s - s.floor())
+}

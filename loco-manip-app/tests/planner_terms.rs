@@ -1,0 +1,176 @@
+//! The planner's CLF and CBFs: values against finite differences of `V` and `B` along simulated
+//! trajectories, and their automatic derivatives against finite differences.
+
+use loco_manip_app::b1::b1_layout;
+use loco_manip_app::planner::*;
+use ocp_core::testing::check_constraint;
+use ocp_core::{AutoDiff, ConstraintFn, DynamicsFn, StageContext};
+
+fn params_with_obstacle(layout: &PlannerLayout, pos: [f64; 2], vel: [f64; 2], friction: [f64; 3]) -> Vec<f64> {
+    let mut p = vec![0.0; layout.params().len()];
+    p[4..7].copy_from_slice(&friction);
+    for j in 0..layout.obstacles() {
+        ParamLayout::set_obstacle(&mut p, j, [pos[0] + 3.0 * j as f64, pos[1]], vel);
+    }
+    p
+}
+
+/// RK4 of the planner dynamics with a time-varying reference `[q0 + v t, v, 0]`.
+fn simulate(model: &ObjectModel, params: &[f64], x0: &[f64], u: &[f64], xref: impl Fn(f64) -> Vec<f64>, h: f64, steps: usize) -> Vec<Vec<f64>> {
+    let dynamics = PlannerDynamics(model.clone());
+    let nx = x0.len();
+    let mut xs = vec![x0.to_vec()];
+    let mut x = x0.to_vec();
+    for k in 0..steps {
+        let t = k as f64 * h;
+        let f = |t: f64, x: &[f64]| {
+            let r = xref(t);
+            let ctx = StageContext { t, k: 0, dt: h, params, x_ref: &r, u_ref: &[] };
+            let mut out = vec![0.0; nx];
+            dynamics.flow(&ctx, x, u, &mut out);
+            out
+        };
+        let k1 = f(t, &x);
+        let x2: Vec<f64> = (0..nx).map(|i| x[i] + 0.5 * h * k1[i]).collect();
+        let k2 = f(t + 0.5 * h, &x2);
+        let x3: Vec<f64> = (0..nx).map(|i| x[i] + 0.5 * h * k2[i]).collect();
+        let k3 = f(t + 0.5 * h, &x3);
+        let x4: Vec<f64> = (0..nx).map(|i| x[i] + h * k3[i]).collect();
+        let k4 = f(t + h, &x4);
+        for i in 0..nx {
+            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        xs.push(x.clone());
+    }
+    xs
+}
+
+const X0: [f64; 8] = [0.3, -0.2, 0.4, 0.5, 0.3, 0.6, 0.05, -0.1];
+const U: [f64; 4] = [30.0, 20.0, 0.2, -0.3];
+
+#[test]
+fn object_cbf_matches_derivatives_of_b_along_a_trajectory() {
+    let layout = b1_layout();
+    let model = layout.model.clone();
+    let (o0, ov) = ([2.0, 1.5], [-0.3, 0.2]);
+    let params = params_with_obstacle(&layout, o0, ov, [5.0, 4.0, 1.0]);
+    let xref = |t: f64| vec![0.1 * t, 0.1 * t, 0.0, 0.1, 0.1, 0.0, 0.0, 0.0];
+    let h = 1e-3;
+    let xs = simulate(&model, &params, &X0, &U, xref, h, 400);
+    let (alpha, beta) = (4.0, 3.0);
+    let cbf = ObjectCbf { model: model.clone(), radii: vec![1.0, 1.0], alpha, beta };
+    let b = |k: usize| {
+        let t = k as f64 * h;
+        let o = [o0[0] + ov[0] * t, o0[1] + ov[1] * t];
+        (xs[k][0] - o[0]).hypot(xs[k][1] - o[1]) - 1.0
+    };
+    for k in [50, 150, 300] {
+        let t = k as f64 * h;
+        let bdot = (b(k + 1) - b(k - 1)) / (2.0 * h);
+        let bddot = (b(k + 1) - 2.0 * b(k) + b(k - 1)) / (h * h);
+        let r = xref(t);
+        let ctx = StageContext { t, k: 0, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+        let mut hv = [0.0; 2];
+        cbf.constraint(&ctx, &xs[k], &U, &mut hv);
+        let expected = bddot + beta * bdot + alpha * b(k);
+        assert!((hv[0] - expected).abs() < 1e-4 * (1.0 + expected.abs()), "k={k}: h {} vs FD {expected}", hv[0]);
+        // And the barrier is not trivially satisfied: B changes along the path.
+        assert!(bdot.abs() > 1e-3);
+    }
+}
+
+#[test]
+fn robot_cbf_matches_derivative_of_b_along_a_trajectory() {
+    let layout = b1_layout();
+    let model = layout.model.clone();
+    let (o0, ov) = ([1.0, -1.2], [0.2, 0.4]);
+    let params = params_with_obstacle(&layout, o0, ov, [0.0; 3]);
+    let xref = |_t: f64| vec![0.0; 8];
+    let h = 1e-3;
+    let xs = simulate(&model, &params, &X0, &U, xref, h, 300);
+    let alpha = 4.0;
+    let cbf = RobotCbf { model: model.clone(), radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]], alpha };
+    for k in [40, 120, 250] {
+        let t = k as f64 * h;
+        let b = |k: usize, i: usize| {
+            let t = k as f64 * h;
+            let (c, _) = RobotCbf::robot_centre(&model.sites[i], &xs[k], xs[k][6 + i], U[2 + i]);
+            let o = [o0[0] + ov[0] * t, o0[1] + ov[1] * t];
+            (c[0] - o[0]).hypot(c[1] - o[1]) - 0.9
+        };
+        let r = xref(t);
+        let ctx = StageContext { t, k: 0, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+        let mut hv = [0.0; 4];
+        cbf.constraint(&ctx, &xs[k], &U, &mut hv);
+        for i in 0..2 {
+            let bdot = (b(k + 1, i) - b(k - 1, i)) / (2.0 * h);
+            let expected = bdot + alpha * b(k, i);
+            // Robot-major rows: robot i, obstacle 0.
+            assert!((hv[2 * i] - expected).abs() < 1e-5 * (1.0 + expected.abs()), "robot {i}: {} vs {expected}", hv[2 * i]);
+        }
+    }
+}
+
+#[test]
+fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
+    // With the prediction model as the truth, V = 1/2 s' H s satisfies
+    // Vdot = -h_clf - 1/2 s' K_D s exactly (the skew-symmetry of Hdot - 2C).
+    let layout = b1_layout();
+    let mut model = layout.model.clone();
+    model.nominal = loco_manip_app::object::InertialParams::from_physical(6.0, 0.6, [0.05, -0.08]);
+    let params = params_with_obstacle(&layout, [9.0, 9.0], [0.0, 0.0], [6.0, 3.0, 1.5]);
+    let v = [0.2, -0.1, 0.3];
+    let q0 = [0.1, 0.05, 0.2];
+    let xref = move |t: f64| vec![q0[0] + v[0] * t, q0[1] + v[1] * t, q0[2] + v[2] * t, v[0], v[1], v[2], 0.0, 0.0];
+    let h = 1e-3;
+    let xs = simulate(&model, &params, &X0, &U, xref, h, 300);
+    let k_d = [3.0, 2.0, 1.0];
+    let clf = ClfConstraint { model: model.clone(), k_d };
+    let lyapunov = |k: usize| {
+        let t = k as f64 * h;
+        let r = xref(t);
+        let ctx = StageContext { t, k: 0, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+        let s = model.tracking(&ctx, &xs[k]).s;
+        let hm = loco_manip_app::object::mass_matrix(&model.nominal, xs[k][2]);
+        let mut value = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                value += 0.5 * s[i] * hm[i][j] * s[j];
+            }
+        }
+        (value, s)
+    };
+    for k in [30, 150, 280] {
+        let t = k as f64 * h;
+        let vdot = (lyapunov(k + 1).0 - lyapunov(k - 1).0) / (2.0 * h);
+        let s = lyapunov(k).1;
+        let decay: f64 = (0..3).map(|i| 0.5 * k_d[i] * s[i] * s[i]).sum();
+        let r = xref(t);
+        let ctx = StageContext { t, k: 0, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+        let mut hv = [0.0];
+        clf.constraint(&ctx, &xs[k], &U, &mut hv);
+        let expected = -vdot - decay;
+        assert!((hv[0] - expected).abs() < 1e-4 * (1.0 + expected.abs()), "k={k}: h_clf {} vs -Vdot - decay {expected}", hv[0]);
+    }
+}
+
+#[test]
+fn automatic_derivatives_of_every_term_match_finite_differences() {
+    let layout = b1_layout();
+    let model = layout.model.clone();
+    let params = params_with_obstacle(&layout, [2.0, 1.5], [-0.3, 0.2], [5.0, 4.0, 1.0]);
+    let r = vec![0.2, 0.1, 0.05, 0.3, 0.3, 0.0, 0.02, -0.01];
+    let ctx = StageContext { t: 0.7, k: 3, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+    let clf = AutoDiff(ClfConstraint { model: model.clone(), k_d: [3.0; 3] });
+    let ocbf = AutoDiff(ObjectCbf { model: model.clone(), radii: vec![1.0, 1.0], alpha: 4.0, beta: 4.0 });
+    let rcbf = AutoDiff(RobotCbf { model: model.clone(), radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]], alpha: 4.0 });
+    let dynamics = AutoDiff(PlannerDynamics(model.clone()));
+    for (name, check) in [
+        ("clf", check_constraint(&clf, &ctx, &X0, &U, &[1.0])),
+        ("object_cbf", check_constraint(&ocbf, &ctx, &X0, &U, &[0.7, 1.3])),
+        ("robot_cbf", check_constraint(&rcbf, &ctx, &X0, &U, &[0.5, 1.0, 1.5, 2.0])),
+        ("dynamics", ocp_core::testing::check_flow_jacobian(&dynamics, &ctx, &X0, &U)),
+    ] {
+        assert!(check.passed(1e-5), "{name}: {check:?}");
+    }
+}
