@@ -1,1 +1,568 @@
 //! Scenario and push files (SCENARIOS.md): schema, defaults and validation.
+//!
+//! [`load_scenario`] reads a scenario file into a validated [`Scenario`]; any unknown key, wrong
+//! type, missing required key, non-finite number or physically impossible value is a
+//! [`ScenarioError`] naming the file, the dotted key (`robots[1].d_range_m`, `object.mass_kg`)
+//! and the reason, with the line in the file. Nothing here panics on any input.
+//! [`Scenario::warnings`] lists set-ups that are valid but cannot work (the `check` command).
+//!
+//! # Defaults of optional keys
+//!
+//! Top level: `fidelity = "full"`, `seed = 0`, `goal_tolerance_m = 0.1`,
+//! `goal_tolerance_rad = 0.1`. `[object]`: `com_offset_m = [0, 0]`, `inertia_kgm2` = uniform
+//! box `m (l^2 + w^2) / 12`, `pressure = "balanced"`. `[[robots]]`: `offset_m = 0`,
+//! `d_range_m` = the whole face seen from the origin, `[-h - offset, h - offset]` with `h` half
+//! the face's extent, `foot_friction = 0.8`. `[[obstacles]]`: `motion = "static"`.
+//! `[planner]`: the preset ([`PlannerSettings`]).
+//!
+//! # The `[sim]` table (optional, in scenario and push files)
+//!
+//! ```toml
+//! [sim]
+//! physics_dt_s = 0.001            # physics step (s), > 0 and <= 0.01
+//! friction_grid = 20              # cells along each side of the footprint for the
+//!                                 # distributed ground friction (1..=200)
+//! position_noise_std_m = 0.0      # std dev of the noise on the estimated x, y (m)
+//! yaw_noise_std_rad = 0.0         # ... on the estimated yaw (rad)
+//! velocity_noise_std_mps = 0.0    # ... on the estimated vx, vy (m/s)
+//! omega_noise_std_radps = 0.0     # ... on the estimated yaw rate (rad/s)
+//! ```
+//!
+//! # Obstacle motion
+//!
+//! `sinusoid`: `position + amplitude_m * sin(2 pi t / period_s)`. `waypoints`: `points` are
+//! world positions (m); the obstacle starts at `position`, walks the polyline
+//! `position, points[0], points[1], ...` at `speed_mps`, and then stops at the last point or,
+//! with `loop = true` (default false), walks back to `position` and repeats (the same reading
+//! as `crate::sim::obstacles`).
+//! See [`ObstacleSpec::position_at`].
+
+mod demo;
+mod settings;
+mod toml_doc;
+mod validate;
+mod warnings;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::robots::{ContactSite, Face, RobotKind, RobotModel};
+use crate::sim::geometry::Rect;
+
+pub use demo::DEMO_SCENARIO;
+pub use settings::{ConstraintFamily, PlannerSection, PlannerSettings, Preset};
+
+/// A bad scenario or push file: which file, which key (dotted path) and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}: {key}: {reason}", file.display())]
+pub struct ScenarioError {
+    /// The file (or the label given to [`parse_scenario_str`]).
+    pub file: PathBuf,
+    /// Dotted key path such as `robots[1].d_range_m`; `(file)` or `(toml syntax)` when the
+    /// problem is not one key's.
+    pub key: String,
+    /// What is wrong, with the line in the file where known.
+    pub reason: String,
+}
+
+/// Which simulator fidelity runs the scenario (SPEC 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fidelity {
+    /// The planner's forces act on the object directly at the planned contact points.
+    Ideal,
+    /// Single-rigid-body robots with their own MPCs push through compliant contacts.
+    #[default]
+    Full,
+}
+
+/// The ground pressure distribution under the object (SPEC 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pressure {
+    /// Linear over the footprint, centred under the COM, shifted by the friction's moment.
+    #[default]
+    Balanced,
+    /// Uniform over the footprint.
+    Uniform,
+    /// Four equal corner loads.
+    Corners,
+}
+
+/// The object: true physical parameters (the simulator's, unknown to the planner), start, goal.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectSpec {
+    /// Box length (body x), width (body y), height (m).
+    pub size_m: [f64; 3],
+    /// True mass (kg).
+    pub mass_kg: f64,
+    /// True COM in the body frame from the footprint centre `p` (m).
+    pub com_offset_m: [f64; 2],
+    /// True yaw inertia about the COM, `I_G` (kg m^2); uniform box when the file omits it.
+    pub inertia_kgm2: f64,
+    /// Coulomb friction coefficient between the object and the ground.
+    pub ground_friction: f64,
+    /// Start pose `[x, y, yaw]` of `p` (m, m, rad).
+    pub start: [f64; 3],
+    /// Goal pose `[x, y, yaw]`; in a push file without a goal, equal to `start`.
+    pub goal: [f64; 3],
+    /// Ground pressure distribution.
+    pub pressure: Pressure,
+}
+
+impl ObjectSpec {
+    /// Footprint length (body x).
+    pub fn length(&self) -> f64 {
+        self.size_m[0]
+    }
+
+    /// Footprint width (body y).
+    pub fn width(&self) -> f64 {
+        self.size_m[1]
+    }
+
+    /// Radius of the circle about `p` that encloses the footprint.
+    pub fn enclosing_radius(&self) -> f64 {
+        0.5 * self.size_m[0].hypot(self.size_m[1])
+    }
+
+    /// Yaw inertia about `p`: `I_G + m |r_G|^2`.
+    pub fn inertia_about_p(&self) -> f64 {
+        let [cx, cy] = self.com_offset_m;
+        self.inertia_kgm2 + self.mass_kg * (cx * cx + cy * cy)
+    }
+
+    /// Uniform-box yaw inertia about the COM, `m (l^2 + w^2) / 12`.
+    pub fn uniform_box_inertia(mass_kg: f64, length: f64, width: f64) -> f64 {
+        mass_kg * (length * length + width * width) / 12.0
+    }
+
+    /// The footprint rectangle at `pose = [x, y, yaw]`.
+    pub fn footprint_at(&self, pose: [f64; 3]) -> Rect {
+        Rect {
+            centre: [pose[0], pose[1]],
+            yaw: pose[2],
+            half: [0.5 * self.size_m[0], 0.5 * self.size_m[1]],
+        }
+    }
+}
+
+/// One robot on the object.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RobotSpec {
+    /// Robot model.
+    pub model: RobotKind,
+    /// Face it stands at; it pushes along the face's inward normal.
+    pub face: Face,
+    /// Contact origin `r_io` along the face from the face centre, along `t_i` (m).
+    pub offset_m: f64,
+    /// Allowed `d_i` relative to the origin, `[lo, hi]` with `lo < hi` (m).
+    pub d_range_m: [f64; 2],
+    /// True friction between this robot's feet and the ground.
+    pub foot_friction: f64,
+}
+
+impl RobotSpec {
+    /// The model's physical data.
+    pub fn model_data(&self) -> RobotModel {
+        RobotModel::of(self.model)
+    }
+
+    /// The contact site on an object of footprint `length` x `width`.
+    pub fn contact_site(&self, length: f64, width: f64) -> ContactSite {
+        let c = self.face.centre(length, width);
+        let t = self.face.tangent();
+        ContactSite {
+            normal: self.face.inward_normal(),
+            tangent: t,
+            origin: [c[0] + self.offset_m * t[0], c[1] + self.offset_m * t[1]],
+            standoff: self.model_data().push_offset_m,
+        }
+    }
+}
+
+/// How an obstacle moves (see the module documentation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum ObstacleMotion {
+    /// It stays at its position.
+    Static,
+    /// `position + amplitude_m * sin(2 pi t / period_s)`.
+    Sinusoid {
+        /// Amplitude along x and y (m).
+        amplitude_m: [f64; 2],
+        /// Period (s), > 0.
+        period_s: f64,
+    },
+    /// A polyline from the position through world points at constant speed.
+    Waypoints {
+        /// World points visited after `position` (m), at least one.
+        points: Vec<[f64; 2]>,
+        /// Walking speed (m/s), > 0.
+        speed_mps: f64,
+        /// Walk back to the start and repeat instead of stopping at the last point.
+        #[serde(default, rename = "loop")]
+        looping: bool,
+    },
+}
+
+/// One cylindrical obstacle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Start position (m).
+    pub position: [f64; 2],
+    /// Physical radius of the cylinder (m).
+    pub radius_m: f64,
+    /// Motion; static when the file omits it.
+    #[serde(default = "static_motion")]
+    pub motion: ObstacleMotion,
+}
+
+fn static_motion() -> ObstacleMotion {
+    ObstacleMotion::Static
+}
+
+impl ObstacleSpec {
+    /// Whether the obstacle never moves.
+    pub fn is_static(&self) -> bool {
+        match &self.motion {
+            ObstacleMotion::Static => true,
+            ObstacleMotion::Sinusoid { amplitude_m, .. } => amplitude_m == &[0.0, 0.0],
+            ObstacleMotion::Waypoints { points, .. } => points.iter().all(|p| p == &self.position),
+        }
+    }
+
+    /// Position and velocity at time `t` (s).
+    pub fn state_at(&self, t: f64) -> ([f64; 2], [f64; 2]) {
+        let p0 = self.position;
+        match &self.motion {
+            ObstacleMotion::Static => (p0, [0.0, 0.0]),
+            ObstacleMotion::Sinusoid {
+                amplitude_m,
+                period_s,
+            } => {
+                let w = 2.0 * std::f64::consts::PI / period_s;
+                let (s, c) = (w * t).sin_cos();
+                (
+                    [p0[0] + amplitude_m[0] * s, p0[1] + amplitude_m[1] * s],
+                    [amplitude_m[0] * w * c, amplitude_m[1] * w * c],
+                )
+            }
+            ObstacleMotion::Waypoints {
+                points,
+                speed_mps,
+                looping,
+            } => {
+                let mut verts = vec![p0];
+                verts.extend(points.iter().copied());
+                if *looping {
+                    verts.push(p0);
+                }
+                let seg_len = |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]).hypot(b[1] - a[1]);
+                let total: f64 = verts.windows(2).map(|w| seg_len(w[0], w[1])).sum();
+                if total <= 0.0 || t.is_nan() || t <= 0.0 {
+                    return (p0, [0.0, 0.0]);
+                }
+                let mut s = speed_mps * t;
+                if *looping {
+                    s %= total;
+                } else if s >= total {
+                    return (*verts.last().unwrap_or(&p0), [0.0, 0.0]);
+                }
+                for w in verts.windows(2) {
+                    let l = seg_len(w[0], w[1]);
+                    if l <= 0.0 {
+                        continue;
+                    }
+                    if s <= l {
+                        let u = [(w[1][0] - w[0][0]) / l, (w[1][1] - w[0][1]) / l];
+                        return (
+                            [w[0][0] + s * u[0], w[0][1] + s * u[1]],
+                            [speed_mps * u[0], speed_mps * u[1]],
+                        );
+                    }
+                    s -= l;
+                }
+                (*verts.last().unwrap_or(&p0), [0.0, 0.0])
+            }
+        }
+    }
+
+    /// Position at time `t` (s).
+    pub fn position_at(&self, t: f64) -> [f64; 2] {
+        self.state_at(t).0
+    }
+
+    /// Velocity at time `t` (s).
+    pub fn velocity_at(&self, t: f64) -> [f64; 2] {
+        self.state_at(t).1
+    }
+}
+
+/// Optional simulator settings, the `[sim]` table (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimSettings {
+    /// Physics step (s).
+    pub physics_dt_s: f64,
+    /// Cells along each side of the footprint for the distributed ground friction.
+    pub friction_grid: usize,
+    /// Std dev of the noise on the estimated position (m).
+    pub position_noise_std_m: f64,
+    /// Std dev of the noise on the estimated yaw (rad).
+    pub yaw_noise_std_rad: f64,
+    /// Std dev of the noise on the estimated linear velocity (m/s).
+    pub velocity_noise_std_mps: f64,
+    /// Std dev of the noise on the estimated yaw rate (rad/s).
+    pub omega_noise_std_radps: f64,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        SimSettings {
+            physics_dt_s: 0.001,
+            friction_grid: 20,
+            position_noise_std_m: 0.0,
+            yaw_noise_std_rad: 0.0,
+            velocity_noise_std_mps: 0.0,
+            omega_noise_std_radps: 0.0,
+        }
+    }
+}
+
+/// A validated scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Scenario {
+    /// Names the output folder (letters, digits, `-`, `_`, `.`).
+    pub name: String,
+    /// Longest simulated time (s).
+    pub duration_s: f64,
+    /// Simulator fidelity.
+    pub fidelity: Fidelity,
+    /// Seed of noise and random choices.
+    pub seed: u64,
+    /// Position tolerance of the goal (m).
+    pub goal_tolerance_m: f64,
+    /// Yaw tolerance of the goal (rad).
+    pub goal_tolerance_rad: f64,
+    /// The object.
+    pub object: ObjectSpec,
+    /// The `[planner]` table as written (unset keys `None`).
+    #[serde(skip)]
+    pub planner_section: PlannerSection,
+    /// The planner settings resolved from the section and its preset.
+    pub planner: PlannerSettings,
+    /// The robots, at least one.
+    pub robots: Vec<RobotSpec>,
+    /// The obstacles, possibly none.
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Simulator settings.
+    pub sim: SimSettings,
+    /// The file it came from (or the label given to [`parse_scenario_str`]).
+    #[serde(skip)]
+    pub file: PathBuf,
+}
+
+impl Scenario {
+    /// Contact site of every robot, in robot order: origin `face.centre + offset * t_i`,
+    /// standoff the model's `push_offset_m`.
+    pub fn contact_sites(&self) -> Vec<ContactSite> {
+        self.robots
+            .iter()
+            .map(|r| r.contact_site(self.object.length(), self.object.width()))
+            .collect()
+    }
+
+    /// Model data of every robot, in robot order.
+    pub fn robot_models(&self) -> Vec<RobotModel> {
+        self.robots.iter().map(|r| r.model_data()).collect()
+    }
+
+    /// Radius of the circle that encloses the object's footprint.
+    pub fn object_enclosing_radius(&self) -> f64 {
+        self.object.enclosing_radius()
+    }
+
+    /// Object barrier radius `R_jm` of obstacle `j`: its radius + the footprint's enclosing
+    /// radius + the planner's safety margin. Panics if `j` is out of range.
+    pub fn barrier_radius_object(&self, j: usize) -> f64 {
+        self.obstacles[j].radius_m + self.object.enclosing_radius() + self.planner.safety_margin_m
+    }
+
+    /// Robot barrier radius `R_jr` of obstacle `j` for robot `i`: its radius + the robot
+    /// model's footprint radius + the safety margin. Panics if `j` or `i` is out of range.
+    pub fn barrier_radius_robot(&self, j: usize, i: usize) -> f64 {
+        self.obstacles[j].radius_m
+            + self.robots[i].model_data().footprint_radius_m()
+            + self.planner.safety_margin_m
+    }
+
+    /// The object's footprint at `pose`.
+    pub fn object_footprint(&self, pose: [f64; 3]) -> Rect {
+        self.object.footprint_at(pose)
+    }
+
+    /// Robot `i`'s footprint when the object is at `pose` and its contact at `d`: centred at
+    /// `p + R(yaw) (r_i - l_i n_i)`, facing the inward normal, half extents `footprint_m / 2`.
+    /// Panics if `i` is out of range.
+    pub fn robot_footprint(&self, i: usize, pose: [f64; 3], d: f64) -> Rect {
+        robot_footprint(
+            &self.robots[i],
+            self.object.length(),
+            self.object.width(),
+            pose,
+            d,
+        )
+    }
+
+    /// Straight-line reference time from start to goal at `v_avg` / `omega_avg` (SPEC 3.6).
+    pub fn reference_time_s(&self) -> f64 {
+        let s = self.object.start;
+        let g = self.object.goal;
+        let dist = (g[0] - s[0]).hypot(g[1] - s[1]);
+        let dyaw = wrap_angle(g[2] - s[2]).abs();
+        (dist / self.planner.v_avg).max(dyaw / self.planner.omega_avg)
+    }
+
+    /// Set-ups that are valid but cannot work, or probably do not do what was meant, one
+    /// sentence each (printed by `loco-manip check`).
+    pub fn warnings(&self) -> Vec<String> {
+        warnings::scenario_warnings(self)
+    }
+}
+
+/// Robot footprint rectangle (see [`Scenario::robot_footprint`]).
+pub(crate) fn robot_footprint(
+    robot: &RobotSpec,
+    length: f64,
+    width: f64,
+    pose: [f64; 3],
+    d: f64,
+) -> Rect {
+    let site = robot.contact_site(length, width);
+    let c = site.robot_centre(d);
+    let (s, co) = pose[2].sin_cos();
+    let model = robot.model_data();
+    Rect {
+        centre: [
+            pose[0] + co * c[0] - s * c[1],
+            pose[1] + s * c[0] + co * c[1],
+        ],
+        yaw: pose[2] + site.normal[1].atan2(site.normal[0]),
+        half: [0.5 * model.footprint_m[0], 0.5 * model.footprint_m[1]],
+    }
+}
+
+/// Angle wrapped into `(-pi, pi]`.
+pub(crate) fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w <= -PI {
+        w + 2.0 * PI
+    } else {
+        w
+    }
+}
+
+/// One open-loop push: a constant force along a face's inward normal, at the COM height.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushSpec {
+    /// Face pushed; the force acts along its inward normal, fixed in the body frame.
+    pub face: Face,
+    /// Point of application along the face's tangent from the face centre (m).
+    pub offset_m: f64,
+    /// Force magnitude (N), >= 0.
+    pub force_n: f64,
+    /// When the push starts (s), >= 0.
+    pub start_s: f64,
+    /// When it ends (s), > `start_s`.
+    pub end_s: f64,
+}
+
+/// A validated push file (`loco-manip push`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PushFile {
+    /// Names the output folder.
+    pub name: String,
+    /// Simulated time (s).
+    pub duration_s: f64,
+    /// The object (its `goal` equals `start` when the file gives none).
+    pub object: ObjectSpec,
+    /// Whether the file gave a goal.
+    pub goal_given: bool,
+    /// The pushes, possibly none.
+    pub pushes: Vec<PushSpec>,
+    /// Simulator settings.
+    pub sim: SimSettings,
+    /// The file it came from.
+    #[serde(skip)]
+    pub file: PathBuf,
+}
+
+fn read_file(path: &Path) -> Result<String, ScenarioError> {
+    std::fs::read_to_string(path).map_err(|e| ScenarioError {
+        file: path.to_path_buf(),
+        key: "(file)".to_string(),
+        reason: format!("cannot read: {e}"),
+    })
+}
+
+/// Read and validate a scenario file.
+pub fn load_scenario(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
+    load_scenario_with_overrides(path, &[])
+}
+
+/// Read a scenario file, set each `(dotted.key, value)` override in the parsed document
+/// (`object.mass_kg`, `robots.0.offset_m` or `robots[0].offset_m`; the value is read as a TOML
+/// value, or as a string if it is not one), then validate it.
+pub fn load_scenario_with_overrides(
+    path: impl AsRef<Path>,
+    overrides: &[(String, String)],
+) -> Result<Scenario, ScenarioError> {
+    let path = path.as_ref();
+    let text = read_file(path)?;
+    parse_scenario_str_with_overrides(&text, path, overrides)
+}
+
+/// Validate a scenario given as text; `file_label` names it in errors.
+pub fn parse_scenario_str(
+    text: &str,
+    file_label: impl AsRef<Path>,
+) -> Result<Scenario, ScenarioError> {
+    parse_scenario_str_with_overrides(text, file_label, &[])
+}
+
+/// [`parse_scenario_str`] with overrides as in [`load_scenario_with_overrides`].
+pub fn parse_scenario_str_with_overrides(
+    text: &str,
+    file_label: impl AsRef<Path>,
+    overrides: &[(String, String)],
+) -> Result<Scenario, ScenarioError> {
+    let file = file_label.as_ref();
+    let prep = toml_doc::Prepared::new(text, file, overrides)?;
+    let raw: validate::RawScenario = prep.deserialize()?;
+    validate::scenario(raw, file).map_err(|i| prep.error(&i.key, &i.reason))
+}
+
+/// Read and validate a push file.
+pub fn load_push_file(path: impl AsRef<Path>) -> Result<PushFile, ScenarioError> {
+    let path = path.as_ref();
+    let text = read_file(path)?;
+    parse_push_str(&text, path)
+}
+
+/// Validate a push file given as text; `file_label` names it in errors.
+pub fn parse_push_str(text: &str, file_label: impl AsRef<Path>) -> Result<PushFile, ScenarioError> {
+    let file = file_label.as_ref();
+    let prep = toml_doc::Prepared::new(text, file, &[])?;
+    let raw: validate::RawPushFile = prep.deserialize()?;
+    validate::push_file(raw, file).map_err(|i| prep.error(&i.key, &i.reason))
+}
+
+/// The embedded demo scenario, parsed (`loco-manip demo`).
+pub fn demo_scenario() -> Result<Scenario, ScenarioError> {
+    parse_scenario_str(DEMO_SCENARIO, "<demo>")
+}

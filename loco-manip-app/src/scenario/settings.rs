@@ -1,0 +1,352 @@
+//! The `[planner]` table: the raw section as written ([`PlannerSection`], every key optional)
+//! and the resolved settings ([`PlannerSettings`], every value filled from the preset).
+
+use serde::{Deserialize, Serialize};
+
+/// Which set of defaults fills the `[planner]` keys a file leaves out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// SPEC 3.9: Table 1 with CBF `eps = 0.05` and friction-only adaptation.
+    #[default]
+    Default,
+    /// The paper's Table 1 exactly (see [`PlannerSettings::paper`]).
+    Paper,
+}
+
+/// A constraint family that can be enforced hard instead of as a relaxed-barrier penalty.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConstraintFamily {
+    /// Force, contact-range and contact-speed bounds.
+    Bounds,
+    /// The control Lyapunov function.
+    Clf,
+    /// The object's obstacle CBFs.
+    ObjectCbf,
+    /// The robots' obstacle CBFs.
+    RobotCbf,
+}
+
+/// The `[planner]` table exactly as written in the file: `None` for every key left out.
+/// [`PlannerSection::resolve`] fills the gaps from the preset.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerSection {
+    /// Nominal mass (kg) of the planner's model.
+    pub nominal_mass_kg: Option<f64>,
+    /// Nominal yaw inertia about `p`, `I_p` (kg m^2).
+    pub nominal_inertia_kgm2: Option<f64>,
+    /// Nominal COM offset in the body frame (m).
+    pub nominal_com_offset_m: Option<[f64; 2]>,
+    /// Adaptation on at all.
+    pub adaptive: Option<bool>,
+    /// CLF penalty on.
+    pub clf: Option<bool>,
+    /// Object CBFs on.
+    pub object_cbf: Option<bool>,
+    /// Robot CBFs on.
+    pub robot_cbf: Option<bool>,
+    /// Preset that supplies the defaults.
+    pub preset: Option<Preset>,
+    /// Friction adaptation (SPEC 3.5).
+    pub adapt_friction: Option<bool>,
+    /// Inertial adaptation (SPEC 3.5).
+    pub adapt_inertial: Option<bool>,
+    /// Margin added to the barrier radii (m).
+    pub safety_margin_m: Option<f64>,
+    /// Families enforced as hard constraints.
+    pub hard: Option<Vec<ConstraintFamily>>,
+    /// Horizon (s).
+    pub horizon_s: Option<f64>,
+    /// Shooting interval (s).
+    pub dt_s: Option<f64>,
+    /// Planner rate (Hz).
+    pub rate_hz: Option<f64>,
+    /// SQP iterations per tick.
+    pub sqp_iterations_per_tick: Option<usize>,
+    /// Reference speed (m/s).
+    pub v_avg: Option<f64>,
+    /// Reference yaw rate (rad/s).
+    pub omega_avg: Option<f64>,
+    /// Inertial adaptation gains.
+    pub gamma_i: Option<[f64; 4]>,
+    /// Friction adaptation gains.
+    pub gamma_f: Option<[f64; 3]>,
+    /// Leakage (1/s).
+    pub sigma: Option<f64>,
+    /// Tracking gain `lambda`.
+    pub lambda: Option<f64>,
+    /// Stage weights.
+    pub q: Option<[f64; 6]>,
+    /// Terminal weights.
+    pub qf: Option<[f64; 6]>,
+    /// Weight on `d - d_prev*`.
+    pub qd: Option<f64>,
+    /// Input weight.
+    pub r: Option<f64>,
+    /// Largest pushing force (N).
+    pub f_max_n: Option<f64>,
+    /// Largest contact-point speed (m/s).
+    pub v_max: Option<f64>,
+    /// CBF `alpha`.
+    pub cbf_alpha: Option<f64>,
+    /// CBF `beta`.
+    pub cbf_beta: Option<f64>,
+    /// CBF relaxed-barrier `rho`.
+    pub cbf_rho: Option<f64>,
+    /// CBF relaxed-barrier `eps`.
+    pub cbf_eps: Option<f64>,
+    /// CLF relaxed-barrier `rho`.
+    pub clf_rho: Option<f64>,
+    /// CLF relaxed-barrier `eps`.
+    pub clf_eps: Option<f64>,
+    /// Bounds relaxed-barrier `rho`.
+    pub bound_rho: Option<f64>,
+    /// Bounds relaxed-barrier `eps`.
+    pub bound_eps: Option<f64>,
+    /// CLF decay `K_D`.
+    pub k_d: Option<f64>,
+}
+
+/// Every number and switch the planner uses, resolved from a [`PlannerSection`] and its preset.
+/// Field names match the `[planner]` keys (and `crate::planner`'s own configuration).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlannerSettings {
+    /// The preset the unset keys came from.
+    pub preset: Preset,
+    /// Nominal mass (kg) of the planner's model.
+    pub nominal_mass_kg: f64,
+    /// Nominal yaw inertia about `p`, `I_p` (kg m^2).
+    pub nominal_inertia_kgm2: f64,
+    /// Nominal COM offset in the body frame (m).
+    pub nominal_com_offset_m: [f64; 2],
+    /// Adaptation on at all (false keeps `Psi_hat = 0`).
+    pub adaptive: bool,
+    /// CLF penalty on.
+    pub clf: bool,
+    /// Object CBFs on.
+    pub object_cbf: bool,
+    /// Robot CBFs on.
+    pub robot_cbf: bool,
+    /// Friction adaptation (`Gamma_f`), when `adaptive`.
+    pub adapt_friction: bool,
+    /// Inertial adaptation (`Gamma_I`), when `adaptive`.
+    pub adapt_inertial: bool,
+    /// Margin added to every barrier radius (m).
+    pub safety_margin_m: f64,
+    /// Families enforced as hard constraints instead of penalties (once the solver supports them).
+    pub hard: Vec<ConstraintFamily>,
+    /// Horizon (s).
+    pub horizon_s: f64,
+    /// Shooting interval (s); divides `horizon_s` into an integer number of nodes.
+    pub dt_s: f64,
+    /// Planner rate (Hz); the adaptive law steps `1 / rate_hz`.
+    pub rate_hz: f64,
+    /// SQP iterations per tick (1 = real-time iteration).
+    pub sqp_iterations_per_tick: usize,
+    /// Average translational speed of the reference (m/s).
+    pub v_avg: f64,
+    /// Average yaw rate of the reference (rad/s).
+    pub omega_avg: f64,
+    /// Gains on `Psi_I = [m, I_p, m r_Gx, m r_Gy]` (see [`PlannerSettings::effective_gamma_i`]).
+    pub gamma_i: [f64; 4],
+    /// Gains on `Psi_f = [F_x, F_y, M_z]` (see [`PlannerSettings::effective_gamma_f`]).
+    pub gamma_f: [f64; 3],
+    /// Leakage of the adaptive law (1/s).
+    pub sigma: f64,
+    /// Tracking gain `lambda`.
+    pub lambda: f64,
+    /// Stage weights on `[x, y, theta, vx, vy, omega]`.
+    pub q: [f64; 6],
+    /// Terminal weights on `[x, y, theta, vx, vy, omega]`.
+    pub qf: [f64; 6],
+    /// Weight on `d - d_prev*` (times identity).
+    pub qd: f64,
+    /// Input weight (times identity).
+    pub r: f64,
+    /// Largest pushing force (N), before any per-robot grip limit.
+    pub f_max_n: f64,
+    /// Largest contact-point speed along a face (m/s).
+    pub v_max: f64,
+    /// CBF `alpha`.
+    pub cbf_alpha: f64,
+    /// Object CBF `beta`.
+    pub cbf_beta: f64,
+    /// CBF relaxed-barrier `rho`.
+    pub cbf_rho: f64,
+    /// CBF relaxed-barrier `eps`.
+    pub cbf_eps: f64,
+    /// CLF relaxed-barrier `rho`.
+    pub clf_rho: f64,
+    /// CLF relaxed-barrier `eps`.
+    pub clf_eps: f64,
+    /// Bounds relaxed-barrier `rho`.
+    pub bound_rho: f64,
+    /// Bounds relaxed-barrier `eps`.
+    pub bound_eps: f64,
+    /// CLF decay `K_D` (times identity).
+    pub k_d: f64,
+}
+
+impl Default for PlannerSettings {
+    /// SPEC 3.9.
+    fn default() -> Self {
+        PlannerSettings {
+            preset: Preset::Default,
+            nominal_mass_kg: 6.0,
+            nominal_inertia_kgm2: 1.0,
+            nominal_com_offset_m: [0.0, 0.0],
+            adaptive: true,
+            clf: true,
+            object_cbf: true,
+            robot_cbf: true,
+            adapt_friction: true,
+            adapt_inertial: false,
+            safety_margin_m: 0.1,
+            hard: Vec::new(),
+            horizon_s: 5.0,
+            dt_s: 0.1,
+            rate_hz: 100.0,
+            sqp_iterations_per_tick: 1,
+            v_avg: 0.5,
+            omega_avg: 0.8,
+            gamma_i: [300.0, 200.0, 100.0, 100.0],
+            gamma_f: [200.0, 200.0, 20.0],
+            sigma: 0.05,
+            lambda: 3.0,
+            q: [2.0, 2.2, 0.2, 0.3, 0.3, 0.1],
+            qf: [150.0, 150.0, 3.0, 3.0, 3.0, 8.0],
+            qd: 0.1,
+            r: 0.01,
+            f_max_n: 70.0,
+            v_max: 1.0,
+            cbf_alpha: 4.0,
+            cbf_beta: 4.0,
+            cbf_rho: 0.8,
+            cbf_eps: 0.05,
+            clf_rho: 1.0,
+            clf_eps: 0.5,
+            bound_rho: 0.1,
+            bound_eps: 0.01,
+            k_d: 3.0,
+        }
+    }
+}
+
+impl PlannerSettings {
+    /// The paper's Table 1 exactly (`preset = "paper"`): SPEC 3.9 except CBF `eps = 0.5`,
+    /// inertial adaptation **on** with Table 1's `Gamma_I = diag(300, 200, 100, 100)`, friction
+    /// adaptation **off** (the paper adapts the inertial parameters only) and no leakage
+    /// (`sigma = 0`). `F_max` stays 70 N (Table 1's 0.7 is a typo, SPEC 3.9).
+    pub fn paper() -> Self {
+        PlannerSettings {
+            preset: Preset::Paper,
+            cbf_eps: 0.5,
+            adapt_inertial: true,
+            adapt_friction: false,
+            sigma: 0.0,
+            ..PlannerSettings::default()
+        }
+    }
+
+    /// The settings of a preset with no key overridden.
+    pub fn from_preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Default => PlannerSettings::default(),
+            Preset::Paper => PlannerSettings::paper(),
+        }
+    }
+
+    /// Number of shooting intervals `horizon_s / dt_s` (validated to be an integer on load).
+    pub fn horizon_nodes(&self) -> usize {
+        let n = (self.horizon_s / self.dt_s).round();
+        if n.is_finite() && n >= 1.0 {
+            n as usize
+        } else {
+            1
+        }
+    }
+
+    /// Planner tick `1 / rate_hz` (s).
+    pub fn tick_s(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
+    /// `Gamma_I` as the adaptive law uses it: `gamma_i` when `adaptive && adapt_inertial`, else 0.
+    pub fn effective_gamma_i(&self) -> [f64; 4] {
+        if self.adaptive && self.adapt_inertial {
+            self.gamma_i
+        } else {
+            [0.0; 4]
+        }
+    }
+
+    /// `Gamma_f` as the adaptive law uses it: `gamma_f` when `adaptive && adapt_friction`, else 0.
+    pub fn effective_gamma_f(&self) -> [f64; 3] {
+        if self.adaptive && self.adapt_friction {
+            self.gamma_f
+        } else {
+            [0.0; 3]
+        }
+    }
+
+    /// Whether `family` is to be enforced as a hard constraint.
+    pub fn is_hard(&self, family: ConstraintFamily) -> bool {
+        self.hard.contains(&family)
+    }
+}
+
+impl PlannerSection {
+    /// Fill every key the file left out from the preset (`preset`, default [`Preset::Default`]).
+    /// Does not validate; [`crate::scenario::load_scenario`] does.
+    pub fn resolve(&self) -> PlannerSettings {
+        let mut s = PlannerSettings::from_preset(self.preset.unwrap_or_default());
+        macro_rules! take {
+            ($($f:ident),*) => {
+                $( if let Some(v) = self.$f { s.$f = v; } )*
+            };
+        }
+        take!(
+            nominal_mass_kg,
+            nominal_inertia_kgm2,
+            nominal_com_offset_m,
+            adaptive,
+            clf,
+            object_cbf,
+            robot_cbf,
+            adapt_friction,
+            adapt_inertial,
+            safety_margin_m,
+            horizon_s,
+            dt_s,
+            rate_hz,
+            sqp_iterations_per_tick,
+            v_avg,
+            omega_avg,
+            gamma_i,
+            gamma_f,
+            sigma,
+            lambda,
+            q,
+            qf,
+            qd,
+            r,
+            f_max_n,
+            v_max,
+            cbf_alpha,
+            cbf_beta,
+            cbf_rho,
+            cbf_eps,
+            clf_rho,
+            clf_eps,
+            bound_rho,
+            bound_eps,
+            k_d
+        );
+        if let Some(h) = &self.hard {
+            s.hard = h.clone();
+        }
+        s
+    }
+}

@@ -1,0 +1,518 @@
+//! TOML plumbing: parsing with spans, dotted key paths, line numbers, `--set` overrides, and
+//! turning `toml`/`serde` errors into [`ScenarioError`]s that name the key.
+
+use std::collections::HashMap;
+use std::ops::Range;
+use std::path::Path;
+
+use serde::de::DeserializeOwned;
+use toml::de::{DeTable, DeValue};
+
+use super::ScenarioError;
+
+/// One step of a key path: a table key or an array index.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum Seg {
+    Key(String),
+    Index(usize),
+}
+
+/// `a.b[1].c` spelling of a path.
+pub(crate) fn fmt_path(segs: &[Seg]) -> String {
+    let mut s = String::new();
+    for seg in segs {
+        match seg {
+            Seg::Key(k) => {
+                if !s.is_empty() {
+                    s.push('.');
+                }
+                s.push_str(k);
+            }
+            Seg::Index(i) => {
+                s.push('[');
+                s.push_str(&i.to_string());
+                s.push(']');
+            }
+        }
+    }
+    s
+}
+
+/// The parent of a formatted path (`robots[1].face` -> `robots[1]` -> `robots`), if any.
+fn parent_path(path: &str) -> Option<&str> {
+    if path.is_empty() {
+        return None;
+    }
+    let cut = path.rfind(['.', '[']).unwrap_or(0);
+    Some(&path[..cut])
+}
+
+/// 1-based line and column of a byte offset.
+pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let off = offset.min(text.len());
+    let before = &text.as_bytes()[..off];
+    let line = before.iter().filter(|b| **b == b'\n').count() + 1;
+    let col = match before.iter().rposition(|b| *b == b'\n') {
+        Some(p) => off - p,
+        None => off + 1,
+    };
+    (line, col)
+}
+
+/// Line of every key (and array entry) of the original document, by formatted path.
+#[derive(Debug, Default)]
+pub(crate) struct LineIndex {
+    lines: HashMap<String, usize>,
+}
+
+impl LineIndex {
+    fn build(doc: &DeTable<'_>, text: &str) -> LineIndex {
+        let mut idx = LineIndex::default();
+        let mut path = Vec::new();
+        idx.walk_table(doc, text, &mut path);
+        idx
+    }
+
+    fn walk_table(&mut self, t: &DeTable<'_>, text: &str, path: &mut Vec<Seg>) {
+        for (k, v) in t.iter() {
+            path.push(Seg::Key(k.get_ref().to_string()));
+            self.lines
+                .insert(fmt_path(path), line_col(text, k.span().start).0);
+            self.walk_value(v.get_ref(), text, path);
+            path.pop();
+        }
+    }
+
+    fn walk_value(&mut self, v: &DeValue<'_>, text: &str, path: &mut Vec<Seg>) {
+        match v {
+            DeValue::Table(t) => self.walk_table(t, text, path),
+            DeValue::Array(a) => {
+                for (i, e) in a.iter().enumerate() {
+                    path.push(Seg::Index(i));
+                    self.lines
+                        .insert(fmt_path(path), line_col(text, e.span().start).0);
+                    self.walk_value(e.get_ref(), text, path);
+                    path.pop();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// `line N` for a key of the file, `in `parent` at line N` for a key missing from it.
+    fn describe(&self, path: &str) -> Option<String> {
+        if let Some(l) = self.lines.get(path) {
+            return Some(format!("line {l}"));
+        }
+        let mut p = parent_path(path);
+        while let Some(pp) = p {
+            if pp.is_empty() {
+                break;
+            }
+            if let Some(l) = self.lines.get(pp) {
+                return Some(format!("in `{pp}` at line {l}"));
+            }
+            p = parent_path(pp);
+        }
+        None
+    }
+}
+
+/// Best-effort key path of a bare key at `span` that the parser refused (a duplicate key, say):
+/// the key text under the last table header before it.
+fn key_at(text: &str, span: &Range<usize>) -> Option<String> {
+    let word = text.get(span.clone())?.trim();
+    if word.is_empty()
+        || !word
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+    {
+        return None;
+    }
+    let before = text.get(..span.start)?;
+    let mut header: Option<String> = None;
+    let mut counts: HashMap<String, usize> = HashMap::new();
+    for line in before.lines() {
+        let l = line.trim();
+        if let Some(inner) = l.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
+            let name = inner.trim().to_string();
+            let n = counts.entry(name.clone()).or_insert(0);
+            header = Some(format!("{name}[{n}]"));
+            *n += 1;
+        } else if let Some(inner) = l.strip_prefix('[').and_then(|r| r.split(']').next()) {
+            header = Some(inner.trim().to_string());
+        }
+    }
+    Some(match header {
+        Some(h) => format!("{h}.{word}"),
+        None => word.to_string(),
+    })
+}
+
+/// The innermost key or value whose span contains `span`.
+fn locate(doc: &DeTable<'_>, span: &Range<usize>) -> Vec<Seg> {
+    struct Best {
+        len: usize,
+        path: Vec<Seg>,
+    }
+    fn contains(outer: &Range<usize>, inner: &Range<usize>) -> bool {
+        outer.start <= inner.start && inner.end <= outer.end
+    }
+    fn consider(best: &mut Best, s: &Range<usize>, target: &Range<usize>, path: &[Seg]) {
+        if contains(s, target) && s.len() <= best.len {
+            best.len = s.len();
+            best.path = path.to_vec();
+        }
+    }
+    fn table(t: &DeTable<'_>, target: &Range<usize>, path: &mut Vec<Seg>, best: &mut Best) {
+        for (k, v) in t.iter() {
+            path.push(Seg::Key(k.get_ref().to_string()));
+            consider(best, &k.span(), target, path);
+            consider(best, &v.span(), target, path);
+            value(v.get_ref(), target, path, best);
+            path.pop();
+        }
+    }
+    fn value(v: &DeValue<'_>, target: &Range<usize>, path: &mut Vec<Seg>, best: &mut Best) {
+        match v {
+            DeValue::Table(t) => table(t, target, path, best),
+            DeValue::Array(a) => {
+                for (i, e) in a.iter().enumerate() {
+                    path.push(Seg::Index(i));
+                    consider(best, &e.span(), target, path);
+                    value(e.get_ref(), target, path, best);
+                    path.pop();
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut best = Best {
+        len: usize::MAX,
+        path: Vec::new(),
+    };
+    if span.is_empty() {
+        // The document itself (for example a missing top-level key).
+        return best.path;
+    }
+    table(doc, span, &mut Vec::new(), &mut best);
+    best.path
+}
+
+/// A document ready for typed deserialisation: the text to deserialise (the file's own text, or
+/// the file re-serialised after overrides), the file's line index and the overrides applied.
+pub(crate) struct Prepared {
+    file: std::path::PathBuf,
+    work_text: String,
+    lines: LineIndex,
+    overridden: Vec<(String, String)>,
+}
+
+impl Prepared {
+    /// Parse `text`, apply `overrides` (`dotted.key`, `toml value`).
+    pub(crate) fn new(
+        text: &str,
+        file: &Path,
+        overrides: &[(String, String)],
+    ) -> Result<Prepared, ScenarioError> {
+        let err = |key: String, reason: String| ScenarioError {
+            file: file.to_path_buf(),
+            key,
+            reason,
+        };
+        let doc = match DeTable::parse(text) {
+            Ok(d) => d,
+            Err(e) => {
+                let (recovered, _) = DeTable::parse_recoverable(text);
+                let (key, at) = match e.span() {
+                    Some(s) => {
+                        let (l, c) = line_col(text, s.start);
+                        let mut key = fmt_path(&locate(recovered.get_ref(), &s));
+                        if key.is_empty() {
+                            key = key_at(text, &s).unwrap_or_default();
+                        }
+                        (key, format!(" (line {l}, column {c})"))
+                    }
+                    None => (String::new(), String::new()),
+                };
+                let key = if key.is_empty() {
+                    "(toml syntax)".to_string()
+                } else {
+                    key
+                };
+                return Err(err(
+                    key,
+                    format!("invalid TOML: {}{at}", e.message().trim()),
+                ));
+            }
+        };
+        let lines = LineIndex::build(doc.get_ref(), text);
+        let mut overridden = Vec::new();
+        let work_text = if overrides.is_empty() {
+            text.to_string()
+        } else {
+            let mut table: toml::Table = toml::from_str(text).map_err(|e| {
+                err(
+                    "(toml syntax)".into(),
+                    format!("invalid TOML: {}", e.message()),
+                )
+            })?;
+            for (k, v) in overrides {
+                let path = apply_override(&mut table, k, v)
+                    .map_err(|reason| err(k.clone(), format!("override `{k}={v}`: {reason}")))?;
+                overridden.push((fmt_path(&path), format!("{k}={v}")));
+            }
+            toml::to_string(&table).map_err(|e| {
+                err(
+                    "(overrides)".into(),
+                    format!("cannot re-serialise the overridden document: {e}"),
+                )
+            })?
+        };
+        Ok(Prepared {
+            file: file.to_path_buf(),
+            work_text,
+            lines,
+            overridden,
+        })
+    }
+
+    /// An error at `key` with `reason`, the line (or the override) appended.
+    pub(crate) fn error(&self, key: &str, reason: &str) -> ScenarioError {
+        let over = self.overridden.iter().rev().find(|(p, _)| {
+            key == p
+                || (key.starts_with(p.as_str())
+                    && matches!(key.as_bytes().get(p.len()), Some(b'.') | Some(b'[')))
+        });
+        let note = match over {
+            Some((_, kv)) => Some(format!("set by override `{kv}`")),
+            None => self.lines.describe(key),
+        };
+        let reason = match note {
+            Some(n) => format!("{reason} ({n})"),
+            None => reason.to_string(),
+        };
+        ScenarioError {
+            file: self.file.clone(),
+            key: if key.is_empty() {
+                "(document)".to_string()
+            } else {
+                key.to_string()
+            },
+            reason,
+        }
+    }
+
+    /// Deserialise the document into `T`, then reject any non-finite number.
+    pub(crate) fn deserialize<T: DeserializeOwned>(&self) -> Result<T, ScenarioError> {
+        let value: T = toml::from_str(&self.work_text).map_err(|e| self.map_de_error(&e))?;
+        let table: toml::Table = toml::from_str(&self.work_text)
+            .map_err(|e| self.error("", &format!("invalid TOML: {}", e.message())))?;
+        let mut path = Vec::new();
+        check_finite_table(&table, &mut path).map_err(|p| {
+            self.error(
+                &fmt_path(&p),
+                "not a finite number (nan and inf are not allowed)",
+            )
+        })?;
+        Ok(value)
+    }
+
+    fn map_de_error(&self, e: &toml::de::Error) -> ScenarioError {
+        let msg = e.message().trim().to_string();
+        let mut path = match (e.span(), DeTable::parse(&self.work_text)) {
+            (Some(s), Ok(doc)) => locate(doc.get_ref(), &s),
+            _ => Vec::new(),
+        };
+        let quoted = |m: &str| -> Option<String> {
+            let a = m.find('`')?;
+            let b = m[a + 1..].find('`')?;
+            Some(m[a + 1..a + 1 + b].to_string())
+        };
+        let reason;
+        if let Some(rest) = msg.strip_prefix("missing field ") {
+            if let Some(f) = quoted(rest) {
+                path.push(Seg::Key(f));
+            }
+            reason = "missing required key".to_string();
+        } else if msg.starts_with("unknown field ") {
+            let f = quoted(&msg).unwrap_or_default();
+            if path.last() != Some(&Seg::Key(f.clone())) && !f.is_empty() {
+                path.push(Seg::Key(f));
+            }
+            let expected = msg.split_once(", expected ").map(|x| x.1);
+            reason = match expected {
+                Some(x) => format!("unknown key; expected {x}"),
+                None => "unknown key".to_string(),
+            };
+        } else if let Some(rest) = msg.strip_prefix("unexpected keys in table: ") {
+            let (keys, avail) = rest.split_once(", available keys: ").unwrap_or((rest, ""));
+            let first = keys.split(',').next().unwrap_or("").trim().to_string();
+            if path.last() != Some(&Seg::Key(first.clone())) && !first.is_empty() {
+                path.push(Seg::Key(first));
+            }
+            reason = if avail.is_empty() {
+                "unknown key".to_string()
+            } else {
+                format!("unknown key; expected one of {avail}")
+            };
+        } else if let Some(rest) = msg.strip_prefix("invalid type: ") {
+            reason = format!("wrong type: {rest}");
+        } else if msg.starts_with("wanted ") {
+            reason = format!("wrong type: {msg}");
+        } else if let Some(rest) = msg.strip_prefix("invalid length ") {
+            reason = format!("wrong number of entries: {rest}");
+        } else if let Some(rest) = msg.strip_prefix("unknown variant ") {
+            reason = format!("unknown value {rest}");
+        } else if let Some(rest) = msg.strip_prefix("invalid value: ") {
+            reason = format!("invalid value: {rest}");
+        } else {
+            reason = msg.clone();
+        }
+        self.error(&fmt_path(&path), &reason)
+    }
+}
+
+fn check_finite_table(t: &toml::Table, path: &mut Vec<Seg>) -> Result<(), Vec<Seg>> {
+    for (k, v) in t {
+        path.push(Seg::Key(k.clone()));
+        check_finite(v, path)?;
+        path.pop();
+    }
+    Ok(())
+}
+
+fn check_finite(v: &toml::Value, path: &mut Vec<Seg>) -> Result<(), Vec<Seg>> {
+    match v {
+        toml::Value::Float(f) if !f.is_finite() => Err(path.clone()),
+        toml::Value::Table(t) => check_finite_table(t, path),
+        toml::Value::Array(a) => {
+            for (i, e) in a.iter().enumerate() {
+                path.push(Seg::Index(i));
+                check_finite(e, path)?;
+                path.pop();
+            }
+            Ok(())
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Split `robots[0].offset_m` or `robots.0.offset_m` into key names and indices. Numeric
+/// names stay names here; [`apply_override`] reads them as indices where the value is an array.
+fn parse_key(key: &str) -> Result<Vec<Seg>, String> {
+    let key = key.trim();
+    if key.is_empty() {
+        return Err("empty key".into());
+    }
+    let mut segs = Vec::new();
+    for part in key.split('.') {
+        let (name, mut rest) = match part.find('[') {
+            Some(p) => (&part[..p], &part[p..]),
+            None => (part, ""),
+        };
+        if name.is_empty() {
+            return Err(format!("empty key component in `{key}`"));
+        }
+        segs.push(Seg::Key(name.to_string()));
+        while !rest.is_empty() {
+            let close = rest
+                .find(']')
+                .ok_or_else(|| format!("unclosed `[` in `{key}`"))?;
+            let idx: usize = rest[1..close]
+                .trim()
+                .parse()
+                .map_err(|_| format!("`{}` is not an array index", &rest[1..close]))?;
+            segs.push(Seg::Index(idx));
+            rest = &rest[close + 1..];
+            if !rest.is_empty() && !rest.starts_with('[') {
+                return Err(format!("unexpected `{rest}` after `]` in `{key}`"));
+            }
+        }
+    }
+    Ok(segs)
+}
+
+/// A `--set` value: a TOML value (`9.5`, `"go1"`, `[1, 2]`, `{ sinusoid = { ... } }`), or, when
+/// it is not valid TOML, the text as a string (so `fidelity=ideal` works unquoted).
+fn parse_override_value(value: &str) -> toml::Value {
+    let doc = format!("v = {value}");
+    match toml::from_str::<toml::Table>(&doc) {
+        Ok(mut t) if t.len() == 1 => t
+            .remove("v")
+            .unwrap_or_else(|| toml::Value::String(value.into())),
+        _ => toml::Value::String(value.trim().to_string()),
+    }
+}
+
+/// Set `key` to `value` in `root`, creating missing intermediate tables; returns the resolved
+/// path (numeric names read as indices into arrays).
+pub(crate) fn apply_override(
+    root: &mut toml::Table,
+    key: &str,
+    value: &str,
+) -> Result<Vec<Seg>, String> {
+    let raw = parse_key(key)?;
+    let value = parse_override_value(value);
+    let mut resolved = Vec::new();
+    let mut doc = toml::Value::Table(std::mem::take(root));
+    let result = set_in(&mut doc, &raw, value, &mut resolved);
+    if let toml::Value::Table(t) = doc {
+        *root = t;
+    }
+    result.map(|_| resolved)
+}
+
+fn set_in(
+    node: &mut toml::Value,
+    segs: &[Seg],
+    value: toml::Value,
+    resolved: &mut Vec<Seg>,
+) -> Result<(), String> {
+    let Some((seg, rest)) = segs.split_first() else {
+        *node = value;
+        return Ok(());
+    };
+    let here = if resolved.is_empty() {
+        "the document".to_string()
+    } else {
+        format!("`{}`", fmt_path(resolved))
+    };
+    match node {
+        toml::Value::Array(a) => {
+            let i = match seg {
+                Seg::Index(i) => *i,
+                Seg::Key(k) => k
+                    .parse()
+                    .map_err(|_| format!("{here} is an array; `{k}` is not an index"))?,
+            };
+            let len = a.len();
+            let slot = a
+                .get_mut(i)
+                .ok_or_else(|| format!("index {i} out of range: {here} has {len} entries"))?;
+            resolved.push(Seg::Index(i));
+            set_in(slot, rest, value, resolved)
+        }
+        toml::Value::Table(t) => {
+            let Seg::Key(k) = seg else {
+                return Err(format!("{here} is a table, not an array"));
+            };
+            resolved.push(Seg::Key(k.clone()));
+            if !t.contains_key(k) {
+                if rest.is_empty() {
+                    t.insert(k.clone(), value);
+                    return Ok(());
+                }
+                if matches!(rest.first(), Some(Seg::Index(_))) {
+                    return Err(format!("no array `{}` to index", fmt_path(resolved)));
+                }
+                t.insert(k.clone(), toml::Value::Table(toml::Table::new()));
+            }
+            match t.get_mut(k) {
+                Some(child) => set_in(child, rest, value, resolved),
+                None => Err("internal: key vanished".into()),
+            }
+        }
+        _ => Err(format!("{here} is a value, not a table or an array")),
+    }
+}

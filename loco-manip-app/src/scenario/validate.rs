@@ -1,0 +1,498 @@
+//! The raw file schema (serde) and its validation into the public, resolved types.
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use super::settings::{PlannerSection, PlannerSettings};
+use super::{
+    robot_footprint, Fidelity, ObjectSpec, ObstacleMotion, ObstacleSpec, Pressure, PushFile,
+    PushSpec, RobotSpec, Scenario, SimSettings,
+};
+use crate::robots::{Face, RobotKind};
+use crate::sim::geometry::rect_circle_signed_distance;
+
+/// Slack on geometric comparisons (m), so `offset + d = h` written in decimals passes.
+const GEOM_TOL: f64 = 1e-9;
+
+/// A validation failure before the file and line are attached.
+#[derive(Debug)]
+pub(crate) struct Issue {
+    pub key: String,
+    pub reason: String,
+}
+
+fn issue(key: impl Into<String>, reason: impl Into<String>) -> Issue {
+    Issue {
+        key: key.into(),
+        reason: reason.into(),
+    }
+}
+
+type Check = Result<(), Issue>;
+
+fn positive(key: &str, v: f64) -> Check {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(issue(key, format!("must be a finite number > 0, got {v}")))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Check {
+    if v >= 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(issue(key, format!("must be a finite number >= 0, got {v}")))
+    }
+}
+
+fn finite(key: &str, v: f64) -> Check {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(issue(key, format!("must be a finite number, got {v}")))
+    }
+}
+
+fn all<const N: usize>(key: &str, v: &[f64; N], f: fn(&str, f64) -> Check) -> Check {
+    for (k, x) in v.iter().enumerate() {
+        f(&format!("{key}[{k}]"), *x)?;
+    }
+    Ok(())
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawScenario {
+    name: String,
+    duration_s: f64,
+    fidelity: Option<Fidelity>,
+    seed: Option<u64>,
+    goal_tolerance_m: Option<f64>,
+    goal_tolerance_rad: Option<f64>,
+    object: RawObject,
+    #[serde(default)]
+    planner: PlannerSection,
+    #[serde(default)]
+    robots: Vec<RawRobot>,
+    #[serde(default)]
+    obstacles: Vec<ObstacleSpec>,
+    #[serde(default)]
+    sim: SimSettings,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawObject {
+    size_m: [f64; 3],
+    mass_kg: f64,
+    com_offset_m: Option<[f64; 2]>,
+    inertia_kgm2: Option<f64>,
+    ground_friction: f64,
+    start: [f64; 3],
+    goal: Option<[f64; 3]>,
+    pressure: Option<Pressure>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawRobot {
+    model: RobotKind,
+    face: Face,
+    offset_m: Option<f64>,
+    d_range_m: Option<[f64; 2]>,
+    foot_friction: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawPushFile {
+    name: String,
+    duration_s: f64,
+    object: RawObject,
+    #[serde(default)]
+    pushes: Vec<PushSpec>,
+    #[serde(default)]
+    sim: SimSettings,
+}
+
+/// Default foot friction when a robot's `foot_friction` is left out.
+const DEFAULT_FOOT_FRICTION: f64 = 0.8;
+
+fn name(v: &str) -> Check {
+    let bad = |r: &str| Err(issue("name", r.to_string()));
+    if v.is_empty() {
+        return bad("must not be empty");
+    }
+    if v.len() > 128 {
+        return bad("must be at most 128 characters");
+    }
+    if v.starts_with('.') {
+        return bad("must not start with `.` (it names the output folder)");
+    }
+    if let Some(c) = v
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')))
+    {
+        return Err(issue(
+            "name",
+            format!(
+                "`{c}` is not allowed: the name names the output folder; use letters, digits, `-`, `_`, `.`"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn object(raw: &RawObject, require_goal: bool) -> Result<ObjectSpec, Issue> {
+    all("object.size_m", &raw.size_m, positive)?;
+    positive("object.mass_kg", raw.mass_kg)?;
+    let com = raw.com_offset_m.unwrap_or([0.0, 0.0]);
+    all("object.com_offset_m", &com, finite)?;
+    let (hl, hw) = (0.5 * raw.size_m[0], 0.5 * raw.size_m[1]);
+    if com[0].abs() > hl + GEOM_TOL || com[1].abs() > hw + GEOM_TOL {
+        return Err(issue(
+            "object.com_offset_m",
+            format!("the COM {com:?} lies outside the footprint (|x| <= {hl}, |y| <= {hw})"),
+        ));
+    }
+    let inertia = match raw.inertia_kgm2 {
+        Some(i) => {
+            positive("object.inertia_kgm2", i)?;
+            let dmax = (hl + com[0].abs()).hypot(hw + com[1].abs());
+            let bound = raw.mass_kg * dmax * dmax;
+            if i > bound * (1.0 + 1e-9) {
+                return Err(issue(
+                    "object.inertia_kgm2",
+                    format!(
+                        "{i} exceeds m d_max^2 = {bound:.4} (d_max the farthest footprint corner from the COM): no mass distribution inside the footprint has that inertia"
+                    ),
+                ));
+            }
+            i
+        }
+        None => ObjectSpec::uniform_box_inertia(raw.mass_kg, raw.size_m[0], raw.size_m[1]),
+    };
+    non_negative("object.ground_friction", raw.ground_friction)?;
+    all("object.start", &raw.start, finite)?;
+    let goal = match raw.goal {
+        Some(g) => {
+            all("object.goal", &g, finite)?;
+            g
+        }
+        None if require_goal => return Err(issue("object.goal", "missing required key")),
+        None => raw.start,
+    };
+    Ok(ObjectSpec {
+        size_m: raw.size_m,
+        mass_kg: raw.mass_kg,
+        com_offset_m: com,
+        inertia_kgm2: inertia,
+        ground_friction: raw.ground_friction,
+        start: raw.start,
+        goal,
+        pressure: raw.pressure.unwrap_or_default(),
+    })
+}
+
+fn sim(s: &SimSettings) -> Check {
+    positive("sim.physics_dt_s", s.physics_dt_s)?;
+    if s.physics_dt_s > 0.01 {
+        return Err(issue(
+            "sim.physics_dt_s",
+            format!(
+                "{} s is too coarse for the contact dynamics: at most 0.01",
+                s.physics_dt_s
+            ),
+        ));
+    }
+    if s.friction_grid == 0 || s.friction_grid > 200 {
+        return Err(issue(
+            "sim.friction_grid",
+            format!("must be between 1 and 200, got {}", s.friction_grid),
+        ));
+    }
+    non_negative("sim.position_noise_std_m", s.position_noise_std_m)?;
+    non_negative("sim.yaw_noise_std_rad", s.yaw_noise_std_rad)?;
+    non_negative("sim.velocity_noise_std_mps", s.velocity_noise_std_mps)?;
+    non_negative("sim.omega_noise_std_radps", s.omega_noise_std_radps)?;
+    Ok(())
+}
+
+fn planner(s: &PlannerSettings, obj: &ObjectSpec) -> Check {
+    positive("planner.nominal_mass_kg", s.nominal_mass_kg)?;
+    positive("planner.nominal_inertia_kgm2", s.nominal_inertia_kgm2)?;
+    all(
+        "planner.nominal_com_offset_m",
+        &s.nominal_com_offset_m,
+        finite,
+    )?;
+    let (hl, hw) = (0.5 * obj.length(), 0.5 * obj.width());
+    let c = s.nominal_com_offset_m;
+    if c[0].abs() > hl + GEOM_TOL || c[1].abs() > hw + GEOM_TOL {
+        return Err(issue(
+            "planner.nominal_com_offset_m",
+            format!("the COM {c:?} lies outside the footprint (|x| <= {hl}, |y| <= {hw})"),
+        ));
+    }
+    non_negative("planner.safety_margin_m", s.safety_margin_m)?;
+    positive("planner.horizon_s", s.horizon_s)?;
+    positive("planner.dt_s", s.dt_s)?;
+    let n = s.horizon_s / s.dt_s;
+    if n < 1.0 - 1e-9 {
+        return Err(issue(
+            "planner.dt_s",
+            format!("{} s is longer than horizon_s = {} s", s.dt_s, s.horizon_s),
+        ));
+    }
+    if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+        return Err(issue(
+            "planner.dt_s",
+            format!(
+                "does not divide horizon_s = {} s into an integer number of nodes ({} / {} = {n:.4})",
+                s.horizon_s, s.horizon_s, s.dt_s
+            ),
+        ));
+    }
+    if n.round() > 10_000.0 {
+        return Err(issue(
+            "planner.dt_s",
+            format!("{} nodes over the horizon: at most 10000", n.round()),
+        ));
+    }
+    positive("planner.rate_hz", s.rate_hz)?;
+    if s.rate_hz > 10_000.0 {
+        return Err(issue(
+            "planner.rate_hz",
+            format!("{} Hz: at most 10000", s.rate_hz),
+        ));
+    }
+    if s.sqp_iterations_per_tick == 0 || s.sqp_iterations_per_tick > 1000 {
+        return Err(issue(
+            "planner.sqp_iterations_per_tick",
+            format!(
+                "must be between 1 and 1000, got {}",
+                s.sqp_iterations_per_tick
+            ),
+        ));
+    }
+    positive("planner.v_avg", s.v_avg)?;
+    positive("planner.omega_avg", s.omega_avg)?;
+    all("planner.gamma_i", &s.gamma_i, non_negative)?;
+    all("planner.gamma_f", &s.gamma_f, non_negative)?;
+    non_negative("planner.sigma", s.sigma)?;
+    positive("planner.lambda", s.lambda)?;
+    all("planner.q", &s.q, non_negative)?;
+    all("planner.qf", &s.qf, non_negative)?;
+    non_negative("planner.qd", s.qd)?;
+    positive("planner.r", s.r)?;
+    positive("planner.f_max_n", s.f_max_n)?;
+    positive("planner.v_max", s.v_max)?;
+    positive("planner.cbf_alpha", s.cbf_alpha)?;
+    positive("planner.cbf_beta", s.cbf_beta)?;
+    positive("planner.cbf_rho", s.cbf_rho)?;
+    positive("planner.cbf_eps", s.cbf_eps)?;
+    positive("planner.clf_rho", s.clf_rho)?;
+    positive("planner.clf_eps", s.clf_eps)?;
+    positive("planner.bound_rho", s.bound_rho)?;
+    positive("planner.bound_eps", s.bound_eps)?;
+    non_negative("planner.k_d", s.k_d)?;
+    Ok(())
+}
+
+fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue> {
+    let key = |k: &str| format!("robots[{i}].{k}");
+    let h = raw.face.half_extent(obj.length(), obj.width());
+    let offset = raw.offset_m.unwrap_or(0.0);
+    finite(&key("offset_m"), offset)?;
+    if offset.abs() > h + GEOM_TOL {
+        return Err(issue(
+            key("offset_m"),
+            format!(
+                "{offset} m lies outside face {} (|offset| <= {h} m, half its extent)",
+                raw.face.name()
+            ),
+        ));
+    }
+    let d = raw.d_range_m.unwrap_or([-h - offset, h - offset]);
+    all(&key("d_range_m"), &d, finite)?;
+    if d[0] >= d[1] {
+        return Err(issue(
+            key("d_range_m"),
+            format!(
+                "[{}, {}]: the lower end must be below the upper",
+                d[0], d[1]
+            ),
+        ));
+    }
+    if offset + d[0] < -h - GEOM_TOL || offset + d[1] > h + GEOM_TOL {
+        return Err(issue(
+            key("d_range_m"),
+            format!(
+                "[{}, {}] from offset {offset} reaches [{}, {}] along face {}, outside the face [-{h}, {h}]",
+                d[0],
+                d[1],
+                offset + d[0],
+                offset + d[1],
+                raw.face.name()
+            ),
+        ));
+    }
+    if d[0] > GEOM_TOL || d[1] < -GEOM_TOL {
+        return Err(issue(
+            key("d_range_m"),
+            format!(
+                "[{}, {}] must contain 0: the robot starts at its contact origin (move offset_m instead)",
+                d[0], d[1]
+            ),
+        ));
+    }
+    let mu = raw.foot_friction.unwrap_or(DEFAULT_FOOT_FRICTION);
+    non_negative(&key("foot_friction"), mu)?;
+    Ok(RobotSpec {
+        model: raw.model,
+        face: raw.face,
+        offset_m: offset,
+        d_range_m: d,
+        foot_friction: mu,
+    })
+}
+
+fn obstacle(j: usize, o: &ObstacleSpec) -> Check {
+    let key = |k: &str| format!("obstacles[{j}].{k}");
+    all(&key("position"), &o.position, finite)?;
+    positive(&key("radius_m"), o.radius_m)?;
+    match &o.motion {
+        ObstacleMotion::Static => {}
+        ObstacleMotion::Sinusoid {
+            amplitude_m,
+            period_s,
+        } => {
+            all(&key("motion.sinusoid.amplitude_m"), amplitude_m, finite)?;
+            positive(&key("motion.sinusoid.period_s"), *period_s)?;
+        }
+        ObstacleMotion::Waypoints {
+            points, speed_mps, ..
+        } => {
+            if points.is_empty() {
+                return Err(issue(
+                    key("motion.waypoints.points"),
+                    "needs at least one point",
+                ));
+            }
+            for (k, p) in points.iter().enumerate() {
+                all(&key(&format!("motion.waypoints.points[{k}]")), p, finite)?;
+            }
+            positive(&key("motion.waypoints.speed_mps"), *speed_mps)?;
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn scenario(raw: RawScenario, file: &Path) -> Result<Scenario, Issue> {
+    name(&raw.name)?;
+    positive("duration_s", raw.duration_s)?;
+    let tol_m = raw.goal_tolerance_m.unwrap_or(0.1);
+    positive("goal_tolerance_m", tol_m)?;
+    let tol_rad = raw.goal_tolerance_rad.unwrap_or(0.1);
+    positive("goal_tolerance_rad", tol_rad)?;
+    let obj = object(&raw.object, true)?;
+    let settings = raw.planner.resolve();
+    planner(&settings, &obj)?;
+    if raw.robots.is_empty() {
+        return Err(issue(
+            "robots",
+            "at least one robot ([[robots]] table) is required",
+        ));
+    }
+    let robots = raw
+        .robots
+        .iter()
+        .enumerate()
+        .map(|(i, r)| robot(i, r, &obj))
+        .collect::<Result<Vec<_>, _>>()?;
+    let obj_rect = obj.footprint_at(obj.start);
+    for (j, o) in raw.obstacles.iter().enumerate() {
+        obstacle(j, o)?;
+        let sd = rect_circle_signed_distance(&obj_rect, o.position, o.radius_m);
+        if sd < 0.0 {
+            return Err(issue(
+                format!("obstacles[{j}].position"),
+                format!(
+                    "the obstacle overlaps the object's footprint at the start (signed distance {sd:.3} m)"
+                ),
+            ));
+        }
+        for (i, r) in robots.iter().enumerate() {
+            let rect = robot_footprint(r, obj.length(), obj.width(), obj.start, 0.0);
+            let sd = rect_circle_signed_distance(&rect, o.position, o.radius_m);
+            if sd < 0.0 {
+                return Err(issue(
+                    format!("obstacles[{j}].position"),
+                    format!(
+                        "the obstacle overlaps the footprint of robots[{i}] ({:?} on face {}) at the start (signed distance {sd:.3} m)",
+                        r.model,
+                        r.face.name()
+                    ),
+                ));
+            }
+        }
+    }
+    sim(&raw.sim)?;
+    Ok(Scenario {
+        name: raw.name,
+        duration_s: raw.duration_s,
+        fidelity: raw.fidelity.unwrap_or_default(),
+        seed: raw.seed.unwrap_or(0),
+        goal_tolerance_m: tol_m,
+        goal_tolerance_rad: tol_rad,
+        object: obj,
+        planner_section: raw.planner,
+        planner: settings,
+        robots,
+        obstacles: raw.obstacles,
+        sim: raw.sim,
+        file: file.to_path_buf(),
+    })
+}
+
+pub(crate) fn push_file(raw: RawPushFile, file: &Path) -> Result<PushFile, Issue> {
+    name(&raw.name)?;
+    positive("duration_s", raw.duration_s)?;
+    let obj = object(&raw.object, false)?;
+    for (k, p) in raw.pushes.iter().enumerate() {
+        let key = |f: &str| format!("pushes[{k}].{f}");
+        let h = p.face.half_extent(obj.length(), obj.width());
+        finite(&key("offset_m"), p.offset_m)?;
+        if p.offset_m.abs() > h + GEOM_TOL {
+            return Err(issue(
+                key("offset_m"),
+                format!(
+                    "{} m lies outside face {} (|offset| <= {h} m)",
+                    p.offset_m,
+                    p.face.name()
+                ),
+            ));
+        }
+        non_negative(&key("force_n"), p.force_n)?;
+        non_negative(&key("start_s"), p.start_s)?;
+        finite(&key("end_s"), p.end_s)?;
+        if p.end_s <= p.start_s {
+            return Err(issue(
+                key("end_s"),
+                format!("{} must be after start_s = {}", p.end_s, p.start_s),
+            ));
+        }
+    }
+    sim(&raw.sim)?;
+    Ok(PushFile {
+        name: raw.name,
+        duration_s: raw.duration_s,
+        goal_given: raw.object.goal.is_some(),
+        object: obj,
+        pushes: raw.pushes,
+        sim: raw.sim,
+        file: file.to_path_buf(),
+    })
+}
