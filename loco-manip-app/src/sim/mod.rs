@@ -1,7 +1,20 @@
 //! The plant: the object on the ground, obstacles, geometry (SPEC 5).
 
+pub mod body;
+pub mod contact;
+pub mod friction;
 pub mod geometry;
 pub mod obstacles;
+pub mod push;
+
+pub use body::{
+    wrench_about_p, AppliedForce, BodySettings, ObjectBody, ObjectProperties, DEFAULT_PHYSICS_DT_S,
+};
+pub use contact::{ContactForce, ContactSettings};
+pub use friction::{FrictionPatch, PressureModel};
+pub use geometry::{Contact, Rect};
+pub use obstacles::{Obstacle, ObstacleMotion};
+pub use push::{simulate_pushes, Push, PushSample};
 
 /// Invalid simulator input, found at construction.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -1,0 +1,425 @@
+//! The simulator's physics against analytic facts (SPEC 5): sliding friction, stick below
+//! breakaway, the friction moment of a spinning box, turning only off the line through the
+//! COM, deceleration to rest, obstacle push-back and the open-loop push driver.
+
+use loco_manip_app::robots::Face;
+use loco_manip_app::sim::body::{
+    wrench_about_p, AppliedForce, BodySettings, ObjectBody, ObjectProperties,
+};
+use loco_manip_app::sim::contact::{object_obstacle_push_back, ContactSettings};
+use loco_manip_app::sim::friction::{FrictionPatch, PressureModel, DEFAULT_GRID_CELLS};
+use loco_manip_app::sim::obstacles::Obstacle;
+use loco_manip_app::sim::push::{simulate_pushes, Push};
+
+const G: f64 = 9.81;
+const DT: f64 = 1e-3;
+const MU: f64 = 0.4;
+const MASS: f64 = 8.0;
+/// (sqrt 2 + ln(1 + sqrt 2)) / 6: mean distance from the centre of a unit square.
+const SPIN_UNIFORM: f64 = 0.382_597_858_232_106;
+
+const MODELS: [PressureModel; 3] = [
+    PressureModel::Balanced,
+    PressureModel::Uniform,
+    PressureModel::Corners,
+];
+
+fn box_props(pressure: PressureModel) -> ObjectProperties {
+    ObjectProperties {
+        pressure,
+        ..ObjectProperties::uniform_box([0.5, 0.5, 0.4], MASS, MU)
+    }
+}
+
+fn body(props: ObjectProperties) -> ObjectBody {
+    ObjectBody::new(props, [0.0, 0.0, 0.0], BodySettings::default()).unwrap()
+}
+
+/// A force fixed in the body frame along `dir_body` at `point_body`, at the current yaw.
+fn body_force(b: &ObjectBody, point_body: [f64; 2], dir_body: [f64; 2], f: f64) -> AppliedForce {
+    let (s, c) = b.q()[2].sin_cos();
+    AppliedForce {
+        point_body,
+        force_world: [
+            f * (c * dir_body[0] - s * dir_body[1]),
+            f * (s * dir_body[0] + c * dir_body[1]),
+        ],
+    }
+}
+
+#[test]
+fn push_above_breakaway_through_com_accelerates_at_f_over_m_minus_mu_g() {
+    let f = 50.0; // > mu m g = 31.4 N
+    let expected = f / MASS - MU * G; // 2.326 m/s^2
+    for model in MODELS {
+        let mut b = body(box_props(model));
+        for _ in 0..1000 {
+            let push = body_force(&b, [-0.25, 0.0], [1.0, 0.0], f);
+            b.step(DT, &[push], [0.0; 3]);
+        }
+        let v = b.qdot();
+        let rel = (v[0] - expected) / expected;
+        eprintln!(
+            "{model:?}: v(1 s) = {:.6} m/s, expected {expected:.6}, rel {rel:.2e}",
+            v[0]
+        );
+        assert!(rel.abs() < 0.01, "{model:?}: v = {v:?}");
+        assert!(v[1].abs() < 1e-9 && v[2].abs() < 1e-9, "{model:?}: {v:?}");
+        // Distance a t^2 / 2 (semi-implicit Euler adds a t dt / 2).
+        let x = b.q()[0];
+        assert!(
+            (x - 0.5 * expected).abs() < 0.01 * 0.5 * expected,
+            "x = {x}"
+        );
+    }
+}
+
+#[test]
+fn push_below_breakaway_holds_the_box_without_creep_or_chatter() {
+    for model in MODELS {
+        // Through the COM at 90 % of mu m g, and an off-centre push of 10 N.
+        for (point, f) in [([-0.25, 0.0], 0.9 * MU * MASS * G), ([-0.25, 0.2], 10.0)] {
+            let mut b = body(box_props(model));
+            let mut moving_steps = 0;
+            let mut max_iterations = 0;
+            for _ in 0..3000 {
+                let push = body_force(&b, point, [1.0, 0.0], f);
+                b.step(DT, &[push], [0.0; 3]);
+                if b.qdot() != [0.0; 3] {
+                    moving_steps += 1;
+                }
+                max_iterations = max_iterations.max(b.last_solve().iterations);
+            }
+            let q = b.q();
+            let disp = q[0].hypot(q[1]);
+            eprintln!(
+                "{model:?} F = {f:.1} N at {point:?}: displacement {disp:.1e} m, yaw {:.1e}, \
+                 steps with non-zero velocity {moving_steps}, Newton iterations <= {max_iterations}",
+                q[2]
+            );
+            assert!(disp < 1e-4 && q[2].abs() < 1e-4, "{model:?}: {q:?}");
+            assert_eq!(moving_steps, 0, "{model:?}: chatter");
+            // Friction balances the push exactly.
+            let fr = b.last_friction_wrench();
+            assert!((fr[0] + f).abs() < 1e-9 * f, "{fr:?}");
+        }
+    }
+}
+
+#[test]
+fn friction_moment_of_a_spinning_square() {
+    let a = 0.5;
+    let load = MASS * G;
+    for (model, coefficient) in [
+        (PressureModel::Uniform, SPIN_UNIFORM),
+        (PressureModel::Corners, 1.0 / 2f64.sqrt()),
+    ] {
+        let patch = FrictionPatch::new([a, a], DEFAULT_GRID_CELLS, model, MU, load).unwrap();
+        let exact = MU * load * coefficient * a;
+        let w = patch.wrench([0.0, 0.0, 1.5]);
+        let rel = (-w[2] - exact) / exact;
+        eprintln!(
+            "{model:?}: spinning moment {:.6} N m, analytic {exact:.6}, rel {rel:.2e}",
+            -w[2]
+        );
+        assert!(rel.abs() < 0.005, "{model:?}: {rel}");
+        assert!(w[0].abs() < 1e-9 && w[1].abs() < 1e-9);
+    }
+    // Through the body: the same number in the world frame at any yaw.
+    let mut b = body(box_props(PressureModel::Uniform));
+    b.set_state([1.0, 2.0, 0.7], [0.0, 0.0, 0.0]);
+    let w = b.friction_wrench_for_twist([0.0, 0.0, -2.0]);
+    let exact = MU * load * SPIN_UNIFORM * a;
+    assert!(((w[2] - exact) / exact).abs() < 0.005, "{w:?}");
+    // A spin above the friction capacity decelerates at that moment over I_p.
+    let i_p = b.properties().inertia_about_p();
+    b.set_state([0.0, 0.0, 0.0], [0.0, 0.0, 3.0]);
+    b.step(DT, &[], [0.0; 3]);
+    let alpha = (b.qdot()[2] - 3.0) / DT;
+    let expected = -w[2] / i_p;
+    assert!(
+        ((alpha - expected) / expected).abs() < 1e-3,
+        "{alpha} {expected}"
+    );
+}
+
+#[test]
+fn push_through_the_com_does_not_turn_one_off_it_does() {
+    // Centred COM, all pressure models.
+    for model in MODELS {
+        let mut b = body(box_props(model));
+        for _ in 0..2000 {
+            let push = body_force(&b, [-0.25, 0.0], [1.0, 0.0], 50.0);
+            b.step(DT, &[push], [0.0; 3]);
+        }
+        assert!(b.q()[2].abs() < 1e-9, "{model:?}: {:?}", b.q());
+        let mut b = body(box_props(model));
+        for _ in 0..2000 {
+            let push = body_force(&b, [-0.25, 0.15], [1.0, 0.0], 50.0);
+            b.step(DT, &[push], [0.0; 3]);
+        }
+        // The push at +y of the COM along +x has a negative moment: the box turns clockwise.
+        eprintln!("{model:?}: yaw after 2 s off-centre {:.4} rad", b.q()[2]);
+        assert!(b.q()[2] < -0.05, "{model:?}: {:?}", b.q());
+    }
+    // Offset COM, balanced pressure (its centre under the COM): a push on the line through
+    // the COM does not turn the box, the same push through the footprint centre does.
+    let props = ObjectProperties {
+        com_offset_m: [0.05, 0.1],
+        ..box_props(PressureModel::Balanced)
+    };
+    let mut through_com = body(props);
+    let mut through_p = body(props);
+    for _ in 0..2000 {
+        let f = body_force(&through_com, [-0.25, 0.1], [1.0, 0.0], 50.0);
+        through_com.step(DT, &[f], [0.0; 3]);
+        let f = body_force(&through_p, [-0.25, 0.0], [1.0, 0.0], 50.0);
+        through_p.step(DT, &[f], [0.0; 3]);
+    }
+    eprintln!(
+        "offset COM: yaw through COM {:.2e} rad, through p {:.4} rad",
+        through_com.q()[2],
+        through_p.q()[2]
+    );
+    assert!(through_com.q()[2].abs() < 1e-6, "{:?}", through_com.q());
+    assert!(through_p.q()[2] > 0.05, "{:?}", through_p.q());
+}
+
+#[test]
+fn sliding_box_decelerates_at_mu_g_stops_and_stays_stopped() {
+    for model in MODELS {
+        let v0 = 1.0;
+        let dir = [0.6, 0.8];
+        let mut b = body(box_props(model));
+        b.set_state([0.0, 0.0, 0.3], [v0 * dir[0], v0 * dir[1], 0.0]);
+        let mut energy = b.kinetic_energy();
+        let mut stop_time = None;
+        for k in 1..=2000 {
+            b.step(DT, &[], [0.0; 3]);
+            let e = b.kinetic_energy();
+            assert!(e <= energy + 1e-12, "energy grew at step {k}");
+            energy = e;
+            if k == 100 {
+                let v = b.qdot();
+                let speed = v[0].hypot(v[1]);
+                let expected = v0 - MU * G * 0.1;
+                assert!(
+                    (speed - expected).abs() < 1e-6,
+                    "{model:?}: {speed} vs {expected}"
+                );
+                assert!(v[2].abs() < 1e-9);
+            }
+            if stop_time.is_none() && b.qdot() == [0.0; 3] {
+                stop_time = Some(k as f64 * DT);
+            }
+            if let Some(ts) = stop_time {
+                assert_eq!(b.qdot(), [0.0; 3], "{model:?}: moved again after {ts} s");
+            }
+        }
+        let ts = stop_time.expect("stops");
+        let q = b.q();
+        let dist = q[0].hypot(q[1]);
+        let (ts_exact, d_exact) = (v0 / (MU * G), v0 * v0 / (2.0 * MU * G));
+        eprintln!(
+            "{model:?}: stop at {ts:.3} s (analytic {ts_exact:.4}), distance {dist:.5} m \
+             (analytic {d_exact:.5})"
+        );
+        assert!((ts - ts_exact).abs() <= 2.0 * DT);
+        assert!((dist - d_exact).abs() < 0.01 * d_exact);
+        assert!(
+            (q[1] / q[0] - dir[1] / dir[0]).abs() < 1e-9,
+            "straight line"
+        );
+        assert!((q[2] - 0.3).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn spinning_and_sliding_box_loses_energy_and_stops() {
+    let props = ObjectProperties {
+        com_offset_m: [0.08, -0.05],
+        ..box_props(PressureModel::Balanced)
+    };
+    let mut b = body(props);
+    b.set_state([0.0, 0.0, 0.0], [0.8, -0.3, 4.0]);
+    let mut energy = b.kinetic_energy();
+    let mut max_iterations = 0;
+    for k in 0..1500 {
+        b.step(DT, &[], [0.0; 3]);
+        let e = b.kinetic_energy();
+        assert!(
+            e <= energy + 1e-9,
+            "energy grew at step {k}: {energy} -> {e}"
+        );
+        energy = e;
+        max_iterations = max_iterations.max(b.last_solve().iterations);
+    }
+    eprintln!(
+        "spin and slide: stopped {:?}, Newton iterations <= {max_iterations}",
+        b.qdot()
+    );
+    assert_eq!(b.qdot(), [0.0; 3]);
+    assert!(max_iterations < 60);
+}
+
+#[test]
+fn hdot_minus_two_c_is_skew_symmetric() {
+    let props = ObjectProperties {
+        com_offset_m: [0.07, -0.12],
+        ..box_props(PressureModel::Balanced)
+    };
+    for (yaw, omega) in [(0.3, 1.7), (-2.0, -0.4), (1.1, 3.0)] {
+        let h = 1e-6;
+        let hp = props.mass_matrix(yaw + h);
+        let hm = props.mass_matrix(yaw - h);
+        let c = props.coriolis_matrix(yaw, omega);
+        let mut s = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                s[i][j] = (hp[i][j] - hm[i][j]) / (2.0 * h) * omega - 2.0 * c[i][j];
+            }
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((s[i][j] + s[j][i]).abs() < 1e-6, "{s:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn wrench_about_p_sums_forces_and_moments() {
+    let q = [1.0, 2.0, std::f64::consts::FRAC_PI_2];
+    let applied = [
+        AppliedForce {
+            point_body: [0.5, 0.0], // world offset (0, 0.5)
+            force_world: [2.0, 0.0],
+        },
+        AppliedForce {
+            point_body: [0.0, -0.5], // world offset (0.5, 0)
+            force_world: [0.0, 3.0],
+        },
+    ];
+    let w = wrench_about_p(q, &applied);
+    assert!((w[0] - 2.0).abs() < 1e-12 && (w[1] - 3.0).abs() < 1e-12);
+    assert!((w[2] - (-1.0 + 1.5)).abs() < 1e-12, "{w:?}");
+}
+
+#[test]
+fn obstacle_pushes_the_box_back_with_small_penetration() {
+    let props = box_props(PressureModel::Balanced);
+    let mut b = body(props);
+    b.set_state([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]);
+    // Face at x = 0.25 meets the obstacle's edge at x = 0.3 almost at once.
+    let obstacle = Obstacle::fixed([0.6, 0.0], 0.3);
+    let settings = ContactSettings::default();
+    let (mut max_depth, mut touched, mut t) = (0.0f64, false, 0.0);
+    for _ in 0..1000 {
+        let contact = object_obstacle_push_back(&b, &obstacle, t, &settings);
+        let applied: Vec<AppliedForce> = contact.iter().map(|c| c.applied_on(b.q())).collect();
+        if let Some(c) = contact {
+            touched = true;
+            max_depth = max_depth.max(c.depth);
+            assert!(c.force_world[0] <= 0.0, "pushes back");
+        }
+        b.step(DT, &applied, [0.0; 3]);
+        t += DT;
+        assert!(b.q().iter().all(|v| v.is_finite()));
+    }
+    eprintln!(
+        "obstacle: max penetration {:.4} m, final {:?} {:?}",
+        max_depth,
+        b.q(),
+        b.qdot()
+    );
+    assert!(touched);
+    assert!(max_depth < 0.03, "{max_depth}");
+    // Stable: the box ends at rest, clear of the obstacle or just touching it, not through it.
+    assert_eq!(b.qdot(), [0.0; 3]);
+    assert!(
+        b.q()[0] < 0.05 + 0.01 && b.q()[2].abs() < 1e-9,
+        "{:?}",
+        b.q()
+    );
+}
+
+#[test]
+fn simulate_pushes_samples_at_100_hz_and_matches_the_analytic_motion() {
+    let props = box_props(PressureModel::Balanced);
+    let pushes = [Push {
+        face: Face::MinusX,
+        offset_m: 0.0,
+        force_n: 50.0,
+        start_s: 0.5,
+        end_s: 1.5,
+    }];
+    let samples = simulate_pushes(&props, [0.0, 0.0, 0.0], &pushes, 3.0, DT).unwrap();
+    assert_eq!(samples.len(), 301);
+    for (k, s) in samples.iter().enumerate() {
+        assert!((s.t - k as f64 * 0.01).abs() < 1e-12);
+        assert!((s.com_x - s.x).abs() < 1e-12 && (s.com_y - s.y).abs() < 1e-12);
+    }
+    // At rest before the push; accelerating at F/m - mu g for 1 s; braking at mu g after.
+    assert_eq!(samples[50].x, 0.0);
+    let a = 50.0 / MASS - MU * G;
+    let v_end = a * 1.0;
+    let at = |t: f64| samples[(t * 100.0).round() as usize];
+    assert!((at(1.5).vx - v_end).abs() < 0.01 * v_end, "{:?}", at(1.5));
+    let t_stop = 1.5 + v_end / (MU * G);
+    let x_stop = 0.5 * a + v_end * v_end / (2.0 * MU * G);
+    let last = samples.last().unwrap();
+    assert!(t_stop < 3.0 && last.vx == 0.0);
+    assert!(
+        (last.x - x_stop).abs() < 0.01 * x_stop,
+        "{} vs {x_stop}",
+        last.x
+    );
+    // A push off the face centre turns the box; the COM column follows the offset COM.
+    let props = ObjectProperties {
+        com_offset_m: [0.1, 0.0],
+        ..props
+    };
+    let pushes = [Push {
+        offset_m: 0.15,
+        start_s: 0.0,
+        ..pushes[0]
+    }];
+    let samples = simulate_pushes(&props, [0.0, 0.0, 0.0], &pushes, 1.0, DT).unwrap();
+    let s = samples.last().unwrap();
+    assert!(s.yaw < -0.01, "{s:?}");
+    assert!((s.com_x - (s.x + 0.1 * s.yaw.cos())).abs() < 1e-12);
+    assert!((s.com_y - (s.y + 0.1 * s.yaw.sin())).abs() < 1e-12);
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let mut p = box_props(PressureModel::Balanced);
+    p.mass_kg = -1.0;
+    assert!(ObjectBody::new(p, [0.0; 3], BodySettings::default()).is_err());
+    let mut p = box_props(PressureModel::Balanced);
+    p.friction = f64::NAN;
+    assert!(ObjectBody::new(p, [0.0; 3], BodySettings::default()).is_err());
+    let mut p = box_props(PressureModel::Balanced);
+    p.com_offset_m = [0.3, 0.0];
+    assert!(ObjectBody::new(p, [0.0; 3], BodySettings::default()).is_err());
+    let settings = BodySettings {
+        grid_cells: [0, 10],
+        ..BodySettings::default()
+    };
+    assert!(ObjectBody::new(box_props(PressureModel::Uniform), [0.0; 3], settings).is_err());
+    let push = Push {
+        face: Face::PlusY,
+        offset_m: 0.3, // beyond the 0.25 half face
+        force_n: 10.0,
+        start_s: 0.0,
+        end_s: 1.0,
+    };
+    assert!(simulate_pushes(
+        &box_props(PressureModel::Uniform),
+        [0.0; 3],
+        &[push],
+        1.0,
+        DT
+    )
+    .is_err());
+}
