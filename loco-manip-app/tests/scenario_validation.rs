@@ -775,6 +775,20 @@ fn never_panics_on_mangled_input() {
             }
         }
     }
+    // Deep nesting, huge numbers, binary junk.
+    for text in [
+        format!("name = {}1{}\n", "[".repeat(100_000), "]".repeat(100_000)),
+        format!(
+            "name = {}1{}\n",
+            "{ a = ".repeat(10_000),
+            " }".repeat(10_000)
+        ),
+        BASE.replace("mass_kg = 8.0", "mass_kg = 1e400"),
+        BASE.replace("mass_kg = 8.0", "mass_kg = 99999999999999999999999"),
+        "\u{0}\u{1}[[[\u{feff}".to_string(),
+    ] {
+        assert!(parse_scenario_str(&text, "odd.toml").is_err());
+    }
 }
 
 // ---- overrides ----------------------------------------------------------------------------
@@ -862,6 +876,16 @@ fn overrides_reject_unknown_keys_and_bad_values() {
     let e = parse_scenario_str_with_overrides(BASE, "o.toml", &ov(&[("robots[x].face", "1")]))
         .unwrap_err();
     assert!(e.reason.contains("not an array index"), "{e}");
+    // Pathological keys and values are errors, not stack overflows.
+    let deep_key = format!("a{}", ".b".repeat(100_000));
+    let e =
+        parse_scenario_str_with_overrides(BASE, "o.toml", &ov(&[(&deep_key, "1")])).unwrap_err();
+    assert!(e.reason.contains("at most"), "{e}");
+    let deep_value = format!("{}1{}", "[".repeat(100_000), "]".repeat(100_000));
+    assert!(
+        parse_scenario_str_with_overrides(BASE, "o.toml", &ov(&[("duration_s", &deep_value)]))
+            .is_err()
+    );
 }
 
 // ---- warnings -----------------------------------------------------------------------------

@@ -430,8 +430,17 @@ fn parse_key(key: &str) -> Result<Vec<Seg>, String> {
             }
         }
     }
+    if segs.len() > MAX_KEY_DEPTH {
+        return Err(format!(
+            "{} components: at most {MAX_KEY_DEPTH}",
+            segs.len()
+        ));
+    }
     Ok(segs)
 }
+
+/// Deepest override key accepted (scenario keys are at most five deep).
+const MAX_KEY_DEPTH: usize = 16;
 
 /// A `--set` value: a TOML value (`9.5`, `"go1"`, `[1, 2]`, `{ sinusoid = { ... } }`), or, when
 /// it is not valid TOML, the text as a string (so `fidelity=ideal` works unquoted).
