@@ -98,7 +98,7 @@ fn push_below_breakaway_holds_the_box_without_creep_or_chatter() {
                 q[2]
             );
             assert!(disp < 1e-4 && q[2].abs() < 1e-4, "{model:?}: {q:?}");
-            assert_eq!(moving_steps, 0, "{model:?}: chatter");
+            assert_eq!(moving_steps, 0, "{model:?}: creep or chatter");
             // Friction balances the push exactly.
             let fr = b.last_friction_wrench();
             assert!((fr[0] + f).abs() < 1e-9 * f, "{fr:?}");

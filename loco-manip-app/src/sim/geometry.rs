@@ -353,6 +353,9 @@ mod tests {
             }
         }
         // Both regimes exercised.
+        eprintln!(
+            "rect-rect: {n_overlap} overlapping, {n_apart} apart, worst |error| {worst:.2e} m"
+        );
         assert!(n_overlap > 20 && n_apart > 20, "{n_overlap} {n_apart}");
         assert!(worst < 1e-3);
     }
@@ -378,7 +381,7 @@ mod tests {
     #[test]
     fn rect_circle_contact_matches_brute_force() {
         let mut rng = StdRng::seed_from_u64(2);
-        let (mut n_inside, mut n_outside) = (0, 0);
+        let (mut n_inside, mut n_outside, mut worst) = (0, 0, 0.0f64);
         for _ in 0..300 {
             let r = random_rect(&mut rng, 0.3);
             let c = [rng.random_range(-1.2..1.2), rng.random_range(-1.2..1.2)];
@@ -390,6 +393,7 @@ mod tests {
                 Some(k) => {
                     assert!(brute < 1e-3);
                     assert!((k.depth + brute).abs() < 1e-3, "{} {}", k.depth, brute);
+                    worst = worst.max((k.depth + brute).abs());
                     assert!((k.normal[0].hypot(k.normal[1]) - 1.0).abs() < 1e-12);
                     // The point is on the boundary and within the circle.
                     assert!(brute_boundary_distance(&r, k.point) < 1e-3);
@@ -408,6 +412,7 @@ mod tests {
                 }
             }
         }
+        eprintln!("rect-circle contacts: centre inside {n_inside}, outside {n_outside}, worst depth error {worst:.2e} m");
         assert!(n_inside > 10 && n_outside > 10, "{n_inside} {n_outside}");
     }
 }

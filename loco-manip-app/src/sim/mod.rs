@@ -14,7 +14,7 @@ pub use contact::{ContactForce, ContactSettings};
 pub use friction::{FrictionPatch, PressureModel};
 pub use geometry::{Contact, Rect};
 pub use obstacles::{Obstacle, ObstacleMotion};
-pub use push::{simulate_pushes, Push, PushSample};
+pub use push::{simulate_pushes, simulate_pushes_with, Push, PushSample};
 
 /// Invalid simulator input, found at construction.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

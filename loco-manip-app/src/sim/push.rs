@@ -115,8 +115,8 @@ fn sample(t: f64, body: &ObjectBody) -> PushSample {
 }
 
 /// Simulates the object from rest at `start_pose` under `pushes` for `duration_s` with physics
-/// steps of `physics_dt` (default settings otherwise), sampled at 100 Hz from `t = 0` through
-/// `duration_s`. A push is on during a step when it is on at the step's start.
+/// steps of `physics_dt` (default [`BodySettings`] otherwise), sampled at 100 Hz from `t = 0`
+/// through `duration_s`. A push is on during a step when it is on at the step's start.
 ///
 /// # Errors
 /// [`SimError::Invalid`] for invalid properties, pushes, duration or step.
@@ -126,6 +126,28 @@ pub fn simulate_pushes(
     pushes: &[Push],
     duration_s: f64,
     physics_dt: f64,
+) -> Result<Vec<PushSample>, SimError> {
+    simulate_pushes_with(
+        props,
+        start_pose,
+        pushes,
+        duration_s,
+        physics_dt,
+        BodySettings::default(),
+    )
+}
+
+/// [`simulate_pushes`] with explicit simulation settings (friction grid, solver).
+///
+/// # Errors
+/// [`SimError::Invalid`] for invalid properties, settings, pushes, duration or step.
+pub fn simulate_pushes_with(
+    props: &ObjectProperties,
+    start_pose: [f64; 3],
+    pushes: &[Push],
+    duration_s: f64,
+    physics_dt: f64,
+    settings: BodySettings,
 ) -> Result<Vec<PushSample>, SimError> {
     if !(duration_s.is_finite() && duration_s >= 0.0) {
         return Err(SimError::Invalid {
@@ -142,7 +164,7 @@ pub fn simulate_pushes(
     for p in pushes {
         p.validate(props.size_m[0], props.size_m[1])?;
     }
-    let mut body = ObjectBody::new(*props, start_pose, BodySettings::default())?;
+    let mut body = ObjectBody::new(*props, start_pose, settings)?;
     let n_samples = (duration_s * PUSH_SAMPLE_HZ + 1e-9).floor() as usize;
     let mut out = Vec::with_capacity(n_samples + 1);
     let mut applied: Vec<AppliedForce> = Vec::with_capacity(pushes.len());
