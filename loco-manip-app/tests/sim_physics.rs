@@ -307,40 +307,55 @@ fn wrench_about_p_sums_forces_and_moments() {
 
 #[test]
 fn obstacle_pushes_the_box_back_with_small_penetration() {
-    let props = box_props(PressureModel::Balanced);
-    let mut b = body(props);
-    b.set_state([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]);
-    // Face at x = 0.25 meets the obstacle's edge at x = 0.3 almost at once.
-    let obstacle = Obstacle::fixed([0.6, 0.0], 0.3);
-    let settings = ContactSettings::default();
-    let (mut max_depth, mut touched, mut t) = (0.0f64, false, 0.0);
-    for _ in 0..1000 {
-        let contact = object_obstacle_push_back(&b, &obstacle, t, &settings);
-        let applied: Vec<AppliedForce> = contact.iter().map(|c| c.applied_on(b.q())).collect();
-        if let Some(c) = contact {
-            touched = true;
-            max_depth = max_depth.max(c.depth);
-            assert!(c.force_world[0] <= 0.0, "pushes back");
+    // An 8 kg box meets a fixed obstacle at 1 m/s (its +x face at x = 0.25 touches the circle
+    // of radius 0.3 at x = 0.55 at t = 0), with ground friction and without.
+    for mu in [MU, 0.0] {
+        let props = ObjectProperties {
+            friction: mu,
+            ..box_props(PressureModel::Balanced)
+        };
+        let mut b = body(props);
+        b.set_state([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]);
+        let obstacle = Obstacle::fixed([0.55, 0.0], 0.3);
+        let settings = ContactSettings::default();
+        let (mut max_depth, mut steps_in_contact, mut t) = (0.0f64, 0, 0.0);
+        for _ in 0..1000 {
+            let contact = object_obstacle_push_back(&b, &obstacle, t, &settings);
+            let mut applied = Vec::new();
+            if let Some(c) = contact {
+                steps_in_contact += 1;
+                max_depth = max_depth.max(c.depth);
+                assert!(
+                    c.force_world[0] <= 0.0 && c.force_world[1].abs() <= 1e-9,
+                    "pushes back: {c:?}"
+                );
+                applied.push(c.applied_on(b.q()));
+            }
+            b.step(DT, &applied, [0.0; 3]);
+            t += DT;
+            assert!(b.q().iter().all(|v| v.is_finite()));
         }
-        b.step(DT, &applied, [0.0; 3]);
-        t += DT;
-        assert!(b.q().iter().all(|v| v.is_finite()));
+        let (q, v) = (b.q(), b.qdot());
+        eprintln!(
+            "obstacle, mu = {mu}: max penetration {max_depth:.4} m, {steps_in_contact} steps in \
+             contact, final x {:.4} m, vx {:.4} m/s",
+            q[0], v[0]
+        );
+        assert!(steps_in_contact > 5);
+        assert!(max_depth < 0.03, "{max_depth}");
+        // Pushed back, never through; head-on, so no turning.
+        assert!(
+            q[0] < 0.0 + 0.01 && q[2].abs() < 1e-9 && q[1].abs() < 1e-12,
+            "{q:?}"
+        );
+        if mu > 0.0 {
+            assert_eq!(v, [0.0; 3], "comes to rest");
+        } else {
+            // Frictionless: bounces off more slowly than it came (the damper), clear of it.
+            assert!(v[0] < 0.0 && v[0] > -1.0, "{v:?}");
+            assert!(object_obstacle_push_back(&b, &obstacle, t, &settings).is_none());
+        }
     }
-    eprintln!(
-        "obstacle: max penetration {:.4} m, final {:?} {:?}",
-        max_depth,
-        b.q(),
-        b.qdot()
-    );
-    assert!(touched);
-    assert!(max_depth < 0.03, "{max_depth}");
-    // Stable: the box ends at rest, clear of the obstacle or just touching it, not through it.
-    assert_eq!(b.qdot(), [0.0; 3]);
-    assert!(
-        b.q()[0] < 0.05 + 0.01 && b.q()[2].abs() < 1e-9,
-        "{:?}",
-        b.q()
-    );
 }
 
 #[test]
