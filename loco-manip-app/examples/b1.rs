@@ -32,7 +32,10 @@ fn run(mode: HessianMode) -> Result {
     let cold_inputs = vec![DVector::zeros(4); 50];
     let mut times = Vec::new();
     let mut report = None;
-    for _ in 0..5 {
+    // B1_QUICK=1: one cold solve and 20 iterations (for instruction counting under callgrind).
+    let quick = std::env::var_os("B1_QUICK").is_some();
+    let (cold_reps, rti_reps) = if quick { (1, 20) } else { (5, 200) };
+    for _ in 0..cold_reps {
         solver
             .set_initial_guess(&cold_states, &cold_inputs)
             .unwrap();
@@ -59,11 +62,14 @@ fn run(mode: HessianMode) -> Result {
     let x1 = states[1].as_slice().to_vec();
     solver.settings_mut().max_iterations = 1;
     let mut rti = Vec::new();
-    for _ in 0..200 {
+    for _ in 0..rti_reps {
         solver.set_initial_guess(&shifted_x, &shifted_u).unwrap();
         let start = Instant::now();
         solver.solve(0.0, &x1).expect("RTI step");
         rti.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    if std::env::var_os("B1_TIMINGS").is_some() {
+        eprintln!("{mode:?} RTI phases: {:?}", solver.report().timings);
     }
     Result {
         objective: report.objective,

@@ -15,7 +15,11 @@ fn random_params(rng: &mut StdRng) -> InertialParams {
 }
 
 fn v3(rng: &mut StdRng) -> [f64; 3] {
-    [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)]
+    [
+        rng.random_range(-2.0..2.0),
+        rng.random_range(-2.0..2.0),
+        rng.random_range(-2.0..2.0),
+    ]
 }
 
 fn coriolis_matrix(psi: &InertialParams, theta: f64, omega: f64) -> [[f64; 3]; 3] {
@@ -23,7 +27,7 @@ fn coriolis_matrix(psi: &InertialParams, theta: f64, omega: f64) -> [[f64; 3]; 3
     for j in 0..3 {
         let mut e = [0.0; 3];
         e[j] = 1.0;
-        let col = coriolis_times(psi, theta, omega, e);
+        let col = coriolis_times(psi, &Rotation::new(theta), omega, e);
         for i in 0..3 {
             c[i][j] = col[i];
         }
@@ -39,7 +43,7 @@ fn hdot_minus_two_c_is_skew_symmetric() {
         let theta = rng.random_range(-3.0..3.0);
         let omega = rng.random_range(-2.0..2.0);
         // Hdot = dH/dtheta * omega, by a dual number in theta.
-        let h = mass_matrix(&psi, Dual64::from(theta).derivative());
+        let h = mass_matrix(&psi, &Rotation::new(Dual64::from(theta).derivative()));
         let c = coriolis_matrix(&psi, theta, omega);
         let mut n = [[0.0; 3]; 3];
         for i in 0..3 {
@@ -49,7 +53,11 @@ fn hdot_minus_two_c_is_skew_symmetric() {
         }
         for i in 0..3 {
             for j in 0..3 {
-                assert!((n[i][j] + n[j][i]).abs() < 1e-12, "N + N^T = {} at ({i},{j})", n[i][j] + n[j][i]);
+                assert!(
+                    (n[i][j] + n[j][i]).abs() < 1e-12,
+                    "N + N^T = {} at ({i},{j})",
+                    n[i][j] + n[j][i]
+                );
             }
         }
         // And not trivially: C is not zero for a COM off p.
@@ -65,9 +73,9 @@ fn inertial_regressor_reproduces_h_and_c() {
         let theta = rng.random_range(-3.0..3.0);
         let omega = rng.random_range(-2.0..2.0);
         let (vr, ar) = (v3(&mut rng), v3(&mut rng));
-        let h = mass_matrix(&psi, theta);
-        let cv = coriolis_times(&psi, theta, omega, vr);
-        let y = inertial_regressor(theta, omega, vr, ar);
+        let h = mass_matrix(&psi, &Rotation::new(theta));
+        let cv = coriolis_times(&psi, &Rotation::new(theta), omega, vr);
+        let y = inertial_regressor(&Rotation::new(theta), omega, vr, ar);
         for i in 0..3 {
             let direct: f64 = (0..3).map(|j| h[i][j] * ar[j]).sum::<f64>() + cv[i];
             let by_regressor: f64 = (0..4).map(|j| y[i][j] * psi.0[j]).sum();
@@ -83,9 +91,9 @@ fn mass_matrix_solve_inverts_h() {
         let psi = random_params(&mut rng);
         let theta = rng.random_range(-3.0..3.0);
         let a = v3(&mut rng);
-        let h = mass_matrix(&psi, theta);
+        let h = mass_matrix(&psi, &Rotation::new(theta));
         let rhs: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| h[i][j] * a[j]).sum());
-        let back = solve_mass_matrix(&psi, theta, rhs);
+        let back = solve_mass_matrix(&psi, &Rotation::new(theta), rhs);
         for i in 0..3 {
             assert_relative_eq!(back[i], a[i], epsilon = 1e-10);
         }
@@ -102,13 +110,18 @@ fn wrench_of_known_pushes() {
         standoff: 0.35,
     };
     let sites = [site(Face::MinusX), site(Face::MinusY)];
-    let w = robot_wrench(0.0, &sites, &[10.0, 4.0], &[0.1, 0.0]);
+    let w = robot_wrench(&Rotation::new(0.0), &sites, &[10.0, 4.0], &[0.1, 0.0]);
     // Force (10, 4); moment r x F: (-0.25, 0.1) x (10, 0) = -1.0; (0, -0.25) x (0, 4) = 0.
     assert_relative_eq!(w[0], 10.0, epsilon = 1e-12);
     assert_relative_eq!(w[1], 4.0, epsilon = 1e-12);
     assert_relative_eq!(w[2], -1.0, epsilon = 1e-12);
     // Rotating the object by 90 degrees rotates the force, keeps the moment.
-    let w = robot_wrench(std::f64::consts::FRAC_PI_2, &sites, &[10.0, 4.0], &[0.1, 0.0]);
+    let w = robot_wrench(
+        &Rotation::new(std::f64::consts::FRAC_PI_2),
+        &sites,
+        &[10.0, 4.0],
+        &[0.1, 0.0],
+    );
     assert_relative_eq!(w[0], -4.0, epsilon = 1e-12);
     assert_relative_eq!(w[1], 10.0, epsilon = 1e-12);
     assert_relative_eq!(w[2], -1.0, epsilon = 1e-12);

@@ -6,7 +6,12 @@ use loco_manip_app::planner::*;
 use ocp_core::testing::check_constraint;
 use ocp_core::{AutoDiff, ConstraintFn, DynamicsFn, StageContext};
 
-fn params_with_obstacle(layout: &PlannerLayout, pos: [f64; 2], vel: [f64; 2], friction: [f64; 3]) -> Vec<f64> {
+fn params_with_obstacle(
+    layout: &PlannerLayout,
+    pos: [f64; 2],
+    vel: [f64; 2],
+    friction: [f64; 3],
+) -> Vec<f64> {
     let mut p = vec![0.0; layout.params().len()];
     p[4..7].copy_from_slice(&friction);
     for j in 0..layout.obstacles() {
@@ -16,7 +21,15 @@ fn params_with_obstacle(layout: &PlannerLayout, pos: [f64; 2], vel: [f64; 2], fr
 }
 
 /// RK4 of the planner dynamics with a time-varying reference `[q0 + v t, v, 0]`.
-fn simulate(model: &ObjectModel, params: &[f64], x0: &[f64], u: &[f64], xref: impl Fn(f64) -> Vec<f64>, h: f64, steps: usize) -> Vec<Vec<f64>> {
+fn simulate(
+    model: &ObjectModel,
+    params: &[f64],
+    x0: &[f64],
+    u: &[f64],
+    xref: impl Fn(f64) -> Vec<f64>,
+    h: f64,
+    steps: usize,
+) -> Vec<Vec<f64>> {
     let dynamics = PlannerDynamics(model.clone());
     let nx = x0.len();
     let mut xs = vec![x0.to_vec()];
@@ -25,7 +38,14 @@ fn simulate(model: &ObjectModel, params: &[f64], x0: &[f64], u: &[f64], xref: im
         let t = k as f64 * h;
         let f = |t: f64, x: &[f64]| {
             let r = xref(t);
-            let ctx = StageContext { t, k: 0, dt: h, params, x_ref: &r, u_ref: &[] };
+            let ctx = StageContext {
+                t,
+                k: 0,
+                dt: h,
+                params,
+                x_ref: &r,
+                u_ref: &[],
+            };
             let mut out = vec![0.0; nx];
             dynamics.flow(&ctx, x, u, &mut out);
             out
@@ -58,7 +78,12 @@ fn object_cbf_matches_derivatives_of_b_along_a_trajectory() {
     let h = 1e-3;
     let xs = simulate(&model, &params, &X0, &U, xref, h, 400);
     let (alpha, beta) = (4.0, 3.0);
-    let cbf = ObjectCbf { model: model.clone(), radii: vec![1.0, 1.0], alpha, beta };
+    let cbf = ObjectCbf {
+        model: model.clone(),
+        radii: vec![1.0, 1.0],
+        alpha,
+        beta,
+    };
     let b = |k: usize| {
         let t = k as f64 * h;
         let o = [o0[0] + ov[0] * t, o0[1] + ov[1] * t];
@@ -69,11 +94,22 @@ fn object_cbf_matches_derivatives_of_b_along_a_trajectory() {
         let bdot = (b(k + 1) - b(k - 1)) / (2.0 * h);
         let bddot = (b(k + 1) - 2.0 * b(k) + b(k - 1)) / (h * h);
         let r = xref(t);
-        let ctx = StageContext { t, k: 0, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+        let ctx = StageContext {
+            t,
+            k: 0,
+            dt: 0.1,
+            params: &params,
+            x_ref: &r,
+            u_ref: &[],
+        };
         let mut hv = [0.0; 2];
         cbf.constraint(&ctx, &xs[k], &U, &mut hv);
         let expected = bddot + beta * bdot + alpha * b(k);
-        assert!((hv[0] - expected).abs() < 1e-4 * (1.0 + expected.abs()), "k={k}: h {} vs FD {expected}", hv[0]);
+        assert!(
+            (hv[0] - expected).abs() < 1e-4 * (1.0 + expected.abs()),
+            "k={k}: h {} vs FD {expected}",
+            hv[0]
+        );
         // And the barrier is not trivially satisfied: B changes along the path.
         assert!(bdot.abs() > 1e-3);
     }
@@ -89,24 +125,41 @@ fn robot_cbf_matches_derivative_of_b_along_a_trajectory() {
     let h = 1e-3;
     let xs = simulate(&model, &params, &X0, &U, xref, h, 300);
     let alpha = 4.0;
-    let cbf = RobotCbf { model: model.clone(), radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]], alpha };
+    let cbf = RobotCbf {
+        model: model.clone(),
+        radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],
+        alpha,
+    };
     for k in [40, 120, 250] {
         let t = k as f64 * h;
         let b = |k: usize, i: usize| {
             let t = k as f64 * h;
-            let (c, _) = RobotCbf::robot_centre(&model.sites[i], &xs[k], xs[k][6 + i], U[2 + i]);
+            let rot = loco_manip_app::object::Rotation::new(xs[k][2]);
+            let (c, _) =
+                RobotCbf::robot_centre(&model.sites[i], &rot, &xs[k], xs[k][6 + i], U[2 + i]);
             let o = [o0[0] + ov[0] * t, o0[1] + ov[1] * t];
             (c[0] - o[0]).hypot(c[1] - o[1]) - 0.9
         };
         let r = xref(t);
-        let ctx = StageContext { t, k: 0, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+        let ctx = StageContext {
+            t,
+            k: 0,
+            dt: 0.1,
+            params: &params,
+            x_ref: &r,
+            u_ref: &[],
+        };
         let mut hv = [0.0; 4];
         cbf.constraint(&ctx, &xs[k], &U, &mut hv);
         for i in 0..2 {
             let bdot = (b(k + 1, i) - b(k - 1, i)) / (2.0 * h);
             let expected = bdot + alpha * b(k, i);
             // Robot-major rows: robot i, obstacle 0.
-            assert!((hv[2 * i] - expected).abs() < 1e-5 * (1.0 + expected.abs()), "robot {i}: {} vs {expected}", hv[2 * i]);
+            assert!(
+                (hv[2 * i] - expected).abs() < 1e-5 * (1.0 + expected.abs()),
+                "robot {i}: {} vs {expected}",
+                hv[2 * i]
+            );
         }
     }
 }
@@ -121,17 +174,41 @@ fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
     let params = params_with_obstacle(&layout, [9.0, 9.0], [0.0, 0.0], [6.0, 3.0, 1.5]);
     let v = [0.2, -0.1, 0.3];
     let q0 = [0.1, 0.05, 0.2];
-    let xref = move |t: f64| vec![q0[0] + v[0] * t, q0[1] + v[1] * t, q0[2] + v[2] * t, v[0], v[1], v[2], 0.0, 0.0];
+    let xref = move |t: f64| {
+        vec![
+            q0[0] + v[0] * t,
+            q0[1] + v[1] * t,
+            q0[2] + v[2] * t,
+            v[0],
+            v[1],
+            v[2],
+            0.0,
+            0.0,
+        ]
+    };
     let h = 1e-3;
     let xs = simulate(&model, &params, &X0, &U, xref, h, 300);
     let k_d = [3.0, 2.0, 1.0];
-    let clf = ClfConstraint { model: model.clone(), k_d };
+    let clf = ClfConstraint {
+        model: model.clone(),
+        k_d,
+    };
     let lyapunov = |k: usize| {
         let t = k as f64 * h;
         let r = xref(t);
-        let ctx = StageContext { t, k: 0, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+        let ctx = StageContext {
+            t,
+            k: 0,
+            dt: 0.1,
+            params: &params,
+            x_ref: &r,
+            u_ref: &[],
+        };
         let s = model.tracking(&ctx, &xs[k]).s;
-        let hm = loco_manip_app::object::mass_matrix(&model.nominal, xs[k][2]);
+        let hm = loco_manip_app::object::mass_matrix(
+            &model.nominal,
+            &loco_manip_app::object::Rotation::new(xs[k][2]),
+        );
         let mut value = 0.0;
         for i in 0..3 {
             for j in 0..3 {
@@ -146,11 +223,22 @@ fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
         let s = lyapunov(k).1;
         let decay: f64 = (0..3).map(|i| 0.5 * k_d[i] * s[i] * s[i]).sum();
         let r = xref(t);
-        let ctx = StageContext { t, k: 0, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
+        let ctx = StageContext {
+            t,
+            k: 0,
+            dt: 0.1,
+            params: &params,
+            x_ref: &r,
+            u_ref: &[],
+        };
         let mut hv = [0.0];
         clf.constraint(&ctx, &xs[k], &U, &mut hv);
         let expected = -vdot - decay;
-        assert!((hv[0] - expected).abs() < 1e-4 * (1.0 + expected.abs()), "k={k}: h_clf {} vs -Vdot - decay {expected}", hv[0]);
+        assert!(
+            (hv[0] - expected).abs() < 1e-4 * (1.0 + expected.abs()),
+            "k={k}: h_clf {} vs -Vdot - decay {expected}",
+            hv[0]
+        );
     }
 }
 
@@ -160,16 +248,44 @@ fn automatic_derivatives_of_every_term_match_finite_differences() {
     let model = layout.model.clone();
     let params = params_with_obstacle(&layout, [2.0, 1.5], [-0.3, 0.2], [5.0, 4.0, 1.0]);
     let r = vec![0.2, 0.1, 0.05, 0.3, 0.3, 0.0, 0.02, -0.01];
-    let ctx = StageContext { t: 0.7, k: 3, dt: 0.1, params: &params, x_ref: &r, u_ref: &[] };
-    let clf = AutoDiff(ClfConstraint { model: model.clone(), k_d: [3.0; 3] });
-    let ocbf = AutoDiff(ObjectCbf { model: model.clone(), radii: vec![1.0, 1.0], alpha: 4.0, beta: 4.0 });
-    let rcbf = AutoDiff(RobotCbf { model: model.clone(), radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]], alpha: 4.0 });
+    let ctx = StageContext {
+        t: 0.7,
+        k: 3,
+        dt: 0.1,
+        params: &params,
+        x_ref: &r,
+        u_ref: &[],
+    };
+    let clf = AutoDiff(ClfConstraint {
+        model: model.clone(),
+        k_d: [3.0; 3],
+    });
+    let ocbf = AutoDiff(ObjectCbf {
+        model: model.clone(),
+        radii: vec![1.0, 1.0],
+        alpha: 4.0,
+        beta: 4.0,
+    });
+    let rcbf = AutoDiff(RobotCbf {
+        model: model.clone(),
+        radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],
+        alpha: 4.0,
+    });
     let dynamics = AutoDiff(PlannerDynamics(model.clone()));
     for (name, check) in [
         ("clf", check_constraint(&clf, &ctx, &X0, &U, &[1.0])),
-        ("object_cbf", check_constraint(&ocbf, &ctx, &X0, &U, &[0.7, 1.3])),
-        ("robot_cbf", check_constraint(&rcbf, &ctx, &X0, &U, &[0.5, 1.0, 1.5, 2.0])),
-        ("dynamics", ocp_core::testing::check_flow_jacobian(&dynamics, &ctx, &X0, &U)),
+        (
+            "object_cbf",
+            check_constraint(&ocbf, &ctx, &X0, &U, &[0.7, 1.3]),
+        ),
+        (
+            "robot_cbf",
+            check_constraint(&rcbf, &ctx, &X0, &U, &[0.5, 1.0, 1.5, 2.0]),
+        ),
+        (
+            "dynamics",
+            ocp_core::testing::check_flow_jacobian(&dynamics, &ctx, &X0, &U),
+        ),
     ] {
         assert!(check.passed(1e-5), "{name}: {check:?}");
     }

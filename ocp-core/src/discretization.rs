@@ -129,8 +129,8 @@ pub fn discrete_step(
 }
 
 /// `F(x, u)` and its exact sensitivities `dF/dx`, `dF/du` (stored in `out.f`, `out.dfdx`,
-/// `out.dfdu`), by the chain rule through the integrator's stages from the continuous
-/// Jacobians of `dynamics`.
+/// `out.dfdu`): from [`Dynamics::discrete_step_jacobian`] when the dynamics provide it,
+/// otherwise by the chain rule through the integrator's stages from the continuous Jacobians.
 #[allow(clippy::too_many_arguments)]
 pub fn discrete_jacobian(
     dynamics: &dyn Dynamics,
@@ -143,6 +143,9 @@ pub fn discrete_jacobian(
     buffers: &mut DiscretizationBuffers,
     scratch: &mut AdScratch,
 ) {
+    if dynamics.discrete_step_jacobian(ctx, integrator, dt, x, u, out, scratch) {
+        return;
+    }
     let nx = x.len();
     let b = buffers;
     match integrator {

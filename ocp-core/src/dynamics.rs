@@ -57,6 +57,26 @@ pub trait Dynamics: Send + Sync {
         out: &mut FlowJacobian,
         scratch: &mut AdScratch,
     );
+    /// The discrete step `F(x, u)` of `integrator` over `dt` and its Jacobians, computed directly
+    /// (for example by differentiating through the integrator's stages), into `out`.
+    ///
+    /// Returns `false` when not provided; [`crate::discrete_jacobian`] then builds them by the
+    /// chain rule from [`Dynamics::flow_jacobian`] at each stage. The default returns `false`;
+    /// [`crate::AutoDiff`] provides it, which saves the chain rule's matrix products.
+    #[allow(clippy::too_many_arguments)]
+    fn discrete_step_jacobian(
+        &self,
+        _ctx: &StageContext,
+        _integrator: Integrator,
+        _dt: f64,
+        _x: &[f64],
+        _u: &[f64],
+        _out: &mut FlowJacobian,
+        _scratch: &mut AdScratch,
+    ) -> bool {
+        false
+    }
+
     /// Second derivatives of `lambda' F(x, u)`, `F` the discretised step of `integrator` over
     /// `dt` (the dynamics' share of the Lagrangian Hessian).
     ///
@@ -157,6 +177,33 @@ impl<T: DynamicsFn> Dynamics for AutoDiff<T> {
             &mut out.dfdu,
             scratch,
         );
+    }
+    fn discrete_step_jacobian(
+        &self,
+        ctx: &StageContext,
+        integrator: Integrator,
+        dt: f64,
+        x: &[f64],
+        u: &[f64],
+        out: &mut FlowJacobian,
+        scratch: &mut AdScratch,
+    ) -> bool {
+        let g = StepAsVectorFn {
+            f: &self.0,
+            ctx,
+            integrator,
+            dt,
+        };
+        jacobian(
+            &g,
+            x,
+            u,
+            out.f.as_mut_slice(),
+            &mut out.dfdx,
+            &mut out.dfdu,
+            scratch,
+        );
+        true
     }
     fn discrete_weighted_hessian(
         &self,

@@ -94,26 +94,43 @@ impl SoftConstraint {
         out: &mut CostApprox,
         scratch: &mut AdScratch,
     ) {
+        out.set_zero();
+        self.add_quadratic_approximation(ctx, x, u, curvature, 1.0, buf, out, scratch);
+    }
+
+    /// Adds `scale` times the value, gradient and Hessian of the penalty total to `out` (the
+    /// solver accumulates every term of a node this way, without intermediate copies).
+    pub fn add_quadratic_approximation(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        curvature: Curvature,
+        scale: f64,
+        buf: &mut SoftConstraintBuffers,
+        out: &mut CostApprox,
+        scratch: &mut AdScratch,
+    ) {
         self.constraint
             .linear_approximation(ctx, x, u, &mut buf.lin, scratch);
         let (nx, nu) = (x.len(), u.len());
-        out.set_zero();
         let lin = &buf.lin;
         let mut any_curvature = false;
         for i in 0..lin.h.len() {
             let p = self.penalty.evaluate(lin.h[i]);
-            out.value += p.value;
-            buf.weights[i] = p.d1;
+            out.value += scale * p.value;
+            buf.weights[i] = scale * p.d1;
             if p.d1 != 0.0 {
                 any_curvature = true;
             }
+            let (d1, d2) = (scale * p.d1, scale * p.d2);
             for a in 0..nx {
                 let ga = lin.dhdx[(i, a)];
                 if ga == 0.0 {
                     continue;
                 }
-                out.dfdx[a] += p.d1 * ga;
-                let s = p.d2 * ga;
+                out.dfdx[a] += d1 * ga;
+                let s = d2 * ga;
                 for b in 0..nx {
                     out.dfdxx[(b, a)] += s * lin.dhdx[(i, b)];
                 }
@@ -126,8 +143,8 @@ impl SoftConstraint {
                 if ga == 0.0 {
                     continue;
                 }
-                out.dfdu[a] += p.d1 * ga;
-                let s = p.d2 * ga;
+                out.dfdu[a] += d1 * ga;
+                let s = d2 * ga;
                 for b in 0..nu {
                     out.dfduu[(b, a)] += s * lin.dhdu[(i, b)];
                 }

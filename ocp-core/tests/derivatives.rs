@@ -92,17 +92,45 @@ fn autodiff_flow_jacobian_matches_finite_differences() {
     }
 }
 
+/// Hides `AutoDiff`'s direct step Jacobian, so `discrete_jacobian` takes the chain rule through
+/// the stages (the path of dynamics with hand-written continuous Jacobians).
+struct ChainRuleOnly(AutoDiff<CartPole>);
+impl Dynamics for ChainRuleOnly {
+    fn nx(&self) -> usize {
+        4
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn flow(&self, ctx: &StageContext, x: &[f64], u: &[f64], xdot: &mut [f64]) {
+        self.0.flow(ctx, x, u, xdot)
+    }
+    fn flow_jacobian(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        out: &mut FlowJacobian,
+        scratch: &mut AdScratch,
+    ) {
+        self.0.flow_jacobian(ctx, x, u, out, scratch)
+    }
+}
+
 #[test]
 fn rk4_and_euler_sensitivities_match_finite_differences() {
     let mut rng = StdRng::seed_from_u64(11);
-    let d = AutoDiff(CartPole);
+    let direct = AutoDiff(CartPole);
+    let chain = ChainRuleOnly(AutoDiff(CartPole));
     let ctx = StageContext::at_time(0.0);
     for integrator in [Integrator::Rk4, Integrator::Euler] {
         for _ in 0..20 {
             let x = random_vec(&mut rng, 4, 3.0);
             let u = random_vec(&mut rng, 1, 10.0);
-            let c = check_discrete_jacobian(&d, integrator, &ctx, 0.05, &x, &u);
-            assert!(c.passed(TOL), "{integrator:?}: {c:?}");
+            for (path, d) in [("direct", &direct as &dyn Dynamics), ("chain rule", &chain)] {
+                let c = check_discrete_jacobian(d, integrator, &ctx, 0.05, &x, &u);
+                assert!(c.passed(TOL), "{integrator:?} {path}: {c:?}");
+            }
         }
     }
 }

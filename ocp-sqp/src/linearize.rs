@@ -108,17 +108,17 @@ pub(crate) fn linearize_stage(
                 .value(&ctx, x, u, b.h[j].as_mut_slice(), &mut b.scratch);
             continue;
         }
-        soft.quadratic_approximation(
+        soft.add_quadratic_approximation(
             &ctx,
             x,
             u,
             curv,
+            w * dt,
             &mut b.soft[j],
-            &mut b.term,
+            &mut b.total,
             &mut b.scratch,
         );
         b.h[j].copy_from(&b.soft[j].lin.h);
-        b.total.add_scaled(w * dt, &b.term);
     }
     values.penalty = b.total.value - values.cost;
     let t = &b.total;
@@ -274,17 +274,17 @@ pub(crate) fn linearize_terminal(
                 .value(&ctx, x, &[], b.h[j].as_mut_slice(), &mut b.scratch);
             continue;
         }
-        soft.quadratic_approximation(
+        soft.add_quadratic_approximation(
             &ctx,
             x,
             &[],
             curv,
+            w,
             &mut b.soft[j],
-            &mut b.term,
+            &mut b.total,
             &mut b.scratch,
         );
         b.h[j].copy_from(&b.soft[j].lin.h);
-        b.total.add_scaled(w, &b.term);
     }
     values.penalty = b.total.value - values.cost;
     if !b.total.value.is_finite()

@@ -9,6 +9,6 @@ mod model;
 mod regressor;
 
 pub use model::{
-    coriolis_times, mass_matrix, robot_wrench, solve_mass_matrix, InertialParams,
+    coriolis_times, mass_matrix, robot_wrench, solve_mass_matrix, InertialParams, Rotation,
 };
 pub use regressor::{friction_regressor, inertial_regressor, FRICTION_SMOOTHING};

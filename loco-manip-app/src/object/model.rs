@@ -47,17 +47,52 @@ impl InertialParams {
     }
 }
 
+/// The rotation `R(theta)` as its sine and cosine, computed once and shared by every term
+/// of a model evaluation.
+#[derive(Debug, Clone, Copy)]
+pub struct Rotation<D> {
+    /// `sin(theta)`.
+    pub sin: D,
+    /// `cos(theta)`.
+    pub cos: D,
+}
+
+impl<D: Scalar> Rotation<D> {
+    /// `R(theta)`.
+    #[inline]
+    pub fn new(theta: D) -> Self {
+        let (sin, cos) = theta.sin_cos();
+        Self { sin, cos }
+    }
+
+    /// `R(theta) v` for a body-frame vector of plain numbers.
+    #[inline]
+    pub fn apply(&self, v: [f64; 2]) -> [D; 2] {
+        [
+            self.cos * v[0] - self.sin * v[1],
+            self.sin * v[0] + self.cos * v[1],
+        ]
+    }
+
+    /// `R(theta) v` for a body-frame vector of scalars.
+    #[inline]
+    pub fn apply_d(&self, v: [D; 2]) -> [D; 2] {
+        [
+            self.cos * v[0] - self.sin * v[1],
+            self.sin * v[0] + self.cos * v[1],
+        ]
+    }
+}
+
 /// World-frame first mass moment `m c = R(theta) (m r_G)`.
 #[inline]
-fn mass_moment<D: Scalar>(psi: &InertialParams, theta: D) -> [D; 2] {
-    let (s, c) = (theta.sin(), theta.cos());
-    let [_, _, mx, my] = psi.0;
-    [c * mx - s * my, s * mx + c * my]
+fn mass_moment<D: Scalar>(psi: &InertialParams, rot: &Rotation<D>) -> [D; 2] {
+    rot.apply([psi.0[2], psi.0[3]])
 }
 
 /// The mass matrix `H(q)` about `p` (SPEC 3.2).
-pub fn mass_matrix<D: Scalar>(psi: &InertialParams, theta: D) -> [[D; 3]; 3] {
-    let mc = mass_moment(psi, theta);
+pub fn mass_matrix<D: Scalar>(psi: &InertialParams, rot: &Rotation<D>) -> [[D; 3]; 3] {
+    let mc = mass_moment(psi, rot);
     let m = D::from(psi.mass());
     let zero = D::zero();
     [
@@ -68,14 +103,23 @@ pub fn mass_matrix<D: Scalar>(psi: &InertialParams, theta: D) -> [[D; 3]; 3] {
 }
 
 /// `C(q, qdot) v` with `C = [[0, 0, -m omega c_x], [0, 0, -m omega c_y], [0, 0, 0]]`.
-pub fn coriolis_times<D: Scalar>(psi: &InertialParams, theta: D, omega: D, v: [D; 3]) -> [D; 3] {
-    let mc = mass_moment(psi, theta);
+pub fn coriolis_times<D: Scalar>(
+    psi: &InertialParams,
+    rot: &Rotation<D>,
+    omega: D,
+    v: [D; 3],
+) -> [D; 3] {
+    let mc = mass_moment(psi, rot);
     [-(mc[0] * omega * v[2]), -(mc[1] * omega * v[2]), D::zero()]
 }
 
 /// Solves `H(q) a = rhs` in closed form (`H` is positive definite whenever `I_G > 0`).
-pub fn solve_mass_matrix<D: Scalar>(psi: &InertialParams, theta: D, rhs: [D; 3]) -> [D; 3] {
-    let mc = mass_moment(psi, theta);
+pub fn solve_mass_matrix<D: Scalar>(
+    psi: &InertialParams,
+    rot: &Rotation<D>,
+    rhs: [D; 3],
+) -> [D; 3] {
+    let mc = mass_moment(psi, rot);
     let m = psi.mass();
     // Rows 1-2 give a_x, a_y in terms of alpha; row 3 then reads I_G alpha = rhs_3 + ...
     let i_g = D::from(psi.inertia_p()) - (mc[0] * mc[0] + mc[1] * mc[1]) / m;
@@ -87,8 +131,12 @@ pub fn solve_mass_matrix<D: Scalar>(psi: &InertialParams, theta: D, rhs: [D; 3])
 
 /// The wrench `tau = [F_x, F_y, M_p]` of frictionless pushes `f_i n_i` at `r_i = r_io + d_i t_i`
 /// (eqs. 32-33): world-frame force and moment about `p`.
-pub fn robot_wrench<D: Scalar>(theta: D, sites: &[ContactSite], f: &[D], d: &[D]) -> [D; 3] {
-    let (s, c) = (theta.sin(), theta.cos());
+pub fn robot_wrench<D: Scalar>(
+    rot: &Rotation<D>,
+    sites: &[ContactSite],
+    f: &[D],
+    d: &[D],
+) -> [D; 3] {
     let mut fb = [D::zero(); 2];
     let mut moment = D::zero();
     for (i, site) in sites.iter().enumerate() {
@@ -100,5 +148,6 @@ pub fn robot_wrench<D: Scalar>(theta: D, sites: &[ContactSite], f: &[D], d: &[D]
         // r x (f n) in the body frame equals the world-frame moment (rotation keeps it).
         moment += (rx * n[1] - ry * n[0]) * f[i];
     }
-    [c * fb[0] - s * fb[1], s * fb[0] + c * fb[1], moment]
+    let fw = rot.apply_d(fb);
+    [fw[0], fw[1], moment]
 }

@@ -3,18 +3,20 @@
 
 use ocp_core::Scalar;
 
+use super::model::Rotation;
+
 /// Smoothing speed `eps_f` of the friction regressor (m/s and rad/s).
 pub const FRICTION_SMOOTHING: f64 = 0.05;
 
 /// `Y_I(q, qdot, qdot_r, qddot_r)`, 3 x 4, with `H(q; Psi) qddot_r + C(q, qdot; Psi) qdot_r =
 /// Y_I Psi` for `Psi = [m, I_p, m r_Gx, m r_Gy]`. `omega` is the measured yaw rate in `C`.
 pub fn inertial_regressor<D: Scalar>(
-    theta: D,
+    rot: &Rotation<D>,
     omega: D,
     qdot_r: [D; 3],
     qddot_r: [D; 3],
 ) -> [[D; 4]; 3] {
-    let (s, c) = (theta.sin(), theta.cos());
+    let (s, c) = (rot.sin, rot.cos);
     let [a0, a1, a2] = qddot_r;
     let wv = omega * qdot_r[2];
     let zero = D::zero();

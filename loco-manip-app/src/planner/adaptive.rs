@@ -1,7 +1,7 @@
 //! The adaptive law (eqs. 19-24, SPEC 3.5): `Psi_hat <- Psi_hat - dt (Gamma Y_r^T s + sigma Psi_hat)`,
 //! clamped to physically sensible bounds, frozen while the plan is blocked.
 
-use crate::object::{friction_regressor, inertial_regressor, InertialParams};
+use crate::object::{friction_regressor, inertial_regressor, InertialParams, Rotation};
 
 /// Standard gravity (m/s^2).
 pub const GRAVITY: f64 = 9.81;
@@ -35,7 +35,13 @@ pub struct TrackingError {
 impl AdaptiveLaw {
     /// A law for an object of nominal parameters `nominal` whose footprint has half extents
     /// `half` (m); the bounds follow SPEC 3.5.
-    pub fn new(gamma: [f64; 7], sigma: f64, lambda: f64, nominal: InertialParams, half: [f64; 2]) -> Self {
+    pub fn new(
+        gamma: [f64; 7],
+        sigma: f64,
+        lambda: f64,
+        nominal: InertialParams,
+        half: [f64; 2],
+    ) -> Self {
         let m = nominal.mass();
         let r_fp = half[0].hypot(half[1]);
         let m_max = 2.0 * m;
@@ -76,7 +82,13 @@ impl AdaptiveLaw {
     }
 
     /// Tracking error of the measured motion `(q, qdot)` against the desired `(q_d, qdot_d)`.
-    pub fn tracking_error(&self, q: [f64; 3], qdot: [f64; 3], q_d: [f64; 3], qdot_d: [f64; 3]) -> TrackingError {
+    pub fn tracking_error(
+        &self,
+        q: [f64; 3],
+        qdot: [f64; 3],
+        q_d: [f64; 3],
+        qdot_d: [f64; 3],
+    ) -> TrackingError {
         let q_e: [f64; 3] = std::array::from_fn(|i| q[i] - q_d[i]);
         TrackingError {
             s: std::array::from_fn(|i| qdot[i] - qdot_d[i] + self.lambda * q_e[i]),
@@ -101,8 +113,9 @@ impl AdaptiveLaw {
             return err;
         }
         let qdot_r: [f64; 3] = std::array::from_fn(|i| qdot_d[i] - self.lambda * err.q_e[i]);
-        let qddot_r: [f64; 3] = std::array::from_fn(|i| qddot_d[i] - self.lambda * (qdot[i] - qdot_d[i]));
-        let yi = inertial_regressor(q[2], qdot[2], qdot_r, qddot_r);
+        let qddot_r: [f64; 3] =
+            std::array::from_fn(|i| qddot_d[i] - self.lambda * (qdot[i] - qdot_d[i]));
+        let yi = inertial_regressor(&Rotation::new(q[2]), qdot[2], qdot_r, qddot_r);
         let yf = friction_regressor(qdot_r);
         let s = err.s;
         for j in 0..7 {

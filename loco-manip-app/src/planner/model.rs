@@ -9,7 +9,7 @@ use ocp_core::{ConstraintFn, DynamicsFn, Scalar, StageContext};
 
 use crate::object::{
     coriolis_times, friction_regressor, inertial_regressor, robot_wrench, solve_mass_matrix,
-    InertialParams,
+    InertialParams, Rotation,
 };
 use crate::robots::ContactSite;
 
@@ -117,22 +117,28 @@ impl ObjectModel {
     }
 
     /// The robots' wrench `tau(x, u)` about `p`.
-    pub fn wrench<D: Scalar>(&self, x: &[D], u: &[D]) -> [D; 3] {
+    pub fn wrench<D: Scalar>(&self, rot: &Rotation<D>, x: &[D], u: &[D]) -> [D; 3] {
         let n = self.sites.len();
-        robot_wrench(x[2], &self.sites, &u[..n], &x[6..6 + n])
+        robot_wrench(rot, &self.sites, &u[..n], &x[6..6 + n])
     }
 
     /// Predicted acceleration (certainty equivalence, SPEC 3.4):
     /// `H qddot = tau - C qdot - Y_f(qdot_r) Psi_hat_f` with `H`, `C` at `Psi_bar + Psi_hat_I`.
-    pub fn acceleration<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D]) -> [D; 3] {
+    pub fn acceleration<D: Scalar>(
+        &self,
+        ctx: &StageContext,
+        rot: &Rotation<D>,
+        x: &[D],
+        u: &[D],
+    ) -> [D; 3] {
         let psi = self.predicted_inertia(ctx.params);
         let tr = self.tracking(ctx, x);
         let yf = friction_regressor(tr.qdot_r);
         let pf = &ctx.params[ParamLayout::PSI_F..ParamLayout::PSI_F + 3];
-        let tau = self.wrench(x, u);
-        let cq = coriolis_times(&psi, x[2], x[5], [x[3], x[4], x[5]]);
+        let tau = self.wrench(rot, x, u);
+        let cq = coriolis_times(&psi, rot, x[5], [x[3], x[4], x[5]]);
         let rhs: [D; 3] = std::array::from_fn(|i| tau[i] - cq[i] - yf[i] * pf[i]);
-        solve_mass_matrix(&psi, x[2], rhs)
+        solve_mass_matrix(&psi, rot, rhs)
     }
 }
 
@@ -149,7 +155,7 @@ impl DynamicsFn for PlannerDynamics {
     }
     fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
         let n = self.0.robots();
-        let a = self.0.acceleration(ctx, x, u);
+        let a = self.0.acceleration(ctx, &Rotation::new(x[2]), x, u);
         xdot[..3].copy_from_slice(&x[3..6]);
         xdot[3..6].copy_from_slice(&a);
         xdot[6..6 + n].copy_from_slice(&u[n..2 * n]);
@@ -181,10 +187,11 @@ impl ConstraintFn for ClfConstraint {
         let m = &self.model;
         let psi = m.predicted_inertia(ctx.params);
         let tr = m.tracking(ctx, x);
-        let y = inertial_regressor(x[2], x[5], tr.qdot_r, tr.qddot_r);
+        let rot = Rotation::new(x[2]);
+        let y = inertial_regressor(&rot, x[5], tr.qdot_r, tr.qddot_r);
         let yf = friction_regressor(tr.qdot_r);
         let pf = &ctx.params[ParamLayout::PSI_F..ParamLayout::PSI_F + 3];
-        let tau = m.wrench(x, u);
+        let tau = m.wrench(&rot, x, u);
         let mut value = D::zero();
         for i in 0..3 {
             let mut feed = yf[i] * pf[i] - tau[i];
@@ -240,7 +247,7 @@ impl ConstraintFn for ObjectCbf {
         self.radii.len()
     }
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
-        let a = self.model.acceleration(ctx, x, u);
+        let a = self.model.acceleration(ctx, &Rotation::new(x[2]), x, u);
         for (j, &radius) in self.radii.iter().enumerate() {
             let (o, v) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
             let e = [x[0] - o[0], x[1] - o[1]];
@@ -265,17 +272,19 @@ pub struct RobotCbf {
 
 impl RobotCbf {
     /// Robot `i`'s centre `Rc_i` and its velocity.
-    pub fn robot_centre<D: Scalar>(site: &ContactSite, x: &[D], d: D, ddot: D) -> ([D; 2], [D; 2]) {
-        let (s, c) = (x[2].sin(), x[2].cos());
+    pub fn robot_centre<D: Scalar>(
+        site: &ContactSite,
+        rot: &Rotation<D>,
+        x: &[D],
+        d: D,
+        ddot: D,
+    ) -> ([D; 2], [D; 2]) {
         let cb = [
             d * site.tangent[0] + site.origin[0] - site.standoff * site.normal[0],
             d * site.tangent[1] + site.origin[1] - site.standoff * site.normal[1],
         ];
-        let cw = [c * cb[0] - s * cb[1], s * cb[0] + c * cb[1]];
-        let tw = [
-            c * site.tangent[0] - s * site.tangent[1],
-            s * site.tangent[0] + c * site.tangent[1],
-        ];
+        let cw = rot.apply_d(cb);
+        let tw = rot.apply(site.tangent);
         let w = x[5];
         let pos = [x[0] + cw[0], x[1] + cw[1]];
         let vel = [
@@ -299,8 +308,9 @@ impl ConstraintFn for RobotCbf {
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
         let n = self.model.robots();
         let mut row = 0;
+        let rot = Rotation::new(x[2]);
         for (i, site) in self.model.sites.iter().enumerate() {
-            let (pos, vel) = Self::robot_centre(site, x, x[6 + i], u[n + i]);
+            let (pos, vel) = Self::robot_centre(site, &rot, x, x[6 + i], u[n + i]);
             for (j, &radius) in self.radii[i].iter().enumerate() {
                 let (o, v) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
                 let e = [pos[0] - o[0], pos[1] - o[1]];

@@ -11,6 +11,7 @@ use super::config::PlannerConfig;
 use super::model::{ParamLayout, RobotCbf};
 use super::problem::{build_problem, PlannerLayout};
 use super::reference::ReferenceGenerator;
+use crate::object::Rotation;
 
 /// What the planner observes of an obstacle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -131,7 +132,13 @@ impl Planner {
             config.gamma_f[1] * gf,
             config.gamma_f[2] * gf,
         ];
-        let adaptive = AdaptiveLaw::new(gamma, config.sigma, config.lambda, layout.model.nominal, half);
+        let adaptive = AdaptiveLaw::new(
+            gamma,
+            config.sigma,
+            config.lambda,
+            layout.model.nominal,
+            half,
+        );
         let nr = layout.model.robots();
         Ok(Self {
             reference: ReferenceGenerator::new(config.v_avg, config.omega_avg),
@@ -223,7 +230,10 @@ impl Planner {
             let qddot_d: [f64; 3] = std::array::from_fn(|i| (b[3 + i] - a[3 + i]) / plan.dt);
             frozen = self.plan_blocked(q);
             let dt = 1.0 / self.config.rate_hz;
-            s = self.adaptive.update(dt, q, qdot, q_d, qdot_d, qddot_d, frozen).s;
+            s = self
+                .adaptive
+                .update(dt, q, qdot, q_d, qdot_d, qddot_d, frozen)
+                .s;
             // d and its reference from the previous plan.
             for k in 0..=self.nodes {
                 plan.state_at(t + k as f64 * self.config.dt_s, &mut self.scratch);
@@ -235,10 +245,15 @@ impl Planner {
         self.x0[6..].copy_from_slice(&self.d_prev[..nr]);
 
         // Reference, parameters.
-        let (times, states) = self.reference.fill(t, self.config.dt_s, self.nodes, q, self.goal, &self.d_prev);
+        let (times, states) =
+            self.reference
+                .fill(t, self.config.dt_s, self.nodes, q, self.goal, &self.d_prev);
         let solver = self.mpc.solver_mut();
         let problem = solver.problem_mut();
-        problem.reference.set(times, states, &[]).map_err(SqpError::Problem)?;
+        problem
+            .reference
+            .set(times, states, &[])
+            .map_err(SqpError::Problem)?;
         let params = &mut problem.parameters;
         params[..7].copy_from_slice(self.adaptive.estimate());
         params[ParamLayout::T0] = t;
@@ -317,16 +332,25 @@ pub fn command_for(
     let (s, c) = x[2].sin_cos();
     let r = site.point(d);
     let rw = [c * r[0] - s * r[1], s * r[0] + c * r[1]];
-    let tw = [c * site.tangent[0] - s * site.tangent[1], s * site.tangent[0] + c * site.tangent[1]];
+    let tw = [
+        c * site.tangent[0] - s * site.tangent[1],
+        s * site.tangent[0] + c * site.tangent[1],
+    ];
     let w = x[5];
-    let (centre, _) = RobotCbf::robot_centre(site, x, d, d_rate);
-    let nw = [c * site.normal[0] - s * site.normal[1], s * site.normal[0] + c * site.normal[1]];
+    let (centre, _) = RobotCbf::robot_centre(site, &Rotation::new(x[2]), x, d, d_rate);
+    let nw = [
+        c * site.normal[0] - s * site.normal[1],
+        s * site.normal[0] + c * site.normal[1],
+    ];
     RobotCommand {
         force_n: force.max(0.0),
         d,
         d_rate,
         contact_world: [x[0] + rw[0], x[1] + rw[1]],
-        contact_velocity_world: [x[3] - w * rw[1] + tw[0] * d_rate, x[4] + w * rw[0] + tw[1] * d_rate],
+        contact_velocity_world: [
+            x[3] - w * rw[1] + tw[0] * d_rate,
+            x[4] + w * rw[0] + tw[1] * d_rate,
+        ],
         robot_centre_world: centre,
         robot_yaw: nw[1].atan2(nw[0]),
     }
