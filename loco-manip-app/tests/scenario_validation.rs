@@ -7,7 +7,7 @@ use loco_manip_app::robots::{Face, RobotKind, RobotModel};
 use loco_manip_app::scenario::{
     demo_scenario, load_push_file, load_scenario, load_scenario_with_overrides, parse_push_str,
     parse_scenario_str, parse_scenario_str_with_overrides, ConstraintFamily, Fidelity,
-    ObstacleMotion, PlannerSettings, Preset, Pressure, ScenarioError, DEMO_SCENARIO,
+    ObstacleMotion, PlannerConfig, Preset, Pressure, ScenarioError, DEMO_SCENARIO,
 };
 
 fn data(name: &str) -> PathBuf {
@@ -82,7 +82,7 @@ fn base_is_valid() {
     assert_eq!(s.robots[0].foot_friction, 0.8);
     assert_eq!(s.robots[0].offset_m, 0.0);
     assert_eq!(s.obstacles[0].motion, ObstacleMotion::Static);
-    assert_eq!(s.planner, PlannerSettings::default());
+    assert_eq!(s.planner, PlannerConfig::default());
     assert_eq!(s.sim.physics_dt_s, 0.001);
 }
 
@@ -201,7 +201,7 @@ fn full_example_parses_every_field() {
         ObstacleMotion::Waypoints {
             points: vec![[0.0, 0.0], [1.0, 1.0]],
             speed_mps: 0.5,
-            looping: true
+            looped: true
         }
     );
 }
@@ -290,7 +290,7 @@ fn presets_resolve() {
     assert_eq!(paper.sigma, 0.0);
     assert_eq!(paper.gamma_i, [300.0, 200.0, 100.0, 100.0]);
     assert_eq!(paper.f_max_n, 70.0);
-    assert_eq!(paper, PlannerSettings::paper());
+    assert_eq!(paper, PlannerConfig::paper());
     // An explicit key wins over the preset.
     let p = parse_scenario_str(
         &format!("{BASE}\n[planner]\npreset = \"paper\"\ncbf_eps = 0.1\n"),
@@ -301,7 +301,7 @@ fn presets_resolve() {
     assert_eq!(p.cbf_eps, 0.1);
     assert!(p.adapt_inertial);
     // SPEC 3.9 defaults.
-    let d = PlannerSettings::default();
+    let d = PlannerConfig::default();
     assert_eq!(
         (d.v_avg, d.omega_avg, d.sigma, d.lambda),
         (0.5, 0.8, 0.05, 3.0)

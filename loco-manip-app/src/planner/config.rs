@@ -1,14 +1,66 @@
-//! The planner's settings with the defaults of SPEC 3.9 and the paper's Table 1 preset.
+//! The planner's settings: every number and switch, with the defaults of SPEC 3.9
+//! ([`PlannerConfig::default`]) and the paper's Table 1 ([`PlannerConfig::paper`]).
 
-/// Every number the planner uses. [`PlannerConfig::default`] is SPEC 3.9;
-/// [`PlannerConfig::paper`] is the paper's Table 1 exactly.
-#[derive(Debug, Clone, PartialEq)]
+use serde::{Deserialize, Serialize};
+
+/// Which set of defaults fills the `[planner]` keys a file leaves out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// SPEC 3.9: Table 1 with CBF `eps = 0.05` and friction-only adaptation.
+    #[default]
+    Default,
+    /// The paper's Table 1 exactly (see [`PlannerConfig::paper`]).
+    Paper,
+}
+
+/// A constraint family that can be enforced hard instead of as a relaxed-barrier penalty.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConstraintFamily {
+    /// Force, contact-range and contact-speed bounds.
+    Bounds,
+    /// The control Lyapunov function.
+    Clf,
+    /// The object's obstacle CBFs.
+    ObjectCbf,
+    /// The robots' obstacle CBFs.
+    RobotCbf,
+}
+
+/// Every number and switch the planner uses, resolved from a [`PlannerSection`] and its preset.
+/// Field names are the `[planner]` keys of a scenario file (`crate::scenario`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlannerConfig {
-    /// Horizon length (s).
+    /// The preset the unset keys came from.
+    pub preset: Preset,
+    /// Nominal mass (kg) of the planner's model.
+    pub nominal_mass_kg: f64,
+    /// Nominal yaw inertia about `p`, `I_p` (kg m^2).
+    pub nominal_inertia_kgm2: f64,
+    /// Nominal COM offset in the body frame (m).
+    pub nominal_com_offset_m: [f64; 2],
+    /// Adaptation on at all (false keeps `Psi_hat = 0`).
+    pub adaptive: bool,
+    /// CLF penalty on.
+    pub clf: bool,
+    /// Object CBFs on.
+    pub object_cbf: bool,
+    /// Robot CBFs on.
+    pub robot_cbf: bool,
+    /// Friction adaptation (`Gamma_f`), when `adaptive`.
+    pub adapt_friction: bool,
+    /// Inertial adaptation (`Gamma_I`), when `adaptive`.
+    pub adapt_inertial: bool,
+    /// Margin added to every barrier radius (m).
+    pub safety_margin_m: f64,
+    /// Families enforced as hard constraints instead of penalties (once the solver supports them).
+    pub hard: Vec<ConstraintFamily>,
+    /// Horizon (s).
     pub horizon_s: f64,
-    /// Shooting interval (s).
+    /// Shooting interval (s); divides `horizon_s` into an integer number of nodes.
     pub dt_s: f64,
-    /// Planner rate (Hz); also the adaptive law's step `1 / rate`.
+    /// Planner rate (Hz); the adaptive law steps `1 / rate_hz`.
     pub rate_hz: f64,
     /// SQP iterations per tick (1 = real-time iteration).
     pub sqp_iterations_per_tick: usize,
@@ -16,69 +68,62 @@ pub struct PlannerConfig {
     pub v_avg: f64,
     /// Average yaw rate of the reference (rad/s).
     pub omega_avg: f64,
-    /// Adaptation gains on `Psi_I = [m, I_p, m r_Gx, m r_Gy]` (used when `adapt_inertial`).
+    /// Gains on `Psi_I = [m, I_p, m r_Gx, m r_Gy]` (see [`PlannerConfig::effective_gamma_i`]).
     pub gamma_i: [f64; 4],
-    /// Adaptation gains on `Psi_f = [F_x, F_y, M_z]` (used when `adapt_friction`).
+    /// Gains on `Psi_f = [F_x, F_y, M_z]` (see [`PlannerConfig::effective_gamma_f`]).
     pub gamma_f: [f64; 3],
     /// Leakage of the adaptive law (1/s).
     pub sigma: f64,
-    /// Tracking gain `lambda` of `s = qdot_e + lambda q_e`.
+    /// Tracking gain `lambda`.
     pub lambda: f64,
     /// Stage weights on `[x, y, theta, vx, vy, omega]`.
     pub q: [f64; 6],
     /// Terminal weights on `[x, y, theta, vx, vy, omega]`.
     pub qf: [f64; 6],
-    /// Weight on `d - d_prev*`.
+    /// Weight on `d - d_prev*` (times identity).
     pub qd: f64,
-    /// Weight on every input.
+    /// Input weight (times identity).
     pub r: f64,
-    /// Largest pushing force (N), before each robot's grip limit.
+    /// Largest pushing force (N), before any per-robot grip limit.
     pub f_max_n: f64,
-    /// Largest contact-point speed along the face (m/s).
+    /// Largest contact-point speed along a face (m/s).
     pub v_max: f64,
     /// CBF `alpha`.
     pub cbf_alpha: f64,
     /// Object CBF `beta`.
     pub cbf_beta: f64,
-    /// CBF relaxed-barrier scale.
+    /// CBF relaxed-barrier `rho`.
     pub cbf_rho: f64,
-    /// CBF relaxed-barrier threshold (0.05 by default; Table 1's 0.5 in the paper preset).
+    /// CBF relaxed-barrier `eps`.
     pub cbf_eps: f64,
-    /// CLF relaxed-barrier scale.
+    /// CLF relaxed-barrier `rho`.
     pub clf_rho: f64,
-    /// CLF relaxed-barrier threshold.
+    /// CLF relaxed-barrier `eps`.
     pub clf_eps: f64,
-    /// Bound relaxed-barrier scale.
+    /// Bounds relaxed-barrier `rho`.
     pub bound_rho: f64,
-    /// Bound relaxed-barrier threshold.
+    /// Bounds relaxed-barrier `eps`.
     pub bound_eps: f64,
     /// CLF decay `K_D` (times identity).
     pub k_d: f64,
-    /// Adaptation on at all (false keeps `Psi_hat = 0`).
-    pub adaptive: bool,
-    /// Friction adaptation.
-    pub adapt_friction: bool,
-    /// Inertial adaptation.
-    pub adapt_inertial: bool,
-    /// CLF penalty on.
-    pub clf: bool,
-    /// Object CBFs on.
-    pub object_cbf: bool,
-    /// Robot CBFs on.
-    pub robot_cbf: bool,
-    /// Margin added to every barrier radius (m).
-    pub safety_margin_m: f64,
-    /// Nominal mass (kg).
-    pub nominal_mass_kg: f64,
-    /// Nominal yaw inertia about `p` (kg m^2).
-    pub nominal_inertia_kgm2: f64,
-    /// Nominal COM offset in the body frame (m).
-    pub nominal_com_offset_m: [f64; 2],
 }
 
 impl Default for PlannerConfig {
+    /// SPEC 3.9.
     fn default() -> Self {
-        Self {
+        PlannerConfig {
+            preset: Preset::Default,
+            nominal_mass_kg: 6.0,
+            nominal_inertia_kgm2: 1.0,
+            nominal_com_offset_m: [0.0, 0.0],
+            adaptive: true,
+            clf: true,
+            object_cbf: true,
+            robot_cbf: true,
+            adapt_friction: true,
+            adapt_inertial: false,
+            safety_margin_m: 0.1,
+            hard: Vec::new(),
             horizon_s: 5.0,
             dt_s: 0.1,
             rate_hz: 100.0,
@@ -104,36 +149,69 @@ impl Default for PlannerConfig {
             bound_rho: 0.1,
             bound_eps: 0.01,
             k_d: 3.0,
-            adaptive: true,
-            adapt_friction: true,
-            adapt_inertial: false,
-            clf: true,
-            object_cbf: true,
-            robot_cbf: true,
-            safety_margin_m: 0.1,
-            nominal_mass_kg: 6.0,
-            nominal_inertia_kgm2: 1.0,
-            nominal_com_offset_m: [0.0, 0.0],
         }
     }
 }
 
 impl PlannerConfig {
-    /// The paper's Table 1 literally: CBF `eps = 0.5`, inertial adaptation with Table 1's
-    /// `Gamma`, no friction adaptation (the paper adapts the inertial parameters only), no
-    /// leakage.
+    /// The paper's Table 1 exactly (`preset = "paper"`): SPEC 3.9 except CBF `eps = 0.5`,
+    /// inertial adaptation **on** with Table 1's `Gamma_I = diag(300, 200, 100, 100)`, friction
+    /// adaptation **off** (the paper adapts the inertial parameters only) and no leakage
+    /// (`sigma = 0`). `F_max` stays 70 N (Table 1's 0.7 is a typo, SPEC 3.9).
     pub fn paper() -> Self {
-        Self {
+        PlannerConfig {
+            preset: Preset::Paper,
             cbf_eps: 0.5,
             adapt_inertial: true,
             adapt_friction: false,
             sigma: 0.0,
-            ..Self::default()
+            ..PlannerConfig::default()
         }
     }
 
-    /// Number of shooting intervals, `horizon / dt` rounded.
+    /// The settings of a preset with no key overridden.
+    pub fn from_preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Default => PlannerConfig::default(),
+            Preset::Paper => PlannerConfig::paper(),
+        }
+    }
+
+    /// Number of shooting intervals `horizon_s / dt_s` (validated to be an integer on load).
     pub fn horizon_nodes(&self) -> usize {
-        (self.horizon_s / self.dt_s).round() as usize
+        let n = (self.horizon_s / self.dt_s).round();
+        if n.is_finite() && n >= 1.0 {
+            n as usize
+        } else {
+            1
+        }
+    }
+
+    /// Planner tick `1 / rate_hz` (s).
+    pub fn tick_s(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
+    /// `Gamma_I` as the adaptive law uses it: `gamma_i` when `adaptive && adapt_inertial`, else 0.
+    pub fn effective_gamma_i(&self) -> [f64; 4] {
+        if self.adaptive && self.adapt_inertial {
+            self.gamma_i
+        } else {
+            [0.0; 4]
+        }
+    }
+
+    /// `Gamma_f` as the adaptive law uses it: `gamma_f` when `adaptive && adapt_friction`, else 0.
+    pub fn effective_gamma_f(&self) -> [f64; 3] {
+        if self.adaptive && self.adapt_friction {
+            self.gamma_f
+        } else {
+            [0.0; 3]
+        }
+    }
+
+    /// Whether `family` is to be enforced as a hard constraint.
+    pub fn is_hard(&self, family: ConstraintFamily) -> bool {
+        self.hard.contains(&family)
     }
 }

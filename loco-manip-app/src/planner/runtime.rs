@@ -120,18 +120,8 @@ impl Planner {
                 iterations_per_tick: config.sqp_iterations_per_tick,
             },
         );
-        let on = |flag: bool| if flag && config.adaptive { 1.0 } else { 0.0 };
-        let gi = on(config.adapt_inertial);
-        let gf = on(config.adapt_friction);
-        let gamma = [
-            config.gamma_i[0] * gi,
-            config.gamma_i[1] * gi,
-            config.gamma_i[2] * gi,
-            config.gamma_i[3] * gi,
-            config.gamma_f[0] * gf,
-            config.gamma_f[1] * gf,
-            config.gamma_f[2] * gf,
-        ];
+        let (gi, gf) = (config.effective_gamma_i(), config.effective_gamma_f());
+        let gamma = [gi[0], gi[1], gi[2], gi[3], gf[0], gf[1], gf[2]];
         let adaptive = AdaptiveLaw::new(
             gamma,
             config.sigma,

@@ -13,7 +13,7 @@
 //! box `m (l^2 + w^2) / 12`, `pressure = "balanced"`. `[[robots]]`: `offset_m = 0`,
 //! `d_range_m` = the whole face seen from the origin, `[-h - offset, h - offset]` with `h` half
 //! the face's extent, `foot_friction = 0.8`. `[[obstacles]]`: `motion = "static"`.
-//! `[planner]`: the preset ([`PlannerSettings`]).
+//! `[planner]`: the preset ([`PlannerConfig`]).
 //!
 //! # The `[sim]` table (optional, in scenario and push files)
 //!
@@ -51,7 +51,7 @@ use crate::robots::{ContactSite, Face, RobotKind, RobotModel};
 use crate::sim::geometry::Rect;
 
 pub use demo::DEMO_SCENARIO;
-pub use settings::{ConstraintFamily, PlannerSection, PlannerSettings, Preset};
+pub use settings::{ConstraintFamily, PlannerConfig, PlannerSection, Preset};
 
 /// A bad scenario or push file: which file, which key (dotted path) and why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -77,18 +77,8 @@ pub enum Fidelity {
     Full,
 }
 
-/// The ground pressure distribution under the object (SPEC 5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Pressure {
-    /// Linear over the footprint, centred under the COM, shifted by the friction's moment.
-    #[default]
-    Balanced,
-    /// Uniform over the footprint.
-    Uniform,
-    /// Four equal corner loads.
-    Corners,
-}
+/// The ground pressure distribution under the object (SPEC 5): the simulator's model.
+pub use crate::sim::friction::PressureModel as Pressure;
 
 /// The object: true physical parameters (the simulator's, unknown to the planner), start, goal.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -182,30 +172,7 @@ impl RobotSpec {
     }
 }
 
-/// How an obstacle moves (see the module documentation).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase", deny_unknown_fields)]
-pub enum ObstacleMotion {
-    /// It stays at its position.
-    Static,
-    /// `position + amplitude_m * sin(2 pi t / period_s)`.
-    Sinusoid {
-        /// Amplitude along x and y (m).
-        amplitude_m: [f64; 2],
-        /// Period (s), > 0.
-        period_s: f64,
-    },
-    /// A polyline from the position through world points at constant speed.
-    Waypoints {
-        /// World points visited after `position` (m), at least one.
-        points: Vec<[f64; 2]>,
-        /// Walking speed (m/s), > 0.
-        speed_mps: f64,
-        /// Walk back to the start and repeat instead of stopping at the last point.
-        #[serde(default, rename = "loop")]
-        looping: bool,
-    },
-}
+pub use crate::sim::obstacles::ObstacleMotion;
 
 /// One cylindrical obstacle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -234,60 +201,18 @@ impl ObstacleSpec {
         }
     }
 
+    /// The simulator's obstacle.
+    pub fn to_obstacle(&self) -> crate::sim::obstacles::Obstacle {
+        crate::sim::obstacles::Obstacle {
+            start: self.position,
+            radius_m: self.radius_m,
+            motion: self.motion.clone(),
+        }
+    }
+
     /// Position and velocity at time `t` (s).
     pub fn state_at(&self, t: f64) -> ([f64; 2], [f64; 2]) {
-        let p0 = self.position;
-        match &self.motion {
-            ObstacleMotion::Static => (p0, [0.0, 0.0]),
-            ObstacleMotion::Sinusoid {
-                amplitude_m,
-                period_s,
-            } => {
-                let w = 2.0 * std::f64::consts::PI / period_s;
-                let (s, c) = (w * t).sin_cos();
-                (
-                    [p0[0] + amplitude_m[0] * s, p0[1] + amplitude_m[1] * s],
-                    [amplitude_m[0] * w * c, amplitude_m[1] * w * c],
-                )
-            }
-            ObstacleMotion::Waypoints {
-                points,
-                speed_mps,
-                looping,
-            } => {
-                let mut verts = vec![p0];
-                verts.extend(points.iter().copied());
-                if *looping {
-                    verts.push(p0);
-                }
-                let seg_len = |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]).hypot(b[1] - a[1]);
-                let total: f64 = verts.windows(2).map(|w| seg_len(w[0], w[1])).sum();
-                if total <= 0.0 || t.is_nan() || t <= 0.0 {
-                    return (p0, [0.0, 0.0]);
-                }
-                let mut s = speed_mps * t;
-                if *looping {
-                    s %= total;
-                } else if s >= total {
-                    return (*verts.last().unwrap_or(&p0), [0.0, 0.0]);
-                }
-                for w in verts.windows(2) {
-                    let l = seg_len(w[0], w[1]);
-                    if l <= 0.0 {
-                        continue;
-                    }
-                    if s <= l {
-                        let u = [(w[1][0] - w[0][0]) / l, (w[1][1] - w[0][1]) / l];
-                        return (
-                            [w[0][0] + s * u[0], w[0][1] + s * u[1]],
-                            [speed_mps * u[0], speed_mps * u[1]],
-                        );
-                    }
-                    s -= l;
-                }
-                (*verts.last().unwrap_or(&p0), [0.0, 0.0])
-            }
-        }
+        self.to_obstacle().state(t)
     }
 
     /// Position at time `t` (s).
@@ -353,7 +278,7 @@ pub struct Scenario {
     #[serde(skip)]
     pub planner_section: PlannerSection,
     /// The planner settings resolved from the section and its preset.
-    pub planner: PlannerSettings,
+    pub planner: PlannerConfig,
     /// The robots, at least one.
     pub robots: Vec<RobotSpec>,
     /// The obstacles, possibly none.

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::settings::{PlannerSection, PlannerSettings};
+use super::settings::{PlannerConfig, PlannerSection};
 use super::{
     robot_footprint, Fidelity, ObjectSpec, ObstacleMotion, ObstacleSpec, Pressure, PushFile,
     PushSpec, RobotSpec, Scenario, SimSettings,
@@ -220,7 +220,7 @@ fn sim(s: &SimSettings) -> Check {
     Ok(())
 }
 
-fn planner(s: &PlannerSettings, obj: &ObjectSpec) -> Check {
+fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     positive("planner.nominal_mass_kg", s.nominal_mass_kg)?;
     positive("planner.nominal_inertia_kgm2", s.nominal_inertia_kgm2)?;
     all(
