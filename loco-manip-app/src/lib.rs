@@ -13,7 +13,9 @@
 #![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
 pub mod b1;
+pub mod closed_loop;
 pub mod object;
+pub mod output;
 pub mod planner;
 pub mod robots;
 pub mod scenario;

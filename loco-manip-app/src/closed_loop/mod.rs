@@ -1,0 +1,8 @@
+//! The loop: wires the planner, the robots and the plant together at their rates and records
+//! the run.
+
+pub mod record;
+
+pub use record::{
+    Collisions, PlannerStats, RobotMpcStats, RobotRecord, RunLog, Summary, TickRecord, TimeStats,
+};

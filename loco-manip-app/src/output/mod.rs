@@ -1,0 +1,1 @@
+//! Output files of a run (SCENARIOS.md): `summary.json`, `trajectory.csv` and figures.
