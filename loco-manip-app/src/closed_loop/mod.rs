@@ -2,7 +2,9 @@
 //! the run.
 
 pub mod record;
+pub mod run;
 
 pub use record::{
     Collisions, PlannerStats, RobotMpcStats, RobotRecord, RunLog, Summary, TickRecord, TimeStats,
 };
+pub use run::{object_properties, planner_layout, run_scenario, RunError, RunOptions};

@@ -1,0 +1,465 @@
+//! A scenario run at `ideal` fidelity: the planner's forces act on the simulated object at the
+//! planned contact points, as perfect actuators would (SPEC 5).
+//!
+//! Timing: the physics steps at `sim.physics_dt_s` (1 kHz by default); the planner ticks at
+//! `planner.rate_hz` on the state the simulator has at that instant (plus the configured
+//! estimate noise) and its plan acts at once (no computation delay is simulated). Between ticks
+//! each robot applies the plan's force of the current interval at the plan's contact point
+//! interpolated in time. The robots stand behind their contact points (`Rc_i` of SPEC 3.3),
+//! facing the face they push.
+
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use crate::closed_loop::record::*;
+use crate::object::InertialParams;
+use crate::planner::adaptive::GRAVITY;
+use crate::planner::reference::wrap_angle;
+use crate::planner::{
+    ObjectModel, ObstacleObservation, Planner, PlannerLayout, PlannerSolverSettings,
+};
+use crate::robots::ContactSite;
+use crate::scenario::{Fidelity, Scenario};
+use crate::sim::contact::object_obstacle_push_back;
+use crate::sim::geometry::{rect_circle_signed_distance, Rect};
+use crate::sim::{
+    AppliedForce, BodySettings, ContactSettings, ObjectBody, ObjectProperties, Obstacle,
+};
+
+/// The controller friction of SPEC 4 that bounds what a robot may be asked to push.
+pub const CONTROLLER_FRICTION: f64 = 0.6;
+
+/// How to run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RunOptions {
+    /// Show a progress bar (on a terminal).
+    pub progress: bool,
+}
+
+/// Why a run could not be done (bad set-up that passed validation, or a planner misuse).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The simulator rejected the set-up.
+    #[error("simulator: {0}")]
+    Sim(#[from] crate::sim::SimError),
+    /// The planner could not be built or ticked.
+    #[error("planner: {0}")]
+    Planner(#[from] ocp_sqp::SqpError),
+    /// The scenario asks for something this build cannot run.
+    #[error("{0}")]
+    Unsupported(String),
+}
+
+/// The planner's view of a scenario's team and obstacles.
+pub fn planner_layout(scenario: &Scenario) -> PlannerLayout {
+    let cfg = &scenario.planner;
+    let com = cfg.nominal_com_offset_m;
+    let m = cfg.nominal_mass_kg;
+    let i_com = cfg.nominal_inertia_kgm2 - m * (com[0] * com[0] + com[1] * com[1]);
+    let models = scenario.robot_models();
+    let n_obs = scenario.obstacles.len();
+    PlannerLayout {
+        model: ObjectModel {
+            nominal: InertialParams::from_physical(m, i_com, com),
+            sites: scenario.contact_sites(),
+            lambda: cfg.lambda,
+        },
+        object_radii: (0..n_obs)
+            .map(|j| scenario.barrier_radius_object(j))
+            .collect(),
+        robot_radii: (0..models.len())
+            .map(|i| {
+                (0..n_obs)
+                    .map(|j| scenario.barrier_radius_robot(j, i))
+                    .collect()
+            })
+            .collect(),
+        f_max: models
+            .iter()
+            .map(|r| cfg.f_max_n.min(CONTROLLER_FRICTION * r.mass_kg * GRAVITY))
+            .collect(),
+        d_range: scenario.robots.iter().map(|r| r.d_range_m).collect(),
+    }
+}
+
+/// The simulator's object for a scenario.
+pub fn object_properties(scenario: &Scenario) -> ObjectProperties {
+    let o = &scenario.object;
+    ObjectProperties {
+        size_m: o.size_m,
+        mass_kg: o.mass_kg,
+        inertia_com_kgm2: o.inertia_kgm2,
+        com_offset_m: o.com_offset_m,
+        friction: o.ground_friction,
+        pressure: o.pressure,
+    }
+}
+
+/// Gaussian sample by Box-Muller (keeps the dependency list short).
+fn gaussian(rng: &mut StdRng, std: f64) -> f64 {
+    if std == 0.0 {
+        return 0.0;
+    }
+    let u1: f64 = rng.random::<f64>().max(1e-300);
+    let u2: f64 = rng.random();
+    std * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+/// A robot's footprint when its contact coordinate is `d` on an object at pose `q`.
+fn robot_rect(site: &ContactSite, size: [f64; 2], q: [f64; 3], d: f64) -> Rect {
+    let (s, c) = q[2].sin_cos();
+    let b = site.robot_centre(d);
+    let n = site.normal;
+    Rect {
+        centre: [q[0] + c * b[0] - s * b[1], q[1] + s * b[0] + c * b[1]],
+        yaw: (s * n[0] + c * n[1]).atan2(c * n[0] - s * n[1]),
+        half: [0.5 * size[0], 0.5 * size[1]],
+    }
+}
+
+/// Runs a scenario at `ideal` fidelity and records it.
+///
+/// # Errors
+/// [`RunError`] when the simulator or planner cannot be set up, or the scenario asks for the
+/// `full` fidelity (not in this build yet).
+pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, RunError> {
+    if scenario.fidelity == Fidelity::Full {
+        return Err(RunError::Unsupported(format!(
+            "{}: fidelity \"full\" is not implemented yet; set fidelity = \"ideal\"",
+            scenario.file.display()
+        )));
+    }
+    if !scenario.planner.hard.is_empty() {
+        return Err(RunError::Unsupported(format!(
+            "{}: planner.hard: hard constraints are not supported by this solver yet",
+            scenario.file.display()
+        )));
+    }
+    let wall = Instant::now();
+    let cfg = &scenario.planner;
+    let layout = planner_layout(scenario);
+    let sites = layout.model.sites.clone();
+    let nr = sites.len();
+    let models = scenario.robot_models();
+    let robot_sizes: Vec<[f64; 2]> = models.iter().map(|m| m.footprint_m).collect();
+    let half = [
+        0.5 * scenario.object.length(),
+        0.5 * scenario.object.width(),
+    ];
+    let mut planner = Planner::new(
+        cfg.clone(),
+        layout.clone(),
+        scenario.object.goal,
+        [scenario.goal_tolerance_m, scenario.goal_tolerance_rad],
+        half,
+        PlannerSolverSettings::default(),
+    )?;
+    let settings = BodySettings {
+        grid_cells: [scenario.sim.friction_grid; 2],
+        ..BodySettings::default()
+    };
+    let mut body = ObjectBody::new(object_properties(scenario), scenario.object.start, settings)?;
+    let obstacles: Vec<Obstacle> = scenario.obstacles.iter().map(|o| o.to_obstacle()).collect();
+    let contact = ContactSettings::default();
+    let mut rng = StdRng::seed_from_u64(scenario.seed);
+    let noise = &scenario.sim;
+
+    let dt = scenario.sim.physics_dt_s;
+    let tick = 1.0 / cfg.rate_hz;
+    let steps_per_tick = ((tick / dt).round() as usize).max(1);
+    let total_steps = (scenario.duration_s / dt).round() as usize;
+    let progress = options.progress.then(|| {
+        let bar = ProgressBar::new(total_steps as u64 / steps_per_tick as u64);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{msg:20} [{bar:40}] {pos}/{len} ticks, {elapsed} ({eta} left)",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        bar.set_message(scenario.name.clone());
+        bar
+    });
+
+    let mut ticks: Vec<TickRecord> = Vec::with_capacity(total_steps / steps_per_tick + 1);
+    let mut observations = vec![
+        ObstacleObservation {
+            position: [0.0; 2],
+            velocity: [0.0; 2],
+        };
+        obstacles.len()
+    ];
+    let mut applied: Vec<AppliedForce> = Vec::with_capacity(nr + obstacles.len());
+    let mut x_plan = vec![0.0; 6 + nr];
+    let mut u_plan = vec![0.0; 2 * nr];
+    let mut collisions = Collisions::default();
+    let mut object_touching = vec![false; obstacles.len()];
+    let mut robot_touching = vec![vec![false; obstacles.len()]; nr];
+    let mut min_clear_object = f64::INFINITY;
+    let mut min_clear_robots = vec![f64::INFINITY; nr];
+    let mut min_barrier_object = f64::INFINITY;
+    let mut min_barrier_robots = vec![f64::INFINITY; nr];
+    let mut path_length = 0.0;
+    let mut solve_ms = Vec::new();
+    let mut failures = 0;
+    let mut inside_since: Option<f64> = None;
+    let mut time_to_goal = None;
+    let goal = scenario.object.goal;
+    let within = |q: [f64; 3]| {
+        (q[0] - goal[0]).hypot(q[1] - goal[1]) <= scenario.goal_tolerance_m
+            && wrap_angle(q[2] - goal[2]).abs() <= scenario.goal_tolerance_rad
+    };
+
+    let mut step = 0usize;
+    while step <= total_steps {
+        let t = step as f64 * dt;
+        if step % steps_per_tick == 0 {
+            // Planner tick on the (noisy) estimate.
+            let q = body.q();
+            let qd = body.qdot();
+            let q_est = [
+                q[0] + gaussian(&mut rng, noise.position_noise_std_m),
+                q[1] + gaussian(&mut rng, noise.position_noise_std_m),
+                q[2] + gaussian(&mut rng, noise.yaw_noise_std_rad),
+            ];
+            let qd_est = [
+                qd[0] + gaussian(&mut rng, noise.velocity_noise_std_mps),
+                qd[1] + gaussian(&mut rng, noise.velocity_noise_std_mps),
+                qd[2] + gaussian(&mut rng, noise.omega_noise_std_radps),
+            ];
+            for (o, obs) in observations.iter_mut().zip(&obstacles) {
+                let (p, v) = obs.state(t);
+                o.position = p;
+                o.velocity = v;
+            }
+            let result = planner.tick(t, q_est, qd_est, &observations)?;
+            let ms = result.solve_time.as_secs_f64() * 1e3;
+            solve_ms.push(ms);
+            if result.failed {
+                failures += 1;
+            }
+            ticks.push(record_tick(
+                t,
+                &body,
+                &planner,
+                &obstacles,
+                &sites,
+                &robot_sizes,
+                &layout,
+                ms,
+                &result,
+            ));
+            if let Some(bar) = &progress {
+                bar.inc(1);
+            }
+            // Goal: inside both tolerances for 1 s.
+            if within(q) {
+                let since = *inside_since.get_or_insert(t);
+                if t - since >= 1.0 - 1e-9 {
+                    time_to_goal = Some(since);
+                    break;
+                }
+            } else {
+                inside_since = None;
+            }
+        }
+        if step == total_steps {
+            break;
+        }
+
+        // Physics step: the plan's forces at the plan's contact points.
+        let plan = planner.plan();
+        plan.state_at(t, &mut x_plan);
+        plan.input_at(t, &mut u_plan);
+        let q = body.q();
+        let (s, c) = q[2].sin_cos();
+        applied.clear();
+        for (i, site) in sites.iter().enumerate() {
+            let f = u_plan[i].max(0.0);
+            let n = site.normal;
+            applied.push(AppliedForce {
+                point_body: site.point(x_plan[6 + i]),
+                force_world: [f * (c * n[0] - s * n[1]), f * (s * n[0] + c * n[1])],
+            });
+        }
+        for (j, obs) in obstacles.iter().enumerate() {
+            let touching = match object_obstacle_push_back(&body, obs, t, &contact) {
+                Some(k) => {
+                    applied.push(k.applied_on(q));
+                    true
+                }
+                None => false,
+            };
+            if touching && !object_touching[j] {
+                collisions.object_obstacle += 1;
+            }
+            object_touching[j] = touching;
+        }
+        body.step(dt, &applied, [0.0; 3]);
+        let q_new = body.q();
+        path_length += (q_new[0] - q[0]).hypot(q_new[1] - q[1]);
+        step += 1;
+
+        // Clearances and robot contacts at the new state.
+        let tn = step as f64 * dt;
+        let rect = body.footprint();
+        for (j, obs) in obstacles.iter().enumerate() {
+            let (o, _) = obs.state(tn);
+            min_clear_object =
+                min_clear_object.min(rect_circle_signed_distance(&rect, o, obs.radius_m));
+            min_barrier_object = min_barrier_object
+                .min((o[0] - q_new[0]).hypot(o[1] - q_new[1]) - layout.object_radii[j]);
+            for (i, site) in sites.iter().enumerate() {
+                let rr = robot_rect(site, robot_sizes[i], q_new, x_plan[6 + i]);
+                let clear = rect_circle_signed_distance(&rr, o, obs.radius_m);
+                min_clear_robots[i] = min_clear_robots[i].min(clear);
+                let rc = rr.centre;
+                min_barrier_robots[i] = min_barrier_robots[i]
+                    .min((o[0] - rc[0]).hypot(o[1] - rc[1]) - layout.robot_radii[i][j]);
+                let touching = clear < 0.0;
+                if touching && !robot_touching[i][j] {
+                    collisions.robot_obstacle += 1;
+                }
+                robot_touching[i][j] = touching;
+            }
+        }
+    }
+    if let Some(bar) = progress {
+        bar.finish_and_clear();
+    }
+
+    let simulated = step as f64 * dt;
+    let q = body.q();
+    let wall_s = wall.elapsed().as_secs_f64();
+    let psi = *planner.estimate();
+    let summary = Summary {
+        scenario: scenario.name.clone(),
+        fidelity: "ideal".into(),
+        reached_goal: time_to_goal.is_some(),
+        time_to_goal_s: time_to_goal,
+        final_position_error_m: (q[0] - goal[0]).hypot(q[1] - goal[1]),
+        final_yaw_error_rad: wrap_angle(q[2] - goal[2]).abs(),
+        path_length_m: path_length,
+        min_clearance_object_m: finite_or(min_clear_object),
+        min_clearance_robots_m: min_clear_robots.into_iter().map(finite_or).collect(),
+        min_barrier_object_m: finite_or(min_barrier_object),
+        min_barrier_robots_m: min_barrier_robots.into_iter().map(finite_or).collect(),
+        collisions,
+        planner: PlannerStats {
+            ticks: solve_ms.len(),
+            solve_ms: TimeStats::of(&solve_ms),
+            failures,
+        },
+        robot_mpc: RobotMpcStats {
+            solves: 0,
+            solve_ms: None,
+            failures: 0,
+        },
+        psi_hat_final: psi.to_vec(),
+        simulated_s: simulated,
+        wall_s,
+        real_time_factor: if wall_s > 0.0 {
+            simulated / wall_s
+        } else {
+            0.0
+        },
+    };
+    Ok(RunLog {
+        ticks,
+        summary,
+        object_size_m: [scenario.object.length(), scenario.object.width()],
+        robot_sizes_m: robot_sizes,
+        robot_names: scenario
+            .robots
+            .iter()
+            .map(|r| format!("{:?}", r.model).to_lowercase())
+            .collect(),
+        obstacle_radii_m: scenario.obstacles.iter().map(|o| o.radius_m).collect(),
+        obstacle_barrier_radii_m: layout.object_radii.clone(),
+        start: scenario.object.start,
+        goal,
+        goal_tolerance_m: scenario.goal_tolerance_m,
+    })
+}
+
+/// No obstacles: clearances are infinite; JSON has no infinity, so report a large number.
+fn finite_or(v: f64) -> f64 {
+    if v.is_finite() {
+        v
+    } else {
+        1e9
+    }
+}
+
+fn record_tick(
+    t: f64,
+    body: &ObjectBody,
+    planner: &Planner,
+    obstacles: &[Obstacle],
+    sites: &[ContactSite],
+    robot_sizes: &[[f64; 2]],
+    layout: &PlannerLayout,
+    ms: f64,
+    result: &crate::planner::PlannerTick,
+) -> TickRecord {
+    let q = body.q();
+    let rect = body.footprint();
+    let obs: Vec<[f64; 2]> = obstacles.iter().map(|o| o.position(t)).collect();
+    let mut clearance_object = f64::INFINITY;
+    let mut barrier_object = f64::INFINITY;
+    for (j, o) in obs.iter().enumerate() {
+        clearance_object = clearance_object.min(rect_circle_signed_distance(
+            &rect,
+            *o,
+            obstacles[j].radius_m,
+        ));
+        barrier_object =
+            barrier_object.min((o[0] - q[0]).hypot(o[1] - q[1]) - layout.object_radii[j]);
+    }
+    let mut barrier_robots = Vec::with_capacity(sites.len());
+    let robots = planner
+        .commands()
+        .iter()
+        .enumerate()
+        .map(|(i, cmd)| {
+            let rr = robot_rect(&sites[i], robot_sizes[i], q, cmd.d);
+            let mut clear = f64::INFINITY;
+            let mut barrier = f64::INFINITY;
+            for (j, o) in obs.iter().enumerate() {
+                clear = clear.min(rect_circle_signed_distance(&rr, *o, obstacles[j].radius_m));
+                barrier = barrier.min(
+                    (o[0] - rr.centre[0]).hypot(o[1] - rr.centre[1]) - layout.robot_radii[i][j],
+                );
+            }
+            barrier_robots.push(finite_or(barrier));
+            let (s, c) = q[2].sin_cos();
+            let r = sites[i].point(cmd.d);
+            RobotRecord {
+                force_cmd_n: cmd.force_n,
+                force_meas_n: cmd.force_n,
+                d_m: cmd.d,
+                contact_world: [q[0] + c * r[0] - s * r[1], q[1] + s * r[0] + c * r[1]],
+                pose: [rr.centre[0], rr.centre[1], rr.yaw],
+                clearance_m: finite_or(clear),
+            }
+        })
+        .collect();
+    TickRecord {
+        t,
+        q,
+        qdot: body.qdot(),
+        robots,
+        obstacles: obs,
+        solve_ms: ms,
+        iterations: result.iterations,
+        failed: result.failed,
+        psi_hat: *planner.estimate(),
+        s: result.s,
+        clearance_object_m: finite_or(clearance_object),
+        barrier_object_m: finite_or(barrier_object),
+        barrier_robots_m: barrier_robots,
+    }
+}
