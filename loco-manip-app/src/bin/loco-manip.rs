@@ -1,6 +1,125 @@
-//! The `loco-manip` command line (SCENARIOS.md).
+//! The `loco-manip` command line (SCENARIOS.md): run, compare, sweep, check, push, demo.
+//!
+//! Exit status: 0 when the command completed (whether or not a goal was reached), 2 on bad
+//! input (with a message naming the file, the key and the reason), 1 on an internal failure.
 
-fn main() {
-    eprintln!("loco-manip: not built yet");
-    std::process::exit(1);
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use loco_manip_app::cli;
+
+#[derive(Parser)]
+#[command(
+    name = "loco-manip",
+    version,
+    about = "Adaptive safety-critical collaborative loco-manipulation: run, compare and sweep scenarios"
+)]
+struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one scenario; writes summary.json, trajectory.csv and figures into DIR/<name>/.
+    Run {
+        /// Scenario file (TOML).
+        file: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Override a scenario key, e.g. --set object.mass_kg=9 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run several scenarios and overlay them (figures, comparison.json, a table).
+    Compare {
+        /// Scenario files (TOML).
+        #[arg(required = true, num_args = 1..)]
+        files: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Grid (or random) sweep over scenario keys, in parallel; writes sweep.csv.
+    Sweep {
+        /// Scenario file (TOML).
+        file: PathBuf,
+        /// Swept key as KEY=LO:HI:N (repeatable), e.g. object.mass_kg=6:10:5.
+        #[arg(long = "set", value_name = "KEY=LO:HI:N", required = true)]
+        set: Vec<String>,
+        /// Random samples (uniform in each range) instead of the grid.
+        #[arg(long)]
+        samples: Option<usize>,
+        /// Parallel runs (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output directory.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Validate a scenario and print what it would run, with warnings.
+    Check {
+        /// Scenario file (TOML).
+        file: PathBuf,
+    },
+    /// Open-loop pushes on the object alone; writes DIR/<name>/trajectory.csv at 100 Hz.
+    Push {
+        /// Push file (TOML).
+        file: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Run the embedded default scenario (the paper's adaptive comparison, Fig. 5).
+    Demo {
+        /// Output directory.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+fn progress(quiet: bool) -> bool {
+    !quiet && std::io::stderr().is_terminal()
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let result = match args.command {
+        Command::Run {
+            file,
+            out,
+            quiet,
+            set,
+        } => cli::run(&file, &out, &set, progress(quiet)),
+        Command::Compare { files, out, quiet } => cli::compare(&files, &out, progress(quiet)),
+        Command::Sweep {
+            file,
+            set,
+            samples,
+            jobs,
+            out,
+        } => cli::sweep(&file, &set, samples, jobs, &out),
+        Command::Check { file } => cli::check(&file),
+        Command::Push { file, out } => cli::push(&file, &out),
+        Command::Demo { out, quiet } => cli::demo(&out, progress(quiet)),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("loco-manip: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
 }

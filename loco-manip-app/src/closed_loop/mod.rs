@@ -7,4 +7,4 @@ pub mod run;
 pub use record::{
     Collisions, PlannerStats, RobotMpcStats, RobotRecord, RunLog, Summary, TickRecord, TimeStats,
 };
-pub use run::{object_properties, planner_layout, run_scenario, RunError, RunOptions};
+pub use run::{planner_layout, run_scenario, RunError, RunOptions};

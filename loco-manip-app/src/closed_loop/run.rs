@@ -25,9 +25,7 @@ use crate::robots::ContactSite;
 use crate::scenario::{Fidelity, Scenario};
 use crate::sim::contact::object_obstacle_push_back;
 use crate::sim::geometry::{rect_circle_signed_distance, Rect};
-use crate::sim::{
-    AppliedForce, BodySettings, ContactSettings, ObjectBody, ObjectProperties, Obstacle,
-};
+use crate::sim::{AppliedForce, BodySettings, ContactSettings, ObjectBody, Obstacle};
 
 /// The controller friction of SPEC 4 that bounds what a robot may be asked to push.
 pub const CONTROLLER_FRICTION: f64 = 0.6;
@@ -82,19 +80,6 @@ pub fn planner_layout(scenario: &Scenario) -> PlannerLayout {
             .map(|r| cfg.f_max_n.min(CONTROLLER_FRICTION * r.mass_kg * GRAVITY))
             .collect(),
         d_range: scenario.robots.iter().map(|r| r.d_range_m).collect(),
-    }
-}
-
-/// The simulator's object for a scenario.
-pub fn object_properties(scenario: &Scenario) -> ObjectProperties {
-    let o = &scenario.object;
-    ObjectProperties {
-        size_m: o.size_m,
-        mass_kg: o.mass_kg,
-        inertia_com_kgm2: o.inertia_kgm2,
-        com_offset_m: o.com_offset_m,
-        friction: o.ground_friction,
-        pressure: o.pressure,
     }
 }
 
@@ -161,7 +146,11 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         grid_cells: [scenario.sim.friction_grid; 2],
         ..BodySettings::default()
     };
-    let mut body = ObjectBody::new(object_properties(scenario), scenario.object.start, settings)?;
+    let mut body = ObjectBody::new(
+        scenario.object.properties(),
+        scenario.object.start,
+        settings,
+    )?;
     let obstacles: Vec<Obstacle> = scenario.obstacles.iter().map(|o| o.to_obstacle()).collect();
     let contact = ContactSettings::default();
     let mut rng = StdRng::seed_from_u64(scenario.seed);
@@ -277,6 +266,11 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         let q = body.q();
         let (s, c) = q[2].sin_cos();
         applied.clear();
+        // A robot cannot push beyond its face: the planned contact coordinate is clamped to the
+        // allowed range (the planner's bound is soft and may be exceeded a little).
+        for (i, d) in x_plan[6..6 + nr].iter_mut().enumerate() {
+            *d = d.clamp(layout.d_range[i][0], layout.d_range[i][1]);
+        }
         for (i, site) in sites.iter().enumerate() {
             let f = u_plan[i].max(0.0);
             let n = site.normal;
@@ -425,7 +419,8 @@ fn record_tick(
         .iter()
         .enumerate()
         .map(|(i, cmd)| {
-            let rr = robot_rect(&sites[i], robot_sizes[i], q, cmd.d);
+            let d = cmd.d.clamp(layout.d_range[i][0], layout.d_range[i][1]);
+            let rr = robot_rect(&sites[i], robot_sizes[i], q, d);
             let mut clear = f64::INFINITY;
             let mut barrier = f64::INFINITY;
             for (j, o) in obs.iter().enumerate() {
@@ -436,11 +431,11 @@ fn record_tick(
             }
             barrier_robots.push(finite_or(barrier));
             let (s, c) = q[2].sin_cos();
-            let r = sites[i].point(cmd.d);
+            let r = sites[i].point(d);
             RobotRecord {
                 force_cmd_n: cmd.force_n,
                 force_meas_n: cmd.force_n,
-                d_m: cmd.d,
+                d_m: d,
                 contact_world: [q[0] + c * r[0] - s * r[1], q[1] + s * r[0] + c * r[1]],
                 pose: [rr.centre[0], rr.centre[1], rr.yaw],
                 clearance_m: finite_or(clear),

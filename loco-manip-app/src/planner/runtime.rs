@@ -232,7 +232,11 @@ impl Planner {
         }
         self.x0[..3].copy_from_slice(&q);
         self.x0[3..6].copy_from_slice(&qdot);
-        self.x0[6..].copy_from_slice(&self.d_prev[..nr]);
+        // The robots stand where they can: on their faces (the planned d may exceed its soft bound).
+        for i in 0..nr {
+            let [lo, hi] = self.layout.d_range[i];
+            self.x0[6 + i] = self.d_prev[i].clamp(lo, hi);
+        }
 
         // Reference, parameters.
         let (times, states) =

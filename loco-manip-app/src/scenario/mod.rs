@@ -102,6 +102,18 @@ pub struct ObjectSpec {
 }
 
 impl ObjectSpec {
+    /// The simulator's object with these true properties.
+    pub fn properties(&self) -> crate::sim::ObjectProperties {
+        crate::sim::ObjectProperties {
+            size_m: self.size_m,
+            mass_kg: self.mass_kg,
+            inertia_com_kgm2: self.inertia_kgm2,
+            com_offset_m: self.com_offset_m,
+            friction: self.ground_friction,
+            pressure: self.pressure,
+        }
+    }
+
     /// Footprint length (body x).
     pub fn length(&self) -> f64 {
         self.size_m[0]
@@ -391,21 +403,8 @@ pub(crate) fn wrap_angle(a: f64) -> f64 {
     }
 }
 
-/// One open-loop push: a constant force along a face's inward normal, at the COM height.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PushSpec {
-    /// Face pushed; the force acts along its inward normal, fixed in the body frame.
-    pub face: Face,
-    /// Point of application along the face's tangent from the face centre (m).
-    pub offset_m: f64,
-    /// Force magnitude (N), >= 0.
-    pub force_n: f64,
-    /// When the push starts (s), >= 0.
-    pub start_s: f64,
-    /// When it ends (s), > `start_s`.
-    pub end_s: f64,
-}
+/// One open-loop push (the simulator's push: a constant force along a face's inward normal).
+pub use crate::sim::push::Push as PushSpec;
 
 /// A validated push file (`loco-manip push`).
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -10,8 +10,10 @@ use crate::robots::Face;
 /// Output sampling rate of [`simulate_pushes`] (Hz).
 pub const PUSH_SAMPLE_HZ: f64 = 100.0;
 
-/// One constant push.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One constant push: a force along a face's inward normal, fixed in the body frame, at the
+/// COM height (the `[[pushes]]` table of a push file).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Push {
     /// The face pushed; the force acts along its inward normal.
     pub face: Face,

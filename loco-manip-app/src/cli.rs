@@ -1,0 +1,513 @@
+//! The commands of the `loco-manip` binary, as library functions (so tests can drive them).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::closed_loop::{run_scenario, RunError, RunLog, RunOptions, Summary};
+use crate::output::files::{
+    create_dir, write_json, write_push_trajectory, write_run, write_text, WriteError,
+};
+use crate::scenario::{
+    demo_scenario, load_push_file, load_scenario, load_scenario_with_overrides, Fidelity, Scenario,
+    ScenarioError,
+};
+use crate::sim::{simulate_pushes_with, BodySettings};
+
+/// A command's failure: bad input (exit 2) or an internal failure (exit 1).
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The input is wrong: a message naming the file, the key and the reason.
+    #[error("{0}")]
+    Input(String),
+    /// Something failed that is not the input's fault.
+    #[error("internal failure: {0}")]
+    Internal(String),
+}
+
+impl CliError {
+    /// The process exit status for this error.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Internal(_) => 1,
+        }
+    }
+}
+
+impl From<ScenarioError> for CliError {
+    fn from(e: ScenarioError) -> Self {
+        CliError::Input(e.to_string())
+    }
+}
+
+impl From<WriteError> for CliError {
+    fn from(e: WriteError) -> Self {
+        CliError::Internal(e.to_string())
+    }
+}
+
+impl From<RunError> for CliError {
+    fn from(e: RunError) -> Self {
+        match e {
+            RunError::Unsupported(m) => CliError::Input(m),
+            other => CliError::Internal(other.to_string()),
+        }
+    }
+}
+
+fn parse_overrides(set: &[String]) -> Result<Vec<(String, String)>, CliError> {
+    set.iter()
+        .map(|s| {
+            s.split_once('=')
+                .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+                .ok_or_else(|| CliError::Input(format!("--set {s}: expected KEY=VALUE")))
+        })
+        .collect()
+}
+
+/// Runs a scenario and writes its files into `out/<name>/`; prints where and the outcome.
+fn run_and_write(scenario: &Scenario, out: &Path, progress: bool) -> Result<RunLog, CliError> {
+    for w in scenario.warnings() {
+        eprintln!("warning: {}: {w}", scenario.file.display());
+    }
+    let log = run_scenario(scenario, RunOptions { progress })?;
+    let dir = out.join(&scenario.name);
+    write_run(&dir, &log)?;
+    print_outcome(&log.summary, &dir);
+    Ok(log)
+}
+
+fn print_outcome(s: &Summary, dir: &Path) {
+    let goal = match s.time_to_goal_s {
+        Some(t) => format!("reached the goal at {t:.1} s"),
+        None => format!(
+            "did not reach the goal (final error {:.2} m)",
+            s.final_position_error_m
+        ),
+    };
+    println!(
+        "{}: {goal}; min clearance object {:.2} m, robots {}; collisions {}/{}; planner median {:.2} ms, p99 {:.2} ms; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
+        s.scenario,
+        s.min_clearance_object_m,
+        fmt_list(&s.min_clearance_robots_m),
+        s.collisions.object_obstacle,
+        s.collisions.robot_obstacle,
+        s.planner.solve_ms.map_or(0.0, |t| t.median),
+        s.planner.solve_ms.map_or(0.0, |t| t.p99),
+        s.simulated_s,
+        s.wall_s,
+        s.real_time_factor,
+        dir.display()
+    );
+}
+
+fn fmt_list(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x:.2}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// `loco-manip run FILE [--out DIR] [--set KEY=VALUE]...`.
+///
+/// # Errors
+/// Bad input or a failed run.
+pub fn run(file: &Path, out: &Path, set: &[String], progress: bool) -> Result<(), CliError> {
+    let overrides = parse_overrides(set)?;
+    let scenario = load_scenario_with_overrides(file, &overrides)?;
+    run_and_write(&scenario, out, progress).map(|_| ())
+}
+
+/// `loco-manip demo`: the embedded Fig. 5 adaptive scenario.
+///
+/// Until the `full` fidelity exists, it runs at `ideal` fidelity (and says so).
+///
+/// # Errors
+/// A failed run.
+pub fn demo(out: &Path, progress: bool) -> Result<(), CliError> {
+    let mut scenario = demo_scenario()?;
+    if scenario.fidelity == Fidelity::Full {
+        eprintln!("note: the demo runs at ideal fidelity (the full fidelity is not built yet)");
+        scenario.fidelity = Fidelity::Ideal;
+    }
+    run_and_write(&scenario, out, progress).map(|_| ())
+}
+
+/// One line of `comparison.json`.
+#[derive(Debug, Serialize)]
+struct Comparison<'a> {
+    file: String,
+    summary: &'a Summary,
+}
+
+/// `loco-manip compare FILE FILE... [--out DIR]`.
+///
+/// # Errors
+/// Bad input or a failed run.
+pub fn compare(files: &[PathBuf], out: &Path, progress: bool) -> Result<(), CliError> {
+    let scenarios = files
+        .iter()
+        .map(load_scenario)
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut logs = Vec::new();
+    for s in &scenarios {
+        logs.push(run_and_write(s, out, progress)?);
+    }
+    let names: Vec<&str> = scenarios.iter().map(|s| s.name.as_str()).collect();
+    let mut dir_name = format!("compare-{}", names.join("-"));
+    dir_name.truncate(120);
+    let dir = out.join(dir_name);
+    create_dir(&dir)?;
+    let rows: Vec<Comparison> = scenarios
+        .iter()
+        .zip(&logs)
+        .map(|(s, l)| Comparison {
+            file: s.file.display().to_string(),
+            summary: &l.summary,
+        })
+        .collect();
+    write_json(&dir.join("comparison.json"), &rows)?;
+    let pairs: Vec<(&str, &RunLog)> = names.iter().copied().zip(logs.iter()).collect();
+    crate::output::figures::write_comparison_figures(&pairs, &dir)
+        .map_err(|e| CliError::Internal(e.to_string()))?;
+    let table = comparison_table(&logs);
+    print!("{table}");
+    write_text(&dir.join("comparison.txt"), &table)?;
+    println!("-> {}", dir.display());
+    Ok(())
+}
+
+fn comparison_table(logs: &[RunLog]) -> String {
+    let mut t = format!(
+        "{:<32} {:>7} {:>9} {:>9} {:>11} {:>18} {:>10} {:>10} {:>8}\n",
+        "scenario",
+        "goal",
+        "t_goal_s",
+        "err_m",
+        "clear_obj_m",
+        "clear_robots_m",
+        "collisions",
+        "median_ms",
+        "rtf"
+    );
+    for l in logs {
+        let s = &l.summary;
+        t += &format!(
+            "{:<32} {:>7} {:>9} {:>9.3} {:>11.3} {:>18} {:>10} {:>10.3} {:>8.1}\n",
+            s.scenario,
+            if s.reached_goal { "yes" } else { "no" },
+            s.time_to_goal_s
+                .map_or("-".to_string(), |v| format!("{v:.1}")),
+            s.final_position_error_m,
+            s.min_clearance_object_m,
+            fmt_list(&s.min_clearance_robots_m),
+            format!(
+                "{}/{}",
+                s.collisions.object_obstacle, s.collisions.robot_obstacle
+            ),
+            s.planner.solve_ms.map_or(0.0, |v| v.median),
+            s.real_time_factor
+        );
+    }
+    t
+}
+
+/// One swept key: `KEY=LO:HI:N`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepAxis {
+    /// Dotted scenario key.
+    pub key: String,
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+    /// Grid points.
+    pub n: usize,
+}
+
+/// Parses `KEY=LO:HI:N`.
+///
+/// # Errors
+/// A malformed axis, with the reason.
+pub fn parse_axis(s: &str) -> Result<SweepAxis, CliError> {
+    let bad = |why: &str| CliError::Input(format!("--set {s}: {why} (expected KEY=LO:HI:N)"));
+    let (key, range) = s.split_once('=').ok_or_else(|| bad("no '='"))?;
+    let parts: Vec<&str> = range.split(':').collect();
+    if parts.len() != 3 {
+        return Err(bad("the range needs three parts"));
+    }
+    let lo: f64 = parts[0]
+        .trim()
+        .parse()
+        .map_err(|_| bad("LO is not a number"))?;
+    let hi: f64 = parts[1]
+        .trim()
+        .parse()
+        .map_err(|_| bad("HI is not a number"))?;
+    let n: usize = parts[2]
+        .trim()
+        .parse()
+        .map_err(|_| bad("N is not a whole number"))?;
+    if !lo.is_finite() || !hi.is_finite() || hi < lo {
+        return Err(bad("needs finite LO <= HI"));
+    }
+    if n == 0 {
+        return Err(bad("N must be at least 1"));
+    }
+    Ok(SweepAxis {
+        key: key.trim().to_string(),
+        lo,
+        hi,
+        n,
+    })
+}
+
+/// The points of a sweep: the grid over every axis, or `samples` uniform random points.
+pub fn sweep_points(axes: &[SweepAxis], samples: Option<usize>, seed: u64) -> Vec<Vec<f64>> {
+    match samples {
+        Some(n) => {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            (0..n)
+                .map(|_| {
+                    axes.iter()
+                        .map(|a| {
+                            if a.hi > a.lo {
+                                rng.random_range(a.lo..=a.hi)
+                            } else {
+                                a.lo
+                            }
+                        })
+                        .collect()
+                })
+                .collect()
+        }
+        None => {
+            let mut points = vec![Vec::new()];
+            for a in axes {
+                let values: Vec<f64> = (0..a.n)
+                    .map(|i| {
+                        if a.n == 1 {
+                            a.lo
+                        } else {
+                            a.lo + (a.hi - a.lo) * i as f64 / (a.n - 1) as f64
+                        }
+                    })
+                    .collect();
+                points = points
+                    .into_iter()
+                    .flat_map(|p| {
+                        values.iter().map(move |&v| {
+                            let mut q = p.clone();
+                            q.push(v);
+                            q
+                        })
+                    })
+                    .collect();
+            }
+            points
+        }
+    }
+}
+
+/// `loco-manip sweep FILE --set KEY=LO:HI:N... [--samples N] [--jobs J] [--out DIR]`:
+/// writes `DIR/<name>/sweep.csv` (one row a run) and `sweep_summary.json`.
+///
+/// # Errors
+/// Bad input (a malformed axis, an unknown key, a point the scenario rejects is recorded in its
+/// row instead), or a failed write.
+pub fn sweep(
+    file: &Path,
+    set: &[String],
+    samples: Option<usize>,
+    jobs: Option<usize>,
+    out: &Path,
+) -> Result<(), CliError> {
+    let axes = set
+        .iter()
+        .map(|s| parse_axis(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let base = load_scenario(file)?;
+    let points = sweep_points(&axes, samples, base.seed);
+    // Reject an unknown key before any run: the first point must load.
+    let overrides = |p: &[f64]| -> Vec<(String, String)> {
+        axes.iter()
+            .zip(p)
+            .map(|(a, v)| (a.key.clone(), format!("{v}")))
+            .collect()
+    };
+    if let Some(p) = points.first() {
+        load_scenario_with_overrides(file, &overrides(p))?;
+    }
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| CliError::Internal(e.to_string()))?;
+    let start = Instant::now();
+    let results: Vec<Result<Summary, String>> = pool.install(|| {
+        points
+            .par_iter()
+            .map(|p| {
+                let s =
+                    load_scenario_with_overrides(file, &overrides(p)).map_err(|e| e.to_string())?;
+                run_scenario(&s, RunOptions { progress: false })
+                    .map(|l| l.summary)
+                    .map_err(|e| e.to_string())
+            })
+            .collect()
+    });
+    let dir = out.join(&base.name);
+    create_dir(&dir)?;
+    let path = dir.join("sweep.csv");
+    let wr = |e: csv::Error| CliError::Internal(format!("{}: {e}", path.display()));
+    let mut w = csv::Writer::from_path(&path).map_err(wr)?;
+    let mut header: Vec<String> = axes.iter().map(|a| a.key.clone()).collect();
+    header.extend(
+        [
+            "reached_goal",
+            "time_to_goal_s",
+            "final_position_error_m",
+            "final_yaw_error_rad",
+            "path_length_m",
+            "min_clearance_object_m",
+            "min_clearance_robots_m",
+            "collisions_object",
+            "collisions_robot",
+            "planner_median_ms",
+            "planner_p99_ms",
+            "planner_failures",
+            "wall_s",
+            "real_time_factor",
+            "error",
+        ]
+        .iter()
+        .map(|s| s.to_string()),
+    );
+    w.write_record(&header).map_err(wr)?;
+    let mut reached = 0;
+    let mut ok_runs = 0;
+    for (p, r) in points.iter().zip(&results) {
+        let mut row: Vec<String> = p.iter().map(|v| format!("{v}")).collect();
+        match r {
+            Ok(s) => {
+                ok_runs += 1;
+                if s.reached_goal {
+                    reached += 1;
+                }
+                row.extend([
+                    s.reached_goal.to_string(),
+                    s.time_to_goal_s.map_or(String::new(), |v| format!("{v}")),
+                    format!("{}", s.final_position_error_m),
+                    format!("{}", s.final_yaw_error_rad),
+                    format!("{}", s.path_length_m),
+                    format!("{}", s.min_clearance_object_m),
+                    s.min_clearance_robots_m
+                        .iter()
+                        .cloned()
+                        .fold(f64::INFINITY, f64::min)
+                        .to_string(),
+                    s.collisions.object_obstacle.to_string(),
+                    s.collisions.robot_obstacle.to_string(),
+                    s.planner
+                        .solve_ms
+                        .map_or(String::new(), |v| format!("{}", v.median)),
+                    s.planner
+                        .solve_ms
+                        .map_or(String::new(), |v| format!("{}", v.p99)),
+                    s.planner.failures.to_string(),
+                    format!("{}", s.wall_s),
+                    format!("{}", s.real_time_factor),
+                    String::new(),
+                ]);
+            }
+            Err(e) => {
+                row.extend(std::iter::repeat_n(
+                    String::new(),
+                    header.len() - p.len() - 1,
+                ));
+                row.push(e.clone());
+            }
+        }
+        w.write_record(&row).map_err(wr)?;
+    }
+    w.flush()
+        .map_err(|e| CliError::Internal(format!("{}: {e}", path.display())))?;
+    let wall = start.elapsed().as_secs_f64();
+    let summary = serde_json::json!({
+        "scenario": base.name,
+        "runs": points.len(),
+        "completed": ok_runs,
+        "reached_goal": reached,
+        "success_rate": if ok_runs > 0 { reached as f64 / ok_runs as f64 } else { 0.0 },
+        "jobs": jobs,
+        "wall_s": wall,
+        "runs_per_minute": if wall > 0.0 { points.len() as f64 * 60.0 / wall } else { 0.0 },
+    });
+    write_json(&dir.join("sweep_summary.json"), &summary)?;
+    println!(
+        "{}: {reached}/{ok_runs} runs reached the goal ({} failed to run) in {wall:.1} s with {jobs} jobs -> {}",
+        base.name,
+        points.len() - ok_runs,
+        path.display()
+    );
+    Ok(())
+}
+
+/// `loco-manip check FILE`: validates and prints the resolved scenario and its warnings.
+///
+/// # Errors
+/// Bad input.
+pub fn check(file: &Path) -> Result<(), CliError> {
+    let scenario = load_scenario(file)?;
+    let text = toml::to_string(&scenario).map_err(|e| CliError::Internal(e.to_string()))?;
+    println!("# {}: valid; it would run:\n{text}", file.display());
+    let warnings = scenario.warnings();
+    if warnings.is_empty() {
+        println!("# no warnings");
+    }
+    for w in warnings {
+        println!("warning: {w}");
+    }
+    Ok(())
+}
+
+/// `loco-manip push FILE [--out DIR]`: open-loop pushes, `DIR/<name>/trajectory.csv`.
+///
+/// # Errors
+/// Bad input or a failed write.
+pub fn push(file: &Path, out: &Path) -> Result<(), CliError> {
+    let pf = load_push_file(file)?;
+    let props = pf.object.properties();
+    let settings = BodySettings {
+        grid_cells: [pf.sim.friction_grid; 2],
+        ..BodySettings::default()
+    };
+    let samples = simulate_pushes_with(
+        &props,
+        pf.object.start,
+        &pf.pushes,
+        pf.duration_s,
+        pf.sim.physics_dt_s,
+        settings,
+    )
+    .map_err(|e| CliError::Input(format!("{}: {e}", file.display())))?;
+    let dir = out.join(&pf.name);
+    create_dir(&dir)?;
+    let path = dir.join("trajectory.csv");
+    write_push_trajectory(&path, &samples)?;
+    if let Some(last) = samples.last() {
+        println!(
+            "{}: {} samples over {:.2} s; final pose ({:.3}, {:.3}, {:.3}) -> {}",
+            pf.name,
+            samples.len(),
+            last.t,
+            last.x,
+            last.y,
+            last.yaw,
+            path.display()
+        );
+    }
+    Ok(())
+}
