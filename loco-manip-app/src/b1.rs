@@ -42,6 +42,7 @@ pub fn b1_layout() -> PlannerLayout {
             nominal: InertialParams::from_physical(6.0, 1.0, [0.0, 0.0]),
             sites,
             lambda: 3.0,
+            contact_range: None,
         },
         object_radii: vec![1.0, 1.0],
         robot_radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],

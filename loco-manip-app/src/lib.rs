@@ -13,6 +13,7 @@
 #![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
 pub mod b1;
+pub mod cli;
 pub mod closed_loop;
 pub mod object;
 pub mod output;

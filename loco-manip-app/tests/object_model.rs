@@ -36,6 +36,7 @@ fn coriolis_matrix(psi: &InertialParams, theta: f64, omega: f64) -> [[f64; 3]; 3
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)]
 fn hdot_minus_two_c_is_skew_symmetric() {
     let mut rng = StdRng::seed_from_u64(1);
     for _ in 0..50 {

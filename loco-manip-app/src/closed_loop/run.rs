@@ -64,14 +64,15 @@ pub fn planner_layout(scenario: &Scenario) -> PlannerLayout {
             nominal: InertialParams::from_physical(m, i_com, com),
             sites: scenario.contact_sites(),
             lambda: cfg.lambda,
+            contact_range: Some(scenario.robots.iter().map(|r| r.d_range_m).collect()),
         },
         object_radii: (0..n_obs)
-            .map(|j| scenario.barrier_radius_object(j))
+            .map(|j| scenario.barrier_radius_object(j) + cfg.cbf_tightening_m)
             .collect(),
         robot_radii: (0..models.len())
             .map(|i| {
                 (0..n_obs)
-                    .map(|j| scenario.barrier_radius_robot(j, i))
+                    .map(|j| scenario.barrier_radius_robot(j, i) + cfg.cbf_tightening_m)
                     .collect()
             })
             .collect(),
@@ -81,6 +82,12 @@ pub fn planner_layout(scenario: &Scenario) -> PlannerLayout {
             .collect(),
         d_range: scenario.robots.iter().map(|r| r.d_range_m).collect(),
     }
+}
+
+/// The scenario's barrier radii `R_jm` (per obstacle) and `R_jr` (per robot and obstacle).
+struct Radii {
+    object: Vec<f64>,
+    robots: Vec<Vec<f64>>,
 }
 
 /// Gaussian sample by Box-Muller (keeps the dependency list short).
@@ -126,6 +133,20 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let wall = Instant::now();
     let cfg = &scenario.planner;
     let layout = planner_layout(scenario);
+    // Barriers are reported with the scenario's radii (the planner's may be tightened).
+    let n_obs = scenario.obstacles.len();
+    let radii = Radii {
+        object: (0..n_obs)
+            .map(|j| scenario.barrier_radius_object(j))
+            .collect(),
+        robots: (0..scenario.robots.len())
+            .map(|i| {
+                (0..n_obs)
+                    .map(|j| scenario.barrier_radius_robot(j, i))
+                    .collect()
+            })
+            .collect(),
+    };
     let sites = layout.model.sites.clone();
     let nr = sites.len();
     let models = scenario.robot_models();
@@ -238,6 +259,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
                 &sites,
                 &robot_sizes,
                 &layout,
+                &radii,
                 ms,
                 &result,
             ));
@@ -304,15 +326,15 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
             let (o, _) = obs.state(tn);
             min_clear_object =
                 min_clear_object.min(rect_circle_signed_distance(&rect, o, obs.radius_m));
-            min_barrier_object = min_barrier_object
-                .min((o[0] - q_new[0]).hypot(o[1] - q_new[1]) - layout.object_radii[j]);
+            min_barrier_object =
+                min_barrier_object.min((o[0] - q_new[0]).hypot(o[1] - q_new[1]) - radii.object[j]);
             for (i, site) in sites.iter().enumerate() {
                 let rr = robot_rect(site, robot_sizes[i], q_new, x_plan[6 + i]);
                 let clear = rect_circle_signed_distance(&rr, o, obs.radius_m);
                 min_clear_robots[i] = min_clear_robots[i].min(clear);
                 let rc = rr.centre;
                 min_barrier_robots[i] = min_barrier_robots[i]
-                    .min((o[0] - rc[0]).hypot(o[1] - rc[1]) - layout.robot_radii[i][j]);
+                    .min((o[0] - rc[0]).hypot(o[1] - rc[1]) - radii.robots[i][j]);
                 let touching = clear < 0.0;
                 if touching && !robot_touching[i][j] {
                     collisions.robot_obstacle += 1;
@@ -372,7 +394,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
             .map(|r| format!("{:?}", r.model).to_lowercase())
             .collect(),
         obstacle_radii_m: scenario.obstacles.iter().map(|o| o.radius_m).collect(),
-        obstacle_barrier_radii_m: layout.object_radii.clone(),
+        obstacle_barrier_radii_m: radii.object.clone(),
         start: scenario.object.start,
         goal,
         goal_tolerance_m: scenario.goal_tolerance_m,
@@ -396,6 +418,7 @@ fn record_tick(
     sites: &[ContactSite],
     robot_sizes: &[[f64; 2]],
     layout: &PlannerLayout,
+    radii: &Radii,
     ms: f64,
     result: &crate::planner::PlannerTick,
 ) -> TickRecord {
@@ -410,8 +433,7 @@ fn record_tick(
             *o,
             obstacles[j].radius_m,
         ));
-        barrier_object =
-            barrier_object.min((o[0] - q[0]).hypot(o[1] - q[1]) - layout.object_radii[j]);
+        barrier_object = barrier_object.min((o[0] - q[0]).hypot(o[1] - q[1]) - radii.object[j]);
     }
     let mut barrier_robots = Vec::with_capacity(sites.len());
     let robots = planner
@@ -425,9 +447,8 @@ fn record_tick(
             let mut barrier = f64::INFINITY;
             for (j, o) in obs.iter().enumerate() {
                 clear = clear.min(rect_circle_signed_distance(&rr, *o, obstacles[j].radius_m));
-                barrier = barrier.min(
-                    (o[0] - rr.centre[0]).hypot(o[1] - rr.centre[1]) - layout.robot_radii[i][j],
-                );
+                barrier = barrier
+                    .min((o[0] - rr.centre[0]).hypot(o[1] - rr.centre[1]) - radii.robots[i][j]);
             }
             barrier_robots.push(finite_or(barrier));
             let (s, c) = q[2].sin_cos();

@@ -137,12 +137,24 @@ pub fn robot_wrench<D: Scalar>(
     f: &[D],
     d: &[D],
 ) -> [D; 3] {
+    robot_wrench_with(rot, sites, f, |i| d[i])
+}
+
+/// [`robot_wrench`] with the contact coordinates given by a function of the robot index (so a
+/// caller can saturate them without a buffer).
+pub fn robot_wrench_with<D: Scalar>(
+    rot: &Rotation<D>,
+    sites: &[ContactSite],
+    f: &[D],
+    d: impl Fn(usize) -> D,
+) -> [D; 3] {
     let mut fb = [D::zero(); 2];
     let mut moment = D::zero();
     for (i, site) in sites.iter().enumerate() {
         let n = site.normal;
-        let rx = d[i] * site.tangent[0] + site.origin[0];
-        let ry = d[i] * site.tangent[1] + site.origin[1];
+        let di = d(i);
+        let rx = di * site.tangent[0] + site.origin[0];
+        let ry = di * site.tangent[1] + site.origin[1];
         fb[0] += f[i] * n[0];
         fb[1] += f[i] * n[1];
         // r x (f n) in the body frame equals the world-frame moment (rotation keeps it).

@@ -147,7 +147,8 @@ pub fn write_push_trajectory(path: &Path, samples: &[PushSample]) -> Result<(), 
     w.flush().map_err(|e| err(path, e))
 }
 
-/// Writes `summary.json` and `trajectory.csv` of a run into `dir`; returns the files written.
+/// Writes `summary.json`, `trajectory.csv` and the figures of a run into `dir`; returns the
+/// files written.
 ///
 /// # Errors
 /// When a file cannot be written.
@@ -157,7 +158,9 @@ pub fn write_run(dir: &Path, log: &RunLog) -> Result<Vec<PathBuf>, WriteError> {
     write_json(&summary, &log.summary)?;
     let traj = dir.join("trajectory.csv");
     write_trajectory(&traj, log)?;
-    Ok(vec![summary, traj])
+    let mut files = vec![summary, traj];
+    files.extend(super::figures::write_figures(log, dir).map_err(|e| err(dir, e))?);
+    Ok(files)
 }
 
 /// Writes `text` to `path`.

@@ -16,6 +16,10 @@ pub struct AdaptiveLaw {
     pub sigma: f64,
     /// Tracking gain `lambda`.
     pub lambda: f64,
+    /// Apply the leakage only while the object moves (faster than `rest_speed`).
+    pub leak_only_moving: bool,
+    /// Speed below which the object counts as at rest (m/s, rad/s).
+    pub rest_speed: f64,
     /// Nominal inertial parameters `Psi_bar`.
     pub nominal: InertialParams,
     lower: [f64; 7],
@@ -69,6 +73,8 @@ impl AdaptiveLaw {
             gamma,
             sigma,
             lambda,
+            leak_only_moving: false,
+            rest_speed: 0.01,
             nominal,
             lower,
             upper,
@@ -118,6 +124,15 @@ impl AdaptiveLaw {
         let yi = inertial_regressor(&Rotation::new(q[2]), qdot[2], qdot_r, qddot_r);
         let yf = friction_regressor(qdot_r);
         let s = err.s;
+        // Leakage acts while the object moves: at rest the regressor signal of a stall is one
+        // tick of planned motion, and a constant leakage would erase the estimate that is
+        // needed to break free (docs/adaptation.md).
+        let moving = qdot[0].hypot(qdot[1]) > self.rest_speed || qdot[2].abs() > self.rest_speed;
+        let leak = if moving || !self.leak_only_moving {
+            self.sigma
+        } else {
+            0.0
+        };
         for j in 0..7 {
             let yts = if j < 4 {
                 (0..3).map(|i| yi[i][j] * s[i]).sum::<f64>()
@@ -128,7 +143,7 @@ impl AdaptiveLaw {
                 // Off: hold at zero (no leakage needed).
                 -self.psi_hat[j] / dt
             } else {
-                self.gamma[j] * yts + self.sigma * self.psi_hat[j]
+                self.gamma[j] * yts + leak * self.psi_hat[j]
             };
             self.psi_hat[j] = (self.psi_hat[j] - dt * step).clamp(self.lower[j], self.upper[j]);
         }

@@ -106,6 +106,24 @@ pub struct PlannerConfig {
     pub bound_eps: f64,
     /// CLF decay `K_D` (times identity).
     pub k_d: f64,
+    /// Age of the plan whose motion the adaptive law takes as the desired motion `q_d(t)` (s).
+    /// `0` (the default) is the previous tick's plan, SPEC 3.5 literally. That plan starts at
+    /// the state measured one tick ago, so an object stuck at rest shows the tracking error of
+    /// one tick's planned motion only; an older plan lets the error of a stall build up, but
+    /// with the default gains it made the loop overshoot (docs/adaptation.md).
+    pub adaptation_lag_s: f64,
+    /// Constraint tightening (m): the planner's CBFs use barrier radii this much larger than
+    /// the scenario's `R_jm`, `R_jr`, so that the overshoot a relaxed barrier allows stays
+    /// inside the tightening and the scenario's barriers hold (docs/safety.md has the study).
+    /// The paper preset has none.
+    pub cbf_tightening_m: f64,
+    /// Approach speed of the reference after the pose reference has arrived while the object
+    /// is outside the goal tolerance (m/s, rad/s): SPEC 3.6's remedy against stopping short.
+    /// Zero in the paper preset.
+    pub approach_speed: f64,
+    /// Apply the adaptation leakage only while the object moves (see `AdaptiveLaw`); off by
+    /// default (SPEC 3.5's constant leakage), docs/adaptation.md compares both.
+    pub leak_only_moving: bool,
 }
 
 impl Default for PlannerConfig {
@@ -149,6 +167,10 @@ impl Default for PlannerConfig {
             bound_rho: 0.1,
             bound_eps: 0.01,
             k_d: 3.0,
+            adaptation_lag_s: 0.0,
+            cbf_tightening_m: 0.0,
+            approach_speed: 0.15,
+            leak_only_moving: false,
         }
     }
 }
@@ -165,6 +187,7 @@ impl PlannerConfig {
             adapt_inertial: true,
             adapt_friction: false,
             sigma: 0.0,
+            approach_speed: 0.0,
             ..PlannerConfig::default()
         }
     }

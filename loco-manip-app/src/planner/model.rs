@@ -8,7 +8,7 @@
 use ocp_core::{ConstraintFn, DynamicsFn, Scalar, StageContext};
 
 use crate::object::{
-    coriolis_times, friction_regressor, inertial_regressor, robot_wrench, solve_mass_matrix,
+    coriolis_times, friction_regressor, inertial_regressor, robot_wrench_with, solve_mass_matrix,
     InertialParams, Rotation,
 };
 use crate::robots::ContactSite;
@@ -69,6 +69,11 @@ pub struct ObjectModel {
     pub sites: Vec<ContactSite>,
     /// Tracking-error gain `lambda` of `s = qdot_e + lambda q_e`.
     pub lambda: f64,
+    /// When set, the contact coordinate of robot `i` saturates at `contact_range[i]` in the
+    /// wrench and in the robot's position, as it does on the real object (a robot cannot push
+    /// beyond its face, whatever a soft bound lets the plan ask for). `None` keeps `d` as is
+    /// (B1's definition).
+    pub contact_range: Option<Vec<[f64; 2]>>,
 }
 
 /// Tracking quantities of one stage against its reference (SPEC 3.5).
@@ -116,10 +121,22 @@ impl ObjectModel {
         }
     }
 
+    /// Robot `i`'s contact coordinate as it acts: saturated when [`ObjectModel::contact_range`]
+    /// is set.
+    #[inline]
+    pub fn contact<D: Scalar>(&self, x: &[D], i: usize) -> D {
+        let d = x[6 + i];
+        match &self.contact_range {
+            Some(r) if d.re() > r[i][1] => D::from(r[i][1]),
+            Some(r) if d.re() < r[i][0] => D::from(r[i][0]),
+            _ => d,
+        }
+    }
+
     /// The robots' wrench `tau(x, u)` about `p`.
     pub fn wrench<D: Scalar>(&self, rot: &Rotation<D>, x: &[D], u: &[D]) -> [D; 3] {
         let n = self.sites.len();
-        robot_wrench(rot, &self.sites, &u[..n], &x[6..6 + n])
+        robot_wrench_with(rot, &self.sites, &u[..n], |i| self.contact(x, i))
     }
 
     /// Predicted acceleration (certainty equivalence, SPEC 3.4):
@@ -310,7 +327,7 @@ impl ConstraintFn for RobotCbf {
         let mut row = 0;
         let rot = Rotation::new(x[2]);
         for (i, site) in self.model.sites.iter().enumerate() {
-            let (pos, vel) = Self::robot_centre(site, &rot, x, x[6 + i], u[n + i]);
+            let (pos, vel) = Self::robot_centre(site, &rot, x, self.model.contact(x, i), u[n + i]);
             for (j, &radius) in self.radii[i].iter().enumerate() {
                 let (o, v) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
                 let e = [pos[0] - o[0], pos[1] - o[1]];

@@ -20,16 +20,24 @@ pub struct ReferenceGenerator {
     pub v_avg: f64,
     /// Average yaw rate (rad/s).
     pub omega_avg: f64,
+    /// Approach speed (m/s, and rad/s for yaw) the reference velocity keeps after the pose
+    /// reference has arrived, while the object is still outside the goal tolerance: the
+    /// remedy of SPEC 3.6. The friction feed-forward of the prediction model rides on the
+    /// reference velocity; without a floor it vanishes once the reference stops at the goal,
+    /// and the plan expects to coast the last centimetres that Coulomb friction does not
+    /// allow. Zero disables it.
+    pub approach_speed: f64,
     times: Vec<f64>,
     states: Vec<f64>,
 }
 
 impl ReferenceGenerator {
     /// A generator; buffers grow on the first call and are reused after.
-    pub fn new(v_avg: f64, omega_avg: f64) -> Self {
+    pub fn new(v_avg: f64, omega_avg: f64, approach_speed: f64) -> Self {
         Self {
             v_avg,
             omega_avg,
+            approach_speed,
             times: Vec::new(),
             states: Vec::new(),
         }
@@ -65,9 +73,25 @@ impl ReferenceGenerator {
         (q, v)
     }
 
+    /// Raises the reference velocity to the approach speed toward the goal where it is slower.
+    fn approach_floor(&self, q0: [f64; 3], goal: [f64; 3], outside: [bool; 2], v: &mut [f64; 3]) {
+        let (dx, dy) = (goal[0] - q0[0], goal[1] - q0[1]);
+        let dist = dx.hypot(dy);
+        if outside[0] && dist > 0.0 && v[0].hypot(v[1]) < self.approach_speed {
+            v[0] = self.approach_speed * dx / dist;
+            v[1] = self.approach_speed * dy / dist;
+        }
+        let dyaw = wrap_angle(goal[2] - q0[2]);
+        if outside[1] && dyaw != 0.0 && v[2].abs() < self.approach_speed {
+            v[2] = self.approach_speed * dyaw.signum();
+        }
+    }
+
     /// Fills the samples at `t0 + k dt`, `k = 0..=n`: state `[q_ref, qdot_ref, d_ref]` with
-    /// `d_ref` given per node by `d_prev` (`n + 1` rows of `n_r` values). Returns
-    /// `(times, states)` for `ReferenceTrajectory::set`.
+    /// `d_ref` given per node by `d_prev` (`n + 1` rows of `n_r` values). `outside` says, per
+    /// position and yaw, whether the object is still outside the goal tolerance (the
+    /// approach-speed floor applies then). Returns `(times, states)` for
+    /// `ReferenceTrajectory::set`.
     pub fn fill(
         &mut self,
         t0: f64,
@@ -76,6 +100,7 @@ impl ReferenceGenerator {
         q0: [f64; 3],
         goal: [f64; 3],
         d_prev: &[f64],
+        outside: [bool; 2],
     ) -> (&[f64], &[f64]) {
         let nr = d_prev.len() / (n + 1);
         let nx = 6 + nr;
@@ -85,7 +110,10 @@ impl ReferenceGenerator {
         for k in 0..=n {
             let s = k as f64 * dt;
             self.times[k] = t0 + s;
-            let (q, v) = self.sample(q0, goal, t_avg, s);
+            let (q, mut v) = self.sample(q0, goal, t_avg, s);
+            if self.approach_speed > 0.0 {
+                self.approach_floor(q0, goal, outside, &mut v);
+            }
             let row = &mut self.states[k * nx..(k + 1) * nx];
             row[..3].copy_from_slice(&q);
             row[3..6].copy_from_slice(&v);

@@ -91,6 +91,9 @@ pub struct Planner {
     x0: Vec<f64>,
     scratch: Vec<f64>,
     commands: Vec<RobotCommand>,
+    /// Past plans, oldest first, covering `adaptation_lag_s` (storage reused tick after tick).
+    history: std::collections::VecDeque<Plan>,
+    lag_ticks: usize,
 }
 
 impl Planner {
@@ -122,16 +125,21 @@ impl Planner {
         );
         let (gi, gf) = (config.effective_gamma_i(), config.effective_gamma_f());
         let gamma = [gi[0], gi[1], gi[2], gi[3], gf[0], gf[1], gf[2]];
-        let adaptive = AdaptiveLaw::new(
+        let mut adaptive = AdaptiveLaw::new(
             gamma,
             config.sigma,
             config.lambda,
             layout.model.nominal,
             half,
         );
+        adaptive.leak_only_moving = config.leak_only_moving;
         let nr = layout.model.robots();
         Ok(Self {
-            reference: ReferenceGenerator::new(config.v_avg, config.omega_avg),
+            reference: ReferenceGenerator::new(
+                config.v_avg,
+                config.omega_avg,
+                config.approach_speed,
+            ),
             adaptive,
             goal,
             tolerance,
@@ -141,6 +149,8 @@ impl Planner {
             x0: vec![0.0; layout.model.nx()],
             scratch: vec![0.0; layout.model.nx()],
             commands: vec![RobotCommand::default(); nr],
+            history: std::collections::VecDeque::new(),
+            lag_ticks: (config.adaptation_lag_s * config.rate_hz).round() as usize,
             config,
             layout,
             mpc,
@@ -210,7 +220,8 @@ impl Planner {
         let mut frozen = false;
         let mut s = [0.0; 3];
         if has_plan {
-            let plan = self.mpc.plan();
+            // The desired motion: the plan of `adaptation_lag_s` ago (the oldest kept).
+            let plan = self.history.front().unwrap_or(self.mpc.plan());
             plan.state_at(t, &mut self.scratch);
             let q_d = [self.scratch[0], self.scratch[1], self.scratch[2]];
             let qdot_d = [self.scratch[3], self.scratch[4], self.scratch[5]];
@@ -224,6 +235,7 @@ impl Planner {
                 .adaptive
                 .update(dt, q, qdot, q_d, qdot_d, qddot_d, frozen)
                 .s;
+            let plan = self.mpc.plan();
             // d and its reference from the previous plan.
             for k in 0..=self.nodes {
                 plan.state_at(t + k as f64 * self.config.dt_s, &mut self.scratch);
@@ -239,9 +251,19 @@ impl Planner {
         }
 
         // Reference, parameters.
-        let (times, states) =
-            self.reference
-                .fill(t, self.config.dt_s, self.nodes, q, self.goal, &self.d_prev);
+        let outside = [
+            (q[0] - self.goal[0]).hypot(q[1] - self.goal[1]) > self.tolerance[0],
+            super::reference::wrap_angle(q[2] - self.goal[2]).abs() > self.tolerance[1],
+        ];
+        let (times, states) = self.reference.fill(
+            t,
+            self.config.dt_s,
+            self.nodes,
+            q,
+            self.goal,
+            &self.d_prev,
+            outside,
+        );
         let solver = self.mpc.solver_mut();
         let problem = solver.problem_mut();
         problem
@@ -272,6 +294,7 @@ impl Planner {
             (tick.status, tick.iterations, tick.kept_previous_plan)
         };
         self.update_commands(t, nx);
+        self.remember_plan();
         Ok(PlannerTick {
             status,
             iterations,
@@ -280,6 +303,19 @@ impl Planner {
             adaptation_frozen: frozen,
             s,
         })
+    }
+
+    /// Keeps the new plan in the history, recycling the oldest entry's storage.
+    fn remember_plan(&mut self) {
+        let plan = self.mpc.plan();
+        if self.history.len() > self.lag_ticks {
+            if let Some(mut old) = self.history.pop_front() {
+                old.clone_from(plan);
+                self.history.push_back(old);
+            }
+        } else {
+            self.history.push_back(plan.clone());
+        }
     }
 
     /// The plan is blocked when it barely moves the object over its first second while the

@@ -84,6 +84,14 @@ pub struct PlannerSection {
     pub bound_eps: Option<f64>,
     /// CLF decay `K_D`.
     pub k_d: Option<f64>,
+    /// Age of the plan the adaptive law tracks against (s); see `PlannerConfig::adaptation_lag_s`.
+    pub adaptation_lag_s: Option<f64>,
+    /// Constraint tightening of the planner's barriers (m); see `PlannerConfig::cbf_tightening_m`.
+    pub cbf_tightening_m: Option<f64>,
+    /// Reference approach speed near the goal; see `PlannerConfig::approach_speed`.
+    pub approach_speed: Option<f64>,
+    /// Leakage only while moving; see `PlannerConfig::leak_only_moving`.
+    pub leak_only_moving: Option<bool>,
 }
 
 impl PlannerSection {
@@ -131,7 +139,11 @@ impl PlannerSection {
             clf_eps,
             bound_rho,
             bound_eps,
-            k_d
+            k_d,
+            adaptation_lag_s,
+            cbf_tightening_m,
+            approach_speed,
+            leak_only_moving
         );
         if let Some(h) = &self.hard {
             s.hard = h.clone();

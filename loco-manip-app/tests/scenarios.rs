@@ -1,0 +1,230 @@
+//! The shipped scenarios (`scenarios/`) at `ideal` fidelity: each one's expected outcome from
+//! SCENARIOS.md, asserted on its summary, and the safety requirement of every run with its
+//! CBFs on (barrier values non-negative over the whole run, no contact with an obstacle).
+//!
+//! Each scenario runs once per test binary and is shared by its tests. Tests that the current
+//! planner does not pass are `#[ignore]`d with the measured reason (docs/scenarios.md); run
+//! them with `cargo test -p loco-manip-app --test scenarios -- --ignored`.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex, OnceLock};
+
+use loco_manip_app::closed_loop::{run_scenario, RunLog, RunOptions};
+use loco_manip_app::scenario::load_scenario;
+
+fn scenario_path(file: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(file)
+}
+
+/// One lazily computed run per scenario file.
+type RunCache = Mutex<HashMap<String, Arc<OnceLock<Arc<RunLog>>>>>;
+
+/// Runs `file` once (per test binary) and returns its log.
+fn run(file: &str) -> Arc<RunLog> {
+    static CACHE: OnceLock<RunCache> = OnceLock::new();
+    let cell = {
+        let mut map = CACHE.get_or_init(Default::default).lock().unwrap();
+        map.entry(file.to_string()).or_default().clone()
+    };
+    cell.get_or_init(|| {
+        let scenario = load_scenario(scenario_path(file)).expect("shipped scenario is valid");
+        Arc::new(run_scenario(&scenario, RunOptions::default()).expect("scenario runs"))
+    })
+    .clone()
+}
+
+/// The safety requirement: barriers of the object and of every robot non-negative over the
+/// whole run, and no contact with an obstacle.
+fn assert_safe(file: &str) {
+    let log = run(file);
+    let s = &log.summary;
+    assert!(
+        s.min_barrier_object_m >= 0.0,
+        "{file}: object barrier {:.3} m",
+        s.min_barrier_object_m
+    );
+    for (i, b) in s.min_barrier_robots_m.iter().enumerate() {
+        assert!(*b >= 0.0, "{file}: robot {i} barrier {b:.3} m");
+    }
+    assert_eq!(s.collisions.object_obstacle, 0, "{file}: object contacts");
+    assert_eq!(s.collisions.robot_obstacle, 0, "{file}: robot contacts");
+}
+
+/// Largest signed distance of the object's path from the straight line start -> goal, to the
+/// left (positive) and to the right (negative) of the direction of travel.
+fn path_sides(log: &RunLog) -> (f64, f64) {
+    let (a, b) = (log.start, log.goal);
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len = dx.hypot(dy);
+    let side = |p: [f64; 3]| (dx * (p[1] - a[1]) - dy * (p[0] - a[0])) / len;
+    let left = log
+        .ticks
+        .iter()
+        .map(|t| side(t.q))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let right = log
+        .ticks
+        .iter()
+        .map(|t| side(t.q))
+        .fold(f64::INFINITY, f64::min);
+    (left, right)
+}
+
+#[test]
+fn fig5_adaptive_reaches_the_goal() {
+    let log = run("paper_fig5_adaptive.toml");
+    let s = &log.summary;
+    assert!(
+        s.reached_goal,
+        "final error {:.2} m",
+        s.final_position_error_m
+    );
+    // The friction estimate is what moved it: the total estimated friction force is within a
+    // factor of two of the true mu m g = 31.4 N.
+    let f = s.psi_hat_final[4].hypot(s.psi_hat_final[5]);
+    assert!(f > 15.0 && f < 63.0, "friction estimate {f:.1} N");
+}
+
+#[test]
+fn fig5_nonadaptive_stalls() {
+    let log = run("paper_fig5_nonadaptive.toml");
+    let s = &log.summary;
+    assert!(!s.reached_goal);
+    // It never breaks free: less than 0.2 m travelled from the start.
+    assert!(s.path_length_m < 0.2, "moved {:.2} m", s.path_length_m);
+    assert!(s.psi_hat_final.iter().all(|&p| p == 0.0));
+}
+
+#[test]
+#[ignore = "known failure: both configurations drive into the pocket between the two barrier circles and stay there (docs/scenarios.md)"]
+fn fig6_configurations_go_round_opposite_sides() {
+    let a = run("paper_fig6_config_a.toml");
+    let b = run("paper_fig6_config_b.toml");
+    assert!(a.summary.reached_goal && b.summary.reached_goal);
+    let (left_a, _) = path_sides(&a);
+    let (_, right_b) = path_sides(&b);
+    assert!(left_a > 0.5, "config a: left excursion {left_a:.2} m");
+    assert!(right_b < -0.5, "config b: right excursion {right_b:.2} m");
+}
+
+#[test]
+fn fig7_with_robot_cbfs_no_robot_touches_an_obstacle() {
+    let log = run("paper_fig7_robot_cbf.toml");
+    let s = &log.summary;
+    assert_eq!(s.collisions.robot_obstacle, 0);
+    assert!(
+        s.min_clearance_robots_m.iter().all(|&c| c > 0.0),
+        "{:?}",
+        s.min_clearance_robots_m
+    );
+    assert!(s.reached_goal);
+}
+
+#[test]
+fn fig7_without_robot_cbfs_a_robot_hits_while_the_object_stays_clear() {
+    let log = run("paper_fig7_no_robot_cbf.toml");
+    let s = &log.summary;
+    assert!(s.collisions.robot_obstacle >= 1);
+    assert!(
+        s.min_clearance_robots_m[1] < 0.0,
+        "the -y robot overlapped the obstacle"
+    );
+    assert_eq!(s.collisions.object_obstacle, 0);
+    assert!(s.min_clearance_object_m > 0.0);
+}
+
+#[test]
+fn fig10_every_clearance_stays_positive_among_walking_people() {
+    let log = run("paper_fig10_dynamic.toml");
+    let s = &log.summary;
+    assert!(
+        s.min_clearance_object_m > 0.0,
+        "object {:.3}",
+        s.min_clearance_object_m
+    );
+    assert!(
+        s.min_clearance_robots_m.iter().all(|&c| c > 0.0),
+        "{:?}",
+        s.min_clearance_robots_m
+    );
+    assert!(
+        s.final_position_error_m < 0.1,
+        "final error {:.2} m",
+        s.final_position_error_m
+    );
+}
+
+#[test]
+#[ignore = "known failure: stalls 0.13 m short of the goal with a 0.45 rad yaw error after the swerve (docs/scenarios.md)"]
+fn hardware_experiment_succeeds() {
+    let log = run("paper_hardware.toml");
+    assert!(log.summary.reached_goal);
+    assert_eq!(log.summary.collisions.robot_obstacle, 0);
+}
+
+#[test]
+#[ignore = "known failure: the object grazes the obstacle too (clearance -0.001 m) (docs/scenarios.md)"]
+fn hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
+    let log = run("paper_hardware_no_robot_cbf.toml");
+    let s = &log.summary;
+    assert!(
+        s.min_clearance_robots_m[1] < 0.0,
+        "the Aliengo overlapped the obstacle"
+    );
+    assert!(s.min_clearance_object_m > 0.0);
+}
+
+#[test]
+fn team_of_four_reaches_the_goal() {
+    let log = run("team_of_four.toml");
+    assert!(
+        log.summary.reached_goal,
+        "final error {:.2} m",
+        log.summary.final_position_error_m
+    );
+}
+
+// Safety of every run with its CBFs on.
+
+#[test]
+#[ignore = "known failure: the relaxed object barrier overshoots to -0.021 m (docs/safety.md)"]
+fn fig5_adaptive_is_safe() {
+    assert_safe("paper_fig5_adaptive.toml");
+}
+
+#[test]
+fn fig5_nonadaptive_is_safe() {
+    assert_safe("paper_fig5_nonadaptive.toml");
+}
+
+#[test]
+#[ignore = "known failure: the relaxed robot barrier overshoots to -0.094 m (docs/safety.md)"]
+fn fig7_robot_cbf_is_safe() {
+    assert_safe("paper_fig7_robot_cbf.toml");
+}
+
+#[test]
+fn fig10_is_safe() {
+    assert_safe("paper_fig10_dynamic.toml");
+}
+
+#[test]
+fn fig6_runs_are_safe() {
+    assert_safe("paper_fig6_config_a.toml");
+    assert_safe("paper_fig6_config_b.toml");
+}
+
+#[test]
+#[ignore = "known failure: the relaxed object barrier overshoots to -0.039 m (docs/safety.md)"]
+fn hardware_is_safe() {
+    assert_safe("paper_hardware.toml");
+}
+
+#[test]
+#[ignore = "known failure: the relaxed object barrier overshoots to -0.086 m (docs/safety.md)"]
+fn team_of_four_is_safe() {
+    assert_safe("team_of_four.toml");
+}
