@@ -509,9 +509,6 @@ fn run_write_failure_exits_1() {
 /// input (exit 2, naming `duration_s`) or runs (this object reaches its goal after about 25 s,
 /// which ends the run).
 #[test]
-#[ignore = "bug: run with duration_s = 1e7 aborts (SIGABRT, exit 134): closed_loop::run_scenario \
-            preallocates Vec::with_capacity(duration / tick) TickRecords (248 GB) and the \
-            allocation fails; expected exit 2 naming duration_s, or a run"]
 fn run_huge_duration_does_not_abort() {
     let tmp = TempDir::new("run-huge-duration");
     let file = tmp.write("quick.toml", QUICK);

@@ -194,7 +194,9 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         bar
     });
 
-    let mut ticks: Vec<TickRecord> = Vec::with_capacity(total_steps / steps_per_tick + 1);
+    // Reserve for the whole run, capped: a run may stop early at the goal.
+    let mut ticks: Vec<TickRecord> =
+        Vec::with_capacity((total_steps / steps_per_tick + 1).min(1 << 16));
     let mut observations = vec![
         ObstacleObservation {
             position: [0.0; 2],

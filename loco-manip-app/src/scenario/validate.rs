@@ -47,6 +47,18 @@ fn non_negative(key: &str, v: f64) -> Check {
     }
 }
 
+/// Longest simulated time a file may ask for (s): a day. Longer runs are a typo, and their
+/// logs would not fit in memory.
+pub(crate) const MAX_DURATION_S: f64 = 86_400.0;
+
+fn at_most(key: &str, v: f64, max: f64) -> Check {
+    if v <= max {
+        Ok(())
+    } else {
+        Err(issue(key, format!("must be at most {max}, got {v}")))
+    }
+}
+
 fn finite(key: &str, v: f64) -> Check {
     if v.is_finite() {
         Ok(())
@@ -402,6 +414,7 @@ fn obstacle(j: usize, o: &ObstacleSpec) -> Check {
 pub(crate) fn scenario(raw: RawScenario, file: &Path) -> Result<Scenario, Issue> {
     name(&raw.name)?;
     positive("duration_s", raw.duration_s)?;
+    at_most("duration_s", raw.duration_s, MAX_DURATION_S)?;
     let tol_m = raw.goal_tolerance_m.unwrap_or(0.1);
     positive("goal_tolerance_m", tol_m)?;
     let tol_rad = raw.goal_tolerance_rad.unwrap_or(0.1);
@@ -469,6 +482,7 @@ pub(crate) fn scenario(raw: RawScenario, file: &Path) -> Result<Scenario, Issue>
 pub(crate) fn push_file(raw: RawPushFile, file: &Path) -> Result<PushFile, Issue> {
     name(&raw.name)?;
     positive("duration_s", raw.duration_s)?;
+    at_most("duration_s", raw.duration_s, MAX_DURATION_S)?;
     let obj = object(&raw.object, false)?;
     for (k, p) in raw.pushes.iter().enumerate() {
         let key = |f: &str| format!("pushes[{k}].{f}");
