@@ -34,6 +34,11 @@ pub struct SoftConstraintBuffers {
     pub hess: HessianBlock,
     /// `P'(h_i)`, the weights of that sum.
     pub weights: DVector<f64>,
+    /// One row of `[dh/dx, dh/du]`, gathered contiguously for the rank-one updates.
+    row: Vec<f64>,
+    /// Indices of that row's non-zero entries (the first `count` of them; fixed length, so a
+    /// clone keeps its storage).
+    nonzero: Vec<usize>,
 }
 
 impl SoftConstraint {
@@ -67,6 +72,8 @@ impl SoftConstraint {
             lin: ConstraintApprox::zeros(nh, nx, nu),
             hess: HessianBlock::zeros(nx, nu),
             weights: DVector::zeros(nh),
+            row: vec![0.0; nx + nu],
+            nonzero: vec![0; nx + nu],
         }
     }
 
@@ -115,7 +122,15 @@ impl SoftConstraint {
             .linear_approximation(ctx, x, u, &mut buf.lin, scratch);
         let (nx, nu) = (x.len(), u.len());
         let lin = &buf.lin;
+        let n = nx + nu;
         let mut any_curvature = false;
+        // Gauss-Newton accumulation `P'' g g^T`, one rank-one update per row on the non-zero
+        // entries of its gradient `g = [dh_i/dx, dh_i/du]`, column by contiguous column.
+        let (hxx, hux, huu) = (
+            out.dfdxx.as_mut_slice(),
+            out.dfdux.as_mut_slice(),
+            out.dfduu.as_mut_slice(),
+        );
         for i in 0..lin.h.len() {
             let p = self.penalty.evaluate(lin.h[i]);
             out.value += scale * p.value;
@@ -124,29 +139,40 @@ impl SoftConstraint {
                 any_curvature = true;
             }
             let (d1, d2) = (scale * p.d1, scale * p.d2);
-            for a in 0..nx {
-                let ga = lin.dhdx[(i, a)];
-                if ga == 0.0 {
-                    continue;
-                }
-                out.dfdx[a] += d1 * ga;
-                let s = d2 * ga;
-                for b in 0..nx {
-                    out.dfdxx[(b, a)] += s * lin.dhdx[(i, b)];
-                }
-                for b in 0..nu {
-                    out.dfdux[(b, a)] += s * lin.dhdu[(i, b)];
+            let mut count = 0;
+            for a in 0..n {
+                let g = if a < nx {
+                    lin.dhdx[(i, a)]
+                } else {
+                    lin.dhdu[(i, a - nx)]
+                };
+                buf.row[a] = g;
+                if g != 0.0 {
+                    buf.nonzero[count] = a;
+                    count += 1;
                 }
             }
-            for a in 0..nu {
-                let ga = lin.dhdu[(i, a)];
-                if ga == 0.0 {
-                    continue;
-                }
-                out.dfdu[a] += d1 * ga;
-                let s = d2 * ga;
-                for b in 0..nu {
-                    out.dfduu[(b, a)] += s * lin.dhdu[(i, b)];
+            let g = &buf.row[..n];
+            for &a in &buf.nonzero[..count] {
+                let s = d2 * g[a];
+                if a < nx {
+                    out.dfdx[a] += d1 * g[a];
+                    if s != 0.0 {
+                        for (c, gb) in hxx[a * nx..(a + 1) * nx].iter_mut().zip(&g[..nx]) {
+                            *c += s * gb;
+                        }
+                        for (c, gb) in hux[a * nu..(a + 1) * nu].iter_mut().zip(&g[nx..]) {
+                            *c += s * gb;
+                        }
+                    }
+                } else {
+                    let au = a - nx;
+                    out.dfdu[au] += d1 * g[a];
+                    if s != 0.0 {
+                        for (c, gb) in huu[au * nu..(au + 1) * nu].iter_mut().zip(&g[nx..]) {
+                            *c += s * gb;
+                        }
+                    }
                 }
             }
         }
