@@ -464,6 +464,67 @@ impl FrictionPatch {
         }
     }
 
+    /// Damped Newton on the smoothed objective from `(x, ev)`: returns the minimiser, its
+    /// evaluation, the iterations and whether it converged.
+    fn newton(
+        &self,
+        m: &Matrix3<f64>,
+        nu_star_v: &Vector3<f64>,
+        mut x: Vector3<f64>,
+        mut ev: Eval,
+        eps: f64,
+        settings: &FrictionSolverSettings,
+    ) -> (Vector3<f64>, Eval, usize, bool) {
+        let m = *m;
+        let nu_star_v = *nu_star_v;
+        let scale = |d: &Vector3<f64>| d[0].abs() + d[1].abs() + d[2].abs() * self.max_radius;
+        let mut iterations = 0;
+        let mut converged = false;
+        while iterations < settings.max_iterations {
+            iterations += 1;
+            let Some(chol) = ev.hess.cholesky() else {
+                break;
+            };
+            let d = -chol.solve(&ev.grad);
+            let slope = ev.grad.dot(&d);
+            let size = scale(&d);
+            if size <= settings.tolerance_mps {
+                let xt = x + d;
+                let et = self.eval(&m, &nu_star_v, &xt, eps);
+                if et.f <= ev.f {
+                    x = xt;
+                    ev = et;
+                }
+                converged = true;
+                break;
+            }
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            while alpha > 1e-10 {
+                let xt = x + d * alpha;
+                let et = self.eval(&m, &nu_star_v, &xt, eps);
+                if et.f <= ev.f + 1e-4 * alpha * slope {
+                    accepted = Some((xt, et));
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            let Some((xt, et)) = accepted else {
+                // No decrease left within rounding: as converged as it gets.
+                converged = size <= 1e3 * settings.tolerance_mps;
+                break;
+            };
+            x = xt;
+            ev = et;
+            if alpha * size <= settings.tolerance_mps {
+                converged = true;
+                break;
+            }
+        }
+
+        (x, ev, iterations, converged)
+    }
+
     /// Whether `v = 0` is exactly optimal, certified from the smoothed resistance at some
     /// twist: with `u_c = v_c / sqrt(|v_c|^2 + eps^2)` (all `|u_c| < 1`) and the correction
     /// `lambda_c = u_c + J_c K^-1 (g - sum mu N_c J_c^T u_c)`, `sum_c mu N_c J_c^T lambda_c = g`
@@ -540,8 +601,29 @@ impl FrictionPatch {
         let eps = settings.smoothing_mps;
         let g = m * nu_star_v;
 
-        // Candidate starts.
         let q = nu_star_v.dot(&g);
+        let f_zero = 0.5 * q;
+
+        // Sliding fast path: Newton from the previous velocity. The objective is convex, so a
+        // converged point whose exact objective is below the one at `v = 0` proves that the
+        // body does not stick, and the stick tests and other starts are not needed.
+        let warm_v = Vector3::from(warm);
+        if warm_v != Vector3::zeros() {
+            let e_warm = self.eval(&m, &nu_star_v, &warm_v, eps);
+            let (x, ev, iterations, converged) =
+                self.newton(&m, &nu_star_v, warm_v, e_warm, eps, settings);
+            if converged && ev.f_exact < f_zero {
+                return ImplicitOutcome {
+                    velocity: [x[0], x[1], x[2]],
+                    stuck: false,
+                    iterations,
+                    converged,
+                    smoothed: [x[0], x[1], x[2]],
+                };
+            }
+        }
+
+        // Candidate starts.
         let ray = if q > 0.0 {
             nu_star_v * (1.0 - self.dissipation(nu_star) / q).max(0.0)
         } else {
@@ -578,53 +660,9 @@ impl FrictionPatch {
         }
 
         // Damped Newton.
-        let scale = |d: &Vector3<f64>| d[0].abs() + d[1].abs() + d[2].abs() * self.max_radius;
-        let mut iterations = 0;
-        let mut converged = false;
-        while iterations < settings.max_iterations {
-            iterations += 1;
-            let Some(chol) = ev.hess.cholesky() else {
-                break;
-            };
-            let d = -chol.solve(&ev.grad);
-            let slope = ev.grad.dot(&d);
-            let size = scale(&d);
-            if size <= settings.tolerance_mps {
-                let xt = x + d;
-                let et = self.eval(&m, &nu_star_v, &xt, eps);
-                if et.f <= ev.f {
-                    x = xt;
-                    ev = et;
-                }
-                converged = true;
-                break;
-            }
-            let mut alpha = 1.0;
-            let mut accepted = None;
-            while alpha > 1e-10 {
-                let xt = x + d * alpha;
-                let et = self.eval(&m, &nu_star_v, &xt, eps);
-                if et.f <= ev.f + 1e-4 * alpha * slope {
-                    accepted = Some((xt, et));
-                    break;
-                }
-                alpha *= 0.5;
-            }
-            let Some((xt, et)) = accepted else {
-                // No decrease left within rounding: as converged as it gets.
-                converged = size <= 1e3 * settings.tolerance_mps;
-                break;
-            };
-            x = xt;
-            ev = et;
-            if alpha * size <= settings.tolerance_mps {
-                converged = true;
-                break;
-            }
-        }
+        let (x, ev, iterations, converged) = self.newton(&m, &nu_star_v, x, ev, eps, settings);
 
         // Stick or slip.
-        let f_zero = 0.5 * q;
         if self.certify_stick(&g, &x, &ev.resistance, eps) || f_zero <= ev.f_exact {
             return ImplicitOutcome {
                 iterations,
