@@ -110,5 +110,7 @@ fn b1_size_iteration(c: &mut Criterion) {
     }
 }
 
+mod planner;
+
 criterion_group!(benches, riccati, cartpole_iteration, b1_size_iteration);
-criterion_main!(benches);
+criterion_main!(benches, planner::benches);

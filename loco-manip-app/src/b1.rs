@@ -117,3 +117,115 @@ pub fn b1_settings(hessian: HessianMode) -> SqpSettings {
     .with_horizon(50, 0.1)
     .with_hessian(hessian)
 }
+
+/// B1's layout extended for `planner/scaling/robots_{R}_obstacles_{O}` (`BENCHMARKS.md`,
+/// Scaling): `robots` robots spread over the object's four faces and `obstacles` obstacles.
+///
+/// Robot `k` pushes on face `k mod 4`, in the order of B1's two robots and then on round the
+/// square: the faces with inward normals `(1, 0)`, `(0, 1)`, `(-1, 0)`, `(0, -1)`, each with its
+/// tangent the normal turned by +90 degrees (B1's two sites are faces 0 and 1). The `m` robots
+/// of one face split it into `m` equal segments: robot `s` of the face has its contact origin at
+/// the centre of segment `s` and `d` range `+-0.25 / m`, the segment's half-width, so no two
+/// robots coincide and every contact stays on the face. Every robot has B1's standoff `0.35`
+/// and largest push `70`.
+///
+/// Obstacle `j` sits at [`b1_obstacle`]`(j)` (set by [`b1_problem_with`]): B1's two, then the
+/// grid off the straight path; every obstacle has B1's radii `R_jm = 1.0`, `R_jr = 0.9`.
+///
+/// `scaling_layout(2, 2)` equals [`b1_layout`].
+///
+/// # Panics
+/// If `robots` is zero.
+pub fn scaling_layout(robots: usize, obstacles: usize) -> PlannerLayout {
+    assert!(robots > 0, "scaling_layout needs at least one robot");
+    const HALF: f64 = 0.25;
+    const NORMALS: [[f64; 2]; 4] = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]];
+    let mut sites = Vec::with_capacity(robots);
+    let mut d_range = Vec::with_capacity(robots);
+    for k in 0..robots {
+        let face = k % 4;
+        // Robots on this face, and this robot's slot among them.
+        let on_face = (robots - face).div_ceil(4);
+        let slot = k / 4;
+        let normal = NORMALS[face];
+        let tangent = [-normal[1], normal[0]];
+        let half_width = HALF / on_face as f64;
+        let offset = -HALF + (2 * slot + 1) as f64 * half_width;
+        sites.push(ContactSite {
+            normal,
+            tangent,
+            origin: [
+                -HALF * normal[0] + offset * tangent[0],
+                -HALF * normal[1] + offset * tangent[1],
+            ],
+            standoff: 0.35,
+        });
+        d_range.push([-half_width, half_width]);
+    }
+    PlannerLayout {
+        model: ObjectModel {
+            nominal: InertialParams::from_physical(6.0, 1.0, [0.0, 0.0]),
+            sites,
+            lambda: 3.0,
+            contact_range: None,
+        },
+        object_radii: vec![1.0; obstacles],
+        robot_radii: vec![vec![0.9; obstacles]; robots],
+        f_max: vec![70.0; robots],
+        d_range,
+    }
+}
+
+#[cfg(test)]
+mod scaling_tests {
+    use super::*;
+
+    #[test]
+    fn scaling_layout_2_2_is_b1() {
+        let (a, b) = (scaling_layout(2, 2), b1_layout());
+        assert_eq!(a.model.sites.len(), b.model.sites.len());
+        for (s, t) in a.model.sites.iter().zip(&b.model.sites) {
+            for i in 0..2 {
+                assert_eq!(s.normal[i], t.normal[i]);
+                assert_eq!(s.tangent[i], t.tangent[i]);
+                assert_eq!(s.origin[i], t.origin[i]);
+            }
+            assert_eq!(s.standoff, t.standoff);
+        }
+        assert_eq!(a.d_range, b.d_range);
+        assert_eq!(a.f_max, b.f_max);
+        assert_eq!(a.object_radii, b.object_radii);
+        assert_eq!(a.robot_radii, b.robot_radii);
+    }
+
+    #[test]
+    fn scaling_layout_contacts_stay_on_their_faces_and_apart() {
+        for robots in 1..=9 {
+            let layout = scaling_layout(robots, 3);
+            assert_eq!(layout.model.sites.len(), robots);
+            assert_eq!(layout.robot_radii.len(), robots);
+            assert!(layout.robot_radii.iter().all(|r| r.len() == 3));
+            let mut centres = Vec::new();
+            for (site, range) in layout.model.sites.iter().zip(&layout.d_range) {
+                for d in [range[0], range[1]] {
+                    let p = site.point(d);
+                    // On the face: along the normal at -0.25, along the tangent within +-0.25.
+                    let across = p[0] * site.normal[0] + p[1] * site.normal[1];
+                    let along = p[0] * site.tangent[0] + p[1] * site.tangent[1];
+                    assert!((across + 0.25).abs() < 1e-12, "{robots}: {p:?}");
+                    assert!(along.abs() <= 0.25 + 1e-12, "{robots}: {p:?}");
+                }
+                centres.push(site.point(0.0));
+            }
+            for i in 0..robots {
+                for j in 0..i {
+                    let (a, b) = (centres[i], centres[j]);
+                    assert!(
+                        (a[0] - b[0]).hypot(a[1] - b[1]) > 0.1,
+                        "{robots}: {i} and {j}"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,227 @@
+//! The planner's benchmarks (`BENCHMARKS.md`, B1 and Scaling): `planner/b1_solve_cold`,
+//! `planner/b1_rti_iteration`, `planner/scaling/robots_{2,4,8}_obstacles_{2,8,20}` and
+//! `planner/horizon/{25,50,100,200}`.
+//!
+//! Every instance is built lazily inside its benchmark's closure, so a filter that skips an id
+//! also skips its set-up (the cold solve of an RTI instance). Set-up results (status,
+//! iterations, objective) go to stderr.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::measurement::WallTime;
+use criterion::{BenchmarkGroup, Criterion, SamplingMode};
+use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings, scaling_layout};
+use loco_manip_app::planner::PlannerLayout;
+use nalgebra::DVector;
+use ocp_sqp::{HessianMode, SqpSettings, SqpSolver, SqpStatus};
+
+/// States or inputs of every node.
+type Trajectory = Vec<DVector<f64>>;
+
+/// The planner's problem on `layout` with `nodes` intervals of `dt`, and its solver.
+fn solver(layout: &PlannerLayout, nodes: usize, dt: f64, hessian: HessianMode) -> SqpSolver {
+    let problem = b1_problem_with(&b1_config(), layout, nodes, dt).expect("well formed");
+    let settings: SqpSettings = b1_settings(hessian).with_horizon(nodes, dt);
+    SqpSolver::new(problem, settings).expect("valid settings")
+}
+
+/// B1's cold start: `x_k = x_0 = 0`, `u_k = 0`.
+fn cold_guess(layout: &PlannerLayout, nodes: usize) -> (Trajectory, Trajectory) {
+    let (nx, nu) = (layout.model.nx(), layout.model.nu());
+    (
+        vec![DVector::zeros(nx); nodes + 1],
+        vec![DVector::zeros(nu); nodes],
+    )
+}
+
+/// A solver ready for one real-time iteration: the converged (or iteration-limited) cold
+/// solution shifted by one node (drop the first, repeat the last), `x_0 := x_1*`.
+struct Rti {
+    solver: SqpSolver,
+    shifted_x: Trajectory,
+    shifted_u: Trajectory,
+    x1: Vec<f64>,
+}
+
+impl Rti {
+    /// Cold-solves (Gauss-Newton, B1's settings, at most 300 iterations; when that stops at
+    /// the limit, at most 300 more exact-Hessian iterations from its last iterate) and shifts.
+    /// A set-up that still does not converge is reported on stderr; the iteration is timed
+    /// anyway.
+    fn new(id: &str, layout: &PlannerLayout, nodes: usize, dt: f64) -> Self {
+        let mut solver = solver(layout, nodes, dt, HessianMode::GaussNewton);
+        let (xs, us) = cold_guess(layout, nodes);
+        solver.set_initial_guess(&xs, &us).expect("sized guess");
+        let mut status = cold_solve(id, &mut solver, xs[0].as_slice());
+        if status != SqpStatus::Converged {
+            solver.settings_mut().hessian = HessianMode::Exact;
+            status = cold_solve(id, &mut solver, xs[0].as_slice());
+            solver.settings_mut().hessian = HessianMode::GaussNewton;
+        }
+        if status != SqpStatus::Converged {
+            eprintln!("{id}: WARNING the cold solve did not converge; timing the iteration from its last iterate");
+        }
+        let states = solver.states().to_vec();
+        let inputs = solver.inputs().to_vec();
+        let mut shifted_x = states[1..].to_vec();
+        shifted_x.push(states[nodes].clone());
+        let mut shifted_u = inputs[1..].to_vec();
+        shifted_u.push(inputs[nodes - 1].clone());
+        let x1 = states[1].as_slice().to_vec();
+        solver.settings_mut().max_iterations = 1;
+        let mut rti = Self {
+            solver,
+            shifted_x,
+            shifted_u,
+            x1,
+        };
+        // The timed call must be a full iteration (linearise, LQ solve, line search), not a stop
+        // at the KKT test on the shifted guess.
+        let r = rti.iterate();
+        if r.0 != 1 {
+            eprintln!(
+                "{id}: WARNING the real-time iteration took no step ({:?})",
+                r.1
+            );
+        }
+        // The line search's trials are part of the timed work: report the accepted step.
+        let report = rti.solver.report();
+        eprintln!(
+            "{id}: real-time iteration: step length {}, step norm {:.1e}, {:?}",
+            report.step_length, report.step_norm, report.status
+        );
+        rti
+    }
+
+    /// One real-time iteration from the shifted guess; (iterations, status).
+    fn iterate(&mut self) -> (usize, SqpStatus) {
+        self.solver
+            .set_initial_guess(&self.shifted_x, &self.shifted_u)
+            .expect("sized guess");
+        let r = self.solver.solve(0.0, &self.x1).expect("RTI step");
+        (r.iterations, r.status)
+    }
+}
+
+/// Solves from the solver's current iterate and reports the result on stderr.
+fn cold_solve(id: &str, solver: &mut SqpSolver, x0: &[f64]) -> SqpStatus {
+    let mode = solver.settings().hessian;
+    let start = Instant::now();
+    let r = solver.solve(0.0, x0).expect("solves");
+    eprintln!(
+        "{id}: set-up solve ({mode:?}) {:?} after {} iterations, objective {:.6}, defect {:.1e}, {:.1} ms",
+        r.status,
+        r.iterations,
+        r.objective,
+        r.defect,
+        start.elapsed().as_secs_f64() * 1e3
+    );
+    r.status
+}
+
+/// Times one RTI iteration of the instance `make` builds (lazily, once). The guess is reset
+/// inside the timed closure (`set_initial_guess`: copying `N + 1` states and `N` inputs, well
+/// under 1 % of an iteration), as the B1 example does.
+fn bench_rti(
+    group: &mut BenchmarkGroup<'_, WallTime>,
+    id: &str,
+    label: &str,
+    make: impl Fn() -> (PlannerLayout, usize, f64),
+) {
+    let mut state: Option<Rti> = None;
+    group.bench_function(id, |b| {
+        let rti = state.get_or_insert_with(|| {
+            let (layout, nodes, dt) = make();
+            Rti::new(label, &layout, nodes, dt)
+        });
+        b.iter(|| black_box(rti.iterate()))
+    });
+}
+
+/// `planner/b1_solve_cold` (exact Hessian: it converges in fewer iterations than
+/// Gauss-Newton, 32 against 172) and `planner/b1_solve_cold/{gauss_newton,exact}`; the cold
+/// guess is set inside the timed closure.
+fn solve_cold(c: &mut Criterion) {
+    let mut group = c.benchmark_group("planner");
+    group
+        .sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(4));
+    let layout = b1_layout();
+    for (id, mode) in [
+        ("b1_solve_cold", HessianMode::Exact),
+        ("b1_solve_cold/gauss_newton", HessianMode::GaussNewton),
+        ("b1_solve_cold/exact", HessianMode::Exact),
+    ] {
+        let mut state: Option<(SqpSolver, Trajectory, Trajectory)> = None;
+        group.bench_function(id, |b| {
+            let (solver, xs, us) = state.get_or_insert_with(|| {
+                let (xs, us) = cold_guess(&layout, 50);
+                (solver(&layout, 50, 0.1, mode), xs, us)
+            });
+            b.iter(|| {
+                solver.set_initial_guess(xs, us).expect("sized guess");
+                let r = solver.solve(0.0, xs[0].as_slice()).expect("solves");
+                assert_eq!(r.status, SqpStatus::Converged, "B1 converges");
+                black_box(r.iterations)
+            })
+        });
+    }
+    group.finish();
+}
+
+/// The group settings of the RTI benchmarks.
+fn rti_group<'a>(c: &'a mut Criterion, name: &str) -> BenchmarkGroup<'a, WallTime> {
+    let mut group = c.benchmark_group(name);
+    group
+        .sample_size(20)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    group
+}
+
+/// `planner/b1_rti_iteration`: one warm-started real-time iteration of B1, Gauss-Newton.
+fn rti_iteration(c: &mut Criterion) {
+    let mut group = rti_group(c, "planner");
+    bench_rti(
+        &mut group,
+        "b1_rti_iteration",
+        "planner/b1_rti_iteration",
+        || (b1_layout(), 50, 0.1),
+    );
+    group.finish();
+}
+
+/// `planner/scaling/robots_{2,4,8}_obstacles_{2,8,20}`: one RTI iteration on
+/// [`scaling_layout`], 50 nodes of 0.1 s.
+fn scaling(c: &mut Criterion) {
+    let mut group = rti_group(c, "planner/scaling");
+    for robots in [2usize, 4, 8] {
+        for obstacles in [2usize, 8, 20] {
+            let name = format!("robots_{robots}_obstacles_{obstacles}");
+            let label = format!("planner/scaling/{name}");
+            bench_rti(&mut group, &name, &label, move || {
+                (scaling_layout(robots, obstacles), 50, 0.1)
+            });
+        }
+    }
+    group.finish();
+}
+
+/// `planner/horizon/{25,50,100,200}`: one RTI iteration of B1 with `N` nodes of `5 / N`.
+fn horizon(c: &mut Criterion) {
+    let mut group = rti_group(c, "planner/horizon");
+    for nodes in [25usize, 50, 100, 200] {
+        bench_rti(
+            &mut group,
+            &nodes.to_string(),
+            &format!("planner/horizon/{nodes}"),
+            move || (b1_layout(), nodes, 5.0 / nodes as f64),
+        );
+    }
+    group.finish();
+}
+
+criterion::criterion_group!(benches, solve_cold, rti_iteration, scaling, horizon);
