@@ -102,10 +102,15 @@ fn main() {
         );
         results.push((mode, r));
     }
-    // The JSON line reports the mode that converged in fewer iterations (both are printed above).
+    // The JSON line reports the mode whose cold solve converged fastest in wall time (both are
+    // printed above); its real-time iteration is timed in the same mode.
     let (mode, best) = results
         .iter()
-        .min_by_key(|(_, r)| (r.status != "Converged", r.iterations))
+        .min_by(|(_, a), (_, b)| {
+            (a.status != "Converged", a.solve_ms)
+                .partial_cmp(&(b.status != "Converged", b.solve_ms))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
         .unwrap();
     let hessian = match mode {
         HessianMode::GaussNewton => "gauss_newton",

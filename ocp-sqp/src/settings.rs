@@ -25,6 +25,9 @@ pub enum LineSearch {
     Filter,
     /// Armijo backtracking on the exact-penalty merit `Phi + mu |defects|_1`.
     Merit,
+    /// The full step, halved only while it gives non-finite values: the classic real-time
+    /// iteration, for warm-started MPC ticks where the previous plan is already near optimal.
+    FullStep,
 }
 
 /// Settings of [`crate::SqpSolver`].

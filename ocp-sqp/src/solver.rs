@@ -527,6 +527,7 @@ impl SqpSolver {
                             self.filter
                                 .accepts(&point, &t, alpha, objective_slope, s.armijo)
                         }
+                        LineSearch::FullStep => true,
                     };
                     if ok {
                         accepted = Some(t);

@@ -39,6 +39,8 @@ pub struct TickRecord {
     pub iterations: usize,
     /// Whether the tick's solve failed (previous plan kept).
     pub failed: bool,
+    /// Step length of the tick's last SQP iteration (1 = full step, 0 = step rejected).
+    pub step_length: f64,
     /// Adaptation estimate `[m, I_p, m r_Gx, m r_Gy, F_x, F_y, M_z]` (deviation from nominal
     /// for the inertial entries, magnitudes for the friction entries).
     pub psi_hat: [f64; 7],

@@ -474,6 +474,7 @@ fn record_tick(
         solve_ms: ms,
         iterations: result.iterations,
         failed: result.failed,
+        step_length: result.step_length,
         psi_hat: *planner.estimate(),
         s: result.s,
         clearance_object_m: finite_or(clearance_object),

@@ -73,6 +73,7 @@ pub fn trajectory_header(log: &RunLog) -> Vec<String> {
             "solve_ms",
             "sqp_iterations",
             "solve_failed",
+            "step_length",
             "psi_m",
             "psi_ip",
             "psi_mrgx",
@@ -129,6 +130,7 @@ pub fn write_trajectory(path: &Path, log: &RunLog) -> Result<(), WriteError> {
         push(r.solve_ms);
         push(r.iterations as f64);
         push(if r.failed { 1.0 } else { 0.0 });
+        push(r.step_length);
         r.psi_hat.iter().chain(&r.s).for_each(|&v| push(v));
         w.write_record(&row).map_err(|e| err(path, e))?;
     }

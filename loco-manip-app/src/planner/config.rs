@@ -121,6 +121,9 @@ pub struct PlannerConfig {
     /// is outside the goal tolerance (m/s, rad/s): SPEC 3.6's remedy against stopping short.
     /// Zero in the paper preset.
     pub approach_speed: f64,
+    /// Real-time iterations take the full SQP step (the classic RTI scheme, `true`) or keep the
+    /// filter line search of the first solve (`false`); docs/safety.md compares both.
+    pub rti_full_step: bool,
     /// Apply the adaptation leakage only while the object moves (see `AdaptiveLaw`); off by
     /// default (SPEC 3.5's constant leakage), docs/adaptation.md compares both.
     pub leak_only_moving: bool,
@@ -170,6 +173,7 @@ impl Default for PlannerConfig {
             adaptation_lag_s: 0.0,
             cbf_tightening_m: 0.0,
             approach_speed: 0.15,
+            rti_full_step: false,
             leak_only_moving: false,
         }
     }

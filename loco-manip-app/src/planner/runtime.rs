@@ -56,6 +56,8 @@ pub struct PlannerTick {
     pub adaptation_frozen: bool,
     /// Tracking error `s` of the adaptive law (zero before the first plan).
     pub s: [f64; 3],
+    /// Step length the line search accepted in the last SQP iteration (1 = full step).
+    pub step_length: f64,
 }
 
 /// Settings of the planner's solver and its first (cold) solve.
@@ -290,6 +292,9 @@ impl Planner {
             self.mpc.settings_mut().iterations_per_tick = self.initial_iterations;
             let tick = self.mpc.tick(t, &self.x0);
             self.mpc.settings_mut().iterations_per_tick = per_tick;
+            if self.config.rti_full_step {
+                self.mpc.solver_mut().settings_mut().line_search = ocp_sqp::LineSearch::FullStep;
+            }
             let tick = tick?;
             (tick.status, tick.iterations, tick.kept_previous_plan)
         };
@@ -302,6 +307,7 @@ impl Planner {
             failed,
             adaptation_frozen: frozen,
             s,
+            step_length: self.mpc.solver().report().step_length,
         })
     }
 

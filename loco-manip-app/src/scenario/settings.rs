@@ -92,6 +92,8 @@ pub struct PlannerSection {
     pub approach_speed: Option<f64>,
     /// Leakage only while moving; see `PlannerConfig::leak_only_moving`.
     pub leak_only_moving: Option<bool>,
+    /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
+    pub rti_full_step: Option<bool>,
 }
 
 impl PlannerSection {
@@ -143,7 +145,8 @@ impl PlannerSection {
             adaptation_lag_s,
             cbf_tightening_m,
             approach_speed,
-            leak_only_moving
+            leak_only_moving,
+            rti_full_step
         );
         if let Some(h) = &self.hard {
             s.hard = h.clone();
