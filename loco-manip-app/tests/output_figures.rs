@@ -132,6 +132,7 @@ fn quarter_circle(scenario: &str, duration: f64, dt: f64, scale: f64) -> RunLog 
                 solve_ms: 0.3,
                 iterations: 2,
                 failed: false,
+                step_length: 1.0,
                 psi_hat: [
                     2.0 * a,
                     0.1 * a,
