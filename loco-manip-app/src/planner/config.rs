@@ -121,6 +121,10 @@ pub struct PlannerConfig {
     /// is outside the goal tolerance (m/s, rad/s): SPEC 3.6's remedy against stopping short.
     /// Zero in the paper preset.
     pub approach_speed: f64,
+    /// Add the clearance barriers `B >= 0` at the terminal node as penalties (relaxed barrier
+    /// of the CBFs), so a plan cannot postpone a violation past its horizon. Not in the paper;
+    /// off by default and in B1 (docs/safety.md).
+    pub terminal_clearance: bool,
     /// Real-time iterations take the full SQP step (the classic RTI scheme, `true`) or keep the
     /// filter line search of the first solve (`false`); docs/safety.md compares both.
     pub rti_full_step: bool,
@@ -174,6 +178,7 @@ impl Default for PlannerConfig {
             cbf_tightening_m: 0.0,
             approach_speed: 0.15,
             rti_full_step: false,
+            terminal_clearance: false,
             leak_only_moving: false,
         }
     }

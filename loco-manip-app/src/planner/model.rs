@@ -341,3 +341,49 @@ impl ConstraintFn for RobotCbf {
         }
     }
 }
+
+/// Clearance barriers at the end of the horizon: `B = |O_j - p| - R_jm` for the object and
+/// `B = |O_j - Rc_i| - R_jr` for each robot, `>= 0` (no input: the terminal node's). The
+/// closed-loop planner adds them as terminal penalties so that a plan cannot postpone a
+/// violation past its horizon (B1 has none).
+#[derive(Debug, Clone)]
+pub struct TerminalClearance {
+    /// The shared object model.
+    pub model: ObjectModel,
+    /// Barrier radius `R_jm` of each obstacle.
+    pub object_radii: Vec<f64>,
+    /// Barrier radius `R_jr` for robot `i` and obstacle `j` at `[i][j]` (empty: object only).
+    pub robot_radii: Vec<Vec<f64>>,
+}
+
+impl ConstraintFn for TerminalClearance {
+    fn nx(&self) -> usize {
+        self.model.nx()
+    }
+    fn nu(&self) -> usize {
+        self.model.nu()
+    }
+    fn nh(&self) -> usize {
+        self.object_radii.len() + self.robot_radii.iter().map(Vec::len).sum::<usize>()
+    }
+    fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], _u: &[D], h: &mut [D]) {
+        let mut row = 0;
+        for (j, &radius) in self.object_radii.iter().enumerate() {
+            let (o, _) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
+            let (ex, ey) = (x[0] - o[0], x[1] - o[1]);
+            h[row] = (ex * ex + ey * ey).sqrt() - radius;
+            row += 1;
+        }
+        let rot = Rotation::new(x[2]);
+        for (i, site) in self.model.sites.iter().enumerate() {
+            let (pos, _) =
+                RobotCbf::robot_centre(site, &rot, x, self.model.contact(x, i), D::zero());
+            for (j, &radius) in self.robot_radii[i].iter().enumerate() {
+                let (o, _) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
+                let (ex, ey) = (pos[0] - o[0], pos[1] - o[1]);
+                h[row] = (ex * ex + ey * ey).sqrt() - radius;
+                row += 1;
+            }
+        }
+    }
+}

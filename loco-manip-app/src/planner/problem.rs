@@ -7,7 +7,10 @@ use ocp_core::{
 };
 
 use super::config::PlannerConfig;
-use super::model::{ClfConstraint, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf};
+use super::model::{
+    ClfConstraint, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf,
+    TerminalClearance,
+};
 
 /// Names of the problem's terms, for switching them with `TermSet::set_active`.
 pub struct TermNames;
@@ -25,6 +28,8 @@ impl TermNames {
     pub const OBJECT_CBF: &'static str = "object_cbf";
     /// Robot-obstacle barriers.
     pub const ROBOT_CBF: &'static str = "robot_cbf";
+    /// Clearance barriers at the terminal node (closed-loop planner only, off in B1).
+    pub const TERMINAL_CLEARANCE: &'static str = "terminal_clearance";
 }
 
 /// The team and the obstacles as the planner sees them.
@@ -137,6 +142,22 @@ pub fn build_problem(
         problem
             .stage_constraints
             .set_active(TermNames::ROBOT_CBF, config.robot_cbf)?;
+        if config.terminal_clearance && (config.object_cbf || config.robot_cbf) {
+            let on = |flag: bool, v: &Vec<f64>| if flag { v.clone() } else { Vec::new() };
+            problem.add_terminal_soft_constraint(
+                TermNames::TERMINAL_CLEARANCE,
+                AutoDiff(TerminalClearance {
+                    model: model.clone(),
+                    object_radii: on(config.object_cbf, &layout.object_radii),
+                    robot_radii: layout
+                        .robot_radii
+                        .iter()
+                        .map(|r| on(config.robot_cbf, r))
+                        .collect(),
+                }),
+                RelaxedBarrier::new(config.cbf_rho, config.cbf_eps)?,
+            )?;
+        }
     }
     problem
         .stage_constraints

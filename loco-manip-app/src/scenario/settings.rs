@@ -94,6 +94,8 @@ pub struct PlannerSection {
     pub leak_only_moving: Option<bool>,
     /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
     pub rti_full_step: Option<bool>,
+    /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
+    pub terminal_clearance: Option<bool>,
 }
 
 impl PlannerSection {
@@ -146,7 +148,8 @@ impl PlannerSection {
             cbf_tightening_m,
             approach_speed,
             leak_only_moving,
-            rti_full_step
+            rti_full_step,
+            terminal_clearance
         );
         if let Some(h) = &self.hard {
             s.hard = h.clone();
