@@ -121,6 +121,10 @@ pub struct PlannerConfig {
     /// is outside the goal tolerance (m/s, rad/s): SPEC 3.6's remedy against stopping short.
     /// Zero in the paper preset.
     pub approach_speed: f64,
+    /// Move the reference poses out of the obstacles' barrier circles (object and robots)
+    /// before each tick's solve, so the tracking and terminal costs do not pull the plan into
+    /// a barrier. Not in the paper; docs/safety.md measures it.
+    pub safe_reference: bool,
     /// Add the clearance barriers `B >= 0` at the terminal node as penalties (relaxed barrier
     /// of the CBFs), so a plan cannot postpone a violation past its horizon. Not in the paper;
     /// off by default and in B1 (docs/safety.md).
@@ -179,6 +183,7 @@ impl Default for PlannerConfig {
             approach_speed: 0.15,
             rti_full_step: false,
             terminal_clearance: false,
+            safe_reference: false,
             leak_only_moving: false,
         }
     }

@@ -73,6 +73,11 @@ impl ReferenceGenerator {
         (q, v)
     }
 
+    /// The samples of the last fill: `(times, states)`.
+    pub fn samples(&self) -> (&[f64], &[f64]) {
+        (&self.times, &self.states)
+    }
+
     /// Raises the reference velocity to the approach speed toward the goal where it is slower.
     fn approach_floor(&self, q0: [f64; 3], goal: [f64; 3], outside: [bool; 2], v: &mut [f64; 3]) {
         let (dx, dy) = (goal[0] - q0[0], goal[1] - q0[1]);
@@ -120,5 +125,70 @@ impl ReferenceGenerator {
             row[6..].copy_from_slice(&d_prev[k * nr..(k + 1) * nr]);
         }
         (&self.times, &self.states)
+    }
+
+    /// Moves each reference pose out of the obstacles' barrier circles (a feature beyond the
+    /// paper, `planner.safe_reference`): the object's position radially out of each `R_jm`
+    /// circle, then out of the position at which a robot would stand inside its `R_jr` circle,
+    /// with the obstacles at their constant-velocity predictions; velocities are recomputed by
+    /// differences. Works on the samples of the last [`ReferenceGenerator::fill`].
+    pub fn project_out_of_barriers(
+        &mut self,
+        dt: f64,
+        sites: &[crate::robots::ContactSite],
+        object_radii: &[f64],
+        robot_radii: &[Vec<f64>],
+        obstacles: &[([f64; 2], [f64; 2])],
+    ) {
+        let nr = sites.len();
+        let nx = 6 + nr;
+        let n1 = self.times.len();
+        if n1 == 0 {
+            return;
+        }
+        let push_out = |p: &mut [f64], from: [f64; 2], o: [f64; 2], radius: f64| {
+            let (ex, ey) = (from[0] - o[0], from[1] - o[1]);
+            let dist = ex.hypot(ey);
+            if dist < radius && dist > 1e-9 {
+                let k = (radius - dist) / dist;
+                p[0] += ex * k;
+                p[1] += ey * k;
+            }
+        };
+        for k in 0..n1 {
+            let s = k as f64 * dt;
+            let row = &mut self.states[k * nx..(k + 1) * nx];
+            for _pass in 0..3 {
+                for (j, (o0, v)) in obstacles.iter().enumerate() {
+                    let o = [o0[0] + v[0] * s, o0[1] + v[1] * s];
+                    let p = [row[0], row[1]];
+                    push_out(row, p, o, object_radii[j]);
+                    let (sn, cs) = row[2].sin_cos();
+                    for (i, site) in sites.iter().enumerate() {
+                        let c = site.robot_centre(row[6 + i]);
+                        let rc = [
+                            row[0] + cs * c[0] - sn * c[1],
+                            row[1] + sn * c[0] + cs * c[1],
+                        ];
+                        push_out(row, rc, o, robot_radii[i][j]);
+                    }
+                }
+            }
+        }
+        // Velocities consistent with the moved positions (node 0 keeps the measured start).
+        for k in 0..n1 {
+            let (a, b) = if k + 1 < n1 {
+                (k, k + 1)
+            } else {
+                (k.saturating_sub(1), k)
+            };
+            if a == b {
+                continue;
+            }
+            for i in 0..2 {
+                let v = (self.states[b * nx + i] - self.states[a * nx + i]) / dt;
+                self.states[k * nx + 3 + i] = v;
+            }
+        }
     }
 }

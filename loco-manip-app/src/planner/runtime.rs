@@ -96,6 +96,7 @@ pub struct Planner {
     /// Past plans, oldest first, covering `adaptation_lag_s` (storage reused tick after tick).
     history: std::collections::VecDeque<Plan>,
     lag_ticks: usize,
+    obstacle_buf: Vec<([f64; 2], [f64; 2])>,
 }
 
 impl Planner {
@@ -152,6 +153,7 @@ impl Planner {
             scratch: vec![0.0; layout.model.nx()],
             commands: vec![RobotCommand::default(); nr],
             history: std::collections::VecDeque::new(),
+            obstacle_buf: Vec::with_capacity(layout.obstacles()),
             lag_ticks: (config.adaptation_lag_s * config.rate_hz).round() as usize,
             config,
             layout,
@@ -257,7 +259,7 @@ impl Planner {
             (q[0] - self.goal[0]).hypot(q[1] - self.goal[1]) > self.tolerance[0],
             super::reference::wrap_angle(q[2] - self.goal[2]).abs() > self.tolerance[1],
         ];
-        let (times, states) = self.reference.fill(
+        self.reference.fill(
             t,
             self.config.dt_s,
             self.nodes,
@@ -266,6 +268,19 @@ impl Planner {
             &self.d_prev,
             outside,
         );
+        if self.config.safe_reference {
+            self.obstacle_buf.clear();
+            self.obstacle_buf
+                .extend(obstacles.iter().map(|o| (o.position, o.velocity)));
+            self.reference.project_out_of_barriers(
+                self.config.dt_s,
+                &self.layout.model.sites,
+                &self.layout.object_radii,
+                &self.layout.robot_radii,
+                &self.obstacle_buf,
+            );
+        }
+        let (times, states) = self.reference.samples();
         let solver = self.mpc.solver_mut();
         let problem = solver.problem_mut();
         problem

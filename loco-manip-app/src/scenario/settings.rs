@@ -96,6 +96,8 @@ pub struct PlannerSection {
     pub rti_full_step: Option<bool>,
     /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
     pub terminal_clearance: Option<bool>,
+    /// Reference moved out of the barriers; see `PlannerConfig::safe_reference`.
+    pub safe_reference: Option<bool>,
 }
 
 impl PlannerSection {
@@ -149,7 +151,8 @@ impl PlannerSection {
             approach_speed,
             leak_only_moving,
             rti_full_step,
-            terminal_clearance
+            terminal_clearance,
+            safe_reference
         );
         if let Some(h) = &self.hard {
             s.hard = h.clone();
