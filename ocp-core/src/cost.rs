@@ -59,6 +59,12 @@ pub trait Cost: Send + Sync {
 pub struct QuadraticTrackingCost {
     q: DMatrix<f64>,
     r: DMatrix<f64>,
+    /// Both weights are diagonal: values and gradients take O(n), not O(n^2).
+    diagonal: bool,
+}
+
+fn is_diagonal(m: &DMatrix<f64>) -> bool {
+    (0..m.ncols()).all(|j| (0..m.nrows()).all(|i| i == j || m[(i, j)] == 0.0))
 }
 
 fn check_weight(name: &str, m: &DMatrix<f64>) -> Result<(), OcpError> {
@@ -85,7 +91,8 @@ impl QuadraticTrackingCost {
     pub fn new(q: DMatrix<f64>, r: DMatrix<f64>) -> Result<Self, OcpError> {
         check_weight("QuadraticTrackingCost::q", &q)?;
         check_weight("QuadraticTrackingCost::r", &r)?;
-        Ok(Self { q, r })
+        let diagonal = is_diagonal(&q) && is_diagonal(&r);
+        Ok(Self { q, r, diagonal })
     }
 
     /// A terminal cost `1/2 |x - x_ref(T)|^2_Qf`.
@@ -123,8 +130,17 @@ fn err(v: &[f64], reference: &[f64], i: usize) -> f64 {
     v[i] - reference.get(i).copied().unwrap_or(0.0)
 }
 
-fn quad_form(w: &DMatrix<f64>, v: &[f64], reference: &[f64]) -> f64 {
+fn quad_form(w: &DMatrix<f64>, diagonal: bool, v: &[f64], reference: &[f64]) -> f64 {
     let n = w.nrows();
+    if diagonal {
+        return 0.5
+            * (0..n)
+                .map(|i| {
+                    let e = err(v, reference, i);
+                    w[(i, i)] * e * e
+                })
+                .sum::<f64>();
+    }
     let mut s = 0.0;
     for j in 0..n {
         let ej = err(v, reference, j);
@@ -148,9 +164,9 @@ impl Cost for QuadraticTrackingCost {
         self.r.nrows()
     }
     fn value(&self, ctx: &StageContext, x: &[f64], u: &[f64], _scratch: &mut AdScratch) -> f64 {
-        let mut v = quad_form(&self.q, x, ctx.x_ref);
+        let mut v = quad_form(&self.q, self.diagonal, x, ctx.x_ref);
         if !u.is_empty() {
-            v += quad_form(&self.r, u, ctx.u_ref);
+            v += quad_form(&self.r, self.diagonal, u, ctx.u_ref);
         }
         v
     }
@@ -165,11 +181,11 @@ impl Cost for QuadraticTrackingCost {
         out.value = self.value(ctx, x, u, scratch);
         let nx = self.q.nrows();
         for i in 0..nx {
-            let mut g = 0.0;
-            for j in 0..nx {
-                g += self.q[(i, j)] * err(x, ctx.x_ref, j);
-            }
-            out.dfdx[i] = g;
+            out.dfdx[i] = if self.diagonal {
+                self.q[(i, i)] * err(x, ctx.x_ref, i)
+            } else {
+                (0..nx).map(|j| self.q[(i, j)] * err(x, ctx.x_ref, j)).sum()
+            };
         }
         out.dfdxx.copy_from(&self.q);
         out.dfdux.fill(0.0);
@@ -178,11 +194,11 @@ impl Cost for QuadraticTrackingCost {
         }
         let nu = self.r.nrows();
         for i in 0..nu {
-            let mut g = 0.0;
-            for j in 0..nu {
-                g += self.r[(i, j)] * err(u, ctx.u_ref, j);
-            }
-            out.dfdu[i] = g;
+            out.dfdu[i] = if self.diagonal {
+                self.r[(i, i)] * err(u, ctx.u_ref, i)
+            } else {
+                (0..nu).map(|j| self.r[(i, j)] * err(u, ctx.u_ref, j)).sum()
+            };
         }
         out.dfduu.copy_from(&self.r);
     }
