@@ -121,6 +121,14 @@ pub struct PlannerConfig {
     /// is outside the goal tolerance (m/s, rad/s): SPEC 3.6's remedy against stopping short.
     /// Zero in the paper preset.
     pub approach_speed: f64,
+    /// Weight of the CLF penalty when the object or a robot is at its barrier (1 = the CLF
+    /// never yields). The CLF pulls the plan back to the straight reference and, equal in weight
+    /// to the CBFs, outweighs them next to an obstacle (docs/safety.md); below 1 its weight
+    /// falls linearly to this value as the least barrier value falls from
+    /// `clf_yield_distance_m` to 0. Not in the paper.
+    pub clf_yield: f64,
+    /// Barrier value (m) below which the CLF starts to yield.
+    pub clf_yield_distance_m: f64,
     /// Move the reference poses out of the obstacles' barrier circles (object and robots)
     /// before each tick's solve, so the tracking and terminal costs do not pull the plan into
     /// a barrier. Not in the paper; docs/safety.md measures it.
@@ -184,6 +192,8 @@ impl Default for PlannerConfig {
             rti_full_step: false,
             terminal_clearance: false,
             safe_reference: false,
+            clf_yield: 1.0,
+            clf_yield_distance_m: 0.5,
             leak_only_moving: false,
         }
     }

@@ -98,6 +98,10 @@ pub struct PlannerSection {
     pub terminal_clearance: Option<bool>,
     /// Reference moved out of the barriers; see `PlannerConfig::safe_reference`.
     pub safe_reference: Option<bool>,
+    /// CLF weight at a barrier; see `PlannerConfig::clf_yield`.
+    pub clf_yield: Option<f64>,
+    /// Where the CLF starts to yield; see `PlannerConfig::clf_yield_distance_m`.
+    pub clf_yield_distance_m: Option<f64>,
 }
 
 impl PlannerSection {
@@ -152,7 +156,9 @@ impl PlannerSection {
             leak_only_moving,
             rti_full_step,
             terminal_clearance,
-            safe_reference
+            safe_reference,
+            clf_yield,
+            clf_yield_distance_m
         );
         if let Some(h) = &self.hard {
             s.hard = h.clone();
