@@ -192,6 +192,7 @@ fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
     let clf = ClfConstraint {
         model: model.clone(),
         k_d,
+        yield_to_barriers: None,
     };
     let lyapunov = |k: usize| {
         let t = k as f64 * h;
@@ -259,6 +260,7 @@ fn automatic_derivatives_of_every_term_match_finite_differences() {
     let clf = AutoDiff(ClfConstraint {
         model: model.clone(),
         k_d: [3.0; 3],
+        yield_to_barriers: None,
     });
     let ocbf = AutoDiff(ObjectCbf {
         model: model.clone(),

@@ -121,11 +121,13 @@ pub struct PlannerConfig {
     /// is outside the goal tolerance (m/s, rad/s): SPEC 3.6's remedy against stopping short.
     /// Zero in the paper preset.
     pub approach_speed: f64,
-    /// Weight of the CLF penalty when the object or a robot is at its barrier (1 = the CLF
+    /// Scale of the CLF value at a node whose object or robot is at its barrier (1 = the CLF
     /// never yields). The CLF pulls the plan back to the straight reference and, equal in weight
-    /// to the CBFs, outweighs them next to an obstacle (docs/safety.md); below 1 its weight
-    /// falls linearly to this value as the least barrier value falls from
-    /// `clf_yield_distance_m` to 0. Not in the paper.
+    /// to the CBFs, outweighs them next to an obstacle (docs/safety.md); below 1, node by node,
+    /// `h_clf` is scaled down linearly to this value as the node's least barrier value falls
+    /// from `clf_yield_distance_m` to 0 (`ClfYield`). Not in the paper: 0.2 by default (it
+    /// tripled the runs that reach the goal without any contact, docs/safety.md), 1 in the
+    /// paper preset.
     pub clf_yield: f64,
     /// Barrier value (m) below which the CLF starts to yield.
     pub clf_yield_distance_m: f64,
@@ -192,7 +194,7 @@ impl Default for PlannerConfig {
             rti_full_step: false,
             terminal_clearance: false,
             safe_reference: false,
-            clf_yield: 1.0,
+            clf_yield: 0.2,
             clf_yield_distance_m: 0.5,
             leak_only_moving: false,
         }
@@ -212,6 +214,7 @@ impl PlannerConfig {
             adapt_friction: false,
             sigma: 0.0,
             approach_speed: 0.0,
+            clf_yield: 1.0,
             ..PlannerConfig::default()
         }
     }

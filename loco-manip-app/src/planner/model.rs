@@ -188,6 +188,42 @@ pub struct ClfConstraint {
     pub model: ObjectModel,
     /// `K_D` (diagonal).
     pub k_d: [f64; 3],
+    /// Priority of the CBFs over the CLF, node by node (`None`: the CLF never yields).
+    pub yield_to_barriers: Option<ClfYield>,
+}
+
+/// Where the CLF yields to the barriers: at a node whose object or robot barrier value `B`
+/// (evaluated on the node's state, held constant for the derivatives, like a weight) is below
+/// `distance_m`, `h_clf` is scaled by `weight + (1 - weight) B / distance_m` (clamped), so its
+/// penalty no longer pulls the plan back to the reference next to an obstacle.
+#[derive(Debug, Clone)]
+pub struct ClfYield {
+    /// Scale at the barrier (0..1).
+    pub weight: f64,
+    /// Barrier value where yielding starts (m).
+    pub distance_m: f64,
+    /// `R_jm` per obstacle.
+    pub object_radii: Vec<f64>,
+    /// `R_jr` per robot and obstacle.
+    pub robot_radii: Vec<Vec<f64>>,
+}
+
+impl ClfYield {
+    /// The scale at state `x` (plain numbers) and time `t`.
+    pub fn scale(&self, model: &ObjectModel, params: &[f64], t: f64, x: &[f64]) -> f64 {
+        let mut least = f64::INFINITY;
+        let rot = Rotation::new(x[2]);
+        for (j, &radius) in self.object_radii.iter().enumerate() {
+            let (o, _) = ParamLayout::obstacle_at(params, j, t);
+            least = least.min((x[0] - o[0]).hypot(x[1] - o[1]) - radius);
+            for (i, site) in model.sites.iter().enumerate() {
+                let (c, _) = RobotCbf::robot_centre(site, &rot, x, model.contact(x, i), 0.0);
+                least = least.min((c[0] - o[0]).hypot(c[1] - o[1]) - self.robot_radii[i][j]);
+            }
+        }
+        let blend = (least / self.distance_m).clamp(0.0, 1.0);
+        self.weight + (1.0 - self.weight) * blend
+    }
 }
 
 impl ConstraintFn for ClfConstraint {
@@ -216,6 +252,16 @@ impl ConstraintFn for ClfConstraint {
                 feed += y[i][j] * psi.0[j];
             }
             value += tr.s[i] * feed - tr.s[i] * tr.s[i] * (0.5 * self.k_d[i]);
+        }
+        if let Some(y) = &self.yield_to_barriers {
+            let nx = m.nx();
+            let mut re = [0.0; 32];
+            if nx <= re.len() {
+                for (r, xi) in re.iter_mut().zip(x) {
+                    *r = xi.re();
+                }
+                value = value * y.scale(m, ctx.params, ctx.t, &re[..nx]);
+            }
         }
         h[0] = value;
     }

@@ -8,7 +8,7 @@ use ocp_core::{
 
 use super::config::PlannerConfig;
 use super::model::{
-    ClfConstraint, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf,
+    ClfConstraint, ClfYield, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf,
     TerminalClearance,
 };
 
@@ -113,6 +113,14 @@ pub fn build_problem(
         AutoDiff(ClfConstraint {
             model: model.clone(),
             k_d: [config.k_d; 3],
+            yield_to_barriers: (config.clf_yield < 1.0 && layout.obstacles() > 0).then(|| {
+                ClfYield {
+                    weight: config.clf_yield,
+                    distance_m: config.clf_yield_distance_m,
+                    object_radii: layout.object_radii.clone(),
+                    robot_radii: layout.robot_radii.clone(),
+                }
+            }),
         }),
         RelaxedBarrier::new(config.clf_rho, config.clf_eps)?,
     )?;

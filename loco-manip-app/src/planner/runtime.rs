@@ -281,8 +281,6 @@ impl Planner {
             );
         }
         let (times, states) = self.reference.samples();
-        let clf_weight =
-            (self.config.clf && self.config.clf_yield < 1.0).then(|| self.clf_weight(q, obstacles));
         let solver = self.mpc.solver_mut();
         let problem = solver.problem_mut();
         problem
@@ -294,12 +292,6 @@ impl Planner {
         params[ParamLayout::T0] = t;
         for (j, o) in obstacles.iter().enumerate() {
             ParamLayout::set_obstacle(params, j, o.position, o.velocity);
-        }
-        if let Some(w) = clf_weight {
-            problem
-                .stage_constraints
-                .set_weight(super::problem::TermNames::CLF, w)
-                .map_err(SqpError::Problem)?;
         }
 
         // The first tick solves from rest to convergence (the loop starts from a plan).
@@ -332,28 +324,6 @@ impl Planner {
             s,
             step_length: self.mpc.solver().report().step_length,
         })
-    }
-
-    /// The CLF's weight this tick: 1 away from obstacles, `clf_yield` when the object or a
-    /// robot is at its barrier, linear in the least barrier value over `clf_yield_distance_m`.
-    fn clf_weight(&self, q: [f64; 3], obstacles: &[ObstacleObservation]) -> f64 {
-        let (sn, cs) = q[2].sin_cos();
-        let mut least = f64::INFINITY;
-        for (j, o) in obstacles.iter().enumerate() {
-            let b =
-                (q[0] - o.position[0]).hypot(q[1] - o.position[1]) - self.layout.object_radii[j];
-            least = least.min(b);
-            for (i, site) in self.layout.model.sites.iter().enumerate() {
-                let c = site.robot_centre(self.x0[6 + i]);
-                let rc = [q[0] + cs * c[0] - sn * c[1], q[1] + sn * c[0] + cs * c[1]];
-                let b = (rc[0] - o.position[0]).hypot(rc[1] - o.position[1])
-                    - self.layout.robot_radii[i][j];
-                least = least.min(b);
-            }
-        }
-        let y = self.config.clf_yield;
-        let blend = (least / self.config.clf_yield_distance_m).clamp(0.0, 1.0);
-        y + (1.0 - y) * blend
     }
 
     /// Keeps the new plan in the history, recycling the oldest entry's storage.
