@@ -195,7 +195,8 @@ pub struct ClfConstraint {
 /// Where the CLF yields to the barriers: at a node whose object or robot barrier value `B`
 /// (evaluated on the node's state, held constant for the derivatives, like a weight) is below
 /// `distance_m`, `h_clf` is scaled by `weight + (1 - weight) B / distance_m` (clamped), so its
-/// penalty no longer pulls the plan back to the reference next to an obstacle.
+/// penalty no longer pulls the plan back to the reference next to an obstacle. (Evaluated for
+/// states of up to 32 entries, i.e. up to 26 robots; larger teams keep the plain CLF.)
 #[derive(Debug, Clone)]
 pub struct ClfYield {
     /// Scale at the barrier (0..1).
@@ -260,7 +261,7 @@ impl ConstraintFn for ClfConstraint {
                 for (r, xi) in re.iter_mut().zip(x) {
                     *r = xi.re();
                 }
-                value = value * y.scale(m, ctx.params, ctx.t, &re[..nx]);
+                value *= y.scale(m, ctx.params, ctx.t, &re[..nx]);
             }
         }
         h[0] = value;
