@@ -292,3 +292,60 @@ fn automatic_derivatives_of_every_term_match_finite_differences() {
         assert!(check.passed(1e-5), "{name}: {check:?}");
     }
 }
+
+#[test]
+fn clf_yields_to_the_barriers_node_by_node() {
+    use loco_manip_app::planner::model::ClfYield;
+    let layout = b1_layout();
+    let model = layout.model.clone();
+    // One obstacle at the origin of the x axis; object barrier radius 1.0.
+    let mut params = vec![0.0; layout.params().len()];
+    ParamLayout::set_obstacle(&mut params, 0, [0.0, 0.0], [0.0, 0.0]);
+    ParamLayout::set_obstacle(&mut params, 1, [100.0, 100.0], [0.0, 0.0]);
+    let y = ClfYield {
+        weight: 0.2,
+        distance_m: 0.5,
+        object_radii: vec![1.0, 1.0],
+        robot_radii: vec![vec![0.0, 0.0], vec![0.0, 0.0]],
+    };
+    let at = |px: f64| {
+        let x = [px, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        y.scale(&model, &params, 0.0, &x)
+    };
+    // Robots stand 0.6 m behind p: their barrier (radius 0) is never the least here.
+    assert!((at(3.0) - 1.0).abs() < 1e-12, "far: {}", at(3.0));
+    assert!((at(1.25) - 0.6).abs() < 1e-12, "halfway: {}", at(1.25));
+    assert!((at(0.9) - 0.2).abs() < 1e-12, "inside: {}", at(0.9));
+    // And the constraint applies it: h scales by exactly that factor.
+    let r = vec![1.25, 0.2, 0.0, 0.3, 0.1, 0.0, 0.0, 0.0];
+    let ctx = StageContext {
+        t: 0.0,
+        k: 0,
+        dt: 0.1,
+        params: &params,
+        x_ref: &r,
+        u_ref: &[],
+    };
+    let x = [1.25, 0.0, 0.0, 0.1, 0.2, 0.05, 0.0, 0.0];
+    let u = [10.0, 5.0, 0.0, 0.0];
+    let plain = ClfConstraint {
+        model: model.clone(),
+        k_d: [3.0; 3],
+        yield_to_barriers: None,
+    };
+    let yielding = ClfConstraint {
+        model: model.clone(),
+        k_d: [3.0; 3],
+        yield_to_barriers: Some(y.clone()),
+    };
+    let (mut h0, mut h1) = ([0.0f64], [0.0f64]);
+    plain.constraint(&ctx, &x, &u, &mut h0);
+    yielding.constraint(&ctx, &x, &u, &mut h1);
+    assert!(h0[0] != 0.0);
+    assert!(
+        (h1[0] - 0.6 * h0[0]).abs() < 1e-12 * h0[0].abs().max(1.0),
+        "{} vs {}",
+        h1[0],
+        h0[0]
+    );
+}
