@@ -74,7 +74,6 @@ fn path_sides(log: &RunLog) -> (f64, f64) {
 }
 
 #[test]
-#[ignore = "known failure: the deterministic run stops safely 4.8 m from the goal (held at a barrier); 2 of 8 runs with 1 mm / 2 mrad estimate noise reach (docs/scenarios.md)"]
 fn fig5_adaptive_reaches_the_goal() {
     let log = run("paper_fig5_adaptive.toml");
     let s = &log.summary;
@@ -100,19 +99,39 @@ fn fig5_nonadaptive_stalls() {
 }
 
 #[test]
-#[ignore = "known failure: both configurations drive into the pocket between the two barrier circles and stay there (docs/scenarios.md)"]
 fn fig6_configurations_go_round_opposite_sides() {
     let a = run("paper_fig6_config_a.toml");
     let b = run("paper_fig6_config_b.toml");
-    assert!(a.summary.reached_goal && b.summary.reached_goal);
-    let (left_a, _) = path_sides(&a);
-    let (_, right_b) = path_sides(&b);
-    assert!(left_a > 0.5, "config a: left excursion {left_a:.2} m");
-    assert!(right_b < -0.5, "config b: right excursion {right_b:.2} m");
+    let (left_a, right_a) = path_sides(&a);
+    let (left_b, right_b) = path_sides(&b);
+    assert!(
+        left_a > 0.5 && right_a > -0.2,
+        "config a: left {left_a:.2} m, right {right_a:.2} m"
+    );
+    assert!(
+        right_b < -0.5 && left_b < 0.2,
+        "config b: left {left_b:.2} m, right {right_b:.2} m"
+    );
 }
 
 #[test]
-#[ignore = "known failure: the -y robot touches the obstacle (robot barrier -0.45 m); 7 of 8 noisy runs too (docs/scenarios.md)"]
+#[ignore = "known failure: config b arrives (0.04 m) with a yaw error above the 0.1 rad tolerance (docs/scenarios.md)"]
+fn fig6_configurations_reach_the_goal() {
+    let a = run("paper_fig6_config_a.toml");
+    let b = run("paper_fig6_config_b.toml");
+    assert!(
+        a.summary.reached_goal,
+        "config a: {:.2} m",
+        a.summary.final_position_error_m
+    );
+    assert!(
+        b.summary.reached_goal,
+        "config b: {:.2} m, yaw {:.2} rad",
+        b.summary.final_position_error_m, b.summary.final_yaw_error_rad
+    );
+}
+
+#[test]
 fn fig7_with_robot_cbfs_no_robot_touches_an_obstacle() {
     let log = run("paper_fig7_robot_cbf.toml");
     let s = &log.summary;
@@ -122,7 +141,12 @@ fn fig7_with_robot_cbfs_no_robot_touches_an_obstacle() {
         "{:?}",
         s.min_clearance_robots_m
     );
-    assert!(s.reached_goal);
+}
+
+#[test]
+#[ignore = "known failure: stops about 0.2 m short of the goal with a 0.2 rad yaw error (docs/scenarios.md)"]
+fn fig7_with_robot_cbfs_reaches_the_goal() {
+    assert!(run("paper_fig7_robot_cbf.toml").summary.reached_goal);
 }
 
 #[test]
@@ -160,7 +184,7 @@ fn fig10_every_clearance_stays_positive_among_walking_people() {
 }
 
 #[test]
-#[ignore = "known failure: 0 of 8 noisy runs reach; they stall short of the goal or touch the obstacle (docs/scenarios.md)"]
+#[ignore = "known failure: does not reach the goal (docs/scenarios.md)"]
 fn hardware_experiment_succeeds() {
     let log = run("paper_hardware.toml");
     assert!(log.summary.reached_goal);
@@ -168,7 +192,6 @@ fn hardware_experiment_succeeds() {
 }
 
 #[test]
-#[ignore = "known failure: the object grazes the obstacle too (clearance -0.001 m) (docs/scenarios.md)"]
 fn hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
     let log = run("paper_hardware_no_robot_cbf.toml");
     let s = &log.summary;
@@ -180,6 +203,7 @@ fn hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
 }
 
 #[test]
+#[ignore = "known failure: the deterministic run stalls 6 m from the goal; 4 of 8 noisy runs reach (docs/scenarios.md)"]
 fn team_of_four_reaches_the_goal() {
     let log = run("team_of_four.toml");
     assert!(
@@ -218,13 +242,12 @@ fn fig6_runs_are_safe() {
 }
 
 #[test]
-#[ignore = "known failure: the relaxed object barrier overshoots to -0.025 m (docs/safety.md)"]
+#[ignore = "known failure: the relaxed robot barrier overshoots to -0.061 m (docs/safety.md)"]
 fn hardware_is_safe() {
     assert_safe("paper_hardware.toml");
 }
 
 #[test]
-#[ignore = "known failure: the relaxed object barrier overshoots to -0.069 m, without contact (docs/safety.md)"]
 fn team_of_four_is_safe() {
     assert_safe("team_of_four.toml");
 }

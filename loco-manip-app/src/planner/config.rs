@@ -131,6 +131,12 @@ pub struct PlannerConfig {
     pub clf_yield: f64,
     /// Barrier value (m) below which the CLF starts to yield.
     pub clf_yield_distance_m: f64,
+    /// Route the reference round the first obstacle that blocks the straight line, on the side
+    /// the team can push toward (`planner::route`). Not in the paper (whose reference is the
+    /// straight line): on by default, off in the paper preset (docs/safety.md).
+    pub route_reference: bool,
+    /// Extra clearance of the routed waypoint beyond the object barrier radius (m).
+    pub route_clearance_m: f64,
     /// Move the reference poses out of the obstacles' barrier circles (object and robots)
     /// before each tick's solve, so the tracking and terminal costs do not pull the plan into
     /// a barrier. Not in the paper; docs/safety.md measures it.
@@ -194,6 +200,8 @@ impl Default for PlannerConfig {
             rti_full_step: false,
             terminal_clearance: false,
             safe_reference: false,
+            route_reference: true,
+            route_clearance_m: 0.3,
             clf_yield: 0.2,
             clf_yield_distance_m: 0.5,
             leak_only_moving: false,
@@ -215,6 +223,7 @@ impl PlannerConfig {
             sigma: 0.0,
             approach_speed: 0.0,
             clf_yield: 1.0,
+            route_reference: false,
             ..PlannerConfig::default()
         }
     }

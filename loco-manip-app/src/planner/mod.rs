@@ -5,6 +5,7 @@ pub mod config;
 pub mod model;
 pub mod problem;
 pub mod reference;
+pub mod route;
 pub mod runtime;
 
 pub use config::PlannerConfig;

@@ -27,6 +27,9 @@ pub struct ReferenceGenerator {
     /// and the plan expects to coast the last centimetres that Coulomb friction does not
     /// allow. Zero disables it.
     pub approach_speed: f64,
+    /// A waypoint the position reference passes through on its way to the goal (set per tick
+    /// by the router, `None` for the paper's straight line).
+    pub via: Option<[f64; 2]>,
     times: Vec<f64>,
     states: Vec<f64>,
 }
@@ -38,6 +41,7 @@ impl ReferenceGenerator {
             v_avg,
             omega_avg,
             approach_speed,
+            via: None,
             times: Vec::new(),
             states: Vec::new(),
         }
@@ -71,6 +75,59 @@ impl ReferenceGenerator {
             [0.0; 3]
         };
         (q, v)
+    }
+
+    /// Arrival time along `q0 -> via -> goal`.
+    fn arrival_time_via(&self, q0: [f64; 3], via: [f64; 2], goal: [f64; 3]) -> f64 {
+        let len =
+            (via[0] - q0[0]).hypot(via[1] - q0[1]) + (goal[0] - via[0]).hypot(goal[1] - via[1]);
+        let dyaw = wrap_angle(goal[2] - q0[2]).abs();
+        (len / self.v_avg).max(dyaw / self.omega_avg)
+    }
+
+    /// Pose and velocity at horizon time `s` along `q0 -> via -> goal` at constant speed.
+    fn sample_via(
+        &self,
+        q0: [f64; 3],
+        via: [f64; 2],
+        goal: [f64; 3],
+        t_avg: f64,
+        s: f64,
+    ) -> ([f64; 3], [f64; 3]) {
+        let l1 = (via[0] - q0[0]).hypot(via[1] - q0[1]);
+        let l2 = (goal[0] - via[0]).hypot(goal[1] - via[1]);
+        let total = l1 + l2;
+        let dyaw = wrap_angle(goal[2] - q0[2]);
+        if t_avg <= 0.0 || total <= 0.0 {
+            return self.sample(q0, goal, t_avg, s);
+        }
+        let speed = total / t_avg;
+        let sigma = (speed * s).min(total);
+        let (p, dir) = if sigma < l1 {
+            let dir = [(via[0] - q0[0]) / l1, (via[1] - q0[1]) / l1];
+            ([q0[0] + dir[0] * sigma, q0[1] + dir[1] * sigma], dir)
+        } else {
+            let dir = if l2 > 0.0 {
+                [(goal[0] - via[0]) / l2, (goal[1] - via[1]) / l2]
+            } else {
+                [0.0, 0.0]
+            };
+            (
+                [
+                    via[0] + dir[0] * (sigma - l1),
+                    via[1] + dir[1] * (sigma - l1),
+                ],
+                dir,
+            )
+        };
+        let w = (s / t_avg).min(1.0);
+        let moving = s < t_avg;
+        let v = if moving {
+            [speed * dir[0], speed * dir[1], dyaw / t_avg]
+        } else {
+            [0.0; 3]
+        };
+        ([p[0], p[1], q0[2] + w * dyaw], v)
     }
 
     /// The samples of the last fill: `(times, states)`.
@@ -111,11 +168,17 @@ impl ReferenceGenerator {
         let nx = 6 + nr;
         self.times.resize(n + 1, 0.0);
         self.states.resize((n + 1) * nx, 0.0);
-        let t_avg = self.arrival_time(q0, goal);
+        let t_avg = match self.via {
+            Some(w) => self.arrival_time_via(q0, w, goal),
+            None => self.arrival_time(q0, goal),
+        };
         for k in 0..=n {
             let s = k as f64 * dt;
             self.times[k] = t0 + s;
-            let (q, mut v) = self.sample(q0, goal, t_avg, s);
+            let (q, mut v) = match self.via {
+                Some(w) => self.sample_via(q0, w, goal, t_avg, s),
+                None => self.sample(q0, goal, t_avg, s),
+            };
             if self.approach_speed > 0.0 {
                 self.approach_floor(q0, goal, outside, &mut v);
             }

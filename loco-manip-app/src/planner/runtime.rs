@@ -97,6 +97,9 @@ pub struct Planner {
     history: std::collections::VecDeque<Plan>,
     lag_ticks: usize,
     obstacle_buf: Vec<([f64; 2], [f64; 2])>,
+    router: super::route::Router,
+    route_buf: Vec<([f64; 2], f64)>,
+    push_buf: Vec<[f64; 2]>,
 }
 
 impl Planner {
@@ -154,6 +157,9 @@ impl Planner {
             commands: vec![RobotCommand::default(); nr],
             history: std::collections::VecDeque::new(),
             obstacle_buf: Vec::with_capacity(layout.obstacles()),
+            router: super::route::Router::new(config.route_clearance_m),
+            route_buf: Vec::with_capacity(layout.obstacles()),
+            push_buf: Vec::with_capacity(layout.model.robots()),
             lag_ticks: (config.adaptation_lag_s * config.rate_hz).round() as usize,
             config,
             layout,
@@ -259,6 +265,28 @@ impl Planner {
             (q[0] - self.goal[0]).hypot(q[1] - self.goal[1]) > self.tolerance[0],
             super::reference::wrap_angle(q[2] - self.goal[2]).abs() > self.tolerance[1],
         ];
+        if self.config.route_reference {
+            let (sn, cs) = q[2].sin_cos();
+            self.push_buf.clear();
+            self.push_buf
+                .extend(self.layout.model.sites.iter().map(|site| {
+                    let n = site.normal;
+                    [cs * n[0] - sn * n[1], sn * n[0] + cs * n[1]]
+                }));
+            self.route_buf.clear();
+            self.route_buf.extend(
+                obstacles
+                    .iter()
+                    .zip(&self.layout.object_radii)
+                    .map(|(o, &r)| (o.position, r)),
+            );
+            self.reference.via = self.router.route(
+                [q[0], q[1]],
+                [self.goal[0], self.goal[1]],
+                &self.route_buf,
+                &self.push_buf,
+            );
+        }
         self.reference.fill(
             t,
             self.config.dt_s,

@@ -98,6 +98,10 @@ pub struct PlannerSection {
     pub terminal_clearance: Option<bool>,
     /// Reference moved out of the barriers; see `PlannerConfig::safe_reference`.
     pub safe_reference: Option<bool>,
+    /// Routed reference; see `PlannerConfig::route_reference`.
+    pub route_reference: Option<bool>,
+    /// Clearance of the routed waypoint; see `PlannerConfig::route_clearance_m`.
+    pub route_clearance_m: Option<f64>,
     /// CLF weight at a barrier; see `PlannerConfig::clf_yield`.
     pub clf_yield: Option<f64>,
     /// Where the CLF starts to yield; see `PlannerConfig::clf_yield_distance_m`.
@@ -158,7 +162,9 @@ impl PlannerSection {
             terminal_clearance,
             safe_reference,
             clf_yield,
-            clf_yield_distance_m
+            clf_yield_distance_m,
+            route_reference,
+            route_clearance_m
         );
         if let Some(h) = &self.hard {
             s.hard = h.clone();

@@ -316,6 +316,7 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     non_negative("planner.clf_yield", s.clf_yield)?;
     at_most("planner.clf_yield", s.clf_yield, 1.0)?;
     positive("planner.clf_yield_distance_m", s.clf_yield_distance_m)?;
+    non_negative("planner.route_clearance_m", s.route_clearance_m)?;
     if s.adaptation_lag_s > 10.0 {
         return Err(issue(
             "planner.adaptation_lag_s",
