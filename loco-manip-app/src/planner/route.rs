@@ -102,3 +102,68 @@ impl Router {
         Some(waypoint(self.sides[j]))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const S: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+    #[test]
+    fn a_clear_line_needs_no_waypoint() {
+        let mut r = Router::new(0.3);
+        let w = r.route([0.0, 0.0], [5.0, 0.0], &[([2.5, 2.0], 1.0)], &[[1.0, 0.0]]);
+        assert_eq!(w, None);
+    }
+
+    #[test]
+    fn the_waypoint_passes_beside_the_obstacle_on_the_pushable_side() {
+        // Obstacle on the line; the team pushes along +x and toward +y only: go left (+y).
+        let mut r = Router::new(0.3);
+        let obs = [([2.5, 0.1], 1.0)];
+        let w = r
+            .route([0.0, 0.0], [5.0, 0.0], &obs, &[[1.0, 0.0], [0.0, 1.0]])
+            .unwrap();
+        assert!((w[0] - 2.5).abs() < 1e-12);
+        assert!((w[1] - (0.1 + 1.3)).abs() < 1e-12, "{w:?}");
+        // A team that pushes toward -y goes right.
+        let mut r = Router::new(0.3);
+        let w = r
+            .route([0.0, 0.0], [5.0, 0.0], &obs, &[[1.0, 0.0], [0.0, -1.0]])
+            .unwrap();
+        assert!((w[1] - (0.1 - 1.3)).abs() < 1e-12, "{w:?}");
+    }
+
+    #[test]
+    fn the_side_is_kept_while_the_obstacle_blocks() {
+        let mut r = Router::new(0.3);
+        let obs = [([2.5, 0.0], 1.0)];
+        let left = r
+            .route([0.0, 0.0], [5.0, 0.0], &obs, &[[1.0, 0.0], [0.0, 1.0]])
+            .unwrap();
+        // Now the team would prefer the right side, but the choice holds.
+        let again = r
+            .route([0.2, 0.1], [5.0, 0.0], &obs, &[[1.0, 0.0], [0.0, -1.0]])
+            .unwrap();
+        assert!(left[1] > 0.0 && again[1] > 0.0, "{left:?} {again:?}");
+    }
+
+    #[test]
+    fn a_wall_of_two_obstacles_is_passed_as_one() {
+        // Fig. 6: obstacles at (3, 2) and (2, 3), from the origin to (5, 5).
+        let obs = [([3.0, 2.0], 0.754), ([2.0, 3.0], 0.754)];
+        let mut r = Router::new(0.3);
+        let up_left = [-S, S];
+        let w = r
+            .route([0.0, 0.0], [5.0, 5.0], &obs, &[[S, S], up_left])
+            .unwrap();
+        // Beyond the far edge of (2, 3)'s circle, seen from the diagonal.
+        let lateral = (w[1] - w[0]) * S;
+        assert!(lateral > S + 0.754 + 0.3 - 1e-9, "{w:?}");
+        let mut r = Router::new(0.3);
+        let w = r
+            .route([0.0, 0.0], [5.0, 5.0], &obs, &[[S, S], [S, -S]])
+            .unwrap();
+        assert!((w[1] - w[0]) * S < -(S + 0.754 + 0.3) + 1e-9, "{w:?}");
+    }
+}
