@@ -97,6 +97,7 @@ pub struct Planner {
     history: std::collections::VecDeque<Plan>,
     lag_ticks: usize,
     obstacle_buf: Vec<([f64; 2], [f64; 2])>,
+    input_buf: Vec<f64>,
     router: super::route::Router,
     route_buf: Vec<([f64; 2], f64)>,
     push_buf: Vec<[f64; 2]>,
@@ -157,6 +158,7 @@ impl Planner {
             commands: vec![RobotCommand::default(); nr],
             history: std::collections::VecDeque::new(),
             obstacle_buf: Vec::with_capacity(layout.obstacles()),
+            input_buf: vec![0.0; layout.model.nu()],
             router: super::route::Router::new(config.route_clearance_m),
             route_buf: Vec::with_capacity(layout.obstacles()),
             push_buf: Vec::with_capacity(layout.model.robots()),
@@ -388,13 +390,11 @@ impl Planner {
     fn update_commands(&mut self, t: f64, nx: usize) {
         let nr = self.layout.model.robots();
         let plan = self.mpc.plan();
-        let mut x = vec![0.0; nx];
-        let mut u = vec![0.0; 2 * nr];
-        plan.state_at(t, &mut x);
-        plan.input_at(t, &mut u);
+        let x = &mut self.scratch[..nx];
+        plan.state_at(t, x);
+        plan.input_at(t, &mut self.input_buf);
         for (i, site) in self.layout.model.sites.iter().enumerate() {
-            let cmd = command_for(site, &x, i, u[i], u[nr + i]);
-            self.commands[i] = cmd;
+            self.commands[i] = command_for(site, x, i, self.input_buf[i], self.input_buf[nr + i]);
         }
     }
 }
