@@ -106,12 +106,6 @@ pub struct PlannerConfig {
     pub bound_eps: f64,
     /// CLF decay `K_D` (times identity).
     pub k_d: f64,
-    /// Age of the plan whose motion the adaptive law takes as the desired motion `q_d(t)` (s).
-    /// `0` (the default) is the previous tick's plan, SPEC 3.5 literally. That plan starts at
-    /// the state measured one tick ago, so an object stuck at rest shows the tracking error of
-    /// one tick's planned motion only; an older plan lets the error of a stall build up, but
-    /// with the default gains it made the loop overshoot (docs/adaptation.md).
-    pub adaptation_lag_s: f64,
     /// Constraint tightening (m): the planner's CBFs use barrier radii this much larger than
     /// the scenario's `R_jm`, `R_jr`, so that the overshoot a relaxed barrier allows stays
     /// inside the tightening and the scenario's barriers hold (docs/safety.md has the study).
@@ -137,10 +131,6 @@ pub struct PlannerConfig {
     pub route_reference: bool,
     /// Extra clearance of the routed waypoint beyond the object barrier radius (m).
     pub route_clearance_m: f64,
-    /// Move the reference poses out of the obstacles' barrier circles (object and robots)
-    /// before each tick's solve, so the tracking and terminal costs do not pull the plan into
-    /// a barrier. Not in the paper; docs/safety.md measures it.
-    pub safe_reference: bool,
     /// Add the clearance barriers `B >= 0` at the terminal node as penalties (relaxed barrier
     /// of the CBFs), so a plan cannot postpone a violation past its horizon. Not in the paper;
     /// off by default and in B1 (docs/safety.md).
@@ -194,12 +184,10 @@ impl Default for PlannerConfig {
             bound_rho: 0.1,
             bound_eps: 0.01,
             k_d: 3.0,
-            adaptation_lag_s: 0.0,
             cbf_tightening_m: 0.0,
             approach_speed: 0.15,
             rti_full_step: false,
             terminal_clearance: false,
-            safe_reference: false,
             route_reference: true,
             route_clearance_m: 0.3,
             clf_yield: 0.2,

@@ -93,10 +93,6 @@ pub struct Planner {
     x0: Vec<f64>,
     scratch: Vec<f64>,
     commands: Vec<RobotCommand>,
-    /// Past plans, oldest first, covering `adaptation_lag_s` (storage reused tick after tick).
-    history: std::collections::VecDeque<Plan>,
-    lag_ticks: usize,
-    obstacle_buf: Vec<([f64; 2], [f64; 2])>,
     input_buf: Vec<f64>,
     router: super::route::Router,
     route_buf: Vec<([f64; 2], f64)>,
@@ -156,13 +152,10 @@ impl Planner {
             x0: vec![0.0; layout.model.nx()],
             scratch: vec![0.0; layout.model.nx()],
             commands: vec![RobotCommand::default(); nr],
-            history: std::collections::VecDeque::new(),
-            obstacle_buf: Vec::with_capacity(layout.obstacles()),
             input_buf: vec![0.0; layout.model.nu()],
             router: super::route::Router::new(config.route_clearance_m),
             route_buf: Vec::with_capacity(layout.obstacles()),
             push_buf: Vec::with_capacity(layout.model.robots()),
-            lag_ticks: (config.adaptation_lag_s * config.rate_hz).round() as usize,
             config,
             layout,
             mpc,
@@ -232,8 +225,8 @@ impl Planner {
         let mut frozen = false;
         let mut s = [0.0; 3];
         if has_plan {
-            // The desired motion: the plan of `adaptation_lag_s` ago (the oldest kept).
-            let plan = self.history.front().unwrap_or(self.mpc.plan());
+            // The desired motion: the previous tick's plan at this time.
+            let plan = self.mpc.plan();
             plan.state_at(t, &mut self.scratch);
             let q_d = [self.scratch[0], self.scratch[1], self.scratch[2]];
             let qdot_d = [self.scratch[3], self.scratch[4], self.scratch[5]];
@@ -298,18 +291,6 @@ impl Planner {
             &self.d_prev,
             outside,
         );
-        if self.config.safe_reference {
-            self.obstacle_buf.clear();
-            self.obstacle_buf
-                .extend(obstacles.iter().map(|o| (o.position, o.velocity)));
-            self.reference.project_out_of_barriers(
-                self.config.dt_s,
-                &self.layout.model.sites,
-                &self.layout.object_radii,
-                &self.layout.robot_radii,
-                &self.obstacle_buf,
-            );
-        }
         let (times, states) = self.reference.samples();
         let solver = self.mpc.solver_mut();
         let problem = solver.problem_mut();
@@ -344,7 +325,6 @@ impl Planner {
             (tick.status, tick.iterations, tick.kept_previous_plan)
         };
         self.update_commands(t, nx);
-        self.remember_plan();
         Ok(PlannerTick {
             status,
             iterations,
@@ -354,19 +334,6 @@ impl Planner {
             s,
             step_length: self.mpc.solver().report().step_length,
         })
-    }
-
-    /// Keeps the new plan in the history, recycling the oldest entry's storage.
-    fn remember_plan(&mut self) {
-        let plan = self.mpc.plan();
-        if self.history.len() > self.lag_ticks {
-            if let Some(mut old) = self.history.pop_front() {
-                old.clone_from(plan);
-                self.history.push_back(old);
-            }
-        } else {
-            self.history.push_back(plan.clone());
-        }
     }
 
     /// The plan is blocked when it barely moves the object over its first second while the

@@ -84,8 +84,6 @@ pub struct PlannerSection {
     pub bound_eps: Option<f64>,
     /// CLF decay `K_D`.
     pub k_d: Option<f64>,
-    /// Age of the plan the adaptive law tracks against (s); see `PlannerConfig::adaptation_lag_s`.
-    pub adaptation_lag_s: Option<f64>,
     /// Constraint tightening of the planner's barriers (m); see `PlannerConfig::cbf_tightening_m`.
     pub cbf_tightening_m: Option<f64>,
     /// Reference approach speed near the goal; see `PlannerConfig::approach_speed`.
@@ -96,8 +94,6 @@ pub struct PlannerSection {
     pub rti_full_step: Option<bool>,
     /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
     pub terminal_clearance: Option<bool>,
-    /// Reference moved out of the barriers; see `PlannerConfig::safe_reference`.
-    pub safe_reference: Option<bool>,
     /// Routed reference; see `PlannerConfig::route_reference`.
     pub route_reference: Option<bool>,
     /// Clearance of the routed waypoint; see `PlannerConfig::route_clearance_m`.
@@ -154,13 +150,11 @@ impl PlannerSection {
             bound_rho,
             bound_eps,
             k_d,
-            adaptation_lag_s,
             cbf_tightening_m,
             approach_speed,
             leak_only_moving,
             rti_full_step,
             terminal_clearance,
-            safe_reference,
             clf_yield,
             clf_yield_distance_m,
             route_reference,

@@ -310,19 +310,12 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     positive("planner.bound_rho", s.bound_rho)?;
     positive("planner.bound_eps", s.bound_eps)?;
     non_negative("planner.k_d", s.k_d)?;
-    non_negative("planner.adaptation_lag_s", s.adaptation_lag_s)?;
     non_negative("planner.cbf_tightening_m", s.cbf_tightening_m)?;
     non_negative("planner.approach_speed", s.approach_speed)?;
     non_negative("planner.clf_yield", s.clf_yield)?;
     at_most("planner.clf_yield", s.clf_yield, 1.0)?;
     positive("planner.clf_yield_distance_m", s.clf_yield_distance_m)?;
     non_negative("planner.route_clearance_m", s.route_clearance_m)?;
-    if s.adaptation_lag_s > 10.0 {
-        return Err(issue(
-            "planner.adaptation_lag_s",
-            format!("must be at most 10 s, got {}", s.adaptation_lag_s),
-        ));
-    }
     Ok(())
 }
 
