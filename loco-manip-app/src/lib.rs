@@ -15,9 +15,11 @@
 pub mod b1;
 pub mod cli;
 pub mod closed_loop;
+pub mod controller;
 pub mod object;
 pub mod output;
 pub mod planner;
+pub mod q1;
 pub mod robots;
 pub mod scenario;
 pub mod sim;

@@ -1,0 +1,76 @@
+//! Q1 of BENCHMARKS.md: one loco-manipulation MPC solve (Aliengo, trot, 30 N push), with every
+//! QP solver the project has. Prints the JSON line
+//! `{"objective": J, "build_us": ..., "solve_us": {"<solver>": ...}}` (medians of 200 solves).
+//!
+//! `cargo run --release -p loco-manip-app --example q1`
+
+use std::time::Instant;
+
+use loco_manip_app::controller::srb::FEET;
+use loco_manip_app::controller::{ClarabelCondensed, ClarabelSparse, ForceSolver};
+use loco_manip_app::q1::q1_problem;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let (settings, problem) = q1_problem();
+    let reps = 200;
+    let mut solvers: Vec<Box<dyn ForceSolver>> = vec![
+        Box::new(ClarabelCondensed::new(settings.horizon)),
+        Box::new(ClarabelSparse::new(settings.horizon)),
+    ];
+    let mut forces = vec![[[0.0; 3]; FEET]; settings.horizon];
+    let mut objective = None;
+    let mut build = Vec::new();
+    let mut solve = Vec::new();
+    for solver in solvers.iter_mut() {
+        let mut b = Vec::with_capacity(reps);
+        let mut s = Vec::with_capacity(reps);
+        for _ in 0..reps {
+            let t0 = Instant::now();
+            solver.build(&settings, &problem);
+            let t1 = Instant::now();
+            let info = solver
+                .solve_built(&settings, &mut forces)
+                .unwrap_or_else(|e| panic!("Q1 must solve: {e}"));
+            let t2 = Instant::now();
+            b.push((t1 - t0).as_secs_f64() * 1e6);
+            s.push((t2 - t1).as_secs_f64() * 1e6);
+            objective.get_or_insert(info.objective);
+        }
+        let j = problem.objective(&settings, &forces);
+        let viol = problem.constraint_violation(&settings, &forces);
+        eprintln!(
+            "{:20} build {:8.1} us  solve {:8.1} us  J = {j:.6}  violation {viol:.1e}",
+            solver.name(),
+            median(b.clone()),
+            median(s.clone())
+        );
+        build.push((solver.name(), median(b)));
+        solve.push((solver.name(), median(s)));
+    }
+    let solve_json: Vec<String> = solve
+        .iter()
+        .map(|(n, t)| format!("\"{n}\": {t:.2}"))
+        .collect();
+    let build_json: Vec<String> = build
+        .iter()
+        .map(|(n, t)| format!("\"{n}\": {t:.2}"))
+        .collect();
+    // `build_us` is the build of the fastest solver (build plus solve); each solver's own build
+    // is in `build_us_by_solver`.
+    let fastest = (0..solve.len())
+        .min_by(|&a, &b| (build[a].1 + solve[a].1).total_cmp(&(build[b].1 + solve[b].1)))
+        .unwrap_or(0);
+    println!(
+        "{{\"objective\": {:.9}, \"build_us\": {:.2}, \"solve_us\": {{{}}}, \"build_us_by_solver\": {{{}}}, \"fastest\": \"{}\"}}",
+        objective.unwrap_or(f64::NAN),
+        build[fastest].1,
+        solve_json.join(", "),
+        build_json.join(", "),
+        build[fastest].0
+    );
+}
