@@ -19,6 +19,7 @@
 // stage functions take the node data they work on explicitly.
 #![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
+pub mod ipm;
 mod linearize;
 pub mod linesearch;
 pub mod mpc;
@@ -28,6 +29,10 @@ pub mod settings;
 pub mod solver;
 mod workspace;
 
+pub use ipm::{
+    BoundSide, BoxBounds, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities,
+    IpmError, IpmReport, IpmSettings, IpmSolver, IpmStatus, RowKind, RowRef,
+};
 pub use mpc::{Mpc, MpcSettings, MpcTick, Plan};
 pub use report::{ConstraintReport, Failure, SqpReport, SqpStatus, SqpTimings};
 pub use riccati::{LqStage, LqTerminal, Riccati, RiccatiError};

@@ -1,0 +1,1825 @@
+//! A Riccati-based primal-dual interior-point solver for inequality-constrained LQ problems
+//!
+//! ```text
+//! min  sum_k [ 1/2 x'Q x + u'S x + 1/2 u'R u + q'x + r'u ] + 1/2 x_N'Q_N x_N + q_N'x_N
+//! s.t. x_{k+1} = A_k x_k + B_k u_k + b_k,   x_0 given,
+//!      lb_k <= C_k x_k + D_k u_k <= ub_k              (general rows, either side may be infinite)
+//!      lbx_k <= x_k[idxbx_k] <= ubx_k,  lbu_k <= u_k[idxbu_k] <= ubu_k   (box rows)
+//!      the same kinds of rows on x_N (no inputs there).
+//! ```
+//!
+//! The input dimension `nu_k` and the number of rows may differ from stage to stage; the state
+//! dimension is the same at every node.
+//!
+//! Every finite side of a row is one inequality `g_i(z) = a_i'z - beta_i >= 0` with a slack
+//! `s_i > 0` (`g_i - s_i = 0`) and a multiplier `lam_i > 0`. Each Newton step of the perturbed
+//! KKT conditions (`lam_i s_i = sigma mu`) eliminates slacks and multipliers, which leaves an
+//! equality-constrained LQ problem whose stage Hessians carry the barrier curvature
+//! `Q + C' diag(lam/s) C` (and `S`, `R` alike) and whose gradients carry the residuals. That
+//! problem is solved by one backward Riccati recursion and one forward rollout. Mehrotra's
+//! predictor-corrector reuses the factorisation of the predictor for the corrector (only the
+//! vector part of the recursion runs twice). See `docs/ipm.md` for the method, the stopping
+//! rules and the infeasibility test.
+//!
+//! All storage is made in [`IpmSolver::new`]; [`IpmSolver::solve`] allocates nothing.
+#![allow(non_snake_case)]
+
+use crate::riccati::{LqStage, LqTerminal};
+use nalgebra::{DMatrix, DVector};
+use ocp_core::linalg::{cholesky_in_place, cholesky_solve_in_place, gemm, gemv, symmetrize, Op};
+use thiserror::Error;
+
+/// Bounds on chosen entries of a vector: `lb[i] <= v[idx[i]] <= ub[i]`.
+///
+/// Either side may be infinite (absent).
+#[derive(Debug, Clone, Default)]
+pub struct BoxBounds {
+    /// Bounded entries.
+    pub idx: Vec<usize>,
+    /// Lower bounds, one per entry of `idx` (`-inf` for none).
+    pub lb: DVector<f64>,
+    /// Upper bounds, one per entry of `idx` (`+inf` for none).
+    pub ub: DVector<f64>,
+}
+
+impl BoxBounds {
+    /// No bounds.
+    pub fn none() -> Self {
+        Self {
+            idx: Vec::new(),
+            lb: DVector::zeros(0),
+            ub: DVector::zeros(0),
+        }
+    }
+
+    /// Bounds on the entries `idx`.
+    pub fn new(idx: Vec<usize>, lb: &[f64], ub: &[f64]) -> Self {
+        Self {
+            idx,
+            lb: DVector::from_row_slice(lb),
+            ub: DVector::from_row_slice(ub),
+        }
+    }
+
+    /// Number of bounded entries.
+    pub fn len(&self) -> usize {
+        self.idx.len()
+    }
+
+    /// Whether no entry is bounded.
+    pub fn is_empty(&self) -> bool {
+        self.idx.is_empty()
+    }
+}
+
+/// The inequalities of one stage: general rows `lb <= C x + D u <= ub` and box bounds.
+#[derive(Debug, Clone)]
+pub struct Inequalities {
+    /// State part of the general rows, `nc x nx`.
+    pub C: DMatrix<f64>,
+    /// Input part of the general rows, `nc x nu` (`nc x 0` at the terminal node).
+    pub D: DMatrix<f64>,
+    /// Lower bounds of the general rows (`-inf` for none).
+    pub lb: DVector<f64>,
+    /// Upper bounds of the general rows (`+inf` for none).
+    pub ub: DVector<f64>,
+    /// Bounds on state entries.
+    pub state_bounds: BoxBounds,
+    /// Bounds on input entries (must be empty at the terminal node).
+    pub input_bounds: BoxBounds,
+}
+
+impl Inequalities {
+    /// No inequalities for a stage of `nx` states and `nu` inputs.
+    pub fn none(nx: usize, nu: usize) -> Self {
+        Self {
+            C: DMatrix::zeros(0, nx),
+            D: DMatrix::zeros(0, nu),
+            lb: DVector::zeros(0),
+            ub: DVector::zeros(0),
+            state_bounds: BoxBounds::none(),
+            input_bounds: BoxBounds::none(),
+        }
+    }
+
+    /// General rows `lb <= C x + D u <= ub` (no box bounds yet).
+    pub fn general(C: DMatrix<f64>, D: DMatrix<f64>, lb: &[f64], ub: &[f64]) -> Self {
+        Self {
+            C,
+            D,
+            lb: DVector::from_row_slice(lb),
+            ub: DVector::from_row_slice(ub),
+            state_bounds: BoxBounds::none(),
+            input_bounds: BoxBounds::none(),
+        }
+    }
+
+    /// Adds (replaces) the state box bounds.
+    pub fn with_state_bounds(mut self, bounds: BoxBounds) -> Self {
+        self.state_bounds = bounds;
+        self
+    }
+
+    /// Adds (replaces) the input box bounds.
+    pub fn with_input_bounds(mut self, bounds: BoxBounds) -> Self {
+        self.input_bounds = bounds;
+        self
+    }
+
+    /// Number of general rows.
+    pub fn rows(&self) -> usize {
+        self.C.nrows()
+    }
+
+    fn check(&self, stage: usize, nx: usize, nu: usize) -> Result<(), IpmError> {
+        let nc = self.C.nrows();
+        dim(stage, "C columns", nx, self.C.ncols())?;
+        dim(stage, "D rows", nc, self.D.nrows())?;
+        dim(stage, "D columns", nu, self.D.ncols())?;
+        dim(stage, "lb length", nc, self.lb.len())?;
+        dim(stage, "ub length", nc, self.ub.len())?;
+        finite(stage, "C", self.C.as_slice())?;
+        finite(stage, "D", self.D.as_slice())?;
+        for (what, b, n) in [
+            ("state bounds", &self.state_bounds, nx),
+            ("input bounds", &self.input_bounds, nu),
+        ] {
+            dim(stage, "box lb length", b.idx.len(), b.lb.len())?;
+            dim(stage, "box ub length", b.idx.len(), b.ub.len())?;
+            if let Some(&index) = b.idx.iter().find(|&&i| i >= n) {
+                return Err(IpmError::BoundIndex {
+                    stage,
+                    what,
+                    index,
+                    len: n,
+                });
+            }
+        }
+        for (what, lb, ub) in [
+            ("general row bounds", &self.lb, &self.ub),
+            ("state bounds", &self.state_bounds.lb, &self.state_bounds.ub),
+            ("input bounds", &self.input_bounds.lb, &self.input_bounds.ub),
+        ] {
+            for i in 0..lb.len() {
+                // NaN anywhere, a lower bound of +inf or an upper bound of -inf is no bound.
+                if lb[i].is_nan() || ub[i].is_nan() || lb[i] == f64::INFINITY {
+                    return Err(IpmError::InvalidBound {
+                        stage,
+                        what,
+                        row: i,
+                    });
+                }
+                if ub[i] == f64::NEG_INFINITY {
+                    return Err(IpmError::InvalidBound {
+                        stage,
+                        what,
+                        row: i,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One stage of a constrained LQ problem: the LQ data and its inequalities.
+#[derive(Debug, Clone)]
+pub struct ConstrainedLqStage {
+    /// Dynamics and cost.
+    pub lq: LqStage,
+    /// Inequalities on `x_k`, `u_k`.
+    pub ineq: Inequalities,
+}
+
+impl ConstrainedLqStage {
+    /// A stage, with its dimensions checked (`nx` from `A`, `nu` from `B`).
+    ///
+    /// # Errors
+    /// [`IpmError::Dimension`] on a shape mismatch (stage index reported as 0).
+    pub fn new(lq: LqStage, ineq: Inequalities) -> Result<Self, IpmError> {
+        let s = Self { lq, ineq };
+        s.check(0, s.lq.A.nrows())?;
+        Ok(s)
+    }
+
+    /// Input dimension of the stage.
+    pub fn nu(&self) -> usize {
+        self.lq.B.ncols()
+    }
+
+    fn check(&self, stage: usize, nx: usize) -> Result<(), IpmError> {
+        let s = &self.lq;
+        let nu = s.B.ncols();
+        dim(stage, "A rows", nx, s.A.nrows())?;
+        dim(stage, "A columns", nx, s.A.ncols())?;
+        dim(stage, "B rows", nx, s.B.nrows())?;
+        dim(stage, "b length", nx, s.b.len())?;
+        dim(stage, "Q rows", nx, s.Q.nrows())?;
+        dim(stage, "Q columns", nx, s.Q.ncols())?;
+        dim(stage, "S rows", nu, s.S.nrows())?;
+        dim(stage, "S columns", nx, s.S.ncols())?;
+        dim(stage, "R rows", nu, s.R.nrows())?;
+        dim(stage, "R columns", nu, s.R.ncols())?;
+        dim(stage, "q length", nx, s.q.len())?;
+        dim(stage, "r length", nu, s.r.len())?;
+        for (what, v) in [
+            ("A", s.A.as_slice()),
+            ("B", s.B.as_slice()),
+            ("b", s.b.as_slice()),
+            ("Q", s.Q.as_slice()),
+            ("S", s.S.as_slice()),
+            ("R", s.R.as_slice()),
+            ("q", s.q.as_slice()),
+            ("r", s.r.as_slice()),
+        ] {
+            finite(stage, what, v)?;
+        }
+        self.ineq.check(stage, nx, nu)
+    }
+}
+
+/// The terminal node of a constrained LQ problem.
+#[derive(Debug, Clone)]
+pub struct ConstrainedLqTerminal {
+    /// Terminal cost.
+    pub lq: LqTerminal,
+    /// Inequalities on `x_N` (`D` with zero columns, no input bounds).
+    pub ineq: Inequalities,
+}
+
+impl ConstrainedLqTerminal {
+    /// A terminal node, with its dimensions checked.
+    ///
+    /// # Errors
+    /// [`IpmError::Dimension`] on a shape mismatch.
+    pub fn new(lq: LqTerminal, ineq: Inequalities) -> Result<Self, IpmError> {
+        let t = Self { lq, ineq };
+        t.check(0, t.lq.Q.nrows())?;
+        Ok(t)
+    }
+
+    fn check(&self, stage: usize, nx: usize) -> Result<(), IpmError> {
+        dim(stage, "Q_N rows", nx, self.lq.Q.nrows())?;
+        dim(stage, "Q_N columns", nx, self.lq.Q.ncols())?;
+        dim(stage, "q_N length", nx, self.lq.q.len())?;
+        finite(stage, "Q_N", self.lq.Q.as_slice())?;
+        finite(stage, "q_N", self.lq.q.as_slice())?;
+        self.ineq.check(stage, nx, 0)
+    }
+}
+
+/// An inequality-constrained LQ problem over `N = stages.len()` stages.
+#[derive(Debug, Clone)]
+pub struct ConstrainedLq {
+    /// Stages `0..N`.
+    pub stages: Vec<ConstrainedLqStage>,
+    /// Node `N`.
+    pub terminal: ConstrainedLqTerminal,
+}
+
+impl ConstrainedLq {
+    /// A problem, with every stage's dimensions checked against the terminal's `nx`.
+    ///
+    /// # Errors
+    /// [`IpmError`] naming the stage and the mismatching item.
+    pub fn new(
+        stages: Vec<ConstrainedLqStage>,
+        terminal: ConstrainedLqTerminal,
+    ) -> Result<Self, IpmError> {
+        let p = Self { stages, terminal };
+        p.check()?;
+        Ok(p)
+    }
+
+    /// State dimension.
+    pub fn nx(&self) -> usize {
+        self.terminal.lq.Q.nrows()
+    }
+
+    /// Number of stages `N`.
+    pub fn horizon(&self) -> usize {
+        self.stages.len()
+    }
+
+    /// Checks shapes, finiteness of the data, and bound sanity.
+    ///
+    /// # Errors
+    /// [`IpmError`] naming the stage and the offending item.
+    pub fn check(&self) -> Result<(), IpmError> {
+        let nx = self.nx();
+        if self.stages.is_empty() {
+            return Err(IpmError::Dimension {
+                stage: 0,
+                what: "horizon",
+                expected: 1,
+                found: 0,
+            });
+        }
+        for (k, s) in self.stages.iter().enumerate() {
+            s.check(k, nx)?;
+        }
+        self.terminal.check(self.stages.len(), nx)
+    }
+
+    /// Objective of a trajectory (`xs` has `N + 1` entries, `us` has `N`).
+    pub fn objective(&self, xs: &[DVector<f64>], us: &[DVector<f64>]) -> f64 {
+        let mut f = 0.0;
+        for (k, s) in self.stages.iter().enumerate() {
+            let (x, u) = (&xs[k], &us[k]);
+            let l = &s.lq;
+            f += 0.5 * quad(&l.Q, x, x) + quad(&l.S, u, x) + 0.5 * quad(&l.R, u, u);
+            f += l.q.dot(x) + l.r.dot(u);
+        }
+        let x = &xs[self.stages.len()];
+        f + 0.5 * quad(&self.terminal.lq.Q, x, x) + self.terminal.lq.q.dot(x)
+    }
+}
+
+/// `a' M b` without temporaries.
+fn quad(m: &DMatrix<f64>, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+    let mut s = 0.0;
+    for j in 0..m.ncols() {
+        let mut c = 0.0;
+        for i in 0..m.nrows() {
+            c += a[i] * m[(i, j)];
+        }
+        s += c * b[j];
+    }
+    s
+}
+
+fn dim(stage: usize, what: &'static str, expected: usize, found: usize) -> Result<(), IpmError> {
+    if expected == found {
+        Ok(())
+    } else {
+        Err(IpmError::Dimension {
+            stage,
+            what,
+            expected,
+            found,
+        })
+    }
+}
+
+fn finite(stage: usize, what: &'static str, v: &[f64]) -> Result<(), IpmError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(IpmError::NonFinite { stage, what, index }),
+        None => Ok(()),
+    }
+}
+
+/// Misuse found before any iteration runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+pub enum IpmError {
+    /// A block has the wrong shape.
+    #[error("stage {stage}: {what} is {found}, expected {expected}")]
+    Dimension {
+        /// Stage (`N` for the terminal node).
+        stage: usize,
+        /// Which item.
+        what: &'static str,
+        /// Needed size.
+        expected: usize,
+        /// Given size.
+        found: usize,
+    },
+    /// A data block holds NaN or an infinity.
+    #[error("stage {stage}: {what} has a non-finite entry at index {index}")]
+    NonFinite {
+        /// Stage (`N` for the terminal node).
+        stage: usize,
+        /// Which block.
+        what: &'static str,
+        /// Column-major index of the first offending entry.
+        index: usize,
+    },
+    /// A box bound names an entry out of range.
+    #[error("stage {stage}: {what} index {index} out of range (dimension {len})")]
+    BoundIndex {
+        /// Stage.
+        stage: usize,
+        /// Which bounds.
+        what: &'static str,
+        /// The index.
+        index: usize,
+        /// The dimension.
+        len: usize,
+    },
+    /// A bound is NaN, a lower bound is `+inf` or an upper bound `-inf`.
+    #[error("stage {stage}: {what} row {row} is NaN, a lower bound +inf or an upper bound -inf")]
+    InvalidBound {
+        /// Stage.
+        stage: usize,
+        /// Which bounds.
+        what: &'static str,
+        /// Row.
+        row: usize,
+    },
+    /// The problem's horizon or a stage's size differs from the one the solver was set up for.
+    #[error("problem structure changed since set-up: {0}")]
+    StructureChanged(&'static str),
+    /// The initial state or a guess has the wrong length or is not finite.
+    #[error("{0} has the wrong length or a non-finite entry")]
+    BadVector(&'static str),
+    /// A setting is out of range.
+    #[error("invalid setting: {0}")]
+    Settings(&'static str),
+}
+
+/// Settings of the interior-point solver.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IpmSettings {
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Tolerance on the primal residual (dynamics and `g - s`, infinity norm), relative to
+    /// `1 + ` the largest of `|b|`, `|x_0|` and the finite bounds.
+    pub tol_primal: f64,
+    /// Tolerance on the stationarity residual (infinity norm), relative to `1 + ` the largest
+    /// gradient entry.
+    pub tol_dual: f64,
+    /// Tolerance on the largest complementarity product `s_i lam_i`, relative like
+    /// `tol_dual`.
+    pub tol_mu: f64,
+    /// Tolerance of the infeasibility certificate (normalised multipliers).
+    pub tol_infeasible: f64,
+    /// Fraction-to-boundary factor `tau` in `(0, 1)`.
+    pub fraction_to_boundary: f64,
+    /// Start from the solver's current primal and dual iterate (the last solution, or what
+    /// [`IpmSolver::set_initial_guess`] set) instead of a cold start.
+    pub warm_start: bool,
+    /// Slacks and multipliers of a warm start are raised to at least this value.
+    pub warm_start_margin: f64,
+}
+
+impl Default for IpmSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 100,
+            tol_primal: 1e-8,
+            tol_dual: 1e-8,
+            tol_mu: 1e-8,
+            tol_infeasible: 1e-9,
+            fraction_to_boundary: 0.995,
+            warm_start: false,
+            warm_start_margin: 1e-2,
+        }
+    }
+}
+
+impl IpmSettings {
+    fn check(&self) -> Result<(), IpmError> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !(pos(self.tol_primal)
+            && pos(self.tol_dual)
+            && pos(self.tol_mu)
+            && pos(self.tol_infeasible))
+        {
+            return Err(IpmError::Settings("tolerances must be finite and positive"));
+        }
+        if !(self.fraction_to_boundary > 0.0 && self.fraction_to_boundary < 1.0) {
+            return Err(IpmError::Settings("fraction_to_boundary must be in (0, 1)"));
+        }
+        if !pos(self.warm_start_margin) {
+            return Err(IpmError::Settings("warm_start_margin must be positive"));
+        }
+        Ok(())
+    }
+}
+
+/// Outcome of a solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IpmStatus {
+    /// All residuals below their tolerances.
+    Solved,
+    /// The iteration limit was reached first.
+    MaxIterations,
+    /// The inequalities contradict each other or the dynamics: a Farkas certificate was found
+    /// (or a row has `lb > ub`); [`IpmReport::infeasible_row`] names the row.
+    PrimalInfeasible,
+    /// The iterates diverge with a vanishing primal residual: the objective is unbounded
+    /// below on the feasible set.
+    DualInfeasible,
+    /// A factorisation failed beyond regularisation, or a non-finite number appeared.
+    NumericalFailure,
+}
+
+/// Kind of an inequality row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowKind {
+    /// Row `row` of `lb <= C x + D u <= ub`.
+    General,
+    /// Entry `row` of the state box bounds (state index `state_bounds.idx[row]`).
+    StateBound,
+    /// Entry `row` of the input box bounds (input index `input_bounds.idx[row]`).
+    InputBound,
+}
+
+/// Which side of a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoundSide {
+    /// The lower bound.
+    Lower,
+    /// The upper bound.
+    Upper,
+}
+
+/// One side of one inequality row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowRef {
+    /// Stage (`N` for the terminal node).
+    pub stage: usize,
+    /// Kind of row.
+    pub kind: RowKind,
+    /// Row within its kind (position in the index list for box bounds).
+    pub row: usize,
+    /// Side.
+    pub side: BoundSide,
+}
+
+/// Result of [`IpmSolver::solve`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct IpmReport {
+    /// Outcome.
+    pub status: IpmStatus,
+    /// Newton steps taken.
+    pub iterations: usize,
+    /// Objective at the returned point.
+    pub objective: f64,
+    /// Primal residual (dynamics and inequality, infinity norm) at the returned point.
+    pub primal_residual: f64,
+    /// Stationarity residual (infinity norm) at the returned point.
+    pub dual_residual: f64,
+    /// Mean complementarity `s'lam / m` (0 without inequalities).
+    pub mu: f64,
+    /// Largest complementarity product `s_i lam_i` (the stopping test uses this one).
+    pub complementarity: f64,
+    /// For [`IpmStatus::PrimalInfeasible`]: the row with the largest normalised multiplier in
+    /// the certificate (or the row with `lb > ub`).
+    pub infeasible_row: Option<RowRef>,
+    /// For [`IpmStatus::NumericalFailure`]: the stage whose factorisation failed, if any.
+    pub failed_stage: Option<usize>,
+    /// Regularisations of the Riccati recursion over the solve.
+    pub regularizations: usize,
+}
+
+impl IpmReport {
+    fn empty() -> Self {
+        Self {
+            status: IpmStatus::MaxIterations,
+            iterations: 0,
+            objective: 0.0,
+            primal_residual: 0.0,
+            dual_residual: 0.0,
+            mu: 0.0,
+            complementarity: 0.0,
+            infeasible_row: None,
+            failed_stage: None,
+            regularizations: 0,
+        }
+    }
+}
+
+/// One finite side of a row as `g = sign * (a'z) - beta >= 0`.
+#[derive(Debug, Clone, Copy)]
+struct Ineq {
+    kind: RowKind,
+    row: usize,
+    /// State or input index for box rows.
+    var: usize,
+    sign: f64,
+    beta: f64,
+}
+
+/// Per-node storage (`nu = 0` at the terminal node).
+#[derive(Debug, Clone)]
+struct Node {
+    nu: usize,
+    // Barrier-modified Hessians and gradients.
+    Qt: DMatrix<f64>,
+    St: DMatrix<f64>,
+    Rt: DMatrix<f64>,
+    qt: DVector<f64>,
+    rt: DVector<f64>,
+    // Riccati.
+    K: DMatrix<f64>,
+    kff: DVector<f64>,
+    P: DMatrix<f64>,
+    p: DVector<f64>,
+    Quu: DMatrix<f64>,
+    Qux: DMatrix<f64>,
+    AtP: DMatrix<f64>,
+    BtP: DMatrix<f64>,
+    pb: DVector<f64>,
+    diag: DVector<f64>,
+    // Inequalities.
+    cz: DVector<f64>,
+    wrow: DVector<f64>,
+    nurow: DVector<f64>,
+    WC: DMatrix<f64>,
+    WD: DMatrix<f64>,
+    ineqs: Vec<Ineq>,
+    az: Vec<f64>,
+    s: Vec<f64>,
+    lam: Vec<f64>,
+    ds: Vec<f64>,
+    dlam: Vec<f64>,
+    ds_aff: Vec<f64>,
+    dlam_aff: Vec<f64>,
+    rc: Vec<f64>,
+    // Net multipliers per row (lower minus upper).
+    y_gen: DVector<f64>,
+    y_bx: DVector<f64>,
+    y_bu: DVector<f64>,
+    /// `g - s` per side.
+    rp: Vec<f64>,
+    /// Dynamics defect `A x + B u + b - x_{k+1}`.
+    defect: DVector<f64>,
+    /// Stationarity residuals in `x_k` (zero at `k = 0`) and `u_k`.
+    rdx: DVector<f64>,
+    rdu: DVector<f64>,
+    // Scratch.
+    rx: DVector<f64>,
+    ru: DVector<f64>,
+}
+
+impl Node {
+    fn new(nx: usize, nu: usize, nc: usize, nbx: usize, nbu: usize) -> Self {
+        let cap = 2 * (nc + nbx + nbu);
+        Self {
+            nu,
+            Qt: DMatrix::zeros(nx, nx),
+            St: DMatrix::zeros(nu, nx),
+            Rt: DMatrix::zeros(nu, nu),
+            qt: DVector::zeros(nx),
+            rt: DVector::zeros(nu),
+            K: DMatrix::zeros(nu, nx),
+            kff: DVector::zeros(nu),
+            P: DMatrix::zeros(nx, nx),
+            p: DVector::zeros(nx),
+            Quu: DMatrix::zeros(nu, nu),
+            Qux: DMatrix::zeros(nu, nx),
+            AtP: DMatrix::zeros(nx, nx),
+            BtP: DMatrix::zeros(nu, nx),
+            pb: DVector::zeros(nx),
+            diag: DVector::zeros(nu),
+            cz: DVector::zeros(nc),
+            wrow: DVector::zeros(nc),
+            nurow: DVector::zeros(nc),
+            WC: DMatrix::zeros(nc, nx),
+            WD: DMatrix::zeros(nc, nu),
+            ineqs: Vec::with_capacity(cap),
+            az: vec![0.0; cap],
+            s: vec![0.0; cap],
+            lam: vec![0.0; cap],
+            ds: vec![0.0; cap],
+            dlam: vec![0.0; cap],
+            ds_aff: vec![0.0; cap],
+            dlam_aff: vec![0.0; cap],
+            rc: vec![0.0; cap],
+            y_gen: DVector::zeros(nc),
+            y_bx: DVector::zeros(nbx),
+            y_bu: DVector::zeros(nbu),
+            rp: vec![0.0; cap],
+            defect: DVector::zeros(nx),
+            rdx: DVector::zeros(nx),
+            rdu: DVector::zeros(nu),
+            rx: DVector::zeros(nx),
+            ru: DVector::zeros(nu),
+        }
+    }
+
+    fn m(&self) -> usize {
+        self.ineqs.len()
+    }
+
+    /// Rebuilds the list of finite sides from the current bounds (within capacity).
+    fn build_ineqs(&mut self, ineq: &Inequalities) {
+        self.ineqs.clear();
+        for j in 0..ineq.lb.len() {
+            push_sides(
+                &mut self.ineqs,
+                RowKind::General,
+                j,
+                0,
+                ineq.lb[j],
+                ineq.ub[j],
+            );
+        }
+        let b = &ineq.state_bounds;
+        for i in 0..b.idx.len() {
+            push_sides(
+                &mut self.ineqs,
+                RowKind::StateBound,
+                i,
+                b.idx[i],
+                b.lb[i],
+                b.ub[i],
+            );
+        }
+        let b = &ineq.input_bounds;
+        for i in 0..b.idx.len() {
+            push_sides(
+                &mut self.ineqs,
+                RowKind::InputBound,
+                i,
+                b.idx[i],
+                b.lb[i],
+                b.ub[i],
+            );
+        }
+    }
+
+    /// `az_i = sign_i a_i'z` at `(x, u)`.
+    fn eval_az(&mut self, ineq: &Inequalities, x: &DVector<f64>, u: &DVector<f64>) {
+        if !self.cz.is_empty() {
+            gemv(
+                self.cz.as_mut_slice(),
+                1.0,
+                &ineq.C,
+                Op::N,
+                x.as_slice(),
+                0.0,
+            );
+            if self.nu > 0 {
+                gemv(
+                    self.cz.as_mut_slice(),
+                    1.0,
+                    &ineq.D,
+                    Op::N,
+                    u.as_slice(),
+                    1.0,
+                );
+            }
+        }
+        for (i, c) in self.ineqs.iter().enumerate() {
+            let v = match c.kind {
+                RowKind::General => self.cz[c.row],
+                RowKind::StateBound => x[c.var],
+                RowKind::InputBound => u[c.var],
+            };
+            self.az[i] = c.sign * v;
+        }
+    }
+
+    /// Barrier-modified Hessians from `lam / s`.
+    fn form_hessians(
+        &mut self,
+        ineq: &Inequalities,
+        Q: &DMatrix<f64>,
+        S: &DMatrix<f64>,
+        R: &DMatrix<f64>,
+    ) {
+        self.Qt.copy_from(Q);
+        self.St.copy_from(S);
+        self.Rt.copy_from(R);
+        self.wrow.fill(0.0);
+        for (i, c) in self.ineqs.iter().enumerate() {
+            let w = self.lam[i] / self.s[i];
+            match c.kind {
+                RowKind::General => self.wrow[c.row] += w,
+                RowKind::StateBound => self.Qt[(c.var, c.var)] += w,
+                RowKind::InputBound => self.Rt[(c.var, c.var)] += w,
+            }
+        }
+        let nc = self.wrow.len();
+        if nc > 0 {
+            for j in 0..ineq.C.ncols() {
+                for i in 0..nc {
+                    self.WC[(i, j)] = self.wrow[i] * ineq.C[(i, j)];
+                }
+            }
+            gemm(&mut self.Qt, 1.0, &ineq.C, Op::T, &self.WC, Op::N, 1.0);
+            if self.nu > 0 {
+                for j in 0..self.nu {
+                    for i in 0..nc {
+                        self.WD[(i, j)] = self.wrow[i] * ineq.D[(i, j)];
+                    }
+                }
+                gemm(&mut self.St, 1.0, &ineq.D, Op::T, &self.WC, Op::N, 1.0);
+                gemm(&mut self.Rt, 1.0, &ineq.D, Op::T, &self.WD, Op::N, 1.0);
+            }
+        }
+    }
+
+    /// Gradients of the Newton LQ problem for the complementarity right-hand side in `rc`:
+    /// the stationarity residual plus `G'((rc + lam rp) / s)`.
+    fn form_gradients(&mut self, ineq: &Inequalities) {
+        self.qt.copy_from(&self.rdx);
+        self.rt.copy_from(&self.rdu);
+        self.nurow.fill(0.0);
+        for (i, c) in self.ineqs.iter().enumerate() {
+            let v = c.sign * (self.rc[i] + self.lam[i] * self.rp[i]) / self.s[i];
+            match c.kind {
+                RowKind::General => self.nurow[c.row] += v,
+                RowKind::StateBound => self.qt[c.var] += v,
+                RowKind::InputBound => self.rt[c.var] += v,
+            }
+        }
+        if !self.nurow.is_empty() {
+            gemv(
+                self.qt.as_mut_slice(),
+                1.0,
+                &ineq.C,
+                Op::T,
+                self.nurow.as_slice(),
+                1.0,
+            );
+            if self.nu > 0 {
+                gemv(
+                    self.rt.as_mut_slice(),
+                    1.0,
+                    &ineq.D,
+                    Op::T,
+                    self.nurow.as_slice(),
+                    1.0,
+                );
+            }
+        }
+    }
+}
+
+fn push_sides(v: &mut Vec<Ineq>, kind: RowKind, row: usize, var: usize, lb: f64, ub: f64) {
+    if lb.is_finite() {
+        v.push(Ineq {
+            kind,
+            row,
+            var,
+            sign: 1.0,
+            beta: lb,
+        });
+    }
+    if ub.is_finite() {
+        v.push(Ineq {
+            kind,
+            row,
+            var,
+            sign: -1.0,
+            beta: -ub,
+        });
+    }
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m, x| f64::max(m, x.abs()))
+}
+
+/// Largest step in `(0, 1]` keeping `v + alpha dv >= (1 - tau) v`.
+fn max_step(v: &[f64], dv: &[f64], tau: f64) -> f64 {
+    let mut a: f64 = 1.0;
+    for (x, d) in v.iter().zip(dv) {
+        if *d < 0.0 {
+            a = a.min(-tau * x / d);
+        }
+    }
+    a
+}
+
+/// Riccati-based primal-dual interior-point solver for a [`ConstrainedLq`] of fixed structure.
+///
+/// # Examples
+/// ```
+/// use nalgebra::{DMatrix, DVector};
+/// use ocp_sqp::ipm::*;
+/// use ocp_sqp::{LqStage, LqTerminal};
+/// // x+ = x + u, |u| <= 0.5, cost x^2 + u^2 over 5 stages from x0 = 2.
+/// let mut lq = LqStage::zeros(1, 1);
+/// lq.A[(0, 0)] = 1.0; lq.B[(0, 0)] = 1.0; lq.Q[(0, 0)] = 1.0; lq.R[(0, 0)] = 1.0;
+/// let ineq = Inequalities::none(1, 1).with_input_bounds(BoxBounds::new(vec![0], &[-0.5], &[0.5]));
+/// let stage = ConstrainedLqStage::new(lq, ineq).unwrap();
+/// let mut term = LqTerminal::zeros(1);
+/// term.Q[(0, 0)] = 1.0;
+/// let terminal = ConstrainedLqTerminal::new(term, Inequalities::none(1, 0)).unwrap();
+/// let problem = ConstrainedLq::new(vec![stage; 5], terminal).unwrap();
+/// let mut solver = IpmSolver::new(&problem, IpmSettings::default()).unwrap();
+/// let report = solver.solve(&problem, &[2.0]).unwrap();
+/// assert_eq!(report.status, IpmStatus::Solved);
+/// assert!((solver.inputs()[0][0] + 0.5).abs() < 1e-6); // the bound is active
+/// ```
+#[derive(Debug, Clone)]
+pub struct IpmSolver {
+    settings: IpmSettings,
+    nx: usize,
+    nodes: Vec<Node>,
+    xs: Vec<DVector<f64>>,
+    us: Vec<DVector<f64>>,
+    pis: Vec<DVector<f64>>,
+    xp: Vec<DVector<f64>>,
+    up: Vec<DVector<f64>>,
+    pip: Vec<DVector<f64>>,
+    empty_s: DMatrix<f64>,
+    empty_r: DMatrix<f64>,
+    empty_v: DVector<f64>,
+    report: IpmReport,
+    regularizations: usize,
+    max_comp: f64,
+}
+
+impl IpmSolver {
+    /// Solver for problems of the structure of `problem` (horizon, `nx`, each stage's `nu_k`
+    /// and number of rows and box entries).
+    ///
+    /// # Errors
+    /// [`IpmError`] when the problem or the settings are invalid.
+    pub fn new(problem: &ConstrainedLq, settings: IpmSettings) -> Result<Self, IpmError> {
+        problem.check()?;
+        settings.check()?;
+        let nx = problem.nx();
+        let n = problem.horizon();
+        let mut nodes = Vec::with_capacity(n + 1);
+        for s in &problem.stages {
+            nodes.push(Node::new(
+                nx,
+                s.nu(),
+                s.ineq.rows(),
+                s.ineq.state_bounds.len(),
+                s.ineq.input_bounds.len(),
+            ));
+        }
+        let t = &problem.terminal.ineq;
+        nodes.push(Node::new(nx, 0, t.rows(), t.state_bounds.len(), 0));
+        let us: Vec<DVector<f64>> = problem
+            .stages
+            .iter()
+            .map(|s| DVector::zeros(s.nu()))
+            .collect();
+        Ok(Self {
+            settings,
+            nx,
+            nodes,
+            xs: vec![DVector::zeros(nx); n + 1],
+            us: us.clone(),
+            pis: vec![DVector::zeros(nx); n + 1],
+            xp: vec![DVector::zeros(nx); n + 1],
+            up: us,
+            pip: vec![DVector::zeros(nx); n + 1],
+            empty_s: DMatrix::zeros(0, nx),
+            empty_r: DMatrix::zeros(0, 0),
+            empty_v: DVector::zeros(0),
+            report: IpmReport::empty(),
+            regularizations: 0,
+            max_comp: 0.0,
+        })
+    }
+
+    /// Settings.
+    pub fn settings(&self) -> &IpmSettings {
+        &self.settings
+    }
+
+    /// Settings, to change between solves (checked at the next solve).
+    pub fn settings_mut(&mut self) -> &mut IpmSettings {
+        &mut self.settings
+    }
+
+    /// States `x_0..x_N` of the last solve.
+    pub fn states(&self) -> &[DVector<f64>] {
+        &self.xs
+    }
+
+    /// Inputs `u_0..u_{N-1}` of the last solve.
+    pub fn inputs(&self) -> &[DVector<f64>] {
+        &self.us
+    }
+
+    /// Multipliers of the dynamics (`pi_{k+1}` of `x_{k+1} = A x_k + B u_k + b`; the
+    /// Lagrangian is `f - y'(g) + sum pi_{k+1}'(A x_k + B u_k + b_k - x_{k+1})`).
+    pub fn costates(&self) -> &[DVector<f64>] {
+        &self.pis
+    }
+
+    /// Net multipliers of the general rows of node `k` (lower side minus upper side: positive
+    /// when the lower bound is active, negative for the upper one).
+    pub fn general_multipliers(&self, k: usize) -> &DVector<f64> {
+        &self.nodes[k].y_gen
+    }
+
+    /// Net multipliers of the state box bounds of node `k`.
+    pub fn state_bound_multipliers(&self, k: usize) -> &DVector<f64> {
+        &self.nodes[k].y_bx
+    }
+
+    /// Net multipliers of the input box bounds of node `k`.
+    pub fn input_bound_multipliers(&self, k: usize) -> &DVector<f64> {
+        &self.nodes[k].y_bu
+    }
+
+    /// Report of the last solve.
+    pub fn report(&self) -> &IpmReport {
+        &self.report
+    }
+
+    /// Primal guess for the next warm-started solve (`xs` with `N + 1` entries, `us` with `N`;
+    /// `xs[0]` is replaced by the initial state). The multipliers kept are those of the last
+    /// solve (or set through [`IpmSolver::multipliers_mut`]).
+    ///
+    /// # Errors
+    /// [`IpmError::BadVector`] on a length mismatch or a non-finite entry.
+    pub fn set_initial_guess(
+        &mut self,
+        xs: &[DVector<f64>],
+        us: &[DVector<f64>],
+    ) -> Result<(), IpmError> {
+        if xs.len() != self.xs.len() || us.len() != self.us.len() {
+            return Err(IpmError::BadVector("initial guess"));
+        }
+        for (a, b) in xs.iter().zip(&self.xs).chain(us.iter().zip(&self.us)) {
+            if a.len() != b.len() || a.iter().any(|v| !v.is_finite()) {
+                return Err(IpmError::BadVector("initial guess"));
+            }
+        }
+        for (a, b) in self.xs.iter_mut().zip(xs) {
+            a.copy_from(b);
+        }
+        for (a, b) in self.us.iter_mut().zip(us) {
+            a.copy_from(b);
+        }
+        Ok(())
+    }
+
+    /// Net multipliers of node `k` (general rows, state bounds, input bounds) to set a dual
+    /// guess for a warm start.
+    pub fn multipliers_mut(
+        &mut self,
+        k: usize,
+    ) -> (&mut DVector<f64>, &mut DVector<f64>, &mut DVector<f64>) {
+        let n = &mut self.nodes[k];
+        (&mut n.y_gen, &mut n.y_bx, &mut n.y_bu)
+    }
+
+    fn check_structure(&self, problem: &ConstrainedLq) -> Result<(), IpmError> {
+        if problem.horizon() + 1 != self.nodes.len() {
+            return Err(IpmError::StructureChanged("horizon"));
+        }
+        if problem.nx() != self.nx {
+            return Err(IpmError::StructureChanged("state dimension"));
+        }
+        for k in 0..=problem.horizon() {
+            let (nu, ineq) = self.data(problem, k);
+            let n = &self.nodes[k];
+            if nu != n.nu
+                || ineq.rows() != n.cz.len()
+                || ineq.state_bounds.len() != n.y_bx.len()
+                || ineq.input_bounds.len() != n.y_bu.len()
+            {
+                return Err(IpmError::StructureChanged("stage sizes"));
+            }
+        }
+        Ok(())
+    }
+
+    fn data<'a>(&self, problem: &'a ConstrainedLq, k: usize) -> (usize, &'a Inequalities) {
+        if k < problem.horizon() {
+            (problem.stages[k].nu(), &problem.stages[k].ineq)
+        } else {
+            (0, &problem.terminal.ineq)
+        }
+    }
+
+    /// Solves the problem from the initial state `x0`.
+    ///
+    /// Iteration failures (infeasibility, numerical trouble) come back as a status in the
+    /// report, with finite numbers only.
+    ///
+    /// # Errors
+    /// [`IpmError`] when the problem does not have the structure the solver was set up for,
+    /// holds non-finite data, or `x0` is bad.
+    pub fn solve(&mut self, problem: &ConstrainedLq, x0: &[f64]) -> Result<&IpmReport, IpmError> {
+        problem.check()?;
+        self.settings.check()?;
+        self.check_structure(problem)?;
+        if x0.len() != self.nx || x0.iter().any(|v| !v.is_finite()) {
+            return Err(IpmError::BadVector("x0"));
+        }
+        self.run(problem, x0);
+        Ok(&self.report)
+    }
+
+    fn run(&mut self, problem: &ConstrainedLq, x0: &[f64]) {
+        let n = problem.horizon();
+        let set = self.settings.clone();
+        self.report = IpmReport::empty();
+        self.regularizations = 0;
+        let mut m_total = 0usize;
+        // Scales of the relative tolerances.
+        let mut scale_p = inf_norm(x0);
+        let mut scale_d: f64 = 0.0;
+        for k in 0..=n {
+            let (_, ineq) = self.data(problem, k);
+            self.nodes[k].build_ineqs(ineq);
+            m_total += self.nodes[k].m();
+            for c in &self.nodes[k].ineqs {
+                scale_p = scale_p.max(c.beta.abs());
+            }
+            if k < n {
+                let l = &problem.stages[k].lq;
+                scale_p = scale_p.max(inf_norm(l.b.as_slice()));
+                scale_d = scale_d
+                    .max(inf_norm(l.q.as_slice()))
+                    .max(inf_norm(l.r.as_slice()));
+            } else {
+                scale_d = scale_d.max(inf_norm(problem.terminal.lq.q.as_slice()));
+            }
+        }
+        scale_p += 1.0;
+        scale_d += 1.0;
+        // An empty interval is infeasible before any iteration.
+        if let Some(row) = self.empty_interval(problem) {
+            self.report.status = IpmStatus::PrimalInfeasible;
+            self.report.infeasible_row = Some(row);
+            return;
+        }
+        self.initialize(problem, x0);
+
+        let mut status = IpmStatus::MaxIterations;
+        let mut iterations = 0;
+        loop {
+            let (rp, rd, mu) = self.residuals(problem, m_total);
+            self.report.primal_residual = rp;
+            self.report.dual_residual = rd;
+            self.report.mu = mu;
+            self.report.complementarity = self.max_comp;
+            if !(rp.is_finite() && rd.is_finite() && self.max_comp.is_finite()) {
+                status = IpmStatus::NumericalFailure;
+                break;
+            }
+            if rp <= set.tol_primal * scale_p
+                && rd <= set.tol_dual * scale_d
+                && self.max_comp <= set.tol_mu * scale_d
+            {
+                status = IpmStatus::Solved;
+                break;
+            }
+            if m_total > 0 {
+                if let Some(row) = self.infeasibility_certificate(problem, x0) {
+                    status = IpmStatus::PrimalInfeasible;
+                    self.report.infeasible_row = Some(row);
+                    break;
+                }
+            }
+            let zmax = self.primal_size();
+            if rp <= set.tol_primal * scale_p && zmax > 1e12 * scale_p.max(scale_d) {
+                status = IpmStatus::DualInfeasible;
+                break;
+            }
+            if iterations >= set.max_iterations {
+                break;
+            }
+            iterations += 1;
+            if let Err(stage) = self.newton_step(problem, mu, m_total) {
+                status = IpmStatus::NumericalFailure;
+                self.report.failed_stage = stage;
+                break;
+            }
+        }
+        self.report.status = status;
+        self.report.iterations = iterations;
+        self.report.regularizations = self.regularizations;
+        let f = problem.objective(&self.xs, &self.us);
+        self.report.objective = if f.is_finite() { f } else { f64::MAX };
+        if !self.report.primal_residual.is_finite() {
+            self.report.primal_residual = f64::MAX;
+        }
+        if !self.report.dual_residual.is_finite() {
+            self.report.dual_residual = f64::MAX;
+        }
+        if !self.report.mu.is_finite() {
+            self.report.mu = f64::MAX;
+        }
+        if !self.report.complementarity.is_finite() {
+            self.report.complementarity = f64::MAX;
+        }
+        // Net multipliers per row.
+        for node in self.nodes.iter_mut() {
+            node.y_gen.fill(0.0);
+            node.y_bx.fill(0.0);
+            node.y_bu.fill(0.0);
+            for (i, c) in node.ineqs.iter().enumerate() {
+                let v = c.sign * node.lam[i];
+                match c.kind {
+                    RowKind::General => node.y_gen[c.row] += v,
+                    RowKind::StateBound => node.y_bx[c.row] += v,
+                    RowKind::InputBound => node.y_bu[c.row] += v,
+                }
+            }
+        }
+    }
+
+    fn empty_interval(&self, problem: &ConstrainedLq) -> Option<RowRef> {
+        for k in 0..=problem.horizon() {
+            let (_, ineq) = self.data(problem, k);
+            for (kind, lb, ub) in [
+                (RowKind::General, &ineq.lb, &ineq.ub),
+                (
+                    RowKind::StateBound,
+                    &ineq.state_bounds.lb,
+                    &ineq.state_bounds.ub,
+                ),
+                (
+                    RowKind::InputBound,
+                    &ineq.input_bounds.lb,
+                    &ineq.input_bounds.ub,
+                ),
+            ] {
+                for i in 0..lb.len() {
+                    if lb[i] > ub[i] {
+                        return Some(RowRef {
+                            stage: k,
+                            kind,
+                            row: i,
+                            side: BoundSide::Lower,
+                        });
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    fn primal_size(&self) -> f64 {
+        let mut m: f64 = 0.0;
+        for v in self.xs.iter().chain(&self.us) {
+            m = m.max(inf_norm(v.as_slice()));
+        }
+        m
+    }
+
+    /// Cold start (zero trajectory, unit slacks and multipliers raised to the constraint
+    /// values) or warm start from the current iterate and net multipliers.
+    fn initialize(&mut self, problem: &ConstrainedLq, x0: &[f64]) {
+        let n = problem.horizon();
+        let warm = self.settings.warm_start;
+        let margin = self.settings.warm_start_margin;
+        if !warm {
+            for v in self.xs.iter_mut().chain(self.us.iter_mut()) {
+                v.fill(0.0);
+            }
+            for v in self.pis.iter_mut() {
+                v.fill(0.0);
+            }
+        }
+        self.xs[0].copy_from_slice(x0);
+        for k in 0..=n {
+            let (_, ineq) = self.data(problem, k);
+            let x = &self.xs[k];
+            let u = if k < n { &self.us[k] } else { &self.empty_v };
+            let node = &mut self.nodes[k];
+            node.eval_az(ineq, x, u);
+            for i in 0..node.m() {
+                let c = node.ineqs[i];
+                let g = node.az[i] - c.beta;
+                if warm {
+                    let y = match c.kind {
+                        RowKind::General => node.y_gen[c.row],
+                        RowKind::StateBound => node.y_bx[c.row],
+                        RowKind::InputBound => node.y_bu[c.row],
+                    };
+                    let y = if y.is_finite() { y } else { 0.0 };
+                    node.s[i] = g.max(margin);
+                    node.lam[i] = (c.sign * y).max(margin);
+                } else {
+                    node.s[i] = g.max(1.0);
+                    node.lam[i] = 1.0;
+                }
+            }
+        }
+    }
+
+    /// Primal residual, dual residual and mean complementarity at the current iterate.
+    fn residuals(&mut self, problem: &ConstrainedLq, m_total: usize) -> (f64, f64, f64) {
+        let n = problem.horizon();
+        self.max_comp = 0.0;
+        let mut rp: f64 = 0.0;
+        let mut rd: f64 = 0.0;
+        let mut comp = 0.0;
+        for k in 0..=n {
+            let (_, ineq) = self.data(problem, k);
+            let x = &self.xs[k];
+            let u = if k < n { &self.us[k] } else { &self.empty_v };
+            let node = &mut self.nodes[k];
+            node.eval_az(ineq, x, u);
+            for i in 0..node.m() {
+                node.rp[i] = node.az[i] - node.ineqs[i].beta - node.s[i];
+                rp = rp.max(node.rp[i].abs());
+                comp += node.s[i] * node.lam[i];
+                self.max_comp = self.max_comp.max(node.s[i] * node.lam[i]);
+            }
+            // Stationarity residuals, from G'lam.
+            self.gty_node(problem, k);
+            let node = &mut self.nodes[k];
+            node.rdu.copy_from(&node.ru);
+            node.rdx.copy_from(&node.rx);
+            if k == 0 {
+                // x_0 is fixed: its step is zero and its gradient irrelevant.
+                node.rdx.fill(0.0);
+            }
+            if k < n {
+                let l = &problem.stages[k].lq;
+                // ru = R u + S x + r - G_u'lam + B'pi_{k+1}
+                node.rdu.neg_mut();
+                gemv(
+                    node.rdu.as_mut_slice(),
+                    1.0,
+                    &l.R,
+                    Op::N,
+                    self.us[k].as_slice(),
+                    1.0,
+                );
+                gemv(
+                    node.rdu.as_mut_slice(),
+                    1.0,
+                    &l.S,
+                    Op::N,
+                    self.xs[k].as_slice(),
+                    1.0,
+                );
+                node.rdu += &l.r;
+                gemv(
+                    node.rdu.as_mut_slice(),
+                    1.0,
+                    &l.B,
+                    Op::T,
+                    self.pis[k + 1].as_slice(),
+                    1.0,
+                );
+                rd = rd.max(inf_norm(node.rdu.as_slice()));
+                // Dynamics defect A x + B u + b - x_{k+1}.
+                node.defect.copy_from(&l.b);
+                gemv(
+                    node.defect.as_mut_slice(),
+                    1.0,
+                    &l.A,
+                    Op::N,
+                    self.xs[k].as_slice(),
+                    1.0,
+                );
+                gemv(
+                    node.defect.as_mut_slice(),
+                    1.0,
+                    &l.B,
+                    Op::N,
+                    self.us[k].as_slice(),
+                    1.0,
+                );
+                node.defect -= &self.xs[k + 1];
+                rp = rp.max(inf_norm(node.defect.as_slice()));
+                if k > 0 {
+                    // rx = Q x + S'u + q - G_x'lam + A'pi_{k+1} - pi_k (x_0 is fixed)
+                    node.rdx.neg_mut();
+                    gemv(
+                        node.rdx.as_mut_slice(),
+                        1.0,
+                        &l.Q,
+                        Op::N,
+                        self.xs[k].as_slice(),
+                        1.0,
+                    );
+                    gemv(
+                        node.rdx.as_mut_slice(),
+                        1.0,
+                        &l.S,
+                        Op::T,
+                        self.us[k].as_slice(),
+                        1.0,
+                    );
+                    node.rdx += &l.q;
+                    gemv(
+                        node.rdx.as_mut_slice(),
+                        1.0,
+                        &l.A,
+                        Op::T,
+                        self.pis[k + 1].as_slice(),
+                        1.0,
+                    );
+                    node.rdx -= &self.pis[k];
+                    rd = rd.max(inf_norm(node.rdx.as_slice()));
+                }
+            } else {
+                let t = &problem.terminal.lq;
+                node.rdx.neg_mut();
+                gemv(
+                    node.rdx.as_mut_slice(),
+                    1.0,
+                    &t.Q,
+                    Op::N,
+                    self.xs[k].as_slice(),
+                    1.0,
+                );
+                node.rdx += &t.q;
+                node.rdx -= &self.pis[k];
+                rd = rd.max(inf_norm(node.rdx.as_slice()));
+            }
+        }
+        let mu = if m_total > 0 {
+            comp / m_total as f64
+        } else {
+            0.0
+        };
+        (rp, rd, mu)
+    }
+
+    /// `G_k' lam_k` into the node's `rx`, `ru`.
+    fn gty_node(&mut self, problem: &ConstrainedLq, k: usize) {
+        let (_, ineq) = self.data(problem, k);
+        let node = &mut self.nodes[k];
+        // Multipliers are read through a copy-free split of the node's fields.
+        let Node {
+            ineqs,
+            lam,
+            rx,
+            ru,
+            nurow,
+            nu,
+            ..
+        } = node;
+        rx.fill(0.0);
+        ru.fill(0.0);
+        nurow.fill(0.0);
+        for (i, c) in ineqs.iter().enumerate() {
+            let v = c.sign * lam[i];
+            match c.kind {
+                RowKind::General => nurow[c.row] += v,
+                RowKind::StateBound => rx[c.var] += v,
+                RowKind::InputBound => ru[c.var] += v,
+            }
+        }
+        if !nurow.is_empty() {
+            gemv(
+                rx.as_mut_slice(),
+                1.0,
+                &ineq.C,
+                Op::T,
+                nurow.as_slice(),
+                1.0,
+            );
+            if *nu > 0 {
+                gemv(
+                    ru.as_mut_slice(),
+                    1.0,
+                    &ineq.D,
+                    Op::T,
+                    nurow.as_slice(),
+                    1.0,
+                );
+            }
+        }
+    }
+
+    /// Farkas test on the normalised multipliers: `y = lam / t`, `pi / t` with
+    /// `t = max |lam|`, homogeneous stationarity `-G'y + E'pi ~ 0` and
+    /// `phi(0) = y'(g(z_0)) - pi'(dyn(z_0)) < 0` at `z_0 = (x0, 0, ..., 0)`: no feasible point
+    /// exists. Returns the row with the largest multiplier.
+    fn infeasibility_certificate(&mut self, problem: &ConstrainedLq, x0: &[f64]) -> Option<RowRef> {
+        let n = problem.horizon();
+        let mut t: f64 = 0.0;
+        let mut arg = None;
+        for (k, node) in self.nodes.iter().enumerate() {
+            for i in 0..node.m() {
+                if node.lam[i] > t {
+                    t = node.lam[i];
+                    arg = Some((k, i));
+                }
+            }
+        }
+        let (ka, ia) = arg?;
+        // Only meaningful once the multipliers have grown well beyond the data.
+        if !(t.is_finite() && t > 1e3) {
+            return None;
+        }
+        let inv = 1.0 / t;
+        let mut res: f64 = 0.0;
+        let mut phi = 0.0;
+        let mut pimax: f64 = 0.0;
+        for k in 0..=n {
+            self.gty_node(problem, k);
+            let node = &mut self.nodes[k];
+            for i in 0..node.m() {
+                phi -= node.lam[i] * inv * node.ineqs[i].beta;
+            }
+            if k == 0 {
+                // g at x0 with u = 0: the state part of stage 0's rows.
+                let ineq = &problem.stages[0].ineq;
+                for i in 0..node.m() {
+                    let c = node.ineqs[i];
+                    let v = match c.kind {
+                        RowKind::General => {
+                            let mut s = 0.0;
+                            for j in 0..self.nx {
+                                s += ineq.C[(c.row, j)] * x0[j];
+                            }
+                            s
+                        }
+                        RowKind::StateBound => x0[c.var],
+                        RowKind::InputBound => 0.0,
+                    };
+                    phi += node.lam[i] * inv * c.sign * v;
+                }
+            }
+            pimax = pimax.max(inf_norm(self.pis[k].as_slice()) * inv);
+            if k < n {
+                let l = &problem.stages[k].lq;
+                // u: -G_u'y + B'pi_{k+1}
+                node.ru.scale_mut(-inv);
+                gemv(
+                    node.ru.as_mut_slice(),
+                    inv,
+                    &l.B,
+                    Op::T,
+                    self.pis[k + 1].as_slice(),
+                    1.0,
+                );
+                res = res.max(inf_norm(node.ru.as_slice()));
+                if k > 0 {
+                    node.rx.scale_mut(-inv);
+                    gemv(
+                        node.rx.as_mut_slice(),
+                        inv,
+                        &l.A,
+                        Op::T,
+                        self.pis[k + 1].as_slice(),
+                        1.0,
+                    );
+                    node.rx.axpy(-inv, &self.pis[k], 1.0);
+                    res = res.max(inf_norm(node.rx.as_slice()));
+                } else {
+                    // - pi_1'(A_0 x0 + b_0)
+                    let mut s = 0.0;
+                    for i in 0..self.nx {
+                        let mut ax = l.b[i];
+                        for j in 0..self.nx {
+                            ax += l.A[(i, j)] * x0[j];
+                        }
+                        s += self.pis[1][i] * ax;
+                    }
+                    phi -= inv * s;
+                }
+                if k > 0 {
+                    phi -= inv * self.pis[k + 1].dot(&l.b);
+                }
+            } else {
+                node.rx.scale_mut(-inv);
+                node.rx.axpy(-inv, &self.pis[k], 1.0);
+                res = res.max(inf_norm(node.rx.as_slice()));
+            }
+        }
+        let tol = self.settings.tol_infeasible;
+        if res <= tol * (1.0 + pimax) && phi < -tol.sqrt() * (1.0 + pimax) && phi.is_finite() {
+            let c = self.nodes[ka].ineqs[ia];
+            Some(RowRef {
+                stage: ka,
+                kind: c.kind,
+                row: c.row,
+                side: if c.sign > 0.0 {
+                    BoundSide::Lower
+                } else {
+                    BoundSide::Upper
+                },
+            })
+        } else {
+            None
+        }
+    }
+
+    /// Backward factorisation of the barrier-modified LQ problem (`W = lam / s`).
+    fn factor(&mut self, problem: &ConstrainedLq) -> Result<(), Option<usize>> {
+        let n = problem.horizon();
+        {
+            let t = &problem.terminal;
+            let node = &mut self.nodes[n];
+            node.form_hessians(&t.ineq, &t.lq.Q, &self.empty_s, &self.empty_r);
+            node.P.copy_from(&node.Qt);
+            symmetrize(&mut node.P);
+        }
+        for k in (0..n).rev() {
+            let (head, tail) = self.nodes.split_at_mut(k + 1);
+            let P1 = &tail[0].P;
+            let w = &mut head[k];
+            let st = &problem.stages[k];
+            let s = &st.lq;
+            w.form_hessians(&st.ineq, &s.Q, &s.S, &s.R);
+            gemm(&mut w.AtP, 1.0, &s.A, Op::T, P1, Op::N, 0.0);
+            gemm(&mut w.BtP, 1.0, &s.B, Op::T, P1, Op::N, 0.0);
+            w.Quu.copy_from(&w.Rt);
+            gemm(&mut w.Quu, 1.0, &w.BtP, Op::N, &s.B, Op::N, 1.0);
+            w.Qux.copy_from(&w.St);
+            gemm(&mut w.Qux, 1.0, &w.BtP, Op::N, &s.A, Op::N, 1.0);
+            w.P.copy_from(&w.Qt);
+            gemm(&mut w.P, 1.0, &w.AtP, Op::N, &s.A, Op::N, 1.0);
+            symmetrize(&mut w.Quu);
+            let nu = w.nu;
+            let scale = (0..nu).map(|i| w.Quu[(i, i)].abs()).fold(1e-12, f64::max);
+            if !scale.is_finite() {
+                return Err(Some(k));
+            }
+            for i in 0..nu {
+                w.diag[i] = w.Quu[(i, i)];
+            }
+            let mut reg = 0.0;
+            let mut tries = 0;
+            while cholesky_in_place(&mut w.Quu).is_err() {
+                tries += 1;
+                // At most 1e-4 of the pivot scale: an input Hessian that needs more is not
+                // convex, and a Newton step with it would not be one.
+                if tries > 7 {
+                    return Err(Some(k));
+                }
+                self.regularizations += 1;
+                reg = if reg == 0.0 {
+                    1e-10 * scale
+                } else {
+                    reg * 10.0
+                };
+                for j in 0..nu {
+                    w.Quu[(j, j)] = w.diag[j] + reg;
+                    for i in (j + 1)..nu {
+                        w.Quu[(i, j)] = w.Quu[(j, i)];
+                    }
+                }
+            }
+            for j in 0..w.Qux.ncols() {
+                for i in 0..nu {
+                    w.K[(i, j)] = -w.Qux[(i, j)];
+                }
+                let col = &mut w.K.as_mut_slice()[j * nu..(j + 1) * nu];
+                cholesky_solve_in_place(&w.Quu, col);
+            }
+            gemm(&mut w.P, 1.0, &w.Qux, Op::T, &w.K, Op::N, 1.0);
+            symmetrize(&mut w.P);
+        }
+        Ok(())
+    }
+
+    /// Vector part of the recursion (gradients from `rc`), then the forward rollout of the
+    /// step into `xp`, `up`, `pip`, then the slack and multiplier steps into `ds`, `dlam`.
+    fn solve_newton(&mut self, problem: &ConstrainedLq) {
+        let n = problem.horizon();
+        {
+            let node = &mut self.nodes[n];
+            node.form_gradients(&problem.terminal.ineq);
+            node.p.copy_from(&node.qt);
+        }
+        for k in (0..n).rev() {
+            let (head, tail) = self.nodes.split_at_mut(k + 1);
+            let (P1, p1) = (&tail[0].P, &tail[0].p);
+            let w = &mut head[k];
+            let st = &problem.stages[k];
+            let s = &st.lq;
+            w.form_gradients(&st.ineq);
+            w.pb.copy_from(p1);
+            gemv(
+                w.pb.as_mut_slice(),
+                1.0,
+                P1,
+                Op::N,
+                w.defect.as_slice(),
+                1.0,
+            );
+            // k = -Quu^{-1}(rt + B'pb); p = qt + A'pb + Qux'k
+            w.kff.copy_from(&w.rt);
+            gemv(w.kff.as_mut_slice(), 1.0, &s.B, Op::T, w.pb.as_slice(), 1.0);
+            w.kff.neg_mut();
+            cholesky_solve_in_place(&w.Quu, w.kff.as_mut_slice());
+            w.p.copy_from(&w.qt);
+            gemv(w.p.as_mut_slice(), 1.0, &s.A, Op::T, w.pb.as_slice(), 1.0);
+            gemv(
+                w.p.as_mut_slice(),
+                1.0,
+                &w.Qux,
+                Op::T,
+                w.kff.as_slice(),
+                1.0,
+            );
+        }
+        self.xp[0].fill(0.0);
+        for k in 0..n {
+            let w = &self.nodes[k];
+            let s = &problem.stages[k].lq;
+            let (xk, xn) = self.xp.split_at_mut(k + 1);
+            let xk = &xk[k];
+            self.up[k].copy_from(&w.kff);
+            gemv(
+                self.up[k].as_mut_slice(),
+                1.0,
+                &w.K,
+                Op::N,
+                xk.as_slice(),
+                1.0,
+            );
+            self.pip[k].copy_from(&w.p);
+            gemv(
+                self.pip[k].as_mut_slice(),
+                1.0,
+                &w.P,
+                Op::N,
+                xk.as_slice(),
+                1.0,
+            );
+            let next = &mut xn[0];
+            next.copy_from(&w.defect);
+            gemv(next.as_mut_slice(), 1.0, &s.A, Op::N, xk.as_slice(), 1.0);
+            gemv(
+                next.as_mut_slice(),
+                1.0,
+                &s.B,
+                Op::N,
+                self.up[k].as_slice(),
+                1.0,
+            );
+        }
+        {
+            let w = &self.nodes[n];
+            self.pip[n].copy_from(&w.p);
+            gemv(
+                self.pip[n].as_mut_slice(),
+                1.0,
+                &w.P,
+                Op::N,
+                self.xp[n].as_slice(),
+                1.0,
+            );
+        }
+        // ds = a'dz + rp, dlam = -(rc + lam ds) / s. (az holds a'dz afterwards.)
+        for k in 0..=n {
+            let (_, ineq) = self.data(problem, k);
+            let x = &self.xp[k];
+            let u = if k < n { &self.up[k] } else { &self.empty_v };
+            let node = &mut self.nodes[k];
+            node.eval_az(ineq, x, u);
+            for i in 0..node.m() {
+                let ds = node.az[i] + node.rp[i];
+                node.ds[i] = ds;
+                node.dlam[i] = -(node.rc[i] + node.lam[i] * ds) / node.s[i];
+            }
+        }
+    }
+
+    /// One Mehrotra predictor-corrector step. `Err(stage)` on a failed factorisation.
+    fn newton_step(
+        &mut self,
+        problem: &ConstrainedLq,
+        mu: f64,
+        m_total: usize,
+    ) -> Result<(), Option<usize>> {
+        let n = problem.horizon();
+        // Fraction to the boundary, tending to 1 with mu (a fixed tau caps the convergence
+        // rate at 1 - tau per step).
+        let tau = f64::max(self.settings.fraction_to_boundary, 1.0 - mu).min(1.0 - 1e-10);
+        self.factor(problem)?;
+        // Predictor (affine scaling): rc = lam s.
+        for node in self.nodes.iter_mut() {
+            for i in 0..node.m() {
+                node.rc[i] = node.lam[i] * node.s[i];
+            }
+        }
+        self.solve_newton(problem);
+        if m_total > 0 {
+            let (mut ap, mut ad): (f64, f64) = (1.0, 1.0);
+            for node in &self.nodes {
+                let m = node.m();
+                ap = ap.min(max_step(&node.s[..m], &node.ds[..m], 1.0));
+                ad = ad.min(max_step(&node.lam[..m], &node.dlam[..m], 1.0));
+            }
+            let mut comp = 0.0;
+            for node in &self.nodes {
+                for i in 0..node.m() {
+                    comp += (node.s[i] + ap * node.ds[i]) * (node.lam[i] + ad * node.dlam[i]);
+                }
+            }
+            let mu_aff = comp / m_total as f64;
+            let sigma = if mu > 0.0 {
+                (mu_aff / mu).clamp(0.0, 1.0).powi(3)
+            } else {
+                0.0
+            };
+            // Corrector: rc = lam s + ds_aff dlam_aff - sigma mu, same factorisation.
+            for node in self.nodes.iter_mut() {
+                for i in 0..node.m() {
+                    node.ds_aff[i] = node.ds[i];
+                    node.dlam_aff[i] = node.dlam[i];
+                    node.rc[i] =
+                        node.lam[i] * node.s[i] + node.ds_aff[i] * node.dlam_aff[i] - sigma * mu;
+                }
+            }
+            self.solve_newton(problem);
+        }
+        // Step lengths (separate primal and dual), fraction to the boundary.
+        let (mut ap, mut ad): (f64, f64) = (1.0, 1.0);
+        for node in &self.nodes {
+            let m = node.m();
+            ap = ap.min(max_step(&node.s[..m], &node.ds[..m], tau));
+            ad = ad.min(max_step(&node.lam[..m], &node.dlam[..m], tau));
+        }
+        for k in 0..=n {
+            self.xs[k].axpy(ap, &self.xp[k], 1.0);
+            self.pis[k].axpy(ad, &self.pip[k], 1.0);
+            if k < n {
+                self.us[k].axpy(ap, &self.up[k], 1.0);
+            }
+            let node = &mut self.nodes[k];
+            for i in 0..node.m() {
+                node.s[i] += ap * node.ds[i];
+                node.lam[i] += ad * node.dlam[i];
+            }
+        }
+        Ok(())
+    }
+}
