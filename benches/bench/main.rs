@@ -55,6 +55,63 @@ fn riccati(c: &mut Criterion) {
     group.finish();
 }
 
+/// `ocp/constrained_lq/{10,50,200}`: a cold interior-point solve of the seeded constrained LQ
+/// problem of `stack_benches::constrained_lq` (12 states, 4 boxed inputs, 3 general rows a
+/// stage); `ocp/constrained_lq_riccati/{10,50,200}`: the plain Riccati pass on the same
+/// problem without inequalities, for reference.
+fn constrained_lq(c: &mut Criterion) {
+    use ocp_sqp::ipm::{IpmSettings, IpmSolver, IpmStatus};
+    use stack_benches::constrained_lq::{problem, NU, NX};
+    let sizes = [10usize, 50, 200];
+    let mut group = c.benchmark_group("ocp/constrained_lq");
+    for n in sizes {
+        let (p, x0) = problem(n);
+        let mut solver = IpmSolver::new(&p, IpmSettings::default()).unwrap();
+        let report = solver.solve(&p, &x0).unwrap().clone();
+        assert_eq!(report.status, IpmStatus::Solved, "{report:?}");
+        let active: usize = (0..n)
+            .map(|k| {
+                solver
+                    .input_bound_multipliers(k)
+                    .iter()
+                    .filter(|y| y.abs() > 1e-6)
+                    .count()
+                    + solver
+                        .general_multipliers(k)
+                        .iter()
+                        .filter(|y| y.abs() > 1e-6)
+                        .count()
+            })
+            .sum();
+        eprintln!(
+            "ocp/constrained_lq/{n}: {} iterations a solve, {active} active rows",
+            report.iterations
+        );
+        group.bench_function(BenchmarkId::from_parameter(n), |b| {
+            b.iter(|| black_box(solver.solve(black_box(&p), &x0).unwrap().iterations))
+        });
+    }
+    group.finish();
+    let mut group = c.benchmark_group("ocp/constrained_lq_riccati");
+    for n in sizes {
+        let (p, x0) = problem(n);
+        let stages: Vec<LqStage> = p.stages.iter().map(|s| s.lq.clone()).collect();
+        let mut ric = Riccati::new(NX, NU, n);
+        let mut dx = vec![DVector::zeros(NX); n + 1];
+        dx[0] = DVector::from_row_slice(&x0);
+        let mut du = vec![DVector::zeros(NU); n];
+        let mut lam = vec![DVector::zeros(NX); n + 1];
+        group.bench_function(BenchmarkId::from_parameter(n), |b| {
+            b.iter(|| {
+                ric.backward(black_box(&stages), &p.terminal.lq).unwrap();
+                ric.forward(&stages, &mut dx, &mut du, &mut lam);
+                black_box(&du);
+            })
+        });
+    }
+    group.finish();
+}
+
 /// One warm-started SQP iteration from a converged solution (`max_iterations = 1`).
 fn warm_iteration(c: &mut Criterion, id: &str, mut solver: SqpSolver, x0: &[f64]) {
     solver.settings_mut().max_iterations = 300;
@@ -112,5 +169,11 @@ fn b1_size_iteration(c: &mut Criterion) {
 
 mod planner;
 
-criterion_group!(benches, riccati, cartpole_iteration, b1_size_iteration);
+criterion_group!(
+    benches,
+    riccati,
+    constrained_lq,
+    cartpole_iteration,
+    b1_size_iteration
+);
 criterion_main!(benches, planner::benches);
