@@ -437,8 +437,8 @@ pub struct IpmSettings {
     /// Tolerance on the stationarity residual (infinity norm), relative to `1 + ` the largest
     /// gradient entry.
     pub tol_dual: f64,
-    /// Tolerance on the largest complementarity product `s_i lam_i`, relative like
-    /// `tol_dual`.
+    /// Tolerance on the largest complementarity product `s_i lam_i`, relative to `1 + ` the
+    /// largest gradient entry.
     pub tol_mu: f64,
     /// Tolerance of the infeasibility certificate (normalised multipliers).
     pub tol_infeasible: f64,
@@ -501,6 +501,9 @@ pub enum IpmStatus {
     DualInfeasible,
     /// A factorisation failed beyond regularisation, or a non-finite number appeared.
     NumericalFailure,
+    /// The factorisation failed at an iterate whose residuals were all within 100 times the
+    /// tolerances: the returned point is that iterate.
+    AlmostSolved,
 }
 
 /// Kind of an inequality row.
@@ -578,6 +581,9 @@ impl IpmReport {
         }
     }
 }
+
+/// [`IpmStatus::AlmostSolved`] accepts residuals up to this factor above the tolerances.
+const ALMOST_FACTOR: f64 = 100.0;
 
 /// One finite side of a row as `g = sign * (a'z) - beta >= 0`.
 #[derive(Debug, Clone, Copy)]
@@ -912,6 +918,7 @@ pub struct IpmSolver {
     report: IpmReport,
     regularizations: usize,
     max_comp: f64,
+    mu_floor: f64,
 }
 
 impl IpmSolver {
@@ -958,6 +965,7 @@ impl IpmSolver {
             report: IpmReport::empty(),
             regularizations: 0,
             max_comp: 0.0,
+            mu_floor: 0.0,
         })
     }
 
@@ -1122,6 +1130,7 @@ impl IpmSolver {
         }
         scale_p += 1.0;
         scale_d += 1.0;
+        self.mu_floor = 0.1 * set.tol_mu * scale_d;
         // An empty interval is infeasible before any iteration.
         if let Some(row) = self.empty_interval(problem) {
             self.report.status = IpmStatus::PrimalInfeasible;
@@ -1132,6 +1141,7 @@ impl IpmSolver {
 
         let mut status = IpmStatus::MaxIterations;
         let mut iterations = 0;
+        let mut almost;
         loop {
             let (rp, rd, mu) = self.residuals(problem, m_total);
             self.report.primal_residual = rp;
@@ -1149,6 +1159,9 @@ impl IpmSolver {
                 status = IpmStatus::Solved;
                 break;
             }
+            almost = rp <= ALMOST_FACTOR * set.tol_primal * scale_p
+                && rd <= ALMOST_FACTOR * set.tol_dual * scale_d
+                && self.max_comp <= ALMOST_FACTOR * set.tol_mu * scale_d;
             if m_total > 0 {
                 if let Some(row) = self.infeasibility_certificate(problem, x0) {
                     status = IpmStatus::PrimalInfeasible;
@@ -1166,7 +1179,12 @@ impl IpmSolver {
             }
             iterations += 1;
             if let Err(stage) = self.newton_step(problem, mu, m_total) {
-                status = IpmStatus::NumericalFailure;
+                // The iterate is unchanged: if it is nearly optimal, say so.
+                status = if almost {
+                    IpmStatus::AlmostSolved
+                } else {
+                    IpmStatus::NumericalFailure
+                };
                 self.report.failed_stage = stage;
                 break;
             }
@@ -1298,7 +1316,17 @@ impl IpmSolver {
             let node = &mut self.nodes[k];
             node.eval_az(ineq, x, u);
             for i in 0..node.m() {
-                node.rp[i] = node.az[i] - node.ineqs[i].beta - node.s[i];
+                let g = node.az[i] - node.ineqs[i].beta;
+                let r = g - node.s[i];
+                // Slack reset: once g - s is down to a small fraction of s (or to round-off),
+                // s = g. Otherwise the round-off left in g - s enters the Newton gradients as
+                // lam (g - s) / s, which grows without bound as s -> 0 and stalled the
+                // stationarity residual near 1e-8.
+                let roundoff = 1e-14 * (1.0 + node.ineqs[i].beta.abs() + node.az[i].abs());
+                if g > 0.0 && (r.abs() <= 1e-3 * node.s[i] || r.abs() <= roundoff) {
+                    node.s[i] = g;
+                }
+                node.rp[i] = g - node.s[i];
                 rp = rp.max(node.rp[i].abs());
                 comp += node.s[i] * node.lam[i];
                 self.max_comp = self.max_comp.max(node.s[i] * node.lam[i]);
@@ -1790,24 +1818,33 @@ impl IpmSolver {
             } else {
                 0.0
             };
-            // Corrector: rc = lam s + ds_aff dlam_aff - sigma mu, same factorisation.
+            // Corrector: rc = lam s + ds_aff dlam_aff - sigma mu, same factorisation. The
+            // centring target stays above a tenth of the complementarity tolerance: driving
+            // s lam to round-off before the stationarity residual has converged makes lam / s
+            // so large that the next steps lose the dual (measured: the residual rose from
+            // 3e-9 to 1e-1 once s lam reached 1e-15).
+            let target = (sigma * mu).max(self.mu_floor);
             for node in self.nodes.iter_mut() {
                 for i in 0..node.m() {
                     node.ds_aff[i] = node.ds[i];
                     node.dlam_aff[i] = node.dlam[i];
                     node.rc[i] =
-                        node.lam[i] * node.s[i] + node.ds_aff[i] * node.dlam_aff[i] - sigma * mu;
+                        node.lam[i] * node.s[i] + node.ds_aff[i] * node.dlam_aff[i] - target;
                 }
             }
             self.solve_newton(problem);
         }
-        // Step lengths (separate primal and dual), fraction to the boundary.
-        let (mut ap, mut ad): (f64, f64) = (1.0, 1.0);
+        // One step length for primal and dual (fraction to the boundary). Separate lengths
+        // were measured: the stationarity residual then picks up (a_p - a_d) H dz and rose
+        // near convergence on the 200-stage benchmark problem until the factorisation failed;
+        // with one length it shrinks by (1 - a) every step.
+        let mut alpha: f64 = 1.0;
         for node in &self.nodes {
             let m = node.m();
-            ap = ap.min(max_step(&node.s[..m], &node.ds[..m], tau));
-            ad = ad.min(max_step(&node.lam[..m], &node.dlam[..m], tau));
+            alpha = alpha.min(max_step(&node.s[..m], &node.ds[..m], tau));
+            alpha = alpha.min(max_step(&node.lam[..m], &node.dlam[..m], tau));
         }
+        let (ap, ad) = (alpha, alpha);
         for k in 0..=n {
             self.xs[k].axpy(ap, &self.xp[k], 1.0);
             self.pis[k].axpy(ad, &self.pip[k], 1.0);

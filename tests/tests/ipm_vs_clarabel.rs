@@ -4,11 +4,14 @@
 //! of an inequality is one nonnegative-cone row.
 //!
 //! Tolerances: Clarabel runs with its gap and feasibility tolerances at 1e-10 (tighter than
-//! the 1e-8 defaults of both solvers) so that it is the reference; the IPM runs with its
-//! defaults (1e-8 relative). The objectives must agree to 1e-7 relative, the primal solutions
-//! to 1e-6 (infinity norm; the problems are strongly convex with stage Hessians >= 0.1 I and
-//! O(1) data, so a 1e-8 residual moves the solution by well under that), and the active sets
-//! (rows whose slack is below 1e-6 in a solver) must be identical. The random problems are
+//! the 1e-8 defaults of both solvers) so that it is the reference. The IPM runs twice: with its
+//! defaults (1e-8 relative residuals), whose objective must agree to 1e-7 relative (the
+//! objective error is second order in the solution error); and with its tolerances at 1e-10
+//! like Clarabel, whose objective must agree to 1e-9 relative, whose primal solution must agree
+//! to 1e-6 (infinity norm), and whose active set (rows with a slack below 1e-6) must be
+//! identical. The solution is compared at 1e-10 because at the default 1e-8 the residual left
+//! is amplified by the inverse reduced Hessian along the horizon: a stationarity residual of
+//! 2.8e-8 (inside the default test) moved the solution by 1.0e-6 on seed 2. The random problems are
 //! strictly complementary with probability one; rows with a slack between 1e-6 and 1e-4 in
 //! either solver would make the active-set comparison ill-posed, and the test fails if it
 //! meets one rather than skipping it.
@@ -327,15 +330,37 @@ fn ipm_matches_clarabel_on_random_constrained_lq_problems() {
     ] {
         let mut rng = StdRng::seed_from_u64(seed);
         let (p, x0) = random_problem(&mut rng, nx, nu, n, nc);
+        // Default tolerances: the objective.
         let mut ipm = IpmSolver::new(&p, IpmSettings::default()).unwrap();
+        let default_report = ipm.solve(&p, &x0).unwrap().clone();
+        assert_eq!(
+            default_report.status,
+            IpmStatus::Solved,
+            "seed {seed}: {default_report:?}"
+        );
+        // Tolerances of the reference: objective, solution and active set.
+        let tight = IpmSettings {
+            tol_primal: 1e-10,
+            tol_dual: 1e-10,
+            tol_mu: 1e-10,
+            ..IpmSettings::default()
+        };
+        let mut ipm = IpmSolver::new(&p, tight).unwrap();
         let report = ipm.solve(&p, &x0).unwrap().clone();
         assert_eq!(report.status, IpmStatus::Solved, "seed {seed}: {report:?}");
         let (qp, lay) = build_qp(&p, &x0);
         let cl = solve_clarabel(&qp);
 
-        let rel = (report.objective - cl.objective).abs() / (1.0 + cl.objective.abs());
+        let rel = (default_report.objective - cl.objective).abs() / (1.0 + cl.objective.abs());
         assert!(
             rel < 1e-7,
+            "seed {seed}: objective {} (IPM, default tolerances) vs {} (Clarabel)",
+            default_report.objective,
+            cl.objective
+        );
+        let rel = (report.objective - cl.objective).abs() / (1.0 + cl.objective.abs());
+        assert!(
+            rel < 1e-9,
             "seed {seed}: objective {} (IPM) vs {} (Clarabel)",
             report.objective,
             cl.objective
@@ -384,8 +409,9 @@ fn ipm_matches_clarabel_on_random_constrained_lq_problems() {
         total_active += active;
         cases += 1;
         eprintln!(
-            "seed {seed}: N {n}, {} rows, {active} active, IPM {} iterations, objective {:.6}, deviation {dev:.1e}",
+            "seed {seed}: N {n}, {} rows, {active} active, IPM {} iterations ({} at 1e-10), objective {:.6}, deviation {dev:.1e}",
             qp.ineq.len(),
+            default_report.iterations,
             report.iterations,
             report.objective
         );
