@@ -15,7 +15,8 @@ use crate::soft_constraint::SoftConstraint;
 /// An optimal-control problem
 ///
 /// `min S(x_N, t_N) + sum_k dt [ l(x_k, u_k, t_k) + sum_j P_j(h_j(x_k, u_k, t_k)) ]`
-/// subject to `x_{k+1} = F(x_k, u_k, t_k)` and `x_0` given, without its horizon (that is the
+/// subject to `x_{k+1} = F(x_k, u_k, t_k)`, `x_0` given, and the hard constraints
+/// `g(x_k, u_k, t_k) >= 0`, `g_N(x_N, t_N) >= 0` if any, without its horizon (that is the
 /// solver's setting).
 ///
 /// Terms are held by name in [`TermSet`]s, so a user can switch one off (or reweight it)
@@ -32,6 +33,12 @@ pub struct OcpProblem {
     pub stage_constraints: TermSet<SoftConstraint>,
     /// Penalised terminal constraints (evaluated with an empty `u`).
     pub terminal_constraints: TermSet<SoftConstraint>,
+    /// Hard stage constraints `h(x_k, u_k, t_k) >= 0` at every stage node: the solver keeps
+    /// them satisfied (to its tolerance) instead of penalising them. Switch them by name with
+    /// [`TermSet::set_active`]; their weight is not used.
+    pub hard_constraints: TermSet<dyn Constraint>,
+    /// Hard terminal constraints `h(x_N, t_N) >= 0` (evaluated with an empty `u`).
+    pub terminal_hard_constraints: TermSet<dyn Constraint>,
     /// Reference seen by every term through [`crate::StageContext`].
     pub reference: ReferenceTrajectory,
     /// Parameters seen by every term through [`crate::StageContext::params`]; change them
@@ -55,6 +62,8 @@ impl OcpProblem {
             terminal_costs: TermSet::new(),
             stage_constraints: TermSet::new(),
             terminal_constraints: TermSet::new(),
+            hard_constraints: TermSet::new(),
+            terminal_hard_constraints: TermSet::new(),
             reference: ReferenceTrajectory::new(nx, nu, vec![], vec![], vec![])
                 .expect("empty reference is valid"),
             parameters: Vec::new(),
@@ -142,6 +151,48 @@ impl OcpProblem {
         Ok(self)
     }
 
+    /// Adds a hard stage constraint `h(x, u, t) >= 0` (possibly nonlinear), kept satisfied at
+    /// every stage node by solvers that support hard constraints (ocp-sqp solves its QP
+    /// subproblems with an interior-point method when any exists).
+    ///
+    /// # Errors
+    /// Duplicate name, or dimensions that differ from the dynamics'.
+    pub fn add_hard_constraint(
+        &mut self,
+        name: &str,
+        constraint: impl Constraint + 'static,
+    ) -> Result<&mut Self, OcpError> {
+        check_dims(
+            name,
+            self.nx(),
+            self.nu(),
+            constraint.nx(),
+            Some(constraint.nu()),
+        )?;
+        self.hard_constraints.add(name, Box::new(constraint))?;
+        Ok(self)
+    }
+
+    /// Adds a hard terminal constraint `h(x_N, t) >= 0`.
+    ///
+    /// # Errors
+    /// Duplicate name, or a state dimension that differs from the dynamics'.
+    pub fn add_terminal_hard_constraint(
+        &mut self,
+        name: &str,
+        constraint: impl Constraint + 'static,
+    ) -> Result<&mut Self, OcpError> {
+        check_dims(name, self.nx(), self.nu(), constraint.nx(), None)?;
+        self.terminal_hard_constraints
+            .add(name, Box::new(constraint))?;
+        Ok(self)
+    }
+
+    /// Whether the problem has any hard constraint term (active or not).
+    pub fn has_hard_constraints(&self) -> bool {
+        !self.hard_constraints.is_empty() || !self.terminal_hard_constraints.is_empty()
+    }
+
     /// Checks every term's dimensions against the dynamics and the reference's.
     ///
     /// # Errors
@@ -160,6 +211,12 @@ impl OcpProblem {
         }
         for t in &self.terminal_constraints {
             check_dims(t.name(), nx, nu, t.term().constraint().nx(), None)?;
+        }
+        for t in &self.hard_constraints {
+            check_dims(t.name(), nx, nu, t.term().nx(), Some(t.term().nu()))?;
+        }
+        for t in &self.terminal_hard_constraints {
+            check_dims(t.name(), nx, nu, t.term().nx(), None)?;
         }
         if self.reference.nx() != nx {
             return Err(OcpError::DimensionMismatch {
@@ -186,12 +243,18 @@ impl OcpProblem {
         Ok(())
     }
 
-    /// Largest number of values of any soft constraint.
+    /// Largest number of values of any soft or hard constraint.
     pub fn max_nh(&self) -> usize {
         self.stage_constraints
             .iter()
             .chain(self.terminal_constraints.iter())
             .map(|t| t.term().nh())
+            .chain(
+                self.hard_constraints
+                    .iter()
+                    .chain(self.terminal_hard_constraints.iter())
+                    .map(|t| t.term().nh()),
+            )
             .max()
             .unwrap_or(0)
     }

@@ -19,6 +19,7 @@
 // stage functions take the node data they work on explicitly.
 #![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
+mod hard;
 pub mod ipm;
 mod linearize;
 pub mod linesearch;

@@ -14,7 +14,9 @@
 //! of iterations under the merit function.
 //!
 //! Merit `M(alpha) = Phi(alpha) + mu sum_k |F(x_k, u_k) - x_{k+1}|_1`, an exact penalty
-//! function of the multiple-shooting NLP. Along the LQ step the defects' directional
+//! function of the multiple-shooting NLP (with hard constraints, `mu sum max(0, -h)` is added
+//! and counts as infeasibility in the filter too; their linearisation holds along the QP step,
+//! so their share of the directional derivative is `-mu sum max(0, -h)` as for the defects). Along the LQ step the defects' directional
 //! derivative is `-sum_k |b_k|_1` (the step satisfies the linearised dynamics), so the merit's
 //! directional derivative is `D = grad Phi' d - mu sum_k |b_k|_1`, negative once
 //! `mu >= |lambda|_inf` for a convex subproblem. A step is taken when
@@ -22,18 +24,32 @@
 //! accepted step decreases `M`, iterates cannot cycle (OCS2's memory-less "cost or defect
 //! decreased" acceptance can).
 
-/// Merit value of a trajectory: `objective + mu * defect_l1`.
+/// Merit value of a trajectory: `objective + mu * (defect_l1 + hard_l1)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct MeritPoint {
     pub objective: f64,
     pub penalty: f64,
     pub defect_l1: f64,
     pub defect_inf: f64,
+    /// `sum max(0, -h)` over the hard constraints (0 without any).
+    pub hard_l1: f64,
+    /// `max max(0, -h)` over the hard constraints.
+    pub hard_inf: f64,
 }
 
 impl MeritPoint {
+    /// The infeasibility measure of the merit function and the filter.
+    pub fn infeasibility(&self) -> f64 {
+        self.defect_l1 + self.hard_l1
+    }
+
     pub fn merit(&self, mu: f64) -> f64 {
-        self.objective + mu * self.defect_l1
+        self.objective + mu * self.infeasibility()
+    }
+
+    /// Defects and hard-constraint violations below `tol`.
+    pub fn feasible(&self, tol: f64) -> bool {
+        self.defect_inf <= tol && self.hard_inf <= tol
     }
 }
 
@@ -109,8 +125,8 @@ impl Filter {
         slope: f64,
         armijo: f64,
     ) -> bool {
-        let (theta0, phi0) = (current.defect_l1, current.objective);
-        let (theta, phi) = (trial.defect_l1, trial.objective);
+        let (theta0, phi0) = (current.infeasibility(), current.objective);
+        let (theta, phi) = (trial.infeasibility(), trial.objective);
         if !(theta.is_finite() && phi.is_finite())
             || theta > self.theta_max
             || self.dominated(theta, phi)

@@ -23,7 +23,8 @@ pub enum SqpStatus {
 pub struct Failure {
     /// Node index (`N` for the terminal node).
     pub node: usize,
-    /// What failed ("dynamics", "cost", "soft constraint", "riccati", ...).
+    /// What failed ("dynamics", "cost", "soft constraint", "riccati", "hard constraint",
+    /// "hard constraints infeasible (QP)", "interior point", ...).
     pub what: &'static str,
 }
 
@@ -88,10 +89,22 @@ pub struct SqpReport {
     pub constraints: Vec<ConstraintReport>,
     /// Worst value of every terminal soft constraint.
     pub terminal_constraints: Vec<ConstraintReport>,
+    /// Worst value of every hard stage constraint (its min `h` over the nodes, and where).
+    pub hard_constraints: Vec<ConstraintReport>,
+    /// Worst value of every hard terminal constraint.
+    pub terminal_hard_constraints: Vec<ConstraintReport>,
+    /// Largest hard-constraint violation `max(0, -h)` over the active hard terms (0 without
+    /// any).
+    pub hard_violation: f64,
 }
 
 impl SqpReport {
-    pub(crate) fn new(stage_names: Vec<String>, terminal_names: Vec<String>) -> Self {
+    pub(crate) fn new(
+        stage_names: Vec<String>,
+        terminal_names: Vec<String>,
+        hard_names: Vec<String>,
+        terminal_hard_names: Vec<String>,
+    ) -> Self {
         let make = |names: Vec<String>| {
             names
                 .into_iter()
@@ -119,6 +132,9 @@ impl SqpReport {
             timings: SqpTimings::default(),
             constraints: make(stage_names),
             terminal_constraints: make(terminal_names),
+            hard_constraints: make(hard_names),
+            terminal_hard_constraints: make(terminal_hard_names),
+            hard_violation: 0.0,
         }
     }
 

@@ -1,5 +1,6 @@
 //! The multiple-shooting SQP solver.
 
+use crate::hard::HardConstraints;
 use crate::linearize::{
     add_curvature_and_project, evaluate_stage, evaluate_terminal, linearize_stage,
     linearize_terminal, NodeInput,
@@ -104,6 +105,8 @@ pub struct SqpSolver {
     report: SqpReport,
     filter: Filter,
     t0: f64,
+    /// Hard constraints and the interior-point QP solver; `None` keeps the Riccati-only path.
+    hard: Option<HardConstraints>,
 }
 
 fn run_stages<F>(pool: Option<&rayon::ThreadPool>, nodes: &mut [NodeEval], lq: &mut [LqStage], f: F)
@@ -133,6 +136,8 @@ fn sum_values(nodes: &[NodeEval], terminal: &NodeValues) -> (MeritPoint, Option<
         penalty: terminal.penalty,
         defect_l1: 0.0,
         defect_inf: 0.0,
+        hard_l1: 0.0,
+        hard_inf: 0.0,
     };
     let mut failure = None;
     for (k, n) in nodes.iter().enumerate() {
@@ -216,10 +221,16 @@ impl SqpSolver {
         let names = |set: &ocp_core::TermSet<ocp_core::SoftConstraint>| {
             set.iter().map(|t| t.name().to_string()).collect::<Vec<_>>()
         };
+        let hard_names = |set: &ocp_core::TermSet<dyn ocp_core::Constraint>| {
+            set.iter().map(|t| t.name().to_string()).collect::<Vec<_>>()
+        };
         let report = SqpReport::new(
             names(&problem.stage_constraints),
             names(&problem.terminal_constraints),
+            hard_names(&problem.hard_constraints),
+            hard_names(&problem.terminal_hard_constraints),
         );
+        let hard = HardConstraints::new(&problem, n);
         let node = NodeEval::new(&problem, false);
         Ok(Self {
             structure: Structure::of(&problem),
@@ -243,6 +254,7 @@ impl SqpSolver {
             settings,
             problem,
             t0: 0.0,
+            hard,
         })
     }
 
@@ -459,17 +471,66 @@ impl SqpSolver {
                 values_current = false;
                 break;
             }
+            let (mut point, mut kkt) = (point, kkt);
+            if let Some(hard) = self.hard.as_mut() {
+                match hard.evaluate(
+                    &self.problem,
+                    &mut self.nodes,
+                    &mut self.terminal,
+                    &self.xs,
+                    &self.us,
+                    self.t0,
+                    s.dt,
+                    true,
+                ) {
+                    Ok(v) => {
+                        point.hard_l1 = v.l1;
+                        point.hard_inf = v.inf;
+                    }
+                    Err(f) => {
+                        self.report.status = SqpStatus::NumericalFailure;
+                        self.report.failure = Some(f);
+                        values_current = false;
+                        break;
+                    }
+                }
+                // The KKT residual with the hard constraints' multipliers (of the last QP).
+                kkt = hard.kkt(&self.lq, &self.lq_terminal, &mut self.adjoint);
+            }
             values_current = true;
             current = Some(point);
             self.report.kkt_residual = kkt;
             self.report.projected_eigenvalues = projected;
-            if kkt <= s.tol_kkt && point.defect_inf <= s.tol_defect {
+            if kkt <= s.tol_kkt && point.feasible(s.tol_defect) {
                 self.report.status = SqpStatus::Converged;
                 break;
             }
-            // 2. LQ subproblem.
+            // 2. LQ subproblem (a QP with the interior-point solver when there are hard
+            // constraints).
             let tq = Instant::now();
-            let lq_ok = self.riccati.backward(&self.lq, &self.lq_terminal);
+            if let Some(hard) = self.hard.as_mut() {
+                hard.load_lq(&self.lq, &self.lq_terminal);
+                if let Err(f) = hard.solve_qp() {
+                    self.report.timings.lq_solve += tq.elapsed();
+                    self.report.status = SqpStatus::NumericalFailure;
+                    self.report.failure = Some(f);
+                    break;
+                }
+                for (d, v) in self.dxs.iter_mut().zip(hard.ipm.states()) {
+                    d.copy_from(v);
+                }
+                for (d, v) in self.dus.iter_mut().zip(hard.ipm.inputs()) {
+                    d.copy_from(v);
+                }
+                for (d, v) in self.costates.iter_mut().zip(hard.ipm.costates()) {
+                    d.copy_from(v);
+                }
+            }
+            let lq_ok = if self.hard.is_some() {
+                Ok(())
+            } else {
+                self.riccati.backward(&self.lq, &self.lq_terminal)
+            };
             self.report.regularizations += self.riccati.regularizations();
             if let Err(e) = lq_ok {
                 self.report.timings.lq_solve += tq.elapsed();
@@ -482,8 +543,10 @@ impl SqpSolver {
             }
             // x_0 is the measured state, so dx_0 = 0.
             self.dxs[0].fill(0.0);
-            self.riccati
-                .forward(&self.lq, &mut self.dxs, &mut self.dus, &mut self.costates);
+            if self.hard.is_none() {
+                self.riccati
+                    .forward(&self.lq, &mut self.dxs, &mut self.dus, &mut self.costates);
+            }
             self.report.timings.lq_solve += tq.elapsed();
             let step_norm = inf_norm(&self.dxs).max(inf_norm(&self.dus));
             if !step_norm.is_finite() {
@@ -494,7 +557,7 @@ impl SqpSolver {
                 });
                 break;
             }
-            if step_norm <= s.tol_step && point.defect_inf <= s.tol_defect {
+            if step_norm <= s.tol_step && point.feasible(s.tol_defect) {
                 self.report.step_norm = step_norm;
                 self.report.status = SqpStatus::Converged;
                 break;
@@ -506,12 +569,15 @@ impl SqpSolver {
                 objective_slope += self.lq[k].q.dot(&self.dxs[k]) + self.lq[k].r.dot(&self.dus[k]);
             }
             objective_slope += self.lq_terminal.q.dot(&self.dxs[n]);
-            let lambda_inf = inf_norm(&self.costates[1..]);
+            let mut lambda_inf = inf_norm(&self.costates[1..]);
+            if let Some(hard) = &self.hard {
+                lambda_inf = lambda_inf.max(hard.multiplier_inf());
+            }
             mu = updated_penalty(mu, lambda_inf);
-            let directional = objective_slope - mu * point.defect_l1;
+            let directional = objective_slope - mu * point.infeasibility();
             let m0 = point.merit(mu);
             if self.filter.is_empty() {
-                self.filter.start(point.defect_l1);
+                self.filter.start(point.infeasibility());
             }
             let mut alpha = 1.0;
             let mut accepted: Option<MeritPoint> = None;
@@ -554,7 +620,7 @@ impl SqpSolver {
             let old = current.replace(new_point).expect("set above");
             let rel_change =
                 (new_point.objective - old.objective).abs() / old.objective.abs().max(1.0);
-            if new_point.defect_inf <= s.tol_defect
+            if new_point.feasible(s.tol_defect)
                 && (alpha * step_norm <= s.tol_step || rel_change <= s.tol_cost)
             {
                 self.report.status = SqpStatus::Converged;
@@ -572,6 +638,7 @@ impl SqpSolver {
             self.report.objective = p.objective;
             self.report.penalty = p.penalty;
             self.report.defect = p.defect_inf;
+            self.report.hard_violation = p.hard_inf;
         }
         self.collect_constraint_reports();
         self.report.timings.total = start.elapsed();
@@ -764,7 +831,20 @@ impl SqpSolver {
             x_next: &[],
         };
         terminal.values = evaluate_terminal(&input, terminal);
-        sum_values(nodes, &terminal.values)
+        let (mut p, failure) = sum_values(nodes, &terminal.values);
+        if failure.is_some() {
+            return (p, failure);
+        }
+        if let Some(hard) = self.hard.as_mut() {
+            match hard.evaluate(problem, nodes, terminal, xs, us, t0, dt, false) {
+                Ok(v) => {
+                    p.hard_l1 = v.l1;
+                    p.hard_inf = v.inf;
+                }
+                Err(f) => return (p, Some(f)),
+            }
+        }
+        (p, None)
     }
 
     fn collect_constraint_reports(&mut self) {
@@ -798,6 +878,35 @@ impl SqpSolver {
             &self.problem.terminal_constraints,
             &mut std::iter::once((n, &self.terminal)),
         );
+        if let Some(hard) = &self.hard {
+            let fill_hard = |reports: &mut [ConstraintReport],
+                             set: &ocp_core::TermSet<dyn ocp_core::Constraint>,
+                             nodes: std::ops::Range<usize>| {
+                for (j, (r, t)) in reports.iter_mut().zip(set.iter()).enumerate() {
+                    r.active = t.active;
+                    r.min_value = f64::INFINITY;
+                    for k in nodes.clone() {
+                        for (i, &h) in hard.h[k][j].iter().enumerate() {
+                            if h < r.min_value || (h.is_nan() && !r.min_value.is_nan()) {
+                                r.min_value = h;
+                                r.node = k;
+                                r.index = i;
+                            }
+                        }
+                    }
+                }
+            };
+            fill_hard(
+                &mut self.report.hard_constraints,
+                &self.problem.hard_constraints,
+                0..n,
+            );
+            fill_hard(
+                &mut self.report.terminal_hard_constraints,
+                &self.problem.terminal_hard_constraints,
+                n..n + 1,
+            );
+        }
     }
 }
 

@@ -100,6 +100,8 @@ pub(crate) struct Structure {
     pub terminal_costs: usize,
     pub stage_nh: Vec<usize>,
     pub terminal_nh: Vec<usize>,
+    pub hard_nh: Vec<usize>,
+    pub terminal_hard_nh: Vec<usize>,
 }
 
 impl Structure {
@@ -116,6 +118,16 @@ impl Structure {
                 .collect(),
             terminal_nh: problem
                 .terminal_constraints
+                .iter()
+                .map(|t| t.term().nh())
+                .collect(),
+            hard_nh: problem
+                .hard_constraints
+                .iter()
+                .map(|t| t.term().nh())
+                .collect(),
+            terminal_hard_nh: problem
+                .terminal_hard_constraints
                 .iter()
                 .map(|t| t.term().nh())
                 .collect(),
@@ -139,6 +151,18 @@ impl Structure {
                 .terminal_nh
                 .iter()
                 .zip(problem.terminal_constraints.iter())
+                .all(|(n, t)| *n == t.term().nh())
+            && self.hard_nh.len() == problem.hard_constraints.len()
+            && self.terminal_hard_nh.len() == problem.terminal_hard_constraints.len()
+            && self
+                .hard_nh
+                .iter()
+                .zip(problem.hard_constraints.iter())
+                .all(|(n, t)| *n == t.term().nh())
+            && self
+                .terminal_hard_nh
+                .iter()
+                .zip(problem.terminal_hard_constraints.iter())
                 .all(|(n, t)| *n == t.term().nh())
     }
 }

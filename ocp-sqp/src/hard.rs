@@ -1,0 +1,295 @@
+//! Hard constraints in the SQP: linearised into the inequality rows of the QP subproblem,
+//! which the interior-point LQ solver ([`crate::ipm`]) solves instead of the plain Riccati
+//! recursion.
+//!
+//! At a node, the hard terms' values stack into one block of general rows,
+//! `h(x, u) + dh/dx dx + dh/du du >= 0`, i.e. `C = dh/dx`, `D = dh/du`, `lb = -h`, `ub = +inf`;
+//! a switched-off term keeps its rows with `lb = -inf` (no side), so switching allocates
+//! nothing.
+
+use crate::ipm::{
+    ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmSettings, IpmSolver,
+    IpmStatus,
+};
+use crate::report::Failure;
+use crate::riccati::{LqStage, LqTerminal};
+use crate::workspace::NodeEval;
+use nalgebra::{DMatrix, DVector};
+use ocp_core::linalg::{gemv, Op};
+use ocp_core::{ConstraintApprox, OcpProblem, StageContext};
+
+/// QP data, solver and per-node storage of the hard constraints.
+pub(crate) struct HardConstraints {
+    pub qp: ConstrainedLq,
+    pub ipm: IpmSolver,
+    /// Linearisation scratch per stage term and per terminal term.
+    lin: Vec<ConstraintApprox>,
+    lin_terminal: Vec<ConstraintApprox>,
+    /// Values of every term at every node at the last evaluation (`h[N]` holds the terminal
+    /// terms).
+    pub h: Vec<Vec<DVector<f64>>>,
+    zero_x0: Vec<f64>,
+}
+
+/// Violation of the hard constraints: `sum max(0, -h)` and `max max(0, -h)` over active terms.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Violation {
+    pub l1: f64,
+    pub inf: f64,
+}
+
+fn rows(set: &ocp_core::TermSet<dyn ocp_core::Constraint>) -> usize {
+    set.iter().map(|t| t.term().nh()).sum()
+}
+
+impl HardConstraints {
+    /// Storage for `n` stages; `None` when the problem has no hard constraint.
+    pub fn new(problem: &OcpProblem, n: usize) -> Option<Self> {
+        if !problem.has_hard_constraints() {
+            return None;
+        }
+        let (nx, nu) = (problem.nx(), problem.nu());
+        let nc = rows(&problem.hard_constraints);
+        let nct = rows(&problem.terminal_hard_constraints);
+        let general = |nc: usize, nu: usize| {
+            Inequalities::general(
+                DMatrix::zeros(nc, nx),
+                DMatrix::zeros(nc, nu),
+                &vec![f64::NEG_INFINITY; nc],
+                &vec![f64::INFINITY; nc],
+            )
+        };
+        let stage = ConstrainedLqStage {
+            lq: LqStage::zeros(nx, nu),
+            ineq: general(nc, nu),
+        };
+        let terminal = ConstrainedLqTerminal {
+            lq: LqTerminal::zeros(nx),
+            ineq: general(nct, 0),
+        };
+        let qp = ConstrainedLq {
+            stages: vec![stage; n],
+            terminal,
+        };
+        let ipm = IpmSolver::new(&qp, IpmSettings::default()).ok()?;
+        let stage_h: Vec<DVector<f64>> = problem
+            .hard_constraints
+            .iter()
+            .map(|t| DVector::zeros(t.term().nh()))
+            .collect();
+        let mut h = vec![stage_h; n];
+        h.push(
+            problem
+                .terminal_hard_constraints
+                .iter()
+                .map(|t| DVector::zeros(t.term().nh()))
+                .collect(),
+        );
+        Some(Self {
+            qp,
+            ipm,
+            lin: problem
+                .hard_constraints
+                .iter()
+                .map(|t| ConstraintApprox::zeros(t.term().nh(), nx, nu))
+                .collect(),
+            lin_terminal: problem
+                .terminal_hard_constraints
+                .iter()
+                .map(|t| ConstraintApprox::zeros(t.term().nh(), nx, 0))
+                .collect(),
+            h,
+            zero_x0: vec![0.0; nx],
+        })
+    }
+
+    /// Evaluates (and with `linearize`, linearises into the QP rows) every hard term along
+    /// `xs`, `us`. Returns the violation, or the node where a value was not finite.
+    #[allow(clippy::too_many_arguments)]
+    pub fn evaluate(
+        &mut self,
+        problem: &OcpProblem,
+        nodes: &mut [NodeEval],
+        terminal: &mut NodeEval,
+        xs: &[DVector<f64>],
+        us: &[DVector<f64>],
+        t0: f64,
+        dt: f64,
+        linearize: bool,
+    ) -> Result<Violation, Failure> {
+        let n = nodes.len();
+        let mut v = Violation::default();
+        for k in 0..=n {
+            let (node, set, lins) = if k < n {
+                (&mut nodes[k], &problem.hard_constraints, &mut self.lin)
+            } else {
+                (
+                    &mut *terminal,
+                    &problem.terminal_hard_constraints,
+                    &mut self.lin_terminal,
+                )
+            };
+            let ctx = StageContext {
+                t: t0 + k as f64 * dt,
+                k,
+                dt,
+                params: &problem.parameters,
+                x_ref: node.reference.x_ref.as_slice(),
+                u_ref: node.reference.u_ref.as_slice(),
+            };
+            let x = xs[k].as_slice();
+            let u: &[f64] = if k < n { us[k].as_slice() } else { &[] };
+            let ineq = if k < n {
+                &mut self.qp.stages[k].ineq
+            } else {
+                &mut self.qp.terminal.ineq
+            };
+            let mut row = 0;
+            for (j, term) in set.iter().enumerate() {
+                let c = term.term();
+                let hj = &mut self.h[k][j];
+                if linearize {
+                    let lin = &mut lins[j];
+                    c.linear_approximation(&ctx, x, u, lin, &mut node.buffers.scratch);
+                    hj.copy_from(&lin.h);
+                    let finite = lin
+                        .dhdx
+                        .iter()
+                        .chain(lin.dhdu.iter())
+                        .all(|v| v.is_finite());
+                    if !finite {
+                        return Err(Failure {
+                            node: k,
+                            what: "hard constraint",
+                        });
+                    }
+                    for i in 0..c.nh() {
+                        for m in 0..x.len() {
+                            ineq.C[(row + i, m)] = lin.dhdx[(i, m)];
+                        }
+                        for m in 0..u.len() {
+                            ineq.D[(row + i, m)] = lin.dhdu[(i, m)];
+                        }
+                        ineq.lb[row + i] = if term.active {
+                            -lin.h[i]
+                        } else {
+                            f64::NEG_INFINITY
+                        };
+                    }
+                } else {
+                    c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
+                }
+                if hj.iter().any(|h| !h.is_finite()) {
+                    return Err(Failure {
+                        node: k,
+                        what: "hard constraint",
+                    });
+                }
+                if term.active {
+                    for &h in hj.iter() {
+                        let viol = (-h).max(0.0);
+                        v.l1 += viol;
+                        v.inf = v.inf.max(viol);
+                    }
+                }
+                row += c.nh();
+            }
+        }
+        Ok(v)
+    }
+
+    /// Copies the LQ data of the SQP into the QP.
+    pub fn load_lq(&mut self, lq: &[LqStage], lq_terminal: &LqTerminal) {
+        for (s, l) in self.qp.stages.iter_mut().zip(lq) {
+            let t = &mut s.lq;
+            t.A.copy_from(&l.A);
+            t.B.copy_from(&l.B);
+            t.b.copy_from(&l.b);
+            t.Q.copy_from(&l.Q);
+            t.S.copy_from(&l.S);
+            t.R.copy_from(&l.R);
+            t.q.copy_from(&l.q);
+            t.r.copy_from(&l.r);
+        }
+        self.qp.terminal.lq.Q.copy_from(&lq_terminal.Q);
+        self.qp.terminal.lq.q.copy_from(&lq_terminal.q);
+    }
+
+    /// Solves the QP subproblem (from `dx_0 = 0`). On failure, the node and what failed.
+    pub fn solve_qp(&mut self) -> Result<(), Failure> {
+        match self.ipm.solve(&self.qp, &self.zero_x0) {
+            Err(_) => Err(Failure {
+                node: 0,
+                what: "hard-constraint QP data",
+            }),
+            Ok(r) => match r.status {
+                IpmStatus::Solved | IpmStatus::AlmostSolved => Ok(()),
+                IpmStatus::PrimalInfeasible => Err(Failure {
+                    node: r.infeasible_row.map(|row| row.stage).unwrap_or(0),
+                    what: "hard constraints infeasible (QP)",
+                }),
+                IpmStatus::NumericalFailure => Err(Failure {
+                    node: r.failed_stage.unwrap_or(0),
+                    what: "interior point",
+                }),
+                IpmStatus::MaxIterations | IpmStatus::DualInfeasible => Err(Failure {
+                    node: 0,
+                    what: "interior point",
+                }),
+            },
+        }
+    }
+
+    /// Largest multiplier of the last QP solve.
+    pub fn multiplier_inf(&self) -> f64 {
+        let n = self.qp.stages.len();
+        (0..=n)
+            .map(|k| self.ipm.general_multipliers(k).amax())
+            .fold(0.0, f64::max)
+    }
+
+    /// KKT residual with the hard-constraint multipliers of the last QP solve:
+    /// `lambda_N = q_N - C_N'y_N`, `lambda_k = q_k - C_k'y_k + A_k'lambda_{k+1}`, residual
+    /// `max_k |r_k - D_k'y_k + B_k'lambda_{k+1}|_inf`.
+    pub fn kkt(
+        &self,
+        lq: &[LqStage],
+        lq_terminal: &LqTerminal,
+        adjoint: &mut [DVector<f64>],
+    ) -> f64 {
+        let n = lq.len();
+        adjoint[n].copy_from(&lq_terminal.q);
+        let t = &self.qp.terminal.ineq;
+        gemv(
+            adjoint[n].as_mut_slice(),
+            -1.0,
+            &t.C,
+            Op::T,
+            self.ipm.general_multipliers(n).as_slice(),
+            1.0,
+        );
+        let mut kkt: f64 = 0.0;
+        for k in (0..n).rev() {
+            let (head, tail) = adjoint.split_at_mut(k + 1);
+            let next = &tail[0];
+            let a = &mut head[k];
+            let y = self.ipm.general_multipliers(k).as_slice();
+            let ineq = &self.qp.stages[k].ineq;
+            a.copy_from(&lq[k].q);
+            gemv(a.as_mut_slice(), 1.0, &lq[k].A, Op::T, next.as_slice(), 1.0);
+            gemv(a.as_mut_slice(), -1.0, &ineq.C, Op::T, y, 1.0);
+            let b = &lq[k].B;
+            for j in 0..b.ncols() {
+                let mut g = lq[k].r[j];
+                for i in 0..b.nrows() {
+                    g += b[(i, j)] * next[i];
+                }
+                for i in 0..ineq.D.nrows() {
+                    g -= ineq.D[(i, j)] * y[i];
+                }
+                kkt = kkt.max(g.abs());
+            }
+        }
+        kkt
+    }
+}

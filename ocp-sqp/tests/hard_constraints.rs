@@ -1,0 +1,278 @@
+//! Hard constraints in the SQP (QP subproblems solved by the interior-point LQ solver): on the
+//! unicycle among obstacles with input limits that the unconstrained optimum exceeds, no bound
+//! is violated at any node at convergence, and the objective is no worse than that of the
+//! soft-penalty optimum projected onto the bounds (clipped inputs, rolled out: a feasible
+//! point of the hard problem). Also: switching by name, an infeasible hard terminal bound,
+//! term checks, no allocation in a solve.
+// Both examples are loaded for their problems.
+#![allow(clippy::duplicate_mod)]
+
+mod common;
+#[path = "../examples/unicycle.rs"]
+#[allow(dead_code)]
+mod unicycle;
+use common::*;
+use nalgebra::DVector;
+use ocp_core::*;
+use ocp_sqp::*;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::f64::consts::PI;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+fn counting() -> bool {
+    COUNTING.try_with(|c| c.get()).unwrap_or(false)
+}
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if counting() {
+            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if counting() {
+            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Speed and turn-rate limits, tighter than the unconstrained optimum's 1.22 and 0.79.
+const V_MAX: f64 = 1.0;
+const W_MAX: f64 = 0.6;
+
+fn limits() -> BoxConstraint {
+    BoxConstraint::new(
+        3,
+        2,
+        &[
+            (BoundTarget::Input(0), -0.2, V_MAX),
+            (BoundTarget::Input(1), -W_MAX, W_MAX),
+        ],
+    )
+    .unwrap()
+}
+
+/// The unicycle example without its soft input bounds.
+fn base() -> (OcpProblem, SqpSettings, Vec<f64>) {
+    let (mut problem, mut settings, x0) = unicycle::build(HessianMode::GaussNewton);
+    problem
+        .stage_constraints
+        .set_active("input_bounds", false)
+        .unwrap();
+    settings.max_iterations = 300;
+    (problem, settings, x0)
+}
+
+fn within(u: &DVector<f64>, tol: f64) -> bool {
+    u[0] >= -0.2 - tol && u[0] <= V_MAX + tol && u[1].abs() <= W_MAX + tol
+}
+
+#[test]
+fn hard_input_limits_hold_at_every_node_and_beat_the_projected_soft_optimum() {
+    // Unconstrained (no input bounds): the limits must matter.
+    let (problem, settings, x0) = base();
+    let mut free = SqpSolver::new(problem, settings).unwrap();
+    assert_eq!(free.solve(0.0, &x0).unwrap().status, SqpStatus::Converged);
+    assert!(
+        free.inputs().iter().any(|u| !within(u, 0.05)),
+        "the free optimum already satisfies the limits"
+    );
+
+    // Soft limits (an exterior squared-hinge penalty, which lets the optimum violate them),
+    // then the inputs clipped and rolled out.
+    let (mut problem, settings, x0) = base();
+    problem
+        .add_soft_constraint("limits", limits(), SquaredHinge::new(10.0).unwrap())
+        .unwrap();
+    let mut soft = SqpSolver::new(problem, settings).unwrap();
+    assert_eq!(soft.solve(0.0, &x0).unwrap().status, SqpStatus::Converged);
+    assert!(
+        soft.inputs().iter().any(|u| !within(u, 1e-6)),
+        "the soft optimum does not violate the limits: projecting it tests nothing"
+    );
+    let us: Vec<DVector<f64>> = soft
+        .inputs()
+        .iter()
+        .map(|u| DVector::from_row_slice(&[u[0].clamp(-0.2, V_MAX), u[1].clamp(-W_MAX, W_MAX)]))
+        .collect();
+    let n = settings.horizon_nodes;
+    let dynamics = AutoDiff(unicycle::Unicycle);
+    let mut buffers = DiscretizationBuffers::new(3, 2);
+    let mut xs = vec![DVector::from_row_slice(&x0)];
+    for k in 0..n {
+        let mut next = DVector::zeros(3);
+        discrete_step(
+            &dynamics,
+            Integrator::Rk4,
+            &StageContext::at_time(k as f64 * settings.dt),
+            settings.dt,
+            xs[k].as_slice(),
+            us[k].as_slice(),
+            next.as_mut_slice(),
+            &mut buffers,
+        );
+        xs.push(next);
+    }
+
+    // Hard limits.
+    let (mut problem, settings, x0) = base();
+    problem.add_hard_constraint("limits", limits()).unwrap();
+    // The projected soft optimum's objective, evaluated by the same problem (zero iterations).
+    let mut eval_settings = settings;
+    eval_settings.max_iterations = 0;
+    let (mut eval_problem, _, _) = base();
+    eval_problem
+        .add_hard_constraint("limits", limits())
+        .unwrap();
+    let mut eval = SqpSolver::new(eval_problem, eval_settings).unwrap();
+    eval.set_initial_guess(&xs, &us).unwrap();
+    let er = eval.solve(0.0, &x0).unwrap().clone();
+    assert!(er.defect < 1e-12 && er.hard_violation == 0.0, "{er:?}");
+    let projected = er.objective;
+
+    let mut hard = SqpSolver::new(problem, settings).unwrap();
+    let report = hard.solve(0.0, &x0).unwrap().clone();
+    assert_eq!(report.status, SqpStatus::Converged, "{report:?}");
+    assert!(report.defect < 1e-6, "defect {}", report.defect);
+    assert!(
+        report.kkt_residual < 1e-4,
+        "KKT residual {}",
+        report.kkt_residual
+    );
+    let mut at_bound = 0;
+    for (k, u) in hard.inputs().iter().enumerate() {
+        assert!(within(u, 1e-7), "node {k}: u = {u:?}");
+        if !within(u, -1e-6) {
+            at_bound += 1;
+        }
+    }
+    assert!(
+        at_bound >= 2,
+        "the limits are active at {at_bound} nodes only"
+    );
+    let hr = &report.hard_constraints[0];
+    assert_eq!(hr.name, "limits");
+    assert!(hr.min_value >= -1e-7, "{hr:?}");
+    assert!(
+        hr.min_value < 1e-6,
+        "a bound is active: min h {}",
+        hr.min_value
+    );
+    assert!(report.hard_violation <= 1e-7);
+    assert!(
+        report.objective <= projected,
+        "hard optimum {} worse than the projected soft optimum {projected}",
+        report.objective
+    );
+    eprintln!(
+        "hard objective {:.6} ({} iterations, {at_bound} nodes at a bound), projected soft optimum {projected:.6}",
+        report.objective, report.iterations
+    );
+
+    // Switched off by name, the hard term no longer binds: the free optimum again.
+    hard.problem_mut()
+        .hard_constraints
+        .set_active("limits", false)
+        .unwrap();
+    hard.set_initial_guess(free.states(), free.inputs())
+        .unwrap();
+    let r = hard.solve(0.0, &x0).unwrap().clone();
+    assert_eq!(r.status, SqpStatus::Converged, "{r:?}");
+    let dev = hard
+        .inputs()
+        .iter()
+        .zip(free.inputs())
+        .map(|(a, b)| (a - b).amax())
+        .fold(0.0, f64::max);
+    assert!(
+        dev < 1e-4,
+        "switched-off hard term changes the solution by {dev}"
+    );
+    assert!(!r.hard_constraints[0].active);
+
+    // No allocation in a solve with hard constraints after set-up.
+    hard.problem_mut()
+        .hard_constraints
+        .set_active("limits", true)
+        .unwrap();
+    COUNTING.with(|c| c.set(true));
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let iterations = hard.solve(0.0, &x0).map(|r| r.iterations).unwrap();
+    let allocations = ALLOCATIONS.load(Ordering::SeqCst) - before;
+    COUNTING.with(|c| c.set(false));
+    assert!(iterations > 2);
+    assert_eq!(
+        allocations, 0,
+        "{allocations} allocations in {iterations} iterations"
+    );
+}
+
+fn cartpole_base() -> OcpProblem {
+    let mut problem = OcpProblem::new(AutoDiff(CartPole::default()));
+    problem.reference = ReferenceTrajectory::constant(&[0.0, PI, 0.0, 0.0], &[0.0]).unwrap();
+    problem
+        .add_stage_cost(
+            "track",
+            QuadraticTrackingCost::diagonal(&[1.0, 2.0, 0.05, 0.05], &[0.01]).unwrap(),
+        )
+        .unwrap();
+    problem
+}
+
+#[test]
+fn an_unreachable_hard_terminal_state_is_reported() {
+    // |u| <= 0.1 cannot swing the pole up: a hard terminal bound theta_N >= 3 is infeasible
+    // for the linearised subproblem, reported as such with the node.
+    let mut problem = cartpole_base();
+    problem
+        .add_hard_constraint(
+            "force",
+            BoxConstraint::new(4, 1, &[(BoundTarget::Input(0), -0.1, 0.1)]).unwrap(),
+        )
+        .unwrap();
+    problem
+        .add_terminal_hard_constraint(
+            "up",
+            BoxConstraint::new(4, 0, &[(BoundTarget::State(1), 3.0, f64::INFINITY)]).unwrap(),
+        )
+        .unwrap();
+    let settings = SqpSettings::default().with_horizon(50, 0.05);
+    let mut solver = SqpSolver::new(problem, settings).unwrap();
+    let r = solver.solve(0.0, &[0.0; 4]).unwrap().clone();
+    assert_eq!(r.status, SqpStatus::NumericalFailure, "{r:?}");
+    let f = r.failure.unwrap();
+    assert_eq!(f.what, "hard constraints infeasible (QP)");
+    assert!(r.objective.is_finite());
+}
+
+#[test]
+fn hard_constraint_terms_are_checked_and_named() {
+    let mut problem = cartpole_base();
+    assert!(!problem.has_hard_constraints());
+    let wrong = BoxConstraint::new(3, 1, &[(BoundTarget::Input(0), -1.0, 1.0)]).unwrap();
+    assert!(matches!(
+        problem.add_hard_constraint("wrong", wrong),
+        Err(OcpError::DimensionMismatch { what: "nx", .. })
+    ));
+    let force = || BoxConstraint::new(4, 1, &[(BoundTarget::Input(0), -4.0, 4.0)]).unwrap();
+    problem.add_hard_constraint("force", force()).unwrap();
+    assert!(matches!(
+        problem.add_hard_constraint("force", force()),
+        Err(OcpError::DuplicateName(_))
+    ));
+    assert!(problem.hard_constraints.set_active("nope", false).is_err());
+    assert!(problem.has_hard_constraints());
+    problem.validate().unwrap();
+}
