@@ -8,8 +8,8 @@
 //! nothing.
 
 use crate::ipm::{
-    ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmSettings, IpmSolver,
-    IpmStatus,
+    ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmError, IpmSettings,
+    IpmSolver, IpmStatus,
 };
 use crate::report::Failure;
 use crate::riccati::{LqStage, LqTerminal};
@@ -44,9 +44,9 @@ fn rows(set: &ocp_core::TermSet<dyn ocp_core::Constraint>) -> usize {
 
 impl HardConstraints {
     /// Storage for `n` stages; `None` when the problem has no hard constraint.
-    pub fn new(problem: &OcpProblem, n: usize) -> Option<Self> {
+    pub fn new(problem: &OcpProblem, n: usize) -> Result<Option<Self>, IpmError> {
         if !problem.has_hard_constraints() {
-            return None;
+            return Ok(None);
         }
         let (nx, nu) = (problem.nx(), problem.nu());
         let nc = rows(&problem.hard_constraints);
@@ -71,7 +71,7 @@ impl HardConstraints {
             stages: vec![stage; n],
             terminal,
         };
-        let ipm = IpmSolver::new(&qp, IpmSettings::default()).ok()?;
+        let ipm = IpmSolver::new(&qp, IpmSettings::default())?;
         let stage_h: Vec<DVector<f64>> = problem
             .hard_constraints
             .iter()
@@ -85,7 +85,7 @@ impl HardConstraints {
                 .map(|t| DVector::zeros(t.term().nh()))
                 .collect(),
         );
-        Some(Self {
+        Ok(Some(Self {
             qp,
             ipm,
             lin: problem
@@ -100,7 +100,7 @@ impl HardConstraints {
                 .collect(),
             h,
             zero_x0: vec![0.0; nx],
-        })
+        }))
     }
 
     /// Evaluates (and with `linearize`, linearises into the QP rows) every hard term along

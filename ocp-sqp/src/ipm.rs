@@ -997,6 +997,9 @@ impl IpmSolver {
 
     /// Net multipliers of the general rows of node `k` (lower side minus upper side: positive
     /// when the lower bound is active, negative for the upper one).
+    ///
+    /// # Panics
+    /// When `k > N` (likewise for the other per-node accessors).
     pub fn general_multipliers(&self, k: usize) -> &DVector<f64> {
         &self.nodes[k].y_gen
     }
@@ -1046,6 +1049,9 @@ impl IpmSolver {
 
     /// Net multipliers of node `k` (general rows, state bounds, input bounds) to set a dual
     /// guess for a warm start.
+    ///
+    /// # Panics
+    /// When `k > N`.
     pub fn multipliers_mut(
         &mut self,
         k: usize,
@@ -1833,6 +1839,19 @@ impl IpmSolver {
                 }
             }
             self.solve_newton(problem);
+        }
+        // A non-finite step is not taken: the iterate stays finite.
+        let finite = |v: &[DVector<f64>]| v.iter().all(|x| x.iter().all(|e| e.is_finite()));
+        if !(finite(&self.xp) && finite(&self.up) && finite(&self.pip))
+            || self.nodes.iter().any(|node| {
+                let m = node.m();
+                node.ds[..m]
+                    .iter()
+                    .chain(&node.dlam[..m])
+                    .any(|e| !e.is_finite())
+            })
+        {
+            return Err(None);
         }
         // One step length for primal and dual (fraction to the boundary). Separate lengths
         // were measured: the stationarity residual then picks up (a_p - a_d) H dz and rose

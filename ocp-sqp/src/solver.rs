@@ -230,7 +230,8 @@ impl SqpSolver {
             hard_names(&problem.hard_constraints),
             hard_names(&problem.terminal_hard_constraints),
         );
-        let hard = HardConstraints::new(&problem, n);
+        let hard = HardConstraints::new(&problem, n)
+            .map_err(|e| SqpError::Problem(OcpError::invalid("hard constraints", e.to_string())))?;
         let node = NodeEval::new(&problem, false);
         Ok(Self {
             structure: Structure::of(&problem),
