@@ -1,6 +1,7 @@
 //! The Riccati interior-point solver for inequality-constrained LQ problems: KKT conditions
 //! checked independently, agreement with the plain Riccati recursion, an analytic clipped
-//! solution, infeasibility reports, stage-varying input dimensions, no allocation in `solve`.
+//! solution, infeasibility and unboundedness reports, stage-varying input dimensions, warm
+//! start, bad input, no allocation in `solve`.
 
 use nalgebra::{DMatrix, DVector};
 use ocp_sqp::ipm::*;
@@ -681,4 +682,27 @@ fn solve_allocates_nothing_after_set_up() {
     let (r, n) = count(|| s.solve(&p, &[0.0]).map(|r| r.status).unwrap());
     assert_eq!(r, IpmStatus::PrimalInfeasible);
     assert_eq!(n, 0, "{n} allocations in an infeasible solve");
+}
+
+#[test]
+fn an_unbounded_objective_is_reported_as_dual_infeasible() {
+    // x+ = x + u, cost u (linear, R = 0) with only u <= 1: the objective goes to -inf.
+    let stages = (0..3)
+        .map(|_| {
+            ConstrainedLqStage::new(
+                scalar_stage(1.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+                input_box(f64::NEG_INFINITY, 1.0),
+            )
+            .unwrap()
+        })
+        .collect();
+    let p = ConstrainedLq::new(
+        stages,
+        ConstrainedLqTerminal::new(LqTerminal::zeros(1), Inequalities::none(1, 0)).unwrap(),
+    )
+    .unwrap();
+    let mut s = IpmSolver::new(&p, IpmSettings::default()).unwrap();
+    let r = s.solve(&p, &[0.0]).unwrap().clone();
+    assert_eq!(r.status, IpmStatus::DualInfeasible, "{r:?}");
+    assert!(r.objective.is_finite() && r.dual_residual.is_finite());
 }
