@@ -458,6 +458,9 @@ impl SqpSolver {
         report.timings = Default::default();
         let mut mu = s.merit_penalty;
         self.filter.clear();
+        if let Some(hard) = self.hard.as_mut() {
+            hard.start_solve();
+        }
         let mut current: Option<MeritPoint> = None;
         let mut values_current = false;
         for _iter in 0..s.max_iterations {
