@@ -31,6 +31,12 @@ pub struct RobotModel {
     pub footprint_m: [f64; 2],
     /// Distance from the robot's centre to its pushing surface, `l_i` of SPEC 3.3 (m).
     pub push_offset_m: f64,
+    /// Longest hip-to-foot distance (thigh plus calf, m): a foot farther away cannot push.
+    pub leg_reach_m: f64,
+    /// Lateral offset of the thigh from the hip (m): a standing foot is this far outside its hip.
+    pub thigh_offset_m: f64,
+    /// Mass of the trunk alone (kg); the rest of `mass_kg` is in the legs.
+    pub trunk_mass_kg: f64,
 }
 
 impl RobotModel {
@@ -45,6 +51,9 @@ impl RobotModel {
                 nominal_height_m: 0.30,
                 footprint_m: [0.50, 0.30],
                 push_offset_m: 0.27,
+                leg_reach_m: 0.40,
+                thigh_offset_m: 0.0838,
+                trunk_mass_kg: 4.71,
             },
             RobotKind::Aliengo => RobotModel {
                 kind,
@@ -54,6 +63,9 @@ impl RobotModel {
                 nominal_height_m: 0.35,
                 footprint_m: [0.65, 0.31],
                 push_offset_m: 0.35,
+                leg_reach_m: 0.50,
+                thigh_offset_m: 0.0830,
+                trunk_mass_kg: 9.04,
             },
             RobotKind::Go1 => RobotModel {
                 kind,
@@ -63,8 +75,47 @@ impl RobotModel {
                 nominal_height_m: 0.30,
                 footprint_m: [0.59, 0.22],
                 push_offset_m: 0.31,
+                leg_reach_m: 0.426,
+                thigh_offset_m: 0.0800,
+                trunk_mass_kg: 5.20,
             },
         }
+    }
+
+    /// Principal inertia of the whole standing robot about its centre of mass (kg m^2): the
+    /// trunk's plus its legs' mass as four point masses below the thighs at half the standing
+    /// height. The simulator's body uses it; the controller models the trunk's alone, as the
+    /// published controllers do (their legs are not massless either).
+    pub fn whole_body_inertia(&self) -> [f64; 3] {
+        let leg = (self.mass_kg - self.trunk_mass_kg).max(0.0) / 4.0;
+        let x = self.hip_offsets[0][0].abs();
+        let y = self.hip_offsets[0][1].abs() + self.thigh_offset_m;
+        let z = 0.5 * self.nominal_height_m;
+        [
+            self.trunk_inertia[0] + 4.0 * leg * (y * y + z * z),
+            self.trunk_inertia[1] + 4.0 * leg * (x * x + z * z),
+            self.trunk_inertia[2] + 4.0 * leg * (x * x + y * y),
+        ]
+    }
+
+    /// Nominal stance foot positions (x, y) from the trunk centre: below the hips, the thigh
+    /// offset outward; legs ordered FR, FL, RR, RL.
+    pub fn nominal_feet(&self) -> [[f64; 2]; 4] {
+        std::array::from_fn(|i| {
+            let h = self.hip_offsets[i];
+            [h[0], h[1] + self.thigh_offset_m * h[1].signum()]
+        })
+    }
+
+    /// Largest push a trotting robot can hold with its controller's friction `mu`, pushing at
+    /// its trunk's height: the feet's horizontal force `F` pitches the trunk by `F h`, which the
+    /// diagonal pair can only balance by loading its rear foot; with the push split evenly over
+    /// the pair (no yaw moment) the front foot's friction limit gives
+    /// `F <= mu m g / (1 + mu h / L)` (`h` the trunk height, `L` the hips' half length).
+    /// A1 about 35 N, Aliengo about 63 N, Go1 about 39 N at `mu = 0.6`: below `mu m g`.
+    pub fn trot_push_capacity(&self, mu: f64, gravity: f64) -> f64 {
+        let l = self.hip_offsets[0][0].abs();
+        mu * self.mass_kg * gravity / (1.0 + mu * self.nominal_height_m / l)
     }
 
     /// Radius of the circle that encloses the robot's footprint (enters `R_jr`).

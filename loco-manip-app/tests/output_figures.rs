@@ -47,6 +47,7 @@ fn summary(scenario: &str, ticks: usize, duration: f64) -> Summary {
         },
         robot_mpc: RobotMpcStats {
             solves: 0,
+            robots_fallen: 0,
             solve_ms: None,
             failures: 0,
         },

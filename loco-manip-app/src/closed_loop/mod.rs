@@ -1,6 +1,7 @@
 //! The loop: wires the planner, the robots and the plant together at their rates and records
 //! the run.
 
+pub mod full;
 pub mod record;
 pub mod run;
 

@@ -89,6 +89,10 @@ pub struct Collisions {
     pub object_obstacle: usize,
     /// Robot-obstacle contacts.
     pub robot_obstacle: usize,
+    /// Robot-robot contacts (`full` fidelity).
+    pub robot_robot: usize,
+    /// A robot's body (not its pushing pad) running into the object (`full` fidelity).
+    pub robot_object: usize,
 }
 
 /// The planner's share of the summary.
@@ -107,6 +111,9 @@ pub struct PlannerStats {
 pub struct RobotMpcStats {
     /// Loco-manipulation MPC solves (0 at `ideal` fidelity: no robot controllers run).
     pub solves: usize,
+    /// Robots that fell (trunk below half its height or tilted past 45 degrees); a fallen
+    /// robot stays where it fell for the rest of the run.
+    pub robots_fallen: usize,
     /// Solve wall times (ms); `null` without solves.
     pub solve_ms: Option<TimeStats>,
     /// Failed solves.

@@ -14,6 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
+use crate::closed_loop::full::FullTeam;
 use crate::closed_loop::record::*;
 use crate::object::InertialParams;
 use crate::planner::adaptive::GRAVITY;
@@ -46,6 +47,9 @@ pub enum RunError {
     /// The planner could not be built or ticked.
     #[error("planner: {0}")]
     Planner(#[from] ocp_sqp::SqpError),
+    /// The simulation diverged (a state became non-finite): reported, never continued.
+    #[error("{0}")]
+    Diverged(String),
     /// The scenario asks for something this build cannot run.
     #[error("{0}")]
     Unsupported(String),
@@ -118,12 +122,6 @@ fn robot_rect(site: &ContactSite, size: [f64; 2], q: [f64; 3], d: f64) -> Rect {
 /// [`RunError`] when the simulator or planner cannot be set up, or the scenario asks for the
 /// `full` fidelity (not in this build yet).
 pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, RunError> {
-    if scenario.fidelity == Fidelity::Full {
-        return Err(RunError::Unsupported(format!(
-            "{}: fidelity \"full\" is not implemented yet; set fidelity = \"ideal\"",
-            scenario.file.display()
-        )));
-    }
     if !scenario.planner.hard.is_empty() {
         return Err(RunError::Unsupported(format!(
             "{}: planner.hard: hard constraints are not supported by this solver yet",
@@ -176,6 +174,9 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let contact = ContactSettings::default();
     let mut rng = StdRng::seed_from_u64(scenario.seed);
     let noise = &scenario.sim;
+    let full = scenario.fidelity == Fidelity::Full;
+    let mut team = full.then(|| FullTeam::new(scenario, &sites, scenario.sim.physics_dt_s));
+    let mut robot_rng = StdRng::seed_from_u64(scenario.seed.wrapping_add(0x9e37_79b9));
 
     let dt = scenario.sim.physics_dt_s;
     let tick = 1.0 / cfg.rate_hz;
@@ -248,6 +249,9 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
                 o.velocity = v;
             }
             let result = planner.tick(t, q_est, qd_est, &observations)?;
+            if let Some(team) = team.as_mut() {
+                team.set_commands(t, planner.commands(), q_est);
+            }
             let ms = result.solve_time.as_secs_f64() * 1e3;
             solve_ms.push(ms);
             if result.failed {
@@ -264,6 +268,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
                 &radii,
                 ms,
                 &result,
+                team.as_ref(),
             ));
             if let Some(bar) = &progress {
                 bar.inc(1);
@@ -283,25 +288,48 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
             break;
         }
 
-        // Physics step: the plan's forces at the plan's contact points.
+        // Physics step: the robots' contact forces (full) or the plan's forces at the plan's
+        // contact points (ideal).
         let plan = planner.plan();
         plan.state_at(t, &mut x_plan);
         plan.input_at(t, &mut u_plan);
         let q = body.q();
-        let (s, c) = q[2].sin_cos();
-        applied.clear();
         // A robot cannot push beyond its face: the planned contact coordinate is clamped to the
         // allowed range (the planner's bound is soft and may be exceeded a little).
         for (i, d) in x_plan[6..6 + nr].iter_mut().enumerate() {
             *d = d.clamp(layout.d_range[i][0], layout.d_range[i][1]);
         }
-        for (i, site) in sites.iter().enumerate() {
-            let f = u_plan[i].max(0.0);
-            let n = site.normal;
-            applied.push(AppliedForce {
-                point_body: site.point(x_plan[6 + i]),
-                force_world: [f * (c * n[0] - s * n[1]), f * (s * n[0] + c * n[1])],
+        applied.clear();
+        if let Some(team) = team.as_mut() {
+            let (pos_std, yaw_std) = (noise.position_noise_std_m, noise.yaw_noise_std_rad);
+            let (vel_std, om_std) = (noise.velocity_noise_std_mps, noise.omega_noise_std_radps);
+            let rng = &mut robot_rng;
+            team.step(t, dt, &body, &obstacles, &mut applied, |s| {
+                let mut e = *s;
+                for a in 0..2 {
+                    e.position[a] += gaussian(rng, pos_std);
+                    e.velocity[a] += gaussian(rng, vel_std);
+                }
+                e.rpy[2] += gaussian(rng, yaw_std);
+                e.omega[2] += gaussian(rng, om_std);
+                e
             });
+            if let Some((i, at)) = team.diverged {
+                return Err(RunError::Diverged(format!(
+                    "{}: robot {i}'s simulated state became non-finite at t = {at:.3} s",
+                    scenario.file.display()
+                )));
+            }
+        } else {
+            let (s, c) = q[2].sin_cos();
+            for (i, site) in sites.iter().enumerate() {
+                let f = u_plan[i].max(0.0);
+                let n = site.normal;
+                applied.push(AppliedForce {
+                    point_body: site.point(x_plan[6 + i]),
+                    force_world: [f * (c * n[0] - s * n[1]), f * (s * n[0] + c * n[1])],
+                });
+            }
         }
         for (j, obs) in obstacles.iter().enumerate() {
             let touching = match object_obstacle_push_back(&body, obs, t, &contact) {
@@ -331,7 +359,10 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
             min_barrier_object =
                 min_barrier_object.min((o[0] - q_new[0]).hypot(o[1] - q_new[1]) - radii.object[j]);
             for (i, site) in sites.iter().enumerate() {
-                let rr = robot_rect(site, robot_sizes[i], q_new, x_plan[6 + i]);
+                let rr = match team.as_ref() {
+                    Some(team) => team.footprint(i),
+                    None => robot_rect(site, robot_sizes[i], q_new, x_plan[6 + i]),
+                };
                 let clear = rect_circle_signed_distance(&rr, o, obs.radius_m);
                 min_clear_robots[i] = min_clear_robots[i].min(clear);
                 let rc = rr.centre;
@@ -353,9 +384,29 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let q = body.q();
     let wall_s = wall.elapsed().as_secs_f64();
     let psi = *planner.estimate();
+    let robot_mpc = match team.as_ref() {
+        Some(team) => {
+            let (ms, failures) = team.mpc_stats();
+            collisions.robot_obstacle = team.robot_obstacle_events;
+            collisions.robot_robot = team.robot_robot_events;
+            collisions.robot_object = team.robot_object_events;
+            RobotMpcStats {
+                solves: ms.len(),
+                robots_fallen: team.fallen.iter().filter(|f| **f).count(),
+                solve_ms: TimeStats::of(&ms),
+                failures,
+            }
+        }
+        None => RobotMpcStats {
+            solves: 0,
+            robots_fallen: 0,
+            solve_ms: None,
+            failures: 0,
+        },
+    };
     let summary = Summary {
         scenario: scenario.name.clone(),
-        fidelity: "ideal".into(),
+        fidelity: if full { "full" } else { "ideal" }.into(),
         reached_goal: time_to_goal.is_some(),
         time_to_goal_s: time_to_goal,
         final_position_error_m: (q[0] - goal[0]).hypot(q[1] - goal[1]),
@@ -371,11 +422,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
             solve_ms: TimeStats::of(&solve_ms),
             failures,
         },
-        robot_mpc: RobotMpcStats {
-            solves: 0,
-            solve_ms: None,
-            failures: 0,
-        },
+        robot_mpc,
         psi_hat_final: psi.to_vec(),
         simulated_s: simulated,
         wall_s,
@@ -423,6 +470,7 @@ fn record_tick(
     radii: &Radii,
     ms: f64,
     result: &crate::planner::PlannerTick,
+    team: Option<&FullTeam>,
 ) -> TickRecord {
     let q = body.q();
     let rect = body.footprint();
@@ -444,7 +492,10 @@ fn record_tick(
         .enumerate()
         .map(|(i, cmd)| {
             let d = cmd.d.clamp(layout.d_range[i][0], layout.d_range[i][1]);
-            let rr = robot_rect(&sites[i], robot_sizes[i], q, d);
+            let rr = match team {
+                Some(team) => team.footprint(i),
+                None => robot_rect(&sites[i], robot_sizes[i], q, d),
+            };
             let mut clear = f64::INFINITY;
             let mut barrier = f64::INFINITY;
             for (j, o) in obs.iter().enumerate() {
@@ -457,7 +508,7 @@ fn record_tick(
             let r = sites[i].point(d);
             RobotRecord {
                 force_cmd_n: cmd.force_n,
-                force_meas_n: cmd.force_n,
+                force_meas_n: team.map_or(cmd.force_n, |t| t.measured_force(i)),
                 d_m: d,
                 contact_world: [q[0] + c * r[0] - s * r[1], q[1] + s * r[0] + c * r[1]],
                 pose: [rr.centre[0], rr.centre[1], rr.yaw],

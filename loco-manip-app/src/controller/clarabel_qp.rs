@@ -308,9 +308,14 @@ impl ClarabelSparse {
         self.q.resize(nz, 0.0);
         self.c = 0.0;
         for k in 0..kh {
-            for i in 0..3 * self.stance[k] {
-                let j = self.u_offset[k] + i;
-                self.p_trip.push((j, j, 2.0 * settings.alpha));
+            for n in 0..self.stance[k] {
+                let f_ref = problem.force_ref[k][self.stance_feet[k][n]];
+                for a in 0..3 {
+                    let j = self.u_offset[k] + 3 * n + a;
+                    self.p_trip.push((j, j, 2.0 * settings.alpha));
+                    self.q[j] = -2.0 * settings.alpha * f_ref[a];
+                    self.c += settings.alpha * f_ref[a] * f_ref[a];
+                }
             }
             for s in 0..NX {
                 let j = self.x_offset[k] + s;

@@ -8,7 +8,9 @@
 //! - [`clarabel_qp`]: the QP solved by Clarabel (condensed and sparse forms).
 
 pub mod clarabel_qp;
+pub mod gait;
 pub mod qp;
+pub mod robot;
 pub mod srb;
 
 pub use clarabel_qp::{ClarabelCondensed, ClarabelSparse};

@@ -2,11 +2,16 @@
 //! form.
 //!
 //! ```text
-//! min  J = sum_{k=1}^{K} |x_k - x_ref,k|^2_Q + alpha sum_{k=0}^{K-1} |f_k|^2
+//! min  J = sum_{k=1}^{K} |x_k - x_ref,k|^2_Q + alpha sum_{k=0}^{K-1} |f_k - f_ref,k|^2
 //! s.t. x_{k+1} = Ad x_k + Bd f_k,  x_0 measured,
 //!      |f_x|, |f_y| <= mu f_z,  0 <= f_z <= f_max   for a foot in stance at step k,
 //!      f = 0                                         for a foot in swing (not a variable).
 //! ```
+//!
+//! `f_ref` is zero in the published controller (and in Q1); the robots' controllers regularise
+//! about the static support share instead (weight and push split over the stance feet), which
+//! removes the standing-height bias that `alpha |f|^2` causes at the end of a short horizon
+//! (docs/controller.md).
 //!
 //! Only stance forces are decision variables, so the QP's size follows the gait (a trot: six
 //! forces a step). [`CondensedQp`] eliminates the states: with `U` the stacked stance forces,
@@ -94,6 +99,8 @@ pub struct LocoMpcProblem {
     pub yaw: f64,
     /// Feet relative to the centre of mass (world frame), used for the whole horizon.
     pub feet: [[f64; 3]; FEET],
+    /// Force regularisation targets `f_ref,k` (swing entries unused); zero in Q1.
+    pub force_ref: Vec<[[f64; 3]; FEET]>,
 }
 
 impl LocoMpcProblem {
@@ -106,6 +113,7 @@ impl LocoMpcProblem {
             contact: vec![[true; FEET]; horizon],
             yaw: 0.0,
             feet: [[0.0; 3]; FEET],
+            force_ref: vec![[[0.0; 3]; FEET]; horizon],
         }
     }
 
@@ -130,7 +138,8 @@ impl LocoMpcProblem {
                 if self.contact[k][f] {
                     for a in 0..3 {
                         u[3 * f + a] = forces[k][f][a];
-                        j += settings.alpha * forces[k][f][a] * forces[k][f][a];
+                        let e = forces[k][f][a] - self.force_ref[k][f][a];
+                        j += settings.alpha * e * e;
                     }
                 }
             }
@@ -324,7 +333,9 @@ impl CondensedQp {
                         acc += lm[(s, col)] * e[s];
                     }
                 }
-                self.g[3 * a + r] = 2.0 * acc;
+                let f_ref = problem.force_ref[j][fa][r];
+                self.g[3 * a + r] = 2.0 * acc - 2.0 * settings.alpha * f_ref;
+                self.c += settings.alpha * f_ref * f_ref;
             }
         }
         debug_assert!(nv <= self.g.len());

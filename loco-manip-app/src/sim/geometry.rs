@@ -118,6 +118,31 @@ pub fn rect_rect_signed_distance(a: &Rect, b: &Rect) -> f64 {
     d
 }
 
+/// The overlap of two rectangles, `None` when they do not overlap: the penetration depth and
+/// the unit separating direction (the axis of least overlap, pointing from `b` toward `a`:
+/// translating `a` by `depth * normal` separates them).
+pub fn rect_rect_penetration(a: &Rect, b: &Rect) -> Option<(f64, [f64; 2])> {
+    let mut best = (f64::INFINITY, [0.0; 2]);
+    for axis in a.axes().into_iter().chain(b.axes()) {
+        let (amin, amax) = a.projection(axis);
+        let (bmin, bmax) = b.projection(axis);
+        let overlap = (amax - bmin).min(bmax - amin);
+        if overlap <= 0.0 {
+            return None;
+        }
+        if overlap < best.0 {
+            let d = [a.centre[0] - b.centre[0], a.centre[1] - b.centre[1]];
+            let sign = if d[0] * axis[0] + d[1] * axis[1] >= 0.0 {
+                1.0
+            } else {
+                -1.0
+            };
+            best = (overlap, [sign * axis[0], sign * axis[1]]);
+        }
+    }
+    Some(best)
+}
+
 /// A penetrating contact between a rectangle and a circle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {

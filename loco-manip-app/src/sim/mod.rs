@@ -6,6 +6,9 @@ pub mod friction;
 pub mod geometry;
 pub mod obstacles;
 pub mod push;
+pub mod quadruped;
+pub mod robot_contact;
+pub mod trunk;
 
 pub use body::{
     wrench_about_p, AppliedForce, BodySettings, ObjectBody, ObjectProperties, DEFAULT_PHYSICS_DT_S,

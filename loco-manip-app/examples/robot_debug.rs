@@ -1,0 +1,95 @@
+//! Debug: one robot standing or trotting, its state printed every 0.25 s.
+use loco_manip_app::controller::gait::GaitKind;
+use loco_manip_app::controller::robot::{ControllerSettings, TrunkCommand};
+use loco_manip_app::robots::{RobotKind, RobotModel};
+use loco_manip_app::sim::quadruped::Quadruped;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let kind = match args.get(1).map(|s| s.as_str()) {
+        Some("aliengo") => RobotKind::Aliengo,
+        Some("go1") => RobotKind::Go1,
+        _ => RobotKind::A1,
+    };
+    let gait = match args.get(2).map(|s| s.as_str()) {
+        Some("trot") => GaitKind::Trot,
+        Some("walk") => GaitKind::Walk,
+        _ => GaitKind::Stand,
+    };
+    let v: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0.0);
+    let dt = 0.001;
+    let mut settings = ControllerSettings::for_robot(kind);
+    settings = settings.with_gait(gait);
+    if let Ok(w) = std::env::var("WEIGHTS") {
+        let v: Vec<f64> = w.split(',').map(|x| x.parse().unwrap()).collect();
+        settings.mpc.weights.copy_from_slice(&v);
+    }
+    if let Some(a) = std::env::var("ALPHA").ok().and_then(|s| s.parse().ok()) {
+        settings.mpc.alpha = a;
+    }
+    let mut q = Quadruped::new(RobotModel::of(kind), settings, [0.0; 3], 0.8, dt, None);
+    let every: usize = std::env::var("EVERY")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1000);
+    let secs: f64 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(10.0);
+    let x_wall = q.front()[0];
+    if std::env::var_os("KICK").is_some() {
+        q.kick([0.0, 0.2, 0.0], [0.5, 0.0, 0.3]);
+    }
+    let mut meas: Vec<f64> = Vec::new();
+    for i in 0..(secs / dt) as usize {
+        let t = i as f64 * dt;
+        let s = q.state();
+        let push: f64 = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(0.0);
+        let cmd = TrunkCommand {
+            position: [v * t, 0.0],
+            velocity: [v, 0.0],
+            push_force: [push, 0.0],
+            push_normal: std::env::var_os("WALL").map(|_| [1.0, 0.0]),
+            ..Default::default()
+        };
+        let front = q.front();
+        let wall = std::env::var_os("WALL").is_some();
+        let mut reaction = -push;
+        if wall {
+            use loco_manip_app::sim::robot_contact::*;
+            let face = WorldFace {
+                centre: [x_wall, 0.0],
+                normal: [1.0, 0.0],
+                tangent: [0.0, 1.0],
+                half_extent: 0.25,
+            };
+            let fv = [s.velocity[0], s.velocity[1]];
+            reaction = -face_contact(&FaceContactSettings::default(), &face, front, fv, [0.0; 2])
+                .map_or(0.0, |c| c.force_n);
+            meas.push(-reaction);
+        }
+        let ext = [loco_manip_app::sim::trunk::PointForce {
+            point: [front[0], front[1], s.position[2]],
+            force: [reaction, 0.0, 0.0],
+        }];
+        if let Some(Err(e)) = q.step(t, dt, &s, &cmd, &ext) {
+            println!("t {t:.3} MPC failed: {e}");
+        }
+        if i % every == 0 {
+            let g = q.body().last_ground_forces();
+            println!(
+                "t {t:5.2} p [{:7.4} {:7.4} {:7.4}] rpy [{:8.5} {:8.5} {:8.5}] v [{:6.3} {:6.3} {:6.3}] w [{:7.4} {:7.4} {:7.4}] fz [{:6.1} {:6.1} {:6.1} {:6.1}] fx [{:6.1} {:6.1} {:6.1} {:6.1}] cmd fx {:6.1} {:6.1} {:6.1} {:6.1}",
+                s.position[0], s.position[1], s.position[2], s.rpy[0], s.rpy[1], s.rpy[2],
+                s.velocity[0], s.velocity[1], s.velocity[2], s.omega[0], s.omega[1], s.omega[2],
+                g[0][2], g[1][2], g[2][2], g[3][2], g[0][0], g[1][0], g[2][0], g[3][0],
+                q.controller().ground_forces(t)[0][0], q.controller().ground_forces(t)[1][0], q.controller().ground_forces(t)[2][0], q.controller().ground_forces(t)[3][0]
+            );
+        }
+        if q.fallen() {
+            println!("fell at {t}");
+            break;
+        }
+        if wall && i % 1000 == 999 {
+            let m: f64 = meas.iter().sum::<f64>() / meas.len() as f64;
+            println!("mean contact force over the last second {m:.2} N");
+            meas.clear();
+        }
+    }
+}
