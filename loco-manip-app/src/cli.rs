@@ -12,7 +12,7 @@ use crate::output::files::{
     create_dir, write_json, write_push_trajectory, write_run, write_text, WriteError,
 };
 use crate::scenario::{
-    demo_scenario, load_push_file, load_scenario, load_scenario_with_overrides, Fidelity, Scenario,
+    demo_scenario, load_push_file, load_scenario, load_scenario_with_overrides, Scenario,
     ScenarioError,
 };
 use crate::sim::{simulate_pushes_with, BodySettings};
@@ -89,8 +89,17 @@ fn print_outcome(s: &Summary, dir: &Path) {
             s.final_position_error_m
         ),
     };
+    let robots = if s.fidelity == "full" {
+        let mpc = s.robot_mpc.solve_ms.map_or(0.0, |t| t.median);
+        format!(
+            "; robots touched each other {} times, ran into the object {} times, {} fell; robot MPC median {mpc:.2} ms",
+            s.collisions.robot_robot, s.collisions.robot_object, s.robot_mpc.robots_fallen
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "{}: {goal}; min clearance object {:.2} m, robots {}; collisions {}/{}; planner median {:.2} ms, p99 {:.2} ms; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
+        "{}: {goal}; min clearance object {:.2} m, robots {}; collisions object {} / robots {}{robots}; planner median {:.2} ms, p99 {:.2} ms; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
         s.scenario,
         s.min_clearance_object_m,
         fmt_list(&s.min_clearance_robots_m),
@@ -120,18 +129,12 @@ pub fn run(file: &Path, out: &Path, set: &[String], progress: bool) -> Result<()
     run_and_write(&scenario, out, progress).map(|_| ())
 }
 
-/// `loco-manip demo`: the embedded Fig. 5 adaptive scenario.
-///
-/// Until the `full` fidelity exists, it runs at `ideal` fidelity (and says so).
+/// `loco-manip demo`: the embedded Fig. 5 adaptive scenario at `full` fidelity.
 ///
 /// # Errors
 /// A failed run.
 pub fn demo(out: &Path, progress: bool) -> Result<(), CliError> {
-    let mut scenario = demo_scenario()?;
-    if scenario.fidelity == Fidelity::Full {
-        eprintln!("note: the demo runs at ideal fidelity (the full fidelity is not built yet)");
-        scenario.fidelity = Fidelity::Ideal;
-    }
+    let scenario = demo_scenario()?;
     run_and_write(&scenario, out, progress).map(|_| ())
 }
 

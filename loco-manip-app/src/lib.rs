@@ -6,7 +6,9 @@
 //! - [`object`]: the object's rigid-body model `H`, `C`, the robots' wrench, regressors;
 //! - [`robots`]: robot models, faces and contact sites;
 //! - [`planner`]: adaptive law, reference generator, CLF/CBF penalties, the OCP and the MPC tick;
-//! - [`sim`]: the plant: planar rigid body with distributed ground friction, geometry, obstacles;
+//! - [`controller`]: each robot's loco-manipulation MPC, gait and legs;
+//! - [`sim`]: the plant: planar rigid body with distributed ground friction, geometry, obstacles,
+//!   the robots' trunks and their push contact;
 //! - [`scenario`]: the scenario and push file formats with validation;
 //! - [`output`]: summaries, CSV logs and figures.
 #![warn(missing_docs)]

@@ -1,6 +1,8 @@
-//! The shipped scenarios (`scenarios/`) at `ideal` fidelity: each one's expected outcome from
-//! SCENARIOS.md, asserted on its summary, and the safety requirement of every run with its
-//! CBFs on (barrier values non-negative over the whole run, no contact with an obstacle).
+//! The shipped scenarios (`scenarios/`, `full` fidelity) and their `ideal` variants (the same
+//! files with `fidelity = "ideal"`): each one's expected outcome from SCENARIOS.md, asserted on
+//! its summary, and the safety requirement of every run with its CBFs on (barrier values
+//! non-negative over the whole run, no contact with an obstacle). Tests named `full_*` run the
+//! files as shipped; the others run the `ideal` variant.
 //!
 //! Each scenario runs once per test binary and is shared by its tests. Tests that the current
 //! planner does not pass are `#[ignore]`d with the measured reason (docs/scenarios.md); run
@@ -11,7 +13,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use loco_manip_app::closed_loop::{run_scenario, RunLog, RunOptions};
-use loco_manip_app::scenario::load_scenario;
+use loco_manip_app::scenario::{load_scenario, Fidelity};
 
 fn scenario_path(file: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -22,24 +24,45 @@ fn scenario_path(file: &str) -> PathBuf {
 /// One lazily computed run per scenario file.
 type RunCache = Mutex<HashMap<String, Arc<OnceLock<Arc<RunLog>>>>>;
 
-/// Runs `file` once (per test binary) and returns its log.
-fn run(file: &str) -> Arc<RunLog> {
+/// Runs `file` at `fidelity` once (per test binary) and returns its log.
+fn run_at(file: &str, fidelity: Fidelity) -> Arc<RunLog> {
     static CACHE: OnceLock<RunCache> = OnceLock::new();
     let cell = {
         let mut map = CACHE.get_or_init(Default::default).lock().unwrap();
-        map.entry(file.to_string()).or_default().clone()
+        map.entry(format!("{file}:{fidelity:?}"))
+            .or_default()
+            .clone()
     };
     cell.get_or_init(|| {
-        let scenario = load_scenario(scenario_path(file)).expect("shipped scenario is valid");
+        let mut scenario = load_scenario(scenario_path(file)).expect("shipped scenario is valid");
+        assert_eq!(
+            scenario.fidelity,
+            Fidelity::Full,
+            "{file}: shipped at full fidelity"
+        );
+        scenario.fidelity = fidelity;
         Arc::new(run_scenario(&scenario, RunOptions::default()).expect("scenario runs"))
     })
     .clone()
 }
 
+/// The `ideal` variant of `file`.
+fn run(file: &str) -> Arc<RunLog> {
+    run_at(file, Fidelity::Ideal)
+}
+
+/// `file` as shipped (`full` fidelity).
+fn run_full(file: &str) -> Arc<RunLog> {
+    run_at(file, Fidelity::Full)
+}
+
 /// The safety requirement: barriers of the object and of every robot non-negative over the
 /// whole run, and no contact with an obstacle.
 fn assert_safe(file: &str) {
-    let log = run(file);
+    assert_log_safe(file, &run(file));
+}
+
+fn assert_log_safe(file: &str, log: &RunLog) {
     let s = &log.summary;
     assert!(
         s.min_barrier_object_m >= 0.0,
@@ -250,4 +273,121 @@ fn hardware_is_safe() {
 #[test]
 fn team_of_four_is_safe() {
     assert_safe("team_of_four.toml");
+}
+
+// ---- Full fidelity: the robots walk with their own MPCs and push through their pads. ----
+
+#[test]
+fn full_fig5_adaptive_reaches_the_goal_safely() {
+    let file = "paper_fig5_adaptive.toml";
+    let log = run_full(file);
+    let s = &log.summary;
+    assert_eq!(s.fidelity, "full");
+    assert!(
+        s.reached_goal,
+        "not reached: final error {:.2} m",
+        s.final_position_error_m
+    );
+    assert!(s.robot_mpc.solves > 0 && s.robot_mpc.failures == 0);
+    assert_eq!(s.robot_mpc.robots_fallen, 0);
+    assert_log_safe(file, &log);
+}
+
+#[test]
+fn full_fig5_nonadaptive_stalls() {
+    let log = run_full("paper_fig5_nonadaptive.toml");
+    let s = &log.summary;
+    assert!(!s.reached_goal);
+    assert!(s.path_length_m < 0.5, "moved {:.2} m", s.path_length_m);
+}
+
+#[test]
+fn full_fig6_configurations_go_round_opposite_sides() {
+    let a = run_full("paper_fig6_config_a.toml");
+    let b = run_full("paper_fig6_config_b.toml");
+    let (la, ra) = path_sides(&a);
+    let (lb, rb) = path_sides(&b);
+    // One goes left of the straight line, the other right, each by more than half a metre.
+    let a_left = la > 0.5 && ra > -0.2;
+    let b_left = lb > 0.5 && rb > -0.2;
+    let a_right = ra < -0.5 && la < 0.2;
+    let b_right = rb < -0.5 && lb < 0.2;
+    assert!(
+        (a_left && b_right) || (a_right && b_left),
+        "a: left {la:.2} right {ra:.2}; b: left {lb:.2} right {rb:.2}"
+    );
+}
+
+#[test]
+fn full_fig7_with_robot_cbfs_no_robot_touches_an_obstacle() {
+    let log = run_full("paper_fig7_robot_cbf.toml");
+    let s = &log.summary;
+    assert_eq!(s.collisions.robot_obstacle, 0);
+    assert!(
+        s.min_clearance_robots_m.iter().all(|c| *c > 0.0),
+        "{:?}",
+        s.min_clearance_robots_m
+    );
+    assert_eq!(s.collisions.object_obstacle, 0);
+}
+
+#[test]
+fn full_fig7_without_robot_cbfs_a_robot_hits_while_the_object_stays_clear() {
+    let log = run_full("paper_fig7_no_robot_cbf.toml");
+    let s = &log.summary;
+    assert!(s.collisions.robot_obstacle > 0, "no robot contact");
+    assert!(s.min_clearance_object_m > 0.0);
+    assert_eq!(s.collisions.object_obstacle, 0);
+}
+
+#[test]
+fn full_fig10_every_clearance_stays_positive_among_walking_people() {
+    let log = run_full("paper_fig10_dynamic.toml");
+    let s = &log.summary;
+    assert!(s.min_clearance_object_m > 0.0);
+    assert!(
+        s.min_clearance_robots_m.iter().all(|c| *c > 0.0),
+        "{:?}",
+        s.min_clearance_robots_m
+    );
+    assert_eq!(
+        s.collisions.object_obstacle + s.collisions.robot_obstacle,
+        0
+    );
+}
+
+#[test]
+#[ignore = "known failure at full fidelity: the A1 and the Aliengo on adjacent faces keep running into each other at the shared corner and the box stays 3 m short (docs/scenarios.md)"]
+fn full_hardware_experiment_succeeds() {
+    let log = run_full("paper_hardware.toml");
+    assert!(
+        log.summary.reached_goal,
+        "final error {:.2} m",
+        log.summary.final_position_error_m
+    );
+}
+
+#[test]
+fn full_hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
+    let log = run_full("paper_hardware_no_robot_cbf.toml");
+    let s = &log.summary;
+    // Robot 1 is the Aliengo.
+    assert!(
+        s.min_clearance_robots_m[1] < 0.0,
+        "{:?}",
+        s.min_clearance_robots_m
+    );
+    assert!(s.collisions.robot_obstacle > 0);
+}
+
+#[test]
+fn full_team_of_four_reaches_the_goal_safely() {
+    let file = "team_of_four.toml";
+    let log = run_full(file);
+    assert!(
+        log.summary.reached_goal,
+        "final error {:.2} m",
+        log.summary.final_position_error_m
+    );
+    assert_log_safe(file, &log);
 }

@@ -79,8 +79,7 @@ impl FullTeam {
             let centre = to_world(q, site.robot_centre(d0));
             let n = rotate(q, site.normal);
             let yaw = n[1].atan2(n[0]);
-            let settings = ControllerSettings::for_robot(spec.model)
-                .with_gait(crate::controller::gait::GaitKind::Walk);
+            let settings = ControllerSettings::for_robot(spec.model).with_gait(spec.gait);
             robots.push(Quadruped::new(
                 model,
                 settings,

@@ -163,6 +163,10 @@ pub struct RobotSpec {
     pub d_range_m: [f64; 2],
     /// True friction between this robot's feet and the ground.
     pub foot_friction: f64,
+    /// The gait its controller uses at `full` fidelity: `"walk"` by default (a trotting robot
+    /// was measured to deliver far less of its commanded push, docs/controller.md), `"trot"`
+    /// as the paper's robots do, or `"stand"`.
+    pub gait: crate::controller::gait::GaitKind,
 }
 
 impl RobotSpec {

@@ -115,6 +115,7 @@ pub(crate) struct RawRobot {
     offset_m: Option<f64>,
     d_range_m: Option<[f64; 2]>,
     foot_friction: Option<f64>,
+    gait: Option<crate::controller::gait::GaitKind>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -374,6 +375,7 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
         offset_m: offset,
         d_range_m: d,
         foot_friction: mu,
+        gait: raw.gait.unwrap_or(crate::controller::gait::GaitKind::Walk),
     })
 }
 
