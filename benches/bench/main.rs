@@ -168,6 +168,7 @@ fn b1_size_iteration(c: &mut Criterion) {
 }
 
 mod planner;
+mod sim;
 
 criterion_group!(
     benches,
@@ -176,4 +177,4 @@ criterion_group!(
     cartpole_iteration,
     b1_size_iteration
 );
-criterion_main!(benches, planner::benches);
+criterion_main!(benches, planner::benches, sim::benches);

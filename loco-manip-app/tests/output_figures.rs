@@ -111,6 +111,7 @@ fn quarter_circle(scenario: &str, duration: f64, dt: f64, scale: f64) -> RunLog 
                         contact_world: c,
                         pose: [c[0], c[1], yaws[i]],
                         clearance_m: clearance,
+                        grf_n: [0.0; 3],
                     }
                 })
                 .collect();
@@ -172,6 +173,7 @@ fn quarter_circle(scenario: &str, duration: f64, dt: f64, scale: f64) -> RunLog 
         start: [0.0, 0.0, 0.0],
         goal,
         goal_tolerance_m: 0.1,
+        footholds: Vec::new(),
     }
 }
 

@@ -50,6 +50,8 @@ pub struct FullTeam {
     /// When each robot fell.
     pub fall_times: Vec<Option<f64>>,
     external: Vec<PointForce>,
+    /// Each robot's touchdown points (world).
+    pub footholds: Vec<Vec<[f64; 2]>>,
     /// The first robot whose state became non-finite, with the time.
     pub diverged: Option<(usize, f64)>,
 }
@@ -129,6 +131,7 @@ impl FullTeam {
             fall_times: vec![None; nr],
             external: Vec::with_capacity(2 + n_obs + nr),
             diverged: None,
+            footholds: vec![Vec::new(); nr],
         }
     }
 
@@ -338,8 +341,16 @@ impl FullTeam {
             cmd.position[0] += cmd.velocity[0] * elapsed;
             cmd.position[1] += cmd.velocity[1] * elapsed;
             let seen = estimate(&state);
+            let before = self.robots[i].controller().stance();
             // Failures are counted in the controller's statistics (it keeps its last forces).
             let _ = self.robots[i].step(t, dt, &seen, &cmd, &self.external);
+            let after = self.robots[i].controller().stance();
+            for leg in 0..after.len() {
+                if after[leg] && !before[leg] {
+                    let f = self.robots[i].controller().feet()[leg];
+                    self.footholds[i].push([f[0], f[1]]);
+                }
+            }
             if !self.robots[i].is_finite() && self.diverged.is_none() {
                 self.diverged = Some((i, t));
             }
@@ -348,6 +359,18 @@ impl FullTeam {
                 self.fall_times[i] = Some(t);
             }
         }
+    }
+
+    /// Sum of robot `i`'s ground reaction forces at the last step (world, N).
+    pub fn ground_force(&self, i: usize) -> [f64; 3] {
+        let g = self.robots[i].body().last_ground_forces();
+        let mut s = [0.0; 3];
+        for f in g {
+            for a in 0..3 {
+                s[a] += f[a];
+            }
+        }
+        s
     }
 
     /// Every robot's MPC solve times (ms) and the number of failed solves.

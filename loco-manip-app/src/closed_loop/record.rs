@@ -18,6 +18,8 @@ pub struct RobotRecord {
     pub pose: [f64; 3],
     /// Exact signed distance from the robot's footprint to the nearest obstacle (m).
     pub clearance_m: f64,
+    /// Sum of the robot's ground reaction forces (world, N); zero at `ideal` fidelity.
+    pub grf_n: [f64; 3],
 }
 
 /// Everything recorded at one planner tick.
@@ -184,4 +186,6 @@ pub struct RunLog {
     pub goal: [f64; 3],
     /// Goal position tolerance (m).
     pub goal_tolerance_m: f64,
+    /// Each robot's footholds (touchdown points, world, m); empty at `ideal` fidelity.
+    pub footholds: Vec<Vec<[f64; 2]>>,
 }

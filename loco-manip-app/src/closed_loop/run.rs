@@ -447,6 +447,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         start: scenario.object.start,
         goal,
         goal_tolerance_m: scenario.goal_tolerance_m,
+        footholds: team.map(|t| t.footholds).unwrap_or_default(),
     })
 }
 
@@ -509,6 +510,7 @@ fn record_tick(
             RobotRecord {
                 force_cmd_n: cmd.force_n,
                 force_meas_n: team.map_or(cmd.force_n, |t| t.measured_force(i)),
+                grf_n: team.map_or([0.0; 3], |t| t.ground_force(i)),
                 d_m: d,
                 contact_world: [q[0] + c * r[0] - s * r[1], q[1] + s * r[0] + c * r[1]],
                 pose: [rr.centre[0], rr.centre[1], rr.yaw],

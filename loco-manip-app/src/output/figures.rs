@@ -6,6 +6,8 @@
 //!   physical radius; moving ones with their path and a few timed snapshots), each obstacle's
 //!   object barrier circle (dashed), start and goal (with its tolerance circle);
 //! - `forces.svg`: commanded and measured force against time, one panel per robot;
+//! - `ground_forces.svg` (`full` fidelity only): each robot's ground reaction forces, vertical
+//!   and horizontal sums over its feet, against time; `paths.svg` then also marks footholds;
 //! - `clearances.svg`: exact clearance and barrier value against time, one panel for the object
 //!   and one per robot, with a zero line;
 //! - `adaptation.svg`: the seven `psi_hat` entries against time: friction `[F_x, F_y, M_z]` in
@@ -45,11 +47,12 @@ const LEGEND_WIDTH: u32 = 250;
 const LEGEND_CHARS: usize = 34;
 
 /// The figure files, in the order they are written.
-const FILES: [&str; 4] = [
+const FILES: [&str; 5] = [
     "paths.svg",
     "forces.svg",
     "clearances.svg",
     "adaptation.svg",
+    "ground_forces.svg",
 ];
 
 const FONT: &str = "sans-serif";
@@ -183,6 +186,19 @@ fn write_all(
                 let panels = clearance_panels(runs, mode);
                 let legend = clearance_legend(runs, mode);
                 time_figure(&path, &format!("Clearances: {name}"), panels, legend)?
+            }
+            "ground_forces.svg" => {
+                if !runs.iter().any(|r| r.log.summary.fidelity == "full") {
+                    continue;
+                }
+                let panels = ground_force_panels(runs, mode);
+                let legend = ground_force_legend(runs, mode);
+                time_figure(
+                    &path,
+                    &format!("Ground reaction forces: {name}"),
+                    panels,
+                    legend,
+                )?
             }
             _ => {
                 let panels = adaptation_panels(runs, mode);
@@ -782,6 +798,7 @@ struct RunPaths {
     footprints: Vec<Vec<(f64, f64)>>,
     robots: Vec<Vec<(f64, f64)>>,
     robot_footprints: Vec<Vec<Vec<(f64, f64)>>>,
+    footholds: Vec<Vec<(f64, f64)>>,
     obstacles: Vec<ObstacleDraw>,
     start: (f64, f64),
     goal: (f64, f64),
@@ -827,11 +844,17 @@ fn run_paths(log: &RunLog) -> RunPaths {
                 .collect()
         })
         .collect();
+    let footholds = log
+        .footholds
+        .iter()
+        .map(|f| f.iter().map(|p| (p[0], p[1])).collect())
+        .collect();
     RunPaths {
         object,
         footprints,
         robots,
         robot_footprints,
+        footholds,
         obstacles: obstacles_of(log, &snaps),
         start: (log.start[0], log.start[1]),
         goal: (log.goal[0], log.goal[1]),
@@ -1066,6 +1089,12 @@ fn paths_figure(root: &Area<'_>, runs: &[Run], mode: Mode, name: &str) -> DrawRe
                     draw_line(&mut chart, r, colour.mix(0.45).stroke_width(1), Dash::Solid)?;
                 }
             }
+            if let Some(feet) = d.footholds.get(i) {
+                chart.draw_series(
+                    feet.iter()
+                        .map(|p| Circle::new(*p, 2, colour.mix(0.6).filled())),
+                )?;
+            }
             for seg in path_series(path, step) {
                 draw_line(
                     &mut chart,
@@ -1137,6 +1166,13 @@ fn paths_figure(root: &Area<'_>, runs: &[Run], mode: Mode, name: &str) -> DrawRe
                         robot_name(run.log, i),
                         palette(i),
                         Glyph::Line(Dash::Solid, 2),
+                    ));
+                }
+                if run.log.footholds.iter().any(|f| !f.is_empty()) {
+                    entries.push(LegendEntry::new(
+                        "footholds (dots, robot colour)",
+                        LEGEND_GREY,
+                        Glyph::FilledCircle,
                     ));
                 }
             }
@@ -1428,6 +1464,50 @@ fn force_panels(runs: &[Run], mode: Mode) -> Vec<Panel> {
         .collect()
 }
 
+/// One panel per robot: the sum of its feet's vertical ground forces and the horizontal
+/// component along its push (`full` fidelity).
+fn ground_force_panels(runs: &[Run], mode: Mode) -> Vec<Panel> {
+    let nr = runs.iter().map(|r| robot_count(r.log)).max().unwrap_or(0);
+    (0..nr)
+        .map(|i| {
+            let caption = runs
+                .iter()
+                .find(|r| i < r.log.robot_names.len())
+                .map(|r| robot_name(r.log, i))
+                .unwrap_or_else(|| format!("robot {}", i + 1));
+            let mut lines = Vec::new();
+            for (k, r) in runs.iter().enumerate() {
+                if i >= robot_count(r.log) || r.log.summary.fidelity != "full" {
+                    continue;
+                }
+                let c = run_color(mode, k, palette(i));
+                lines.push(Line {
+                    points: series(r.log, |t| t.robots.get(i).map_or(f64::NAN, |x| x.grf_n[2])),
+                    color: c.mix(0.55),
+                    width: 2,
+                    dash: Dash::Solid,
+                });
+                lines.push(Line {
+                    points: series(r.log, |t| {
+                        t.robots
+                            .get(i)
+                            .map_or(f64::NAN, |x| x.grf_n[0].hypot(x.grf_n[1]))
+                    }),
+                    color: darker(c),
+                    width: 1,
+                    dash: Dash::Solid,
+                });
+            }
+            Panel {
+                caption,
+                y_label: "force (N)".to_string(),
+                lines,
+                zero_line: true,
+            }
+        })
+        .collect()
+}
+
 /// A darker shade of `c` (the measured force beside the commanded one).
 fn darker(c: RGBAColor) -> RGBAColor {
     let m = |v: u8| (v as u16 * 2 / 3) as u8;
@@ -1453,6 +1533,24 @@ fn force_legend(runs: &[Run], mode: Mode) -> Vec<LegendEntry> {
     ));
     e.push(LegendEntry::new(
         "measured at the object (thin)",
+        BLACK_,
+        Glyph::Line(Dash::Solid, 1),
+    ));
+    e
+}
+
+fn ground_force_legend(runs: &[Run], mode: Mode) -> Vec<LegendEntry> {
+    let mut e = Vec::new();
+    if mode == Mode::Compare {
+        e = run_entries(runs);
+    }
+    e.push(LegendEntry::new(
+        "vertical, all feet (broad, light)",
+        LEGEND_GREY.mix(0.55),
+        Glyph::Line(Dash::Solid, 2),
+    ));
+    e.push(LegendEntry::new(
+        "horizontal, all feet (thin)",
         BLACK_,
         Glyph::Line(Dash::Solid, 1),
     ));

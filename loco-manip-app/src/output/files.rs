@@ -58,6 +58,9 @@ pub fn trajectory_header(log: &RunLog) -> Vec<String> {
             "yaw",
             "clearance_m",
             "barrier_m",
+            "grf_x_n",
+            "grf_y_n",
+            "grf_z_n",
         ] {
             h.push(format!("robot{i}_{c}"));
         }
@@ -117,6 +120,9 @@ pub fn write_trajectory(path: &Path, log: &RunLog) -> Result<(), WriteError> {
                 rob.pose[2],
                 rob.clearance_m,
                 r.barrier_robots_m[i],
+                rob.grf_n[0],
+                rob.grf_n[1],
+                rob.grf_n[2],
             ] {
                 push(v);
             }
