@@ -1,4 +1,9 @@
-//! Debug: one robot standing or trotting, its state printed every 0.25 s.
+//! One simulated robot on its own: `robot_debug [a1|aliengo|go1] [stand|trot|walk] [speed m/s]
+//! [seconds] [push N]` prints its state, ground forces and commanded forces every second
+//! (`EVERY=<ms>` to change). Environment switches for studies: `WALL=1` (push a still wall
+//! through the pad instead of feeling a constant push; prints the mean pad force each second),
+//! `KICK=1` (start with a 0.2 m/s sideways, 0.5 rad/s roll kick), `WEIGHTS=w1,...,w12` and
+//! `ALPHA=a` (the MPC's weights). The numbers of docs/controller.md came from it.
 use loco_manip_app::controller::gait::GaitKind;
 use loco_manip_app::controller::robot::{ControllerSettings, TrunkCommand};
 use loco_manip_app::robots::{RobotKind, RobotModel};

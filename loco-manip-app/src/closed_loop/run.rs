@@ -122,12 +122,6 @@ fn robot_rect(site: &ContactSite, size: [f64; 2], q: [f64; 3], d: f64) -> Rect {
 /// [`RunError`] when the simulator or planner cannot be set up, or the scenario asks for the
 /// `full` fidelity (not in this build yet).
 pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, RunError> {
-    if !scenario.planner.hard.is_empty() {
-        return Err(RunError::Unsupported(format!(
-            "{}: planner.hard: hard constraints are not supported by this solver yet",
-            scenario.file.display()
-        )));
-    }
     let wall = Instant::now();
     let cfg = &scenario.planner;
     let layout = planner_layout(scenario);

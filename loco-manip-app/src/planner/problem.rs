@@ -6,7 +6,7 @@ use ocp_core::{
     ReferenceTrajectory, RelaxedBarrier,
 };
 
-use super::config::PlannerConfig;
+use super::config::{ConstraintFamily, PlannerConfig};
 use super::model::{
     ClfConstraint, ClfYield, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf,
     TerminalClearance,
@@ -20,8 +20,10 @@ impl TermNames {
     pub const TRACKING: &'static str = "tracking";
     /// Terminal cost (Qf).
     pub const TERMINAL: &'static str = "terminal";
-    /// Input and contact-point bounds.
+    /// Input and contact-point bounds (input bounds only when they are hard).
     pub const BOUNDS: &'static str = "bounds";
+    /// The contact-point range, a separate penalty when the input bounds are hard.
+    pub const CONTACT_RANGE: &'static str = "contact_range";
     /// Control Lyapunov function.
     pub const CLF: &'static str = "clf";
     /// Object-obstacle barriers.
@@ -89,67 +91,100 @@ pub fn build_problem(
         QuadraticTrackingCost::terminal(DMatrix::from_diagonal(&nalgebra::DVector::from_vec(qf)))?,
     )?;
 
-    let mut bounds = Vec::with_capacity(3 * nr);
+    let hard = |f: ConstraintFamily| config.is_hard(f);
+    let mut inputs = Vec::with_capacity(2 * nr);
     for i in 0..nr {
-        bounds.push((BoundTarget::Input(i), 0.0, layout.f_max[i]));
+        inputs.push((BoundTarget::Input(i), 0.0, layout.f_max[i]));
     }
     for i in 0..nr {
-        bounds.push((
-            BoundTarget::State(6 + i),
-            layout.d_range[i][0],
-            layout.d_range[i][1],
-        ));
+        inputs.push((BoundTarget::Input(nr + i), -config.v_max, config.v_max));
     }
-    for i in 0..nr {
-        bounds.push((BoundTarget::Input(nr + i), -config.v_max, config.v_max));
+    let contact: Vec<_> = (0..nr)
+        .map(|i| {
+            (
+                BoundTarget::State(6 + i),
+                layout.d_range[i][0],
+                layout.d_range[i][1],
+            )
+        })
+        .collect();
+    let bounds_penalty = RelaxedBarrier::new(config.bound_rho, config.bound_eps)?;
+    if hard(ConstraintFamily::Bounds) {
+        // Hard input bounds; the contact range (a state bound, which the measured initial
+        // state may already violate) stays a penalty.
+        problem.add_hard_constraint(TermNames::BOUNDS, BoxConstraint::new(nx, nu, &inputs)?)?;
+        problem.add_soft_constraint(
+            TermNames::CONTACT_RANGE,
+            BoxConstraint::new(nx, nu, &contact)?,
+            bounds_penalty,
+        )?;
+    } else {
+        let mut bounds = inputs[..nr].to_vec();
+        bounds.extend_from_slice(&contact);
+        bounds.extend_from_slice(&inputs[nr..]);
+        problem.add_soft_constraint(
+            TermNames::BOUNDS,
+            BoxConstraint::new(nx, nu, &bounds)?,
+            bounds_penalty,
+        )?;
     }
-    problem.add_soft_constraint(
-        TermNames::BOUNDS,
-        BoxConstraint::new(nx, nu, &bounds)?,
-        RelaxedBarrier::new(config.bound_rho, config.bound_eps)?,
-    )?;
-    problem.add_soft_constraint(
-        TermNames::CLF,
-        AutoDiff(ClfConstraint {
-            model: model.clone(),
-            k_d: [config.k_d; 3],
-            yield_to_barriers: (config.clf_yield < 1.0 && layout.obstacles() > 0).then(|| {
-                ClfYield {
-                    weight: config.clf_yield,
-                    distance_m: config.clf_yield_distance_m,
-                    object_radii: layout.object_radii.clone(),
-                    robot_radii: layout.robot_radii.clone(),
-                }
-            }),
+    let clf = AutoDiff(ClfConstraint {
+        model: model.clone(),
+        k_d: [config.k_d; 3],
+        yield_to_barriers: (config.clf_yield < 1.0 && layout.obstacles() > 0).then(|| ClfYield {
+            weight: config.clf_yield,
+            distance_m: config.clf_yield_distance_m,
+            object_radii: layout.object_radii.clone(),
+            robot_radii: layout.robot_radii.clone(),
         }),
-        RelaxedBarrier::new(config.clf_rho, config.clf_eps)?,
-    )?;
+    });
+    if hard(ConstraintFamily::Clf) {
+        if config.clf {
+            problem.add_hard_constraint(TermNames::CLF, clf)?;
+        }
+    } else {
+        problem.add_soft_constraint(
+            TermNames::CLF,
+            clf,
+            RelaxedBarrier::new(config.clf_rho, config.clf_eps)?,
+        )?;
+        problem
+            .stage_constraints
+            .set_active(TermNames::CLF, config.clf)?;
+    }
     if layout.obstacles() > 0 {
-        problem.add_soft_constraint(
-            TermNames::OBJECT_CBF,
-            AutoDiff(ObjectCbf {
-                model: model.clone(),
-                radii: layout.object_radii.clone(),
-                alpha: config.cbf_alpha,
-                beta: config.cbf_beta,
-            }),
-            RelaxedBarrier::new(config.cbf_rho, config.cbf_eps)?,
-        )?;
-        problem.add_soft_constraint(
-            TermNames::ROBOT_CBF,
-            AutoDiff(RobotCbf {
-                model: model.clone(),
-                radii: layout.robot_radii.clone(),
-                alpha: config.cbf_alpha,
-            }),
-            RelaxedBarrier::new(config.cbf_rho, config.cbf_eps)?,
-        )?;
-        problem
-            .stage_constraints
-            .set_active(TermNames::OBJECT_CBF, config.object_cbf)?;
-        problem
-            .stage_constraints
-            .set_active(TermNames::ROBOT_CBF, config.robot_cbf)?;
+        let object_cbf = AutoDiff(ObjectCbf {
+            model: model.clone(),
+            radii: layout.object_radii.clone(),
+            alpha: config.cbf_alpha,
+            beta: config.cbf_beta,
+        });
+        let robot_cbf = AutoDiff(RobotCbf {
+            model: model.clone(),
+            radii: layout.robot_radii.clone(),
+            alpha: config.cbf_alpha,
+        });
+        let cbf_penalty = RelaxedBarrier::new(config.cbf_rho, config.cbf_eps)?;
+        if hard(ConstraintFamily::ObjectCbf) {
+            if config.object_cbf {
+                problem.add_hard_constraint(TermNames::OBJECT_CBF, object_cbf)?;
+            }
+        } else {
+            problem.add_soft_constraint(TermNames::OBJECT_CBF, object_cbf, cbf_penalty)?;
+            problem
+                .stage_constraints
+                .set_active(TermNames::OBJECT_CBF, config.object_cbf)?;
+        }
+        if hard(ConstraintFamily::RobotCbf) {
+            if config.robot_cbf {
+                problem.add_hard_constraint(TermNames::ROBOT_CBF, robot_cbf)?;
+            }
+        } else {
+            problem.add_soft_constraint(TermNames::ROBOT_CBF, robot_cbf, cbf_penalty)?;
+            problem
+                .stage_constraints
+                .set_active(TermNames::ROBOT_CBF, config.robot_cbf)?;
+        }
         if config.terminal_clearance && (config.object_cbf || config.robot_cbf) {
             let on = |flag: bool, v: &Vec<f64>| if flag { v.clone() } else { Vec::new() };
             problem.add_terminal_soft_constraint(
@@ -167,10 +202,6 @@ pub fn build_problem(
             )?;
         }
     }
-    problem
-        .stage_constraints
-        .set_active(TermNames::CLF, config.clf)?;
-
     problem.reference = ReferenceTrajectory::constant(&vec![0.0; nx], &vec![0.0; nu])?;
     problem.parameters = vec![0.0; layout.params().len()];
     problem.validate()?;
