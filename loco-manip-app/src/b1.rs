@@ -13,10 +13,14 @@ pub const B1_SPEED: f64 = std::f64::consts::SQRT_2 / 4.0;
 /// The static obstacles.
 pub const B1_OBSTACLES: [[f64; 2]; 2] = [[2.0, 2.3], [3.5, 1.5]];
 
-/// B1's planner settings: SPEC 3.9 with Table 1's CBF `eps = 0.5`.
+/// B1's planner settings: SPEC 3.9 with Table 1's CBF `eps = 0.5`, and none of the closed-loop
+/// planner's additions that change the OCP (the CLF does not yield to the barriers: B1 is
+/// defined, and measured by the peers, without it).
 pub fn b1_config() -> PlannerConfig {
     PlannerConfig {
         cbf_eps: 0.5,
+        clf_yield: 1.0,
+        terminal_clearance: false,
         ..PlannerConfig::default()
     }
 }
