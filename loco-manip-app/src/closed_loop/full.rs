@@ -81,7 +81,8 @@ impl FullTeam {
             let centre = to_world(q, site.robot_centre(d0));
             let n = rotate(q, site.normal);
             let yaw = n[1].atan2(n[0]);
-            let settings = ControllerSettings::for_robot(spec.model).with_gait(spec.gait);
+            let mut settings = ControllerSettings::for_robot(spec.model).with_gait(spec.gait);
+            settings.mpc_rate_hz = spec.mpc_rate_hz;
             robots.push(Quadruped::new(
                 model,
                 settings,

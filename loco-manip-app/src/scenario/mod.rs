@@ -167,6 +167,8 @@ pub struct RobotSpec {
     /// was measured to deliver far less of its commanded push, docs/controller.md), `"trot"`
     /// as the paper's robots do, or `"stand"`.
     pub gait: crate::controller::gait::GaitKind,
+    /// How often its MPC is re-solved at `full` fidelity (Hz; 100 by default).
+    pub mpc_rate_hz: f64,
 }
 
 impl RobotSpec {

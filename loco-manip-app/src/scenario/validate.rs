@@ -116,6 +116,7 @@ pub(crate) struct RawRobot {
     d_range_m: Option<[f64; 2]>,
     foot_friction: Option<f64>,
     gait: Option<crate::controller::gait::GaitKind>,
+    mpc_rate_hz: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -129,6 +130,9 @@ pub(crate) struct RawPushFile {
     #[serde(default)]
     sim: SimSettings,
 }
+
+/// Default re-solve rate of a robot's MPC (Hz), `robots.mpc_rate_hz`.
+pub const DEFAULT_ROBOT_MPC_RATE_HZ: f64 = 100.0;
 
 /// Default foot friction when a robot's `foot_friction` is left out.
 const DEFAULT_FOOT_FRICTION: f64 = 0.8;
@@ -369,6 +373,14 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
     }
     let mu = raw.foot_friction.unwrap_or(DEFAULT_FOOT_FRICTION);
     non_negative(&key("foot_friction"), mu)?;
+    let rate = raw.mpc_rate_hz.unwrap_or(DEFAULT_ROBOT_MPC_RATE_HZ);
+    positive(&key("mpc_rate_hz"), rate)?;
+    if rate > 1000.0 {
+        return Err(issue(
+            key("mpc_rate_hz"),
+            format!("{rate} Hz is faster than the physics (at most 1000)"),
+        ));
+    }
     Ok(RobotSpec {
         model: raw.model,
         face: raw.face,
@@ -376,6 +388,7 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
         d_range_m: d,
         foot_friction: mu,
         gait: raw.gait.unwrap_or(crate::controller::gait::GaitKind::Walk),
+        mpc_rate_hz: rate,
     })
 }
 
