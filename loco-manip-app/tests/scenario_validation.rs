@@ -621,6 +621,30 @@ fn rejects_bad_robots() {
         "robots[0].foot_friction",
         ">= 0",
     );
+    assert_err(
+        &replaced(
+            "d_range_m = [-0.2, 0.2]\n\n[[robots]]",
+            "d_range_m = [-0.2, 0.2]\nmpc_rate_hz = 0.0\n\n[[robots]]",
+        ),
+        "robots[0].mpc_rate_hz",
+        "> 0",
+    );
+    assert_err(
+        &replaced(
+            "d_range_m = [-0.2, 0.2]\n\n[[robots]]",
+            "d_range_m = [-0.2, 0.2]\nmpc_rate_hz = 5000.0\n\n[[robots]]",
+        ),
+        "robots[0].mpc_rate_hz",
+        "faster than the physics",
+    );
+    assert_err(
+        &replaced(
+            "d_range_m = [-0.2, 0.2]\n\n[[robots]]",
+            "d_range_m = [-0.2, 0.2]\ngait = \"gallop\"\n\n[[robots]]",
+        ),
+        "robots[0].gait",
+        "",
+    );
 }
 
 #[test]
