@@ -1,13 +1,14 @@
 //! Q1 of BENCHMARKS.md: one loco-manipulation MPC solve (Aliengo, trot, 30 N push), with every
 //! QP solver the project has. Prints the JSON line
-//! `{"objective": J, "build_us": ..., "solve_us": {"<solver>": ...}}` (medians of 200 solves).
+//! `{"objective": J, "build_us": ..., "solve_us": {"<solver>": ...}, "iterations": {...}}` (medians
+//! of 200 solves).
 //!
 //! `cargo run --release -p loco-manip-app --example q1`
 
 use std::time::Instant;
 
 use loco_manip_app::controller::srb::FEET;
-use loco_manip_app::controller::{ClarabelCondensed, ClarabelSparse, ForceSolver};
+use loco_manip_app::controller::{ClarabelCondensed, ClarabelSparse, ForceSolver, RiccatiIpmQp};
 use loco_manip_app::q1::q1_problem;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -21,11 +22,13 @@ fn main() {
     let mut solvers: Vec<Box<dyn ForceSolver>> = vec![
         Box::new(ClarabelCondensed::new(settings.horizon)),
         Box::new(ClarabelSparse::new(settings.horizon)),
+        Box::new(RiccatiIpmQp::new(settings.horizon)),
     ];
     let mut forces = vec![[[0.0; 3]; FEET]; settings.horizon];
     let mut objective = None;
     let mut build = Vec::new();
     let mut solve = Vec::new();
+    let mut iterations = Vec::new();
     for solver in solvers.iter_mut() {
         let mut b = Vec::with_capacity(reps);
         let mut s = Vec::with_capacity(reps);
@@ -40,6 +43,9 @@ fn main() {
             b.push((t1 - t0).as_secs_f64() * 1e6);
             s.push((t2 - t1).as_secs_f64() * 1e6);
             objective.get_or_insert(info.objective);
+            if b.len() == 1 {
+                iterations.push((solver.name(), info.iterations));
+            }
         }
         let j = problem.objective(&settings, &forces);
         let viol = problem.constraint_violation(&settings, &forces);
@@ -65,12 +71,17 @@ fn main() {
     let fastest = (0..solve.len())
         .min_by(|&a, &b| (build[a].1 + solve[a].1).total_cmp(&(build[b].1 + solve[b].1)))
         .unwrap_or(0);
+    let iter_json: Vec<String> = iterations
+        .iter()
+        .map(|(n, i)| format!("\"{n}\": {i}"))
+        .collect();
     println!(
-        "{{\"objective\": {:.9}, \"build_us\": {:.2}, \"solve_us\": {{{}}}, \"build_us_by_solver\": {{{}}}, \"fastest\": \"{}\"}}",
+        "{{\"objective\": {:.9}, \"build_us\": {:.2}, \"solve_us\": {{{}}}, \"build_us_by_solver\": {{{}}}, \"iterations\": {{{}}}, \"fastest\": \"{}\"}}",
         objective.unwrap_or(f64::NAN),
         build[fastest].1,
         solve_json.join(", "),
         build_json.join(", "),
+        iter_json.join(", "),
         build[fastest].0
     );
 }

@@ -5,15 +5,18 @@
 //! - [`srb`]: the trunk model with the gravity and manipulation-force states, exact
 //!   discretisation;
 //! - [`qp`]: the MPC's QP, its data and its condensed form;
-//! - [`clarabel_qp`]: the QP solved by Clarabel (condensed and sparse forms).
+//! - [`clarabel_qp`]: the QP solved by Clarabel (condensed and sparse forms);
+//! - [`ipm_qp`]: the QP in stage-wise form solved by the Riccati interior-point method.
 
 pub mod clarabel_qp;
 pub mod gait;
+pub mod ipm_qp;
 pub mod qp;
 pub mod robot;
 pub mod srb;
 
 pub use clarabel_qp::{ClarabelCondensed, ClarabelSparse};
+pub use ipm_qp::RiccatiIpmQp;
 pub use qp::{CondensedQp, LocoMpcProblem, LocoMpcSettings};
 pub use srb::SrbModel;
 
@@ -75,6 +78,12 @@ pub trait ForceSolver {
         self.build(settings, problem);
         self.solve_built(settings, forces)
     }
+}
+
+/// The fastest force solver on Q1 (build plus solve): the Riccati interior-point method,
+/// measured at TODO (docs/performance.md, "Loco-manipulation MPC (Q1)").
+pub fn default_force_solver(horizon: usize) -> Box<dyn ForceSolver + Send> {
+    Box::new(RiccatiIpmQp::new(horizon))
 }
 
 #[cfg(test)]

@@ -1,0 +1,336 @@
+//! The loco-manipulation QP in its sparse stage-wise form, solved by the Riccati interior-point
+//! method of `ocp_sqp::ipm`.
+//!
+//! Stage `k = 0..K-1` has the state `x_k` (15) and the input `u_k`, the stacked forces of the
+//! feet in stance at step `k` (`nu_k = 3 x` stance feet, so it follows the gait):
+//!
+//! ```text
+//! x_{k+1} = Ad x_k + Bd_k u_k                      (Bd_k: the stance columns of Bd, b = 0)
+//! cost    = 1/2 x'(2 L)x - (2 L x_ref)'x   on x_1..x_K (L = diag(weights); x_0 is fixed)
+//!         + 1/2 u'(2 alpha I)u - (2 alpha f_ref)'u
+//! rows    = foot_rows(mu, f_max) per stance foot as D u <= h (C = 0, lb = -inf)
+//! ```
+//!
+//! `J` has no `1/2`, hence the doubled weights; the constants `sum |x_ref|^2_L + alpha |f_ref|^2`
+//! are added back, so [`QpInfo::objective`] is `J` exactly.
+//!
+//! One [`IpmSolver`] (and its problem storage) is kept per contact pattern (the stance count at
+//! every step), in a small cache; a new pattern allocates once, a known one reuses everything.
+
+use nalgebra::{DMatrix, DVector};
+use ocp_sqp::ipm::{
+    ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmSettings, IpmSolver,
+    IpmStatus,
+};
+use ocp_sqp::{LqStage, LqTerminal};
+
+use super::qp::{foot_rows, LocoMpcProblem, LocoMpcSettings, ROWS_PER_FOOT};
+use super::srb::{FEET, NX};
+use super::{ForceSolver, MpcError, QpInfo};
+
+const NAME: &str = "riccati_ipm";
+
+/// Contact patterns kept set up at once (a walk cycles through a few).
+const CACHE_PATTERNS: usize = 8;
+
+/// Set-up for one contact pattern.
+struct Pattern {
+    counts: Vec<usize>,
+    problem: ConstrainedLq,
+    solver: IpmSolver,
+    /// Use stamp for the least-recently-used replacement.
+    used: u64,
+}
+
+/// The loco-manipulation QP solved by the Riccati interior-point method (stage-wise sparse
+/// form, one solver per contact pattern).
+pub struct RiccatiIpmQp {
+    horizon: usize,
+    ipm_settings: IpmSettings,
+    patterns: Vec<Pattern>,
+    /// Index of the pattern the last build filled.
+    current: Option<usize>,
+    clock: u64,
+    stance: Vec<usize>,
+    stance_feet: Vec<[usize; FEET]>,
+    x0: [f64; NX],
+    constant: f64,
+    /// Why the last build could not be used (reported by the next solve).
+    build_error: Option<String>,
+}
+
+impl RiccatiIpmQp {
+    /// Buffers for `horizon` steps, default interior-point settings.
+    pub fn new(horizon: usize) -> Self {
+        Self::with_settings(horizon, IpmSettings::default())
+    }
+
+    /// Buffers for `horizon` steps with the given interior-point settings.
+    pub fn with_settings(horizon: usize, ipm_settings: IpmSettings) -> Self {
+        Self {
+            horizon,
+            ipm_settings,
+            patterns: Vec::with_capacity(CACHE_PATTERNS),
+            current: None,
+            clock: 0,
+            stance: vec![0; horizon],
+            stance_feet: vec![[0; FEET]; horizon],
+            x0: [0.0; NX],
+            constant: 0.0,
+            build_error: None,
+        }
+    }
+
+    /// Interior-point settings (applied to every cached solver at the next solve).
+    pub fn ipm_settings_mut(&mut self) -> &mut IpmSettings {
+        &mut self.ipm_settings
+    }
+
+    /// The interior-point solver of the last build's contact pattern, if any.
+    pub fn solver(&self) -> Option<&IpmSolver> {
+        self.current.map(|i| &self.patterns[i].solver)
+    }
+
+    /// The stage-wise problem of the last build, if any.
+    pub fn stagewise(&self) -> Option<&ConstrainedLq> {
+        self.current.map(|i| &self.patterns[i].problem)
+    }
+
+    /// Number of contact patterns set up so far (kept in the cache).
+    pub fn cached_patterns(&self) -> usize {
+        self.patterns.len()
+    }
+
+    /// Finds or creates the pattern of `self.stance`; returns its index.
+    fn pattern_index(&mut self) -> Result<usize, String> {
+        self.clock += 1;
+        if let Some(i) = self
+            .patterns
+            .iter()
+            .position(|p| p.counts[..] == self.stance[..])
+        {
+            self.patterns[i].used = self.clock;
+            return Ok(i);
+        }
+        // Allocation happens here only: a pattern not seen before.
+        let stages: Vec<ConstrainedLqStage> = self
+            .stance
+            .iter()
+            .map(|&n| {
+                let nu = 3 * n;
+                let nc = ROWS_PER_FOOT * n;
+                let mut lq = LqStage::zeros(NX, nu);
+                lq.A.fill_with_identity();
+                let ineq = Inequalities::general(
+                    DMatrix::zeros(nc, NX),
+                    DMatrix::zeros(nc, nu),
+                    &vec![f64::NEG_INFINITY; nc],
+                    &vec![0.0; nc],
+                );
+                ConstrainedLqStage { lq, ineq }
+            })
+            .collect();
+        let mut tq = LqTerminal::zeros(NX);
+        tq.Q.fill_with_identity();
+        let terminal = ConstrainedLqTerminal {
+            lq: tq,
+            ineq: Inequalities::none(NX, 0),
+        };
+        let problem = ConstrainedLq::new(stages, terminal).map_err(|e| e.to_string())?;
+        let solver =
+            IpmSolver::new(&problem, self.ipm_settings.clone()).map_err(|e| e.to_string())?;
+        let entry = Pattern {
+            counts: self.stance.clone(),
+            problem,
+            solver,
+            used: self.clock,
+        };
+        if self.patterns.len() < CACHE_PATTERNS {
+            self.patterns.push(entry);
+            Ok(self.patterns.len() - 1)
+        } else {
+            let (i, _) = self
+                .patterns
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, p)| p.used)
+                .expect("cache is full, so not empty");
+            self.patterns[i] = entry;
+            Ok(i)
+        }
+    }
+
+    fn try_build(
+        &mut self,
+        settings: &LocoMpcSettings,
+        problem: &LocoMpcProblem,
+    ) -> Result<(), String> {
+        settings.validate()?;
+        let kh = self.horizon;
+        if settings.horizon != kh
+            || problem.contact.len() != kh
+            || problem.x_ref.len() != kh
+            || problem.force_ref.len() != kh
+        {
+            return Err(format!(
+                "horizon: the solver has {kh} steps, the settings {} and the problem {}",
+                settings.horizon,
+                problem.contact.len()
+            ));
+        }
+        for k in 0..kh {
+            let mut n = 0;
+            for f in 0..FEET {
+                if problem.contact[k][f] {
+                    self.stance_feet[k][n] = f;
+                    n += 1;
+                }
+            }
+            self.stance[k] = n;
+        }
+        let idx = self.pattern_index()?;
+        self.current = Some(idx);
+        let (ad, bd) = problem
+            .model
+            .discrete(problem.yaw, &problem.feet, settings.dt_s);
+        let w = settings.state_weights();
+        let (g_rows, h) = foot_rows(settings.mu, settings.f_max_n);
+        let alpha = settings.alpha;
+        let p = &mut self.patterns[idx].problem;
+        let mut constant = 0.0;
+        for k in 0..kh {
+            let st = &mut p.stages[k];
+            let lq = &mut st.lq;
+            for c in 0..NX {
+                for r in 0..NX {
+                    lq.A[(r, c)] = ad[(r, c)];
+                }
+            }
+            // Stage k's state cost is on x_k (k >= 1), with the reference x_ref[k - 1].
+            lq.Q.fill(0.0);
+            lq.q.fill(0.0);
+            if k > 0 {
+                cost_on_state(&mut lq.Q, &mut lq.q, &w, &problem.x_ref[k - 1]);
+            }
+            lq.R.fill(0.0);
+            let ineq = &mut st.ineq;
+            ineq.D.fill(0.0);
+            for n in 0..self.stance[k] {
+                let f = self.stance_feet[k][n];
+                for a in 0..3 {
+                    let col = 3 * n + a;
+                    for r in 0..NX {
+                        lq.B[(r, col)] = bd[(r, 3 * f + a)];
+                    }
+                    lq.R[(col, col)] = 2.0 * alpha;
+                    let fr = problem.force_ref[k][f][a];
+                    lq.r[col] = -2.0 * alpha * fr;
+                    constant += alpha * fr * fr;
+                }
+                for (i, row) in g_rows.iter().enumerate() {
+                    let ri = ROWS_PER_FOOT * n + i;
+                    for a in 0..3 {
+                        ineq.D[(ri, 3 * n + a)] = row[a];
+                    }
+                    ineq.lb[ri] = f64::NEG_INFINITY;
+                    ineq.ub[ri] = h[i];
+                }
+            }
+            if k > 0 {
+                constant += state_constant(&w, &problem.x_ref[k - 1]);
+            }
+        }
+        let t = &mut p.terminal.lq;
+        t.Q.fill(0.0);
+        t.q.fill(0.0);
+        cost_on_state(&mut t.Q, &mut t.q, &w, &problem.x_ref[kh - 1]);
+        constant += state_constant(&w, &problem.x_ref[kh - 1]);
+        self.constant = constant;
+        for i in 0..NX {
+            self.x0[i] = problem.x0[i];
+        }
+        Ok(())
+    }
+}
+
+/// `Q = 2 diag(w)`, `q = -2 diag(w) x_ref`.
+fn cost_on_state(
+    q_mat: &mut DMatrix<f64>,
+    q_vec: &mut DVector<f64>,
+    w: &[f64; NX],
+    x_ref: &super::srb::State,
+) {
+    for i in 0..NX {
+        q_mat[(i, i)] = 2.0 * w[i];
+        q_vec[i] = -2.0 * w[i] * x_ref[i];
+    }
+}
+
+/// `|x_ref|^2_L`.
+fn state_constant(w: &[f64; NX], x_ref: &super::srb::State) -> f64 {
+    (0..NX).map(|i| w[i] * x_ref[i] * x_ref[i]).sum()
+}
+
+impl ForceSolver for RiccatiIpmQp {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+
+    fn build(&mut self, settings: &LocoMpcSettings, problem: &LocoMpcProblem) {
+        self.build_error = self.try_build(settings, problem).err();
+        if self.build_error.is_some() {
+            self.current = None;
+        }
+    }
+
+    fn solve_built(
+        &mut self,
+        _settings: &LocoMpcSettings,
+        forces: &mut [[[f64; 3]; FEET]],
+    ) -> Result<QpInfo, MpcError> {
+        let fail = |status: String| MpcError::SolverFailed {
+            solver: NAME,
+            status,
+        };
+        if let Some(e) = &self.build_error {
+            return Err(fail(e.clone()));
+        }
+        let idx = self
+            .current
+            .ok_or_else(|| fail("solve_built before build".into()))?;
+        if forces.len() != self.horizon {
+            return Err(fail(format!(
+                "forces: {} steps, expected {}",
+                forces.len(),
+                self.horizon
+            )));
+        }
+        let pat = &mut self.patterns[idx];
+        if pat.solver.settings() != &self.ipm_settings {
+            *pat.solver.settings_mut() = self.ipm_settings.clone();
+        }
+        let report = pat
+            .solver
+            .solve(&pat.problem, &self.x0)
+            .map_err(|e| fail(e.to_string()))?;
+        match report.status {
+            IpmStatus::Solved | IpmStatus::AlmostSolved => {}
+            IpmStatus::PrimalInfeasible => return Err(MpcError::Infeasible { solver: NAME }),
+            other => return Err(fail(format!("{other:?}"))),
+        }
+        let objective = report.objective + self.constant;
+        let iterations = report.iterations as u32;
+        let us = pat.solver.inputs();
+        for (k, step) in forces.iter_mut().enumerate() {
+            *step = [[0.0; 3]; FEET];
+            for n in 0..self.stance[k] {
+                let f = self.stance_feet[k][n];
+                step[f] = [us[k][3 * n], us[k][3 * n + 1], us[k][3 * n + 2]];
+            }
+        }
+        Ok(QpInfo {
+            objective,
+            iterations,
+        })
+    }
+}
