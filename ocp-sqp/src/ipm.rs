@@ -613,8 +613,18 @@ struct Node {
     p: DVector<f64>,
     Quu: DMatrix<f64>,
     Qux: DMatrix<f64>,
+    /// `P_{k+1} A` (`= (A'P_{k+1})'`).
     AtP: DMatrix<f64>,
-    BtP: DMatrix<f64>,
+    /// `P_{k+1} B`.
+    PB: DMatrix<f64>,
+    // Compressed copies of the stage data (refreshed each solve).
+    sa: Sparse,
+    sb: Sparse,
+    sq: Sparse,
+    ss: Sparse,
+    sr: Sparse,
+    sc: Sparse,
+    sd: Sparse,
     pb: DVector<f64>,
     diag: DVector<f64>,
     // Inequalities.
@@ -665,7 +675,14 @@ impl Node {
             Quu: DMatrix::zeros(nu, nu),
             Qux: DMatrix::zeros(nu, nx),
             AtP: DMatrix::zeros(nx, nx),
-            BtP: DMatrix::zeros(nu, nx),
+            PB: DMatrix::zeros(nx, nu),
+            sa: Sparse::new(nx, nx),
+            sb: Sparse::new(nx, nu),
+            sq: Sparse::new(nx, nx),
+            ss: Sparse::new(nu, nx),
+            sr: Sparse::new(nu, nu),
+            sc: Sparse::new(nc, nx),
+            sd: Sparse::new(nc, nu),
             pb: DVector::zeros(nx),
             diag: DVector::zeros(nu),
             cz: DVector::zeros(nc),
@@ -696,6 +713,25 @@ impl Node {
 
     fn m(&self) -> usize {
         self.ineqs.len()
+    }
+
+    /// Refreshes the compressed copies of stage `k`'s data (node `N`: `Q_N`, `C_N`).
+    fn refresh_sparse(&mut self, problem: &ConstrainedLq, k: usize) {
+        if k < problem.horizon() {
+            let st = &problem.stages[k];
+            let l = &st.lq;
+            self.sa.refresh(&l.A);
+            self.sb.refresh(&l.B);
+            self.sq.refresh(&l.Q);
+            self.ss.refresh(&l.S);
+            self.sr.refresh(&l.R);
+            self.sc.refresh(&st.ineq.C);
+            self.sd.refresh(&st.ineq.D);
+        } else {
+            let t = &problem.terminal;
+            self.sq.refresh(&t.lq.Q);
+            self.sc.refresh(&t.ineq.C);
+        }
     }
 
     /// Rebuilds the list of finite sides from the current bounds (within capacity).
@@ -738,23 +774,12 @@ impl Node {
     /// `az_i = sign_i a_i'z` at `(x, u)`.
     fn eval_az(&mut self, ineq: &Inequalities, x: &DVector<f64>, u: &DVector<f64>) {
         if !self.cz.is_empty() {
-            gemv(
-                self.cz.as_mut_slice(),
-                1.0,
-                &ineq.C,
-                Op::N,
-                x.as_slice(),
-                0.0,
-            );
+            self.cz.fill(0.0);
+            self.sc
+                .gemv_n(self.cz.as_mut_slice(), 1.0, &ineq.C, x.as_slice());
             if self.nu > 0 {
-                gemv(
-                    self.cz.as_mut_slice(),
-                    1.0,
-                    &ineq.D,
-                    Op::N,
-                    u.as_slice(),
-                    1.0,
-                );
+                self.sd
+                    .gemv_n(self.cz.as_mut_slice(), 1.0, &ineq.D, u.as_slice());
             }
         }
         for (i, c) in self.ineqs.iter().enumerate() {
@@ -789,20 +814,25 @@ impl Node {
         }
         let nc = self.wrow.len();
         if nc > 0 {
-            for j in 0..ineq.C.ncols() {
-                for i in 0..nc {
-                    self.WC[(i, j)] = self.wrow[i] * ineq.C[(i, j)];
+            // Rows without a state part (C = 0, e.g. input-only rows) add to R only.
+            if !self.sc.is_zero() {
+                for j in 0..ineq.C.ncols() {
+                    for i in 0..nc {
+                        self.WC[(i, j)] = self.wrow[i] * ineq.C[(i, j)];
+                    }
+                }
+                self.sc.t_times_dense(&mut self.Qt, &ineq.C, &self.WC);
+                if self.nu > 0 {
+                    self.sd.t_times_dense(&mut self.St, &ineq.D, &self.WC);
                 }
             }
-            gemm(&mut self.Qt, 1.0, &ineq.C, Op::T, &self.WC, Op::N, 1.0);
-            if self.nu > 0 {
+            if self.nu > 0 && !self.sd.is_zero() {
                 for j in 0..self.nu {
                     for i in 0..nc {
                         self.WD[(i, j)] = self.wrow[i] * ineq.D[(i, j)];
                     }
                 }
-                gemm(&mut self.St, 1.0, &ineq.D, Op::T, &self.WC, Op::N, 1.0);
-                gemm(&mut self.Rt, 1.0, &ineq.D, Op::T, &self.WD, Op::N, 1.0);
+                self.sd.t_times_dense(&mut self.Rt, &ineq.D, &self.WD);
             }
         }
     }
@@ -822,23 +852,11 @@ impl Node {
             }
         }
         if !self.nurow.is_empty() {
-            gemv(
-                self.qt.as_mut_slice(),
-                1.0,
-                &ineq.C,
-                Op::T,
-                self.nurow.as_slice(),
-                1.0,
-            );
+            self.sc
+                .gemv_t(self.qt.as_mut_slice(), 1.0, &ineq.C, self.nurow.as_slice());
             if self.nu > 0 {
-                gemv(
-                    self.rt.as_mut_slice(),
-                    1.0,
-                    &ineq.D,
-                    Op::T,
-                    self.nurow.as_slice(),
-                    1.0,
-                );
+                self.sd
+                    .gemv_t(self.rt.as_mut_slice(), 1.0, &ineq.D, self.nurow.as_slice());
             }
         }
     }
@@ -995,6 +1013,11 @@ impl IpmSolver {
         &self.pis
     }
 
+    /// Costates, to set the dual guess of a warm start (e.g. zero for a primal-only guess).
+    pub fn costates_mut(&mut self) -> &mut [DVector<f64>] {
+        &mut self.pis
+    }
+
     /// Net multipliers of the general rows of node `k` (lower side minus upper side: positive
     /// when the lower bound is active, negative for the upper one).
     ///
@@ -1120,6 +1143,7 @@ impl IpmSolver {
         for k in 0..=n {
             let (_, ineq) = self.data(problem, k);
             self.nodes[k].build_ineqs(ineq);
+            self.nodes[k].refresh_sparse(problem, k);
             m_total += self.nodes[k].m();
             for c in &self.nodes[k].ineqs {
                 scale_p = scale_p.max(c.beta.abs());
@@ -1350,79 +1374,39 @@ impl IpmSolver {
                 let l = &problem.stages[k].lq;
                 // ru = R u + S x + r - G_u'lam + B'pi_{k+1}
                 node.rdu.neg_mut();
-                gemv(
-                    node.rdu.as_mut_slice(),
-                    1.0,
-                    &l.R,
-                    Op::N,
-                    self.us[k].as_slice(),
-                    1.0,
-                );
-                gemv(
-                    node.rdu.as_mut_slice(),
-                    1.0,
-                    &l.S,
-                    Op::N,
-                    self.xs[k].as_slice(),
-                    1.0,
-                );
+                node.sr
+                    .gemv_n(node.rdu.as_mut_slice(), 1.0, &l.R, self.us[k].as_slice());
+                node.ss
+                    .gemv_n(node.rdu.as_mut_slice(), 1.0, &l.S, self.xs[k].as_slice());
                 node.rdu += &l.r;
-                gemv(
+                node.sb.gemv_t(
                     node.rdu.as_mut_slice(),
                     1.0,
                     &l.B,
-                    Op::T,
                     self.pis[k + 1].as_slice(),
-                    1.0,
                 );
                 rd = rd.max(inf_norm(node.rdu.as_slice()));
                 // Dynamics defect A x + B u + b - x_{k+1}.
                 node.defect.copy_from(&l.b);
-                gemv(
-                    node.defect.as_mut_slice(),
-                    1.0,
-                    &l.A,
-                    Op::N,
-                    self.xs[k].as_slice(),
-                    1.0,
-                );
-                gemv(
-                    node.defect.as_mut_slice(),
-                    1.0,
-                    &l.B,
-                    Op::N,
-                    self.us[k].as_slice(),
-                    1.0,
-                );
+                node.sa
+                    .gemv_n(node.defect.as_mut_slice(), 1.0, &l.A, self.xs[k].as_slice());
+                node.sb
+                    .gemv_n(node.defect.as_mut_slice(), 1.0, &l.B, self.us[k].as_slice());
                 node.defect -= &self.xs[k + 1];
                 rp = rp.max(inf_norm(node.defect.as_slice()));
                 if k > 0 {
                     // rx = Q x + S'u + q - G_x'lam + A'pi_{k+1} - pi_k (x_0 is fixed)
                     node.rdx.neg_mut();
-                    gemv(
-                        node.rdx.as_mut_slice(),
-                        1.0,
-                        &l.Q,
-                        Op::N,
-                        self.xs[k].as_slice(),
-                        1.0,
-                    );
-                    gemv(
-                        node.rdx.as_mut_slice(),
-                        1.0,
-                        &l.S,
-                        Op::T,
-                        self.us[k].as_slice(),
-                        1.0,
-                    );
+                    node.sq
+                        .gemv_n(node.rdx.as_mut_slice(), 1.0, &l.Q, self.xs[k].as_slice());
+                    node.ss
+                        .gemv_t(node.rdx.as_mut_slice(), 1.0, &l.S, self.us[k].as_slice());
                     node.rdx += &l.q;
-                    gemv(
+                    node.sa.gemv_t(
                         node.rdx.as_mut_slice(),
                         1.0,
                         &l.A,
-                        Op::T,
                         self.pis[k + 1].as_slice(),
-                        1.0,
                     );
                     node.rdx -= &self.pis[k];
                     rd = rd.max(inf_norm(node.rdx.as_slice()));
@@ -1430,14 +1414,8 @@ impl IpmSolver {
             } else {
                 let t = &problem.terminal.lq;
                 node.rdx.neg_mut();
-                gemv(
-                    node.rdx.as_mut_slice(),
-                    1.0,
-                    &t.Q,
-                    Op::N,
-                    self.xs[k].as_slice(),
-                    1.0,
-                );
+                node.sq
+                    .gemv_n(node.rdx.as_mut_slice(), 1.0, &t.Q, self.xs[k].as_slice());
                 node.rdx += &t.q;
                 node.rdx -= &self.pis[k];
                 rd = rd.max(inf_norm(node.rdx.as_slice()));
@@ -1463,6 +1441,8 @@ impl IpmSolver {
             ru,
             nurow,
             nu,
+            sc,
+            sd,
             ..
         } = node;
         rx.fill(0.0);
@@ -1477,23 +1457,9 @@ impl IpmSolver {
             }
         }
         if !nurow.is_empty() {
-            gemv(
-                rx.as_mut_slice(),
-                1.0,
-                &ineq.C,
-                Op::T,
-                nurow.as_slice(),
-                1.0,
-            );
+            sc.gemv_t(rx.as_mut_slice(), 1.0, &ineq.C, nurow.as_slice());
             if *nu > 0 {
-                gemv(
-                    ru.as_mut_slice(),
-                    1.0,
-                    &ineq.D,
-                    Op::T,
-                    nurow.as_slice(),
-                    1.0,
-                );
+                sd.gemv_t(ru.as_mut_slice(), 1.0, &ineq.D, nurow.as_slice());
             }
         }
     }
@@ -1630,14 +1596,16 @@ impl IpmSolver {
             let st = &problem.stages[k];
             let s = &st.lq;
             w.form_hessians(&st.ineq, &s.Q, &s.S, &s.R);
-            gemm(&mut w.AtP, 1.0, &s.A, Op::T, P1, Op::N, 0.0);
-            gemm(&mut w.BtP, 1.0, &s.B, Op::T, P1, Op::N, 0.0);
+            // P1 symmetric: B'P1 A = B'(P1 A), A'P1 A = A'(P1 A); with sparse A and B the
+            // products cost nx nnz instead of nx^3.
+            w.sa.dense_times(&mut w.AtP, P1, &s.A);
+            w.sb.dense_times(&mut w.PB, P1, &s.B);
             w.Quu.copy_from(&w.Rt);
-            gemm(&mut w.Quu, 1.0, &w.BtP, Op::N, &s.B, Op::N, 1.0);
+            w.sb.t_times_dense(&mut w.Quu, &s.B, &w.PB);
             w.Qux.copy_from(&w.St);
-            gemm(&mut w.Qux, 1.0, &w.BtP, Op::N, &s.A, Op::N, 1.0);
+            w.sb.t_times_dense(&mut w.Qux, &s.B, &w.AtP);
             w.P.copy_from(&w.Qt);
-            gemm(&mut w.P, 1.0, &w.AtP, Op::N, &s.A, Op::N, 1.0);
+            w.sa.t_times_dense(&mut w.P, &s.A, &w.AtP);
             symmetrize(&mut w.Quu);
             let nu = w.nu;
             let scale = (0..nu).map(|i| w.Quu[(i, i)].abs()).fold(1e-12, f64::max);
@@ -1669,15 +1637,7 @@ impl IpmSolver {
                     }
                 }
             }
-            for j in 0..w.Qux.ncols() {
-                for i in 0..nu {
-                    w.K[(i, j)] = -w.Qux[(i, j)];
-                }
-                let col = &mut w.K.as_mut_slice()[j * nu..(j + 1) * nu];
-                cholesky_solve_in_place(&w.Quu, col);
-            }
-            gemm(&mut w.P, 1.0, &w.Qux, Op::T, &w.K, Op::N, 1.0);
-            symmetrize(&mut w.P);
+            schur_update(&w.Quu, &w.Qux, &mut w.K, &mut w.P);
         }
         Ok(())
     }
@@ -1709,11 +1669,11 @@ impl IpmSolver {
             );
             // k = -Quu^{-1}(rt + B'pb); p = qt + A'pb + Qux'k
             w.kff.copy_from(&w.rt);
-            gemv(w.kff.as_mut_slice(), 1.0, &s.B, Op::T, w.pb.as_slice(), 1.0);
+            w.sb.gemv_t(w.kff.as_mut_slice(), 1.0, &s.B, w.pb.as_slice());
             w.kff.neg_mut();
             cholesky_solve_in_place(&w.Quu, w.kff.as_mut_slice());
             w.p.copy_from(&w.qt);
-            gemv(w.p.as_mut_slice(), 1.0, &s.A, Op::T, w.pb.as_slice(), 1.0);
+            w.sa.gemv_t(w.p.as_mut_slice(), 1.0, &s.A, w.pb.as_slice());
             gemv(
                 w.p.as_mut_slice(),
                 1.0,
@@ -1749,15 +1709,8 @@ impl IpmSolver {
             );
             let next = &mut xn[0];
             next.copy_from(&w.defect);
-            gemv(next.as_mut_slice(), 1.0, &s.A, Op::N, xk.as_slice(), 1.0);
-            gemv(
-                next.as_mut_slice(),
-                1.0,
-                &s.B,
-                Op::N,
-                self.up[k].as_slice(),
-                1.0,
-            );
+            w.sa.gemv_n(next.as_mut_slice(), 1.0, &s.A, xk.as_slice());
+            w.sb.gemv_n(next.as_mut_slice(), 1.0, &s.B, self.up[k].as_slice());
         }
         {
             let w = &self.nodes[n];
@@ -1877,5 +1830,190 @@ impl IpmSolver {
             }
         }
         Ok(())
+    }
+}
+
+/// Column-compressed copy of a stage matrix, refreshed from the dense one at every solve (no
+/// allocation: the buffers hold every entry). The products use it when at most half the entries
+/// are non-zero (the quadruped's `Ad`, `Bd`, diagonal `Q`, zero `S` and `C`) and the dense
+/// kernels otherwise, so dense problems keep their speed.
+#[derive(Debug, Clone)]
+struct Sparse {
+    nrows: usize,
+    ncols: usize,
+    ptr: Vec<usize>,
+    idx: Vec<usize>,
+    val: Vec<f64>,
+    /// Use the compressed form in products.
+    sparse: bool,
+}
+
+impl Sparse {
+    fn new(nrows: usize, ncols: usize) -> Self {
+        Self {
+            nrows,
+            ncols,
+            ptr: vec![0; ncols + 1],
+            idx: Vec::with_capacity(nrows * ncols),
+            val: Vec::with_capacity(nrows * ncols),
+            sparse: false,
+        }
+    }
+
+    /// Re-reads the pattern and values of `m` (same shape as at construction).
+    fn refresh(&mut self, m: &DMatrix<f64>) {
+        debug_assert_eq!(m.shape(), (self.nrows, self.ncols));
+        self.idx.clear();
+        self.val.clear();
+        let v = m.as_slice();
+        for j in 0..self.ncols {
+            self.ptr[j] = self.idx.len();
+            for (i, &x) in v[j * self.nrows..(j + 1) * self.nrows].iter().enumerate() {
+                if x != 0.0 {
+                    self.idx.push(i);
+                    self.val.push(x);
+                }
+            }
+        }
+        self.ptr[self.ncols] = self.idx.len();
+        self.sparse = 2 * self.idx.len() <= self.nrows * self.ncols;
+    }
+
+    fn is_zero(&self) -> bool {
+        self.idx.is_empty()
+    }
+
+    /// `y += alpha M x`.
+    fn gemv_n(&self, y: &mut [f64], alpha: f64, m: &DMatrix<f64>, x: &[f64]) {
+        if self.is_zero() {
+            return;
+        }
+        if !self.sparse {
+            gemv(y, alpha, m, Op::N, x, 1.0);
+            return;
+        }
+        for j in 0..self.ncols {
+            let s = alpha * x[j];
+            if s != 0.0 {
+                for p in self.ptr[j]..self.ptr[j + 1] {
+                    y[self.idx[p]] += s * self.val[p];
+                }
+            }
+        }
+    }
+
+    /// `y += alpha M' x`.
+    fn gemv_t(&self, y: &mut [f64], alpha: f64, m: &DMatrix<f64>, x: &[f64]) {
+        if self.is_zero() {
+            return;
+        }
+        if !self.sparse {
+            gemv(y, alpha, m, Op::T, x, 1.0);
+            return;
+        }
+        for (j, yj) in y.iter_mut().enumerate().take(self.ncols) {
+            let mut s = 0.0;
+            for p in self.ptr[j]..self.ptr[j + 1] {
+                s += self.val[p] * x[self.idx[p]];
+            }
+            *yj += alpha * s;
+        }
+    }
+
+    /// `c = d M` (overwrites `c`; `d` dense, `nrows(d) x nrows(M)`).
+    fn dense_times(&self, c: &mut DMatrix<f64>, d: &DMatrix<f64>, m: &DMatrix<f64>) {
+        if !self.sparse {
+            gemm(c, 1.0, d, Op::N, m, Op::N, 0.0);
+            return;
+        }
+        let r = d.nrows();
+        c.fill(0.0);
+        let dv = d.as_slice();
+        let cv = c.as_mut_slice();
+        for j in 0..self.ncols {
+            let cj = &mut cv[j * r..(j + 1) * r];
+            for p in self.ptr[j]..self.ptr[j + 1] {
+                let a = self.val[p];
+                let i = self.idx[p];
+                for (ci, di) in cj.iter_mut().zip(&dv[i * r..(i + 1) * r]) {
+                    *ci += a * di;
+                }
+            }
+        }
+    }
+
+    /// `c += M' d` (`d` dense, `nrows(M) x ncols(c)`).
+    fn t_times_dense(&self, c: &mut DMatrix<f64>, m: &DMatrix<f64>, d: &DMatrix<f64>) {
+        if self.is_zero() {
+            return;
+        }
+        if !self.sparse {
+            gemm(c, 1.0, m, Op::T, d, Op::N, 1.0);
+            return;
+        }
+        let r = d.nrows();
+        let cr = c.nrows();
+        let dv = d.as_slice();
+        let cv = c.as_mut_slice();
+        for jc in 0..d.ncols() {
+            let dj = &dv[jc * r..(jc + 1) * r];
+            for i in 0..self.ncols {
+                let mut s = 0.0;
+                for p in self.ptr[i]..self.ptr[i + 1] {
+                    s += self.val[p] * dj[self.idx[p]];
+                }
+                cv[jc * cr + i] += s;
+            }
+        }
+    }
+}
+
+/// With `Quu = L L'` (lower triangle of `l`): `V = L^{-1} Qux` (into `k`), the Schur update
+/// `P -= V'V` (lower triangle computed, mirrored: `P` comes out symmetric) and the gain
+/// `K = -L^{-T} V` (into `k`). Half the work of `K = -Quu^{-1} Qux`, `P += Qux'K` by column
+/// solves and a general product.
+fn schur_update(l: &DMatrix<f64>, qux: &DMatrix<f64>, k: &mut DMatrix<f64>, p: &mut DMatrix<f64>) {
+    let nu = l.nrows();
+    let nx = qux.ncols();
+    let lv = l.as_slice();
+    k.copy_from(qux);
+    let kv = k.as_mut_slice();
+    // Forward substitution on every column: V = L^{-1} Qux.
+    for j in 0..nx {
+        let col = &mut kv[j * nu..(j + 1) * nu];
+        for i in 0..nu {
+            let mut s = col[i];
+            for q in 0..i {
+                s -= lv[q * nu + i] * col[q];
+            }
+            col[i] = s / lv[i * nu + i];
+        }
+    }
+    // P -= V'V (symmetric), then symmetrised from the lower triangle.
+    let pv = p.as_mut_slice();
+    for j in 0..nx {
+        let vj = &kv[j * nu..(j + 1) * nu];
+        for i in j..nx {
+            let vi = &kv[i * nu..(i + 1) * nu];
+            let mut s = 0.0;
+            for q in 0..nu {
+                s += vi[q] * vj[q];
+            }
+            let lo = 0.5 * (pv[j * nx + i] + pv[i * nx + j]) - s;
+            pv[j * nx + i] = lo;
+            pv[i * nx + j] = lo;
+        }
+    }
+    // K = -L^{-T} V.
+    for j in 0..nx {
+        let col = &mut kv[j * nu..(j + 1) * nu];
+        for i in (0..nu).rev() {
+            let mut s = col[i];
+            for q in (i + 1)..nu {
+                s -= lv[i * nu + q] * col[q];
+            }
+            col[i] = s / lv[i * nu + i];
+        }
+        col.iter_mut().for_each(|v| *v = -*v);
     }
 }

@@ -33,11 +33,23 @@ const NAME: &str = "riccati_ipm";
 /// Contact patterns kept set up at once (a walk cycles through a few).
 const CACHE_PATTERNS: usize = 8;
 
+/// How the interior-point iteration starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IpmStart {
+    /// The IPM's own cold start (zero trajectory, unit multipliers, slacks `max(g, 1)`).
+    Cold,
+    /// The weight split evenly over the stance feet (strictly inside the friction pyramid),
+    /// states rolled out from it, multipliers `mu0 / s` (centred, `mu0 = 1`).
+    Support,
+}
+
 /// Set-up for one contact pattern.
 struct Pattern {
     counts: Vec<usize>,
     problem: ConstrainedLq,
     solver: IpmSolver,
+    xs: Vec<DVector<f64>>,
+    us: Vec<DVector<f64>>,
     /// Use stamp for the least-recently-used replacement.
     used: u64,
 }
@@ -47,6 +59,7 @@ struct Pattern {
 pub struct RiccatiIpmQp {
     horizon: usize,
     ipm_settings: IpmSettings,
+    start: IpmStart,
     patterns: Vec<Pattern>,
     /// Index of the pattern the last build filled.
     current: Option<usize>,
@@ -70,6 +83,7 @@ impl RiccatiIpmQp {
         Self {
             horizon,
             ipm_settings,
+            start: IpmStart::Support,
             patterns: Vec::with_capacity(CACHE_PATTERNS),
             current: None,
             clock: 0,
@@ -79,6 +93,11 @@ impl RiccatiIpmQp {
             constant: 0.0,
             build_error: None,
         }
+    }
+
+    /// Chooses the starting point (default [`IpmStart::Support`]).
+    pub fn set_start(&mut self, start: IpmStart) {
+        self.start = start;
     }
 
     /// Interior-point settings (applied to every cached solver at the next solve).
@@ -139,10 +158,14 @@ impl RiccatiIpmQp {
         let problem = ConstrainedLq::new(stages, terminal).map_err(|e| e.to_string())?;
         let solver =
             IpmSolver::new(&problem, self.ipm_settings.clone()).map_err(|e| e.to_string())?;
+        let xs = vec![DVector::zeros(NX); self.horizon + 1];
+        let us = self.stance.iter().map(|&n| DVector::zeros(3 * n)).collect();
         let entry = Pattern {
             counts: self.stance.clone(),
             problem,
             solver,
+            xs,
+            us,
             used: self.clock,
         };
         if self.patterns.len() < CACHE_PATTERNS {
@@ -249,7 +272,55 @@ impl RiccatiIpmQp {
         for i in 0..NX {
             self.x0[i] = problem.x0[i];
         }
+        if self.start == IpmStart::Support {
+            self.support_guess(idx, settings, problem);
+        }
         Ok(())
+    }
+}
+
+impl RiccatiIpmQp {
+    /// The [`IpmStart::Support`] point into the pattern's guess buffers and the solver.
+    fn support_guess(&mut self, idx: usize, settings: &LocoMpcSettings, problem: &LocoMpcProblem) {
+        let pat = &mut self.patterns[idx];
+        let weight = (-problem.x0[super::srb::GRAVITY_STATE] * problem.model.mass_kg).abs();
+        let f_max = settings.f_max_n;
+        pat.xs[0].copy_from_slice(problem.x0.as_slice());
+        for k in 0..self.horizon {
+            let n = self.stance[k];
+            if n > 0 {
+                // Strictly inside 0 < f_z < f_max (and the pyramid, with f_x = f_y = 0).
+                let fz = (weight / n as f64).clamp(0.05 * f_max, 0.5 * f_max);
+                for a in 0..n {
+                    pat.us[k][3 * a] = 0.0;
+                    pat.us[k][3 * a + 1] = 0.0;
+                    pat.us[k][3 * a + 2] = fz;
+                }
+            }
+            let (head, tail) = pat.xs.split_at_mut(k + 1);
+            let next = &mut tail[0];
+            let lq = &pat.problem.stages[k].lq;
+            next.gemv(1.0, &lq.A, &head[k], 0.0);
+            next.gemv(1.0, &lq.B, &pat.us[k], 1.0);
+        }
+        // The guess is finite and of the right shapes by construction.
+        let _ = pat.solver.set_initial_guess(&pat.xs, &pat.us);
+        for pi in pat.solver.costates_mut() {
+            pi.fill(0.0);
+        }
+        let (g_rows, h) = foot_rows(settings.mu, f_max);
+        for k in 0..self.horizon {
+            let (y_gen, _, _) = pat.solver.multipliers_mut(k);
+            for a in 0..self.stance[k] {
+                let u = &pat.us[k];
+                for (i, row) in g_rows.iter().enumerate() {
+                    let gu: f64 = (0..3).map(|c| row[c] * u[3 * a + c]).sum();
+                    let slack = (h[i] - gu).max(1e-8);
+                    // Upper-side rows: net multiplier is minus lam.
+                    y_gen[ROWS_PER_FOOT * a + i] = -1.0 / slack;
+                }
+            }
+        }
     }
 }
 
@@ -306,8 +377,13 @@ impl ForceSolver for RiccatiIpmQp {
             )));
         }
         let pat = &mut self.patterns[idx];
-        if pat.solver.settings() != &self.ipm_settings {
-            *pat.solver.settings_mut() = self.ipm_settings.clone();
+        let mut wanted = self.ipm_settings.clone();
+        if self.start == IpmStart::Support {
+            wanted.warm_start = true;
+            wanted.warm_start_margin = 1e-12;
+        }
+        if pat.solver.settings() != &wanted {
+            *pat.solver.settings_mut() = wanted;
         }
         let report = pat
             .solver

@@ -16,7 +16,7 @@ pub mod robot;
 pub mod srb;
 
 pub use clarabel_qp::{ClarabelCondensed, ClarabelSparse};
-pub use ipm_qp::RiccatiIpmQp;
+pub use ipm_qp::{IpmStart, RiccatiIpmQp};
 pub use qp::{CondensedQp, LocoMpcProblem, LocoMpcSettings};
 pub use srb::SrbModel;
 
