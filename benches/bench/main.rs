@@ -167,12 +167,60 @@ fn b1_size_iteration(c: &mut Criterion) {
     }
 }
 
+/// `robot_mpc/q1_solve/{build,solve,total}/<solver>`: BENCHMARKS Q1 (one loco-manipulation MPC
+/// QP: Aliengo trotting with a 30 N push, K = 10) with each force solver; `build` fills the
+/// solver's matrices, `solve` solves what was built, `total` does both. The set-up for the
+/// contact pattern is done once before timing (as in the controller, which re-solves with the
+/// same pattern).
+fn robot_mpc_q1(c: &mut Criterion) {
+    use loco_manip_app::controller::srb::FEET;
+    use loco_manip_app::controller::{
+        ClarabelCondensed, ClarabelSparse, ForceSolver, RiccatiIpmQp,
+    };
+    let (settings, problem) = loco_manip_app::q1::q1_problem();
+    let make = || -> Vec<Box<dyn ForceSolver>> {
+        vec![
+            Box::new(ClarabelCondensed::new(settings.horizon)),
+            Box::new(ClarabelSparse::new(settings.horizon)),
+            Box::new(RiccatiIpmQp::new(settings.horizon)),
+        ]
+    };
+    let mut forces = vec![[[0.0; 3]; FEET]; settings.horizon];
+    let mut group = c.benchmark_group("robot_mpc/q1_solve");
+    for mut solver in make() {
+        let name = solver.name();
+        let info = solver.solve(&settings, &problem, &mut forces).unwrap();
+        eprintln!(
+            "robot_mpc/q1_solve/{name}: J = {:.9}, {} iterations",
+            info.objective, info.iterations
+        );
+        group.bench_function(format!("build/{name}"), |b| {
+            b.iter(|| solver.build(black_box(&settings), black_box(&problem)))
+        });
+        solver.build(&settings, &problem);
+        group.bench_function(format!("solve/{name}"), |b| {
+            b.iter(|| black_box(solver.solve_built(&settings, &mut forces).unwrap()))
+        });
+        group.bench_function(format!("total/{name}"), |b| {
+            b.iter(|| {
+                black_box(
+                    solver
+                        .solve(&settings, black_box(&problem), &mut forces)
+                        .unwrap(),
+                )
+            })
+        });
+    }
+    group.finish();
+}
+
 mod planner;
 
 criterion_group!(
     benches,
     riccati,
     constrained_lq,
+    robot_mpc_q1,
     cartpole_iteration,
     b1_size_iteration
 );

@@ -617,6 +617,8 @@ struct Node {
     AtP: DMatrix<f64>,
     /// `P_{k+1} B`.
     PB: DMatrix<f64>,
+    /// `A' P_{k+1} B`.
+    AtPB: DMatrix<f64>,
     // Compressed copies of the stage data (refreshed each solve).
     sa: Sparse,
     sb: Sparse,
@@ -676,6 +678,7 @@ impl Node {
             Qux: DMatrix::zeros(nu, nx),
             AtP: DMatrix::zeros(nx, nx),
             PB: DMatrix::zeros(nx, nu),
+            AtPB: DMatrix::zeros(nx, nu),
             sa: Sparse::new(nx, nx),
             sb: Sparse::new(nx, nu),
             sq: Sparse::new(nx, nx),
@@ -1598,12 +1601,18 @@ impl IpmSolver {
             w.form_hessians(&st.ineq, &s.Q, &s.S, &s.R);
             // P1 symmetric: B'P1 A = B'(P1 A), A'P1 A = A'(P1 A); with sparse A and B the
             // products cost nx nnz instead of nx^3.
+            // Qux = (A'(P1 B))': nnz(A) nu instead of nu nx^2.
             w.sa.dense_times(&mut w.AtP, P1, &s.A);
             w.sb.dense_times(&mut w.PB, P1, &s.B);
             w.Quu.copy_from(&w.Rt);
             w.sb.t_times_dense(&mut w.Quu, &s.B, &w.PB);
-            w.Qux.copy_from(&w.St);
-            w.sb.t_times_dense(&mut w.Qux, &s.B, &w.AtP);
+            w.AtPB.fill(0.0);
+            w.sa.t_times_dense(&mut w.AtPB, &s.A, &w.PB);
+            for j in 0..w.Qux.ncols() {
+                for i in 0..w.nu {
+                    w.Qux[(i, j)] = w.St[(i, j)] + w.AtPB[(j, i)];
+                }
+            }
             w.P.copy_from(&w.Qt);
             w.sa.t_times_dense(&mut w.P, &s.A, &w.AtP);
             symmetrize(&mut w.Quu);
@@ -1844,8 +1853,10 @@ struct Sparse {
     ptr: Vec<usize>,
     idx: Vec<usize>,
     val: Vec<f64>,
-    /// Use the compressed form in products.
+    /// Use the compressed form in dot-product kernels (`M'x`, `M'D`): at most half non-zero.
     sparse: bool,
+    /// Use it in column kernels (`M x`, `D M`): at most three quarters non-zero.
+    sparse_axpy: bool,
 }
 
 impl Sparse {
@@ -1857,6 +1868,7 @@ impl Sparse {
             idx: Vec::with_capacity(nrows * ncols),
             val: Vec::with_capacity(nrows * ncols),
             sparse: false,
+            sparse_axpy: false,
         }
     }
 
@@ -1877,6 +1889,7 @@ impl Sparse {
         }
         self.ptr[self.ncols] = self.idx.len();
         self.sparse = 2 * self.idx.len() <= self.nrows * self.ncols;
+        self.sparse_axpy = 4 * self.idx.len() <= 3 * self.nrows * self.ncols;
     }
 
     fn is_zero(&self) -> bool {
@@ -1888,7 +1901,7 @@ impl Sparse {
         if self.is_zero() {
             return;
         }
-        if !self.sparse {
+        if !self.sparse_axpy {
             gemv(y, alpha, m, Op::N, x, 1.0);
             return;
         }
@@ -1922,7 +1935,7 @@ impl Sparse {
 
     /// `c = d M` (overwrites `c`; `d` dense, `nrows(d) x nrows(M)`).
     fn dense_times(&self, c: &mut DMatrix<f64>, d: &DMatrix<f64>, m: &DMatrix<f64>) {
-        if !self.sparse {
+        if !self.sparse_axpy {
             gemm(c, 1.0, d, Op::N, m, Op::N, 0.0);
             return;
         }

@@ -25,7 +25,7 @@ use ocp_sqp::ipm::{
 use ocp_sqp::{LqStage, LqTerminal};
 
 use super::qp::{foot_rows, LocoMpcProblem, LocoMpcSettings, ROWS_PER_FOOT};
-use super::srb::{FEET, NX};
+use super::srb::{FEET, GRAVITY_STATE, NX};
 use super::{ForceSolver, MpcError, QpInfo};
 
 const NAME: &str = "riccati_ipm";
@@ -68,6 +68,10 @@ pub struct RiccatiIpmQp {
     stance_feet: Vec<[usize; FEET]>,
     x0: [f64; NX],
     constant: f64,
+    /// Weight `m g` (N), friction coefficient and force limit of the last build.
+    weight: f64,
+    mu: f64,
+    f_max: f64,
     /// Why the last build could not be used (reported by the next solve).
     build_error: Option<String>,
 }
@@ -91,6 +95,9 @@ impl RiccatiIpmQp {
             stance_feet: vec![[0; FEET]; horizon],
             x0: [0.0; NX],
             constant: 0.0,
+            weight: 0.0,
+            mu: 0.0,
+            f_max: 0.0,
             build_error: None,
         }
     }
@@ -272,20 +279,20 @@ impl RiccatiIpmQp {
         for i in 0..NX {
             self.x0[i] = problem.x0[i];
         }
-        if self.start == IpmStart::Support {
-            self.support_guess(idx, settings, problem);
-        }
+        self.weight = (-problem.x0[GRAVITY_STATE] * problem.model.mass_kg).abs();
+        self.mu = settings.mu;
+        self.f_max = settings.f_max_n;
         Ok(())
     }
 }
 
 impl RiccatiIpmQp {
     /// The [`IpmStart::Support`] point into the pattern's guess buffers and the solver.
-    fn support_guess(&mut self, idx: usize, settings: &LocoMpcSettings, problem: &LocoMpcProblem) {
+    fn support_guess(&mut self, idx: usize) {
         let pat = &mut self.patterns[idx];
-        let weight = (-problem.x0[super::srb::GRAVITY_STATE] * problem.model.mass_kg).abs();
-        let f_max = settings.f_max_n;
-        pat.xs[0].copy_from_slice(problem.x0.as_slice());
+        let weight = self.weight;
+        let f_max = self.f_max;
+        pat.xs[0].copy_from_slice(&self.x0);
         for k in 0..self.horizon {
             let n = self.stance[k];
             if n > 0 {
@@ -308,7 +315,7 @@ impl RiccatiIpmQp {
         for pi in pat.solver.costates_mut() {
             pi.fill(0.0);
         }
-        let (g_rows, h) = foot_rows(settings.mu, f_max);
+        let (g_rows, h) = foot_rows(self.mu, f_max);
         for k in 0..self.horizon {
             let (y_gen, _, _) = pat.solver.multipliers_mut(k);
             for a in 0..self.stance[k] {
@@ -375,6 +382,9 @@ impl ForceSolver for RiccatiIpmQp {
                 forces.len(),
                 self.horizon
             )));
+        }
+        if self.start == IpmStart::Support {
+            self.support_guess(idx);
         }
         let pat = &mut self.patterns[idx];
         let mut wanted = self.ipm_settings.clone();
