@@ -9,7 +9,7 @@
 use super::gait::{Gait, GaitKind};
 use super::qp::{LocoMpcProblem, LocoMpcSettings};
 use super::srb::{rot_z, SrbModel, FEET, GRAVITY_STATE, NX, PUSH_STATE};
-use super::{ClarabelCondensed, ForceSolver, MpcError, QpInfo};
+use super::{ForceSolver, MpcError, QpInfo};
 use crate::robots::{RobotKind, RobotModel};
 use nalgebra::Vector3;
 
@@ -73,7 +73,14 @@ pub struct ControllerSettings {
     /// Stiffness of the robot's pushing pad (N/m): to push with `F` the trunk's reference is
     /// `F / k` past the face, so position tracking presses the pad as much as the push needs.
     pub pad_stiffness_n_per_m: f64,
+    /// How far behind the face the reference stands when the commanded push is zero (m),
+    /// shrinking linearly to nothing at `RELEASE_FORCE_N`: without it a robot's momentum keeps
+    /// pressing on a box the planner wants stopped.
+    pub release_gap_m: f64,
 }
+
+/// Commanded push (N) above which the release gap is gone.
+pub const RELEASE_FORCE_N: f64 = 10.0;
 
 impl ControllerSettings {
     /// These settings with gait `gait` at its period: a trot of ten MPC steps, a walk of twelve
@@ -124,6 +131,7 @@ impl ControllerSettings {
             mpc_rate_hz: 100.0,
             pad_stiffness_n_per_m: crate::sim::robot_contact::FaceContactSettings::default()
                 .stiffness_n_per_m,
+            release_gap_m: 0.02,
         }
     }
 }
@@ -158,9 +166,9 @@ pub struct RobotController {
 
 impl RobotController {
     /// A controller for `robot` standing at `state` with its feet below its hips, solving its QP
-    /// with Clarabel (condensed form).
+    /// with the fastest solver measured ([`super::default_force_solver`]).
     pub fn new(robot: RobotModel, settings: ControllerSettings, state: &TrunkState) -> Self {
-        let solver = Box::new(ClarabelCondensed::new(settings.mpc.horizon));
+        let solver = super::default_force_solver(settings.mpc.horizon);
         Self::with_solver(robot, settings, state, solver)
     }
 
@@ -357,7 +365,9 @@ impl RobotController {
         let mut p_cmd = cmd.position;
         if let Some(n) = cmd.push_normal {
             let f = cmd.push_force[0] * n[0] + cmd.push_force[1] * n[1];
-            let preload = f.max(0.0) / self.settings.pad_stiffness_n_per_m;
+            let f = f.max(0.0);
+            let release = self.settings.release_gap_m * (1.0 - (f / RELEASE_FORCE_N).min(1.0));
+            let preload = f / self.settings.pad_stiffness_n_per_m - release;
             p_cmd = [p_cmd[0] + preload * n[0], p_cmd[1] + preload * n[1]];
             let e = (state.position[0] - p_cmd[0]) * n[0] + (state.position[1] - p_cmd[1]) * n[1];
             let keep = (1.0 - self.settings.normal_position_gain) * e;
