@@ -9,51 +9,12 @@ use loco_manip_app::controller::{
     MpcError, RiccatiIpmQp,
 };
 use loco_manip_app::q1::q1_problem;
+use ocp_core::alloc_count::{count_allocations, CountingAllocator};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn counting() -> bool {
-    COUNTING.try_with(|c| c.get()).unwrap_or(false)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
-    ALLOCATIONS.store(0, Ordering::SeqCst);
-    COUNTING.with(|c| c.set(true));
-    let r = f();
-    COUNTING.with(|c| c.set(false));
-    (r, ALLOCATIONS.load(Ordering::SeqCst))
-}
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 type Forces = Vec<[[f64; 3]; FEET]>;
 
@@ -295,7 +256,7 @@ fn build_and_solve_allocate_nothing_after_the_first_solve_of_a_pattern() {
         q.yaw = rng.random_range(-1.0..1.0);
         variants.push(q);
     }
-    let (ok, n) = count(|| {
+    let (ok, n) = count_allocations(|| {
         let mut ok = true;
         for q in &variants {
             ok &= ipm.solve(&s, q, &mut f).is_ok();

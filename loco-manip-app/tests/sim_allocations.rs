@@ -5,49 +5,10 @@ use loco_manip_app::sim::body::{AppliedForce, BodySettings, ObjectBody, ObjectPr
 use loco_manip_app::sim::contact::{object_obstacle_push_back, ContactSettings};
 use loco_manip_app::sim::friction::PressureModel;
 use loco_manip_app::sim::obstacles::Obstacle;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn counting() -> bool {
-    COUNTING.try_with(|c| c.get()).unwrap_or(false)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use ocp_core::alloc_count::{count_allocations, CountingAllocator};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
-    ALLOCATIONS.store(0, Ordering::SeqCst);
-    COUNTING.with(|c| c.set(true));
-    let r = f();
-    COUNTING.with(|c| c.set(false));
-    (r, ALLOCATIONS.load(Ordering::SeqCst))
-}
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn object_step_does_not_allocate() {
@@ -66,7 +27,7 @@ fn object_step_does_not_allocate() {
         let settings = ContactSettings::default();
         // Stick (small push), break away, slide and turn (large off-centre push), hit the
         // obstacle, coast to rest: every branch of the friction solve.
-        let (_, n) = count(|| {
+        let (_, n) = count_allocations(|| {
             for k in 0..3000 {
                 let f = if k < 500 {
                     5.0

@@ -43,6 +43,7 @@
 // stage functions take the node data they work on explicitly.
 #![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
+pub mod alloc_count;
 pub mod approx;
 pub mod autodiff;
 pub mod collection;

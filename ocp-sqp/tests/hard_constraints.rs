@@ -13,40 +13,13 @@ mod common;
 mod unicycle;
 use common::*;
 use nalgebra::DVector;
+use ocp_core::alloc_count::{count_allocations, CountingAllocator};
 use ocp_core::*;
 use ocp_sqp::*;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::f64::consts::PI;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-fn counting() -> bool {
-    COUNTING.try_with(|c| c.get()).unwrap_or(false)
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 /// Speed and turn-rate limits, tighter than the unconstrained optimum's 1.22 and 0.79.
 const V_MAX: f64 = 1.0;
@@ -207,11 +180,8 @@ fn hard_input_limits_hold_at_every_node_and_beat_the_projected_soft_optimum() {
         .hard_constraints
         .set_active("limits", true)
         .unwrap();
-    COUNTING.with(|c| c.set(true));
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    let iterations = hard.solve(0.0, &x0).map(|r| r.iterations).unwrap();
-    let allocations = ALLOCATIONS.load(Ordering::SeqCst) - before;
-    COUNTING.with(|c| c.set(false));
+    let (iterations, allocations) =
+        count_allocations(|| hard.solve(0.0, &x0).map(|r| r.iterations).unwrap());
     assert!(iterations > 2);
     assert_eq!(
         allocations, 0,

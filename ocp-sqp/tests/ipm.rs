@@ -4,53 +4,17 @@
 //! start, bad input, no allocation in `solve`.
 
 use nalgebra::{DMatrix, DVector};
+use ocp_core::alloc_count::{count_allocations, CountingAllocator};
 use ocp_sqp::ipm::*;
 use ocp_sqp::{LqStage, LqTerminal, Riccati};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 // ---------------------------------------------------------------------------------------------
 // Counting allocator (only the thread that asks counts).
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-fn counting() -> bool {
-    COUNTING.try_with(|c| c.get()).unwrap_or(false)
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
-    COUNTING.with(|c| c.set(true));
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    let r = f();
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
-    COUNTING.with(|c| c.set(false));
-    (r, after - before)
-}
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 // ---------------------------------------------------------------------------------------------
 // Random problems.
@@ -660,13 +624,13 @@ fn warm_start_from_the_previous_solution_takes_fewer_iterations() {
 
 #[test]
 fn solve_allocates_nothing_after_set_up() {
-    let (_, n) = count(|| std::hint::black_box(vec![1u8; 4]));
+    let (_, n) = count_allocations(|| std::hint::black_box(vec![1u8; 4]));
     assert!(n > 0, "the counting allocator sees nothing");
     let mut rng = StdRng::seed_from_u64(5);
     let nus: Vec<usize> = (0..15).map(|k| [2, 3][k % 2]).collect();
     let (p, x0) = random_problem(&mut rng, 4, &nus, 3, true);
     let mut s = IpmSolver::new(&p, IpmSettings::default()).unwrap();
-    let (r, n) = count(|| s.solve(&p, &x0).map(|r| (r.status, r.iterations)).unwrap());
+    let (r, n) = count_allocations(|| s.solve(&p, &x0).map(|r| (r.status, r.iterations)).unwrap());
     assert_eq!(r.0, IpmStatus::Solved);
     assert!(
         r.1 > 3,
@@ -674,12 +638,12 @@ fn solve_allocates_nothing_after_set_up() {
     );
     assert_eq!(n, 0, "{n} allocations in a solve of {} iterations", r.1);
     s.settings_mut().warm_start = true;
-    let (_, n) = count(|| s.solve(&p, &x0).map(|r| r.iterations).unwrap());
+    let (_, n) = count_allocations(|| s.solve(&p, &x0).map(|r| r.iterations).unwrap());
     assert_eq!(n, 0, "{n} allocations in a warm-started solve");
     // The infeasible path too.
     let p = reach_problem(10.0);
     let mut s = IpmSolver::new(&p, IpmSettings::default()).unwrap();
-    let (r, n) = count(|| s.solve(&p, &[0.0]).map(|r| r.status).unwrap());
+    let (r, n) = count_allocations(|| s.solve(&p, &[0.0]).map(|r| r.status).unwrap());
     assert_eq!(r, IpmStatus::PrimalInfeasible);
     assert_eq!(n, 0, "{n} allocations in an infeasible solve");
 }
