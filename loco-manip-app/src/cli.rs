@@ -383,6 +383,11 @@ pub fn sweep(
             "planner_failures",
             "wall_s",
             "real_time_factor",
+            "collisions_robot_robot",
+            "collisions_robot_object",
+            "robots_fallen",
+            "robot_mpc_median_ms",
+            "robot_mpc_failures",
             "error",
         ]
         .iter()
@@ -422,6 +427,13 @@ pub fn sweep(
                     s.planner.failures.to_string(),
                     format!("{}", s.wall_s),
                     format!("{}", s.real_time_factor),
+                    s.collisions.robot_robot.to_string(),
+                    s.collisions.robot_object.to_string(),
+                    s.robot_mpc.robots_fallen.to_string(),
+                    s.robot_mpc
+                        .solve_ms
+                        .map_or(String::new(), |v| format!("{}", v.median)),
+                    s.robot_mpc.failures.to_string(),
                     String::new(),
                 ]);
             }
