@@ -1,11 +1,14 @@
 //! The loco-manipulation QP in its sparse stage-wise form, solved by the Riccati interior-point
 //! method of `ocp_sqp::ipm`.
 //!
-//! Stage `k = 0..K-1` has the state `x_k` (15) and the input `u_k`, the stacked forces of the
-//! feet in stance at step `k` (`nu_k = 3 x` stance feet, so it follows the gait):
+//! Stage `k = 0..K-1` has the state `x_k` (the 12 varying states of the model: the gravity and
+//! push states are constant, so they enter as the dynamics' constant term `b`) and the input
+//! `u_k`, the stacked forces of the feet in stance at step `k` (`nu_k = 3 x` stance feet, so it
+//! follows the gait):
 //!
 //! ```text
-//! x_{k+1} = Ad x_k + Bd_k u_k                      (Bd_k: the stance columns of Bd, b = 0)
+//! x_{k+1} = Ad x_k + Bd_k u_k + b                  (Bd_k: the stance columns of Bd,
+//!                                                   b = Ad[:, 12..15] x_0[12..15])
 //! cost    = 1/2 x'(2 L)x - (2 L x_ref)'x   on x_1..x_K (L = diag(weights); x_0 is fixed)
 //!         + 1/2 u'(2 alpha I)u - (2 alpha f_ref)'u
 //! rows    = foot_rows(mu, f_max) per stance foot as D u <= h (C = 0, lb = -inf)
@@ -26,6 +29,9 @@ use ocp_sqp::{LqStage, LqTerminal};
 
 use super::qp::{foot_rows, LocoMpcProblem, LocoMpcSettings, ROWS_PER_FOOT};
 use super::srb::{FEET, GRAVITY_STATE, NX};
+
+/// The states that vary along the horizon (all but `-g` and the push states).
+const NR: usize = GRAVITY_STATE;
 use super::{ForceSolver, MpcError, QpInfo};
 
 const NAME: &str = "riccati_ipm";
@@ -66,7 +72,7 @@ pub struct RiccatiIpmQp {
     clock: u64,
     stance: Vec<usize>,
     stance_feet: Vec<[usize; FEET]>,
-    x0: [f64; NX],
+    x0: [f64; NR],
     constant: f64,
     /// Weight `m g` (N), friction coefficient and force limit of the last build.
     weight: f64,
@@ -93,7 +99,7 @@ impl RiccatiIpmQp {
             clock: 0,
             stance: vec![0; horizon],
             stance_feet: vec![[0; FEET]; horizon],
-            x0: [0.0; NX],
+            x0: [0.0; NR],
             constant: 0.0,
             weight: 0.0,
             mu: 0.0,
@@ -145,10 +151,10 @@ impl RiccatiIpmQp {
             .map(|&n| {
                 let nu = 3 * n;
                 let nc = ROWS_PER_FOOT * n;
-                let mut lq = LqStage::zeros(NX, nu);
+                let mut lq = LqStage::zeros(NR, nu);
                 lq.A.fill_with_identity();
                 let ineq = Inequalities::general(
-                    DMatrix::zeros(nc, NX),
+                    DMatrix::zeros(nc, NR),
                     DMatrix::zeros(nc, nu),
                     &vec![f64::NEG_INFINITY; nc],
                     &vec![0.0; nc],
@@ -156,16 +162,16 @@ impl RiccatiIpmQp {
                 ConstrainedLqStage { lq, ineq }
             })
             .collect();
-        let mut tq = LqTerminal::zeros(NX);
+        let mut tq = LqTerminal::zeros(NR);
         tq.Q.fill_with_identity();
         let terminal = ConstrainedLqTerminal {
             lq: tq,
-            ineq: Inequalities::none(NX, 0),
+            ineq: Inequalities::none(NR, 0),
         };
         let problem = ConstrainedLq::new(stages, terminal).map_err(|e| e.to_string())?;
         let solver =
             IpmSolver::new(&problem, self.ipm_settings.clone()).map_err(|e| e.to_string())?;
-        let xs = vec![DVector::zeros(NX); self.horizon + 1];
+        let xs = vec![DVector::zeros(NR); self.horizon + 1];
         let us = self.stance.iter().map(|&n| DVector::zeros(3 * n)).collect();
         let entry = Pattern {
             counts: self.stance.clone(),
@@ -231,10 +237,13 @@ impl RiccatiIpmQp {
         for k in 0..kh {
             let st = &mut p.stages[k];
             let lq = &mut st.lq;
-            for c in 0..NX {
-                for r in 0..NX {
+            for c in 0..NR {
+                for r in 0..NR {
                     lq.A[(r, c)] = ad[(r, c)];
                 }
+            }
+            for r in 0..NR {
+                lq.b[r] = (NR..NX).map(|c| ad[(r, c)] * problem.x0[c]).sum();
             }
             // Stage k's state cost is on x_k (k >= 1), with the reference x_ref[k - 1].
             lq.Q.fill(0.0);
@@ -249,7 +258,7 @@ impl RiccatiIpmQp {
                 let f = self.stance_feet[k][n];
                 for a in 0..3 {
                     let col = 3 * n + a;
-                    for r in 0..NX {
+                    for r in 0..NR {
                         lq.B[(r, col)] = bd[(r, 3 * f + a)];
                     }
                     lq.R[(col, col)] = 2.0 * alpha;
@@ -276,7 +285,7 @@ impl RiccatiIpmQp {
         cost_on_state(&mut t.Q, &mut t.q, &w, &problem.x_ref[kh - 1]);
         constant += state_constant(&w, &problem.x_ref[kh - 1]);
         self.constant = constant;
-        for i in 0..NX {
+        for i in 0..NR {
             self.x0[i] = problem.x0[i];
         }
         self.weight = (-problem.x0[GRAVITY_STATE] * problem.model.mass_kg).abs();
@@ -307,7 +316,8 @@ impl RiccatiIpmQp {
             let (head, tail) = pat.xs.split_at_mut(k + 1);
             let next = &mut tail[0];
             let lq = &pat.problem.stages[k].lq;
-            next.gemv(1.0, &lq.A, &head[k], 0.0);
+            next.copy_from(&lq.b);
+            next.gemv(1.0, &lq.A, &head[k], 1.0);
             next.gemv(1.0, &lq.B, &pat.us[k], 1.0);
         }
         // The guess is finite and of the right shapes by construction.
@@ -338,7 +348,7 @@ fn cost_on_state(
     w: &[f64; NX],
     x_ref: &super::srb::State,
 ) {
-    for i in 0..NX {
+    for i in 0..NR {
         q_mat[(i, i)] = 2.0 * w[i];
         q_vec[i] = -2.0 * w[i] * x_ref[i];
     }
