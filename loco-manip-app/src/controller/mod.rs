@@ -81,9 +81,9 @@ pub trait ForceSolver {
 }
 
 /// The fastest force solver on Q1 (build plus solve): the Riccati interior-point method,
-/// measured at 466 us (criterion `robot_mpc/q1_solve/total/riccati_ipm`) against 1.19 ms for
-/// Clarabel condensed and 1.22 ms for Clarabel sparse (docs/performance.md, "Loco-manipulation
-/// MPC (Q1)").
+/// measured at 466 us (criterion `robot_mpc/q1_solve/total/riccati_ipm`; about 360 us since the
+/// constant states fold into the dynamics) against 1.19 ms for Clarabel condensed and 1.22 ms
+/// for Clarabel sparse (docs/performance.md, "Loco-manipulation MPC (Q1)").
 pub fn default_force_solver(horizon: usize) -> Box<dyn ForceSolver + Send> {
     Box::new(RiccatiIpmQp::new(horizon))
 }
