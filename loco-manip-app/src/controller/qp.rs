@@ -302,7 +302,6 @@ impl CondensedQp {
 
         // H blocks: for slots a (step j, foot fa) and b (step l, foot fb) with j <= l,
         // H = 2 W(l - j, K-1-l)[fa, fb] (+ 2 alpha I on the diagonal).
-        let nv = self.nv;
         for a in 0..self.slots.len() {
             let (j, fa) = self.slots[a];
             for b in a..self.slots.len() {
@@ -338,7 +337,6 @@ impl CondensedQp {
                 self.c += settings.alpha * f_ref * f_ref;
             }
         }
-        debug_assert!(nv <= self.g.len());
     }
 
     /// Offsets of each step's first variable (length `K + 1`).

@@ -1522,38 +1522,44 @@ fn run_entries(runs: &[Run]) -> Vec<LegendEntry> {
 }
 
 fn force_legend(runs: &[Run], mode: Mode) -> Vec<LegendEntry> {
-    let mut e = Vec::new();
-    if mode == Mode::Compare {
-        e = run_entries(runs);
-    }
-    e.push(LegendEntry::new(
+    broad_thin_legend(
+        runs,
+        mode,
         "commanded (broad, light)",
-        LEGEND_GREY.mix(0.55),
-        Glyph::Line(Dash::Solid, 3),
-    ));
-    e.push(LegendEntry::new(
+        3,
         "measured at the object (thin)",
-        BLACK_,
-        Glyph::Line(Dash::Solid, 1),
-    ));
-    e
+    )
 }
 
 fn ground_force_legend(runs: &[Run], mode: Mode) -> Vec<LegendEntry> {
+    broad_thin_legend(
+        runs,
+        mode,
+        "vertical, all feet (broad, light)",
+        2,
+        "horizontal, all feet (thin)",
+    )
+}
+
+/// The legend of a panel with one broad light line and one thin dark line per entry (and the
+/// runs' colours first when comparing).
+fn broad_thin_legend(
+    runs: &[Run],
+    mode: Mode,
+    broad: &str,
+    broad_width: u32,
+    thin: &str,
+) -> Vec<LegendEntry> {
     let mut e = Vec::new();
     if mode == Mode::Compare {
         e = run_entries(runs);
     }
     e.push(LegendEntry::new(
-        "vertical, all feet (broad, light)",
+        broad,
         LEGEND_GREY.mix(0.55),
-        Glyph::Line(Dash::Solid, 2),
+        Glyph::Line(Dash::Solid, broad_width),
     ));
-    e.push(LegendEntry::new(
-        "horizontal, all feet (thin)",
-        BLACK_,
-        Glyph::Line(Dash::Solid, 1),
-    ));
+    e.push(LegendEntry::new(thin, BLACK_, Glyph::Line(Dash::Solid, 1)));
     e
 }
 
