@@ -24,9 +24,25 @@ fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// Dot product with four independent accumulators (a single running sum cannot be
+/// vectorised: floating-point addition is not reassociated by the compiler).
 #[inline]
 fn dot(x: &[f64], y: &[f64]) -> f64 {
-    x.iter().zip(y).map(|(a, b)| a * b).sum()
+    let n = x.len().min(y.len());
+    let (x, y) = (&x[..n], &y[..n]);
+    let mut acc = [0.0; 4];
+    let mut xc = x.chunks_exact(4);
+    let mut yc = y.chunks_exact(4);
+    for (a, b) in (&mut xc).zip(&mut yc) {
+        for l in 0..4 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+    for (a, b) in xc.remainder().iter().zip(yc.remainder()) {
+        s += a * b;
+    }
+    s
 }
 
 /// `Y += alpha X` for matrices (or vectors) of the same shape.
@@ -35,9 +51,148 @@ pub fn axpy_matrix(y: &mut DMatrix<f64>, alpha: f64, x: &DMatrix<f64>) {
     axpy(alpha, x.as_slice(), y.as_mut_slice());
 }
 
+/// Longest stretch of the inner dimension a transposed left operand is packed for at once
+/// (on the stack); longer products are accumulated chunk by chunk.
+const PACK_K: usize = 64;
+/// Rows of the register tile.
+const MR: usize = 4;
+/// Columns of the register tile.
+const NR: usize = 4;
+
+/// Register-tiled micro-kernel: `C[0..R, 0..S] += alpha sum_p a(p) b(p)^T` where
+/// `a(p) = a[p * lda .. p * lda + R]` and `b(p)_jj = b[p * bsp + jj * bsj]`.
+///
+/// # Safety
+/// The caller guarantees every index touched is in bounds: `(k - 1) * lda + R <= a.len()`,
+/// `(k - 1) * bsp + (S - 1) * bsj < b.len()`, `(S - 1) * ldc + R <= c.len()`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn micro_kernel<const R: usize, const S: usize>(
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    bsp: usize,
+    bsj: usize,
+    c: &mut [f64],
+    ldc: usize,
+) {
+    let mut acc = [[0.0f64; R]; S];
+    for p in 0..k {
+        // SAFETY: bounds as documented, checked by the caller.
+        let ap: [f64; R] = unsafe { *(a.as_ptr().add(p * lda) as *const [f64; R]) };
+        for (jj, accj) in acc.iter_mut().enumerate() {
+            let bv = unsafe { *b.get_unchecked(p * bsp + jj * bsj) };
+            for ii in 0..R {
+                accj[ii] += ap[ii] * bv;
+            }
+        }
+    }
+    for (jj, accj) in acc.iter().enumerate() {
+        let cj = unsafe { c.get_unchecked_mut(jj * ldc..jj * ldc + R) };
+        for ii in 0..R {
+            cj[ii] += alpha * accj[ii];
+        }
+    }
+}
+
+/// Runs the micro-kernel with the tile width `S` over rows in tiles of `MR` (and a
+/// remainder tile).
+///
+/// # Safety
+/// As [`micro_kernel`], for rows `0..m`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn row_tiles<const S: usize>(
+    m: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    bsp: usize,
+    bsj: usize,
+    c: &mut [f64],
+    ldc: usize,
+) {
+    let mut i = 0;
+    unsafe {
+        while i + MR <= m {
+            micro_kernel::<MR, S>(k, alpha, &a[i..], lda, b, bsp, bsj, &mut c[i..], ldc);
+            i += MR;
+        }
+        match m - i {
+            1 => micro_kernel::<1, S>(k, alpha, &a[i..], lda, b, bsp, bsj, &mut c[i..], ldc),
+            2 => micro_kernel::<2, S>(k, alpha, &a[i..], lda, b, bsp, bsj, &mut c[i..], ldc),
+            3 => micro_kernel::<3, S>(k, alpha, &a[i..], lda, b, bsp, bsj, &mut c[i..], ldc),
+            _ => {}
+        }
+    }
+}
+
+/// `C(m x n) += alpha A B` with `A(i, p) = a[i + p * lda]` and `B(p, j) = b[p * bsp + j * bsj]`,
+/// tiled in registers.
+#[allow(clippy::too_many_arguments)]
+fn tiled_product(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    bsp: usize,
+    bsj: usize,
+    c: &mut [f64],
+    ldc: usize,
+) {
+    if m == 0 || n == 0 || k == 0 {
+        return;
+    }
+    // One check for every unchecked access below.
+    assert!((k - 1) * lda + m <= a.len(), "gemm: left operand too short");
+    assert!(
+        (k - 1) * bsp + (n - 1) * bsj < b.len(),
+        "gemm: right operand too short"
+    );
+    assert!((n - 1) * ldc + m <= c.len(), "gemm: result too short");
+    let mut j = 0;
+    // SAFETY: the three assertions bound every index the kernels touch.
+    unsafe {
+        while j + NR <= n {
+            row_tiles::<NR>(
+                m,
+                k,
+                alpha,
+                a,
+                lda,
+                &b[j * bsj..],
+                bsp,
+                bsj,
+                &mut c[j * ldc..],
+                ldc,
+            );
+            j += NR;
+        }
+        if j == n {
+            return;
+        }
+        let (bj, cj) = (&b[j * bsj..], &mut c[j * ldc..]);
+        match n - j {
+            1 => row_tiles::<1>(m, k, alpha, a, lda, bj, bsp, bsj, cj, ldc),
+            2 => row_tiles::<2>(m, k, alpha, a, lda, bj, bsp, bsj, cj, ldc),
+            3 => row_tiles::<3>(m, k, alpha, a, lda, bj, bsp, bsj, cj, ldc),
+            _ => {}
+        }
+    }
+}
+
 /// `C = beta C + alpha op(A) op(B)`.
 ///
-/// `beta = 0` overwrites `C` (NaN in the old `C` does not survive).
+/// `beta = 0` overwrites `C` (NaN in the old `C` does not survive). Products are tiled in
+/// registers (4 x 4 tiles); a transposed `A` is packed on the stack in stretches of
+/// 64 along the inner dimension, so nothing is allocated.
 ///
 /// # Panics
 /// In debug builds, when the shapes do not match.
@@ -80,50 +235,64 @@ pub fn gemm(
     let av = a.as_slice();
     let bv = b.as_slice();
     let cv = c.as_mut_slice();
-    match (op_a, op_b) {
-        (Op::N, Op::N) => {
-            for j in 0..n {
-                let cj = &mut cv[j * m..(j + 1) * m];
-                for p in 0..k {
-                    let s = alpha * bv[j * k + p];
-                    if s != 0.0 {
-                        axpy(s, &av[p * m..(p + 1) * m], cj);
-                    }
+    // B(p, j): N is b[p + j k], T (b is n x k) is b[j + p n].
+    let (bsp, bsj) = match op_b {
+        Op::N => (1, k),
+        Op::T => (n, 1),
+    };
+    match op_a {
+        Op::N => tiled_product(m, n, k, alpha, av, m, bv, bsp, bsj, cv, m),
+        Op::T => {
+            let mut pack = [0.0f64; MR * PACK_K];
+            transposed_product(m, n, k, alpha, av, bv, bsp, bsj, cv, &mut pack);
+        }
+    }
+}
+
+/// `C(m x n) += alpha A^T B` for `a` stored `k x m` (`A^T(i, p) = a[p + i k]`) and
+/// `B(p, j) = b[p * bsp + j * bsj]`: `MR` rows of `A^T` at a time are packed p-major on the
+/// stack, so the kernel reads them as an untransposed panel.
+#[allow(clippy::too_many_arguments)]
+fn transposed_product(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    av: &[f64],
+    bv: &[f64],
+    bsp: usize,
+    bsj: usize,
+    cv: &mut [f64],
+    pack: &mut [f64; MR * PACK_K],
+) {
+    let mut p0 = 0;
+    while p0 < k {
+        let kc = (k - p0).min(PACK_K);
+        let mut i0 = 0;
+        while i0 < m {
+            let mr = (m - i0).min(MR);
+            for (ii, dst) in (0..mr).zip(0..) {
+                let src = &av[p0 + (i0 + ii) * k..p0 + (i0 + ii) * k + kc];
+                for (p, &v) in src.iter().enumerate() {
+                    pack[p * mr + dst] = v;
                 }
             }
+            tiled_product(
+                mr,
+                n,
+                kc,
+                alpha,
+                &pack[..kc * mr],
+                mr,
+                &bv[p0 * bsp..],
+                bsp,
+                bsj,
+                &mut cv[i0..],
+                m,
+            );
+            i0 += mr;
         }
-        (Op::T, Op::N) => {
-            for j in 0..n {
-                let bj = &bv[j * k..(j + 1) * k];
-                for i in 0..m {
-                    cv[j * m + i] += alpha * dot(&av[i * k..(i + 1) * k], bj);
-                }
-            }
-        }
-        (Op::N, Op::T) => {
-            // b is n x k
-            for p in 0..k {
-                let ap = &av[p * m..(p + 1) * m];
-                for j in 0..n {
-                    let s = alpha * bv[p * n + j];
-                    if s != 0.0 {
-                        axpy(s, ap, &mut cv[j * m..(j + 1) * m]);
-                    }
-                }
-            }
-        }
-        (Op::T, Op::T) => {
-            // c_ij = sum_p a_pi b_jp ; a is k x m, b is n x k
-            for j in 0..n {
-                for i in 0..m {
-                    let mut s = 0.0;
-                    for p in 0..k {
-                        s += av[i * k + p] * bv[p * n + j];
-                    }
-                    cv[j * m + i] += alpha * s;
-                }
-            }
-        }
+        p0 += kc;
     }
 }
 
@@ -136,20 +305,33 @@ pub fn gemv(y: &mut [f64], alpha: f64, a: &DMatrix<f64>, op_a: Op, x: &[f64], be
     } else if beta != 1.0 {
         y.iter_mut().for_each(|v| *v *= beta);
     }
+    if r == 0 || c == 0 {
+        return;
+    }
     match op_a {
         Op::N => {
             debug_assert_eq!((y.len(), x.len()), (r, c));
-            for p in 0..c {
-                let s = alpha * x[p];
-                if s != 0.0 {
-                    axpy(s, &av[p * r..(p + 1) * r], y);
+            let y = &mut y[..r];
+            let mut cols = av.chunks_exact(4 * r);
+            let mut xs = x.chunks_exact(4);
+            for (blk, xb) in (&mut cols).zip(&mut xs) {
+                let (a0, rest) = blk.split_at(r);
+                let (a1, rest) = rest.split_at(r);
+                let (a2, a3) = rest.split_at(r);
+                let (s0, s1, s2, s3) = (alpha * xb[0], alpha * xb[1], alpha * xb[2], alpha * xb[3]);
+                for i in 0..r {
+                    y[i] += (a0[i] * s0 + a1[i] * s1) + (a2[i] * s2 + a3[i] * s3);
                 }
+            }
+            for (col, &xp) in cols.remainder().chunks_exact(r).zip(xs.remainder()) {
+                axpy(alpha * xp, col, y);
             }
         }
         Op::T => {
             debug_assert_eq!((y.len(), x.len()), (c, r));
-            for (i, yi) in y.iter_mut().enumerate() {
-                *yi += alpha * dot(&av[i * r..(i + 1) * r], x);
+            let x = &x[..r];
+            for (yi, col) in y.iter_mut().zip(av.chunks_exact(r)) {
+                *yi += alpha * dot(col, x);
             }
         }
     }
@@ -203,31 +385,149 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), usize> {
 /// Solves `L L^T x = b` in place for one right-hand side, `L` from [`cholesky_in_place`].
 pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut [f64]) {
     let n = l.nrows();
-    let v = l.as_slice();
-    // forward: L y = b
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= v[k * n + i] * b[k];
+    if n <= MAX_SMALL {
+        let mut inv = [0.0; MAX_SMALL];
+        inverse_diagonal(l, &mut inv[..n]);
+        solve_with_inverse_diagonal(l, &inv[..n], b);
+    } else {
+        let v = l.as_slice();
+        for i in 0..n {
+            let mut s = b[i];
+            for k in 0..i {
+                s -= v[k * n + i] * b[k];
+            }
+            b[i] = s / v[i * n + i];
         }
-        b[i] = s / v[i * n + i];
+        for i in (0..n).rev() {
+            let mut s = b[i];
+            for k in (i + 1)..n {
+                s -= v[i * n + k] * b[k];
+            }
+            b[i] = s / v[i * n + i];
+        }
     }
-    // backward: L^T x = y
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in (i + 1)..n {
-            s -= v[i * n + k] * b[k];
+}
+
+/// Largest factor whose reciprocal diagonal is kept on the stack by the solves.
+const MAX_SMALL: usize = 64;
+
+fn inverse_diagonal(l: &DMatrix<f64>, inv: &mut [f64]) {
+    let n = l.nrows();
+    let v = l.as_slice();
+    for (i, d) in inv.iter_mut().enumerate() {
+        *d = 1.0 / v[i * n + i];
+    }
+}
+
+/// Forward and backward substitution with multiplications by the reciprocal pivots
+/// (a division costs several multiplications' time).
+#[inline]
+fn solve_with_inverse_diagonal(l: &DMatrix<f64>, inv: &[f64], b: &mut [f64]) {
+    let n = l.nrows();
+    let v = l.as_slice();
+    let b = &mut b[..n];
+    // forward: L y = b, column-oriented (contiguous columns of L)
+    for j in 0..n {
+        let yj = b[j] * inv[j];
+        b[j] = yj;
+        let col = &v[j * n + j + 1..(j + 1) * n];
+        for (bi, lij) in b[j + 1..].iter_mut().zip(col) {
+            *bi -= lij * yj;
         }
-        b[i] = s / v[i * n + i];
+    }
+    // backward: L^T x = y, row i of L^T is column i of L
+    for i in (0..n).rev() {
+        let col = &v[i * n + i + 1..(i + 1) * n];
+        let s = b[i] - dot(col, &b[i + 1..]);
+        b[i] = s * inv[i];
     }
 }
 
 /// Solves `L L^T X = B` in place, column by column.
 pub fn cholesky_solve_matrix_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
     let n = l.nrows();
-    for j in 0..b.ncols() {
-        let col = &mut b.as_mut_slice()[j * n..(j + 1) * n];
-        cholesky_solve_in_place(l, col);
+    if n == 0 {
+        return;
+    }
+    if n <= MAX_SMALL {
+        let mut inv = [0.0; MAX_SMALL];
+        inverse_diagonal(l, &mut inv[..n]);
+        for col in b.as_mut_slice().chunks_exact_mut(n) {
+            solve_with_inverse_diagonal(l, &inv[..n], col);
+        }
+    } else {
+        for col in b.as_mut_slice().chunks_exact_mut(n) {
+            cholesky_solve_in_place(l, col);
+        }
+    }
+}
+
+/// The Riccati recursion's Schur-complement step from the Cholesky factor `L` of `Quu`:
+/// `P <- sym(P) - V'V` with `V = L^{-1} Qux` (the lower triangle computed and mirrored, so
+/// `P` comes out symmetric) and the gain `K = -L^{-T} V = -Quu^{-1} Qux` (into `k`).
+///
+/// Half the work of `K = -Quu^{-1} Qux`, `P += Qux'K` by column solves and a general product.
+pub fn schur_update(
+    l: &DMatrix<f64>,
+    qux: &DMatrix<f64>,
+    k: &mut DMatrix<f64>,
+    p: &mut DMatrix<f64>,
+) {
+    let nu = l.nrows();
+    let nx = qux.ncols();
+    debug_assert_eq!(qux.nrows(), nu);
+    debug_assert_eq!(k.shape(), (nu, nx));
+    debug_assert_eq!(p.shape(), (nx, nx));
+    if nu == 0 {
+        symmetrize(p);
+        k.fill(0.0);
+        return;
+    }
+    let lv = l.as_slice();
+    // Reciprocal pivots on the stack for the usual sizes; larger factors divide on the fly.
+    let mut inv_small = [0.0; MAX_SMALL];
+    if nu <= MAX_SMALL {
+        inverse_diagonal(l, &mut inv_small[..nu]);
+    }
+    let inv = |j: usize| {
+        if nu <= MAX_SMALL {
+            inv_small[j]
+        } else {
+            1.0 / lv[j * nu + j]
+        }
+    };
+    k.copy_from(qux);
+    let kv = k.as_mut_slice();
+    // Forward substitution on every column: V = L^{-1} Qux.
+    for col in kv.chunks_exact_mut(nu) {
+        for j in 0..nu {
+            let yj = col[j] * inv(j);
+            col[j] = yj;
+            let lcol = &lv[j * nu + j + 1..(j + 1) * nu];
+            for (ci, lij) in col[j + 1..].iter_mut().zip(lcol) {
+                *ci -= lij * yj;
+            }
+        }
+    }
+    // P <- sym(P) - V'V: the lower triangle by dot products, mirrored.
+    let pv = p.as_mut_slice();
+    for j in 0..nx {
+        let vj = &kv[j * nu..(j + 1) * nu];
+        for i in j..nx {
+            let vi = &kv[i * nu..(i + 1) * nu];
+            let lo = 0.5 * (pv[j * nx + i] + pv[i * nx + j]) - dot(vi, vj);
+            pv[j * nx + i] = lo;
+            pv[i * nx + j] = lo;
+        }
+    }
+    // K = -L^{-T} V.
+    for col in kv.chunks_exact_mut(nu) {
+        for i in (0..nu).rev() {
+            let lcol = &lv[i * nu + i + 1..(i + 1) * nu];
+            let s = col[i] - dot(lcol, &col[i + 1..]);
+            col[i] = s * inv(i);
+        }
+        col.iter_mut().for_each(|v| *v = -*v);
     }
 }
 
@@ -349,7 +649,15 @@ mod tests {
     #[test]
     fn gemm_matches_nalgebra_for_every_op() {
         let mut rng = StdRng::seed_from_u64(0);
-        for &(m, n, k) in &[(3, 4, 5), (8, 8, 8), (1, 7, 2), (6, 1, 9)] {
+        for &(m, n, k) in &[
+            (3, 4, 5),
+            (8, 8, 8),
+            (1, 7, 2),
+            (6, 1, 9),
+            (13, 9, 70),
+            (5, 6, 130),
+            (12, 15, 12),
+        ] {
             for &(oa, ob) in &[
                 (Op::N, Op::N),
                 (Op::T, Op::N),
@@ -421,6 +729,33 @@ mod tests {
         let mut nan = DMatrix::<f64>::identity(2, 2);
         nan[(0, 0)] = f64::NAN;
         assert_eq!(cholesky_in_place(&mut nan), Err(0));
+    }
+
+    #[test]
+    fn schur_update_matches_the_explicit_formula() {
+        let mut rng = StdRng::seed_from_u64(4);
+        for &(nu, nx) in &[(1, 3), (4, 8), (6, 12), (9, 5)] {
+            let m = random(&mut rng, nu, nu);
+            let quu = &m * m.transpose() + DMatrix::identity(nu, nu) * 0.5;
+            let qux = random(&mut rng, nu, nx);
+            let p0 = random(&mut rng, nx, nx);
+            let p0 = &p0 + p0.transpose();
+            let inv = quu.clone().try_inverse().unwrap();
+            let k_expected = -&inv * &qux;
+            let p_expected = &p0 + qux.transpose() * &k_expected;
+            let mut l = quu.clone();
+            cholesky_in_place(&mut l).unwrap();
+            let mut k = DMatrix::zeros(nu, nx);
+            let mut p = p0.clone();
+            schur_update(&l, &qux, &mut k, &mut p);
+            assert!((k - k_expected).abs().max() < 1e-10);
+            assert!((&p - p_expected).abs().max() < 1e-10);
+            assert_eq!(p, p.transpose());
+            let mut x = DMatrix::from_fn(nu, 3, |i, j| (i + 2 * j) as f64);
+            let b = x.clone();
+            cholesky_solve_matrix_in_place(&l, &mut x);
+            assert!((&quu * x - b).abs().max() < 1e-10);
+        }
     }
 
     #[test]

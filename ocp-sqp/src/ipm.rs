@@ -26,7 +26,9 @@
 
 use crate::riccati::{LqStage, LqTerminal};
 use nalgebra::{DMatrix, DVector};
-use ocp_core::linalg::{cholesky_in_place, cholesky_solve_in_place, gemm, gemv, symmetrize, Op};
+use ocp_core::linalg::{
+    cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update, symmetrize, Op,
+};
 use thiserror::Error;
 
 /// Bounds on chosen entries of a vector: `lb[i] <= v[idx[i]] <= ub[i]`.
@@ -1978,55 +1980,5 @@ impl Sparse {
                 cv[jc * cr + i] += s;
             }
         }
-    }
-}
-
-/// With `Quu = L L'` (lower triangle of `l`): `V = L^{-1} Qux` (into `k`), the Schur update
-/// `P -= V'V` (lower triangle computed, mirrored: `P` comes out symmetric) and the gain
-/// `K = -L^{-T} V` (into `k`). Half the work of `K = -Quu^{-1} Qux`, `P += Qux'K` by column
-/// solves and a general product.
-fn schur_update(l: &DMatrix<f64>, qux: &DMatrix<f64>, k: &mut DMatrix<f64>, p: &mut DMatrix<f64>) {
-    let nu = l.nrows();
-    let nx = qux.ncols();
-    let lv = l.as_slice();
-    k.copy_from(qux);
-    let kv = k.as_mut_slice();
-    // Forward substitution on every column: V = L^{-1} Qux.
-    for j in 0..nx {
-        let col = &mut kv[j * nu..(j + 1) * nu];
-        for i in 0..nu {
-            let mut s = col[i];
-            for q in 0..i {
-                s -= lv[q * nu + i] * col[q];
-            }
-            col[i] = s / lv[i * nu + i];
-        }
-    }
-    // P -= V'V (symmetric), then symmetrised from the lower triangle.
-    let pv = p.as_mut_slice();
-    for j in 0..nx {
-        let vj = &kv[j * nu..(j + 1) * nu];
-        for i in j..nx {
-            let vi = &kv[i * nu..(i + 1) * nu];
-            let mut s = 0.0;
-            for q in 0..nu {
-                s += vi[q] * vj[q];
-            }
-            let lo = 0.5 * (pv[j * nx + i] + pv[i * nx + j]) - s;
-            pv[j * nx + i] = lo;
-            pv[i * nx + j] = lo;
-        }
-    }
-    // K = -L^{-T} V.
-    for j in 0..nx {
-        let col = &mut kv[j * nu..(j + 1) * nu];
-        for i in (0..nu).rev() {
-            let mut s = col[i];
-            for q in (i + 1)..nu {
-                s -= lv[i * nu + q] * col[q];
-            }
-            col[i] = s / lv[i * nu + i];
-        }
-        col.iter_mut().for_each(|v| *v = -*v);
     }
 }

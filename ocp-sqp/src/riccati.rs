@@ -13,7 +13,9 @@
 #![allow(non_snake_case)]
 
 use nalgebra::{DMatrix, DVector};
-use ocp_core::linalg::{cholesky_in_place, cholesky_solve_in_place, gemm, gemv, symmetrize, Op};
+use ocp_core::linalg::{
+    cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update, symmetrize, Op,
+};
 
 /// One stage of an LQ problem.
 #[derive(Debug, Clone)]
@@ -229,19 +231,11 @@ impl Riccati {
                     }
                 }
             }
-            // K = -Quu^{-1} Qux, k = -Quu^{-1} qu
-            for j in 0..w.Qux.ncols() {
-                for i in 0..nu {
-                    w.K[(i, j)] = -w.Qux[(i, j)];
-                }
-                let col = &mut w.K.as_mut_slice()[j * nu..(j + 1) * nu];
-                cholesky_solve_in_place(&w.Quu, col);
-            }
+            // K = -Quu^{-1} Qux and P = Qxx + Qux'K = Qxx - V'V; k = -Quu^{-1} qu;
+            // p = qx + Qux'k.
+            schur_update(&w.Quu, &w.Qux, &mut w.K, &mut w.P);
             w.k.neg_mut();
             cholesky_solve_in_place(&w.Quu, w.k.as_mut_slice());
-            // P = Qxx + Qux' K ; p = qx + Qux' k
-            gemm(&mut w.P, 1.0, &w.Qux, Op::T, &w.K, Op::N, 1.0);
-            symmetrize(&mut w.P);
             gemv(w.p.as_mut_slice(), 1.0, &w.Qux, Op::T, w.k.as_slice(), 1.0);
         }
         Ok(())

@@ -115,6 +115,10 @@ pub struct PlannerConfig {
     /// is outside the goal tolerance (m/s, rad/s): SPEC 3.6's remedy against stopping short.
     /// Zero in the paper preset.
     pub approach_speed: f64,
+    /// Deceleration of the position reference over its last stretch (m/s^2): the reference
+    /// slows from the cruise speed to `approach_speed` on arriving (docs/planner.md). Zero, in
+    /// the paper preset, is eq. 18's constant speed up to the goal.
+    pub approach_deceleration: f64,
     /// Scale of the CLF value at a node whose object or robot is at its barrier (1 = the CLF
     /// never yields). The CLF pulls the plan back to the straight reference and, equal in weight
     /// to the CBFs, outweighs them next to an obstacle (docs/safety.md); below 1, node by node,
@@ -186,6 +190,7 @@ impl Default for PlannerConfig {
             k_d: 3.0,
             cbf_tightening_m: 0.0,
             approach_speed: 0.15,
+            approach_deceleration: 0.4,
             rti_full_step: false,
             terminal_clearance: false,
             route_reference: true,
@@ -210,6 +215,7 @@ impl PlannerConfig {
             adapt_friction: false,
             sigma: 0.0,
             approach_speed: 0.0,
+            approach_deceleration: 0.0,
             clf_yield: 1.0,
             route_reference: false,
             ..PlannerConfig::default()

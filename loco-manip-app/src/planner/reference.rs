@@ -27,6 +27,11 @@ pub struct ReferenceGenerator {
     /// and the plan expects to coast the last centimetres that Coulomb friction does not
     /// allow. Zero disables it.
     pub approach_speed: f64,
+    /// Deceleration (m/s^2) of the position reference over its last stretch: it slows from
+    /// the cruise speed to the approach speed on arriving instead of stopping from cruise
+    /// speed at the goal. A team that can only push cannot brake an object that overshoots
+    /// (docs/planner.md); zero gives the paper's constant-speed reference (eq. 18).
+    pub approach_deceleration: f64,
     /// A waypoint the position reference passes through on its way to the goal (set per tick
     /// by the router, `None` for the paper's straight line).
     pub via: Option<[f64; 2]>,
@@ -41,6 +46,7 @@ impl ReferenceGenerator {
             v_avg,
             omega_avg,
             approach_speed,
+            approach_deceleration: 0.0,
             via: None,
             times: Vec::new(),
             states: Vec::new(),
@@ -68,13 +74,51 @@ impl ReferenceGenerator {
             );
         }
         let w = (s / t_avg).min(1.0);
-        let q = std::array::from_fn(|i| q0[i] + w * delta[i]);
-        let v = if s < t_avg {
+        let mut q: [f64; 3] = std::array::from_fn(|i| q0[i] + w * delta[i]);
+        let mut v: [f64; 3] = if s < t_avg {
             std::array::from_fn(|i| delta[i] / t_avg)
         } else {
             [0.0; 3]
         };
+        let len = delta[0].hypot(delta[1]);
+        if self.approach_deceleration > 0.0 && len > 0.0 {
+            let (sigma, speed) = self.progress(len, len / t_avg, s);
+            for i in 0..2 {
+                q[i] = q0[i] + sigma / len * delta[i];
+                v[i] = speed / len * delta[i];
+            }
+        }
         (q, v)
+    }
+
+    /// Distance travelled and speed at horizon time `s` along a path of length `len` by the
+    /// braking profile: cruise at `cruise`, then decelerate at `approach_deceleration` so that
+    /// the speed is the approach speed (at most `cruise`) at the end, where it stops.
+    fn progress(&self, len: f64, cruise: f64, s: f64) -> (f64, f64) {
+        let a = self.approach_deceleration;
+        let v_end = self.approach_speed.min(cruise);
+        let brake_len = (cruise * cruise - v_end * v_end) / (2.0 * a);
+        // Speed now: cruise, or already on the braking stretch.
+        let (cruise_len, v0) = if len > brake_len {
+            (len - brake_len, cruise)
+        } else {
+            (0.0, (v_end * v_end + 2.0 * a * len).sqrt())
+        };
+        let t_cruise = if cruise > 0.0 {
+            cruise_len / cruise
+        } else {
+            0.0
+        };
+        if s <= t_cruise {
+            return (cruise * s, cruise);
+        }
+        let tb = s - t_cruise;
+        let t_brake = (v0 - v_end) / a;
+        if tb < t_brake {
+            (cruise_len + v0 * tb - 0.5 * a * tb * tb, v0 - a * tb)
+        } else {
+            (len, 0.0)
+        }
     }
 
     /// Arrival time along `q0 -> via -> goal`.
@@ -101,8 +145,12 @@ impl ReferenceGenerator {
         if t_avg <= 0.0 || total <= 0.0 {
             return self.sample(q0, goal, t_avg, s);
         }
-        let speed = total / t_avg;
-        let sigma = (speed * s).min(total);
+        let cruise = total / t_avg;
+        let (sigma, speed) = if self.approach_deceleration > 0.0 {
+            self.progress(total, cruise, s)
+        } else {
+            ((cruise * s).min(total), cruise)
+        };
         let (p, dir) = if sigma < l1 {
             let dir = [(via[0] - q0[0]) / l1, (via[1] - q0[1]) / l1];
             ([q0[0] + dir[0] * sigma, q0[1] + dir[1] * sigma], dir)
@@ -121,12 +169,12 @@ impl ReferenceGenerator {
             )
         };
         let w = (s / t_avg).min(1.0);
-        let moving = s < t_avg;
-        let v = if moving {
-            [speed * dir[0], speed * dir[1], dyaw / t_avg]
+        let (vx, vy) = if self.approach_deceleration > 0.0 || s < t_avg {
+            (speed * dir[0], speed * dir[1])
         } else {
-            [0.0; 3]
+            (0.0, 0.0)
         };
+        let v = [vx, vy, if s < t_avg { dyaw / t_avg } else { 0.0 }];
         ([p[0], p[1], q0[2] + w * dyaw], v)
     }
 

@@ -137,12 +137,11 @@ impl Planner {
         );
         adaptive.leak_only_moving = config.leak_only_moving;
         let nr = layout.model.robots();
+        let mut reference =
+            ReferenceGenerator::new(config.v_avg, config.omega_avg, config.approach_speed);
+        reference.approach_deceleration = config.approach_deceleration;
         Ok(Self {
-            reference: ReferenceGenerator::new(
-                config.v_avg,
-                config.omega_avg,
-                config.approach_speed,
-            ),
+            reference,
             adaptive,
             goal,
             tolerance,

@@ -88,6 +88,8 @@ pub struct PlannerSection {
     pub cbf_tightening_m: Option<f64>,
     /// Reference approach speed near the goal; see `PlannerConfig::approach_speed`.
     pub approach_speed: Option<f64>,
+    /// Reference deceleration on arrival; see `PlannerConfig::approach_deceleration`.
+    pub approach_deceleration: Option<f64>,
     /// Leakage only while moving; see `PlannerConfig::leak_only_moving`.
     pub leak_only_moving: Option<bool>,
     /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
@@ -152,6 +154,7 @@ impl PlannerSection {
             k_d,
             cbf_tightening_m,
             approach_speed,
+            approach_deceleration,
             leak_only_moving,
             rti_full_step,
             terminal_clearance,

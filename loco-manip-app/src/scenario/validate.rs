@@ -317,6 +317,7 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     non_negative("planner.k_d", s.k_d)?;
     non_negative("planner.cbf_tightening_m", s.cbf_tightening_m)?;
     non_negative("planner.approach_speed", s.approach_speed)?;
+    non_negative("planner.approach_deceleration", s.approach_deceleration)?;
     non_negative("planner.clf_yield", s.clf_yield)?;
     at_most("planner.clf_yield", s.clf_yield, 1.0)?;
     positive("planner.clf_yield_distance_m", s.clf_yield_distance_m)?;
