@@ -109,7 +109,7 @@ impl ReferenceGenerator {
         } else {
             0.0
         };
-        if s <= t_cruise {
+        if cruise_len > 0.0 && s <= t_cruise {
             return (cruise * s, cruise);
         }
         let tb = s - t_cruise;
@@ -236,5 +236,117 @@ impl ReferenceGenerator {
             row[6..].copy_from_slice(&d_prev[k * nr..(k + 1) * nr]);
         }
         (&self.times, &self.states)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOAL: [f64; 3] = [5.0, 5.0, 0.0];
+
+    #[test]
+    fn without_deceleration_the_reference_is_eq_18() {
+        let g = ReferenceGenerator::new(0.5, 0.8, 0.0);
+        let q0 = [0.0, 0.0, 0.3];
+        let t_avg = g.arrival_time(q0, GOAL);
+        assert!((t_avg - 50f64.sqrt() / 0.5).abs() < 1e-12);
+        let (q, v) = g.sample(q0, GOAL, t_avg, 0.25 * t_avg);
+        assert!((q[0] - 1.25).abs() < 1e-12 && (q[1] - 1.25).abs() < 1e-12);
+        assert!((q[2] - 0.225).abs() < 1e-12);
+        assert!((v[0].hypot(v[1]) - 0.5).abs() < 1e-12);
+        let (q, v) = g.sample(q0, GOAL, t_avg, 2.0 * t_avg);
+        assert!((0..3).all(|i| (q[i] - GOAL[i]).abs() < 1e-12));
+        assert_eq!(v, [0.0; 3]);
+    }
+
+    /// Along the braking profile: velocity is the derivative of the position, the speed never
+    /// rises, the deceleration never exceeds the setting, the reference arrives at the goal at
+    /// the approach speed and stays there.
+    fn check_profile(
+        g: &ReferenceGenerator,
+        q0: [f64; 3],
+        sample: impl Fn(f64) -> ([f64; 3], [f64; 3]),
+    ) {
+        let h = 1e-6;
+        let mut last_speed = f64::INFINITY;
+        let mut arrival = None;
+        let mut s = 0.0;
+        while s < 40.0 {
+            let (q, v) = sample(s);
+            let (qp, _) = sample(s + h);
+            let (qm, _) = sample((s - h).max(0.0));
+            let span = s + h - (s - h).max(0.0);
+            for i in 0..2 {
+                let fd = (qp[i] - qm[i]) / span;
+                assert!(
+                    (fd - v[i]).abs() < 1e-5,
+                    "s = {s}: dq/ds {fd} vs v {}",
+                    v[i]
+                );
+            }
+            let speed = v[0].hypot(v[1]);
+            assert!(speed <= last_speed + 1e-9, "speed rose at s = {s}");
+            if s > 0.0 && speed > 0.0 {
+                let (_, vp) = sample(s + 1e-3);
+                let decel = (speed - vp[0].hypot(vp[1])) / 1e-3;
+                assert!(decel <= g.approach_deceleration + 1e-6, "s = {s}: {decel}");
+            }
+            if speed == 0.0 && arrival.is_none() {
+                arrival = Some(s);
+                let dist = (q[0] - GOAL[0]).hypot(q[1] - GOAL[1]);
+                assert!(dist < 1e-9, "stopped {dist} m from the goal");
+                // The arrival instant by bisection on the last sampling interval.
+                let (mut lo, mut hi) = ((s - 0.01f64).max(0.0), s);
+                for _ in 0..60 {
+                    let mid = 0.5 * (lo + hi);
+                    let (_, vm) = sample(mid);
+                    if vm[0].hypot(vm[1]) > 0.0 {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                let (_, v_before) = sample(lo);
+                let arrival_speed = v_before[0].hypot(v_before[1]);
+                assert!((arrival_speed - g.approach_speed).abs() < 1e-3);
+            }
+            if arrival.is_some() {
+                assert!(speed == 0.0 && (q[0] - GOAL[0]).abs() < 1e-9);
+            }
+            last_speed = speed;
+            s += 0.01;
+        }
+        assert!(arrival.is_some(), "never arrived from {q0:?}");
+    }
+
+    #[test]
+    fn the_braking_reference_is_smooth_and_arrives_at_the_approach_speed() {
+        let mut g = ReferenceGenerator::new(0.5, 0.8, 0.15);
+        g.approach_deceleration = 0.4;
+        // Far away: cruise at v_avg first.
+        let far = [0.0, 0.0, 0.0];
+        let t_avg = g.arrival_time(far, GOAL);
+        let (_, v) = g.sample(far, GOAL, t_avg, 0.0);
+        assert!((v[0].hypot(v[1]) - 0.5).abs() < 1e-12);
+        check_profile(&g, far, |s| g.sample(far, GOAL, t_avg, s));
+        // Inside the braking stretch (0.28 m here): already slower than cruise.
+        let near = [4.9, 4.95, 0.0];
+        let t_near = g.arrival_time(near, GOAL);
+        let (_, v) = g.sample(near, GOAL, t_near, 0.0);
+        let dist = 0.1f64.hypot(0.05);
+        let expected = (0.15f64 * 0.15 + 2.0 * 0.4 * dist).sqrt();
+        assert!((v[0].hypot(v[1]) - expected).abs() < 1e-12);
+        check_profile(&g, near, |s| g.sample(near, GOAL, t_near, s));
+        // Through a waypoint.
+        let mut gv = g.clone();
+        gv.via = Some([3.0, 1.0]);
+        let t_via = gv.arrival_time_via(far, [3.0, 1.0], GOAL);
+        check_profile(&gv, far, |s| gv.sample_via(far, [3.0, 1.0], GOAL, t_via, s));
+        let passes = (0..4000).any(|k| {
+            let (q, _) = gv.sample_via(far, [3.0, 1.0], GOAL, t_via, k as f64 * 0.01);
+            (q[0] - 3.0).hypot(q[1] - 1.0) < 0.01
+        });
+        assert!(passes, "the routed reference misses its waypoint");
     }
 }
