@@ -531,6 +531,78 @@ pub fn schur_update(
     }
 }
 
+/// [`schur_update`] with the off-diagonal block and the gain stored transposed: from the
+/// Cholesky factor `L` of `Quu` and `Qux'` (`nx x nu`), `P <- sym(P) - W W'` with
+/// `W = Qux' L^{-T}` and `K' = -W L^{-1}` (into `kt`, `nx x nu`).
+///
+/// Every step is an update of a contiguous column of length `nx` (or its lower part), which
+/// suits small `nu` better than the column solves of length `nu` in [`schur_update`].
+pub fn schur_update_t(
+    l: &DMatrix<f64>,
+    quxt: &DMatrix<f64>,
+    kt: &mut DMatrix<f64>,
+    p: &mut DMatrix<f64>,
+) {
+    let nu = l.nrows();
+    let nx = quxt.nrows();
+    debug_assert_eq!(quxt.ncols(), nu);
+    debug_assert_eq!(kt.shape(), (nx, nu));
+    debug_assert_eq!(p.shape(), (nx, nx));
+    if nu == 0 {
+        symmetrize(p);
+        return;
+    }
+    let lv = l.as_slice();
+    let mut inv_small = [0.0; MAX_SMALL];
+    if nu <= MAX_SMALL {
+        inverse_diagonal(l, &mut inv_small[..nu]);
+    }
+    let inv = |j: usize| {
+        if nu <= MAX_SMALL {
+            inv_small[j]
+        } else {
+            1.0 / lv[j * nu + j]
+        }
+    };
+    kt.copy_from(quxt);
+    let w = kt.as_mut_slice();
+    // W L^T = Qux', column by column from the left.
+    for j in 0..nu {
+        let (done, rest) = w.split_at_mut(j * nx);
+        let wj = &mut rest[..nx];
+        for (k, wk) in done.chunks_exact(nx).enumerate() {
+            axpy(-lv[k * nu + j], wk, wj);
+        }
+        let d = inv(j);
+        wj.iter_mut().for_each(|v| *v *= d);
+    }
+    // P <- sym(P) - W W': the lower part of each column by column updates, mirrored.
+    let pv = p.as_mut_slice();
+    for j in 0..nx {
+        for i in j..nx {
+            pv[j * nx + i] = 0.5 * (pv[j * nx + i] + pv[i * nx + j]);
+        }
+        let pj = &mut pv[j * nx + j..(j + 1) * nx];
+        for wk in w.chunks_exact(nx) {
+            axpy(-wk[j], &wk[j..], pj);
+        }
+        for i in (j + 1)..nx {
+            pv[i * nx + j] = pv[j * nx + i];
+        }
+    }
+    // K' L = -W, column by column from the right (in place over W).
+    for i in (0..nu).rev() {
+        let (head, tail) = w.split_at_mut((i + 1) * nx);
+        let xi = &mut head[i * nx..];
+        for (k, xk) in tail.chunks_exact(nx).enumerate() {
+            axpy(-lv[i * nu + i + 1 + k], xk, xi);
+        }
+        let d = inv(i);
+        xi.iter_mut().for_each(|v| *v *= d);
+    }
+    w.iter_mut().for_each(|v| *v = -*v);
+}
+
 /// Eigen-decomposes a symmetric matrix in place by cyclic Jacobi rotations and rebuilds it with
 /// every eigenvalue raised to at least `min_eigenvalue`: the projection of an indefinite
 /// Hessian block onto the positive-definite cone.
@@ -748,9 +820,15 @@ mod tests {
             let mut k = DMatrix::zeros(nu, nx);
             let mut p = p0.clone();
             schur_update(&l, &qux, &mut k, &mut p);
-            assert!((k - k_expected).abs().max() < 1e-10);
-            assert!((&p - p_expected).abs().max() < 1e-10);
+            assert!((k - &k_expected).abs().max() < 1e-10);
+            assert!((&p - &p_expected).abs().max() < 1e-10);
             assert_eq!(p, p.transpose());
+            let mut kt = DMatrix::zeros(nx, nu);
+            let mut pt = p0.clone();
+            schur_update_t(&l, &qux.transpose(), &mut kt, &mut pt);
+            assert!((kt.transpose() - &k_expected).abs().max() < 1e-10);
+            assert!((&pt - &p_expected).abs().max() < 1e-10);
+            assert_eq!(pt, pt.transpose());
             let mut x = DMatrix::from_fn(nu, 3, |i, j| (i + 2 * j) as f64);
             let b = x.clone();
             cholesky_solve_matrix_in_place(&l, &mut x);

@@ -27,7 +27,7 @@
 use crate::riccati::{LqStage, LqTerminal};
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
-    cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update, symmetrize, Op,
+    cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update_t, symmetrize, Op,
 };
 use thiserror::Error;
 
@@ -609,18 +609,18 @@ struct Node {
     qt: DVector<f64>,
     rt: DVector<f64>,
     // Riccati.
-    K: DMatrix<f64>,
+    /// The gain transposed, `K'` (`nx x nu`).
+    Kt: DMatrix<f64>,
     kff: DVector<f64>,
     P: DMatrix<f64>,
     p: DVector<f64>,
     Quu: DMatrix<f64>,
-    Qux: DMatrix<f64>,
+    /// `Qux' = S' + A' P_{k+1} B` (`nx x nu`).
+    Quxt: DMatrix<f64>,
     /// `P_{k+1} A` (`= (A'P_{k+1})'`).
     AtP: DMatrix<f64>,
     /// `P_{k+1} B`.
     PB: DMatrix<f64>,
-    /// `A' P_{k+1} B`.
-    AtPB: DMatrix<f64>,
     // Compressed copies of the stage data (refreshed each solve).
     sa: Sparse,
     sb: Sparse,
@@ -672,15 +672,14 @@ impl Node {
             Rt: DMatrix::zeros(nu, nu),
             qt: DVector::zeros(nx),
             rt: DVector::zeros(nu),
-            K: DMatrix::zeros(nu, nx),
+            Kt: DMatrix::zeros(nx, nu),
             kff: DVector::zeros(nu),
             P: DMatrix::zeros(nx, nx),
             p: DVector::zeros(nx),
             Quu: DMatrix::zeros(nu, nu),
-            Qux: DMatrix::zeros(nu, nx),
+            Quxt: DMatrix::zeros(nx, nu),
             AtP: DMatrix::zeros(nx, nx),
             PB: DMatrix::zeros(nx, nu),
-            AtPB: DMatrix::zeros(nx, nu),
             sa: Sparse::new(nx, nx),
             sb: Sparse::new(nx, nu),
             sq: Sparse::new(nx, nx),
@@ -1603,18 +1602,13 @@ impl IpmSolver {
             w.form_hessians(&st.ineq, &s.Q, &s.S, &s.R);
             // P1 symmetric: B'P1 A = B'(P1 A), A'P1 A = A'(P1 A); with sparse A and B the
             // products cost nx nnz instead of nx^3.
-            // Qux = (A'(P1 B))': nnz(A) nu instead of nu nx^2.
+            // Qux' = S' + A'(P1 B): nnz(A) nu instead of nu nx^2.
             w.sa.dense_times(&mut w.AtP, P1, &s.A);
             w.sb.dense_times(&mut w.PB, P1, &s.B);
             w.Quu.copy_from(&w.Rt);
             w.sb.t_times_dense(&mut w.Quu, &s.B, &w.PB);
-            w.AtPB.fill(0.0);
-            w.sa.t_times_dense(&mut w.AtPB, &s.A, &w.PB);
-            for j in 0..w.Qux.ncols() {
-                for i in 0..w.nu {
-                    w.Qux[(i, j)] = w.St[(i, j)] + w.AtPB[(j, i)];
-                }
-            }
+            w.Quxt.tr_copy_from(&w.St);
+            w.sa.t_times_dense(&mut w.Quxt, &s.A, &w.PB);
             w.P.copy_from(&w.Qt);
             w.sa.t_times_dense(&mut w.P, &s.A, &w.AtP);
             symmetrize(&mut w.Quu);
@@ -1648,7 +1642,7 @@ impl IpmSolver {
                     }
                 }
             }
-            schur_update(&w.Quu, &w.Qux, &mut w.K, &mut w.P);
+            schur_update_t(&w.Quu, &w.Quxt, &mut w.Kt, &mut w.P);
         }
         Ok(())
     }
@@ -1688,8 +1682,8 @@ impl IpmSolver {
             gemv(
                 w.p.as_mut_slice(),
                 1.0,
-                &w.Qux,
-                Op::T,
+                &w.Quxt,
+                Op::N,
                 w.kff.as_slice(),
                 1.0,
             );
@@ -1704,8 +1698,8 @@ impl IpmSolver {
             gemv(
                 self.up[k].as_mut_slice(),
                 1.0,
-                &w.K,
-                Op::N,
+                &w.Kt,
+                Op::T,
                 xk.as_slice(),
                 1.0,
             );
