@@ -630,6 +630,8 @@ struct Node {
     sc: Sparse,
     sd: Sparse,
     pb: DVector<f64>,
+    /// `P_{k+1} d_k` (the same for predictor and corrector).
+    pd: DVector<f64>,
     diag: DVector<f64>,
     // Inequalities.
     cz: DVector<f64>,
@@ -688,6 +690,7 @@ impl Node {
             sc: Sparse::new(nc, nx),
             sd: Sparse::new(nc, nu),
             pb: DVector::zeros(nx),
+            pd: DVector::zeros(nx),
             diag: DVector::zeros(nu),
             cz: DVector::zeros(nc),
             wrow: DVector::zeros(nc),
@@ -1649,7 +1652,8 @@ impl IpmSolver {
 
     /// Vector part of the recursion (gradients from `rc`), then the forward rollout of the
     /// step into `xp`, `up`, `pip`, then the slack and multiplier steps into `ds`, `dlam`.
-    fn solve_newton(&mut self, problem: &ConstrainedLq) {
+    /// `P_{k+1} d_k` is computed when `first` and reused otherwise (the corrector).
+    fn solve_newton(&mut self, problem: &ConstrainedLq, first: bool) {
         let n = problem.horizon();
         {
             let node = &mut self.nodes[n];
@@ -1663,15 +1667,18 @@ impl IpmSolver {
             let st = &problem.stages[k];
             let s = &st.lq;
             w.form_gradients(&st.ineq);
+            if first {
+                gemv(
+                    w.pd.as_mut_slice(),
+                    1.0,
+                    P1,
+                    Op::N,
+                    w.defect.as_slice(),
+                    0.0,
+                );
+            }
             w.pb.copy_from(p1);
-            gemv(
-                w.pb.as_mut_slice(),
-                1.0,
-                P1,
-                Op::N,
-                w.defect.as_slice(),
-                1.0,
-            );
+            w.pb += &w.pd;
             // k = -Quu^{-1}(rt + B'pb); p = qt + A'pb + Qux'k
             w.kff.copy_from(&w.rt);
             w.sb.gemv_t(w.kff.as_mut_slice(), 1.0, &s.B, w.pb.as_slice());
@@ -1762,7 +1769,7 @@ impl IpmSolver {
                 node.rc[i] = node.lam[i] * node.s[i];
             }
         }
-        self.solve_newton(problem);
+        self.solve_newton(problem, true);
         if m_total > 0 {
             let (mut ap, mut ad): (f64, f64) = (1.0, 1.0);
             for node in &self.nodes {
@@ -1796,7 +1803,7 @@ impl IpmSolver {
                         node.lam[i] * node.s[i] + node.ds_aff[i] * node.dlam_aff[i] - target;
                 }
             }
-            self.solve_newton(problem);
+            self.solve_newton(problem, false);
         }
         // A non-finite step is not taken: the iterate stays finite.
         let finite = |v: &[DVector<f64>]| v.iter().all(|x| x.iter().all(|e| e.is_finite()));
@@ -1960,18 +1967,19 @@ impl Sparse {
             gemm(c, 1.0, m, Op::T, d, Op::N, 1.0);
             return;
         }
+        // Row i of the result gains val * row idx of d for every entry (idx, i) of M: one pass
+        // over the entries instead of a short sparse dot product per result entry.
         let r = d.nrows();
         let cr = c.nrows();
         let dv = d.as_slice();
         let cv = c.as_mut_slice();
-        for jc in 0..d.ncols() {
-            let dj = &dv[jc * r..(jc + 1) * r];
-            for i in 0..self.ncols {
-                let mut s = 0.0;
-                for p in self.ptr[i]..self.ptr[i + 1] {
-                    s += self.val[p] * dj[self.idx[p]];
+        for i in 0..self.ncols {
+            let range = self.ptr[i]..self.ptr[i + 1];
+            for (&row, &a) in self.idx[range.clone()].iter().zip(&self.val[range]) {
+                let ci = cv[i..].iter_mut().step_by(cr);
+                for (cij, dj) in ci.zip(dv[row..].iter().step_by(r)) {
+                    *cij += a * dj;
                 }
-                cv[jc * cr + i] += s;
             }
         }
     }
