@@ -564,7 +564,7 @@ pub fn schur_update_t(
             1.0 / lv[j * nu + j]
         }
     };
-    kt.copy_from(quxt);
+    kt.as_mut_slice().copy_from_slice(quxt.as_slice());
     let w = kt.as_mut_slice();
     // W L^T = Qux', column by column from the left.
     for j in 0..nu {

@@ -781,7 +781,7 @@ impl Node {
     /// `az_i = sign_i a_i'z` at `(x, u)`.
     fn eval_az(&mut self, ineq: &Inequalities, x: &DVector<f64>, u: &DVector<f64>) {
         if !self.cz.is_empty() {
-            self.cz.fill(0.0);
+            self.cz.as_mut_slice().fill(0.0);
             self.sc
                 .gemv_n(self.cz.as_mut_slice(), 1.0, &ineq.C, x.as_slice());
             if self.nu > 0 {
@@ -807,10 +807,10 @@ impl Node {
         S: &DMatrix<f64>,
         R: &DMatrix<f64>,
     ) {
-        self.Qt.copy_from(Q);
-        self.St.copy_from(S);
-        self.Rt.copy_from(R);
-        self.wrow.fill(0.0);
+        self.Qt.as_mut_slice().copy_from_slice(Q.as_slice());
+        self.St.as_mut_slice().copy_from_slice(S.as_slice());
+        self.Rt.as_mut_slice().copy_from_slice(R.as_slice());
+        self.wrow.as_mut_slice().fill(0.0);
         for (i, c) in self.ineqs.iter().enumerate() {
             let w = self.lam[i] / self.s[i];
             match c.kind {
@@ -847,9 +847,9 @@ impl Node {
     /// Gradients of the Newton LQ problem for the complementarity right-hand side in `rc`:
     /// the stationarity residual plus `G'((rc + lam rp) / s)`.
     fn form_gradients(&mut self, ineq: &Inequalities) {
-        self.qt.copy_from(&self.rdx);
-        self.rt.copy_from(&self.rdu);
-        self.nurow.fill(0.0);
+        self.qt.as_mut_slice().copy_from_slice(self.rdx.as_slice());
+        self.rt.as_mut_slice().copy_from_slice(self.rdu.as_slice());
+        self.nurow.as_mut_slice().fill(0.0);
         for (i, c) in self.ineqs.iter().enumerate() {
             let v = c.sign * (self.rc[i] + self.lam[i] * self.rp[i]) / self.s[i];
             match c.kind {
@@ -888,6 +888,19 @@ fn push_sides(v: &mut Vec<Ineq>, kind: RowKind, row: usize, var: usize, lb: f64,
             beta: -ub,
         });
     }
+}
+
+/// `y += alpha x` on slices (nalgebra's element-wise operators cost several times more on
+/// vectors of a dozen entries).
+fn add(alpha: f64, x: &[f64], y: &mut [f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+/// `y = -y`.
+fn neg(y: &mut [f64]) {
+    y.iter_mut().for_each(|v| *v = -*v);
 }
 
 fn inf_norm(v: &[f64]) -> f64 {
@@ -1069,10 +1082,10 @@ impl IpmSolver {
             }
         }
         for (a, b) in self.xs.iter_mut().zip(xs) {
-            a.copy_from(b);
+            a.as_mut_slice().copy_from_slice(b.as_slice());
         }
         for (a, b) in self.us.iter_mut().zip(us) {
-            a.copy_from(b);
+            a.as_mut_slice().copy_from_slice(b.as_slice());
         }
         Ok(())
     }
@@ -1245,9 +1258,9 @@ impl IpmSolver {
         }
         // Net multipliers per row.
         for node in self.nodes.iter_mut() {
-            node.y_gen.fill(0.0);
-            node.y_bx.fill(0.0);
-            node.y_bu.fill(0.0);
+            node.y_gen.as_mut_slice().fill(0.0);
+            node.y_bx.as_mut_slice().fill(0.0);
+            node.y_bu.as_mut_slice().fill(0.0);
             for (i, c) in node.ineqs.iter().enumerate() {
                 let v = c.sign * node.lam[i];
                 match c.kind {
@@ -1306,10 +1319,10 @@ impl IpmSolver {
         let margin = self.settings.warm_start_margin;
         if !warm {
             for v in self.xs.iter_mut().chain(self.us.iter_mut()) {
-                v.fill(0.0);
+                v.as_mut_slice().fill(0.0);
             }
             for v in self.pis.iter_mut() {
-                v.fill(0.0);
+                v.as_mut_slice().fill(0.0);
             }
         }
         self.xs[0].copy_from_slice(x0);
@@ -1371,21 +1384,21 @@ impl IpmSolver {
             // Stationarity residuals, from G'lam.
             self.gty_node(problem, k);
             let node = &mut self.nodes[k];
-            node.rdu.copy_from(&node.ru);
-            node.rdx.copy_from(&node.rx);
+            node.rdu.as_mut_slice().copy_from_slice(node.ru.as_slice());
+            node.rdx.as_mut_slice().copy_from_slice(node.rx.as_slice());
             if k == 0 {
                 // x_0 is fixed: its step is zero and its gradient irrelevant.
-                node.rdx.fill(0.0);
+                node.rdx.as_mut_slice().fill(0.0);
             }
             if k < n {
                 let l = &problem.stages[k].lq;
                 // ru = R u + S x + r - G_u'lam + B'pi_{k+1}
-                node.rdu.neg_mut();
+                neg(node.rdu.as_mut_slice());
                 node.sr
                     .gemv_n(node.rdu.as_mut_slice(), 1.0, &l.R, self.us[k].as_slice());
                 node.ss
                     .gemv_n(node.rdu.as_mut_slice(), 1.0, &l.S, self.xs[k].as_slice());
-                node.rdu += &l.r;
+                add(1.0, l.r.as_slice(), node.rdu.as_mut_slice());
                 node.sb.gemv_t(
                     node.rdu.as_mut_slice(),
                     1.0,
@@ -1394,37 +1407,37 @@ impl IpmSolver {
                 );
                 rd = rd.max(inf_norm(node.rdu.as_slice()));
                 // Dynamics defect A x + B u + b - x_{k+1}.
-                node.defect.copy_from(&l.b);
+                node.defect.as_mut_slice().copy_from_slice(l.b.as_slice());
                 node.sa
                     .gemv_n(node.defect.as_mut_slice(), 1.0, &l.A, self.xs[k].as_slice());
                 node.sb
                     .gemv_n(node.defect.as_mut_slice(), 1.0, &l.B, self.us[k].as_slice());
-                node.defect -= &self.xs[k + 1];
+                add(-1.0, self.xs[k + 1].as_slice(), node.defect.as_mut_slice());
                 rp = rp.max(inf_norm(node.defect.as_slice()));
                 if k > 0 {
                     // rx = Q x + S'u + q - G_x'lam + A'pi_{k+1} - pi_k (x_0 is fixed)
-                    node.rdx.neg_mut();
+                    neg(node.rdx.as_mut_slice());
                     node.sq
                         .gemv_n(node.rdx.as_mut_slice(), 1.0, &l.Q, self.xs[k].as_slice());
                     node.ss
                         .gemv_t(node.rdx.as_mut_slice(), 1.0, &l.S, self.us[k].as_slice());
-                    node.rdx += &l.q;
+                    add(1.0, l.q.as_slice(), node.rdx.as_mut_slice());
                     node.sa.gemv_t(
                         node.rdx.as_mut_slice(),
                         1.0,
                         &l.A,
                         self.pis[k + 1].as_slice(),
                     );
-                    node.rdx -= &self.pis[k];
+                    add(-1.0, self.pis[k].as_slice(), node.rdx.as_mut_slice());
                     rd = rd.max(inf_norm(node.rdx.as_slice()));
                 }
             } else {
                 let t = &problem.terminal.lq;
-                node.rdx.neg_mut();
+                neg(node.rdx.as_mut_slice());
                 node.sq
                     .gemv_n(node.rdx.as_mut_slice(), 1.0, &t.Q, self.xs[k].as_slice());
-                node.rdx += &t.q;
-                node.rdx -= &self.pis[k];
+                add(1.0, t.q.as_slice(), node.rdx.as_mut_slice());
+                add(-1.0, self.pis[k].as_slice(), node.rdx.as_mut_slice());
                 rd = rd.max(inf_norm(node.rdx.as_slice()));
             }
         }
@@ -1452,9 +1465,9 @@ impl IpmSolver {
             sd,
             ..
         } = node;
-        rx.fill(0.0);
-        ru.fill(0.0);
-        nurow.fill(0.0);
+        rx.as_mut_slice().fill(0.0);
+        ru.as_mut_slice().fill(0.0);
+        nurow.as_mut_slice().fill(0.0);
         for (i, c) in ineqs.iter().enumerate() {
             let v = c.sign * lam[i];
             match c.kind {
@@ -1593,7 +1606,7 @@ impl IpmSolver {
             let t = &problem.terminal;
             let node = &mut self.nodes[n];
             node.form_hessians(&t.ineq, &t.lq.Q, &self.empty_s, &self.empty_r);
-            node.P.copy_from(&node.Qt);
+            node.P.as_mut_slice().copy_from_slice(node.Qt.as_slice());
             symmetrize(&mut node.P);
         }
         for k in (0..n).rev() {
@@ -1608,11 +1621,11 @@ impl IpmSolver {
             // Qux' = S' + A'(P1 B): nnz(A) nu instead of nu nx^2.
             w.sa.dense_times(&mut w.AtP, P1, &s.A);
             w.sb.dense_times(&mut w.PB, P1, &s.B);
-            w.Quu.copy_from(&w.Rt);
+            w.Quu.as_mut_slice().copy_from_slice(w.Rt.as_slice());
             w.sb.t_times_dense(&mut w.Quu, &s.B, &w.PB);
             w.Quxt.tr_copy_from(&w.St);
             w.sa.t_times_dense(&mut w.Quxt, &s.A, &w.PB);
-            w.P.copy_from(&w.Qt);
+            w.P.as_mut_slice().copy_from_slice(w.Qt.as_slice());
             w.sa.t_times_dense(&mut w.P, &s.A, &w.AtP);
             symmetrize(&mut w.Quu);
             let nu = w.nu;
@@ -1658,7 +1671,7 @@ impl IpmSolver {
         {
             let node = &mut self.nodes[n];
             node.form_gradients(&problem.terminal.ineq);
-            node.p.copy_from(&node.qt);
+            node.p.as_mut_slice().copy_from_slice(node.qt.as_slice());
         }
         for k in (0..n).rev() {
             let (head, tail) = self.nodes.split_at_mut(k + 1);
@@ -1677,14 +1690,14 @@ impl IpmSolver {
                     0.0,
                 );
             }
-            w.pb.copy_from(p1);
-            w.pb += &w.pd;
+            w.pb.as_mut_slice().copy_from_slice(p1.as_slice());
+            add(1.0, w.pd.as_slice(), w.pb.as_mut_slice());
             // k = -Quu^{-1}(rt + B'pb); p = qt + A'pb + Qux'k
-            w.kff.copy_from(&w.rt);
+            w.kff.as_mut_slice().copy_from_slice(w.rt.as_slice());
             w.sb.gemv_t(w.kff.as_mut_slice(), 1.0, &s.B, w.pb.as_slice());
-            w.kff.neg_mut();
+            neg(w.kff.as_mut_slice());
             cholesky_solve_in_place(&w.Quu, w.kff.as_mut_slice());
-            w.p.copy_from(&w.qt);
+            w.p.as_mut_slice().copy_from_slice(w.qt.as_slice());
             w.sa.gemv_t(w.p.as_mut_slice(), 1.0, &s.A, w.pb.as_slice());
             gemv(
                 w.p.as_mut_slice(),
@@ -1695,13 +1708,13 @@ impl IpmSolver {
                 1.0,
             );
         }
-        self.xp[0].fill(0.0);
+        self.xp[0].as_mut_slice().fill(0.0);
         for k in 0..n {
             let w = &self.nodes[k];
             let s = &problem.stages[k].lq;
             let (xk, xn) = self.xp.split_at_mut(k + 1);
             let xk = &xk[k];
-            self.up[k].copy_from(&w.kff);
+            self.up[k].as_mut_slice().copy_from_slice(w.kff.as_slice());
             gemv(
                 self.up[k].as_mut_slice(),
                 1.0,
@@ -1710,7 +1723,7 @@ impl IpmSolver {
                 xk.as_slice(),
                 1.0,
             );
-            self.pip[k].copy_from(&w.p);
+            self.pip[k].as_mut_slice().copy_from_slice(w.p.as_slice());
             gemv(
                 self.pip[k].as_mut_slice(),
                 1.0,
@@ -1720,13 +1733,13 @@ impl IpmSolver {
                 1.0,
             );
             let next = &mut xn[0];
-            next.copy_from(&w.defect);
+            next.as_mut_slice().copy_from_slice(w.defect.as_slice());
             w.sa.gemv_n(next.as_mut_slice(), 1.0, &s.A, xk.as_slice());
             w.sb.gemv_n(next.as_mut_slice(), 1.0, &s.B, self.up[k].as_slice());
         }
         {
             let w = &self.nodes[n];
-            self.pip[n].copy_from(&w.p);
+            self.pip[n].as_mut_slice().copy_from_slice(w.p.as_slice());
             gemv(
                 self.pip[n].as_mut_slice(),
                 1.0,
@@ -1830,10 +1843,10 @@ impl IpmSolver {
         }
         let (ap, ad) = (alpha, alpha);
         for k in 0..=n {
-            self.xs[k].axpy(ap, &self.xp[k], 1.0);
-            self.pis[k].axpy(ad, &self.pip[k], 1.0);
+            add(ap, self.xp[k].as_slice(), self.xs[k].as_mut_slice());
+            add(ad, self.pip[k].as_slice(), self.pis[k].as_mut_slice());
             if k < n {
-                self.us[k].axpy(ap, &self.up[k], 1.0);
+                add(ap, self.up[k].as_slice(), self.us[k].as_mut_slice());
             }
             let node = &mut self.nodes[k];
             for i in 0..node.m() {
@@ -1943,7 +1956,7 @@ impl Sparse {
             return;
         }
         let r = d.nrows();
-        c.fill(0.0);
+        c.as_mut_slice().fill(0.0);
         let dv = d.as_slice();
         let cv = c.as_mut_slice();
         for j in 0..self.ncols {
