@@ -112,6 +112,7 @@ fn quarter_circle(scenario: &str, duration: f64, dt: f64, scale: f64) -> RunLog 
                         pose: [c[0], c[1], yaws[i]],
                         clearance_m: clearance,
                         grf_n: [0.0; 3],
+                        trunk_height_tilt: [0.4, 0.0, 0.0],
                     }
                 })
                 .collect();

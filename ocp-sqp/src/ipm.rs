@@ -1973,7 +1973,7 @@ impl Sparse {
 
     /// `c += M' d` (`d` dense, `nrows(M) x ncols(c)`).
     fn t_times_dense(&self, c: &mut DMatrix<f64>, m: &DMatrix<f64>, d: &DMatrix<f64>) {
-        if self.is_zero() {
+        if self.is_zero() || c.ncols() == 0 {
             return;
         }
         if !self.sparse {

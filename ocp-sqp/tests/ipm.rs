@@ -474,12 +474,31 @@ fn bounds_that_contradict_the_dynamics_are_reported_with_stage_and_row() {
 
 #[test]
 fn stage_varying_input_dimension() {
-    // nu_k alternating 2, 1, 3 (as with feet entering and leaving stance). The same problem
-    // padded to nu = 3 with inert inputs (zero B, S, D columns; unit R; zero r) has the same
-    // solution with the padding at zero.
+    // nu_k cycling 2, 0, 1, 3 (as with feet entering and leaving stance, and a flight phase).
+    // The same problem padded to nu = 3 with inert inputs (zero B, S, D columns; unit R; zero
+    // r) has the same solution with the padding at zero. Run with dense dynamics and with a
+    // sparse A (diagonal plus one entry), which takes the solver's sparse kernels.
+    for sparse_a in [false, true] {
+        stage_varying_input_dimension_case(sparse_a);
+    }
+}
+
+fn stage_varying_input_dimension_case(sparse_a: bool) {
     let mut rng = StdRng::seed_from_u64(11);
-    let nus: Vec<usize> = (0..12).map(|k| [2, 1, 3][k % 3]).collect();
-    let (p, x0) = random_problem(&mut rng, 3, &nus, 2, true);
+    let nus: Vec<usize> = (0..12).map(|k| [2, 0, 1, 3][k % 4]).collect();
+    let (mut p, x0) = random_problem(&mut rng, 3, &nus, 2, true);
+    if sparse_a {
+        for st in &mut p.stages {
+            let a = st.lq.A.clone();
+            st.lq.A = DMatrix::from_fn(3, 3, |i, j| {
+                if i == j || (i, j) == (0, 2) {
+                    a[(i, j)]
+                } else {
+                    0.0
+                }
+            });
+        }
+    }
     let s = solve(&p, &x0);
     let k = kkt(&p, &s, &x0);
     assert!(

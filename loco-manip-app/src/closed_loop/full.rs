@@ -49,6 +49,10 @@ pub struct FullTeam {
     pub fallen: Vec<bool>,
     /// When each robot fell.
     pub fall_times: Vec<Option<f64>>,
+    /// Largest push each robot executes (N): the planner's bound `F_max` for it. The bound is
+    /// a relaxed barrier in the planner and its commands can exceed it; a robot leaning into
+    /// 107 N (Fig. 10, a 70 N bound) pitched over.
+    max_push_n: Vec<f64>,
     external: Vec<PointForce>,
     /// Each robot's touchdown points (world).
     pub footholds: Vec<Vec<[f64; 2]>>,
@@ -130,6 +134,7 @@ impl FullTeam {
             touching_object: vec![false; nr],
             fallen: vec![false; nr],
             fall_times: vec![None; nr],
+            max_push_n: vec![f64::INFINITY; nr],
             external: Vec::with_capacity(2 + n_obs + nr),
             diverged: None,
             footholds: vec![Vec::new(); nr],
@@ -166,6 +171,13 @@ impl FullTeam {
         }
     }
 
+    /// Limits each robot's executed push to `limits_n` (one value a robot).
+    pub fn with_push_limits(mut self, limits_n: &[f64]) -> Self {
+        debug_assert_eq!(limits_n.len(), self.max_push_n.len());
+        self.max_push_n.copy_from_slice(limits_n);
+        self
+    }
+
     /// Takes the planner's commands at time `t`: each robot's desired centre, its velocity,
     /// its yaw, and its push (force along the face's world normal, the known external force of
     /// its MPC).
@@ -185,7 +197,10 @@ impl FullTeam {
                 position: c.robot_centre_world,
                 velocity: [rigid[0] + slide * tw[0], rigid[1] + slide * tw[1]],
                 yaw: c.robot_yaw,
-                push_force: [c.force_n * n[0], c.force_n * n[1]],
+                push_force: {
+                    let f = c.force_n.clamp(0.0, self.max_push_n[i]);
+                    [f * n[0], f * n[1]]
+                },
                 push_normal: Some(n),
             };
         }
@@ -372,6 +387,12 @@ impl FullTeam {
             }
         }
         s
+    }
+
+    /// Robot `i`'s trunk height (m), roll and pitch (rad).
+    pub fn trunk_height_tilt(&self, i: usize) -> [f64; 3] {
+        let st = self.robots[i].body().state();
+        [st.position[2], st.rpy[0], st.rpy[1]]
     }
 
     /// Every robot's MPC solve times (ms) and the number of failed solves.

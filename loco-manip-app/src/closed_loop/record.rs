@@ -20,6 +20,9 @@ pub struct RobotRecord {
     pub clearance_m: f64,
     /// Sum of the robot's ground reaction forces (world, N); zero at `ideal` fidelity.
     pub grf_n: [f64; 3],
+    /// Trunk height (m), roll and pitch (rad) at `full` fidelity; the nominal height and zero
+    /// tilt at `ideal` fidelity. A robot has fallen below half its height or past 45 degrees.
+    pub trunk_height_tilt: [f64; 3],
 }
 
 /// Everything recorded at one planner tick.

@@ -143,6 +143,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let nr = sites.len();
     let models = scenario.robot_models();
     let robot_sizes: Vec<[f64; 2]> = models.iter().map(|m| m.footprint_m).collect();
+    let robot_heights: Vec<f64> = models.iter().map(|m| m.nominal_height_m).collect();
     let half = [
         0.5 * scenario.object.length(),
         0.5 * scenario.object.width(),
@@ -169,7 +170,9 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let mut rng = StdRng::seed_from_u64(scenario.seed);
     let noise = &scenario.sim;
     let full = scenario.fidelity == Fidelity::Full;
-    let mut team = full.then(|| FullTeam::new(scenario, &sites, scenario.sim.physics_dt_s));
+    let mut team = full.then(|| {
+        FullTeam::new(scenario, &sites, scenario.sim.physics_dt_s).with_push_limits(&layout.f_max)
+    });
     let mut robot_rng = StdRng::seed_from_u64(scenario.seed.wrapping_add(0x9e37_79b9));
 
     let dt = scenario.sim.physics_dt_s;
@@ -258,6 +261,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
                 &obstacles,
                 &sites,
                 &robot_sizes,
+                &robot_heights,
                 &layout,
                 &radii,
                 ms,
@@ -461,6 +465,7 @@ fn record_tick(
     obstacles: &[Obstacle],
     sites: &[ContactSite],
     robot_sizes: &[[f64; 2]],
+    robot_heights: &[f64],
     layout: &PlannerLayout,
     radii: &Radii,
     ms: f64,
@@ -505,6 +510,8 @@ fn record_tick(
                 force_cmd_n: cmd.force_n,
                 force_meas_n: team.map_or(cmd.force_n, |t| t.measured_force(i)),
                 grf_n: team.map_or([0.0; 3], |t| t.ground_force(i)),
+                trunk_height_tilt: team
+                    .map_or([robot_heights[i], 0.0, 0.0], |t| t.trunk_height_tilt(i)),
                 d_m: d,
                 contact_world: [q[0] + c * r[0] - s * r[1], q[1] + s * r[0] + c * r[1]],
                 pose: [rr.centre[0], rr.centre[1], rr.yaw],

@@ -77,6 +77,17 @@ pub struct ControllerSettings {
     /// shrinking linearly to nothing at `RELEASE_FORCE_N`: without it a robot's momentum keeps
     /// pressing on a box the planner wants stopped.
     pub release_gap_m: f64,
+    /// Fastest forward (body x) trunk velocity the reference asks for (m/s).
+    pub max_speed_mps: f64,
+    /// Fastest sideways (body y) trunk velocity the reference asks for (m/s). A commanded
+    /// velocity outside the ellipse of the two is scaled down onto it: robots asked to side-step
+    /// at about 1 m/s to follow their contact point (the object's motion plus the contact point
+    /// sliding along the face) rolled over.
+    pub max_lateral_speed_mps: f64,
+    /// Largest horizontal position error the reference starts from (m): a command farther away
+    /// is moved toward the robot, so a robot that has fallen behind catches up at a walk
+    /// instead of lunging.
+    pub max_position_error_m: f64,
 }
 
 /// Commanded push (N) above which the release gap is gone.
@@ -132,6 +143,9 @@ impl ControllerSettings {
             pad_stiffness_n_per_m: crate::sim::robot_contact::FaceContactSettings::default()
                 .stiffness_n_per_m,
             release_gap_m: 0.02,
+            max_speed_mps: 0.8,
+            max_lateral_speed_mps: 0.4,
+            max_position_error_m: 0.15,
         }
     }
 }
@@ -290,9 +304,10 @@ impl RobotController {
         let v = state.velocity;
         let k = (self.robot.nominal_height_m / GRAVITY).sqrt();
         let t_st = self.gait.stance_time();
+        let (_, v_des) = Self::saturate(&self.settings, state, cmd.position, cmd.velocity);
         let mut off = [0.0; 2];
         for a in 0..2 {
-            off[a] = v[a] * remaining + 0.5 * t_st * v[a] + k * (v[a] - cmd.velocity[a]);
+            off[a] = v[a] * remaining + 0.5 * t_st * v[a] + k * (v[a] - v_des[a]);
         }
         let n = off[0].hypot(off[1]);
         if n > self.settings.max_step_m {
@@ -363,16 +378,26 @@ impl RobotController {
         // Along the push normal the reference starts from where the robot is, moved by only
         // `normal_position_gain` of its error toward the command.
         let mut p_cmd = cmd.position;
+        let mut v_cmd = cmd.velocity;
         if let Some(n) = cmd.push_normal {
             let f = cmd.push_force[0] * n[0] + cmd.push_force[1] * n[1];
             let f = f.max(0.0);
-            let release = self.settings.release_gap_m * (1.0 - (f / RELEASE_FORCE_N).min(1.0));
+            let released = 1.0 - (f / RELEASE_FORCE_N).min(1.0);
+            let release = self.settings.release_gap_m * released;
+            // Not pushing: no feed-forward toward the face. A robot that keeps walking at the
+            // planned speed runs into a box that friction stops sooner than planned.
+            let v_in = (v_cmd[0] * n[0] + v_cmd[1] * n[1]).max(0.0);
+            v_cmd = [
+                v_cmd[0] - released * v_in * n[0],
+                v_cmd[1] - released * v_in * n[1],
+            ];
             let preload = f / self.settings.pad_stiffness_n_per_m - release;
             p_cmd = [p_cmd[0] + preload * n[0], p_cmd[1] + preload * n[1]];
             let e = (state.position[0] - p_cmd[0]) * n[0] + (state.position[1] - p_cmd[1]) * n[1];
             let keep = (1.0 - self.settings.normal_position_gain) * e;
             p_cmd = [p_cmd[0] + keep * n[0], p_cmd[1] + keep * n[1]];
         }
+        let (p_cmd, v_cmd) = Self::saturate(&self.settings, state, p_cmd, v_cmd);
         for k in 0..horizon {
             let r = &mut p.x_ref[k];
             for i in 0..NX {
@@ -380,11 +405,11 @@ impl RobotController {
             }
             let tk = (k + 1) as f64 * dt;
             r[2] = yaw_ref;
-            r[3] = p_cmd[0] + cmd.velocity[0] * tk;
-            r[4] = p_cmd[1] + cmd.velocity[1] * tk;
+            r[3] = p_cmd[0] + v_cmd[0] * tk;
+            r[4] = p_cmd[1] + v_cmd[1] * tk;
             r[5] = self.robot.nominal_height_m;
-            r[9] = cmd.velocity[0];
-            r[10] = cmd.velocity[1];
+            r[9] = v_cmd[0];
+            r[10] = v_cmd[1];
         }
         self.gait.table(t, dt, &mut p.contact);
         p.yaw = state.rpy[2];
@@ -438,6 +463,37 @@ impl RobotController {
                 Err(e)
             }
         }
+    }
+
+    /// The commanded position and velocity limited to what the robot is asked to walk:
+    /// the position error to `max_position_error_m`, the velocity to the ellipse of
+    /// `max_speed_mps` forward and `max_lateral_speed_mps` sideways.
+    fn saturate(
+        settings: &ControllerSettings,
+        state: &TrunkState,
+        p_cmd: [f64; 2],
+        v_cmd: [f64; 2],
+    ) -> ([f64; 2], [f64; 2]) {
+        let e = [p_cmd[0] - state.position[0], p_cmd[1] - state.position[1]];
+        let dist = e[0].hypot(e[1]);
+        let lim = settings.max_position_error_m;
+        let p = if dist > lim {
+            let s = lim / dist;
+            [state.position[0] + s * e[0], state.position[1] + s * e[1]]
+        } else {
+            p_cmd
+        };
+        let (sn, cs) = state.rpy[2].sin_cos();
+        let forward = cs * v_cmd[0] + sn * v_cmd[1];
+        let lateral = -sn * v_cmd[0] + cs * v_cmd[1];
+        let over =
+            (forward / settings.max_speed_mps).hypot(lateral / settings.max_lateral_speed_mps);
+        let v = if over > 1.0 {
+            [v_cmd[0] / over, v_cmd[1] / over]
+        } else {
+            v_cmd
+        };
+        (p, v)
     }
 
     /// The yaw rotation of the trunk's heading.

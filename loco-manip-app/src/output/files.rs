@@ -61,6 +61,9 @@ pub fn trajectory_header(log: &RunLog) -> Vec<String> {
             "grf_x_n",
             "grf_y_n",
             "grf_z_n",
+            "height_m",
+            "roll_rad",
+            "pitch_rad",
         ] {
             h.push(format!("robot{i}_{c}"));
         }
@@ -123,6 +126,9 @@ pub fn write_trajectory(path: &Path, log: &RunLog) -> Result<(), WriteError> {
                 rob.grf_n[0],
                 rob.grf_n[1],
                 rob.grf_n[2],
+                rob.trunk_height_tilt[0],
+                rob.trunk_height_tilt[1],
+                rob.trunk_height_tilt[2],
             ] {
                 push(v);
             }
