@@ -435,7 +435,7 @@ fn full_fig10_every_clearance_stays_positive_among_walking_people() {
 }
 
 #[test]
-#[ignore = "known failure at full fidelity: the box ends 0.03 m from the goal but 0.73 rad off in yaw (the A1 and the Aliengo on adjacent faces cannot turn it back; docs/scenarios.md)"]
+#[ignore = "known failure at full fidelity: the deterministic run ends 2.1 m short; 0 of 8 noisy runs reach (four end at the goal position 0.47-0.92 rad off in yaw; docs/scenarios.md)"]
 fn full_hardware_experiment_succeeds() {
     let log = run_full("paper_hardware.toml");
     assert!(
@@ -458,8 +458,9 @@ fn full_hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
     assert!(s.collisions.robot_obstacle > 0);
 }
 
+/// Marginal: the deterministic run reaches (42.4 s at the end of session 4), 3 of 8 noisy runs do
+/// (docs/scenarios.md); earlier builds stalled 5 m short.
 #[test]
-#[ignore = "known failure at full fidelity: with the Riccati IPM force solver (the default) the deterministic run stalls 5 m short; with Clarabel's forces it reached at 44.8 s, so success here is marginal (docs/scenarios.md)"]
 fn full_team_of_four_reaches_the_goal() {
     let log = run_full("team_of_four.toml");
     assert!(
