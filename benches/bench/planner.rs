@@ -1,6 +1,8 @@
 //! The planner's benchmarks (`BENCHMARKS.md`, B1 and Scaling): `planner/b1_solve_cold`,
 //! `planner/b1_rti_iteration`, `planner/scaling/robots_{2,4,8}_obstacles_{2,8,20}` and
-//! `planner/horizon/{25,50,100,200}`.
+//! `planner/horizon/{25,50,100,200}`; beyond BENCHMARKS.md, `planner/b1_rti_iteration/hard_bounds`
+//! (issue 5: B1 with its input bounds hard, so each iteration's QP goes to the interior-point
+//! solver).
 //!
 //! Every instance is built lazily inside its benchmark's closure, so a filter that skips an id
 //! also skips its set-up (the cold solve of an RTI instance). Set-up results (status,
@@ -12,6 +14,7 @@ use std::time::{Duration, Instant};
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, Criterion, SamplingMode};
 use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings, scaling_layout};
+use loco_manip_app::planner::config::{ConstraintFamily, PlannerConfig};
 use loco_manip_app::planner::PlannerLayout;
 use nalgebra::DVector;
 use ocp_sqp::{HessianMode, SqpSettings, SqpSolver, SqpStatus};
@@ -21,7 +24,18 @@ type Trajectory = Vec<DVector<f64>>;
 
 /// The planner's problem on `layout` with `nodes` intervals of `dt`, and its solver.
 fn solver(layout: &PlannerLayout, nodes: usize, dt: f64, hessian: HessianMode) -> SqpSolver {
-    let problem = b1_problem_with(&b1_config(), layout, nodes, dt).expect("well formed");
+    solver_with(&b1_config(), layout, nodes, dt, hessian)
+}
+
+/// [`solver`] with the planner configuration `config`.
+fn solver_with(
+    config: &PlannerConfig,
+    layout: &PlannerLayout,
+    nodes: usize,
+    dt: f64,
+    hessian: HessianMode,
+) -> SqpSolver {
+    let problem = b1_problem_with(config, layout, nodes, dt).expect("well formed");
     let settings: SqpSettings = b1_settings(hessian).with_horizon(nodes, dt);
     SqpSolver::new(problem, settings).expect("valid settings")
 }
@@ -49,8 +63,14 @@ impl Rti {
     /// the limit, at most 300 more exact-Hessian iterations from its last iterate) and shifts.
     /// A set-up that still does not converge is reported on stderr; the iteration is timed
     /// anyway.
-    fn new(id: &str, layout: &PlannerLayout, nodes: usize, dt: f64) -> Self {
-        let mut solver = solver(layout, nodes, dt, HessianMode::GaussNewton);
+    fn new(
+        id: &str,
+        config: &PlannerConfig,
+        layout: &PlannerLayout,
+        nodes: usize,
+        dt: f64,
+    ) -> Self {
+        let mut solver = solver_with(config, layout, nodes, dt, HessianMode::GaussNewton);
         let (xs, us) = cold_guess(layout, nodes);
         solver.set_initial_guess(&xs, &us).expect("sized guess");
         let mut status = cold_solve(id, &mut solver, xs[0].as_slice());
@@ -127,13 +147,13 @@ fn bench_rti(
     group: &mut BenchmarkGroup<'_, WallTime>,
     id: &str,
     label: &str,
-    make: impl Fn() -> (PlannerLayout, usize, f64),
+    make: impl Fn() -> (PlannerConfig, PlannerLayout, usize, f64),
 ) {
     let mut state: Option<Rti> = None;
     group.bench_function(id, |b| {
         let rti = state.get_or_insert_with(|| {
-            let (layout, nodes, dt) = make();
-            Rti::new(label, &layout, nodes, dt)
+            let (config, layout, nodes, dt) = make();
+            Rti::new(label, &config, &layout, nodes, dt)
         });
         b.iter(|| black_box(rti.iterate()))
     });
@@ -189,7 +209,17 @@ fn rti_iteration(c: &mut Criterion) {
         &mut group,
         "b1_rti_iteration",
         "planner/b1_rti_iteration",
-        || (b1_layout(), 50, 0.1),
+        || (b1_config(), b1_layout(), 50, 0.1),
+    );
+    bench_rti(
+        &mut group,
+        "b1_rti_iteration/hard_bounds",
+        "planner/b1_rti_iteration/hard_bounds",
+        || {
+            let mut config = b1_config();
+            config.hard = vec![ConstraintFamily::Bounds];
+            (config, b1_layout(), 50, 0.1)
+        },
     );
     group.finish();
 }
@@ -203,7 +233,7 @@ fn scaling(c: &mut Criterion) {
             let name = format!("robots_{robots}_obstacles_{obstacles}");
             let label = format!("planner/scaling/{name}");
             bench_rti(&mut group, &name, &label, move || {
-                (scaling_layout(robots, obstacles), 50, 0.1)
+                (b1_config(), scaling_layout(robots, obstacles), 50, 0.1)
             });
         }
     }
@@ -218,7 +248,7 @@ fn horizon(c: &mut Criterion) {
             &mut group,
             &nodes.to_string(),
             &format!("planner/horizon/{nodes}"),
-            move || (b1_layout(), nodes, 5.0 / nodes as f64),
+            move || (b1_config(), b1_layout(), nodes, 5.0 / nodes as f64),
         );
     }
     group.finish();

@@ -426,9 +426,12 @@ impl FrictionPatch {
         let (mut d, mut de) = (0.0, 0.0);
         let mut g = [0.0; 3];
         let mut h = [0.0; 6];
+        // With smoothing (eps > 0) every term is finite, zero-load points included, so the loop
+        // runs without a branch; one reciprocal replaces three divisions.
+        let smooth = eps > 0.0;
         for (p, n) in self.points.iter().zip(&self.normal) {
             let w = self.mu * n;
-            if w == 0.0 {
+            if !smooth && w == 0.0 {
                 continue;
             }
             let (x, y) = (p[0], p[1]);
@@ -438,12 +441,13 @@ impl FrictionPatch {
             let s = (v2 + eps2).sqrt();
             d += w * s;
             de += w * v2.sqrt();
-            let (ux, uy) = (vx / s, vy / s);
+            let inv_s = 1.0 / s;
+            let (ux, uy) = (vx * inv_s, vy * inv_s);
             g[0] += w * ux;
             g[1] += w * uy;
             g[2] += w * (x * uy - y * ux);
             // (w / s) J^T (I - u u^T) J with J = [[1, 0, -y], [0, 1, x]].
-            let k = w / s;
+            let k = w * inv_s;
             let p11 = k * (1.0 - ux * ux);
             let p12 = -k * ux * uy;
             let p22 = k * (1.0 - uy * uy);
