@@ -225,9 +225,9 @@ pub fn gemm(
         (k, n)
     );
     if beta == 0.0 {
-        c.fill(0.0);
+        c.as_mut_slice().fill(0.0);
     } else if beta != 1.0 {
-        *c *= beta;
+        c.as_mut_slice().iter_mut().for_each(|v| *v *= beta);
     }
     if m == 0 || n == 0 || k == 0 {
         return;
@@ -337,14 +337,33 @@ pub fn gemv(y: &mut [f64], alpha: f64, a: &DMatrix<f64>, op_a: Op, x: &[f64], be
     }
 }
 
+/// `dst = src^T` (`dst` already shaped as the transpose), through the slices.
+pub fn transpose_into(dst: &mut DMatrix<f64>, src: &DMatrix<f64>) {
+    let (r, c) = src.shape();
+    debug_assert_eq!(dst.shape(), (c, r));
+    if r == 0 || c == 0 {
+        return;
+    }
+    let sv = src.as_slice();
+    // Column j of src is row j of dst.
+    for (j, col) in sv.chunks_exact(r).enumerate() {
+        let dv = &mut dst.as_mut_slice()[j..];
+        for (i, &v) in col.iter().enumerate() {
+            dv[i * c] = v;
+        }
+    }
+}
+
 /// Replaces a square matrix by `(A + A^T) / 2`.
 pub fn symmetrize(a: &mut DMatrix<f64>) {
     let n = a.nrows();
+    debug_assert_eq!(n, a.ncols());
+    let v = a.as_mut_slice();
     for j in 0..n {
         for i in (j + 1)..n {
-            let s = 0.5 * (a[(i, j)] + a[(j, i)]);
-            a[(i, j)] = s;
-            a[(j, i)] = s;
+            let s = 0.5 * (v[j * n + i] + v[i * n + j]);
+            v[j * n + i] = s;
+            v[i * n + j] = s;
         }
     }
 }
@@ -535,8 +554,9 @@ pub fn schur_update(
 /// Cholesky factor `L` of `Quu` and `Qux'` (`nx x nu`), `P <- sym(P) - W W'` with
 /// `W = Qux' L^{-T}` and `K' = -W L^{-1}` (into `kt`, `nx x nu`).
 ///
-/// Every step is an update of a contiguous column of length `nx` (or its lower part), which
-/// suits small `nu` better than the column solves of length `nu` in [`schur_update`].
+/// The triangular solves are updates of contiguous columns of length `nx`, which suits small
+/// `nu` better than the column solves of length `nu` in [`schur_update`]; `W W'` is one
+/// register-tiled product.
 pub fn schur_update_t(
     l: &DMatrix<f64>,
     quxt: &DMatrix<f64>,
@@ -576,31 +596,24 @@ pub fn schur_update_t(
         let d = inv(j);
         wj.iter_mut().for_each(|v| *v *= d);
     }
-    // P <- sym(P) - W W': the lower part of each column by column updates, mirrored.
-    let pv = p.as_mut_slice();
-    for j in 0..nx {
-        for i in j..nx {
-            pv[j * nx + i] = 0.5 * (pv[j * nx + i] + pv[i * nx + j]);
-        }
-        let pj = &mut pv[j * nx + j..(j + 1) * nx];
-        for wk in w.chunks_exact(nx) {
-            axpy(-wk[j], &wk[j..], pj);
-        }
-        for i in (j + 1)..nx {
-            pv[i * nx + j] = pv[j * nx + i];
-        }
-    }
-    // K' L = -W, column by column from the right (in place over W).
+    // P <- sym(P) - W W' as one register-tiled product: sym(P) is exactly symmetric and
+    // entries (i, j) and (j, i) of W W' are the same products summed in the same order, so
+    // the result is exactly symmetric too.
+    symmetrize(p);
+    let w: &[f64] = w;
+    tiled_product(nx, nx, nu, -1.0, w, nx, w, nx, 1, p.as_mut_slice(), nx);
+    let w = kt.as_mut_slice();
+    // K' L = -W, column by column from the right (in place over W; the columns on the right
+    // are already negated, so the signs flip: k_i = -(w_i + sum_k l_ki k_k) / l_ii).
     for i in (0..nu).rev() {
         let (head, tail) = w.split_at_mut((i + 1) * nx);
         let xi = &mut head[i * nx..];
         for (k, xk) in tail.chunks_exact(nx).enumerate() {
-            axpy(-lv[i * nu + i + 1 + k], xk, xi);
+            axpy(lv[i * nu + i + 1 + k], xk, xi);
         }
-        let d = inv(i);
+        let d = -inv(i);
         xi.iter_mut().for_each(|v| *v *= d);
     }
-    w.iter_mut().for_each(|v| *v = -*v);
 }
 
 /// Eigen-decomposes a symmetric matrix in place by cyclic Jacobi rotations and rebuilds it with
@@ -762,6 +775,17 @@ mod tests {
                 gemm(&mut c, 2.0, &a, oa, &b, ob, 0.5);
                 assert!((c - expected).abs().max() < 1e-12);
             }
+        }
+    }
+
+    #[test]
+    fn transpose_into_matches_nalgebra() {
+        let mut rng = StdRng::seed_from_u64(5);
+        for &(r, c) in &[(1, 1), (4, 8), (8, 4), (3, 5), (0, 2)] {
+            let a = random(&mut rng, r, c);
+            let mut t = DMatrix::from_element(c, r, f64::NAN);
+            transpose_into(&mut t, &a);
+            assert_eq!(t, a.transpose());
         }
     }
 

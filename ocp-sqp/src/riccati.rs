@@ -14,7 +14,8 @@
 
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
-    cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update, symmetrize, Op,
+    cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update_t, symmetrize,
+    transpose_into, Op,
 };
 
 /// One stage of an LQ problem.
@@ -85,12 +86,18 @@ pub struct RiccatiError {
 
 #[derive(Debug, Clone)]
 struct StageWork {
+    /// The gain, `nu x nx` (the transpose of `Kt`, kept for [`Riccati::gain`]).
     K: DMatrix<f64>,
+    /// `K'`, `nx x nu`, as [`schur_update_t`] writes it.
+    Kt: DMatrix<f64>,
     k: DVector<f64>,
     P: DMatrix<f64>,
     p: DVector<f64>,
     Quu: DMatrix<f64>,
-    Qux: DMatrix<f64>,
+    /// `Qux'`, `nx x nu`.
+    Quxt: DMatrix<f64>,
+    PA: DMatrix<f64>,
+    PB: DMatrix<f64>,
     AtP: DMatrix<f64>,
     BtP: DMatrix<f64>,
     pb: DVector<f64>,
@@ -111,11 +118,14 @@ impl Riccati {
     pub fn new(nx: usize, nu: usize, n: usize) -> Self {
         let w = StageWork {
             K: DMatrix::zeros(nu, nx),
+            Kt: DMatrix::zeros(nx, nu),
             k: DVector::zeros(nu),
             P: DMatrix::zeros(nx, nx),
             p: DVector::zeros(nx),
             Quu: DMatrix::zeros(nu, nu),
-            Qux: DMatrix::zeros(nu, nx),
+            Quxt: DMatrix::zeros(nx, nu),
+            PA: DMatrix::zeros(nx, nx),
+            PB: DMatrix::zeros(nx, nu),
             AtP: DMatrix::zeros(nx, nx),
             BtP: DMatrix::zeros(nu, nx),
             pb: DVector::zeros(nx),
@@ -177,9 +187,9 @@ impl Riccati {
     ) -> Result<(), RiccatiError> {
         debug_assert_eq!(stages.len(), self.work.len());
         self.regularizations = 0;
-        self.P_N.copy_from(&terminal.Q);
+        copy(&mut self.P_N, &terminal.Q);
         symmetrize(&mut self.P_N);
-        self.p_N.copy_from(&terminal.q);
+        copy(&mut self.p_N, &terminal.q);
         let n = stages.len();
         for kk in (0..n).rev() {
             let (head, tail) = self.work.split_at_mut(kk + 1);
@@ -190,23 +200,27 @@ impl Riccati {
             let w = &mut head[kk];
             let s = &stages[kk];
             // pb = p' + P' b
-            w.pb.copy_from(p1);
+            copy(&mut w.pb, p1);
             gemv(w.pb.as_mut_slice(), 1.0, P1, Op::N, s.b.as_slice(), 1.0);
-            gemm(&mut w.AtP, 1.0, &s.A, Op::T, P1, Op::N, 0.0);
-            gemm(&mut w.BtP, 1.0, &s.B, Op::T, P1, Op::N, 0.0);
-            // Quu = R + B'PB; Qux = S + B'PA; Qxx (into P) = Q + A'PA
-            w.Quu.copy_from(&s.R);
+            // P' is symmetric, so A'P' = (P'A)' and B'P' = (P'B)': two untransposed
+            // products and two transposed copies instead of transposed products.
+            gemm(&mut w.PA, 1.0, P1, Op::N, &s.A, Op::N, 0.0);
+            gemm(&mut w.PB, 1.0, P1, Op::N, &s.B, Op::N, 0.0);
+            transpose_into(&mut w.AtP, &w.PA);
+            transpose_into(&mut w.BtP, &w.PB);
+            // Quu = R + B'PB; Qux' = S' + A'PB; Qxx (into P) = Q + A'PA
+            copy(&mut w.Quu, &s.R);
             gemm(&mut w.Quu, 1.0, &w.BtP, Op::N, &s.B, Op::N, 1.0);
-            w.Qux.copy_from(&s.S);
-            gemm(&mut w.Qux, 1.0, &w.BtP, Op::N, &s.A, Op::N, 1.0);
-            w.P.copy_from(&s.Q);
+            transpose_into(&mut w.Quxt, &s.S);
+            gemm(&mut w.Quxt, 1.0, &w.AtP, Op::N, &s.B, Op::N, 1.0);
+            copy(&mut w.P, &s.Q);
             gemm(&mut w.P, 1.0, &w.AtP, Op::N, &s.A, Op::N, 1.0);
             // qu (into k) = r + B' pb; qx (into p) = q + A' pb
-            w.k.copy_from(&s.r);
+            copy(&mut w.k, &s.r);
             gemv(w.k.as_mut_slice(), 1.0, &s.B, Op::T, w.pb.as_slice(), 1.0);
-            w.p.copy_from(&s.q);
+            copy(&mut w.p, &s.q);
             gemv(w.p.as_mut_slice(), 1.0, &s.A, Op::T, w.pb.as_slice(), 1.0);
-            // Factor Quu, regularising if needed. K holds -Qux before the solve.
+            // Factor Quu, regularising if needed.
             symmetrize(&mut w.Quu);
             let nu = w.Quu.nrows();
             let scale = (0..nu).map(|i| w.Quu[(i, i)].abs()).fold(1e-12, f64::max);
@@ -231,12 +245,13 @@ impl Riccati {
                     }
                 }
             }
-            // K = -Quu^{-1} Qux and P = Qxx + Qux'K = Qxx - V'V; k = -Quu^{-1} qu;
+            // K' = -Qux' Quu^{-1} and P = Qxx + Qux'K = Qxx - W W'; k = -Quu^{-1} qu;
             // p = qx + Qux'k.
-            schur_update(&w.Quu, &w.Qux, &mut w.K, &mut w.P);
-            w.k.neg_mut();
+            schur_update_t(&w.Quu, &w.Quxt, &mut w.Kt, &mut w.P);
+            transpose_into(&mut w.K, &w.Kt);
+            w.k.iter_mut().for_each(|v| *v = -*v);
             cholesky_solve_in_place(&w.Quu, w.k.as_mut_slice());
-            gemv(w.p.as_mut_slice(), 1.0, &w.Qux, Op::T, w.k.as_slice(), 1.0);
+            gemv(w.p.as_mut_slice(), 1.0, &w.Quxt, Op::N, w.k.as_slice(), 1.0);
         }
         Ok(())
     }
@@ -258,9 +273,9 @@ impl Riccati {
             let s = &stages[k];
             let (dxk, dxn) = dx.split_at_mut(k + 1);
             let dxk = &dxk[k];
-            du[k].copy_from(&w.k);
+            copy(&mut du[k], &w.k);
             gemv(du[k].as_mut_slice(), 1.0, &w.K, Op::N, dxk.as_slice(), 1.0);
-            lambda[k].copy_from(&w.p);
+            copy(&mut lambda[k], &w.p);
             gemv(
                 lambda[k].as_mut_slice(),
                 1.0,
@@ -270,11 +285,11 @@ impl Riccati {
                 1.0,
             );
             let next = &mut dxn[0];
-            next.copy_from(&s.b);
+            copy(next, &s.b);
             gemv(next.as_mut_slice(), 1.0, &s.A, Op::N, dxk.as_slice(), 1.0);
             gemv(next.as_mut_slice(), 1.0, &s.B, Op::N, du[k].as_slice(), 1.0);
         }
-        lambda[n].copy_from(&self.p_N);
+        copy(&mut lambda[n], &self.p_N);
         gemv(
             lambda[n].as_mut_slice(),
             1.0,
@@ -284,4 +299,15 @@ impl Riccati {
             1.0,
         );
     }
+}
+
+/// `dst = src` as one slice copy (nalgebra's `copy_from` goes element by element).
+#[inline]
+fn copy<R: nalgebra::Dim, C: nalgebra::Dim>(
+    dst: &mut nalgebra::OMatrix<f64, R, C>,
+    src: &nalgebra::OMatrix<f64, R, C>,
+) where
+    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<R, C>,
+{
+    dst.as_mut_slice().copy_from_slice(src.as_slice());
 }
