@@ -3,7 +3,7 @@
 //! Derivative names follow OCS2: `dfdx` is the Jacobian with respect to `x`, `dfdux` the mixed
 //! second derivative (rows `u`, columns `x`).
 
-use crate::linalg::axpy_matrix;
+use crate::linalg::{axpy_matrix, zero};
 use nalgebra::{DMatrix, DVector};
 
 /// Continuous-time flow `f(x, u, t)` and its Jacobians.
@@ -61,18 +61,18 @@ impl CostApprox {
     /// Sets every entry to zero, keeping the storage.
     pub fn set_zero(&mut self) {
         self.value = 0.0;
-        self.dfdx.fill(0.0);
-        self.dfdu.fill(0.0);
-        self.dfdxx.fill(0.0);
-        self.dfdux.fill(0.0);
-        self.dfduu.fill(0.0);
+        zero(&mut self.dfdx);
+        zero(&mut self.dfdu);
+        zero(&mut self.dfdxx);
+        zero(&mut self.dfdux);
+        zero(&mut self.dfduu);
     }
 
     /// `self += scale * other`, entry by entry.
     pub fn add_scaled(&mut self, scale: f64, other: &CostApprox) {
         self.value += scale * other.value;
-        self.dfdx.axpy(scale, &other.dfdx, 1.0);
-        self.dfdu.axpy(scale, &other.dfdu, 1.0);
+        axpy_matrix(&mut self.dfdx, scale, &other.dfdx);
+        axpy_matrix(&mut self.dfdu, scale, &other.dfdu);
         axpy_matrix(&mut self.dfdxx, scale, &other.dfdxx);
         axpy_matrix(&mut self.dfdux, scale, &other.dfdux);
         axpy_matrix(&mut self.dfduu, scale, &other.dfduu);
@@ -124,8 +124,8 @@ impl HessianBlock {
 
     /// Sets every entry to zero, keeping the storage.
     pub fn set_zero(&mut self) {
-        self.dfdxx.fill(0.0);
-        self.dfdux.fill(0.0);
-        self.dfduu.fill(0.0);
+        zero(&mut self.dfdxx);
+        zero(&mut self.dfdux);
+        zero(&mut self.dfduu);
     }
 }

@@ -6,6 +6,7 @@ use crate::autodiff::{
 };
 use crate::context::StageContext;
 use crate::error::OcpError;
+use crate::linalg::zero;
 
 /// A vector constraint `h(x, u, t) >= 0` written once, generic over the scalar: the
 /// user-facing trait. Wrap it in [`AutoDiff`] to get a [`Constraint`].
@@ -267,8 +268,8 @@ impl Constraint for BoxConstraint {
         scratch: &mut AdScratch,
     ) {
         self.value(ctx, x, u, out.h.as_mut_slice(), scratch);
-        out.dhdx.fill(0.0);
-        out.dhdu.fill(0.0);
+        zero(&mut out.dhdx);
+        zero(&mut out.dhdu);
         for (r, &(target, sign, _)) in self.rows.iter().enumerate() {
             match target {
                 BoundTarget::State(i) => out.dhdx[(r, i)] = sign,

@@ -4,6 +4,7 @@ use crate::approx::CostApprox;
 use crate::autodiff::{weighted_hessian, AdScratch, AutoDiff, Scalar, SecondOrderOut, VectorFn};
 use crate::context::StageContext;
 use crate::error::OcpError;
+use crate::linalg::{copy, zero};
 use nalgebra::DMatrix;
 
 /// A scalar cost `l(x, u, t)` written once, generic over the scalar: the user-facing trait.
@@ -187,8 +188,8 @@ impl Cost for QuadraticTrackingCost {
                 (0..nx).map(|j| self.q[(i, j)] * err(x, ctx.x_ref, j)).sum()
             };
         }
-        out.dfdxx.copy_from(&self.q);
-        out.dfdux.fill(0.0);
+        copy(&mut out.dfdxx, &self.q);
+        zero(&mut out.dfdux);
         if u.is_empty() {
             return;
         }
@@ -200,7 +201,7 @@ impl Cost for QuadraticTrackingCost {
                 (0..nu).map(|j| self.r[(i, j)] * err(u, ctx.u_ref, j)).sum()
             };
         }
-        out.dfduu.copy_from(&self.r);
+        copy(&mut out.dfduu, &self.r);
     }
 }
 

@@ -5,7 +5,7 @@ use crate::approx::FlowJacobian;
 use crate::autodiff::{AdScratch, Scalar};
 use crate::context::StageContext;
 use crate::dynamics::Dynamics;
-use crate::linalg::{axpy_matrix, gemm, Op};
+use crate::linalg::{axpy_matrix, copy, gemm, scale, zero, Op};
 use nalgebra::{DMatrix, DVector};
 
 /// Explicit one-step integrators (one step per shooting interval, input held constant).
@@ -154,13 +154,13 @@ pub fn discrete_jacobian(
             for i in 0..nx {
                 out.f[i] = x[i] + dt * b.flow.f[i];
             }
-            out.dfdx.copy_from(&b.flow.dfdx);
-            out.dfdx *= dt;
+            copy(&mut out.dfdx, &b.flow.dfdx);
+            scale(&mut out.dfdx, dt);
             for i in 0..nx {
                 out.dfdx[(i, i)] += 1.0;
             }
-            out.dfdu.copy_from(&b.flow.dfdu);
-            out.dfdu *= dt;
+            copy(&mut out.dfdu, &b.flow.dfdu);
+            scale(&mut out.dfdu, dt);
         }
         Integrator::Rk4 => {
             let offsets = [0.0, 0.5 * dt, 0.5 * dt, dt];
@@ -174,10 +174,10 @@ pub fn discrete_jacobian(
                     &mut b.flow,
                     scratch,
                 );
-                b.k[stage].copy_from(&b.flow.f);
+                copy(&mut b.k[stage], &b.flow.f);
                 if stage == 0 {
-                    b.dkx[0].copy_from(&b.flow.dfdx);
-                    b.dku[0].copy_from(&b.flow.dfdu);
+                    copy(&mut b.dkx[0], &b.flow.dfdx);
+                    copy(&mut b.dku[0], &b.flow.dfdu);
                 } else {
                     // dk = A [dsx | dsu] + [0 | B]
                     gemm(
@@ -189,7 +189,7 @@ pub fn discrete_jacobian(
                         Op::N,
                         0.0,
                     );
-                    b.dku[stage].copy_from(&b.flow.dfdu);
+                    copy(&mut b.dku[stage], &b.flow.dfdu);
                     gemm(
                         &mut b.dku[stage],
                         1.0,
@@ -205,13 +205,13 @@ pub fn discrete_jacobian(
                     for i in 0..nx {
                         b.s[i] = x[i] + a * b.k[stage][i];
                     }
-                    b.dsx.copy_from(&b.dkx[stage]);
-                    b.dsx *= a;
+                    copy(&mut b.dsx, &b.dkx[stage]);
+                    scale(&mut b.dsx, a);
                     for i in 0..nx {
                         b.dsx[(i, i)] += 1.0;
                     }
-                    b.dsu.copy_from(&b.dku[stage]);
-                    b.dsu *= a;
+                    copy(&mut b.dsu, &b.dku[stage]);
+                    scale(&mut b.dsu, a);
                 }
             }
             let h6 = dt / 6.0;
@@ -223,8 +223,8 @@ pub fn discrete_jacobian(
                     + w[2] * b.k[2][i]
                     + w[3] * b.k[3][i];
             }
-            out.dfdx.fill(0.0);
-            out.dfdu.fill(0.0);
+            zero(&mut out.dfdx);
+            zero(&mut out.dfdu);
             for stage in 0..4 {
                 axpy_matrix(&mut out.dfdx, w[stage], &b.dkx[stage]);
                 axpy_matrix(&mut out.dfdu, w[stage], &b.dku[stage]);

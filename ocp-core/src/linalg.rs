@@ -6,7 +6,8 @@
 //! work on nalgebra's column-major storage in place, so a solver iteration can run without
 //! touching the heap.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, OMatrix};
 
 /// Whether an operand enters a product as is or transposed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,8 +46,40 @@ fn dot(x: &[f64], y: &[f64]) -> f64 {
     s
 }
 
+/// `dst = src` for matrices (or vectors) of the same shape, as one slice copy (nalgebra's
+/// `copy_from` goes element by element through its generic indexing).
+#[inline]
+pub fn copy<R: Dim, C: Dim>(dst: &mut OMatrix<f64, R, C>, src: &OMatrix<f64, R, C>)
+where
+    DefaultAllocator: Allocator<R, C>,
+{
+    dst.as_mut_slice().copy_from_slice(src.as_slice());
+}
+
+/// Sets every entry to zero through the slice (nalgebra's generic `fill` is far slower on
+/// small blocks).
+#[inline]
+pub fn zero<R: Dim, C: Dim>(m: &mut OMatrix<f64, R, C>)
+where
+    DefaultAllocator: Allocator<R, C>,
+{
+    m.as_mut_slice().fill(0.0);
+}
+
+/// `Y *= alpha` through the slice.
+#[inline]
+pub fn scale<R: Dim, C: Dim>(m: &mut OMatrix<f64, R, C>, alpha: f64)
+where
+    DefaultAllocator: Allocator<R, C>,
+{
+    m.as_mut_slice().iter_mut().for_each(|v| *v *= alpha);
+}
+
 /// `Y += alpha X` for matrices (or vectors) of the same shape.
-pub fn axpy_matrix(y: &mut DMatrix<f64>, alpha: f64, x: &DMatrix<f64>) {
+pub fn axpy_matrix<R: Dim, C: Dim>(y: &mut OMatrix<f64, R, C>, alpha: f64, x: &OMatrix<f64, R, C>)
+where
+    DefaultAllocator: Allocator<R, C>,
+{
     debug_assert_eq!(y.shape(), x.shape());
     axpy(alpha, x.as_slice(), y.as_mut_slice());
 }
@@ -499,7 +532,7 @@ pub fn schur_update(
     debug_assert_eq!(p.shape(), (nx, nx));
     if nu == 0 {
         symmetrize(p);
-        k.fill(0.0);
+        zero(k);
         return;
     }
     let lv = l.as_slice();
@@ -515,7 +548,7 @@ pub fn schur_update(
             1.0 / lv[j * nu + j]
         }
     };
-    k.copy_from(qux);
+    copy(k, qux);
     let kv = k.as_mut_slice();
     // Forward substitution on every column: V = L^{-1} Qux.
     for col in kv.chunks_exact_mut(nu) {

@@ -4,6 +4,7 @@ use crate::approx::{ConstraintApprox, CostApprox, HessianBlock};
 use crate::autodiff::AdScratch;
 use crate::constraint::Constraint;
 use crate::context::StageContext;
+use crate::linalg::axpy_matrix;
 use crate::penalty::Penalty;
 use nalgebra::DVector;
 
@@ -122,16 +123,20 @@ impl SoftConstraint {
             .linear_approximation(ctx, x, u, &mut buf.lin, scratch);
         let (nx, nu) = (x.len(), u.len());
         let lin = &buf.lin;
-        let n = nx + nu;
+        let nh = lin.h.len();
+        let (dhdx, dhdu) = (lin.dhdx.as_slice(), lin.dhdu.as_slice());
         let mut any_curvature = false;
         // Gauss-Newton accumulation `P'' g g^T`, one rank-one update per row on the non-zero
-        // entries of its gradient `g = [dh_i/dx, dh_i/du]`, column by contiguous column.
+        // entries of its gradient `g = [dh_i/dx, dh_i/du]`: by index pairs when the row is
+        // sparse, by contiguous columns of the blocks when it is not (the same sums either
+        // way: the skipped products are zeros).
         let (hxx, hux, huu) = (
             out.dfdxx.as_mut_slice(),
             out.dfdux.as_mut_slice(),
             out.dfduu.as_mut_slice(),
         );
-        for i in 0..lin.h.len() {
+        let (gx_out, gu_out) = (out.dfdx.as_mut_slice(), out.dfdu.as_mut_slice());
+        for i in 0..nh {
             let p = self.penalty.evaluate(lin.h[i]);
             out.value += scale * p.value;
             buf.weights[i] = scale * p.d1;
@@ -139,39 +144,73 @@ impl SoftConstraint {
                 any_curvature = true;
             }
             let (d1, d2) = (scale * p.d1, scale * p.d2);
+            // Gather row i of the column-major Jacobians; non-zero x entries first, then u.
             let mut count = 0;
-            for a in 0..n {
-                let g = if a < nx {
-                    lin.dhdx[(i, a)]
-                } else {
-                    lin.dhdu[(i, a - nx)]
-                };
+            for a in 0..nx {
+                let g = dhdx[i + a * nh];
                 buf.row[a] = g;
                 if g != 0.0 {
                     buf.nonzero[count] = a;
                     count += 1;
                 }
             }
-            let g = &buf.row[..n];
-            for &a in &buf.nonzero[..count] {
-                let s = d2 * g[a];
-                if a < nx {
-                    out.dfdx[a] += d1 * g[a];
-                    if s != 0.0 {
-                        for (c, gb) in hxx[a * nx..(a + 1) * nx].iter_mut().zip(&g[..nx]) {
-                            *c += s * gb;
-                        }
-                        for (c, gb) in hux[a * nu..(a + 1) * nu].iter_mut().zip(&g[nx..]) {
-                            *c += s * gb;
-                        }
+            let count_x = count;
+            for a in 0..nu {
+                let g = dhdu[i + a * nh];
+                buf.row[nx + a] = g;
+                if g != 0.0 {
+                    buf.nonzero[count] = nx + a;
+                    count += 1;
+                }
+            }
+            let g = &buf.row[..nx + nu];
+            let (gx, gu) = g.split_at(nx);
+            let (nz_x, nz_u) = buf.nonzero[..count].split_at(count_x);
+            let (sparse_x, sparse_u) = (2 * nz_x.len() <= nx, 2 * nz_u.len() <= nu);
+            for &a in nz_x {
+                gx_out[a] += d1 * gx[a];
+                let s = d2 * gx[a];
+                if s == 0.0 {
+                    continue;
+                }
+                let (cxx, cux) = (
+                    &mut hxx[a * nx..(a + 1) * nx],
+                    &mut hux[a * nu..(a + 1) * nu],
+                );
+                if sparse_x {
+                    for &b in nz_x {
+                        cxx[b] += s * gx[b];
                     }
                 } else {
-                    let au = a - nx;
-                    out.dfdu[au] += d1 * g[a];
-                    if s != 0.0 {
-                        for (c, gb) in huu[au * nu..(au + 1) * nu].iter_mut().zip(&g[nx..]) {
-                            *c += s * gb;
-                        }
+                    for (c, gb) in cxx.iter_mut().zip(gx) {
+                        *c += s * gb;
+                    }
+                }
+                if sparse_u {
+                    for &b in nz_u {
+                        cux[b - nx] += s * gu[b - nx];
+                    }
+                } else {
+                    for (c, gb) in cux.iter_mut().zip(gu) {
+                        *c += s * gb;
+                    }
+                }
+            }
+            for &a in nz_u {
+                let au = a - nx;
+                gu_out[au] += d1 * gu[au];
+                let s = d2 * gu[au];
+                if s == 0.0 {
+                    continue;
+                }
+                let cuu = &mut huu[au * nu..(au + 1) * nu];
+                if sparse_u {
+                    for &b in nz_u {
+                        cuu[b - nx] += s * gu[b - nx];
+                    }
+                } else {
+                    for (c, gb) in cuu.iter_mut().zip(gu) {
+                        *c += s * gb;
                     }
                 }
             }
@@ -187,9 +226,9 @@ impl SoftConstraint {
                 scratch,
             )
         {
-            out.dfdxx += &buf.hess.dfdxx;
-            out.dfdux += &buf.hess.dfdux;
-            out.dfduu += &buf.hess.dfduu;
+            axpy_matrix(&mut out.dfdxx, 1.0, &buf.hess.dfdxx);
+            axpy_matrix(&mut out.dfdux, 1.0, &buf.hess.dfdux);
+            axpy_matrix(&mut out.dfduu, 1.0, &buf.hess.dfduu);
         }
     }
 }

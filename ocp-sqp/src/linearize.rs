@@ -4,7 +4,7 @@ use crate::riccati::{LqStage, LqTerminal};
 use crate::settings::HessianMode;
 use crate::workspace::{NodeEval, NodeValues};
 use nalgebra::DVector;
-use ocp_core::linalg::project_to_min_eigenvalue;
+use ocp_core::linalg::{axpy_matrix, copy, project_to_min_eigenvalue};
 use ocp_core::{discrete_jacobian, discrete_step, Curvature, OcpProblem, StageContext};
 
 /// What a node evaluation needs besides the node's own storage.
@@ -79,8 +79,8 @@ pub(crate) fn linearize_stage(
         values.failure = Some("dynamics");
         return values;
     }
-    lq.A.copy_from(&b.step.dfdx);
-    lq.B.copy_from(&b.step.dfdu);
+    copy(&mut lq.A, &b.step.dfdx);
+    copy(&mut lq.B, &b.step.dfdu);
     for i in 0..x.len() {
         let d = b.step.f[i] - x_next[i];
         lq.b[i] = d;
@@ -118,7 +118,7 @@ pub(crate) fn linearize_stage(
             &mut b.total,
             &mut b.scratch,
         );
-        b.h[j].copy_from(&b.soft[j].lin.h);
+        copy(&mut b.h[j], &b.soft[j].lin.h);
     }
     values.penalty = b.total.value - values.cost;
     let t = &b.total;
@@ -132,11 +132,11 @@ pub(crate) fn linearize_stage(
         values.failure = Some("cost or soft constraint");
         return values;
     }
-    lq.Q.copy_from(&t.dfdxx);
-    lq.S.copy_from(&t.dfdux);
-    lq.R.copy_from(&t.dfduu);
-    lq.q.copy_from(&t.dfdx);
-    lq.r.copy_from(&t.dfdu);
+    copy(&mut lq.Q, &t.dfdxx);
+    copy(&mut lq.S, &t.dfdux);
+    copy(&mut lq.R, &t.dfduu);
+    copy(&mut lq.q, &t.dfdx);
+    copy(&mut lq.r, &t.dfdu);
     values
 }
 
@@ -184,9 +184,9 @@ pub(crate) fn add_curvature_and_project(
         && all_finite(b.dyn_hess.dfdux.as_slice())
         && all_finite(b.dyn_hess.dfduu.as_slice())
     {
-        lq.Q += &b.dyn_hess.dfdxx;
-        lq.S += &b.dyn_hess.dfdux;
-        lq.R += &b.dyn_hess.dfduu;
+        axpy_matrix(&mut lq.Q, 1.0, &b.dyn_hess.dfdxx);
+        axpy_matrix(&mut lq.S, 1.0, &b.dyn_hess.dfdux);
+        axpy_matrix(&mut lq.R, 1.0, &b.dyn_hess.dfduu);
     }
     let nx = x.len();
     let nu = u.len();
@@ -284,7 +284,7 @@ pub(crate) fn linearize_terminal(
             &mut b.total,
             &mut b.scratch,
         );
-        b.h[j].copy_from(&b.soft[j].lin.h);
+        copy(&mut b.h[j], &b.soft[j].lin.h);
     }
     values.penalty = b.total.value - values.cost;
     if !b.total.value.is_finite()
@@ -294,8 +294,8 @@ pub(crate) fn linearize_terminal(
         values.failure = Some("terminal cost or soft constraint");
         return values;
     }
-    lq.Q.copy_from(&b.total.dfdxx);
-    lq.q.copy_from(&b.total.dfdx);
+    copy(&mut lq.Q, &b.total.dfdxx);
+    copy(&mut lq.q, &b.total.dfdx);
     if mode == HessianMode::Exact {
         values.projected =
             project_to_min_eigenvalue(&mut lq.Q, &mut b.eigvec, &mut b.eigval, min_eigenvalue);

@@ -14,7 +14,7 @@
 
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
-    cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update_t, symmetrize,
+    cholesky_in_place, cholesky_solve_in_place, copy, gemm, gemv, schur_update_t, symmetrize,
     transpose_into, Op,
 };
 
@@ -299,15 +299,4 @@ impl Riccati {
             1.0,
         );
     }
-}
-
-/// `dst = src` as one slice copy (nalgebra's `copy_from` goes element by element).
-#[inline]
-fn copy<R: nalgebra::Dim, C: nalgebra::Dim>(
-    dst: &mut nalgebra::OMatrix<f64, R, C>,
-    src: &nalgebra::OMatrix<f64, R, C>,
-) where
-    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<R, C>,
-{
-    dst.as_mut_slice().copy_from_slice(src.as_slice());
 }

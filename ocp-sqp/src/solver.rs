@@ -11,7 +11,7 @@ use crate::riccati::{LqStage, LqTerminal, Riccati};
 use crate::settings::{HessianMode, LineSearch, SettingsError, SqpSettings};
 use crate::workspace::{NodeEval, NodeValues, Structure};
 use nalgebra::{DMatrix, DVector};
-use ocp_core::linalg::{gemv, Op};
+use ocp_core::linalg::{axpy_matrix, copy, gemv, zero, Op};
 use ocp_core::{OcpError, OcpProblem};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -377,10 +377,10 @@ impl SqpSolver {
             check_finite("input guess", u.as_slice())?;
         }
         for (d, s) in self.xs.iter_mut().zip(states) {
-            d.copy_from(s);
+            copy(d, s);
         }
         for (d, s) in self.us.iter_mut().zip(inputs) {
-            d.copy_from(s);
+            copy(d, s);
         }
         Ok(())
     }
@@ -521,13 +521,13 @@ impl SqpSolver {
                     break;
                 }
                 for (d, v) in self.dxs.iter_mut().zip(hard.ipm.states()) {
-                    d.copy_from(v);
+                    copy(d, v);
                 }
                 for (d, v) in self.dus.iter_mut().zip(hard.ipm.inputs()) {
-                    d.copy_from(v);
+                    copy(d, v);
                 }
                 for (d, v) in self.costates.iter_mut().zip(hard.ipm.costates()) {
-                    d.copy_from(v);
+                    copy(d, v);
                 }
             }
             let lq_ok = if self.hard.is_some() {
@@ -546,7 +546,7 @@ impl SqpSolver {
                 break;
             }
             // x_0 is the measured state, so dx_0 = 0.
-            self.dxs[0].fill(0.0);
+            zero(&mut self.dxs[0]);
             if self.hard.is_none() {
                 self.riccati
                     .forward(&self.lq, &mut self.dxs, &mut self.dus, &mut self.costates);
@@ -723,13 +723,13 @@ impl SqpSolver {
         }
         // Adjoint multipliers at this point: lambda_N = q_N, lambda_k = q_k + A_k' lambda_{k+1};
         // the KKT residual is max_k |r_k + B_k' lambda_{k+1}|_inf.
-        adjoint[n].copy_from(&lq_terminal.q);
+        copy(&mut adjoint[n], &lq_terminal.q);
         let mut kkt: f64 = 0.0;
         for k in (0..n).rev() {
             let (head, tail) = adjoint.split_at_mut(k + 1);
             let next = &tail[0];
             let a = &mut head[k];
-            a.copy_from(&lq[k].q);
+            copy(a, &lq[k].q);
             gemv(a.as_mut_slice(), 1.0, &lq[k].A, Op::T, next.as_slice(), 1.0);
             // residual r + B' lambda, computed into costates' storage-free loop
             let b = &lq[k].B;
@@ -765,12 +765,12 @@ impl SqpSolver {
     /// Evaluates `x + alpha dx`, `u + alpha du` into the candidate trajectories.
     fn evaluate_candidate(&mut self, alpha: f64, parallel: bool) -> Option<MeritPoint> {
         for k in 0..self.xs.len() {
-            self.cand_xs[k].copy_from(&self.xs[k]);
-            self.cand_xs[k].axpy(alpha, &self.dxs[k], 1.0);
+            copy(&mut self.cand_xs[k], &self.xs[k]);
+            axpy_matrix(&mut self.cand_xs[k], alpha, &self.dxs[k]);
         }
         for k in 0..self.us.len() {
-            self.cand_us[k].copy_from(&self.us[k]);
-            self.cand_us[k].axpy(alpha, &self.dus[k], 1.0);
+            copy(&mut self.cand_us[k], &self.us[k]);
+            axpy_matrix(&mut self.cand_us[k], alpha, &self.dus[k]);
         }
         let (p, failure) = self.evaluate_trajectory(true, parallel);
         if failure.is_some() {
