@@ -514,82 +514,14 @@ pub fn cholesky_solve_matrix_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
     }
 }
 
-/// The Riccati recursion's Schur-complement step from the Cholesky factor `L` of `Quu`:
-/// `P <- sym(P) - V'V` with `V = L^{-1} Qux` (the lower triangle computed and mirrored, so
-/// `P` comes out symmetric) and the gain `K = -L^{-T} V = -Quu^{-1} Qux` (into `k`).
-///
-/// Half the work of `K = -Quu^{-1} Qux`, `P += Qux'K` by column solves and a general product.
-pub fn schur_update(
-    l: &DMatrix<f64>,
-    qux: &DMatrix<f64>,
-    k: &mut DMatrix<f64>,
-    p: &mut DMatrix<f64>,
-) {
-    let nu = l.nrows();
-    let nx = qux.ncols();
-    debug_assert_eq!(qux.nrows(), nu);
-    debug_assert_eq!(k.shape(), (nu, nx));
-    debug_assert_eq!(p.shape(), (nx, nx));
-    if nu == 0 {
-        symmetrize(p);
-        zero(k);
-        return;
-    }
-    let lv = l.as_slice();
-    // Reciprocal pivots on the stack for the usual sizes; larger factors divide on the fly.
-    let mut inv_small = [0.0; MAX_SMALL];
-    if nu <= MAX_SMALL {
-        inverse_diagonal(l, &mut inv_small[..nu]);
-    }
-    let inv = |j: usize| {
-        if nu <= MAX_SMALL {
-            inv_small[j]
-        } else {
-            1.0 / lv[j * nu + j]
-        }
-    };
-    copy(k, qux);
-    let kv = k.as_mut_slice();
-    // Forward substitution on every column: V = L^{-1} Qux.
-    for col in kv.chunks_exact_mut(nu) {
-        for j in 0..nu {
-            let yj = col[j] * inv(j);
-            col[j] = yj;
-            let lcol = &lv[j * nu + j + 1..(j + 1) * nu];
-            for (ci, lij) in col[j + 1..].iter_mut().zip(lcol) {
-                *ci -= lij * yj;
-            }
-        }
-    }
-    // P <- sym(P) - V'V: the lower triangle by dot products, mirrored.
-    let pv = p.as_mut_slice();
-    for j in 0..nx {
-        let vj = &kv[j * nu..(j + 1) * nu];
-        for i in j..nx {
-            let vi = &kv[i * nu..(i + 1) * nu];
-            let lo = 0.5 * (pv[j * nx + i] + pv[i * nx + j]) - dot(vi, vj);
-            pv[j * nx + i] = lo;
-            pv[i * nx + j] = lo;
-        }
-    }
-    // K = -L^{-T} V.
-    for col in kv.chunks_exact_mut(nu) {
-        for i in (0..nu).rev() {
-            let lcol = &lv[i * nu + i + 1..(i + 1) * nu];
-            let s = col[i] - dot(lcol, &col[i + 1..]);
-            col[i] = s * inv(i);
-        }
-        col.iter_mut().for_each(|v| *v = -*v);
-    }
-}
-
-/// [`schur_update`] with the off-diagonal block and the gain stored transposed: from the
-/// Cholesky factor `L` of `Quu` and `Qux'` (`nx x nu`), `P <- sym(P) - W W'` with
-/// `W = Qux' L^{-T}` and `K' = -W L^{-1}` (into `kt`, `nx x nu`).
+/// The Riccati recursion's Schur-complement step, with the off-diagonal block and the gain
+/// stored transposed: from the Cholesky factor `L` of `Quu` and `Qux'` (`nx x nu`),
+/// `P <- sym(P) - W W'` with `W = Qux' L^{-T}` and `K' = -W L^{-1} = -(Quu^{-1} Qux)'` (into
+/// `kt`, `nx x nu`). Half the work of `K = -Quu^{-1} Qux`, `P += Qux'K` by solves and a
+/// general product.
 ///
 /// The triangular solves are updates of contiguous columns of length `nx`, which suits small
-/// `nu` better than the column solves of length `nu` in [`schur_update`]; `W W'` is one
-/// register-tiled product.
+/// `nu`; `W W'` is one register-tiled product.
 pub fn schur_update_t(
     l: &DMatrix<f64>,
     quxt: &DMatrix<f64>,
@@ -874,12 +806,6 @@ mod tests {
             let p_expected = &p0 + qux.transpose() * &k_expected;
             let mut l = quu.clone();
             cholesky_in_place(&mut l).unwrap();
-            let mut k = DMatrix::zeros(nu, nx);
-            let mut p = p0.clone();
-            schur_update(&l, &qux, &mut k, &mut p);
-            assert!((k - &k_expected).abs().max() < 1e-10);
-            assert!((&p - &p_expected).abs().max() < 1e-10);
-            assert_eq!(p, p.transpose());
             let mut kt = DMatrix::zeros(nx, nu);
             let mut pt = p0.clone();
             schur_update_t(&l, &qux.transpose(), &mut kt, &mut pt);
