@@ -92,38 +92,92 @@ const MR: usize = 4;
 /// Columns of the register tile.
 const NR: usize = 4;
 
-/// Register-tiled micro-kernel: `C[0..R, 0..S] += alpha sum_p a(p) b(p)^T` where
-/// `a(p) = a[p * lda .. p * lda + R]` and `b(p)_jj = b[p * bsp + jj * bsj]`.
+/// A left operand read column-major: `A(i, p) = a[i + p * ld]`.
+#[derive(Clone, Copy)]
+struct Panel<'a> {
+    a: &'a [f64],
+    ld: usize,
+}
+
+/// A right operand read with strides: `B(p, j) = b[p * sp + j * sj]` (`sp = 1, sj = k` for `B`,
+/// `sp = n, sj = 1` for a transposed one).
+#[derive(Clone, Copy)]
+struct Strided<'a> {
+    b: &'a [f64],
+    sp: usize,
+    sj: usize,
+}
+
+impl<'a> Panel<'a> {
+    /// The panel from row `i` on.
+    fn rows_from(self, i: usize) -> Self {
+        Panel {
+            a: &self.a[i..],
+            ld: self.ld,
+        }
+    }
+}
+
+impl<'a> Strided<'a> {
+    /// The operand from column `j` on.
+    fn cols_from(self, j: usize) -> Self {
+        Strided {
+            b: &self.b[j * self.sj..],
+            ..self
+        }
+    }
+
+    /// The operand from inner index `p` on.
+    fn inner_from(self, p: usize) -> Self {
+        Strided {
+            b: &self.b[p * self.sp..],
+            ..self
+        }
+    }
+}
+
+/// The result, column-major with leading dimension `ld`.
+struct Out<'a> {
+    c: &'a mut [f64],
+    ld: usize,
+}
+
+impl Out<'_> {
+    /// The result from row `i`, column `j` on.
+    fn at(&mut self, i: usize, j: usize) -> Out<'_> {
+        Out {
+            c: &mut self.c[i + j * self.ld..],
+            ld: self.ld,
+        }
+    }
+}
+
+/// Register-tiled micro-kernel: `C[0..R, 0..S] += alpha sum_p A[0..R, p] B[p, 0..S]`.
 ///
 /// # Safety
-/// The caller guarantees every index touched is in bounds: `(k - 1) * lda + R <= a.len()`,
-/// `(k - 1) * bsp + (S - 1) * bsj < b.len()`, `(S - 1) * ldc + R <= c.len()`.
+/// The caller guarantees every index touched is in bounds: `(k - 1) * a.ld + R <= a.a.len()`,
+/// `(k - 1) * b.sp + (S - 1) * b.sj < b.b.len()`, `(S - 1) * c.ld + R <= c.c.len()`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 unsafe fn micro_kernel<const R: usize, const S: usize>(
     k: usize,
     alpha: f64,
-    a: &[f64],
-    lda: usize,
-    b: &[f64],
-    bsp: usize,
-    bsj: usize,
-    c: &mut [f64],
-    ldc: usize,
+    a: Panel,
+    b: Strided,
+    c: Out,
 ) {
     let mut acc = [[0.0f64; R]; S];
     for p in 0..k {
         // SAFETY: bounds as documented, checked by the caller.
-        let ap: [f64; R] = unsafe { *(a.as_ptr().add(p * lda) as *const [f64; R]) };
+        let ap: [f64; R] = unsafe { *(a.a.as_ptr().add(p * a.ld) as *const [f64; R]) };
         for (jj, accj) in acc.iter_mut().enumerate() {
-            let bv = unsafe { *b.get_unchecked(p * bsp + jj * bsj) };
+            let bv = unsafe { *b.b.get_unchecked(p * b.sp + jj * b.sj) };
             for ii in 0..R {
                 accj[ii] += ap[ii] * bv;
             }
         }
     }
     for (jj, accj) in acc.iter().enumerate() {
-        let cj = unsafe { c.get_unchecked_mut(jj * ldc..jj * ldc + R) };
+        let cj = unsafe { c.c.get_unchecked_mut(jj * c.ld..jj * c.ld + R) };
         for ii in 0..R {
             cj[ii] += alpha * accj[ii];
         }
@@ -136,86 +190,59 @@ unsafe fn micro_kernel<const R: usize, const S: usize>(
 /// # Safety
 /// As [`micro_kernel`], for rows `0..m`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 unsafe fn row_tiles<const S: usize>(
     m: usize,
     k: usize,
     alpha: f64,
-    a: &[f64],
-    lda: usize,
-    b: &[f64],
-    bsp: usize,
-    bsj: usize,
-    c: &mut [f64],
-    ldc: usize,
+    a: Panel,
+    b: Strided,
+    mut c: Out,
 ) {
     let mut i = 0;
     unsafe {
         while i + MR <= m {
-            micro_kernel::<MR, S>(k, alpha, &a[i..], lda, b, bsp, bsj, &mut c[i..], ldc);
+            micro_kernel::<MR, S>(k, alpha, a.rows_from(i), b, c.at(i, 0));
             i += MR;
         }
         match m - i {
-            1 => micro_kernel::<1, S>(k, alpha, &a[i..], lda, b, bsp, bsj, &mut c[i..], ldc),
-            2 => micro_kernel::<2, S>(k, alpha, &a[i..], lda, b, bsp, bsj, &mut c[i..], ldc),
-            3 => micro_kernel::<3, S>(k, alpha, &a[i..], lda, b, bsp, bsj, &mut c[i..], ldc),
+            1 => micro_kernel::<1, S>(k, alpha, a.rows_from(i), b, c.at(i, 0)),
+            2 => micro_kernel::<2, S>(k, alpha, a.rows_from(i), b, c.at(i, 0)),
+            3 => micro_kernel::<3, S>(k, alpha, a.rows_from(i), b, c.at(i, 0)),
             _ => {}
         }
     }
 }
 
-/// `C(m x n) += alpha A B` with `A(i, p) = a[i + p * lda]` and `B(p, j) = b[p * bsp + j * bsj]`,
-/// tiled in registers.
-#[allow(clippy::too_many_arguments)]
-fn tiled_product(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    lda: usize,
-    b: &[f64],
-    bsp: usize,
-    bsj: usize,
-    c: &mut [f64],
-    ldc: usize,
-) {
+/// `C(m x n) += alpha A B` (`A` is `m x k`), tiled in registers.
+fn tiled_product(m: usize, n: usize, k: usize, alpha: f64, a: Panel, b: Strided, mut c: Out) {
     if m == 0 || n == 0 || k == 0 {
         return;
     }
     // One check for every unchecked access below.
-    assert!((k - 1) * lda + m <= a.len(), "gemm: left operand too short");
     assert!(
-        (k - 1) * bsp + (n - 1) * bsj < b.len(),
+        (k - 1) * a.ld + m <= a.a.len(),
+        "gemm: left operand too short"
+    );
+    assert!(
+        (k - 1) * b.sp + (n - 1) * b.sj < b.b.len(),
         "gemm: right operand too short"
     );
-    assert!((n - 1) * ldc + m <= c.len(), "gemm: result too short");
+    assert!((n - 1) * c.ld + m <= c.c.len(), "gemm: result too short");
     let mut j = 0;
     // SAFETY: the three assertions bound every index the kernels touch.
     unsafe {
         while j + NR <= n {
-            row_tiles::<NR>(
-                m,
-                k,
-                alpha,
-                a,
-                lda,
-                &b[j * bsj..],
-                bsp,
-                bsj,
-                &mut c[j * ldc..],
-                ldc,
-            );
+            row_tiles::<NR>(m, k, alpha, a, b.cols_from(j), c.at(0, j));
             j += NR;
         }
         if j == n {
             return;
         }
-        let (bj, cj) = (&b[j * bsj..], &mut c[j * ldc..]);
+        let (bj, cj) = (b.cols_from(j), c.at(0, j));
         match n - j {
-            1 => row_tiles::<1>(m, k, alpha, a, lda, bj, bsp, bsj, cj, ldc),
-            2 => row_tiles::<2>(m, k, alpha, a, lda, bj, bsp, bsj, cj, ldc),
-            3 => row_tiles::<3>(m, k, alpha, a, lda, bj, bsp, bsj, cj, ldc),
+            1 => row_tiles::<1>(m, k, alpha, a, bj, cj),
+            2 => row_tiles::<2>(m, k, alpha, a, bj, cj),
+            3 => row_tiles::<3>(m, k, alpha, a, bj, cj),
             _ => {}
         }
     }
@@ -269,22 +296,24 @@ pub fn gemm(
     let bv = b.as_slice();
     let cv = c.as_mut_slice();
     // B(p, j): N is b[p + j k], T (b is n x k) is b[j + p n].
-    let (bsp, bsj) = match op_b {
+    let (sp, sj) = match op_b {
         Op::N => (1, k),
         Op::T => (n, 1),
     };
+    let b = Strided { b: bv, sp, sj };
+    let c = Out { c: cv, ld: m };
     match op_a {
-        Op::N => tiled_product(m, n, k, alpha, av, m, bv, bsp, bsj, cv, m),
+        Op::N => tiled_product(m, n, k, alpha, Panel { a: av, ld: m }, b, c),
         Op::T => {
             let mut pack = [0.0f64; MR * PACK_K];
-            transposed_product(m, n, k, alpha, av, bv, bsp, bsj, cv, &mut pack);
+            transposed_product(m, n, k, alpha, av, b, c, &mut pack);
         }
     }
 }
 
-/// `C(m x n) += alpha A^T B` for `a` stored `k x m` (`A^T(i, p) = a[p + i k]`) and
-/// `B(p, j) = b[p * bsp + j * bsj]`: `MR` rows of `A^T` at a time are packed p-major on the
-/// stack, so the kernel reads them as an untransposed panel.
+/// `C(m x n) += alpha A^T B` for `a` stored `k x m` (`A^T(i, p) = a[p + i k]`): `MR` rows of
+/// `A^T` at a time are packed p-major on the stack, so the kernel reads them as an
+/// untransposed panel.
 #[allow(clippy::too_many_arguments)]
 fn transposed_product(
     m: usize,
@@ -292,10 +321,8 @@ fn transposed_product(
     k: usize,
     alpha: f64,
     av: &[f64],
-    bv: &[f64],
-    bsp: usize,
-    bsj: usize,
-    cv: &mut [f64],
+    b: Strided,
+    mut c: Out,
     pack: &mut [f64; MR * PACK_K],
 ) {
     let mut p0 = 0;
@@ -304,25 +331,17 @@ fn transposed_product(
         let mut i0 = 0;
         while i0 < m {
             let mr = (m - i0).min(MR);
-            for (ii, dst) in (0..mr).zip(0..) {
+            for ii in 0..mr {
                 let src = &av[p0 + (i0 + ii) * k..p0 + (i0 + ii) * k + kc];
                 for (p, &v) in src.iter().enumerate() {
-                    pack[p * mr + dst] = v;
+                    pack[p * mr + ii] = v;
                 }
             }
-            tiled_product(
-                mr,
-                n,
-                kc,
-                alpha,
-                &pack[..kc * mr],
-                mr,
-                &bv[p0 * bsp..],
-                bsp,
-                bsj,
-                &mut cv[i0..],
-                m,
-            );
+            let panel = Panel {
+                a: &pack[..kc * mr],
+                ld: mr,
+            };
+            tiled_product(mr, n, kc, alpha, panel, b.inner_from(p0), c.at(i0, 0));
             i0 += mr;
         }
         p0 += kc;
@@ -566,7 +585,19 @@ pub fn schur_update_t(
     // the result is exactly symmetric too.
     symmetrize(p);
     let w: &[f64] = w;
-    tiled_product(nx, nx, nu, -1.0, w, nx, w, nx, 1, p.as_mut_slice(), nx);
+    let (wl, wr) = (
+        Panel { a: w, ld: nx },
+        Strided {
+            b: w,
+            sp: nx,
+            sj: 1,
+        },
+    );
+    let out = Out {
+        c: p.as_mut_slice(),
+        ld: nx,
+    };
+    tiled_product(nx, nx, nu, -1.0, wl, wr, out);
     let w = kt.as_mut_slice();
     // K' L = -W, column by column from the right (in place over W; the columns on the right
     // are already negated, so the signs flip: k_i = -(w_i + sum_k l_ki k_k) / l_ii).
