@@ -124,6 +124,17 @@ fn assert_physically_safe(file: &str, log: &RunLog) {
     }
 }
 
+/// Asserts that `file`'s run reached the goal, reporting the final position and yaw errors
+/// (most misses end at the goal position outside the yaw tolerance).
+fn assert_reached(file: &str, log: &RunLog) {
+    let s = &log.summary;
+    assert!(
+        s.reached_goal,
+        "{file}: final error {:.2} m, yaw {:.2} rad",
+        s.final_position_error_m, s.final_yaw_error_rad
+    );
+}
+
 /// Largest signed distance of the object's path from the straight line start -> goal, to the
 /// left (positive) and to the right (negative) of the direction of travel.
 fn path_sides(log: &RunLog) -> (f64, f64) {
@@ -216,18 +227,9 @@ fn fig6_configurations_go_round_opposite_sides() {
 #[test]
 #[ignore = "known failure: config b arrives (0.04 m) with a yaw error above the 0.1 rad tolerance (docs/scenarios.md)"]
 fn fig6_configurations_reach_the_goal() {
-    let a = run("paper_fig6_config_a.toml");
-    let b = run("paper_fig6_config_b.toml");
-    assert!(
-        a.summary.reached_goal,
-        "config a: {:.2} m",
-        a.summary.final_position_error_m
-    );
-    assert!(
-        b.summary.reached_goal,
-        "config b: {:.2} m, yaw {:.2} rad",
-        b.summary.final_position_error_m, b.summary.final_yaw_error_rad
-    );
+    for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
+        assert_reached(file, &run(file));
+    }
 }
 
 #[test]
@@ -245,7 +247,8 @@ fn fig7_with_robot_cbfs_no_robot_touches_an_obstacle() {
 #[test]
 #[ignore = "known failure: stops about 0.2 m short of the goal with a 0.2 rad yaw error (docs/scenarios.md)"]
 fn fig7_with_robot_cbfs_reaches_the_goal() {
-    assert!(run("paper_fig7_robot_cbf.toml").summary.reached_goal);
+    let file = "paper_fig7_robot_cbf.toml";
+    assert_reached(file, &run(file));
 }
 
 #[test]
@@ -286,7 +289,7 @@ fn fig10_every_clearance_stays_positive_among_walking_people() {
 #[ignore = "known failure: does not reach the goal (docs/scenarios.md)"]
 fn hardware_experiment_succeeds() {
     let log = run("paper_hardware.toml");
-    assert!(log.summary.reached_goal);
+    assert_reached("paper_hardware.toml", &log);
     assert_eq!(log.summary.collisions.robot_obstacle, 0);
 }
 
@@ -304,12 +307,7 @@ fn hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
 #[test]
 #[ignore = "known failure: the deterministic run stalls 6 m from the goal; 4 of 8 noisy runs reach (docs/scenarios.md)"]
 fn team_of_four_reaches_the_goal() {
-    let log = run("team_of_four.toml");
-    assert!(
-        log.summary.reached_goal,
-        "final error {:.2} m",
-        log.summary.final_position_error_m
-    );
+    assert_reached("team_of_four.toml", &run("team_of_four.toml"));
 }
 
 // Safety of every run with its CBFs on.
@@ -478,12 +476,7 @@ fn full_fig10_every_clearance_stays_positive_among_walking_people() {
 #[test]
 #[ignore = "known failure at full fidelity: the deterministic run ends 2.1 m short; 0 of 8 noisy runs reach (four end at the goal position 0.47-0.92 rad off in yaw; docs/scenarios.md)"]
 fn full_hardware_experiment_succeeds() {
-    let log = run_full("paper_hardware.toml");
-    assert!(
-        log.summary.reached_goal,
-        "final error {:.2} m",
-        log.summary.final_position_error_m
-    );
+    assert_reached("paper_hardware.toml", &run_full("paper_hardware.toml"));
 }
 
 #[test]
@@ -502,12 +495,7 @@ fn full_hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
 #[test]
 #[ignore = "known failure at full fidelity, marginal: the deterministic run reached at 42.4 s with one build of session 4 and stalls 5.0 m short with the next (round-off); 3 of 8 noisy runs reach (docs/scenarios.md)"]
 fn full_team_of_four_reaches_the_goal() {
-    let log = run_full("team_of_four.toml");
-    assert!(
-        log.summary.reached_goal,
-        "final error {:.2} m",
-        log.summary.final_position_error_m
-    );
+    assert_reached("team_of_four.toml", &run_full("team_of_four.toml"));
 }
 
 #[test]
