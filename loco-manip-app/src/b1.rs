@@ -5,7 +5,9 @@ use ocp_core::{OcpError, OcpProblem};
 use ocp_sqp::{HessianMode, SqpSettings};
 
 use crate::object::InertialParams;
-use crate::planner::{build_problem, ObjectModel, ParamLayout, PlannerConfig, PlannerLayout};
+use crate::planner::{
+    build_problem, FrictionPrediction, ObjectModel, ParamLayout, PlannerConfig, PlannerLayout,
+};
 use crate::robots::ContactSite;
 
 /// Reference speed along each axis, `sqrt(2)/4` exactly.
@@ -47,6 +49,7 @@ pub fn b1_layout() -> PlannerLayout {
             sites,
             lambda: 3.0,
             contact_range: None,
+            friction: FrictionPrediction::Tracking,
         },
         object_radii: vec![1.0, 1.0],
         robot_radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],
@@ -172,6 +175,7 @@ pub fn scaling_layout(robots: usize, obstacles: usize) -> PlannerLayout {
             sites,
             lambda: 3.0,
             contact_range: None,
+            friction: FrictionPrediction::Tracking,
         },
         object_radii: vec![1.0; obstacles],
         robot_radii: vec![vec![0.9; obstacles]; robots],

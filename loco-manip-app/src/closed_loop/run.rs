@@ -20,7 +20,8 @@ use crate::object::InertialParams;
 use crate::planner::adaptive::GRAVITY;
 use crate::planner::reference::wrap_angle;
 use crate::planner::{
-    ObjectModel, ObstacleObservation, Planner, PlannerLayout, PlannerSolverSettings,
+    FrictionPrediction, ObjectModel, ObstacleObservation, Planner, PlannerLayout,
+    PlannerSolverSettings,
 };
 use crate::robots::ContactSite;
 use crate::scenario::{Fidelity, Scenario};
@@ -69,6 +70,10 @@ pub fn planner_layout(scenario: &Scenario) -> PlannerLayout {
             sites: scenario.contact_sites(),
             lambda: cfg.lambda,
             contact_range: Some(scenario.robots.iter().map(|r| r.d_range_m).collect()),
+            friction: FrictionPrediction::new(
+                cfg.friction_rest_damping,
+                cfg.friction_damping_scale,
+            ),
         },
         object_radii: (0..n_obs)
             .map(|j| scenario.barrier_radius_object(j) + cfg.cbf_tightening_m)

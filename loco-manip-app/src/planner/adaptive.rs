@@ -22,6 +22,10 @@ pub struct AdaptiveLaw {
     pub rest_speed: f64,
     /// Nominal inertial parameters `Psi_bar`.
     pub nominal: InertialParams,
+    /// Hold the translational friction estimates (`F_x`, `F_y`) in [`AdaptiveLaw::update`]: set
+    /// by the planner while it holds the object's position at the goal, where the tracking error
+    /// of a push the plan does not make would otherwise wind them up to their clamps.
+    pub hold_translation: bool,
     lower: [f64; 7],
     upper: [f64; 7],
     psi_hat: [f64; 7],
@@ -76,6 +80,7 @@ impl AdaptiveLaw {
             leak_only_moving: false,
             rest_speed: 0.01,
             nominal,
+            hold_translation: false,
             lower,
             upper,
             psi_hat: [0.0; 7],
@@ -134,6 +139,9 @@ impl AdaptiveLaw {
             0.0
         };
         for j in 0..7 {
+            if self.hold_translation && (j == 4 || j == 5) {
+                continue;
+            }
             let yts = if j < 4 {
                 (0..3).map(|i| yi[i][j] * s[i]).sum::<f64>()
             } else {
@@ -160,5 +168,50 @@ impl AdaptiveLaw {
             let need = (p.0[2] * p.0[2] + p.0[3] * p.0[3]) / m + floor;
             self.psi_hat[1] = need - self.nominal.inertia_p();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn law() -> AdaptiveLaw {
+        let gamma = [0.0, 0.0, 0.0, 0.0, 200.0, 200.0, 20.0];
+        AdaptiveLaw::new(
+            gamma,
+            0.05,
+            3.0,
+            InertialParams::from_physical(6.0, 1.0, [0.0, 0.0]),
+            [0.25, 0.25],
+        )
+    }
+
+    /// The object lags a plan that moves along `+x` and turns: friction estimates grow, and
+    /// with `hold_translation` only the moment estimate does.
+    #[test]
+    fn holding_translation_keeps_the_sliding_friction_estimates() {
+        let step = |law: &mut AdaptiveLaw| {
+            for _ in 0..50 {
+                law.update(
+                    0.01,
+                    [0.0; 3],
+                    [0.0; 3],
+                    [0.05, 0.05, 0.05],
+                    [0.3, 0.3, 0.3],
+                    [0.0; 3],
+                    false,
+                );
+            }
+        };
+        let mut free = law();
+        step(&mut free);
+        let e = free.estimate();
+        assert!(e[4] > 1.0 && e[5] > 1.0 && e[6] > 0.1, "{e:?}");
+        let mut held = law();
+        held.hold_translation = true;
+        step(&mut held);
+        let h = held.estimate();
+        assert_eq!((h[4], h[5]), (0.0, 0.0));
+        assert!((h[6] - e[6]).abs() < 1e-12, "{h:?} vs {e:?}");
     }
 }

@@ -145,6 +145,19 @@ pub struct PlannerConfig {
     /// Apply the adaptation leakage only while the object moves (see `AdaptiveLaw`); off by
     /// default (SPEC 3.5's constant leakage), docs/adaptation.md compares both.
     pub leak_only_moving: bool,
+    /// The prediction damps the object's velocity where the reference is at rest instead of
+    /// reading the friction regressor on `qdot_ref - lambda q_e` there
+    /// (`FrictionPrediction::RestDamped`, docs/adaptation.md "The end-game at the goal"). Not in
+    /// the paper: on by default, off in the paper preset.
+    pub friction_rest_damping: bool,
+    /// Speed (m/s) and yaw rate (rad/s) at which that damping equals the adapted friction.
+    pub friction_damping_scale: [f64; 2],
+    /// Inside this fraction of the position tolerance the position reference holds the current
+    /// position (the yaw reference still goes to the goal) and the translational friction
+    /// estimates hold, until the object leaves the tolerance (docs/adaptation.md). 0 disables
+    /// it (the paper preset): eq. 18 then pulls to the exact goal point, which a team that can
+    /// only push may be unable to reach without overshooting.
+    pub goal_hold_fraction: f64,
 }
 
 impl Default for PlannerConfig {
@@ -198,6 +211,9 @@ impl Default for PlannerConfig {
             clf_yield: 0.2,
             clf_yield_distance_m: 0.5,
             leak_only_moving: false,
+            friction_rest_damping: true,
+            friction_damping_scale: [0.5, 1.5],
+            goal_hold_fraction: 0.8,
         }
     }
 }
@@ -218,6 +234,8 @@ impl PlannerConfig {
             approach_deceleration: 0.0,
             clf_yield: 1.0,
             route_reference: false,
+            friction_rest_damping: false,
+            goal_hold_fraction: 0.0,
             ..PlannerConfig::default()
         }
     }

@@ -9,6 +9,9 @@ pub mod route;
 pub mod runtime;
 
 pub use config::PlannerConfig;
-pub use model::{ClfConstraint, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf};
+pub use model::{
+    ClfConstraint, FrictionPrediction, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics,
+    RobotCbf,
+};
 pub use problem::{build_problem, PlannerLayout, TermNames};
 pub use runtime::{ObstacleObservation, Planner, PlannerSolverSettings, PlannerTick, RobotCommand};

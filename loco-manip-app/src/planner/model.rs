@@ -9,7 +9,7 @@ use ocp_core::{ConstraintFn, DynamicsFn, Scalar, StageContext};
 
 use crate::object::{
     coriolis_times, friction_regressor, inertial_regressor, robot_wrench_with, solve_mass_matrix,
-    InertialParams, Rotation,
+    InertialParams, Rotation, FRICTION_SMOOTHING,
 };
 use crate::robots::ContactSite;
 
@@ -74,6 +74,43 @@ pub struct ObjectModel {
     /// beyond its face, whatever a soft bound lets the plan ask for). `None` keeps `d` as is
     /// (B1's definition).
     pub contact_range: Option<Vec<[f64; 2]>>,
+    /// How the prediction evaluates the adapted friction (docs/adaptation.md).
+    pub friction: FrictionPrediction,
+}
+
+/// How the prediction model turns the adapted friction `Psi_hat_f` into a force and moment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FrictionPrediction {
+    /// `Y_f(qdot_r) Psi_hat_f` with the stage's `qdot_r = qdot_ref - lambda q_e`, the adaptive
+    /// law's regressor used as is (the paper's preset). Where the reference is at rest this is
+    /// a negative stiffness: a predicted drift `q_e` turns the friction into a push along the
+    /// drift, of slope `Psi_hat_f lambda / eps_f`.
+    Tracking,
+    /// The same while the stage reference moves; where it is at rest (per component, weighted by
+    /// `w = |v_ref| / sqrt(|v_ref|^2 + eps_f^2)`) the `lambda q_e` term fades out and a viscous
+    /// damping of the predicted velocity, `Psi_hat_f / scale`, fades in (capped so that RK4 at
+    /// the stage's `dt` stays stable): an object at rest that is pushed a little moves a
+    /// little, as under Coulomb friction, instead of sliding away.
+    RestDamped {
+        /// Speed (m/s) at which the translational damping equals the friction magnitude.
+        speed: f64,
+        /// Yaw rate (rad/s) at which the yaw damping equals the friction moment.
+        rate: f64,
+    },
+}
+
+impl FrictionPrediction {
+    /// The paper's reading ([`FrictionPrediction::Tracking`]) or the damped one with its scales.
+    pub fn new(rest_damped: bool, scale: [f64; 2]) -> Self {
+        if rest_damped {
+            FrictionPrediction::RestDamped {
+                speed: scale[0],
+                rate: scale[1],
+            }
+        } else {
+            FrictionPrediction::Tracking
+        }
+    }
 }
 
 /// Tracking quantities of one stage against its reference (SPEC 3.5).
@@ -139,6 +176,39 @@ impl ObjectModel {
         robot_wrench_with(rot, &self.sites, &u[..n], |i| self.contact(x, i))
     }
 
+    /// The factors the prediction multiplies `Psi_hat_f` by (per component, the friction force
+    /// is `-factor * Psi_hat_f`), see [`FrictionPrediction`].
+    pub fn friction_directions<D: Scalar>(
+        &self,
+        ctx: &StageContext,
+        psi: &InertialParams,
+        pf: &[f64],
+        x: &[D],
+    ) -> [D; 3] {
+        let FrictionPrediction::RestDamped { speed, rate } = self.friction else {
+            return friction_regressor(self.tracking(ctx, x).qdot_r);
+        };
+        let r = ctx.x_ref;
+        let e2 = FRICTION_SMOOTHING * FRICTION_SMOOTHING;
+        let v_ref = r[3].hypot(r[4]);
+        let w_t = v_ref / (v_ref * v_ref + e2).sqrt();
+        let w = [w_t, w_t, r[5].abs() / (r[5] * r[5] + e2).sqrt()];
+        let qdot_r: [D; 3] =
+            std::array::from_fn(|i| -((x[i] - r[i]) * (self.lambda * w[i])) + r[3 + i]);
+        let g = friction_regressor(qdot_r);
+        let inertia = [psi.mass(), psi.mass(), psi.inertia_p()];
+        let scale = [speed, speed, rate];
+        std::array::from_fn(|i| {
+            // Damping per unit of Psi_hat_f: 1 / scale, at most 1.5 inertia / (dt Psi_hat_f).
+            let k = if pf[i] > 1e-9 {
+                (1.0 / scale[i]).min(1.5 * inertia[i].max(1e-6) / (ctx.dt.max(1e-6) * pf[i]))
+            } else {
+                0.0
+            };
+            g[i] + x[3 + i] * (k * (1.0 - w[i]))
+        })
+    }
+
     /// Predicted acceleration (certainty equivalence, SPEC 3.4):
     /// `H qddot = tau - C qdot - Y_f(qdot_r) Psi_hat_f` with `H`, `C` at `Psi_bar + Psi_hat_I`.
     pub fn acceleration<D: Scalar>(
@@ -149,9 +219,8 @@ impl ObjectModel {
         u: &[D],
     ) -> [D; 3] {
         let psi = self.predicted_inertia(ctx.params);
-        let tr = self.tracking(ctx, x);
-        let yf = friction_regressor(tr.qdot_r);
         let pf = &ctx.params[ParamLayout::PSI_F..ParamLayout::PSI_F + 3];
+        let yf = self.friction_directions(ctx, &psi, pf, x);
         let tau = self.wrench(rot, x, u);
         let cq = coriolis_times(&psi, rot, x[5], [x[3], x[4], x[5]]);
         let rhs: [D; 3] = std::array::from_fn(|i| tau[i] - cq[i] - yf[i] * pf[i]);

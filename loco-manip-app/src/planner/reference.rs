@@ -12,6 +12,21 @@ pub fn wrap_angle(a: f64) -> f64 {
     }
 }
 
+/// Whether the position reference holds the current position near the goal (with hysteresis):
+/// it starts holding once the object is within `fraction * tolerance` of the goal position and
+/// stops once it leaves `tolerance`; `fraction = 0` never holds.
+///
+/// The team can only push: a position reference that keeps pulling to the exact goal point
+/// asks for a push the team may not have (a return along `-x` with no robot on the `+x` face),
+/// and the position cost then forbids the turning pushes the yaw still needs.
+pub fn goal_hold(holding: bool, distance: f64, tolerance: f64, fraction: f64) -> bool {
+    if fraction <= 0.0 || distance > tolerance {
+        false
+    } else {
+        holding || distance <= fraction * tolerance
+    }
+}
+
 /// Straight-line reference from the current pose to the goal at the average speeds, sampled on
 /// the planner's nodes; storage reused between ticks.
 #[derive(Debug, Clone)]
@@ -244,6 +259,19 @@ mod tests {
     use super::*;
 
     const GOAL: [f64; 3] = [5.0, 5.0, 0.0];
+
+    #[test]
+    fn goal_hold_has_hysteresis() {
+        // Outside the tolerance: never.
+        assert!(!goal_hold(true, 0.11, 0.1, 0.8));
+        // Between the fraction and the tolerance: keeps the previous state.
+        assert!(!goal_hold(false, 0.09, 0.1, 0.8));
+        assert!(goal_hold(true, 0.09, 0.1, 0.8));
+        // Inside the fraction: holds.
+        assert!(goal_hold(false, 0.07, 0.1, 0.8));
+        // Switched off.
+        assert!(!goal_hold(true, 0.0, 0.1, 0.0));
+    }
 
     #[test]
     fn without_deceleration_the_reference_is_eq_18() {

@@ -92,6 +92,7 @@ pub struct Planner {
     d_prev: Vec<f64>,
     x0: Vec<f64>,
     scratch: Vec<f64>,
+    holding: bool,
     commands: Vec<RobotCommand>,
     input_buf: Vec<f64>,
     router: super::route::Router,
@@ -150,6 +151,7 @@ impl Planner {
             d_prev: vec![0.0; (nodes + 1) * nr],
             x0: vec![0.0; layout.model.nx()],
             scratch: vec![0.0; layout.model.nx()],
+            holding: false,
             commands: vec![RobotCommand::default(); nr],
             input_buf: vec![0.0; layout.model.nu()],
             router: super::route::Router::new(config.route_clearance_m),
@@ -234,6 +236,14 @@ impl Planner {
             let b = &plan.states[(k + 1).min(self.nodes)];
             let qddot_d: [f64; 3] = std::array::from_fn(|i| (b[3 + i] - a[3 + i]) / plan.dt);
             frozen = self.plan_blocked(q);
+            let dist = (q[0] - self.goal[0]).hypot(q[1] - self.goal[1]);
+            self.holding = super::reference::goal_hold(
+                self.holding,
+                dist,
+                self.tolerance[0],
+                self.config.goal_hold_fraction,
+            );
+            self.adaptive.hold_translation = self.holding;
             let dt = 1.0 / self.config.rate_hz;
             s = self
                 .adaptive
@@ -281,12 +291,17 @@ impl Planner {
                 &self.push_buf,
             );
         }
+        let target = if self.holding {
+            [q[0], q[1], self.goal[2]]
+        } else {
+            self.goal
+        };
         self.reference.fill(
             t,
             self.config.dt_s,
             self.nodes,
             q,
-            self.goal,
+            target,
             &self.d_prev,
             outside,
         );

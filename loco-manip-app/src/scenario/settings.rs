@@ -92,6 +92,12 @@ pub struct PlannerSection {
     pub approach_deceleration: Option<f64>,
     /// Leakage only while moving; see `PlannerConfig::leak_only_moving`.
     pub leak_only_moving: Option<bool>,
+    /// Velocity damping where the reference rests; see `PlannerConfig::friction_rest_damping`.
+    pub friction_rest_damping: Option<bool>,
+    /// Scales of that damping; see `PlannerConfig::friction_damping_scale`.
+    pub friction_damping_scale: Option<[f64; 2]>,
+    /// Position hold near the goal; see `PlannerConfig::goal_hold_fraction`.
+    pub goal_hold_fraction: Option<f64>,
     /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
     pub rti_full_step: Option<bool>,
     /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
@@ -156,6 +162,9 @@ impl PlannerSection {
             approach_speed,
             approach_deceleration,
             leak_only_moving,
+            friction_rest_damping,
+            friction_damping_scale,
+            goal_hold_fraction,
             rti_full_step,
             terminal_clearance,
             clf_yield,

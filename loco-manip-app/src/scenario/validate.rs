@@ -322,6 +322,13 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     at_most("planner.clf_yield", s.clf_yield, 1.0)?;
     positive("planner.clf_yield_distance_m", s.clf_yield_distance_m)?;
     non_negative("planner.route_clearance_m", s.route_clearance_m)?;
+    all(
+        "planner.friction_damping_scale",
+        &s.friction_damping_scale,
+        positive,
+    )?;
+    non_negative("planner.goal_hold_fraction", s.goal_hold_fraction)?;
+    at_most("planner.goal_hold_fraction", s.goal_hold_fraction, 1.0)?;
     Ok(())
 }
 

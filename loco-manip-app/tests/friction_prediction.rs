@@ -1,0 +1,126 @@
+//! How the planner's prediction model uses the adapted friction (`FrictionPrediction`): the
+//! paper's regressor on `qdot_ref - lambda q_e` against the rest-damped variant, where the
+//! reference is at rest and where it moves.
+
+use loco_manip_app::b1::b1_layout;
+use loco_manip_app::planner::*;
+use ocp_core::{AutoDiff, DynamicsFn, StageContext};
+
+/// Friction estimate `[F_x, F_y, M_z]` of the tests (N, N, N m).
+const FRICTION: [f64; 3] = [30.0, 30.0, 6.0];
+/// B1's nominal mass and yaw inertia about `p`.
+const MASS: f64 = 6.0;
+const INERTIA: f64 = 1.0;
+const SCALE: [f64; 2] = [0.5, 1.5];
+
+fn model(friction: FrictionPrediction) -> ObjectModel {
+    let mut m = b1_layout().model;
+    m.friction = friction;
+    m
+}
+
+fn params() -> Vec<f64> {
+    let layout = b1_layout();
+    let mut p = vec![0.0; layout.params().len()];
+    p[ParamLayout::PSI_F..ParamLayout::PSI_F + 3].copy_from_slice(&FRICTION);
+    for j in 0..layout.obstacles() {
+        ParamLayout::set_obstacle(&mut p, j, [20.0 + 3.0 * j as f64, 20.0], [0.0, 0.0]);
+    }
+    p
+}
+
+/// `[vx, vy, omega]` rates of the flow at `x` with no push, against the reference `r`.
+fn acceleration(model: &ObjectModel, x: &[f64], r: &[f64], dt: f64) -> [f64; 3] {
+    let params = params();
+    let ctx = StageContext {
+        t: 0.0,
+        k: 0,
+        dt,
+        params: &params,
+        x_ref: r,
+        u_ref: &[],
+    };
+    let mut xdot = vec![0.0; x.len()];
+    PlannerDynamics(model.clone()).flow(&ctx, x, &[0.0; 4], &mut xdot);
+    [xdot[3], xdot[4], xdot[5]]
+}
+
+fn rest_damped() -> FrictionPrediction {
+    FrictionPrediction::new(true, SCALE)
+}
+
+/// At a reference at rest, an object at rest 2 cm beside it: the paper's regressor reads
+/// `qdot_r = -lambda q_e` and its friction pushes the object further off (a negative stiffness);
+/// the rest-damped prediction leaves an object at rest at rest.
+#[test]
+fn at_a_resting_reference_a_displaced_object_stays_put_only_when_rest_damped() {
+    let r = [5.0, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let x = [5.02, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let paper = acceleration(&model(FrictionPrediction::Tracking), &x, &r, 0.1);
+    assert!(
+        paper[0] > 1.0,
+        "the paper's regressor accelerates the object away from the goal: {paper:?}"
+    );
+    let damped = acceleration(&model(rest_damped()), &x, &r, 0.1);
+    assert!(damped.iter().all(|a| a.abs() < 1e-12), "{damped:?}");
+}
+
+/// At a reference at rest, a moving object decelerates like a viscous damper of rate
+/// `Psi_hat_f / (scale * inertia)`, and where that rate would make RK4 unstable at the stage's
+/// `dt` it is capped at `1.5 / dt`.
+#[test]
+fn at_a_resting_reference_the_prediction_damps_the_velocity() {
+    let r = [0.0; 8];
+    let x = [0.0, 0.0, 0.0, 0.1, -0.05, 0.2, 0.0, 0.0];
+    let a = acceleration(&model(rest_damped()), &x, &r, 0.1);
+    let expect = [
+        -FRICTION[0] / SCALE[0] / MASS * x[3],
+        -FRICTION[1] / SCALE[0] / MASS * x[4],
+        -FRICTION[2] / SCALE[1] / INERTIA * x[5],
+    ];
+    for i in 0..3 {
+        assert!((a[i] - expect[i]).abs() < 1e-9, "{i}: {a:?} vs {expect:?}");
+    }
+    // A long stage: 30 N / (0.5 m/s * 6 kg) = 10 /s exceeds 1.5 / 0.5 s = 3 /s.
+    let a = acceleration(&model(rest_damped()), &x, &r, 0.5);
+    assert!((a[0] + 3.0 * x[3]).abs() < 1e-9, "{a:?}");
+}
+
+/// While the reference moves at cruise speed the two readings agree to within the damping's
+/// weight `1 - w` (0.5 % at 0.5 m/s): the adaptive law and the prediction keep the same friction.
+#[test]
+fn at_cruise_speed_both_readings_agree() {
+    let r = [1.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0];
+    let x = [1.01, 0.02, 0.01, 0.45, 0.01, 0.0, 0.0, 0.0];
+    let paper = acceleration(&model(FrictionPrediction::Tracking), &x, &r, 0.1);
+    let damped = acceleration(&model(rest_damped()), &x, &r, 0.1);
+    // Friction decelerates at about F_x / m = 5 m/s^2 here.
+    assert!(paper[0] < -4.0, "{paper:?}");
+    for i in 0..2 {
+        assert!(
+            (paper[i] - damped[i]).abs() < 0.02 * paper[0].abs(),
+            "{i}: {paper:?} vs {damped:?}"
+        );
+    }
+}
+
+/// The rest-damped prediction's automatic derivatives against finite differences, where the
+/// reference moves slowly (both parts of the blend active).
+#[test]
+fn rest_damped_derivatives_match_finite_differences() {
+    let params = params();
+    let r = [0.2, 0.1, 0.05, 0.03, -0.02, 0.04, 0.02, -0.01];
+    let ctx = StageContext {
+        t: 0.7,
+        k: 3,
+        dt: 0.1,
+        params: &params,
+        x_ref: &r,
+        u_ref: &[],
+    };
+    let x = [0.25, 0.08, 0.1, 0.05, 0.02, -0.1, 0.05, -0.1];
+    let u = [30.0, 20.0, 0.2, -0.3];
+    let dynamics = AutoDiff(PlannerDynamics(model(rest_damped())));
+    let check = ocp_core::testing::check_flow_jacobian(&dynamics, &ctx, &x, &u);
+    assert!(check.passed(1e-5), "{check:?}");
+}
