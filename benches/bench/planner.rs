@@ -90,6 +90,9 @@ impl Rti {
         shifted_u.push(inputs[nodes - 1].clone());
         let x1 = states[1].as_slice().to_vec();
         solver.settings_mut().max_iterations = 1;
+        // As in an `Mpc` tick (the dual warm start of a tick is left out: every timed iteration
+        // solves the same QP, so the last QP's multipliers would be its exact solution).
+        solver.settings_mut().qp_tolerance = ocp_sqp::MpcSettings::default().qp_tolerance;
         let mut rti = Self {
             solver,
             shifted_x,

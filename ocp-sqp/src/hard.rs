@@ -29,6 +29,8 @@ pub(crate) struct HardConstraints {
     /// terms).
     pub h: Vec<Vec<DVector<f64>>>,
     zero_x0: Vec<f64>,
+    /// Whether the last QP solve succeeded (its multipliers can seed the next solve).
+    last_qp_solved: bool,
 }
 
 /// Violation of the hard constraints: `sum max(0, -h)` and `max max(0, -h)` over active terms.
@@ -100,6 +102,7 @@ impl HardConstraints {
                 .collect(),
             h,
             zero_x0: vec![0.0; nx],
+            last_qp_solved: false,
         }))
     }
 
@@ -215,9 +218,20 @@ impl HardConstraints {
         self.qp.terminal.lq.q.copy_from(&lq_terminal.q);
     }
 
-    /// The next QP is solved from a cold start (called at the start of every SQP solve).
-    pub fn start_solve(&mut self) {
-        self.ipm.settings_mut().warm_start = false;
+    /// Called at the start of every SQP solve, with the QP tolerance of the solve
+    /// (`SqpSettings::qp_tolerance`). With `keep_duals` (and a previous QP solved successfully)
+    /// the first QP starts from a zero step and the last QP's multipliers (an MPC tick: the
+    /// problem moved a little); otherwise from a cold start.
+    pub fn start_solve(&mut self, keep_duals: bool, tolerance: f64) {
+        let warm = keep_duals && self.last_qp_solved;
+        let settings = self.ipm.settings_mut();
+        settings.warm_start = warm;
+        settings.tol_primal = tolerance;
+        settings.tol_dual = tolerance;
+        settings.tol_mu = tolerance;
+        if warm {
+            self.ipm.zero_primal_guess();
+        }
     }
 
     /// Solves the QP subproblem (from `dx_0 = 0`), warm-started from the previous QP of the
@@ -231,6 +245,8 @@ impl HardConstraints {
             .map(|r| (r.status, r.infeasible_row, r.failed_stage));
         // Later QPs of the same SQP solve start from this one's step and multipliers.
         self.ipm.settings_mut().warm_start = true;
+        self.last_qp_solved =
+            matches!(res, Ok((IpmStatus::Solved | IpmStatus::AlmostSolved, _, _)));
         match res {
             Err(_) => Err(Failure {
                 node: 0,

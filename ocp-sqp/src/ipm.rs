@@ -1090,6 +1090,15 @@ impl IpmSolver {
         Ok(())
     }
 
+    /// Sets the primal guess of the next warm-started solve to zero (the multipliers of the
+    /// last solve stay): the guess for a QP in step variables whose expansion point has moved
+    /// by the last step, as in the next SQP solve of a real-time iteration.
+    pub fn zero_primal_guess(&mut self) {
+        for v in self.xs.iter_mut().chain(self.us.iter_mut()) {
+            v.as_mut_slice().fill(0.0);
+        }
+    }
+
     /// Net multipliers of node `k` (general rows, state bounds, input bounds) to set a dual
     /// guess for a warm start.
     ///

@@ -10,12 +10,22 @@ use std::time::Duration;
 pub struct MpcSettings {
     /// SQP iterations per tick (1 is the real-time iteration scheme). Default 1.
     pub iterations_per_tick: usize,
+    /// The first hard-constraint QP of a tick starts from the last tick's multipliers (and a
+    /// zero step) instead of a cold start. Default true; no effect without hard constraints.
+    pub warm_start_duals: bool,
+    /// QP tolerance of the hard-constraint interior-point solves during a tick (replaces
+    /// `SqpSettings::qp_tolerance` for the tick). Default 1e-6: a real-time iteration takes one
+    /// step per tick, and resolving its QP to 1e-8 cost 8.6 instead of 6.3 interior-point
+    /// iterations a tick on the Fig. 5 planner with hard bounds (docs/performance.md).
+    pub qp_tolerance: f64,
 }
 
 impl Default for MpcSettings {
     fn default() -> Self {
         Self {
             iterations_per_tick: 1,
+            warm_start_duals: true,
+            qp_tolerance: 1e-6,
         }
     }
 }
@@ -174,9 +184,14 @@ impl Mpc {
             }
         }
         let max_iter = self.solver.settings().max_iterations;
+        let qp_tol = self.solver.settings().qp_tolerance;
         self.solver.settings_mut().max_iterations = self.settings.iterations_per_tick.max(1);
+        self.solver.settings_mut().qp_tolerance = self.settings.qp_tolerance;
+        self.solver
+            .set_dual_warm_start(self.settings.warm_start_duals && self.has_plan);
         let result = self.solver.solve(t, x).map(|r| (r.status, r.iterations));
         self.solver.settings_mut().max_iterations = max_iter;
+        self.solver.settings_mut().qp_tolerance = qp_tol;
         let (status, iterations) = result?;
         let failed = status == SqpStatus::NumericalFailure;
         if !failed {

@@ -54,6 +54,9 @@ pub struct SqpSettings {
     /// Converged when the first-order optimality residual (`|grad_u L|_inf` with the adjoint
     /// multipliers) is below this, with the defect below `tol_defect`. Default 1e-6.
     pub tol_kkt: f64,
+    /// Relative tolerance (primal, dual, complementarity) of the interior-point solves of the
+    /// hard-constraint QPs. Default 1e-8; [`crate::Mpc`] ticks use `MpcSettings::qp_tolerance`.
+    pub qp_tolerance: f64,
     /// Hessian approximation. Default [`HessianMode::GaussNewton`].
     pub hessian: HessianMode,
     /// Smallest eigenvalue a stage block keeps after projection in [`HessianMode::Exact`].
@@ -92,6 +95,7 @@ impl Default for SqpSettings {
             tol_cost: 1e-9,
             tol_defect: 1e-8,
             tol_kkt: 1e-6,
+            qp_tolerance: 1e-8,
             hessian: HessianMode::GaussNewton,
             min_hessian_eigenvalue: 1e-6,
             line_search: LineSearch::Filter,
@@ -144,6 +148,7 @@ impl SqpSettings {
         positive("tol_cost", self.tol_cost)?;
         positive("tol_defect", self.tol_defect)?;
         positive("tol_kkt", self.tol_kkt)?;
+        positive("qp_tolerance", self.qp_tolerance)?;
         positive("min_hessian_eigenvalue", self.min_hessian_eigenvalue)?;
         positive("merit_penalty", self.merit_penalty)?;
         if !(self.armijo > 0.0 && self.armijo < 0.5) {

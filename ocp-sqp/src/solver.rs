@@ -107,6 +107,8 @@ pub struct SqpSolver {
     t0: f64,
     /// Hard constraints and the interior-point QP solver; `None` keeps the Riccati-only path.
     hard: Option<HardConstraints>,
+    /// The next solve's first hard-constraint QP starts from the last QP's multipliers.
+    warm_start_duals: bool,
 }
 
 fn run_stages<F>(pool: Option<&rayon::ThreadPool>, nodes: &mut [NodeEval], lq: &mut [LqStage], f: F)
@@ -256,6 +258,7 @@ impl SqpSolver {
             problem,
             t0: 0.0,
             hard,
+            warm_start_duals: false,
         })
     }
 
@@ -285,6 +288,13 @@ impl SqpSolver {
     /// structural fields `horizon_nodes`, `dt`, `threads` must stay as they were).
     pub fn settings_mut(&mut self) -> &mut SqpSettings {
         &mut self.settings
+    }
+
+    /// Whether the next [`SqpSolver::solve`] starts its first hard-constraint QP from the last
+    /// QP's multipliers and a zero step (set by [`crate::Mpc`] on every tick after the first;
+    /// off by default: a solve from scratch starts the interior point cold).
+    pub fn set_dual_warm_start(&mut self, on: bool) {
+        self.warm_start_duals = on;
     }
 
     /// Number of intervals `N`.
@@ -459,7 +469,7 @@ impl SqpSolver {
         let mut mu = s.merit_penalty;
         self.filter.clear();
         if let Some(hard) = self.hard.as_mut() {
-            hard.start_solve();
+            hard.start_solve(self.warm_start_duals, s.qp_tolerance);
         }
         let mut current: Option<MeritPoint> = None;
         let mut values_current = false;

@@ -246,3 +246,75 @@ fn hard_constraint_terms_are_checked_and_named() {
     assert!(problem.has_hard_constraints());
     problem.validate().unwrap();
 }
+
+/// Real-time iteration with hard input limits in closed loop (the unicycle driven by its
+/// plan's first input): warm-starting each tick's QP from the last tick's multipliers gives
+/// the same plans as cold starts, and the limits hold at every tick. The QPs are solved tightly
+/// here (1e-10) so that the comparison is about the starting point: at the default 1e-6 the
+/// two runs' real-time iterates drift apart by a few 1e-3 over 40 ticks, as they would for
+/// any two QP solutions within that tolerance.
+#[test]
+fn mpc_ticks_with_warm_duals_match_cold_ones_and_keep_the_limits() {
+    let closed_loop = |warm: bool| -> Vec<DVector<f64>> {
+        let (mut problem, mut settings, x0) = base();
+        problem.add_hard_constraint("limits", limits()).unwrap();
+        settings.max_iterations = 300;
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        assert_eq!(solver.solve(0.0, &x0).unwrap().status, SqpStatus::Converged);
+        let mut mpc = Mpc::new(
+            solver,
+            MpcSettings {
+                warm_start_duals: warm,
+                qp_tolerance: 1e-10,
+                ..Default::default()
+            },
+        );
+        let dynamics = AutoDiff(unicycle::Unicycle);
+        let mut buffers = DiscretizationBuffers::new(3, 2);
+        let (tick, dt) = (0.05, settings.dt);
+        let mut x = x0.clone();
+        let mut first_inputs = Vec::new();
+        for i in 0..40 {
+            let t = i as f64 * tick;
+            let r = mpc.tick(t, &x).unwrap();
+            assert!(!r.kept_previous_plan, "tick {i}: {r:?}");
+            let plan = mpc.plan();
+            for (k, u) in plan.inputs.iter().enumerate() {
+                assert!(within(u, 1e-5), "tick {i}, node {k}: u = {u:?}");
+            }
+            let u = plan.inputs[0].clone();
+            let mut next = vec![0.0; 3];
+            let ctx = StageContext::at_time(t);
+            // One tick of the true system: a step of `tick` (shorter than the plan's `dt`).
+            discrete_step(
+                &dynamics,
+                Integrator::Rk4,
+                &ctx,
+                tick.min(dt),
+                &x,
+                u.as_slice(),
+                &mut next,
+                &mut buffers,
+            );
+            x = next;
+            first_inputs.push(u);
+        }
+        first_inputs
+    };
+    let cold = closed_loop(false);
+    let warm = closed_loop(true);
+    let dev = cold
+        .iter()
+        .zip(&warm)
+        .map(|(a, b)| (a - b).amax())
+        .fold(0.0, f64::max);
+    eprintln!("warm and cold duals: largest difference in an applied input {dev:.2e}");
+    assert!(
+        dev < 1e-5,
+        "warm and cold duals differ by {dev} in an applied input"
+    );
+    assert!(
+        cold.iter().any(|u| !within(u, -1e-3)),
+        "no limit was active in the closed loop"
+    );
+}

@@ -66,6 +66,7 @@ fn the_shifted_warm_start_puts_one_iteration_next_to_the_optimum() {
         upright_cartpole(),
         MpcSettings {
             iterations_per_tick: 30,
+            ..Default::default()
         },
     );
     mpc.tick(0.0, &x0).unwrap();
@@ -73,6 +74,7 @@ fn the_shifted_warm_start_puts_one_iteration_next_to_the_optimum() {
     let x1: Vec<f64> = mpc.plan().states[1].iter().copied().collect();
     *mpc.settings_mut() = MpcSettings {
         iterations_per_tick: 1,
+        ..Default::default()
     };
     mpc.tick(0.05, &x1).unwrap();
     // The optimum of the new problem, solved to convergence from scratch.

@@ -160,6 +160,7 @@ fn mpc_keeps_the_previous_plan_when_a_tick_fails() {
         solver,
         MpcSettings {
             iterations_per_tick: 3,
+            ..Default::default()
         },
     );
     let tick = mpc.tick(0.0, &[0.0]).unwrap();

@@ -125,6 +125,7 @@ impl Planner {
             solver,
             MpcSettings {
                 iterations_per_tick: config.sqp_iterations_per_tick,
+                ..Default::default()
             },
         );
         let (gi, gf) = (config.effective_gamma_i(), config.effective_gamma_f());
