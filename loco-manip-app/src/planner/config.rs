@@ -142,8 +142,11 @@ pub struct PlannerConfig {
     /// Real-time iterations take the full SQP step (the classic RTI scheme, `true`) or keep the
     /// filter line search of the first solve (`false`); docs/safety.md compares both.
     pub rti_full_step: bool,
-    /// Apply the adaptation leakage only while the object moves (see `AdaptiveLaw`); off by
-    /// default (SPEC 3.5's constant leakage), docs/adaptation.md compares both.
+    /// Apply the adaptation leakage only while the object moves (see `AdaptiveLaw`): at rest a
+    /// constant leakage erases the friction estimate a stall needs to break free. On by default
+    /// since session 5 (with the rest damping and the goal hold it raised the noisy full-fidelity
+    /// study from 17 to 26 of 56 goals, docs/adaptation.md); SPEC 3.5's constant leakage is
+    /// `false`. The paper preset has no leakage at all (`sigma = 0`).
     pub leak_only_moving: bool,
     /// The prediction damps the object's velocity where the reference is at rest instead of
     /// reading the friction regressor on `qdot_ref - lambda q_e` there
@@ -210,7 +213,7 @@ impl Default for PlannerConfig {
             route_clearance_m: 0.3,
             clf_yield: 0.2,
             clf_yield_distance_m: 0.5,
-            leak_only_moving: false,
+            leak_only_moving: true,
             friction_rest_damping: true,
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
