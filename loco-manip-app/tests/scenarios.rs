@@ -137,6 +137,30 @@ fn assert_reached(file: &str, log: &RunLog) {
 
 /// Largest signed distance of the object's path from the straight line start -> goal, to the
 /// left (positive) and to the right (negative) of the direction of travel.
+/// At least `at_least` of the noisy runs `logs` reached the goal; prints the count and every
+/// run's final position and yaw errors.
+fn assert_most_reach(logs: &[RunLog], at_least: usize) {
+    let errors: Vec<(f64, f64)> = logs
+        .iter()
+        .map(|l| {
+            (
+                l.summary.final_position_error_m,
+                l.summary.final_yaw_error_rad,
+            )
+        })
+        .collect();
+    let reached = logs.iter().filter(|l| l.summary.reached_goal).count();
+    eprintln!(
+        "{reached} of {} reached; final errors (m, rad) {errors:.3?}",
+        logs.len()
+    );
+    assert!(
+        reached >= at_least,
+        "{reached} of {} reached (at least {at_least} expected); final errors (m, rad) {errors:.3?}",
+        logs.len()
+    );
+}
+
 fn path_sides(log: &RunLog) -> (f64, f64) {
     let (a, b) = (log.start, log.goal);
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
@@ -284,15 +308,7 @@ fn fig10_every_clearance_stays_positive_among_walking_people() {
             s.min_clearance_robots_m
         );
     }
-    let errors: Vec<f64> = logs
-        .iter()
-        .map(|l| l.summary.final_position_error_m)
-        .collect();
-    let reached = logs.iter().filter(|l| l.summary.reached_goal).count();
-    assert!(
-        reached >= 4,
-        "{reached} of 8 reached; final errors {errors:.3?}"
-    );
+    assert_most_reach(&logs, 4);
 }
 
 /// The hardware experiment (Sec. 7.2) succeeds: tested over eight noisy runs at ideal fidelity
@@ -308,20 +324,7 @@ fn hardware_experiment_succeeds() {
             "seed {seed}: object contact"
         );
     }
-    let errors: Vec<(f64, f64)> = logs
-        .iter()
-        .map(|l| {
-            (
-                l.summary.final_position_error_m,
-                l.summary.final_yaw_error_rad,
-            )
-        })
-        .collect();
-    let reached = logs.iter().filter(|l| l.summary.reached_goal).count();
-    assert!(
-        reached >= 4,
-        "{reached} of 8 reached; final errors (m, rad) {errors:.3?}"
-    );
+    assert_most_reach(&logs, 4);
 }
 
 #[test]
@@ -341,20 +344,7 @@ fn hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
 #[test]
 fn team_of_four_reaches_the_goal() {
     let logs = noisy_runs("team_of_four.toml", Fidelity::Ideal);
-    let errors: Vec<(f64, f64)> = logs
-        .iter()
-        .map(|l| {
-            (
-                l.summary.final_position_error_m,
-                l.summary.final_yaw_error_rad,
-            )
-        })
-        .collect();
-    let reached = logs.iter().filter(|l| l.summary.reached_goal).count();
-    assert!(
-        reached >= 6,
-        "{reached} of 8 reached; final errors (m, rad) {errors:.3?}"
-    );
+    assert_most_reach(&logs, 6);
 }
 
 // Safety of every run with its CBFs on.
@@ -564,19 +554,5 @@ fn full_team_of_four_reaches_the_goal_safely_in_noisy_runs() {
     for l in &logs {
         assert_physically_safe(file, l);
     }
-    let errors: Vec<(f64, f64)> = logs
-        .iter()
-        .map(|l| {
-            (
-                l.summary.final_position_error_m,
-                l.summary.final_yaw_error_rad,
-            )
-        })
-        .collect();
-    let reached = logs.iter().filter(|l| l.summary.reached_goal).count();
-    eprintln!("team of four, full, 8 noisy runs: {reached} reached; final errors {errors:.3?}");
-    assert!(
-        reached >= 5,
-        "{reached} of 8 reached; final errors (m, rad) {errors:.3?}"
-    );
+    assert_most_reach(&logs, 5);
 }
