@@ -414,20 +414,13 @@ fn team_of_four_is_safe() {
 /// Fig. 5 at full fidelity, with adaptation: whether one deterministic run ends inside the
 /// 0.1 m / 0.1 rad tolerance flips with round-off-level changes (it ends 0.03-0.15 m from the
 /// goal), so the claim is tested over eight noisy runs (1 mm / 2 mrad, seeds 0-7): at least
-/// half reach the goal (measured 4 of 8 with the 15-state IPM build, 6 of 8 with the current
-/// one, where one run stalled 2.15 m short), with no obstacle contact in any.
+/// six reach the goal (measured 4 of 8 with the 15-state IPM build, 6 of 8 at the end of
+/// session 4, 8 of 8 with session 5's end-game remedies), with no obstacle contact in any.
 #[test]
 fn full_fig5_adaptive_reaches_the_goal_in_noisy_runs() {
     let logs = noisy_runs("paper_fig5_adaptive.toml", Fidelity::Full);
-    let results: Vec<_> = logs.iter().map(|l| &l.summary).collect();
-    let reached = results.iter().filter(|s| s.reached_goal).count();
-    let errors: Vec<f64> = results.iter().map(|s| s.final_position_error_m).collect();
-    eprintln!("Fig. 5 full, 8 noisy runs: {reached} reached; final errors {errors:.3?}");
-    assert!(
-        reached >= 4,
-        "{reached} of 8 reached; final errors {errors:.3?}"
-    );
-    for s in &results {
+    assert_most_reach(&logs, 6);
+    for s in logs.iter().map(|l| &l.summary) {
         assert_eq!(
             s.collisions.object_obstacle + s.collisions.robot_obstacle,
             0
