@@ -192,6 +192,8 @@ impl Mpc {
         let result = self.solver.solve(t, x).map(|r| (r.status, r.iterations));
         self.solver.settings_mut().max_iterations = max_iter;
         self.solver.settings_mut().qp_tolerance = qp_tol;
+        // A solve outside a tick starts cold again.
+        self.solver.set_dual_warm_start(false);
         let (status, iterations) = result?;
         let failed = status == SqpStatus::NumericalFailure;
         if !failed {

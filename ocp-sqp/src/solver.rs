@@ -291,8 +291,9 @@ impl SqpSolver {
     }
 
     /// Whether the next [`SqpSolver::solve`] starts its first hard-constraint QP from the last
-    /// QP's multipliers and a zero step (set by [`crate::Mpc`] on every tick after the first;
-    /// off by default: a solve from scratch starts the interior point cold).
+    /// QP's multipliers and a zero step ([`crate::Mpc`] sets it for each tick after the first
+    /// and clears it after the tick; off by default: a solve from scratch starts the interior
+    /// point cold).
     pub fn set_dual_warm_start(&mut self, on: bool) {
         self.warm_start_duals = on;
     }
