@@ -80,6 +80,9 @@ pub struct ImplicitOutcome {
     pub smoothed: [f64; 3],
 }
 
+/// Points per chunk of [`FrictionPatch::eval`]'s inner loop.
+const CHUNK: usize = 16;
+
 /// The footprint's friction points with their normal forces.
 #[derive(Debug, Clone)]
 pub struct FrictionPatch {
@@ -90,6 +93,11 @@ pub struct FrictionPatch {
     points: Vec<[f64; 2]>,
     area_fraction: Vec<f64>,
     normal: Vec<f64>,
+    /// The points' coordinates and friction weights `mu N_c`, one array each (the inner loop
+    /// of the implicit step reads them in order); refreshed with the normal forces.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    weights: Vec<f64>,
     max_radius: f64,
     /// Largest `|x_c|` and `|y_c|` of the points.
     span: [f64; 2],
@@ -102,10 +110,9 @@ pub struct FrictionPatch {
     k_inv: Option<Matrix3<f64>>,
 }
 
-/// Smoothed and exact objective with gradient and Hessian at one twist.
+/// Smoothed objective with gradient and Hessian at one twist.
 struct Eval {
     f: f64,
-    f_exact: f64,
     grad: Vector3<f64>,
     hess: Matrix3<f64>,
     /// `sum_c mu N_c J_c^T u_c`, the smoothed friction resistance.
@@ -174,7 +181,7 @@ impl FrictionPatch {
                 (pts, vec![1.0 / n as f64; n])
             }
         };
-        let normal = area_fraction.iter().map(|a| a * load_n).collect();
+        let normal: Vec<f64> = area_fraction.iter().map(|a| a * load_n).collect();
         let max_radius = points.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max);
         let mut second_moment = [0.0; 2];
         for (p, a) in points.iter().zip(&area_fraction) {
@@ -185,6 +192,8 @@ impl FrictionPatch {
             points.iter().map(|p| p[0].abs()).fold(0.0, f64::max),
             points.iter().map(|p| p[1].abs()).fold(0.0, f64::max),
         ];
+        let xs = points.iter().map(|p| p[0]).collect();
+        let ys = points.iter().map(|p| p[1]).collect();
         let mut patch = FrictionPatch {
             pressure,
             mu,
@@ -192,6 +201,9 @@ impl FrictionPatch {
             size,
             points,
             area_fraction,
+            xs,
+            ys,
+            weights: normal.iter().map(|n| mu * n).collect(),
             normal,
             max_radius,
             second_moment,
@@ -373,6 +385,9 @@ impl FrictionPatch {
     }
 
     fn update_stiffness(&mut self) {
+        for (w, n) in self.weights.iter_mut().zip(&self.normal) {
+            *w = self.mu * n;
+        }
         let mut k = [0.0; 6];
         for (p, n) in self.points.iter().zip(&self.normal) {
             let w = self.mu * n;
@@ -417,55 +432,112 @@ impl FrictionPatch {
         d
     }
 
-    /// Objective `1/2 |v - v*|_M^2 + D_eps(v)` with gradient and Hessian, and the exact one.
+    /// Objective `1/2 |v - v*|_M^2 + D_eps(v)` with gradient and Hessian.
     fn eval(&self, m: &Matrix3<f64>, nu_star: &Vector3<f64>, nu: &Vector3<f64>, eps: f64) -> Eval {
         let e = nu - nu_star;
         let me = m * e;
         let quad = 0.5 * e.dot(&me);
         let eps2 = eps * eps;
-        let (mut d, mut de) = (0.0, 0.0);
+        let mut d = 0.0;
         let mut g = [0.0; 3];
         let mut h = [0.0; 6];
-        // With smoothing (eps > 0) every term is finite, zero-load points included, so the loop
-        // runs without a branch; one reciprocal replaces three divisions.
-        let smooth = eps > 0.0;
-        for (p, n) in self.points.iter().zip(&self.normal) {
-            let w = self.mu * n;
-            if !smooth && w == 0.0 {
-                continue;
+        if eps > 0.0 {
+            // With smoothing every term is finite, zero-load points included, so the loop runs
+            // without a branch. Each chunk's terms are computed first (independent per point,
+            // so the compiler can pair them in vector registers) and then summed point by point
+            // in the original order: the sums are the same as those of a single loop.
+            let n = self.xs.len();
+            let mut start = 0;
+            while start < n {
+                let len = CHUNK.min(n - start);
+                let mut t = [[0.0; CHUNK]; 10];
+                let xs = &self.xs[start..start + len];
+                let ys = &self.ys[start..start + len];
+                let ws = &self.weights[start..start + len];
+                for c in 0..len {
+                    let (x, y, w) = (xs[c], ys[c], ws[c]);
+                    let vx = nu[0] - nu[2] * y;
+                    let vy = nu[1] + nu[2] * x;
+                    let v2 = vx * vx + vy * vy;
+                    let s = (v2 + eps2).sqrt();
+                    let inv_s = 1.0 / s;
+                    let (ux, uy) = (vx * inv_s, vy * inv_s);
+                    // (w / s) J^T (I - u u^T) J with J = [[1, 0, -y], [0, 1, x]].
+                    let k = w * inv_s;
+                    let p11 = k * (1.0 - ux * ux);
+                    let p12 = -k * ux * uy;
+                    let p22 = k * (1.0 - uy * uy);
+                    t[0][c] = w * s;
+                    t[1][c] = w * ux;
+                    t[2][c] = w * uy;
+                    t[3][c] = w * (x * uy - y * ux);
+                    t[4][c] = p11;
+                    t[5][c] = p12;
+                    t[6][c] = x * p12 - y * p11;
+                    t[7][c] = p22;
+                    t[8][c] = x * p22 - y * p12;
+                    t[9][c] = y * y * p11 - 2.0 * x * y * p12 + x * x * p22;
+                }
+                for c in 0..len {
+                    d += t[0][c];
+                    g[0] += t[1][c];
+                    g[1] += t[2][c];
+                    g[2] += t[3][c];
+                    for (hi, ti) in h.iter_mut().zip(&t[4..]) {
+                        *hi += ti[c];
+                    }
+                }
+                start += len;
             }
-            let (x, y) = (p[0], p[1]);
-            let vx = nu[0] - nu[2] * y;
-            let vy = nu[1] + nu[2] * x;
-            let v2 = vx * vx + vy * vy;
-            let s = (v2 + eps2).sqrt();
-            d += w * s;
-            de += w * v2.sqrt();
-            let inv_s = 1.0 / s;
-            let (ux, uy) = (vx * inv_s, vy * inv_s);
-            g[0] += w * ux;
-            g[1] += w * uy;
-            g[2] += w * (x * uy - y * ux);
-            // (w / s) J^T (I - u u^T) J with J = [[1, 0, -y], [0, 1, x]].
-            let k = w * inv_s;
-            let p11 = k * (1.0 - ux * ux);
-            let p12 = -k * ux * uy;
-            let p22 = k * (1.0 - uy * uy);
-            h[0] += p11;
-            h[1] += p12;
-            h[2] += x * p12 - y * p11;
-            h[3] += p22;
-            h[4] += x * p22 - y * p12;
-            h[5] += y * y * p11 - 2.0 * x * y * p12 + x * x * p22;
+        } else {
+            for ((&x, &y), &w) in self.xs.iter().zip(&self.ys).zip(&self.weights) {
+                if w == 0.0 {
+                    continue;
+                }
+                let vx = nu[0] - nu[2] * y;
+                let vy = nu[1] + nu[2] * x;
+                let v2 = vx * vx + vy * vy;
+                let s = v2.sqrt();
+                d += w * s;
+                let inv_s = 1.0 / s;
+                let (ux, uy) = (vx * inv_s, vy * inv_s);
+                g[0] += w * ux;
+                g[1] += w * uy;
+                g[2] += w * (x * uy - y * ux);
+                let k = w * inv_s;
+                let p11 = k * (1.0 - ux * ux);
+                let p12 = -k * ux * uy;
+                let p22 = k * (1.0 - uy * uy);
+                h[0] += p11;
+                h[1] += p12;
+                h[2] += x * p12 - y * p11;
+                h[3] += p22;
+                h[4] += x * p22 - y * p12;
+                h[5] += y * y * p11 - 2.0 * x * y * p12 + x * x * p22;
+            }
         }
         let resistance = Vector3::new(g[0], g[1], g[2]);
         Eval {
             f: quad + d,
-            f_exact: quad + de,
             grad: me + resistance,
             hess: m + sym3(h),
             resistance,
         }
+    }
+
+    /// The exact objective `1/2 |v - v*|_M^2 + D(v)` (unsmoothed dissipation), for the
+    /// stick-or-slip decisions; only needed once a solve has converged, so it is not part of
+    /// [`FrictionPatch::eval`].
+    fn exact_objective(&self, m: &Matrix3<f64>, nu_star: &Vector3<f64>, nu: &Vector3<f64>) -> f64 {
+        let e = nu - nu_star;
+        let quad = 0.5 * e.dot(&(m * e));
+        let mut d = 0.0;
+        for ((&x, &y), &w) in self.xs.iter().zip(&self.ys).zip(&self.weights) {
+            let vx = nu[0] - nu[2] * y;
+            let vy = nu[1] + nu[2] * x;
+            d += w * (vx * vx + vy * vy).sqrt();
+        }
+        quad + d
     }
 
     /// Damped Newton on the smoothed objective from `(x, ev)`: returns the minimiser, its
@@ -614,9 +686,9 @@ impl FrictionPatch {
         let warm_v = Vector3::from(warm);
         if warm_v != Vector3::zeros() {
             let e_warm = self.eval(&m, &nu_star_v, &warm_v, eps);
-            let (x, ev, iterations, converged) =
+            let (x, _, iterations, converged) =
                 self.newton(&m, &nu_star_v, warm_v, e_warm, eps, settings);
-            if converged && ev.f_exact < f_zero {
+            if converged && self.exact_objective(&m, &nu_star_v, &x) < f_zero {
                 return ImplicitOutcome {
                     velocity: [x[0], x[1], x[2]],
                     stuck: false,
@@ -627,12 +699,7 @@ impl FrictionPatch {
             }
         }
 
-        // Candidate starts.
-        let ray = if q > 0.0 {
-            nu_star_v * (1.0 - self.dissipation(nu_star) / q).max(0.0)
-        } else {
-            Vector3::zeros()
-        };
+        // Candidate starts (the ray through `v*` only once the stick tests have failed).
         let lin = (m + self.k / eps)
             .cholesky()
             .map(|c| c.solve(&g))
@@ -657,6 +724,11 @@ impl FrictionPatch {
         } else {
             (lin, e_lin)
         };
+        let ray = if q > 0.0 {
+            nu_star_v * (1.0 - self.dissipation(nu_star) / q).max(0.0)
+        } else {
+            Vector3::zeros()
+        };
         let e_ray = self.eval(&m, &nu_star_v, &ray, eps);
         if e_ray.f < ev.f {
             x = ray;
@@ -667,7 +739,9 @@ impl FrictionPatch {
         let (x, ev, iterations, converged) = self.newton(&m, &nu_star_v, x, ev, eps, settings);
 
         // Stick or slip.
-        if self.certify_stick(&g, &x, &ev.resistance, eps) || f_zero <= ev.f_exact {
+        if self.certify_stick(&g, &x, &ev.resistance, eps)
+            || f_zero <= self.exact_objective(&m, &nu_star_v, &x)
+        {
             return ImplicitOutcome {
                 iterations,
                 converged,
