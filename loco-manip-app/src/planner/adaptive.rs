@@ -26,6 +26,11 @@ pub struct AdaptiveLaw {
     /// by the planner while it holds the object's position at the goal, where the tracking error
     /// of a push the plan does not make would otherwise wind them up to their clamps.
     pub hold_translation: bool,
+    /// Skip the update (integration and leakage) while the object is at rest and
+    /// [`AdaptiveLaw::pushing`] is false (`PlannerConfig::adapt_only_pushing`).
+    pub adapt_only_pushing: bool,
+    /// Whether the plan pushes the object now: set by the planner before each update.
+    pub pushing: bool,
     lower: [f64; 7],
     upper: [f64; 7],
     psi_hat: [f64; 7],
@@ -81,6 +86,8 @@ impl AdaptiveLaw {
             rest_speed: 0.01,
             nominal,
             hold_translation: false,
+            adapt_only_pushing: false,
+            pushing: true,
             lower,
             upper,
             psi_hat: [0.0; 7],
@@ -133,6 +140,9 @@ impl AdaptiveLaw {
         // tick of planned motion, and a constant leakage would erase the estimate that is
         // needed to break free (docs/adaptation.md).
         let moving = qdot[0].hypot(qdot[1]) > self.rest_speed || qdot[2].abs() > self.rest_speed;
+        if self.adapt_only_pushing && !self.pushing && !moving {
+            return err;
+        }
         let leak = if moving || !self.leak_only_moving {
             self.sigma
         } else {
@@ -213,5 +223,37 @@ mod tests {
         let h = held.estimate();
         assert_eq!((h[4], h[5]), (0.0, 0.0));
         assert!((h[6] - e[6]).abs() < 1e-12, "{h:?} vs {e:?}");
+    }
+
+    /// At rest, a plan that does not push teaches nothing: with `adapt_only_pushing` the
+    /// estimate stays put (no integration, no leakage) however far the plan's motion is from
+    /// the object's; once the plan pushes (or the object moves) the law integrates as before.
+    #[test]
+    fn a_resting_object_without_a_push_leaves_the_estimate_unchanged() {
+        let run = |law: &mut AdaptiveLaw, qdot: [f64; 3]| {
+            for _ in 0..50 {
+                law.update(0.01, [0.0; 3], qdot, [-0.05; 3], [-0.3; 3], [0.0; 3], false);
+            }
+        };
+        let mut gated = law();
+        gated.adapt_only_pushing = true;
+        gated.pushing = false;
+        run(&mut gated, [0.0; 3]);
+        assert_eq!(gated.estimate(), &[0.0; 7]);
+        // Pushing, or moving, the same error drives the estimate.
+        gated.pushing = true;
+        run(&mut gated, [0.0; 3]);
+        let pushed = *gated.estimate();
+        assert!(pushed[4] > 1.0 && pushed[5] > 1.0, "{pushed:?}");
+        let mut moving = law();
+        moving.adapt_only_pushing = true;
+        moving.pushing = false;
+        run(&mut moving, [0.02, 0.02, 0.02]);
+        assert!(moving.estimate()[4] > 1.0, "{:?}", moving.estimate());
+        // Without the gate the resting, unpushed object winds the estimate up.
+        let mut plain = law();
+        plain.pushing = false;
+        run(&mut plain, [0.0; 3]);
+        assert!(plain.estimate()[4] > 1.0, "{:?}", plain.estimate());
     }
 }

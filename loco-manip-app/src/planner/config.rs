@@ -161,7 +161,19 @@ pub struct PlannerConfig {
     /// it (the paper preset): eq. 18 then pulls to the exact goal point, which a team that can
     /// only push may be unable to reach without overshooting.
     pub goal_hold_fraction: f64,
+    /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to
+    /// more than [`PUSH_GATE_N`]) or the object moves. At rest without a push the tracking
+    /// error carries no information about friction, but the prediction's friction (read on the
+    /// reference velocity) still makes the plan expect the object to slide back, and that error
+    /// wound the friction estimates up to their clamps, after which no push the team can give
+    /// looked worth making (docs/adaptation.md). Not in the paper: on by default, off in the
+    /// paper preset.
+    pub adapt_only_pushing: bool,
 }
+
+/// Total planned push (N) below which the plan counts as not pushing
+/// ([`PlannerConfig::adapt_only_pushing`]).
+pub const PUSH_GATE_N: f64 = 1.0;
 
 impl Default for PlannerConfig {
     /// SPEC 3.9.
@@ -217,6 +229,7 @@ impl Default for PlannerConfig {
             friction_rest_damping: true,
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
+            adapt_only_pushing: true,
         }
     }
 }
@@ -239,6 +252,7 @@ impl PlannerConfig {
             route_reference: false,
             friction_rest_damping: false,
             goal_hold_fraction: 0.0,
+            adapt_only_pushing: false,
             ..PlannerConfig::default()
         }
     }

@@ -138,6 +138,7 @@ impl Planner {
             half,
         );
         adaptive.leak_only_moving = config.leak_only_moving;
+        adaptive.adapt_only_pushing = config.adapt_only_pushing;
         let nr = layout.model.robots();
         let mut reference =
             ReferenceGenerator::new(config.v_avg, config.omega_avg, config.approach_speed);
@@ -245,6 +246,9 @@ impl Planner {
                 self.config.goal_hold_fraction,
             );
             self.adaptive.hold_translation = self.holding;
+            plan.input_at(t, &mut self.input_buf);
+            let push: f64 = self.input_buf[..nr].iter().map(|f| f.max(0.0)).sum();
+            self.adaptive.pushing = push > super::config::PUSH_GATE_N;
             let dt = 1.0 / self.config.rate_hz;
             s = self
                 .adaptive

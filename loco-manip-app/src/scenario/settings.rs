@@ -98,6 +98,9 @@ pub struct PlannerSection {
     pub friction_damping_scale: Option<[f64; 2]>,
     /// Position hold near the goal; see `PlannerConfig::goal_hold_fraction`.
     pub goal_hold_fraction: Option<f64>,
+    /// Adaptation only while the plan pushes or the object moves; see
+    /// `PlannerConfig::adapt_only_pushing`.
+    pub adapt_only_pushing: Option<bool>,
     /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
     pub rti_full_step: Option<bool>,
     /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
@@ -165,6 +168,7 @@ impl PlannerSection {
             friction_rest_damping,
             friction_damping_scale,
             goal_hold_fraction,
+            adapt_only_pushing,
             rti_full_step,
             terminal_clearance,
             clf_yield,
