@@ -1868,9 +1868,10 @@ impl IpmSolver {
 }
 
 /// Column-compressed copy of a stage matrix, refreshed from the dense one at every solve (no
-/// allocation: the buffers hold every entry). The products use it when at most half the entries
-/// are non-zero (the quadruped's `Ad`, `Bd`, diagonal `Q`, zero `S` and `C`) and the dense
-/// kernels otherwise, so dense problems keep their speed.
+/// allocation: the buffers hold every entry). The products use it when at most a quarter (dot
+/// kernels) or a third (column kernels) of the entries are non-zero (the quadruped's `Ad`,
+/// diagonal `Q`, zero `S` and `C`) and the dense kernels otherwise (its half-full `Bd`, dense
+/// problems): at half full the register-tiled dense products were faster (docs/performance.md).
 #[derive(Debug, Clone)]
 struct Sparse {
     nrows: usize,
@@ -1878,9 +1879,10 @@ struct Sparse {
     ptr: Vec<usize>,
     idx: Vec<usize>,
     val: Vec<f64>,
-    /// Use the compressed form in dot-product kernels (`M'x`, `M'D`): at most half non-zero.
+    /// Use the compressed form in dot-product kernels (`M'x`, `M'D`): at most a quarter
+    /// non-zero (denser matrices go faster through the dense register-tiled kernels).
     sparse: bool,
-    /// Use it in column kernels (`M x`, `D M`): at most three quarters non-zero.
+    /// Use it in column kernels (`M x`, `D M`): at most a third non-zero.
     sparse_axpy: bool,
 }
 
@@ -1913,8 +1915,8 @@ impl Sparse {
             }
         }
         self.ptr[self.ncols] = self.idx.len();
-        self.sparse = 2 * self.idx.len() <= self.nrows * self.ncols;
-        self.sparse_axpy = 4 * self.idx.len() <= 3 * self.nrows * self.ncols;
+        self.sparse = 4 * self.idx.len() <= self.nrows * self.ncols;
+        self.sparse_axpy = 3 * self.idx.len() <= self.nrows * self.ncols;
     }
 
     fn is_zero(&self) -> bool {
