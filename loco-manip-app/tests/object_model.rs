@@ -101,6 +101,40 @@ fn mass_matrix_solve_inverts_h() {
     }
 }
 
+/// With the centre of mass at `p` the solve and the Coriolis term take their diagonal fast
+/// path; it must agree with `H` and `C` built entry by entry, derivatives included.
+#[test]
+fn centred_mass_fast_path_matches_h_and_c() {
+    let mut rng = StdRng::seed_from_u64(4);
+    for _ in 0..20 {
+        let psi = InertialParams::from_physical(
+            rng.random_range(1.0..20.0),
+            rng.random_range(0.1..2.0),
+            [0.0, 0.0],
+        );
+        let theta = rng.random_range(-3.0..3.0);
+        let a = v3(&mut rng);
+        let h = mass_matrix(&psi, &Rotation::new(theta));
+        let rhs: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| h[i][j] * a[j]).sum());
+        let back = solve_mass_matrix(&psi, &Rotation::new(theta), rhs);
+        for i in 0..3 {
+            assert_relative_eq!(back[i], a[i], epsilon = 1e-12);
+        }
+        let omega = rng.random_range(-2.0..2.0);
+        let c = coriolis_matrix(&psi, theta, omega);
+        assert!(c.iter().flatten().all(|&v| v == 0.0), "{c:?}");
+        // Dual numbers: d(a_x)/d(rhs_x) = 1 / m through the fast path.
+        let rhs_d = [
+            Dual64::from(rhs[0]).derivative(),
+            Dual64::from(rhs[1]),
+            Dual64::from(rhs[2]),
+        ];
+        let back_d = solve_mass_matrix(&psi, &Rotation::new(Dual64::from(theta)), rhs_d);
+        assert_relative_eq!(back_d[0].eps, 1.0 / psi.mass(), epsilon = 1e-12);
+        assert_eq!(back_d[1].eps, 0.0);
+    }
+}
+
 #[test]
 fn wrench_of_known_pushes() {
     // Unit square footprint 0.5 m; push 10 N on -x at d = 0.1 (point (-0.25, 0.1)), 4 N on -y at d = 0.

@@ -109,6 +109,10 @@ pub fn coriolis_times<D: Scalar>(
     omega: D,
     v: [D; 3],
 ) -> [D; 3] {
+    if psi.0[2] == 0.0 && psi.0[3] == 0.0 {
+        // Centre of mass at `p`: no Coriolis term (the general formula gives exact zeros).
+        return [D::zero(); 3];
+    }
     let mc = mass_moment(psi, rot);
     [-(mc[0] * omega * v[2]), -(mc[1] * omega * v[2]), D::zero()]
 }
@@ -119,8 +123,12 @@ pub fn solve_mass_matrix<D: Scalar>(
     rot: &Rotation<D>,
     rhs: [D; 3],
 ) -> [D; 3] {
-    let mc = mass_moment(psi, rot);
     let m = psi.mass();
+    if psi.0[2] == 0.0 && psi.0[3] == 0.0 {
+        // Centre of mass at `p`: `H` is diagonal (the general formula reduces to this exactly).
+        return [rhs[0] / m, rhs[1] / m, rhs[2] / psi.inertia_p()];
+    }
+    let mc = mass_moment(psi, rot);
     // Rows 1-2 give a_x, a_y in terms of alpha; row 3 then reads I_G alpha = rhs_3 + ...
     let i_g = D::from(psi.inertia_p()) - (mc[0] * mc[0] + mc[1] * mc[1]) / m;
     let alpha = (rhs[2] + (mc[1] * rhs[0] - mc[0] * rhs[1]) / m) / i_g;
