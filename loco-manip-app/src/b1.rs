@@ -23,6 +23,8 @@ pub fn b1_config() -> PlannerConfig {
         cbf_eps: 0.5,
         clf_yield: 1.0,
         terminal_clearance: false,
+        // BENCHMARKS.md's weights: `r` on every input.
+        r_force: None,
         ..PlannerConfig::default()
     }
 }

@@ -49,8 +49,18 @@ fn run_at(file: &str, fidelity: Fidelity) -> Arc<RunLog> {
 /// Eight runs of `file` at `fidelity`, seeds 0-7, each with 1 mm / 2 mrad estimate noise, four
 /// at a time on two threads.
 fn noisy_runs(file: &str, fidelity: Fidelity) -> Vec<RunLog> {
+    noisy_runs_with(file, fidelity, |_| {})
+}
+
+/// [`noisy_runs`] of the scenario as `change` leaves it.
+fn noisy_runs_with(
+    file: &str,
+    fidelity: Fidelity,
+    change: impl FnOnce(&mut loco_manip_app::scenario::Scenario),
+) -> Vec<RunLog> {
     let mut base = load_scenario(scenario_path(file)).expect("valid");
     base.fidelity = fidelity;
+    change(&mut base);
     let seeds: Vec<u64> = (0..8).collect();
     std::thread::scope(|scope| {
         let handles: Vec<_> = seeds
@@ -270,10 +280,21 @@ fn fig7_with_robot_cbfs_no_robot_touches_an_obstacle() {
 }
 
 #[test]
-#[ignore = "known failure: stops 0.12 m short, 0.16 rad off (session 5 build); 0 of 8 noisy ideal runs reach, 4 of 8 at full fidelity (docs/scenarios.md)"]
+#[ignore = "known failure: 0 of 8 noisy ideal runs reach, each 0.20-0.23 m short pushing just below the breakaway force (session 6 build); 5 of 8 at full fidelity; with planner.r_force = 0.005 it reaches (next test, docs/adaptation.md)"]
 fn fig7_with_robot_cbfs_reaches_the_goal() {
     let file = "paper_fig7_robot_cbf.toml";
     assert_reached(file, &run(file));
+}
+
+/// With the force weight halved (`planner.r_force = 0.005`, the contact speeds keeping `r`) the
+/// Fig. 7 object reaches the goal in most noisy ideal runs: measured 7 of 8 (14 of 16 over
+/// seeds 0-15), against 0 of 8 with the default weights (docs/adaptation.md, "Stopping short").
+#[test]
+fn fig7_reaches_the_goal_with_a_halved_force_weight() {
+    let logs = noisy_runs_with("paper_fig7_robot_cbf.toml", Fidelity::Ideal, |s| {
+        s.planner.r_force = Some(0.005)
+    });
+    assert_most_reach(&logs, 5);
 }
 
 #[test]

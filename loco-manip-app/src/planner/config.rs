@@ -84,6 +84,13 @@ pub struct PlannerConfig {
     pub qd: f64,
     /// Input weight (times identity).
     pub r: f64,
+    /// Weight of the pushing forces when set (`None`, the default: `r` for every input). With
+    /// Coulomb friction the force weight leaves a steady-state offset, a plan that would rather
+    /// push a little less than the breakaway force and stop short than pay for the last
+    /// newtons; 0.005 removes most of it in the soft-constraint planner but makes the first
+    /// solve with hard force bounds fail (docs/adaptation.md, "Stopping short: the force
+    /// weight"), so it is not the default yet.
+    pub r_force: Option<f64>,
     /// Largest pushing force (N), before any per-robot grip limit.
     pub f_max_n: f64,
     /// Largest contact-point speed along a face (m/s).
@@ -205,6 +212,7 @@ impl Default for PlannerConfig {
             qf: [150.0, 150.0, 3.0, 3.0, 3.0, 8.0],
             qd: 0.1,
             r: 0.01,
+            r_force: None,
             f_max_n: 70.0,
             v_max: 1.0,
             cbf_alpha: 4.0,
@@ -253,6 +261,7 @@ impl PlannerConfig {
             friction_rest_damping: false,
             goal_hold_fraction: 0.0,
             adapt_only_pushing: false,
+            r_force: None,
             ..PlannerConfig::default()
         }
     }

@@ -82,7 +82,15 @@ pub fn build_problem(
     qd.extend(std::iter::repeat_n(config.qd, nr));
     problem.add_stage_cost(
         TermNames::TRACKING,
-        QuadraticTrackingCost::diagonal(&qd, &vec![config.r; nu])?,
+        QuadraticTrackingCost::diagonal(
+            &qd,
+            &(0..nu)
+                .map(|i| match config.r_force {
+                    Some(rf) if i < nr => rf,
+                    _ => config.r,
+                })
+                .collect::<Vec<_>>(),
+        )?,
     )?;
     let mut qf = config.qf.to_vec();
     qf.extend(std::iter::repeat_n(0.0, nr));

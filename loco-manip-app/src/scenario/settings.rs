@@ -62,6 +62,8 @@ pub struct PlannerSection {
     pub qd: Option<f64>,
     /// Input weight.
     pub r: Option<f64>,
+    /// Force weight; see `PlannerConfig::r_force`.
+    pub r_force: Option<f64>,
     /// Largest pushing force (N).
     pub f_max_n: Option<f64>,
     /// Largest contact-point speed (m/s).
@@ -124,6 +126,9 @@ impl PlannerSection {
             ($($f:ident),*) => {
                 $( if let Some(v) = self.$f { s.$f = v; } )*
             };
+        }
+        if self.r_force.is_some() {
+            s.r_force = self.r_force;
         }
         take!(
             nominal_mass_kg,

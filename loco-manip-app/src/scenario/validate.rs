@@ -304,6 +304,9 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     all("planner.qf", &s.qf, non_negative)?;
     non_negative("planner.qd", s.qd)?;
     positive("planner.r", s.r)?;
+    if let Some(rf) = s.r_force {
+        positive("planner.r_force", rf)?;
+    }
     positive("planner.f_max_n", s.f_max_n)?;
     positive("planner.v_max", s.v_max)?;
     positive("planner.cbf_alpha", s.cbf_alpha)?;
