@@ -37,6 +37,27 @@ fn hard_force_bounds_are_never_violated() {
     assert!(log.summary.planner.failures < log.summary.planner.ticks / 10);
 }
 
+/// With the force weight halved (`planner.r_force = 0.005`) Gauss-Newton's first solve with hard
+/// force bounds fails its line search; the planner then repeats it with the exact Hessian, and
+/// the run moves the box with every bound kept (measured: 2.7 m in 12 s, one failed tick).
+#[test]
+fn hard_force_bounds_hold_with_a_halved_force_weight() {
+    let mut scenario = fig5("[\"bounds\"]");
+    scenario.planner.r_force = Some(0.005);
+    let f_max = planner_layout(&scenario).f_max;
+    let log = run_scenario(&scenario, RunOptions::default()).expect("runs");
+    let mut worst: f64 = 0.0;
+    for t in &log.ticks {
+        for (i, r) in t.robots.iter().enumerate() {
+            worst = worst.max(-r.force_cmd_n).max(r.force_cmd_n - f_max[i]);
+        }
+    }
+    assert!(worst <= 1e-6, "a force bound was violated by {worst} N");
+    let moved = log.summary.path_length_m;
+    assert!(moved > 1.0, "the box moved only {moved:.2} m in 12 s");
+    assert!(log.summary.planner.failures < log.summary.planner.ticks / 10);
+}
+
 /// Hard robot CBFs keep every robot barrier value non-negative along the run where the
 /// planner's solves succeed; failures are reported in the summary, never hidden.
 #[test]

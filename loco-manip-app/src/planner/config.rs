@@ -87,9 +87,9 @@ pub struct PlannerConfig {
     /// Weight of the pushing forces when set (`None`, the default: `r` for every input). With
     /// Coulomb friction the force weight leaves a steady-state offset, a plan that would rather
     /// push a little less than the breakaway force and stop short than pay for the last
-    /// newtons; 0.005 removes most of it in the soft-constraint planner but makes the first
-    /// solve with hard force bounds fail (docs/adaptation.md, "Stopping short: the force
-    /// weight"), so it is not the default yet.
+    /// newtons. 0.005 removes most of it (Fig. 7), but the deterministic full-fidelity demo then
+    /// spins the box into a barrier and stalls, so it is opt-in (docs/adaptation.md, "Stopping
+    /// short: the force weight").
     pub r_force: Option<f64>,
     /// Largest pushing force (N), before any per-robot grip limit.
     pub f_max_n: f64,

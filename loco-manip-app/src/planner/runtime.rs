@@ -335,7 +335,15 @@ impl Planner {
             solver.set_initial_guess(&states, &inputs)?;
             let per_tick = self.config.sqp_iterations_per_tick;
             self.mpc.settings_mut().iterations_per_tick = self.initial_iterations;
-            let tick = self.mpc.tick(t, &self.x0);
+            let mut tick = self.mpc.tick(t, &self.x0);
+            if matches!(&tick, Ok(r) if r.kept_previous_plan) {
+                // Gauss-Newton stalled (a line-search failure far from a solution, seen with
+                // hard force bounds): the exact Hessian, from where it stopped.
+                let mode = self.mpc.solver().settings().hessian;
+                self.mpc.solver_mut().settings_mut().hessian = HessianMode::Exact;
+                tick = self.mpc.tick(t, &self.x0);
+                self.mpc.solver_mut().settings_mut().hessian = mode;
+            }
             self.mpc.settings_mut().iterations_per_tick = per_tick;
             if self.config.rti_full_step {
                 self.mpc.solver_mut().settings_mut().line_search = ocp_sqp::LineSearch::FullStep;
