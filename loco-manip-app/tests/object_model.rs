@@ -85,19 +85,24 @@ fn inertial_regressor_reproduces_h_and_c() {
     }
 }
 
+/// `solve_mass_matrix(H a) = a` to `eps`; returns `H a`.
+fn assert_solve_inverts_h(psi: &InertialParams, theta: f64, a: [f64; 3], eps: f64) -> [f64; 3] {
+    let h = mass_matrix(psi, &Rotation::new(theta));
+    let rhs: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| h[i][j] * a[j]).sum());
+    let back = solve_mass_matrix(psi, &Rotation::new(theta), rhs);
+    for i in 0..3 {
+        assert_relative_eq!(back[i], a[i], epsilon = eps);
+    }
+    rhs
+}
+
 #[test]
 fn mass_matrix_solve_inverts_h() {
     let mut rng = StdRng::seed_from_u64(3);
     for _ in 0..50 {
         let psi = random_params(&mut rng);
         let theta = rng.random_range(-3.0..3.0);
-        let a = v3(&mut rng);
-        let h = mass_matrix(&psi, &Rotation::new(theta));
-        let rhs: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| h[i][j] * a[j]).sum());
-        let back = solve_mass_matrix(&psi, &Rotation::new(theta), rhs);
-        for i in 0..3 {
-            assert_relative_eq!(back[i], a[i], epsilon = 1e-10);
-        }
+        assert_solve_inverts_h(&psi, theta, v3(&mut rng), 1e-10);
     }
 }
 
@@ -114,12 +119,7 @@ fn centred_mass_fast_path_matches_h_and_c() {
         );
         let theta = rng.random_range(-3.0..3.0);
         let a = v3(&mut rng);
-        let h = mass_matrix(&psi, &Rotation::new(theta));
-        let rhs: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| h[i][j] * a[j]).sum());
-        let back = solve_mass_matrix(&psi, &Rotation::new(theta), rhs);
-        for i in 0..3 {
-            assert_relative_eq!(back[i], a[i], epsilon = 1e-12);
-        }
+        let rhs = assert_solve_inverts_h(&psi, theta, a, 1e-12);
         let omega = rng.random_range(-2.0..2.0);
         let c = coriolis_matrix(&psi, theta, omega);
         assert!(c.iter().flatten().all(|&v| v == 0.0), "{c:?}");

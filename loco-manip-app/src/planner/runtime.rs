@@ -337,8 +337,8 @@ impl Planner {
             self.mpc.settings_mut().iterations_per_tick = self.initial_iterations;
             let mut tick = self.mpc.tick(t, &self.x0);
             if matches!(&tick, Ok(r) if r.kept_previous_plan) {
-                // Gauss-Newton stalled (a line-search failure far from a solution, seen with
-                // hard force bounds): the exact Hessian, from where it stopped.
+                // Gauss-Newton ended in a numerical failure (seen with hard force bounds and a
+                // halved force weight): the exact Hessian, from where it stopped.
                 let mode = self.mpc.solver().settings().hessian;
                 self.mpc.solver_mut().settings_mut().hessian = HessianMode::Exact;
                 tick = self.mpc.tick(t, &self.x0);
