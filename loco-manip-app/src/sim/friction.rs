@@ -389,9 +389,7 @@ impl FrictionPatch {
             *w = self.mu * n;
         }
         let mut k = [0.0; 6];
-        for (p, n) in self.points.iter().zip(&self.normal) {
-            let w = self.mu * n;
-            let (x, y) = (p[0], p[1]);
+        for ((&x, &y), &w) in self.xs.iter().zip(&self.ys).zip(&self.weights) {
             k[0] += w;
             k[2] -= w * y;
             k[3] += w;
