@@ -57,6 +57,7 @@ pub fn b1_layout() -> PlannerLayout {
         robot_radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],
         f_max: vec![70.0, 70.0],
         d_range: vec![[-0.25, 0.25], [-0.25, 0.25]],
+        robot_footprints: None,
     }
 }
 
@@ -183,6 +184,7 @@ pub fn scaling_layout(robots: usize, obstacles: usize) -> PlannerLayout {
         robot_radii: vec![vec![0.9; obstacles]; robots],
         f_max: vec![70.0; robots],
         d_range,
+        robot_footprints: None,
     }
 }
 

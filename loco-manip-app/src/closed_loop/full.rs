@@ -87,6 +87,7 @@ impl FullTeam {
             let yaw = n[1].atan2(n[0]);
             let mut settings = ControllerSettings::for_robot(spec.model).with_gait(spec.gait);
             settings.mpc_rate_hz = spec.mpc_rate_hz;
+            settings.push_feedback_time_s = spec.push_feedback_time_s;
             robots.push(Quadruped::new(
                 model,
                 settings,
@@ -357,6 +358,7 @@ impl FullTeam {
             cmd.position[0] += cmd.velocity[0] * elapsed;
             cmd.position[1] += cmd.velocity[1] * elapsed;
             let seen = estimate(&state);
+            self.robots[i].set_measured_push(self.measured[i]);
             let before = self.robots[i].controller().stance();
             // Failures are counted in the controller's statistics (it keeps its last forces).
             let _ = self.robots[i].step(t, dt, &seen, &cmd, &self.external);

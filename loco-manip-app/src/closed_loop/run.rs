@@ -90,6 +90,7 @@ pub fn planner_layout(scenario: &Scenario) -> PlannerLayout {
             .map(|r| cfg.f_max_n.min(CONTROLLER_FRICTION * r.mass_kg * GRAVITY))
             .collect(),
         d_range: scenario.robots.iter().map(|r| r.d_range_m).collect(),
+        robot_footprints: Some(models.iter().map(|r| r.footprint_m).collect()),
     }
 }
 

@@ -88,6 +88,15 @@ pub struct ControllerSettings {
     /// is moved toward the robot, so a robot that has fallen behind catches up at a walk
     /// instead of lunging.
     pub max_position_error_m: f64,
+    /// Integral feedback of the measured push (the pad force the robot senses, handed to it by
+    /// [`RobotController::set_measured_push`]): time constant (s) in which a steady shortfall
+    /// `F_cmd - F_meas` moves the pad reference by `(F_cmd - F_meas) / k_pad` further into the
+    /// face. Position-based force control through a stiff pad leaves the delivered push
+    /// depending on millimetres of tracking error; the feedback removes the steady part.
+    /// Zero switches it off (no measurement is used).
+    pub push_feedback_time_s: f64,
+    /// Largest correction of the pad reference by the push feedback (m, either way).
+    pub push_feedback_max_m: f64,
 }
 
 /// Commanded push (N) above which the release gap is gone.
@@ -146,6 +155,8 @@ impl ControllerSettings {
             max_speed_mps: 0.8,
             max_lateral_speed_mps: 0.4,
             max_position_error_m: 0.15,
+            push_feedback_time_s: 0.0,
+            push_feedback_max_m: 0.03,
         }
     }
 }
@@ -176,6 +187,10 @@ pub struct RobotController {
     applied_plan: Vec<[[f64; 3]; FEET]>,
     solve_time: Option<f64>,
     stats: ControllerStats,
+    /// The push the pad measured at the last physics step (N).
+    measured_push_n: f64,
+    /// The push feedback's correction of the pad reference (m, toward the face).
+    push_correction_m: f64,
 }
 
 impl RobotController {
@@ -212,6 +227,8 @@ impl RobotController {
             applied_plan: vec![[[0.0; 3]; FEET]; horizon],
             solve_time: None,
             stats: ControllerStats::default(),
+            measured_push_n: 0.0,
+            push_correction_m: 0.0,
             settings,
         };
         for leg in 0..FEET {
@@ -348,6 +365,12 @@ impl RobotController {
         }
     }
 
+    /// The push the robot's pad measures now (N), for the push feedback
+    /// ([`ControllerSettings::push_feedback_time_s`]).
+    pub fn set_measured_push(&mut self, force_n: f64) {
+        self.measured_push_n = if force_n.is_finite() { force_n } else { 0.0 };
+    }
+
     /// Runs the MPC at time `t` and sets the ground reaction forces it chose for the first step.
     /// On a solver failure the previous forces are kept (and the failure counted and returned).
     ///
@@ -391,7 +414,18 @@ impl RobotController {
                 v_cmd[0] - released * v_in * n[0],
                 v_cmd[1] - released * v_in * n[1],
             ];
-            let preload = f / self.settings.pad_stiffness_n_per_m - release;
+            let k_pad = self.settings.pad_stiffness_n_per_m;
+            let tau = self.settings.push_feedback_time_s;
+            if tau > 0.0 && f > RELEASE_FORCE_N {
+                let since = self.solve_time.map_or(0.0, |t0| (t - t0).clamp(0.0, 0.05));
+                let max = self.settings.push_feedback_max_m;
+                self.push_correction_m = (self.push_correction_m
+                    + (f - self.measured_push_n) / (k_pad * tau) * since)
+                    .clamp(-max, max);
+            } else {
+                self.push_correction_m = 0.0;
+            }
+            let preload = f / k_pad - release + self.push_correction_m;
             p_cmd = [p_cmd[0] + preload * n[0], p_cmd[1] + preload * n[1]];
             let e = (state.position[0] - p_cmd[0]) * n[0] + (state.position[1] - p_cmd[1]) * n[1];
             let keep = (1.0 - self.settings.normal_position_gain) * e;

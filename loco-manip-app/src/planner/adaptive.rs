@@ -31,6 +31,11 @@ pub struct AdaptiveLaw {
     pub adapt_only_pushing: bool,
     /// Whether the plan pushes the object now: set by the planner before each update.
     pub pushing: bool,
+    /// One translational friction magnitude for both axes (`F_x = F_y`, updated with the gain
+    /// of `F_x` from `Y_fx s_x + Y_fy s_y`): the Coulomb friction of a box on a uniform floor
+    /// is isotropic, and separate per-axis estimates drift apart on a path that is not along an
+    /// axis (`PlannerConfig::isotropic_friction`).
+    pub isotropic_friction: bool,
     lower: [f64; 7],
     upper: [f64; 7],
     psi_hat: [f64; 7],
@@ -88,6 +93,7 @@ impl AdaptiveLaw {
             hold_translation: false,
             adapt_only_pushing: false,
             pushing: true,
+            isotropic_friction: false,
             lower,
             upper,
             psi_hat: [0.0; 7],
@@ -152,8 +158,15 @@ impl AdaptiveLaw {
             if self.hold_translation && (j == 4 || j == 5) {
                 continue;
             }
+            if self.isotropic_friction && j == 5 {
+                // The shared magnitude was updated as F_x.
+                self.psi_hat[5] = self.psi_hat[4];
+                continue;
+            }
             let yts = if j < 4 {
                 (0..3).map(|i| yi[i][j] * s[i]).sum::<f64>()
+            } else if self.isotropic_friction && j == 4 {
+                yf[0] * s[0] + yf[1] * s[1]
             } else {
                 yf[j - 4] * s[j - 4]
             };
@@ -255,5 +268,40 @@ mod tests {
         plain.pushing = false;
         run(&mut plain, [0.0; 3]);
         assert!(plain.estimate()[4] > 1.0, "{:?}", plain.estimate());
+    }
+
+    /// A box dragged behind a plan along `+x` only: the per-axis law raises `F_x` and leaves
+    /// `F_y` at zero; the isotropic law raises one magnitude for both, by the same step as
+    /// the per-axis `F_x` (the `y` error is zero), and later `y` errors feed the same value.
+    #[test]
+    fn isotropic_friction_shares_one_magnitude() {
+        let drag = |law: &mut AdaptiveLaw, dir: [f64; 2]| {
+            for _ in 0..50 {
+                law.update(
+                    0.01,
+                    [0.0; 3],
+                    [0.0; 3],
+                    [0.05 * dir[0], 0.05 * dir[1], 0.0],
+                    [0.3 * dir[0], 0.3 * dir[1], 0.0],
+                    [0.0; 3],
+                    false,
+                );
+            }
+        };
+        let mut axis = law();
+        drag(&mut axis, [1.0, 0.0]);
+        let a = *axis.estimate();
+        assert!(a[4] > 1.0 && a[5] == 0.0, "{a:?}");
+        let mut iso = law();
+        iso.isotropic_friction = true;
+        drag(&mut iso, [1.0, 0.0]);
+        let b = *iso.estimate();
+        assert_eq!(b[4], b[5]);
+        assert!((b[4] - a[4]).abs() < 1e-12, "{b:?} vs {a:?}");
+        // A lag along y now raises the shared magnitude further.
+        drag(&mut iso, [0.0, 1.0]);
+        let c = *iso.estimate();
+        assert_eq!(c[4], c[5]);
+        assert!(c[4] > b[4] + 1.0, "{c:?} vs {b:?}");
     }
 }

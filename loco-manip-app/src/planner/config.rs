@@ -176,6 +176,18 @@ pub struct PlannerConfig {
     /// looked worth making (docs/adaptation.md). Not in the paper: on by default, off in the
     /// paper preset.
     pub adapt_only_pushing: bool,
+    /// One translational friction estimate for both world axes (`F_x = F_y`): Coulomb friction
+    /// on a uniform floor does not depend on the direction of sliding, while SPEC 3.5's two
+    /// per-axis magnitudes drift apart on a path that is not along an axis (docs/adaptation.md).
+    /// Not in the paper: off in the paper preset.
+    pub isotropic_friction: bool,
+    /// Keep the footprints of robots on one face or on adjacent faces apart: a linear penalty
+    /// on their contact coordinates (`planner::spacing`). Not in the paper, whose robots may
+    /// both slide toward the corner they share. Off by default and in the paper preset until
+    /// measured to help (docs/adaptation.md, session 7).
+    pub robot_spacing: bool,
+    /// Room kept between two robots' footprints by `robot_spacing` (m).
+    pub robot_spacing_margin_m: f64,
 }
 
 /// Total planned push (N) below which the plan counts as not pushing
@@ -238,6 +250,9 @@ impl Default for PlannerConfig {
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
             adapt_only_pushing: true,
+            isotropic_friction: false,
+            robot_spacing: false,
+            robot_spacing_margin_m: 0.05,
         }
     }
 }
@@ -261,6 +276,8 @@ impl PlannerConfig {
             friction_rest_damping: false,
             goal_hold_fraction: 0.0,
             adapt_only_pushing: false,
+            isotropic_friction: false,
+            robot_spacing: false,
             r_force: None,
             ..PlannerConfig::default()
         }

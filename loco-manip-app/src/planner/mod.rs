@@ -7,6 +7,7 @@ pub mod problem;
 pub mod reference;
 pub mod route;
 pub mod runtime;
+pub mod spacing;
 
 pub use config::PlannerConfig;
 pub use model::{

@@ -11,6 +11,7 @@ use super::model::{
     ClfConstraint, ClfYield, ObjectCbf, ObjectModel, ParamLayout, PlannerDynamics, RobotCbf,
     TerminalClearance,
 };
+use super::spacing::RobotSpacing;
 
 /// Names of the problem's terms, for switching them with `TermSet::set_active`.
 pub struct TermNames;
@@ -30,6 +31,8 @@ impl TermNames {
     pub const OBJECT_CBF: &'static str = "object_cbf";
     /// Robot-obstacle barriers.
     pub const ROBOT_CBF: &'static str = "robot_cbf";
+    /// Footprint spacing of robots on shared or adjacent faces (`planner::spacing`).
+    pub const ROBOT_SPACING: &'static str = "robot_spacing";
     /// Clearance barriers at the terminal node (closed-loop planner only, off in B1).
     pub const TERMINAL_CLEARANCE: &'static str = "terminal_clearance";
 }
@@ -47,6 +50,9 @@ pub struct PlannerLayout {
     pub f_max: Vec<f64>,
     /// Allowed `[d_lo, d_hi]` of each robot.
     pub d_range: Vec<[f64; 2]>,
+    /// Footprint `[length, width]` of each robot (m), for the spacing constraints; `None`
+    /// (B1) has none.
+    pub robot_footprints: Option<Vec<[f64; 2]>>,
 }
 
 impl PlannerLayout {
@@ -135,6 +141,23 @@ pub fn build_problem(
             BoxConstraint::new(nx, nu, &bounds)?,
             bounds_penalty,
         )?;
+    }
+    if let Some(footprints) = &layout.robot_footprints {
+        let spacing = RobotSpacing::new(
+            &model.sites,
+            footprints,
+            &layout.d_range,
+            config.robot_spacing_margin_m,
+            nx,
+            nu,
+        );
+        if config.robot_spacing && !spacing.rows().is_empty() {
+            problem.add_soft_constraint(
+                TermNames::ROBOT_SPACING,
+                AutoDiff(spacing),
+                RelaxedBarrier::new(config.bound_rho, config.bound_eps)?,
+            )?;
+        }
     }
     let clf = AutoDiff(ClfConstraint {
         model: model.clone(),

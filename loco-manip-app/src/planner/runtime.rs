@@ -139,6 +139,7 @@ impl Planner {
         );
         adaptive.leak_only_moving = config.leak_only_moving;
         adaptive.adapt_only_pushing = config.adapt_only_pushing;
+        adaptive.isotropic_friction = config.isotropic_friction;
         let nr = layout.model.robots();
         let mut reference =
             ReferenceGenerator::new(config.v_avg, config.omega_avg, config.approach_speed);

@@ -169,6 +169,9 @@ pub struct RobotSpec {
     pub gait: crate::controller::gait::GaitKind,
     /// How often its MPC is re-solved at `full` fidelity (Hz; 100 by default).
     pub mpc_rate_hz: f64,
+    /// Time constant (s) of its integral feedback of the measured push at `full` fidelity
+    /// (`ControllerSettings::push_feedback_time_s`; 0, the default, is off).
+    pub push_feedback_time_s: f64,
 }
 
 impl RobotSpec {

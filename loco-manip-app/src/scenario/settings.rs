@@ -103,6 +103,12 @@ pub struct PlannerSection {
     /// Adaptation only while the plan pushes or the object moves; see
     /// `PlannerConfig::adapt_only_pushing`.
     pub adapt_only_pushing: Option<bool>,
+    /// One friction magnitude for both axes; see `PlannerConfig::isotropic_friction`.
+    pub isotropic_friction: Option<bool>,
+    /// Robot footprint spacing; see `PlannerConfig::robot_spacing`.
+    pub robot_spacing: Option<bool>,
+    /// Its margin; see `PlannerConfig::robot_spacing_margin_m`.
+    pub robot_spacing_margin_m: Option<f64>,
     /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
     pub rti_full_step: Option<bool>,
     /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
@@ -174,6 +180,9 @@ impl PlannerSection {
             friction_damping_scale,
             goal_hold_fraction,
             adapt_only_pushing,
+            isotropic_friction,
+            robot_spacing,
+            robot_spacing_margin_m,
             rti_full_step,
             terminal_clearance,
             clf_yield,

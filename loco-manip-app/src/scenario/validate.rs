@@ -117,6 +117,7 @@ pub(crate) struct RawRobot {
     foot_friction: Option<f64>,
     gait: Option<crate::controller::gait::GaitKind>,
     mpc_rate_hz: Option<f64>,
+    push_feedback_time_s: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -130,6 +131,9 @@ pub(crate) struct RawPushFile {
     #[serde(default)]
     sim: SimSettings,
 }
+
+/// Default time constant of a robot's push feedback (s; 0 is off), `robots.push_feedback_time_s`.
+pub const DEFAULT_PUSH_FEEDBACK_TIME_S: f64 = 0.0;
 
 /// Default re-solve rate of a robot's MPC (Hz), `robots.mpc_rate_hz`.
 pub const DEFAULT_ROBOT_MPC_RATE_HZ: f64 = 100.0;
@@ -325,6 +329,7 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     at_most("planner.clf_yield", s.clf_yield, 1.0)?;
     positive("planner.clf_yield_distance_m", s.clf_yield_distance_m)?;
     non_negative("planner.route_clearance_m", s.route_clearance_m)?;
+    non_negative("planner.robot_spacing_margin_m", s.robot_spacing_margin_m)?;
     all(
         "planner.friction_damping_scale",
         &s.friction_damping_scale,
@@ -392,6 +397,10 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
             format!("{rate} Hz is faster than the physics (at most 1000)"),
         ));
     }
+    let feedback = raw
+        .push_feedback_time_s
+        .unwrap_or(DEFAULT_PUSH_FEEDBACK_TIME_S);
+    non_negative(&key("push_feedback_time_s"), feedback)?;
     Ok(RobotSpec {
         model: raw.model,
         face: raw.face,
@@ -400,6 +409,7 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
         foot_friction: mu,
         gait: raw.gait.unwrap_or(crate::controller::gait::GaitKind::Walk),
         mpc_rate_hz: rate,
+        push_feedback_time_s: feedback,
     })
 }
 

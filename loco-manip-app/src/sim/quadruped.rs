@@ -59,6 +59,11 @@ impl Quadruped {
         &self.controller
     }
 
+    /// Hands the controller the push its pad measures now (N).
+    pub fn set_measured_push(&mut self, force_n: f64) {
+        self.controller.set_measured_push(force_n);
+    }
+
     /// The trunk body.
     pub fn body(&self) -> &TrunkBody {
         &self.body
