@@ -98,11 +98,19 @@ fn print_outcome(s: &Summary, dir: &Path) {
     } else {
         String::new()
     };
+    // Without obstacles the summary's clearances are a large stand-in (JSON has no infinity).
+    let clearances = if s.min_clearance_object_m >= 1e8 {
+        "no obstacles".to_string()
+    } else {
+        format!(
+            "min clearance object {:.2} m, robots {}",
+            s.min_clearance_object_m,
+            fmt_list(&s.min_clearance_robots_m)
+        )
+    };
     println!(
-        "{}: {goal}; min clearance object {:.2} m, robots {}; collisions object {} / robots {}{robots}; planner median {:.2} ms, p99 {:.2} ms; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
+        "{}: {goal}; {clearances}; collisions object {} / robots {}{robots}; planner median {:.2} ms, p99 {:.2} ms; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
         s.scenario,
-        s.min_clearance_object_m,
-        fmt_list(&s.min_clearance_robots_m),
         s.collisions.object_obstacle,
         s.collisions.robot_obstacle,
         s.planner.solve_ms.map_or(0.0, |t| t.median),

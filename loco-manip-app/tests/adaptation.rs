@@ -76,3 +76,63 @@ fn tracking_error_shrinks_with_adaptation_and_stays_large_without() {
         x(&off)
     );
 }
+
+/// `planner.adapt_on_measured_push`: the adaptive law's desired motion is corrected for the
+/// pushes the robots delivered. A box at rest behind a plan that pushes: when the robots deliver
+/// exactly what was commanded the correction is zero (the estimate is bit-identical to a run
+/// without measurements); when they deliver nothing, the law no longer reads the missing push as
+/// friction, and the friction estimate grows less.
+#[test]
+fn a_push_shortfall_is_not_read_as_friction() {
+    use loco_manip_app::closed_loop::planner_layout;
+    use loco_manip_app::planner::runtime::{Planner, PlannerSolverSettings};
+    let text = BASE
+        .replace("ADAPTIVE", "true\nadapt_on_measured_push = true")
+        .replace("ground_friction = 0.15", "ground_friction = 0.4");
+    let s = parse_scenario_str(&text, "adaptation-study").expect("valid scenario");
+    // `delivered(commanded)`: the measured pushes handed to the planner (None: no measurement).
+    let run = |delivered: &dyn Fn(&[f64]) -> Option<Vec<f64>>| {
+        let mut planner = Planner::new(
+            s.planner.clone(),
+            planner_layout(&s),
+            s.object.goal,
+            [s.goal_tolerance_m, s.goal_tolerance_rad],
+            [0.25, 0.25],
+            PlannerSolverSettings::default(),
+        )
+        .expect("planner");
+        let f_max = planner.layout().f_max.clone();
+        let q = s.object.start;
+        for k in 0..120 {
+            if k > 0 {
+                let commanded: Vec<f64> = planner
+                    .commands()
+                    .iter()
+                    .zip(&f_max)
+                    .map(|(c, m)| c.force_n.min(*m))
+                    .collect();
+                if let Some(m) = delivered(&commanded) {
+                    planner.set_measured_pushes(&m);
+                }
+            }
+            planner
+                .tick(0.01 * k as f64, q, [0.0; 3], &[])
+                .expect("tick");
+        }
+        let e = planner.estimate();
+        (e[4], e[5])
+    };
+    let unmeasured = run(&|_| None);
+    let as_commanded = run(&|c| Some(c.to_vec()));
+    let nothing = run(&|c| Some(vec![0.0; c.len()]));
+    println!("F_x, F_y: unmeasured {unmeasured:?}, as commanded {as_commanded:?}, nothing delivered {nothing:?}");
+    assert_eq!(unmeasured, as_commanded);
+    assert!(
+        unmeasured.0 > 1.0,
+        "the lagging box raises the estimate: {unmeasured:?}"
+    );
+    assert!(
+        nothing.0 < 0.5 * unmeasured.0,
+        "a push that never arrived is not friction: {nothing:?} vs {unmeasured:?}"
+    );
+}

@@ -260,7 +260,7 @@ fn fig6_configurations_go_round_opposite_sides() {
 }
 
 #[test]
-#[ignore = "known failure: config a stalls at a barrier 3.0 m from the goal (session 5 build; 3 and 1 of 8 noisy ideal runs of configs a and b reach, docs/scenarios.md)"]
+#[ignore = "known failure: the deterministic config a run arrives 0.10 m off with a 0.56 rad yaw error (session 7 build), while 8 of 8 noisy ideal runs of each configuration reach (`ideal_runs_reach_the_goal_safely_with_one_friction_magnitude`, docs/adaptation.md)"]
 fn fig6_configurations_reach_the_goal() {
     for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
         assert_reached(file, &run(file));
@@ -280,7 +280,6 @@ fn fig7_with_robot_cbfs_no_robot_touches_an_obstacle() {
 }
 
 #[test]
-#[ignore = "known failure: 0 of 8 noisy ideal runs reach, each 0.20-0.23 m short pushing just below the breakaway force (session 6 build); 5 of 8 at full fidelity; with planner.r_force = 0.005 it reaches (next test, docs/adaptation.md)"]
 fn fig7_with_robot_cbfs_reaches_the_goal() {
     let file = "paper_fig7_robot_cbf.toml";
     assert_reached(file, &run(file));
@@ -295,6 +294,36 @@ fn fig7_reaches_the_goal_with_a_halved_force_weight() {
         s.planner.r_force = Some(0.005)
     });
     assert_most_reach(&logs, 5);
+}
+
+/// With one sliding-friction magnitude for both axes (`planner.isotropic_friction`, the
+/// default since session 7) the Fig. 6 configurations and Fig. 7 reach the goal at ideal
+/// fidelity, where SPEC 3.5's per-axis estimates stalled at a barrier or stopped short:
+/// measured 8 of 8 noisy runs each (3, 1 and 0 of 8 per axis), no obstacle contact in any, the
+/// object's barrier at least 0.05 m (docs/adaptation.md, "One friction magnitude").
+#[test]
+fn ideal_runs_reach_the_goal_safely_with_one_friction_magnitude() {
+    for file in [
+        "paper_fig6_config_a.toml",
+        "paper_fig6_config_b.toml",
+        "paper_fig7_robot_cbf.toml",
+    ] {
+        let logs = noisy_runs_with(file, Fidelity::Ideal, |s| {
+            s.planner.isotropic_friction = true
+        });
+        eprint!("{file}: ");
+        assert_most_reach(&logs, 6);
+        for l in &logs {
+            let s = &l.summary;
+            assert_eq!(s.collisions.object_obstacle, 0, "{file}: object contacts");
+            assert_eq!(s.collisions.robot_obstacle, 0, "{file}: robot contacts");
+            assert!(
+                s.min_barrier_object_m >= 0.0,
+                "{file}: object barrier {:.3} m",
+                s.min_barrier_object_m
+            );
+        }
+    }
 }
 
 #[test]
@@ -405,7 +434,6 @@ fn fig6_objects_never_touch_an_obstacle() {
 }
 
 #[test]
-#[ignore = "known failure since session 5: in config a a robot overlaps an obstacle while the object stalls at a barrier 3 m from the goal; 6 of 16 noisy ideal runs have a robot contact, 1 of 16 before session 5 (docs/adaptation.md, docs/safety.md)"]
 fn fig6_runs_are_physically_safe() {
     for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
         assert_physically_safe(file, &run(file));
@@ -413,14 +441,13 @@ fn fig6_runs_are_physically_safe() {
 }
 
 #[test]
-#[ignore = "known failure: config a's robot barrier dips to -0.239 m (session 5 build); relaxed barriers, docs/safety.md"]
 fn fig6_runs_are_safe() {
     assert_safe("paper_fig6_config_a.toml");
     assert_safe("paper_fig6_config_b.toml");
 }
 
 #[test]
-#[ignore = "known failure: the relaxed robot barrier overshoots to -0.083 m (session 5 build; docs/safety.md)"]
+#[ignore = "known failure: the relaxed robot barrier of the Aliengo dips to -0.034 m (session 7 build; -0.02 to -0.13 m in 8 of 8 noisy runs, no contact in 7; docs/safety.md)"]
 fn hardware_is_safe() {
     assert_safe("paper_hardware.toml");
 }
@@ -540,7 +567,7 @@ fn full_fig10_every_clearance_stays_positive_among_walking_people() {
 }
 
 #[test]
-#[ignore = "known failure at full fidelity: the deterministic run ends 0.95 m off, 0.39 rad (session 5 build); 0 of 8 noisy runs reach (docs/scenarios.md)"]
+#[ignore = "known failure at full fidelity: the deterministic run ends 0.14 m off, 0.12 rad (session 7 build); 2 of 16 noisy runs reach (docs/adaptation.md, session 7)"]
 fn full_hardware_experiment_succeeds() {
     assert_reached("paper_hardware.toml", &run_full("paper_hardware.toml"));
 }

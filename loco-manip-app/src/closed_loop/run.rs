@@ -211,6 +211,10 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let mut applied: Vec<AppliedForce> = Vec::with_capacity(nr + obstacles.len());
     let mut x_plan = vec![0.0; 6 + nr];
     let mut u_plan = vec![0.0; 2 * nr];
+    // The robots' measured pushes summed over the physics steps since the last tick (full).
+    let mut push_sum = vec![0.0; nr];
+    let mut push_mean = vec![0.0; nr];
+    let mut push_steps = 0usize;
     let mut collisions = Collisions::default();
     let mut object_touching = vec![false; obstacles.len()];
     let mut robot_touching = vec![vec![false; obstacles.len()]; nr];
@@ -250,6 +254,14 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
                 let (p, v) = obs.state(t);
                 o.position = p;
                 o.velocity = v;
+            }
+            if team.is_some() && push_steps > 0 {
+                for (m, s) in push_mean.iter_mut().zip(push_sum.iter_mut()) {
+                    *m = *s / push_steps as f64;
+                    *s = 0.0;
+                }
+                push_steps = 0;
+                planner.set_measured_pushes(&push_mean);
             }
             let result = planner.tick(t, q_est, qd_est, &observations)?;
             if let Some(team) = team.as_mut() {
@@ -318,6 +330,10 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
                 e.omega[2] += gaussian(rng, om_std);
                 e
             });
+            for (i, s) in push_sum.iter_mut().enumerate() {
+                *s += team.measured_force(i);
+            }
+            push_steps += 1;
             if let Some((i, at)) = team.diverged {
                 return Err(RunError::Diverged(format!(
                     "{}: robot {i}'s simulated state became non-finite at t = {at:.3} s",

@@ -178,8 +178,8 @@ pub struct PlannerConfig {
     pub adapt_only_pushing: bool,
     /// One translational friction estimate for both world axes (`F_x = F_y`): Coulomb friction
     /// on a uniform floor does not depend on the direction of sliding, while SPEC 3.5's two
-    /// per-axis magnitudes drift apart on a path that is not along an axis (docs/adaptation.md).
-    /// Not in the paper: off in the paper preset.
+    /// per-axis magnitudes drift apart on a path that is not along an axis (docs/adaptation.md,
+    /// "One friction magnitude"). Not in the paper: on by default, off in the paper preset.
     pub isotropic_friction: bool,
     /// Keep the footprints of robots on one face or on adjacent faces apart: a linear penalty
     /// on their contact coordinates (`planner::spacing`). Not in the paper, whose robots may
@@ -188,6 +188,12 @@ pub struct PlannerConfig {
     pub robot_spacing: bool,
     /// Room kept between two robots' footprints by `robot_spacing` (m).
     pub robot_spacing_margin_m: f64,
+    /// Where the robots' pushes are measured (`full` fidelity), correct the desired motion of
+    /// the adaptive law for the difference between the pushes delivered over the last tick and
+    /// the ones commanded, so the law does not read the robots' shortfall as friction. Not in
+    /// the paper: on by default (it does nothing at `ideal` fidelity, where nothing is
+    /// measured), off in the paper preset.
+    pub adapt_on_measured_push: bool,
 }
 
 /// Total planned push (N) below which the plan counts as not pushing
@@ -250,9 +256,10 @@ impl Default for PlannerConfig {
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
             adapt_only_pushing: true,
-            isotropic_friction: false,
+            isotropic_friction: true,
             robot_spacing: false,
             robot_spacing_margin_m: 0.05,
+            adapt_on_measured_push: true,
         }
     }
 }
@@ -278,6 +285,7 @@ impl PlannerConfig {
             adapt_only_pushing: false,
             isotropic_friction: false,
             robot_spacing: false,
+            adapt_on_measured_push: false,
             r_force: None,
             ..PlannerConfig::default()
         }

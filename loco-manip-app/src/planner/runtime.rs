@@ -98,6 +98,11 @@ pub struct Planner {
     router: super::route::Router,
     route_buf: Vec<([f64; 2], f64)>,
     push_buf: Vec<[f64; 2]>,
+    /// The pushes the robots delivered since the last tick (mean, N), when measured.
+    measured_push: Option<Vec<f64>>,
+    /// The pushes commanded at the last tick (N).
+    commanded_push: Vec<f64>,
+    push_delta: Vec<f64>,
 }
 
 impl Planner {
@@ -160,10 +165,28 @@ impl Planner {
             router: super::route::Router::new(config.route_clearance_m),
             route_buf: Vec::with_capacity(layout.obstacles()),
             push_buf: Vec::with_capacity(layout.model.robots()),
+            measured_push: None,
+            commanded_push: vec![0.0; nr],
+            push_delta: Vec::with_capacity(nr),
             config,
             layout,
             mpc,
         })
+    }
+
+    /// The pushes the robots delivered since the last tick (mean of the measured pad forces
+    /// along each face's normal, N, one a robot), for `PlannerConfig::adapt_on_measured_push`.
+    /// A slice of the wrong length or with a non-finite entry clears the measurement.
+    pub fn set_measured_pushes(&mut self, pushes: &[f64]) {
+        let nr = self.layout.model.robots();
+        if pushes.len() != nr || pushes.iter().any(|f| !f.is_finite()) {
+            self.measured_push = None;
+            return;
+        }
+        match &mut self.measured_push {
+            Some(v) => v.copy_from_slice(pushes),
+            None => self.measured_push = Some(pushes.to_vec()),
+        }
     }
 
     /// The configuration.
@@ -237,7 +260,34 @@ impl Planner {
             let (k, _) = node_of(plan, t);
             let a = &plan.states[k.min(self.nodes - 1)];
             let b = &plan.states[(k + 1).min(self.nodes)];
-            let qddot_d: [f64; 3] = std::array::from_fn(|i| (b[3 + i] - a[3 + i]) / plan.dt);
+            let mut qddot_d: [f64; 3] = std::array::from_fn(|i| (b[3 + i] - a[3 + i]) / plan.dt);
+            let (mut q_d, mut qdot_d) = (q_d, qdot_d);
+            if let (true, Some(measured)) =
+                (self.config.adapt_on_measured_push, &self.measured_push)
+            {
+                // The previous plan predicted this tick's motion under the pushes it commanded;
+                // the robots delivered `measured`. Move the desired motion by what the
+                // difference does over the tick, so the tracking error left is the model's
+                // (friction, inertia) and not the robots' shortfall.
+                let h = 1.0 / self.config.rate_hz;
+                let df = &mut self.push_delta;
+                df.clear();
+                df.extend((0..nr).map(|i| measured[i] - self.commanded_push[i]));
+                let rot = Rotation::new(q_d[2]);
+                let d = &self.scratch[6..6 + nr];
+                let tau = crate::object::robot_wrench(&rot, &self.layout.model.sites, df, d);
+                let psi = self
+                    .layout
+                    .model
+                    .nominal
+                    .plus(&self.adaptive.estimate()[..4]);
+                let acc = crate::object::solve_mass_matrix(&psi, &rot, tau);
+                for i in 0..3 {
+                    qddot_d[i] += acc[i];
+                    qdot_d[i] += h * acc[i];
+                    q_d[i] += 0.5 * h * h * acc[i];
+                }
+            }
             frozen = self.plan_blocked(q);
             let dist = (q[0] - self.goal[0]).hypot(q[1] - self.goal[1]);
             self.holding = super::reference::goal_hold(
@@ -390,6 +440,7 @@ impl Planner {
         plan.input_at(t, &mut self.input_buf);
         for (i, site) in self.layout.model.sites.iter().enumerate() {
             self.commands[i] = command_for(site, x, i, self.input_buf[i], self.input_buf[nr + i]);
+            self.commanded_push[i] = self.commands[i].force_n.min(self.layout.f_max[i]);
         }
     }
 }

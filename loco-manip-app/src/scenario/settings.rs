@@ -109,6 +109,8 @@ pub struct PlannerSection {
     pub robot_spacing: Option<bool>,
     /// Its margin; see `PlannerConfig::robot_spacing_margin_m`.
     pub robot_spacing_margin_m: Option<f64>,
+    /// Adaptation corrected for the measured pushes; see `PlannerConfig::adapt_on_measured_push`.
+    pub adapt_on_measured_push: Option<bool>,
     /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
     pub rti_full_step: Option<bool>,
     /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
@@ -183,6 +185,7 @@ impl PlannerSection {
             isotropic_friction,
             robot_spacing,
             robot_spacing_margin_m,
+            adapt_on_measured_push,
             rti_full_step,
             terminal_clearance,
             clf_yield,
