@@ -227,6 +227,25 @@ fn synthetic_run_gives_four_svgs() {
     assert!(elapsed.as_secs_f64() < 5.0, "figures took {elapsed:?}");
 }
 
+/// With one sliding-friction magnitude (`planner.isotropic_friction`) the two estimates are
+/// one line, labelled as such.
+#[test]
+fn tied_friction_estimates_are_one_labelled_line() {
+    let mut log = quarter_circle("tied", 10.0, 0.01, 1.0);
+    for t in log.ticks.iter_mut() {
+        t.psi_hat[5] = t.psi_hat[4];
+    }
+    let dir = out_dir("tied");
+    write_figures(&log, &dir).unwrap();
+    let adaptation = std::fs::read_to_string(dir.join("adaptation.svg")).unwrap();
+    assert!(
+        adaptation.contains("F_x = F_y (N)"),
+        "adaptation.svg lacks the tied label"
+    );
+    // "F_y (N)" appears only inside the tied label: no separate F_y entry.
+    assert_eq!(adaptation.matches("F_y (N)").count(), 1);
+}
+
 #[test]
 fn comparison_overlays_runs() {
     let a = quarter_circle("quarter-circle", 20.0, 0.01, 1.0);

@@ -1663,11 +1663,22 @@ const INERTIAL: [(usize, &str, Dash); 4] = [
     (3, "m r_Gy (kg m)", Dash::Dotted),
 ];
 
+/// Whether every run's two sliding-friction estimates are one magnitude throughout
+/// (`planner.isotropic_friction`): the single-run figure then draws and labels one line.
+fn friction_tied(runs: &[Run]) -> bool {
+    runs.iter()
+        .all(|r| r.log.ticks.iter().all(|t| t.psi_hat[4] == t.psi_hat[5]))
+}
+
 fn adaptation_panels(runs: &[Run], mode: Mode) -> Vec<Panel> {
+    let skip_fy = mode == Mode::Single && friction_tied(runs);
     let panel = |caption: &str, y_label: &str, entries: &[(usize, &str, Dash)]| {
         let mut lines = Vec::new();
         for (k, r) in runs.iter().enumerate() {
             for (e, &(idx, _, dash)) in entries.iter().enumerate() {
+                if skip_fy && idx == 5 {
+                    continue;
+                }
                 let (color, dash) = match mode {
                     Mode::Single => (palette(e).to_rgba(), Dash::Solid),
                     Mode::Compare => (palette(k).to_rgba(), dash),
@@ -1706,7 +1717,13 @@ fn adaptation_legend(runs: &[Run], mode: Mode) -> Vec<LegendEntry> {
                 BLACK_,
                 Glyph::Heading,
             ));
-            for (k, &(_, label, _)) in FRICTION.iter().enumerate() {
+            let tied = friction_tied(runs);
+            for (k, &(idx, label, _)) in FRICTION.iter().enumerate() {
+                let label = match (tied, idx) {
+                    (true, 4) => "F_x = F_y (N)",
+                    (true, 5) => continue,
+                    _ => label,
+                };
                 e.push(LegendEntry::new(
                     label,
                     palette(k),
