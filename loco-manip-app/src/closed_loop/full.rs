@@ -162,6 +162,11 @@ impl FullTeam {
         self.measured[i]
     }
 
+    /// Robot `i`'s front (the centre of its pushing surface) in the world plane.
+    pub fn robot_front(&self, i: usize) -> [f64; 2] {
+        self.robots[i].front()
+    }
+
     /// Robot `i`'s footprint at its true pose.
     pub fn footprint(&self, i: usize) -> Rect {
         let s = self.robots[i].state();

@@ -215,6 +215,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let mut push_sum = vec![0.0; nr];
     let mut push_mean = vec![0.0; nr];
     let mut push_steps = 0usize;
+    let mut contact_meas = vec![0.0; nr];
     let mut collisions = Collisions::default();
     let mut object_touching = vec![false; obstacles.len()];
     let mut robot_touching = vec![vec![false; obstacles.len()]; nr];
@@ -262,6 +263,18 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
                 }
                 push_steps = 0;
                 planner.set_measured_pushes(&push_mean);
+            }
+            if let Some(team) = team.as_ref() {
+                // Each robot's front along its face, in the object's frame.
+                let (s, c) = q_est[2].sin_cos();
+                for (i, site) in sites.iter().enumerate() {
+                    let f = team.robot_front(i);
+                    let (dx, dy) = (f[0] - q_est[0], f[1] - q_est[1]);
+                    let local = [c * dx + s * dy, -s * dx + c * dy];
+                    contact_meas[i] = (local[0] - site.origin[0]) * site.tangent[0]
+                        + (local[1] - site.origin[1]) * site.tangent[1];
+                }
+                planner.set_measured_contacts(&contact_meas);
             }
             let result = planner.tick(t, q_est, qd_est, &observations)?;
             if let Some(team) = team.as_mut() {

@@ -194,6 +194,12 @@ pub struct PlannerConfig {
     /// the paper: on by default (it does nothing at `ideal` fidelity, where nothing is
     /// measured), off in the paper preset.
     pub adapt_on_measured_push: bool,
+    /// Where the robots' positions are measured (`full` fidelity), start each plan's contact
+    /// coordinates from where the robots' fronts are along their faces instead of from the
+    /// previous plan (docs/adaptation.md, session 7: many more goals reached at full fidelity,
+    /// but the deterministic Fig. 10 run's object touches a walking person). It does nothing at
+    /// `ideal` fidelity. Not in the paper: off by default and in the paper preset.
+    pub contact_from_robots: bool,
 }
 
 /// Total planned push (N) below which the plan counts as not pushing
@@ -260,6 +266,7 @@ impl Default for PlannerConfig {
             robot_spacing: false,
             robot_spacing_margin_m: 0.05,
             adapt_on_measured_push: true,
+            contact_from_robots: false,
         }
     }
 }
@@ -286,6 +293,7 @@ impl PlannerConfig {
             isotropic_friction: false,
             robot_spacing: false,
             adapt_on_measured_push: false,
+            contact_from_robots: false,
             r_force: None,
             ..PlannerConfig::default()
         }

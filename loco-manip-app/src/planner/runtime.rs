@@ -103,6 +103,8 @@ pub struct Planner {
     /// The pushes commanded at the last tick (N).
     commanded_push: Vec<f64>,
     push_delta: Vec<f64>,
+    /// Where the robots' fronts are along their faces (contact coordinates, m), when measured.
+    measured_contact: Option<Vec<f64>>,
 }
 
 impl Planner {
@@ -168,6 +170,7 @@ impl Planner {
             measured_push: None,
             commanded_push: vec![0.0; nr],
             push_delta: Vec::with_capacity(nr),
+            measured_contact: None,
             config,
             layout,
             mpc,
@@ -186,6 +189,21 @@ impl Planner {
         match &mut self.measured_push {
             Some(v) => v.copy_from_slice(pushes),
             None => self.measured_push = Some(pushes.to_vec()),
+        }
+    }
+
+    /// The contact coordinates the robots' fronts are at now (m along each face from its contact
+    /// origin, one a robot), for `PlannerConfig::contact_from_robots`. A slice of the wrong
+    /// length or with a non-finite entry clears the measurement.
+    pub fn set_measured_contacts(&mut self, d: &[f64]) {
+        let nr = self.layout.model.robots();
+        if d.len() != nr || d.iter().any(|v| !v.is_finite()) {
+            self.measured_contact = None;
+            return;
+        }
+        match &mut self.measured_contact {
+            Some(v) => v.copy_from_slice(d),
+            None => self.measured_contact = Some(d.to_vec()),
         }
     }
 
@@ -315,9 +333,15 @@ impl Planner {
         self.x0[..3].copy_from_slice(&q);
         self.x0[3..6].copy_from_slice(&qdot);
         // The robots stand where they can: on their faces (the planned d may exceed its soft bound).
+        // With `contact_from_robots`, from where the robots' fronts are (a walking robot lags
+        // a contact point that the plan slides along its face).
         for i in 0..nr {
             let [lo, hi] = self.layout.d_range[i];
-            self.x0[6 + i] = self.d_prev[i].clamp(lo, hi);
+            let d = match (&self.measured_contact, self.config.contact_from_robots) {
+                (Some(m), true) => m[i],
+                _ => self.d_prev[i],
+            };
+            self.x0[6 + i] = d.clamp(lo, hi);
         }
 
         // Reference, parameters.

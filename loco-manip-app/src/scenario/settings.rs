@@ -111,6 +111,8 @@ pub struct PlannerSection {
     pub robot_spacing_margin_m: Option<f64>,
     /// Adaptation corrected for the measured pushes; see `PlannerConfig::adapt_on_measured_push`.
     pub adapt_on_measured_push: Option<bool>,
+    /// Contact coordinates from the robots; see `PlannerConfig::contact_from_robots`.
+    pub contact_from_robots: Option<bool>,
     /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
     pub rti_full_step: Option<bool>,
     /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
@@ -186,6 +188,7 @@ impl PlannerSection {
             robot_spacing,
             robot_spacing_margin_m,
             adapt_on_measured_push,
+            contact_from_robots,
             rti_full_step,
             terminal_clearance,
             clf_yield,
