@@ -181,30 +181,14 @@ impl Planner {
     /// along each face's normal, N, one a robot), for `PlannerConfig::adapt_on_measured_push`.
     /// A slice of the wrong length or with a non-finite entry clears the measurement.
     pub fn set_measured_pushes(&mut self, pushes: &[f64]) {
-        let nr = self.layout.model.robots();
-        if pushes.len() != nr || pushes.iter().any(|f| !f.is_finite()) {
-            self.measured_push = None;
-            return;
-        }
-        match &mut self.measured_push {
-            Some(v) => v.copy_from_slice(pushes),
-            None => self.measured_push = Some(pushes.to_vec()),
-        }
+        store_measurement(&mut self.measured_push, pushes, self.layout.model.robots());
     }
 
     /// The contact coordinates the robots' fronts are at now (m along each face from its contact
     /// origin, one a robot), for `PlannerConfig::contact_from_robots`. A slice of the wrong
     /// length or with a non-finite entry clears the measurement.
     pub fn set_measured_contacts(&mut self, d: &[f64]) {
-        let nr = self.layout.model.robots();
-        if d.len() != nr || d.iter().any(|v| !v.is_finite()) {
-            self.measured_contact = None;
-            return;
-        }
-        match &mut self.measured_contact {
-            Some(v) => v.copy_from_slice(d),
-            None => self.measured_contact = Some(d.to_vec()),
-        }
+        store_measurement(&mut self.measured_contact, d, self.layout.model.robots());
     }
 
     /// The configuration.
@@ -508,4 +492,17 @@ pub fn command_for(
 fn node_of(plan: &Plan, t: f64) -> (usize, f64) {
     let s = ((t - plan.t0) / plan.dt).max(0.0);
     (s.floor() as usize, s - s.floor())
+}
+
+/// Stores one value a robot in `slot` (reusing its buffer), or clears it when `values` has the
+/// wrong length or a non-finite entry.
+fn store_measurement(slot: &mut Option<Vec<f64>>, values: &[f64], robots: usize) {
+    if values.len() != robots || values.iter().any(|v| !v.is_finite()) {
+        *slot = None;
+        return;
+    }
+    match slot {
+        Some(v) => v.copy_from_slice(values),
+        None => *slot = Some(values.to_vec()),
+    }
 }
