@@ -285,12 +285,15 @@ fn fig7_with_robot_cbfs_reaches_the_goal() {
     assert_reached(file, &run(file));
 }
 
-/// With the force weight halved (`planner.r_force = 0.005`, the contact speeds keeping `r`) the
-/// Fig. 7 object reaches the goal in most noisy ideal runs: measured 7 of 8 (14 of 16 over
-/// seeds 0-15), against 0 of 8 with the default weights (docs/adaptation.md, "Stopping short").
+/// With SPEC 3.5's per-axis friction estimates (the session-6 default) and the force weight
+/// halved (`planner.r_force = 0.005`, the contact speeds keeping `r`) the Fig. 7 object reaches
+/// the goal in most noisy ideal runs: measured 7 of 8 (14 of 16 over seeds 0-15), against 0 of 8
+/// with the full weight (docs/adaptation.md, "Stopping short"). Today's default, one friction
+/// magnitude, reaches without the halved weight (`fig7_with_robot_cbfs_reaches_the_goal`).
 #[test]
 fn fig7_reaches_the_goal_with_a_halved_force_weight() {
     let logs = noisy_runs_with("paper_fig7_robot_cbf.toml", Fidelity::Ideal, |s| {
+        s.planner.isotropic_friction = false;
         s.planner.r_force = Some(0.005)
     });
     assert_most_reach(&logs, 5);
