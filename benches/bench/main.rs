@@ -1,45 +1,15 @@
 //! Criterion benchmarks; ids as in `../shared/design/BENCHMARKS.md` and the issues.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use nalgebra::{DMatrix, DVector};
-use ocp_sqp::{HessianMode, LqStage, LqTerminal, Riccati, SqpSolver};
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use nalgebra::DVector;
+use ocp_sqp::{HessianMode, LqStage, Riccati, SqpSolver};
 use std::hint::black_box;
-
-fn random_lq(n: usize, nx: usize, nu: usize) -> (Vec<LqStage>, LqTerminal) {
-    let mut rng = StdRng::seed_from_u64(0);
-    let mut r = |a: usize, b: usize, s: f64| DMatrix::from_fn(a, b, |_, _| rng.random_range(-s..s));
-    let stages = (0..n)
-        .map(|_| {
-            let mq = r(nx, nx, 1.0);
-            let mr = r(nu, nu, 1.0);
-            LqStage {
-                A: DMatrix::identity(nx, nx) + r(nx, nx, 0.1),
-                B: r(nx, nu, 0.1),
-                b: DVector::from_column_slice(r(nx, 1, 0.01).as_slice()),
-                Q: &mq * mq.transpose() + DMatrix::identity(nx, nx) * 0.1,
-                S: DMatrix::zeros(nu, nx),
-                R: &mr * mr.transpose() + DMatrix::identity(nu, nu) * 0.1,
-                q: DVector::from_column_slice(r(nx, 1, 1.0).as_slice()),
-                r: DVector::from_column_slice(r(nu, 1, 1.0).as_slice()),
-            }
-        })
-        .collect();
-    (
-        stages,
-        LqTerminal {
-            Q: DMatrix::identity(nx, nx),
-            q: DVector::zeros(nx),
-        },
-    )
-}
 
 /// `ocp/riccati/{50,200}`: backward and forward pass at B1's size (8 states, 4 inputs).
 fn riccati(c: &mut Criterion) {
     let mut group = c.benchmark_group("ocp/riccati");
     for n in [50usize, 200] {
-        let (stages, terminal) = random_lq(n, 8, 4);
+        let (stages, terminal) = stack_benches::random_lq(n, 8, 4);
         let mut ric = Riccati::new(8, 4, n);
         let mut dx = vec![DVector::zeros(8); n + 1];
         let mut du = vec![DVector::zeros(4); n];

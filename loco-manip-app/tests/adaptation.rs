@@ -153,19 +153,26 @@ fn a_push_shortfall_is_not_read_as_friction() {
 /// off, the measurement is ignored.
 #[test]
 fn measured_contacts_start_the_plan() {
-    let start_d = |extra: &str| {
+    let start_d = |extra: &str, measured: [f64; 2]| {
         let s = scenario(extra);
         let mut p = planner(&s);
         let q = s.object.start;
         p.tick(0.0, q, [0.0; 3], &[]).expect("tick");
-        p.set_measured_contacts(&[0.12, -0.35]);
+        p.set_measured_contacts(&measured);
         p.tick(0.01, q, [0.0; 3], &[]).expect("tick");
         let x = &p.plan().states[0];
         [x[6], x[7]]
     };
-    let on = start_d("contact_from_robots = true");
+    let on = start_d("contact_from_robots = true", [0.12, -0.35]);
     assert!((on[0] - 0.12).abs() < 1e-12, "{on:?}");
     assert!((on[1] + 0.2).abs() < 1e-12, "clamped to the range: {on:?}");
-    let off = start_d("contact_from_robots = false");
+    let off = start_d("contact_from_robots = false", [0.12, -0.35]);
     assert!(off[0].abs() < 0.05 && off[1].abs() < 0.05, "{off:?}");
+    // A robot away from its face (NaN) keeps the plan's coordinate; the other is read.
+    let partial = start_d("contact_from_robots = true", [f64::NAN, -0.35]);
+    assert!(
+        (partial[0] - off[0]).abs() < 1e-12,
+        "{partial:?} vs {off:?}"
+    );
+    assert!((partial[1] + 0.2).abs() < 1e-12, "{partial:?}");
 }

@@ -260,7 +260,7 @@ fn fig6_configurations_go_round_opposite_sides() {
 }
 
 #[test]
-#[ignore = "known failure: the deterministic config a run arrives 0.10 m off with a 0.56 rad yaw error (session 7 build), while 8 of 8 noisy ideal runs of each configuration reach (`ideal_runs_reach_the_goal_safely_with_one_friction_magnitude`, docs/adaptation.md)"]
+#[ignore = "known failure: the deterministic config a run ends 0.08 m off with a 0.15 rad yaw error (session 8 build), while 7 and 8 of 8 noisy ideal runs of the two configurations reach (docs/adaptation.md, session 8)"]
 fn fig6_configurations_reach_the_goal() {
     for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
         assert_reached(file, &run(file));
@@ -450,7 +450,7 @@ fn fig6_runs_are_safe() {
 }
 
 #[test]
-#[ignore = "known failure: the relaxed robot barrier of the Aliengo dips to -0.034 m (session 7 build; -0.02 to -0.13 m in 8 of 8 noisy runs, no contact in 7; docs/safety.md)"]
+#[ignore = "known failure: the relaxed robot barrier of the Aliengo dips to -0.003 m (session 8 build; -0.034 m with the session-7 build; no contact; docs/safety.md)"]
 fn hardware_is_safe() {
     assert_safe("paper_hardware.toml");
 }
@@ -570,7 +570,7 @@ fn full_fig10_every_clearance_stays_positive_among_walking_people() {
 }
 
 #[test]
-#[ignore = "known failure at full fidelity: the deterministic run ends 0.14 m off, 0.12 rad (session 7 build); 2 of 16 noisy runs reach (docs/adaptation.md, session 7)"]
+#[ignore = "known failure at full fidelity: the deterministic run ends 0.06 m off with a 0.13 rad yaw error (session 8 build); 2 of 16 noisy runs reach, none touches anything (docs/adaptation.md, session 8)"]
 fn full_hardware_experiment_succeeds() {
     assert_reached("paper_hardware.toml", &run_full("paper_hardware.toml"));
 }

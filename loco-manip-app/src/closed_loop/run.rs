@@ -72,6 +72,7 @@ pub fn planner_layout(scenario: &Scenario) -> PlannerLayout {
             contact_range: Some(scenario.robots.iter().map(|r| r.d_range_m).collect()),
             friction: FrictionPrediction::new(
                 cfg.friction_rest_damping,
+                cfg.friction_on_motion,
                 cfg.friction_damping_scale,
             ),
         },
@@ -101,6 +102,22 @@ struct Radii {
 }
 
 /// Gaussian sample by Box-Muller (keeps the dependency list short).
+/// The contact coordinate (m along the face from its origin) of a robot whose front is at
+/// `front` (world), for an object at `q`; NaN when the front is more than `max_gap` outside
+/// the face.
+fn measured_contact(site: &ContactSite, front: [f64; 2], q: [f64; 3], max_gap: f64) -> f64 {
+    let (s, c) = q[2].sin_cos();
+    let (dx, dy) = (front[0] - q[0], front[1] - q[1]);
+    let local = [c * dx + s * dy, -s * dx + c * dy];
+    let rel = [local[0] - site.origin[0], local[1] - site.origin[1]];
+    let gap = -(rel[0] * site.normal[0] + rel[1] * site.normal[1]);
+    if gap <= max_gap {
+        rel[0] * site.tangent[0] + rel[1] * site.tangent[1]
+    } else {
+        f64::NAN
+    }
+}
+
 fn gaussian(rng: &mut StdRng, std: f64) -> f64 {
     if std == 0.0 {
         return 0.0;
@@ -216,6 +233,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let mut push_mean = vec![0.0; nr];
     let mut push_steps = 0usize;
     let mut contact_meas = vec![0.0; nr];
+    let contact_gap_m = planner.config().contact_from_robots_gap_m;
     let mut collisions = Collisions::default();
     let mut object_touching = vec![false; obstacles.len()];
     let mut robot_touching = vec![vec![false; obstacles.len()]; nr];
@@ -265,14 +283,11 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
                 planner.set_measured_pushes(&push_mean);
             }
             if let Some(team) = team.as_ref() {
-                // Each robot's front along its face, in the object's frame.
-                let (s, c) = q_est[2].sin_cos();
+                // Each robot's front along its face, in the object's frame; NaN (keep the
+                // plan's coordinate) for a robot whose front is not at its face.
                 for (i, site) in sites.iter().enumerate() {
-                    let f = team.robot_front(i);
-                    let (dx, dy) = (f[0] - q_est[0], f[1] - q_est[1]);
-                    let local = [c * dx + s * dy, -s * dx + c * dy];
-                    contact_meas[i] = (local[0] - site.origin[0]) * site.tangent[0]
-                        + (local[1] - site.origin[1]) * site.tangent[1];
+                    contact_meas[i] =
+                        measured_contact(site, team.robot_front(i), q_est, contact_gap_m);
                 }
                 planner.set_measured_contacts(&contact_meas);
             }
@@ -569,5 +584,33 @@ fn record_tick(
         clearance_object_m: finite_or(clearance_object),
         barrier_object_m: finite_or(barrier_object),
         barrier_robots_m: barrier_robots,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The `-y` face of a 0.5 m box (inward normal `+y`, tangent `-x`), the object turned by
+    /// 90 degrees and moved: a front on the face reads its coordinate, one 5 cm out does not.
+    #[test]
+    fn a_front_reads_its_face_coordinate_only_at_the_face() {
+        let site = ContactSite {
+            normal: [0.0, 1.0],
+            tangent: [-1.0, 0.0],
+            origin: [0.0, -0.25],
+            standoff: 0.35,
+        };
+        let q = [1.0, 2.0, std::f64::consts::FRAC_PI_2];
+        // Body (-0.1, -0.25 - gap) in the world: rotated by 90 degrees, then moved by (1, 2).
+        let world = |bx: f64, by: f64| [1.0 - by, 2.0 + bx];
+        let on_face = measured_contact(&site, world(-0.1, -0.25), q, 0.03);
+        assert!((on_face - 0.1).abs() < 1e-12, "{on_face}");
+        let near = measured_contact(&site, world(-0.1, -0.27), q, 0.03);
+        assert!((near - 0.1).abs() < 1e-12, "{near}");
+        // Pressed 1 cm into the (compliant) face: still at it.
+        let pressed = measured_contact(&site, world(0.05, -0.24), q, 0.03);
+        assert!((pressed + 0.05).abs() < 1e-12, "{pressed}");
+        assert!(measured_contact(&site, world(-0.1, -0.30), q, 0.03).is_nan());
     }
 }

@@ -160,6 +160,13 @@ pub struct PlannerConfig {
     /// (`FrictionPrediction::RestDamped`, docs/adaptation.md "The end-game at the goal"). Not in
     /// the paper: on by default, off in the paper preset.
     pub friction_rest_damping: bool,
+    /// Where the reference moves, the prediction reads the friction's direction on the
+    /// reference velocity plus the predicted velocity instead of on `qdot_ref - lambda q_e`
+    /// (`FrictionPrediction::Motion`, which includes the rest damping): no position feedback,
+    /// so no negative stiffness across the path. Not in the paper: on by default, off in the
+    /// paper preset (docs/adaptation.md, "Friction on the predicted motion": 85 of 112 noisy
+    /// full-fidelity runs reach the goal with no obstacle contact, 79 with 7 runs with one).
+    pub friction_on_motion: bool,
     /// Speed (m/s) and yaw rate (rad/s) at which that damping equals the adapted friction.
     pub friction_damping_scale: [f64; 2],
     /// Inside this fraction of the position tolerance the position reference holds the current
@@ -196,10 +203,18 @@ pub struct PlannerConfig {
     pub adapt_on_measured_push: bool,
     /// Where the robots' positions are measured (`full` fidelity), start each plan's contact
     /// coordinates from where the robots' fronts are along their faces instead of from the
-    /// previous plan (docs/adaptation.md, session 7: many more goals reached at full fidelity,
-    /// but the deterministic Fig. 10 run's object touches a walking person). It does nothing at
-    /// `ideal` fidelity. Not in the paper: off by default and in the paper preset.
+    /// previous plan, for each robot whose front is within [`Self::contact_from_robots_gap_m`]
+    /// of its face (docs/adaptation.md, "Plans that start where the robots are": 79 of 112
+    /// noisy full-fidelity runs reach the goal, 46 without, with as many runs with an obstacle
+    /// contact). It does nothing at `ideal` fidelity. Not in the paper: on by default, off in
+    /// the paper preset.
     pub contact_from_robots: bool,
+    /// Largest gap (m) between a robot's front and its face at which
+    /// [`Self::contact_from_robots`] reads the robot's contact coordinate; a robot further
+    /// away (walking back to its face, or thrown off it) keeps the previous plan's. Without
+    /// this gate the measured coordinate of a robot far from its face started the plans, and
+    /// the Fig. 10 runs touched the walking people more often (docs/adaptation.md).
+    pub contact_from_robots_gap_m: f64,
 }
 
 /// Total planned push (N) below which the plan counts as not pushing
@@ -259,6 +274,7 @@ impl Default for PlannerConfig {
             clf_yield_distance_m: 0.5,
             leak_only_moving: true,
             friction_rest_damping: true,
+            friction_on_motion: true,
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
             adapt_only_pushing: true,
@@ -266,7 +282,8 @@ impl Default for PlannerConfig {
             robot_spacing: false,
             robot_spacing_margin_m: 0.05,
             adapt_on_measured_push: true,
-            contact_from_robots: false,
+            contact_from_robots: true,
+            contact_from_robots_gap_m: 0.03,
         }
     }
 }
@@ -288,6 +305,7 @@ impl PlannerConfig {
             clf_yield: 1.0,
             route_reference: false,
             friction_rest_damping: false,
+            friction_on_motion: false,
             goal_hold_fraction: 0.0,
             adapt_only_pushing: false,
             isotropic_friction: false,

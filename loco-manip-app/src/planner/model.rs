@@ -97,16 +97,33 @@ pub enum FrictionPrediction {
         /// Yaw rate (rad/s) at which the yaw damping equals the friction moment.
         rate: f64,
     },
+    /// As [`FrictionPrediction::RestDamped`] where the reference rests, but where it moves the
+    /// direction is read on `qdot_ref + w qdot`, the reference velocity plus the predicted one,
+    /// instead of on `qdot_ref - w lambda q_e`. The friction then depends on the predicted
+    /// velocity only, never on the position: the position feedback of the other readings is a
+    /// negative stiffness of slope `Psi_hat_f lambda / |v_ref|` across the reference's
+    /// direction (150 N/m for 25 N at 0.5 m/s, an unstable pole of 5 /s for a 6 kg object),
+    /// and the plans it shaped diverged for seconds on end (docs/adaptation.md, "Friction on
+    /// the predicted motion").
+    Motion {
+        /// Speed (m/s) at which the translational damping at a resting reference equals the
+        /// friction magnitude.
+        speed: f64,
+        /// Yaw rate (rad/s) at which the yaw damping equals the friction moment.
+        rate: f64,
+    },
 }
 
 impl FrictionPrediction {
-    /// The paper's reading ([`FrictionPrediction::Tracking`]) or the damped one with its scales.
-    pub fn new(rest_damped: bool, scale: [f64; 2]) -> Self {
-        if rest_damped {
-            FrictionPrediction::RestDamped {
-                speed: scale[0],
-                rate: scale[1],
-            }
+    /// The paper's reading ([`FrictionPrediction::Tracking`]) or a damped one with its scales:
+    /// [`FrictionPrediction::Motion`] when `on_motion` (which includes the rest damping),
+    /// else [`FrictionPrediction::RestDamped`] when `rest_damped`.
+    pub fn new(rest_damped: bool, on_motion: bool, scale: [f64; 2]) -> Self {
+        let (speed, rate) = (scale[0], scale[1]);
+        if on_motion {
+            FrictionPrediction::Motion { speed, rate }
+        } else if rest_damped {
+            FrictionPrediction::RestDamped { speed, rate }
         } else {
             FrictionPrediction::Tracking
         }
@@ -185,16 +202,25 @@ impl ObjectModel {
         pf: &[f64],
         x: &[D],
     ) -> [D; 3] {
-        let FrictionPrediction::RestDamped { speed, rate } = self.friction else {
-            return friction_regressor(self.tracking(ctx, x).qdot_r);
+        let (speed, rate, on_motion) = match self.friction {
+            FrictionPrediction::Tracking => {
+                return friction_regressor(self.tracking(ctx, x).qdot_r);
+            }
+            FrictionPrediction::RestDamped { speed, rate } => (speed, rate, false),
+            FrictionPrediction::Motion { speed, rate } => (speed, rate, true),
         };
         let r = ctx.x_ref;
         let e2 = FRICTION_SMOOTHING * FRICTION_SMOOTHING;
         let v_ref = r[3].hypot(r[4]);
         let w_t = v_ref / (v_ref * v_ref + e2).sqrt();
         let w = [w_t, w_t, r[5].abs() / (r[5] * r[5] + e2).sqrt()];
-        let qdot_r: [D; 3] =
-            std::array::from_fn(|i| -((x[i] - r[i]) * (self.lambda * w[i])) + r[3 + i]);
+        let qdot_r: [D; 3] = std::array::from_fn(|i| {
+            if on_motion {
+                x[3 + i] * w[i] + r[3 + i]
+            } else {
+                -((x[i] - r[i]) * (self.lambda * w[i])) + r[3 + i]
+            }
+        });
         let g = friction_regressor(qdot_r);
         let inertia = [psi.mass(), psi.mass(), psi.inertia_p()];
         let scale = [speed, speed, rate];

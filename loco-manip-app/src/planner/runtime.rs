@@ -185,10 +185,19 @@ impl Planner {
     }
 
     /// The contact coordinates the robots' fronts are at now (m along each face from its contact
-    /// origin, one a robot), for `PlannerConfig::contact_from_robots`. A slice of the wrong
-    /// length or with a non-finite entry clears the measurement.
+    /// origin, one a robot), for `PlannerConfig::contact_from_robots`. A non-finite entry
+    /// means that robot is not at its face (its plan coordinate is kept); a slice of the wrong
+    /// length clears the measurement.
     pub fn set_measured_contacts(&mut self, d: &[f64]) {
-        store_measurement(&mut self.measured_contact, d, self.layout.model.robots());
+        let robots = self.layout.model.robots();
+        if d.len() != robots {
+            self.measured_contact = None;
+            return;
+        }
+        match &mut self.measured_contact {
+            Some(v) => v.copy_from_slice(d),
+            None => self.measured_contact = Some(d.to_vec()),
+        }
     }
 
     /// The configuration.
@@ -322,7 +331,7 @@ impl Planner {
         for i in 0..nr {
             let [lo, hi] = self.layout.d_range[i];
             let d = match (&self.measured_contact, self.config.contact_from_robots) {
-                (Some(m), true) => m[i],
+                (Some(m), true) if m[i].is_finite() => m[i],
                 _ => self.d_prev[i],
             };
             self.x0[6 + i] = d.clamp(lo, hi);

@@ -98,6 +98,8 @@ pub struct PlannerSection {
     pub friction_rest_damping: Option<bool>,
     /// Scales of that damping; see `PlannerConfig::friction_damping_scale`.
     pub friction_damping_scale: Option<[f64; 2]>,
+    /// Friction read on the predicted motion; see `PlannerConfig::friction_on_motion`.
+    pub friction_on_motion: Option<bool>,
     /// Position hold near the goal; see `PlannerConfig::goal_hold_fraction`.
     pub goal_hold_fraction: Option<f64>,
     /// Adaptation only while the plan pushes or the object moves; see
@@ -113,6 +115,8 @@ pub struct PlannerSection {
     pub adapt_on_measured_push: Option<bool>,
     /// Contact coordinates from the robots; see `PlannerConfig::contact_from_robots`.
     pub contact_from_robots: Option<bool>,
+    /// Its gate; see `PlannerConfig::contact_from_robots_gap_m`.
+    pub contact_from_robots_gap_m: Option<f64>,
     /// Full steps in the real-time iterations; see `PlannerConfig::rti_full_step`.
     pub rti_full_step: Option<bool>,
     /// Terminal clearance barriers; see `PlannerConfig::terminal_clearance`.
@@ -181,6 +185,7 @@ impl PlannerSection {
             approach_deceleration,
             leak_only_moving,
             friction_rest_damping,
+            friction_on_motion,
             friction_damping_scale,
             goal_hold_fraction,
             adapt_only_pushing,
@@ -189,6 +194,7 @@ impl PlannerSection {
             robot_spacing_margin_m,
             adapt_on_measured_push,
             contact_from_robots,
+            contact_from_robots_gap_m,
             rti_full_step,
             terminal_clearance,
             clf_yield,

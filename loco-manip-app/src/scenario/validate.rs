@@ -330,6 +330,10 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     positive("planner.clf_yield_distance_m", s.clf_yield_distance_m)?;
     non_negative("planner.route_clearance_m", s.route_clearance_m)?;
     non_negative("planner.robot_spacing_margin_m", s.robot_spacing_margin_m)?;
+    non_negative(
+        "planner.contact_from_robots_gap_m",
+        s.contact_from_robots_gap_m,
+    )?;
     all(
         "planner.friction_damping_scale",
         &s.friction_damping_scale,
