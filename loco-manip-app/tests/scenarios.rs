@@ -145,8 +145,6 @@ fn assert_reached(file: &str, log: &RunLog) {
     );
 }
 
-/// Largest signed distance of the object's path from the straight line start -> goal, to the
-/// left (positive) and to the right (negative) of the direction of travel.
 /// At least `at_least` of the noisy runs `logs` reached the goal; prints the count and every
 /// run's final position and yaw errors.
 fn assert_most_reach(logs: &[RunLog], at_least: usize) {
@@ -171,6 +169,8 @@ fn assert_most_reach(logs: &[RunLog], at_least: usize) {
     );
 }
 
+/// Largest signed distance of the object's path from the straight line start -> goal, to the
+/// left (positive) and to the right (negative) of the direction of travel.
 fn path_sides(log: &RunLog) -> (f64, f64) {
     let (a, b) = (log.start, log.goal);
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
@@ -260,7 +260,7 @@ fn fig6_configurations_go_round_opposite_sides() {
 }
 
 #[test]
-#[ignore = "known failure: the deterministic config a run ends 0.08 m off with a 0.15 rad yaw error (session 8 build), while 7 and 8 of 8 noisy ideal runs of the two configurations reach (docs/adaptation.md, session 8)"]
+#[ignore = "known failure: the deterministic config b run ends 0.08 m off with a 0.12 rad yaw error (session 8 build), while 7 and 8 of 8 noisy ideal runs of configurations a and b reach (docs/adaptation.md, session 8)"]
 fn fig6_configurations_reach_the_goal() {
     for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
         assert_reached(file, &run(file));
@@ -450,7 +450,7 @@ fn fig6_runs_are_safe() {
 }
 
 #[test]
-#[ignore = "known failure: the relaxed robot barrier of the Aliengo dips to -0.003 m (session 8 build; -0.034 m with the session-7 build; no contact; docs/safety.md)"]
+#[ignore = "known failure: the relaxed robot barrier of the Aliengo dips to -0.006 m (session 8 build; -0.034 m with the session-7 build; no contact; docs/safety.md)"]
 fn hardware_is_safe() {
     assert_safe("paper_hardware.toml");
 }
@@ -569,10 +569,27 @@ fn full_fig10_every_clearance_stays_positive_among_walking_people() {
     );
 }
 
+/// The hardware experiment as shipped: the goal is reached with no contact (session 8 build;
+/// `full_hardware_reaches_the_goal_safely_in_noisy_runs` is the statistical claim).
 #[test]
-#[ignore = "known failure at full fidelity: the deterministic run ends 0.06 m off with a 0.13 rad yaw error (session 8 build); 2 of 16 noisy runs reach, none touches anything (docs/adaptation.md, session 8)"]
 fn full_hardware_experiment_succeeds() {
-    assert_reached("paper_hardware.toml", &run_full("paper_hardware.toml"));
+    let file = "paper_hardware.toml";
+    let log = run_full(file);
+    assert_reached(file, &log);
+    assert_physically_safe(file, &log);
+}
+
+/// The hardware experiment over eight noisy runs at full fidelity: every run physically safe,
+/// and most reach the goal (measured with the session-8 build: 7 of 8 for these seeds, 13 of 16
+/// over seeds 0-15; 2 of 16 before the robots' footprints were kept apart, docs/adaptation.md).
+#[test]
+fn full_hardware_reaches_the_goal_safely_in_noisy_runs() {
+    let file = "paper_hardware.toml";
+    let logs = noisy_runs(file, Fidelity::Full);
+    for l in &logs {
+        assert_physically_safe(file, l);
+    }
+    assert_most_reach(&logs, 6);
 }
 
 #[test]
@@ -590,7 +607,7 @@ fn full_hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
 
 /// The team of four at full fidelity, over eight noisy runs: every run physically safe (no
 /// contact, positive clearances), and most reach the goal (measured with the session-5 build:
-/// 7 of 8; the deterministic run reaches too).
+/// 7 of 8, with the session-8 build 8 of 8; the deterministic run reaches too).
 #[test]
 fn full_team_of_four_reaches_the_goal_safely_in_noisy_runs() {
     let file = "team_of_four.toml";

@@ -190,8 +190,10 @@ pub struct PlannerConfig {
     pub isotropic_friction: bool,
     /// Keep the footprints of robots on one face or on adjacent faces apart: a linear penalty
     /// on their contact coordinates (`planner::spacing`). Not in the paper, whose robots may
-    /// both slide toward the corner they share. Off by default and in the paper preset until
-    /// measured to help (docs/adaptation.md, session 7).
+    /// both slide toward the corner they share (the hardware run at full fidelity: two robots
+    /// crowding one corner deliver a fraction of their pushes). On by default since session 8
+    /// (104 of 112 noisy full-fidelity runs reach, 85 without; docs/adaptation.md), off in the
+    /// paper preset.
     pub robot_spacing: bool,
     /// Room kept between two robots' footprints by `robot_spacing` (m).
     pub robot_spacing_margin_m: f64,
@@ -279,7 +281,7 @@ impl Default for PlannerConfig {
             goal_hold_fraction: 0.8,
             adapt_only_pushing: true,
             isotropic_friction: true,
-            robot_spacing: false,
+            robot_spacing: true,
             robot_spacing_margin_m: 0.05,
             adapt_on_measured_push: true,
             contact_from_robots: true,
