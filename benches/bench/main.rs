@@ -141,24 +141,30 @@ fn b1_size_iteration(c: &mut Criterion) {
 /// QP: Aliengo trotting with a 30 N push, K = 10) with each force solver; `build` fills the
 /// solver's matrices, `solve` solves what was built, `total` does both. The set-up for the
 /// contact pattern is done once before timing (as in the controller, which re-solves with the
-/// same pattern).
+/// same pattern). Every solver to its 1e-8 default; `riccati_ipm_closed_loop` is the Riccati
+/// interior-point solver at the closed loop's QP tolerance (`DEFAULT_QP_TOLERANCE`).
 fn robot_mpc_q1(c: &mut Criterion) {
     use loco_manip_app::controller::srb::FEET;
     use loco_manip_app::controller::{
-        ClarabelCondensed, ClarabelSparse, ForceSolver, RiccatiIpmQp,
+        ClarabelCondensed, ClarabelSparse, ForceSolver, RiccatiIpmQp, DEFAULT_QP_TOLERANCE,
     };
     let (settings, problem) = loco_manip_app::q1::q1_problem();
-    let make = || -> Vec<Box<dyn ForceSolver>> {
-        vec![
-            Box::new(ClarabelCondensed::new(settings.horizon)),
-            Box::new(ClarabelSparse::new(settings.horizon)),
-            Box::new(RiccatiIpmQp::new(settings.horizon)),
-        ]
-    };
+    let h = settings.horizon;
+    let solvers: Vec<(String, Box<dyn ForceSolver>)> = vec![
+        (
+            "clarabel_condensed".into(),
+            Box::new(ClarabelCondensed::new(h)),
+        ),
+        ("clarabel_sparse".into(), Box::new(ClarabelSparse::new(h))),
+        ("riccati_ipm".into(), Box::new(RiccatiIpmQp::new(h))),
+        (
+            "riccati_ipm_closed_loop".into(),
+            Box::new(RiccatiIpmQp::with_tolerance(h, DEFAULT_QP_TOLERANCE)),
+        ),
+    ];
     let mut forces = vec![[[0.0; 3]; FEET]; settings.horizon];
     let mut group = c.benchmark_group("robot_mpc/q1_solve");
-    for mut solver in make() {
-        let name = solver.name();
+    for (name, mut solver) in solvers {
         let info = solver.solve(&settings, &problem, &mut forces).unwrap();
         eprintln!(
             "robot_mpc/q1_solve/{name}: J = {:.9}, {} iterations",

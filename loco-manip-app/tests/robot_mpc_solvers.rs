@@ -6,7 +6,7 @@ use loco_manip_app::controller::qp::foot_rows;
 use loco_manip_app::controller::srb::{FEET, GRAVITY_STATE, PUSH_STATE};
 use loco_manip_app::controller::{
     default_force_solver, ClarabelCondensed, ForceSolver, LocoMpcProblem, LocoMpcSettings,
-    MpcError, RiccatiIpmQp,
+    MpcError, RiccatiIpmQp, DEFAULT_QP_TOLERANCE,
 };
 use loco_manip_app::q1::q1_problem;
 use ocp_core::alloc_count::{count_allocations, CountingAllocator};
@@ -317,11 +317,26 @@ fn degenerate_force_limit_is_finite_or_an_error() {
     }
 }
 
+/// The closed loop's solver: to 1e-8 it finds Q1's optimum; at the closed loop's default
+/// tolerance its objective stays within 0.2 % above it (0.09 % measured) and its forces inside
+/// every bound and pyramid.
 #[test]
 fn default_solver_solves_q1() {
     let (s, p) = q1_problem();
-    let mut solver = default_force_solver(s.horizon);
+    let optimum = 7.037470009;
     let mut f = vec![[[0.0; 3]; FEET]; s.horizon];
+    let info = default_force_solver(s.horizon, 1e-8)
+        .solve(&s, &p, &mut f)
+        .unwrap();
+    assert!((info.objective - optimum).abs() < 1e-6);
+    let mut solver = default_force_solver(s.horizon, DEFAULT_QP_TOLERANCE);
     let info = solver.solve(&s, &p, &mut f).unwrap();
-    assert!((info.objective - 7.037470009).abs() < 1e-6);
+    let j = p.objective(&s, &f);
+    assert!(
+        (j - info.objective).abs() < 1e-9 * (1.0 + j),
+        "{j} vs {}",
+        info.objective
+    );
+    assert!(j >= optimum - 1e-6 && j <= optimum * 1.002, "{j}");
+    assert!(p.constraint_violation(&s, &f) <= 1e-12);
 }

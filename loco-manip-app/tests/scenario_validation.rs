@@ -640,6 +640,22 @@ fn rejects_bad_robots() {
     assert_err(
         &replaced(
             "d_range_m = [-0.2, 0.2]\n\n[[robots]]",
+            "d_range_m = [-0.2, 0.2]\nqp_tolerance = 0.0\n\n[[robots]]",
+        ),
+        "robots[0].qp_tolerance",
+        "> 0",
+    );
+    assert_err(
+        &replaced(
+            "d_range_m = [-0.2, 0.2]\n\n[[robots]]",
+            "d_range_m = [-0.2, 0.2]\nqp_tolerance = 0.5\n\n[[robots]]",
+        ),
+        "robots[0].qp_tolerance",
+        "too loose",
+    );
+    assert_err(
+        &replaced(
+            "d_range_m = [-0.2, 0.2]\n\n[[robots]]",
             "d_range_m = [-0.2, 0.2]\ngait = \"gallop\"\n\n[[robots]]",
         ),
         "robots[0].gait",

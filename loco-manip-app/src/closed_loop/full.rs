@@ -88,6 +88,7 @@ impl FullTeam {
             let mut settings = ControllerSettings::for_robot(spec.model).with_gait(spec.gait);
             settings.mpc_rate_hz = spec.mpc_rate_hz;
             settings.push_feedback_time_s = spec.push_feedback_time_s;
+            settings.qp_tolerance = spec.qp_tolerance;
             robots.push(Quadruped::new(
                 model,
                 settings,

@@ -88,6 +88,20 @@ impl RiccatiIpmQp {
         Self::with_settings(horizon, IpmSettings::default())
     }
 
+    /// Buffers for `horizon` steps, every interior-point tolerance (primal, dual,
+    /// complementarity) at `tolerance` instead of the default 1e-8.
+    pub fn with_tolerance(horizon: usize, tolerance: f64) -> Self {
+        Self::with_settings(
+            horizon,
+            IpmSettings {
+                tol_primal: tolerance,
+                tol_dual: tolerance,
+                tol_mu: tolerance,
+                ..IpmSettings::default()
+            },
+        )
+    }
+
     /// Buffers for `horizon` steps with the given interior-point settings.
     pub fn with_settings(horizon: usize, ipm_settings: IpmSettings) -> Self {
         Self {

@@ -80,13 +80,20 @@ pub trait ForceSolver {
     }
 }
 
-/// The fastest force solver on Q1 (build plus solve): the Riccati interior-point method,
-/// measured at 466 us (criterion `robot_mpc/q1_solve/total/riccati_ipm`; about 360 us since the
-/// constant states fold into the dynamics) against 1.19 ms for Clarabel condensed and 1.22 ms
-/// for Clarabel sparse (docs/performance.md, "Loco-manipulation MPC (Q1)").
-pub fn default_force_solver(horizon: usize) -> Box<dyn ForceSolver + Send> {
-    Box::new(RiccatiIpmQp::new(horizon))
+/// The fastest force solver on Q1 (build plus solve): the Riccati interior-point method
+/// (criterion `robot_mpc/q1_solve/total/riccati_ipm`, about 0.25 ms at the 1e-8 tolerance,
+/// against 1.2 ms for either Clarabel form; docs/performance.md, "Loco-manipulation MPC
+/// (Q1)"), solved to `tolerance` (relative; [`DEFAULT_QP_TOLERANCE`] in the closed loop).
+pub fn default_force_solver(horizon: usize, tolerance: f64) -> Box<dyn ForceSolver + Send> {
+    Box::new(RiccatiIpmQp::with_tolerance(horizon, tolerance))
 }
+
+/// The relative tolerance each robot's MPC solves its QP to in the closed loop
+/// (`ControllerSettings::qp_tolerance`, scenario key `robots.qp_tolerance`). On Q1 it takes 4
+/// interior-point iterations instead of 8 and leaves the objective 0.09 % above the 1e-8
+/// optimum, every constraint satisfied (an interior point never leaves its bounds); over 56
+/// noisy full-fidelity runs the outcomes did not get worse (docs/performance.md, session 8).
+pub const DEFAULT_QP_TOLERANCE: f64 = 1e-4;
 
 #[cfg(test)]
 mod tests {

@@ -97,6 +97,8 @@ pub struct ControllerSettings {
     pub push_feedback_time_s: f64,
     /// Largest correction of the pad reference by the push feedback (m, either way).
     pub push_feedback_max_m: f64,
+    /// Relative tolerance the MPC's QP is solved to ([`super::DEFAULT_QP_TOLERANCE`]).
+    pub qp_tolerance: f64,
 }
 
 /// Commanded push (N) above which the release gap is gone.
@@ -157,6 +159,7 @@ impl ControllerSettings {
             max_position_error_m: 0.15,
             push_feedback_time_s: 0.0,
             push_feedback_max_m: 0.03,
+            qp_tolerance: super::DEFAULT_QP_TOLERANCE,
         }
     }
 }
@@ -197,7 +200,7 @@ impl RobotController {
     /// A controller for `robot` standing at `state` with its feet below its hips, solving its QP
     /// with the fastest solver measured ([`super::default_force_solver`]).
     pub fn new(robot: RobotModel, settings: ControllerSettings, state: &TrunkState) -> Self {
-        let solver = super::default_force_solver(settings.mpc.horizon);
+        let solver = super::default_force_solver(settings.mpc.horizon, settings.qp_tolerance);
         Self::with_solver(robot, settings, state, solver)
     }
 

@@ -172,6 +172,9 @@ pub struct RobotSpec {
     /// Time constant (s) of its integral feedback of the measured push at `full` fidelity
     /// (`ControllerSettings::push_feedback_time_s`; 0, the default, is off).
     pub push_feedback_time_s: f64,
+    /// Relative tolerance of its MPC's QP at `full` fidelity (`ControllerSettings::qp_tolerance`,
+    /// 1e-4 by default).
+    pub qp_tolerance: f64,
 }
 
 impl RobotSpec {

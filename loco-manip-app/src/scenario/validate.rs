@@ -118,6 +118,7 @@ pub(crate) struct RawRobot {
     gait: Option<crate::controller::gait::GaitKind>,
     mpc_rate_hz: Option<f64>,
     push_feedback_time_s: Option<f64>,
+    qp_tolerance: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -405,6 +406,16 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
         .push_feedback_time_s
         .unwrap_or(DEFAULT_PUSH_FEEDBACK_TIME_S);
     non_negative(&key("push_feedback_time_s"), feedback)?;
+    let qp_tolerance = raw
+        .qp_tolerance
+        .unwrap_or(crate::controller::DEFAULT_QP_TOLERANCE);
+    positive(&key("qp_tolerance"), qp_tolerance)?;
+    if qp_tolerance > 0.1 {
+        return Err(issue(
+            key("qp_tolerance"),
+            format!("{qp_tolerance} is too loose for a relative tolerance (at most 0.1)"),
+        ));
+    }
     Ok(RobotSpec {
         model: raw.model,
         face: raw.face,
@@ -414,6 +425,7 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
         gait: raw.gait.unwrap_or(crate::controller::gait::GaitKind::Walk),
         mpc_rate_hz: rate,
         push_feedback_time_s: feedback,
+        qp_tolerance,
     })
 }
 
