@@ -211,7 +211,9 @@ impl ObjectModel {
         };
         let r = ctx.x_ref;
         let e2 = FRICTION_SMOOTHING * FRICTION_SMOOTHING;
-        let v_ref = r[3].hypot(r[4]);
+        // sqrt of the squares: hypot's overflow guard costs several times more, and speeds
+        // never come near overflow.
+        let v_ref = (r[3] * r[3] + r[4] * r[4]).sqrt();
         let w_t = v_ref / (v_ref * v_ref + e2).sqrt();
         let w = [w_t, w_t, r[5].abs() / (r[5] * r[5] + e2).sqrt()];
         let qdot_r: [D; 3] = std::array::from_fn(|i| {
@@ -304,6 +306,13 @@ pub struct ClfYield {
     pub robot_radii: Vec<Vec<f64>>,
 }
 
+/// `sqrt(dx^2 + dy^2)` without `hypot`'s overflow guard (distances of metres here), which costs
+/// several times more.
+#[inline]
+fn distance(dx: f64, dy: f64) -> f64 {
+    (dx * dx + dy * dy).sqrt()
+}
+
 impl ClfYield {
     /// The scale at state `x` (plain numbers) and time `t`.
     pub fn scale(&self, model: &ObjectModel, params: &[f64], t: f64, x: &[f64]) -> f64 {
@@ -311,10 +320,10 @@ impl ClfYield {
         let rot = Rotation::new(x[2]);
         for (j, &radius) in self.object_radii.iter().enumerate() {
             let (o, _) = ParamLayout::obstacle_at(params, j, t);
-            least = least.min((x[0] - o[0]).hypot(x[1] - o[1]) - radius);
+            least = least.min(distance(x[0] - o[0], x[1] - o[1]) - radius);
             for (i, site) in model.sites.iter().enumerate() {
                 let (c, _) = RobotCbf::robot_centre(site, &rot, x, model.contact(x, i), 0.0);
-                least = least.min((c[0] - o[0]).hypot(c[1] - o[1]) - self.robot_radii[i][j]);
+                least = least.min(distance(c[0] - o[0], c[1] - o[1]) - self.robot_radii[i][j]);
             }
         }
         let blend = (least / self.distance_m).clamp(0.0, 1.0);
