@@ -311,15 +311,17 @@ impl ObjectBody {
             [m_dt[(1, 0)], m_dt[(1, 1)], m_dt[(1, 2)]],
             [m_dt[(2, 0)], m_dt[(2, 1)], m_dt[(2, 2)]],
         ];
-        let warm = if self.last_outcome.stuck && self.qdot == [0.0; 3] {
+        let at_rest = self.last_outcome.stuck && self.qdot == [0.0; 3];
+        let warm = if at_rest {
             self.last_outcome.smoothed
         } else {
             nu0
         };
-        let out = self.patch.implicit_velocity(
+        let out = self.patch.implicit_velocity_after(
             &m_rows,
             [nu_star[0], nu_star[1], nu_star[2]],
             warm,
+            at_rest,
             &self.settings.solver,
         );
         let nu = Vector3::from(out.velocity);

@@ -650,6 +650,22 @@ impl FrictionPatch {
         warm: [f64; 3],
         settings: &FrictionSolverSettings,
     ) -> ImplicitOutcome {
+        self.implicit_velocity_after(m, nu_star, warm, false, settings)
+    }
+
+    /// [`FrictionPatch::implicit_velocity`] for a body that stuck at the last step
+    /// (`stuck_before`): the stick tests run before the sliding fast path instead of after
+    /// it. Either proves its answer (stick by the certificate, slip by an exact objective
+    /// below that of `v = 0`), so the order changes the cost, not the outcome: a body held
+    /// at rest by friction skips one Newton solve a step.
+    pub fn implicit_velocity_after(
+        &self,
+        m: &[[f64; 3]; 3],
+        nu_star: [f64; 3],
+        warm: [f64; 3],
+        stuck_before: bool,
+        settings: &FrictionSolverSettings,
+    ) -> ImplicitOutcome {
         let m = Matrix3::from_fn(|i, j| m[i][j]);
         let nu_star_v = Vector3::from(nu_star);
         let stuck = ImplicitOutcome {
@@ -682,18 +698,26 @@ impl FrictionPatch {
         // converged point whose exact objective is below the one at `v = 0` proves that the
         // body does not stick, and the stick tests and other starts are not needed.
         let warm_v = Vector3::from(warm);
-        if warm_v != Vector3::zeros() {
+        let slide_from_warm = || {
+            if warm_v == Vector3::zeros() {
+                return None;
+            }
             let e_warm = self.eval(&m, &nu_star_v, &warm_v, eps);
             let (x, _, iterations, converged) =
                 self.newton(&m, &nu_star_v, warm_v, e_warm, eps, settings);
-            if converged && self.exact_objective(&m, &nu_star_v, &x) < f_zero {
-                return ImplicitOutcome {
+            (converged && self.exact_objective(&m, &nu_star_v, &x) < f_zero).then_some(
+                ImplicitOutcome {
                     velocity: [x[0], x[1], x[2]],
                     stuck: false,
                     iterations,
                     converged,
                     smoothed: [x[0], x[1], x[2]],
-                };
+                },
+            )
+        };
+        if !stuck_before {
+            if let Some(out) = slide_from_warm() {
+                return out;
             }
         }
 
@@ -709,13 +733,18 @@ impl FrictionPatch {
                 ..stuck
             };
         }
-        let warm = Vector3::from(warm);
+        let warm = warm_v;
         let e_warm = self.eval(&m, &nu_star_v, &warm, eps);
         if warm != Vector3::zeros() && self.certify_stick(&g, &warm, &e_warm.resistance, eps) {
             return ImplicitOutcome {
                 smoothed: [warm[0], warm[1], warm[2]],
                 ..stuck
             };
+        }
+        if stuck_before {
+            if let Some(out) = slide_from_warm() {
+                return out;
+            }
         }
         let (mut x, mut ev) = if e_warm.f < e_lin.f {
             (warm, e_warm)
@@ -824,6 +853,55 @@ mod tests {
         p.set_pressure_centre([0.5, 0.0]);
         let c = p.centre_of_pressure();
         assert!(c[0] > 0.2 && c[0] < 0.25, "{c:?}");
+    }
+
+    /// Running the stick tests before the sliding fast path (a body that stuck at the last
+    /// step) gives the same outcome as the default order, at random pushes and moments around
+    /// the breakaway, from the warm starts a stuck and a sliding body would have.
+    #[test]
+    fn stick_tests_first_give_the_same_outcome() {
+        use rand::{Rng, SeedableRng};
+        let (m, dt, mu, g) = (8.0, 1e-3, 0.4, 9.81);
+        let p = FrictionPatch::new([0.5, 0.4], [20, 16], PressureModel::Balanced, mu, m * g)
+            .unwrap();
+        let inertia = m * (0.25 + 0.16) / 12.0;
+        let mm = [
+            [m / dt, 0.0, 0.0],
+            [0.0, m / dt, 0.0],
+            [0.0, 0.0, inertia / dt],
+        ];
+        let s = FrictionSolverSettings::default();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let (mut stuck, mut slid) = (0, 0);
+        for _ in 0..300 {
+            let f = [
+                rng.random_range(-1.5..1.5) * mu * m * g,
+                rng.random_range(-1.5..1.5) * mu * m * g,
+                rng.random_range(-1.5..1.5) * 0.2 * mu * m * g,
+            ];
+            let nu_star = [dt * f[0] / m, dt * f[1] / m, dt * f[2] / inertia];
+            let warm = [
+                rng.random_range(-1e-3..1e-3),
+                rng.random_range(-1e-3..1e-3),
+                rng.random_range(-1e-3..1e-3),
+            ];
+            let a = p.implicit_velocity_after(&mm, nu_star, warm, false, &s);
+            let b = p.implicit_velocity_after(&mm, nu_star, warm, true, &s);
+            assert_eq!(a.stuck, b.stuck, "{f:?}: {a:?} vs {b:?}");
+            for i in 0..3 {
+                assert!(
+                    (a.velocity[i] - b.velocity[i]).abs() <= 1e-9 * (1e-6 + a.velocity[i].abs()),
+                    "{f:?}: {a:?} vs {b:?}"
+                );
+            }
+            if a.stuck {
+                stuck += 1;
+            } else {
+                slid += 1;
+            }
+        }
+        // Both branches are exercised.
+        assert!(stuck > 30 && slid > 30, "stuck {stuck}, slid {slid}");
     }
 
     #[test]
