@@ -862,8 +862,8 @@ mod tests {
     fn stick_tests_first_give_the_same_outcome() {
         use rand::{Rng, SeedableRng};
         let (m, dt, mu, g) = (8.0, 1e-3, 0.4, 9.81);
-        let p = FrictionPatch::new([0.5, 0.4], [20, 16], PressureModel::Balanced, mu, m * g)
-            .unwrap();
+        let p =
+            FrictionPatch::new([0.5, 0.4], [20, 16], PressureModel::Balanced, mu, m * g).unwrap();
         let inertia = m * (0.25 + 0.16) / 12.0;
         let mm = [
             [m / dt, 0.0, 0.0],
