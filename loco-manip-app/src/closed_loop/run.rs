@@ -101,7 +101,6 @@ struct Radii {
     robots: Vec<Vec<f64>>,
 }
 
-/// Gaussian sample by Box-Muller (keeps the dependency list short).
 /// The contact coordinate (m along the face from its origin) of a robot whose front is at
 /// `front` (world), for an object at `q`; NaN when the front is more than `max_gap` outside
 /// the face.
@@ -118,6 +117,7 @@ fn measured_contact(site: &ContactSite, front: [f64; 2], q: [f64; 3], max_gap: f
     }
 }
 
+/// Gaussian sample by Box-Muller (keeps the dependency list short).
 fn gaussian(rng: &mut StdRng, std: f64) -> f64 {
     if std == 0.0 {
         return 0.0;

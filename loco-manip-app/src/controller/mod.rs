@@ -91,7 +91,7 @@ pub fn default_force_solver(horizon: usize, tolerance: f64) -> Box<dyn ForceSolv
 /// The relative tolerance each robot's MPC solves its QP to in the closed loop
 /// (`ControllerSettings::qp_tolerance`, scenario key `robots.qp_tolerance`). On Q1 it takes 4
 /// interior-point iterations instead of 8 and leaves the objective 0.09 % above the 1e-8
-/// optimum, every constraint satisfied (an interior point never leaves its bounds); over 56
+/// optimum, every constraint satisfied (an interior point never leaves its bounds); over 112
 /// noisy full-fidelity runs the outcomes did not get worse (docs/performance.md, session 8).
 pub const DEFAULT_QP_TOLERANCE: f64 = 1e-4;
 

@@ -211,9 +211,7 @@ impl ObjectModel {
         };
         let r = ctx.x_ref;
         let e2 = FRICTION_SMOOTHING * FRICTION_SMOOTHING;
-        // sqrt of the squares: hypot's overflow guard costs several times more, and speeds
-        // never come near overflow.
-        let v_ref = (r[3] * r[3] + r[4] * r[4]).sqrt();
+        let v_ref = distance(r[3], r[4]);
         let w_t = v_ref / (v_ref * v_ref + e2).sqrt();
         let w = [w_t, w_t, r[5].abs() / (r[5] * r[5] + e2).sqrt()];
         let qdot_r: [D; 3] = std::array::from_fn(|i| {
@@ -306,8 +304,8 @@ pub struct ClfYield {
     pub robot_radii: Vec<Vec<f64>>,
 }
 
-/// `sqrt(dx^2 + dy^2)` without `hypot`'s overflow guard (distances of metres here), which costs
-/// several times more.
+/// `sqrt(dx^2 + dy^2)` without `hypot`'s overflow guard, which costs several times more (the
+/// planner's distances are metres and its speeds metres a second, nowhere near overflow).
 #[inline]
 fn distance(dx: f64, dy: f64) -> f64 {
     (dx * dx + dy * dy).sqrt()

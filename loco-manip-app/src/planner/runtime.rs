@@ -189,15 +189,7 @@ impl Planner {
     /// means that robot is not at its face (its plan coordinate is kept); a slice of the wrong
     /// length clears the measurement.
     pub fn set_measured_contacts(&mut self, d: &[f64]) {
-        let robots = self.layout.model.robots();
-        if d.len() != robots {
-            self.measured_contact = None;
-            return;
-        }
-        match &mut self.measured_contact {
-            Some(v) => v.copy_from_slice(d),
-            None => self.measured_contact = Some(d.to_vec()),
-        }
+        store_slice(&mut self.measured_contact, d, self.layout.model.robots());
     }
 
     /// The configuration.
@@ -506,7 +498,17 @@ fn node_of(plan: &Plan, t: f64) -> (usize, f64) {
 /// Stores one value a robot in `slot` (reusing its buffer), or clears it when `values` has the
 /// wrong length or a non-finite entry.
 fn store_measurement(slot: &mut Option<Vec<f64>>, values: &[f64], robots: usize) {
-    if values.len() != robots || values.iter().any(|v| !v.is_finite()) {
+    if values.iter().any(|v| !v.is_finite()) {
+        *slot = None;
+        return;
+    }
+    store_slice(slot, values, robots);
+}
+
+/// Stores one value a robot into `slot` (reusing its buffer); a slice of the wrong length
+/// clears it.
+fn store_slice(slot: &mut Option<Vec<f64>>, values: &[f64], robots: usize) {
+    if values.len() != robots {
         *slot = None;
         return;
     }
