@@ -9,6 +9,13 @@
 use nalgebra::allocator::Allocator;
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, OMatrix};
 
+mod arith;
+mod tiled;
+
+pub use arith::{active_kernels, set_kernels, Kernels};
+use arith::{dispatch, MulAdd};
+use tiled::{tiled_product, Out, Panel, Strided, MR};
+
 /// Whether an operand enters a product as is or transposed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Op {
@@ -18,17 +25,17 @@ pub enum Op {
     T,
 }
 
-#[inline]
-fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
+#[inline(always)]
+fn axpy<M: MulAdd>(alpha: f64, x: &[f64], y: &mut [f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += alpha * xi;
+        *yi = M::madd(alpha, *xi, *yi);
     }
 }
 
 /// Dot product with four independent accumulators (a single running sum cannot be
 /// vectorised: floating-point addition is not reassociated by the compiler).
-#[inline]
-fn dot(x: &[f64], y: &[f64]) -> f64 {
+#[inline(always)]
+fn dot<M: MulAdd>(x: &[f64], y: &[f64]) -> f64 {
     let n = x.len().min(y.len());
     let (x, y) = (&x[..n], &y[..n]);
     let mut acc = [0.0; 4];
@@ -36,12 +43,12 @@ fn dot(x: &[f64], y: &[f64]) -> f64 {
     let mut yc = y.chunks_exact(4);
     for (a, b) in (&mut xc).zip(&mut yc) {
         for l in 0..4 {
-            acc[l] += a[l] * b[l];
+            acc[l] = M::madd(a[l], b[l], acc[l]);
         }
     }
     let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
     for (a, b) in xc.remainder().iter().zip(yc.remainder()) {
-        s += a * b;
+        s = M::madd(*a, *b, s);
     }
     s
 }
@@ -81,182 +88,47 @@ where
     DefaultAllocator: Allocator<R, C>,
 {
     debug_assert_eq!(y.shape(), x.shape());
-    axpy(alpha, x.as_slice(), y.as_mut_slice());
+    axpy::<arith::Unfused>(alpha, x.as_slice(), y.as_mut_slice());
 }
 
 /// Longest stretch of the inner dimension a transposed left operand is packed for at once
 /// (on the stack); longer products are accumulated chunk by chunk.
 const PACK_K: usize = 64;
-/// Rows of the register tile.
-const MR: usize = 4;
-/// Columns of the register tile.
-const NR: usize = 4;
-
-/// A left operand read column-major: `A(i, p) = a[i + p * ld]`.
-#[derive(Clone, Copy)]
-struct Panel<'a> {
-    a: &'a [f64],
-    ld: usize,
-}
-
-/// A right operand read with strides: `B(p, j) = b[p * sp + j * sj]` (`sp = 1, sj = k` for `B`,
-/// `sp = n, sj = 1` for a transposed one).
-#[derive(Clone, Copy)]
-struct Strided<'a> {
-    b: &'a [f64],
-    sp: usize,
-    sj: usize,
-}
-
-impl<'a> Panel<'a> {
-    /// The panel from row `i` on.
-    fn rows_from(self, i: usize) -> Self {
-        Panel {
-            a: &self.a[i..],
-            ld: self.ld,
-        }
-    }
-}
-
-impl<'a> Strided<'a> {
-    /// The operand from column `j` on.
-    fn cols_from(self, j: usize) -> Self {
-        Strided {
-            b: &self.b[j * self.sj..],
-            ..self
-        }
-    }
-
-    /// The operand from inner index `p` on.
-    fn inner_from(self, p: usize) -> Self {
-        Strided {
-            b: &self.b[p * self.sp..],
-            ..self
-        }
-    }
-}
-
-/// The result, column-major with leading dimension `ld`.
-struct Out<'a> {
-    c: &'a mut [f64],
-    ld: usize,
-}
-
-impl Out<'_> {
-    /// The result from row `i`, column `j` on.
-    fn at(&mut self, i: usize, j: usize) -> Out<'_> {
-        Out {
-            c: &mut self.c[i + j * self.ld..],
-            ld: self.ld,
-        }
-    }
-}
-
-/// Register-tiled micro-kernel: `C[0..R, 0..S] += alpha sum_p A[0..R, p] B[p, 0..S]`.
-///
-/// # Safety
-/// The caller guarantees every index touched is in bounds: `(k - 1) * a.ld + R <= a.a.len()`,
-/// `(k - 1) * b.sp + (S - 1) * b.sj < b.b.len()`, `(S - 1) * c.ld + R <= c.c.len()`.
-#[inline(always)]
-unsafe fn micro_kernel<const R: usize, const S: usize>(
-    k: usize,
-    alpha: f64,
-    a: Panel,
-    b: Strided,
-    c: Out,
-) {
-    let mut acc = [[0.0f64; R]; S];
-    for p in 0..k {
-        // SAFETY: bounds as documented, checked by the caller.
-        let ap: [f64; R] = unsafe { *(a.a.as_ptr().add(p * a.ld) as *const [f64; R]) };
-        for (jj, accj) in acc.iter_mut().enumerate() {
-            let bv = unsafe { *b.b.get_unchecked(p * b.sp + jj * b.sj) };
-            for ii in 0..R {
-                accj[ii] += ap[ii] * bv;
-            }
-        }
-    }
-    for (jj, accj) in acc.iter().enumerate() {
-        let cj = unsafe { c.c.get_unchecked_mut(jj * c.ld..jj * c.ld + R) };
-        for ii in 0..R {
-            cj[ii] += alpha * accj[ii];
-        }
-    }
-}
-
-/// Runs the micro-kernel with the tile width `S` over rows in tiles of `MR` (and a
-/// remainder tile).
-///
-/// # Safety
-/// As [`micro_kernel`], for rows `0..m`.
-#[inline(always)]
-unsafe fn row_tiles<const S: usize>(
-    m: usize,
-    k: usize,
-    alpha: f64,
-    a: Panel,
-    b: Strided,
-    mut c: Out,
-) {
-    let mut i = 0;
-    unsafe {
-        while i + MR <= m {
-            micro_kernel::<MR, S>(k, alpha, a.rows_from(i), b, c.at(i, 0));
-            i += MR;
-        }
-        match m - i {
-            1 => micro_kernel::<1, S>(k, alpha, a.rows_from(i), b, c.at(i, 0)),
-            2 => micro_kernel::<2, S>(k, alpha, a.rows_from(i), b, c.at(i, 0)),
-            3 => micro_kernel::<3, S>(k, alpha, a.rows_from(i), b, c.at(i, 0)),
-            _ => {}
-        }
-    }
-}
-
-/// `C(m x n) += alpha A B` (`A` is `m x k`), tiled in registers.
-fn tiled_product(m: usize, n: usize, k: usize, alpha: f64, a: Panel, b: Strided, mut c: Out) {
-    if m == 0 || n == 0 || k == 0 {
-        return;
-    }
-    // One check for every unchecked access below.
-    assert!(
-        (k - 1) * a.ld + m <= a.a.len(),
-        "gemm: left operand too short"
-    );
-    assert!(
-        (k - 1) * b.sp + (n - 1) * b.sj < b.b.len(),
-        "gemm: right operand too short"
-    );
-    assert!((n - 1) * c.ld + m <= c.c.len(), "gemm: result too short");
-    let mut j = 0;
-    // SAFETY: the three assertions bound every index the kernels touch.
-    unsafe {
-        while j + NR <= n {
-            row_tiles::<NR>(m, k, alpha, a, b.cols_from(j), c.at(0, j));
-            j += NR;
-        }
-        if j == n {
-            return;
-        }
-        let (bj, cj) = (b.cols_from(j), c.at(0, j));
-        match n - j {
-            1 => row_tiles::<1>(m, k, alpha, a, bj, cj),
-            2 => row_tiles::<2>(m, k, alpha, a, bj, cj),
-            3 => row_tiles::<3>(m, k, alpha, a, bj, cj),
-            _ => {}
-        }
-    }
-}
-
 /// `C = beta C + alpha op(A) op(B)`.
 ///
 /// `beta = 0` overwrites `C` (NaN in the old `C` does not survive). Products are tiled in
-/// registers (4 x 4 tiles); a transposed `A` is packed on the stack in stretches of
-/// 64 along the inner dimension, so nothing is allocated.
+/// registers (4 x 4 tiles, or 8 x 4 with fused multiply-adds: see [`Kernels`]); a
+/// transposed `A` is packed on the stack in stretches of 64 along the inner dimension, so
+/// nothing is allocated.
 ///
 /// # Panics
 /// In debug builds, when the shapes do not match.
 pub fn gemm(
+    c: &mut DMatrix<f64>,
+    alpha: f64,
+    a: &DMatrix<f64>,
+    op_a: Op,
+    b: &DMatrix<f64>,
+    op_b: Op,
+    beta: f64,
+) {
+    gemm_dispatch(c, alpha, a, op_a, b, op_b, beta)
+}
+
+dispatch! {
+    fn gemm_dispatch(
+        c: &mut DMatrix<f64>,
+        alpha: f64,
+        a: &DMatrix<f64>,
+        op_a: Op,
+        b: &DMatrix<f64>,
+        op_b: Op,
+        beta: f64,
+    ) => gemm_impl
+}
+
+#[inline(always)]
+fn gemm_impl<M: MulAdd>(
     c: &mut DMatrix<f64>,
     alpha: f64,
     a: &DMatrix<f64>,
@@ -303,10 +175,10 @@ pub fn gemm(
     let b = Strided { b: bv, sp, sj };
     let c = Out { c: cv, ld: m };
     match op_a {
-        Op::N => tiled_product(m, n, k, alpha, Panel { a: av, ld: m }, b, c),
+        Op::N => tiled_product::<M>(m, n, k, alpha, Panel { a: av, ld: m }, b, c),
         Op::T => {
             let mut pack = [0.0f64; MR * PACK_K];
-            transposed_product(m, n, k, alpha, av, b, c, &mut pack);
+            transposed_product::<M>(m, n, k, alpha, av, b, c, &mut pack);
         }
     }
 }
@@ -315,7 +187,8 @@ pub fn gemm(
 /// `A^T` at a time are packed p-major on the stack, so the kernel reads them as an
 /// untransposed panel.
 #[allow(clippy::too_many_arguments)]
-fn transposed_product(
+#[inline(always)]
+fn transposed_product<M: MulAdd>(
     m: usize,
     n: usize,
     k: usize,
@@ -341,7 +214,7 @@ fn transposed_product(
                 a: &pack[..kc * mr],
                 ld: mr,
             };
-            tiled_product(mr, n, kc, alpha, panel, b.inner_from(p0), c.at(i0, 0));
+            tiled_product::<M>(mr, n, kc, alpha, panel, b.inner_from(p0), c.at(i0, 0));
             i0 += mr;
         }
         p0 += kc;
@@ -350,6 +223,23 @@ fn transposed_product(
 
 /// `y = beta y + alpha op(A) x`.
 pub fn gemv(y: &mut [f64], alpha: f64, a: &DMatrix<f64>, op_a: Op, x: &[f64], beta: f64) {
+    gemv_dispatch(y, alpha, a, op_a, x, beta)
+}
+
+dispatch! {
+    fn gemv_dispatch(y: &mut [f64], alpha: f64, a: &DMatrix<f64>, op_a: Op, x: &[f64], beta: f64)
+        => gemv_impl
+}
+
+#[inline(always)]
+fn gemv_impl<M: MulAdd>(
+    y: &mut [f64],
+    alpha: f64,
+    a: &DMatrix<f64>,
+    op_a: Op,
+    x: &[f64],
+    beta: f64,
+) {
     let (r, c) = a.shape();
     let av = a.as_slice();
     if beta == 0.0 {
@@ -372,18 +262,18 @@ pub fn gemv(y: &mut [f64], alpha: f64, a: &DMatrix<f64>, op_a: Op, x: &[f64], be
                 let (a2, a3) = rest.split_at(r);
                 let (s0, s1, s2, s3) = (alpha * xb[0], alpha * xb[1], alpha * xb[2], alpha * xb[3]);
                 for i in 0..r {
-                    y[i] += (a0[i] * s0 + a1[i] * s1) + (a2[i] * s2 + a3[i] * s3);
+                    y[i] = M::madd4(y[i], [a0[i], a1[i], a2[i], a3[i]], [s0, s1, s2, s3]);
                 }
             }
             for (col, &xp) in cols.remainder().chunks_exact(r).zip(xs.remainder()) {
-                axpy(alpha * xp, col, y);
+                axpy::<M>(alpha * xp, col, y);
             }
         }
         Op::T => {
             debug_assert_eq!((y.len(), x.len()), (c, r));
             let x = &x[..r];
             for (yi, col) in y.iter_mut().zip(av.chunks_exact(r)) {
-                *yi += alpha * dot(col, x);
+                *yi = M::madd(alpha, dot::<M>(col, x), *yi);
             }
         }
     }
@@ -426,6 +316,15 @@ pub fn symmetrize(a: &mut DMatrix<f64>) {
 /// triangle is left as it was). Returns `Err(i)` with the failing pivot when the matrix is not
 /// numerically positive definite (or holds NaN).
 pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), usize> {
+    cholesky_dispatch(a)
+}
+
+dispatch! {
+    fn cholesky_dispatch(a: &mut DMatrix<f64>) -> Result<(), usize> => cholesky_impl
+}
+
+#[inline(always)]
+fn cholesky_impl<M: MulAdd>(a: &mut DMatrix<f64>) -> Result<(), usize> {
     let n = a.nrows();
     debug_assert_eq!(n, a.ncols());
     let v = a.as_mut_slice();
@@ -434,7 +333,7 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), usize> {
         let mut d = v[j * n + j];
         for k in 0..j {
             let l = v[k * n + j];
-            d -= l * l;
+            d = M::madd(-l, l, d);
         }
         if d.is_nan() || d <= 0.0 || d.is_infinite() {
             return Err(j);
@@ -445,7 +344,7 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), usize> {
         for i in (j + 1)..n {
             let mut s = v[j * n + i];
             for k in 0..j {
-                s -= v[k * n + i] * v[k * n + j];
+                s = M::madd(-v[k * n + i], v[k * n + j], s);
             }
             v[j * n + i] = s * inv;
         }
@@ -455,24 +354,33 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), usize> {
 
 /// Solves `L L^T x = b` in place for one right-hand side, `L` from [`cholesky_in_place`].
 pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut [f64]) {
+    cholesky_solve_dispatch(l, b)
+}
+
+dispatch! {
+    fn cholesky_solve_dispatch(l: &DMatrix<f64>, b: &mut [f64]) => cholesky_solve_impl
+}
+
+#[inline(always)]
+fn cholesky_solve_impl<M: MulAdd>(l: &DMatrix<f64>, b: &mut [f64]) {
     let n = l.nrows();
     if n <= MAX_SMALL {
         let mut inv = [0.0; MAX_SMALL];
         inverse_diagonal(l, &mut inv[..n]);
-        solve_with_inverse_diagonal(l, &inv[..n], b);
+        solve_with_inverse_diagonal::<M>(l, &inv[..n], b);
     } else {
         let v = l.as_slice();
         for i in 0..n {
             let mut s = b[i];
             for k in 0..i {
-                s -= v[k * n + i] * b[k];
+                s = M::madd(-v[k * n + i], b[k], s);
             }
             b[i] = s / v[i * n + i];
         }
         for i in (0..n).rev() {
             let mut s = b[i];
             for k in (i + 1)..n {
-                s -= v[i * n + k] * b[k];
+                s = M::madd(-v[i * n + k], b[k], s);
             }
             b[i] = s / v[i * n + i];
         }
@@ -492,8 +400,8 @@ fn inverse_diagonal(l: &DMatrix<f64>, inv: &mut [f64]) {
 
 /// Forward and backward substitution with multiplications by the reciprocal pivots
 /// (a division costs several multiplications' time).
-#[inline]
-fn solve_with_inverse_diagonal(l: &DMatrix<f64>, inv: &[f64], b: &mut [f64]) {
+#[inline(always)]
+fn solve_with_inverse_diagonal<M: MulAdd>(l: &DMatrix<f64>, inv: &[f64], b: &mut [f64]) {
     let n = l.nrows();
     let v = l.as_slice();
     let b = &mut b[..n];
@@ -503,19 +411,29 @@ fn solve_with_inverse_diagonal(l: &DMatrix<f64>, inv: &[f64], b: &mut [f64]) {
         b[j] = yj;
         let col = &v[j * n + j + 1..(j + 1) * n];
         for (bi, lij) in b[j + 1..].iter_mut().zip(col) {
-            *bi -= lij * yj;
+            *bi = M::madd(-lij, yj, *bi);
         }
     }
     // backward: L^T x = y, row i of L^T is column i of L
     for i in (0..n).rev() {
         let col = &v[i * n + i + 1..(i + 1) * n];
-        let s = b[i] - dot(col, &b[i + 1..]);
+        let s = b[i] - dot::<M>(col, &b[i + 1..]);
         b[i] = s * inv[i];
     }
 }
 
 /// Solves `L L^T X = B` in place, column by column.
 pub fn cholesky_solve_matrix_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    cholesky_solve_matrix_dispatch(l, b)
+}
+
+dispatch! {
+    fn cholesky_solve_matrix_dispatch(l: &DMatrix<f64>, b: &mut DMatrix<f64>)
+        => cholesky_solve_matrix_impl
+}
+
+#[inline(always)]
+fn cholesky_solve_matrix_impl<M: MulAdd>(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
     let n = l.nrows();
     if n == 0 {
         return;
@@ -524,11 +442,11 @@ pub fn cholesky_solve_matrix_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
         let mut inv = [0.0; MAX_SMALL];
         inverse_diagonal(l, &mut inv[..n]);
         for col in b.as_mut_slice().chunks_exact_mut(n) {
-            solve_with_inverse_diagonal(l, &inv[..n], col);
+            solve_with_inverse_diagonal::<M>(l, &inv[..n], col);
         }
     } else {
         for col in b.as_mut_slice().chunks_exact_mut(n) {
-            cholesky_solve_in_place(l, col);
+            cholesky_solve_impl::<M>(l, col);
         }
     }
 }
@@ -542,6 +460,25 @@ pub fn cholesky_solve_matrix_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
 /// The triangular solves are updates of contiguous columns of length `nx`, which suits small
 /// `nu`; `W W'` is one register-tiled product.
 pub fn schur_update_t(
+    l: &DMatrix<f64>,
+    quxt: &DMatrix<f64>,
+    kt: &mut DMatrix<f64>,
+    p: &mut DMatrix<f64>,
+) {
+    schur_dispatch(l, quxt, kt, p)
+}
+
+dispatch! {
+    fn schur_dispatch(
+        l: &DMatrix<f64>,
+        quxt: &DMatrix<f64>,
+        kt: &mut DMatrix<f64>,
+        p: &mut DMatrix<f64>,
+    ) => schur_impl
+}
+
+#[inline(always)]
+fn schur_impl<M: MulAdd>(
     l: &DMatrix<f64>,
     quxt: &DMatrix<f64>,
     kt: &mut DMatrix<f64>,
@@ -575,7 +512,7 @@ pub fn schur_update_t(
         let (done, rest) = w.split_at_mut(j * nx);
         let wj = &mut rest[..nx];
         for (k, wk) in done.chunks_exact(nx).enumerate() {
-            axpy(-lv[k * nu + j], wk, wj);
+            axpy::<M>(-lv[k * nu + j], wk, wj);
         }
         let d = inv(j);
         wj.iter_mut().for_each(|v| *v *= d);
@@ -597,7 +534,7 @@ pub fn schur_update_t(
         c: p.as_mut_slice(),
         ld: nx,
     };
-    tiled_product(nx, nx, nu, -1.0, wl, wr, out);
+    tiled_product::<M>(nx, nx, nu, -1.0, wl, wr, out);
     let w = kt.as_mut_slice();
     // K' L = -W, column by column from the right (in place over W; the columns on the right
     // are already negated, so the signs flip: k_i = -(w_i + sum_k l_ki k_k) / l_ii).
@@ -605,7 +542,7 @@ pub fn schur_update_t(
         let (head, tail) = w.split_at_mut((i + 1) * nx);
         let xi = &mut head[i * nx..];
         for (k, xk) in tail.chunks_exact(nx).enumerate() {
-            axpy(lv[i * nu + i + 1 + k], xk, xi);
+            axpy::<M>(lv[i * nu + i + 1 + k], xk, xi);
         }
         let d = -inv(i);
         xi.iter_mut().for_each(|v| *v *= d);

@@ -1,0 +1,188 @@
+//! The two builds of the dense kernels, chosen at run time:
+//!
+//! - **portable**: `a * b + c` on the baseline instruction set of the target (SSE2 on
+//!   x86-64);
+//! - **wide** (x86-64 with AVX2, the default there): the same code compiled with AVX2
+//!   enabled and taller register tiles; the same operations in the same order, so its results
+//!   are bitwise those of the portable build;
+//! - **fused** (x86-64 with AVX2 and FMA, on request): `mul_add` for every multiply-add, one
+//!   rounding instead of two. The fastest, but its results differ from the other two in
+//!   rounding, and the closed loops amplify rounding (docs/performance.md, session 9).
+//!
+//! One binary runs on every x86-64 machine and uses the wider units where they exist (a build
+//! with `-C target-cpu=native` would not run on an older machine). Each public kernel is
+//! written once, generic over [`MulAdd`], and [`dispatch!`] makes the public function that
+//! picks the build. [`set_kernels`] or the environment variable `OCP_KERNELS`
+//! (`portable`, `wide`, `fused`) chooses one.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+/// How a build multiplies and adds.
+pub(super) trait MulAdd {
+    /// Rows of the largest register tile.
+    const TALL: usize;
+    /// `a * b + c`.
+    fn madd(a: f64, b: f64, c: f64) -> f64;
+
+    /// `y + a[0] s[0] + a[1] s[1] + a[2] s[2] + a[3] s[3]`, in pairs (the order the kernels
+    /// had before the fused build existed, so the unfused builds keep their results).
+    #[inline(always)]
+    fn madd4(y: f64, a: [f64; 4], s: [f64; 4]) -> f64 {
+        y + ((a[0] * s[0] + a[1] * s[1]) + (a[2] * s[2] + a[3] * s[3]))
+    }
+}
+
+/// Separate multiply and add (the baseline instruction set).
+pub(super) struct Unfused;
+
+impl MulAdd for Unfused {
+    const TALL: usize = 4;
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+}
+
+/// AVX2 without fused multiply-adds: wider registers, the portable build's rounding.
+pub(super) struct Wide;
+
+impl MulAdd for Wide {
+    const TALL: usize = 8;
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+}
+
+/// One rounding per multiply-add (compiled only where FMA is enabled: elsewhere `mul_add`
+/// is a library call).
+pub(super) struct Fused;
+
+impl MulAdd for Fused {
+    const TALL: usize = 8;
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+
+    #[inline(always)]
+    fn madd4(y: f64, a: [f64; 4], s: [f64; 4]) -> f64 {
+        a[3].mul_add(
+            s[3],
+            a[2].mul_add(s[2], a[1].mul_add(s[1], a[0].mul_add(s[0], y))),
+        )
+    }
+}
+
+/// Which build of the kernels runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernels {
+    /// The baseline instruction set everywhere.
+    Portable,
+    /// AVX2 where the CPU has it (else portable), bitwise the portable build's results: the
+    /// default.
+    Wide,
+    /// AVX2 and fused multiply-adds where the CPU has both (else as [`Kernels::Wide`]):
+    /// fastest, different rounding.
+    Fused,
+}
+
+/// 0: not decided yet, 1: portable, 2: fused, 3: wide.
+static ACTIVE: AtomicU8 = AtomicU8::new(0);
+
+pub(super) const PORTABLE: u8 = 1;
+pub(super) const FUSED: u8 = 2;
+pub(super) const WIDE: u8 = 3;
+
+fn available(kernels: Kernels) -> u8 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        let fma = std::arch::is_x86_feature_detected!("fma");
+        match kernels {
+            Kernels::Portable => PORTABLE,
+            Kernels::Wide if avx2 => WIDE,
+            Kernels::Fused if avx2 && fma => FUSED,
+            Kernels::Fused if avx2 => WIDE,
+            _ => PORTABLE,
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = kernels;
+        PORTABLE
+    }
+}
+
+/// The build `OCP_KERNELS` asks for (`portable`, `wide` or `fused`), else the default.
+fn detect() -> u8 {
+    let wanted = match std::env::var("OCP_KERNELS").map(|v| v.to_ascii_lowercase()) {
+        Ok(v) if v == "portable" => Kernels::Portable,
+        Ok(v) if v == "fused" => Kernels::Fused,
+        _ => Kernels::Wide,
+    };
+    available(wanted)
+}
+
+/// Chooses the kernels' build for the whole process (threads included), falling back to
+/// what the CPU supports. Switch before a computation, not in the middle of one: the fused
+/// build rounds differently.
+pub fn set_kernels(kernels: Kernels) {
+    ACTIVE.store(available(kernels), Ordering::Relaxed);
+}
+
+/// The build in use (what [`set_kernels`] or `OCP_KERNELS` chose, after the CPU's check).
+pub fn active_kernels() -> Kernels {
+    match active() {
+        FUSED => Kernels::Fused,
+        WIDE => Kernels::Wide,
+        _ => Kernels::Portable,
+    }
+}
+
+#[inline]
+pub(super) fn active() -> u8 {
+    match ACTIVE.load(Ordering::Relaxed) {
+        0 => {
+            let v = detect();
+            ACTIVE.store(v, Ordering::Relaxed);
+            v
+        }
+        v => v,
+    }
+}
+
+/// Defines a kernel from its generic body `$imp::<M>`: the function runs the chosen build,
+/// the wide and fused ones compiled with AVX2 (and FMA) enabled for everything
+/// `#[inline(always)]` inlined into them.
+macro_rules! dispatch {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? => $imp:ident) => {
+        $(#[$m])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                /// # Safety
+                /// The CPU supports AVX2 and FMA.
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn fused($($arg: $ty),*) $(-> $ret)? {
+                    $imp::<$crate::linalg::arith::Fused>($($arg),*)
+                }
+                /// # Safety
+                /// The CPU supports AVX2.
+                #[target_feature(enable = "avx2")]
+                unsafe fn wide($($arg: $ty),*) $(-> $ret)? {
+                    $imp::<$crate::linalg::arith::Wide>($($arg),*)
+                }
+                match $crate::linalg::arith::active() {
+                    // SAFETY: detection found AVX2.
+                    $crate::linalg::arith::WIDE => return unsafe { wide($($arg),*) },
+                    // SAFETY: detection found AVX2 and FMA.
+                    $crate::linalg::arith::FUSED => return unsafe { fused($($arg),*) },
+                    _ => {}
+                }
+            }
+            $imp::<$crate::linalg::arith::Unfused>($($arg),*)
+        }
+    };
+}
+pub(super) use dispatch;

@@ -1,0 +1,194 @@
+//! Every build of the dense kernels (portable; wide and fused where the CPU has AVX2 and FMA)
+//! against nalgebra's products and solves, on every tile shape and remainder, and the wide
+//! build bitwise equal to the portable one.
+//!
+//! A test binary of its own: switching the kernels is process-wide.
+use nalgebra::{DMatrix, DVector};
+use ocp_core::linalg::{
+    active_kernels, cholesky_in_place, cholesky_solve_in_place, cholesky_solve_matrix_in_place,
+    gemm, gemv, schur_update_t, set_kernels, Kernels, Op,
+};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use std::sync::Mutex;
+
+/// The tests switch the process-wide kernels: one at a time.
+static KERNELS: Mutex<()> = Mutex::new(());
+
+fn random(rng: &mut StdRng, r: usize, c: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0))
+}
+
+fn spd(rng: &mut StdRng, n: usize) -> DMatrix<f64> {
+    let m = random(rng, n, n);
+    &m * m.transpose() + DMatrix::identity(n, n) * 0.5
+}
+
+/// Every kernel on shapes covering full 8 x 4 and 4 x 4 tiles, each row and column
+/// remainder, and inner dimensions longer than the transposed packing stretch (64).
+fn check_every_kernel(seed: u64) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let dims = [1usize, 2, 3, 4, 5, 7, 8, 9, 12, 13, 16, 17];
+    for &m in &dims {
+        for &n in &dims {
+            for &k in &[1usize, 3, 8, 15, 70] {
+                for (oa, ob) in [
+                    (Op::N, Op::N),
+                    (Op::T, Op::N),
+                    (Op::N, Op::T),
+                    (Op::T, Op::T),
+                ] {
+                    let a = if oa == Op::N {
+                        random(&mut rng, m, k)
+                    } else {
+                        random(&mut rng, k, m)
+                    };
+                    let b = if ob == Op::N {
+                        random(&mut rng, k, n)
+                    } else {
+                        random(&mut rng, n, k)
+                    };
+                    let aa = if oa == Op::N {
+                        a.clone()
+                    } else {
+                        a.transpose()
+                    };
+                    let bb = if ob == Op::N {
+                        b.clone()
+                    } else {
+                        b.transpose()
+                    };
+                    let c0 = random(&mut rng, m, n);
+                    let expected = &c0 * 0.5 - &aa * &bb * 1.5;
+                    let mut c = c0.clone();
+                    gemm(&mut c, -1.5, &a, oa, &b, ob, 0.5);
+                    let err = (&c - &expected).abs().max();
+                    assert!(
+                        err < 1e-12 * k as f64,
+                        "gemm {m}x{n}x{k} {oa:?}{ob:?}: {err:e}"
+                    );
+                }
+            }
+            // gemv both ways, m x n matrix
+            let a = random(&mut rng, m, n);
+            let xn = DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
+            let xm = DVector::from_fn(m, |_, _| rng.random_range(-1.0..1.0));
+            let y0 = DVector::from_fn(m, |_, _| rng.random_range(-1.0..1.0));
+            let mut y = y0.clone();
+            gemv(y.as_mut_slice(), 2.0, &a, Op::N, xn.as_slice(), -0.5);
+            let e = (&y - (&y0 * -0.5 + &a * &xn * 2.0)).abs().max();
+            assert!(e < 1e-13 * n as f64, "gemv N {m}x{n}: {e:e}");
+            let z0 = DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
+            let mut z = z0.clone();
+            gemv(z.as_mut_slice(), -1.0, &a, Op::T, xm.as_slice(), 1.0);
+            let e = (&z - (&z0 - a.transpose() * &xm)).abs().max();
+            assert!(e < 1e-13 * m as f64, "gemv T {m}x{n}: {e:e}");
+        }
+    }
+    for &nu in &[1usize, 2, 3, 4, 5, 6, 8, 12, 13] {
+        let quu = spd(&mut rng, nu);
+        let mut l = quu.clone();
+        cholesky_in_place(&mut l).unwrap();
+        let ll = l.lower_triangle();
+        assert!(
+            (&ll * ll.transpose() - &quu).abs().max() < 1e-12,
+            "cholesky {nu}"
+        );
+        let b = DVector::from_fn(nu, |_, _| rng.random_range(-1.0..1.0));
+        let mut x = b.clone();
+        cholesky_solve_in_place(&l, x.as_mut_slice());
+        assert!((&quu * &x - &b).abs().max() < 1e-10, "solve {nu}");
+        let bm = random(&mut rng, nu, 5);
+        let mut xm = bm.clone();
+        cholesky_solve_matrix_in_place(&l, &mut xm);
+        assert!((&quu * &xm - &bm).abs().max() < 1e-10, "matrix solve {nu}");
+        for &nx in &[1usize, 4, 7, 8, 12, 15] {
+            let qux = random(&mut rng, nu, nx);
+            let p0 = random(&mut rng, nx, nx);
+            let p0 = &p0 + p0.transpose();
+            let inv = quu.clone().try_inverse().unwrap();
+            let k_expected = -&inv * &qux;
+            let p_expected = &p0 + qux.transpose() * &k_expected;
+            let mut kt = DMatrix::zeros(nx, nu);
+            let mut p = p0.clone();
+            schur_update_t(&l, &qux.transpose(), &mut kt, &mut p);
+            assert!(
+                (kt.transpose() - &k_expected).abs().max() < 1e-10,
+                "schur K {nu} {nx}"
+            );
+            assert!((&p - &p_expected).abs().max() < 1e-10, "schur P {nu} {nx}");
+            assert_eq!(p, p.transpose(), "schur P exactly symmetric {nu} {nx}");
+        }
+    }
+}
+
+#[test]
+fn every_kernel_build_matches_nalgebra() {
+    let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());
+    set_kernels(Kernels::Portable);
+    assert_eq!(active_kernels(), Kernels::Portable);
+    check_every_kernel(1);
+    for k in [Kernels::Wide, Kernels::Fused] {
+        set_kernels(k);
+        eprintln!("asked for {k:?}, running {:?}", active_kernels());
+        check_every_kernel(2);
+    }
+}
+
+/// Results of every kernel on fixed random data, in one vector.
+fn every_result() -> Vec<f64> {
+    let mut rng = StdRng::seed_from_u64(7);
+    let mut out = Vec::new();
+    for &(m, n, k) in &[(8, 8, 8), (12, 6, 12), (13, 9, 70), (5, 3, 2), (16, 17, 15)] {
+        let a = random(&mut rng, m, k);
+        let at = random(&mut rng, k, m);
+        let b = random(&mut rng, k, n);
+        let mut c = random(&mut rng, m, n);
+        gemm(&mut c, 0.7, &a, Op::N, &b, Op::N, 1.0);
+        gemm(&mut c, -0.3, &at, Op::T, &b, Op::N, 1.0);
+        out.extend_from_slice(c.as_slice());
+        let x = DVector::from_fn(k, |_, _| rng.random_range(-1.0..1.0));
+        let mut y = DVector::zeros(m);
+        gemv(y.as_mut_slice(), 1.3, &a, Op::N, x.as_slice(), 0.0);
+        gemv(y.as_mut_slice(), 0.6, &at, Op::T, x.as_slice(), 1.0);
+        out.extend_from_slice(y.as_slice());
+    }
+    for &(nu, nx) in &[(4, 8), (6, 12), (13, 5)] {
+        let mut l = spd(&mut rng, nu);
+        cholesky_in_place(&mut l).unwrap();
+        let qux = random(&mut rng, nx, nu);
+        let mut kt = DMatrix::zeros(nx, nu);
+        let mut p = spd(&mut rng, nx);
+        schur_update_t(&l, &qux, &mut kt, &mut p);
+        let mut v = DVector::from_fn(nu, |_, _| rng.random_range(-1.0..1.0));
+        cholesky_solve_in_place(&l, v.as_mut_slice());
+        out.extend(l.iter().chain(kt.iter()).chain(p.iter()).chain(v.iter()));
+    }
+    out
+}
+
+#[test]
+fn the_wide_build_rounds_exactly_as_the_portable_one() {
+    let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());
+    set_kernels(Kernels::Portable);
+    let portable = every_result();
+    set_kernels(Kernels::Wide);
+    if active_kernels() != Kernels::Wide {
+        eprintln!("no AVX2 here: only the portable build runs");
+    }
+    let wide = every_result();
+    let differ = portable
+        .iter()
+        .zip(&wide)
+        .filter(|(a, b)| a.to_bits() != b.to_bits())
+        .count();
+    assert_eq!(differ, 0, "{differ} of {} results differ", portable.len());
+    set_kernels(Kernels::Fused);
+    let fused = every_result();
+    let worst = portable
+        .iter()
+        .zip(&fused)
+        .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "fused differs from portable by {worst:e}");
+}
