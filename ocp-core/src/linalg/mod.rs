@@ -8,6 +8,7 @@
 
 use nalgebra::allocator::Allocator;
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, OMatrix};
+use std::mem::MaybeUninit;
 
 mod arith;
 mod tiled;
@@ -177,7 +178,9 @@ fn gemm_impl<M: MulAdd>(
     match op_a {
         Op::N => tiled_product::<M>(m, n, k, alpha, Panel { a: av, ld: m }, b, c),
         Op::T => {
-            let mut pack = [0.0f64; MR * PACK_K];
+            // Not zeroed: every entry the kernel reads is written first (zeroing the 4 KB
+            // cost more than small products themselves).
+            let mut pack = [const { MaybeUninit::<f64>::uninit() }; MR * PACK_K];
             transposed_product::<M>(m, n, k, alpha, av, b, c, &mut pack);
         }
     }
@@ -196,7 +199,7 @@ fn transposed_product<M: MulAdd>(
     av: &[f64],
     b: Strided,
     mut c: Out,
-    pack: &mut [f64; MR * PACK_K],
+    pack: &mut [MaybeUninit<f64>; MR * PACK_K],
 ) {
     let mut p0 = 0;
     while p0 < k {
@@ -207,13 +210,14 @@ fn transposed_product<M: MulAdd>(
             for ii in 0..mr {
                 let src = &av[p0 + (i0 + ii) * k..p0 + (i0 + ii) * k + kc];
                 for (p, &v) in src.iter().enumerate() {
-                    pack[p * mr + ii] = v;
+                    pack[p * mr + ii] = MaybeUninit::new(v);
                 }
             }
-            let panel = Panel {
-                a: &pack[..kc * mr],
-                ld: mr,
-            };
+            // SAFETY: the loops above wrote entries `p * mr + ii` for every `p < kc`,
+            // `ii < mr`, that is all of `pack[..kc * mr]`.
+            let packed =
+                unsafe { std::slice::from_raw_parts(pack.as_ptr().cast::<f64>(), kc * mr) };
+            let panel = Panel { a: packed, ld: mr };
             tiled_product::<M>(mr, n, kc, alpha, panel, b.inner_from(p0), c.at(i0, 0));
             i0 += mr;
         }
