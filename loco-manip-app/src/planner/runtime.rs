@@ -9,7 +9,7 @@ use ocp_sqp::{HessianMode, Mpc, MpcSettings, Plan, SqpError, SqpSettings, SqpSol
 use super::adaptive::AdaptiveLaw;
 use super::config::PlannerConfig;
 use super::model::{ParamLayout, RobotCbf};
-use super::problem::{build_problem, PlannerLayout};
+use super::problem::{build_problem, PlannerLayout, TermNames};
 use super::reference::ReferenceGenerator;
 use crate::object::Rotation;
 
@@ -373,6 +373,13 @@ impl Planner {
         let (times, states) = self.reference.samples();
         let solver = self.mpc.solver_mut();
         let problem = solver.problem_mut();
+        if self.config.clf && !self.config.goal_hold_clf {
+            // At the goal only the turn is left: no CLF on request (`PlannerConfig::goal_hold_clf`).
+            problem
+                .stage_constraints
+                .set_active(TermNames::CLF, !self.holding)
+                .map_err(SqpError::Problem)?;
+        }
         problem
             .reference
             .set(times, states, &[])
