@@ -178,37 +178,37 @@ fn measured_contacts_start_the_plan() {
     assert!((partial[1] + 0.2).abs() < 1e-12, "{partial:?}");
 }
 
-/// `planner.goal_hold_clf = false`: the CLF penalty is off while the position reference holds
-/// at the goal, and on again once the object leaves the position tolerance; `true` (the
-/// default) keeps it on throughout.
+/// `planner.goal_hold_clf_weight`: the CLF penalty's weight is that value while the position
+/// reference holds at the goal and 1 again once the object leaves the position tolerance; 1
+/// keeps it unchanged throughout.
 #[test]
-fn the_clf_is_off_while_the_position_holds_at_the_goal() {
-    let clf_active = |p: &Planner| {
+fn the_clf_weighs_less_while_the_position_holds_at_the_goal() {
+    let clf_weight = |p: &Planner| {
         p.mpc()
             .solver()
             .problem()
             .stage_constraints
             .get(TermNames::CLF)
             .expect("CLF term")
-            .active
+            .effective_weight()
     };
-    for keep in [false, true] {
-        let s = scenario(&format!("goal_hold_clf = {keep}"));
+    for w in [0.0, 0.2, 1.0] {
+        let s = scenario(&format!("goal_hold_clf_weight = {w}"));
         assert!(s.planner.clf);
         let mut p = planner(&s);
         let goal = s.object.goal;
         let tol = s.goal_tolerance_m;
-        // Far from the goal: the CLF is on.
+        // Far from the goal: full weight.
         p.tick(0.0, [goal[0] - 3.0, goal[1], 0.0], [0.0; 3], &[])
             .expect("tick");
-        assert!(clf_active(&p), "keep = {keep}: far from the goal");
+        assert_eq!(clf_weight(&p), 1.0, "w = {w}: far from the goal");
         // Inside the hold fraction of the tolerance, a yaw error left: the position holds.
         let near = [goal[0] - 0.2 * tol, goal[1], goal[2] + 0.5];
         p.tick(0.01, near, [0.0; 3], &[]).expect("tick");
-        assert_eq!(clf_active(&p), keep, "keep = {keep}: holding at the goal");
-        // Out of the position tolerance again: the hold ends and the CLF is back.
+        assert_eq!(clf_weight(&p), w, "w = {w}: holding at the goal");
+        // Out of the position tolerance again: the hold ends, full weight again.
         p.tick(0.02, [goal[0] - 3.0 * tol, goal[1], 0.0], [0.0; 3], &[])
             .expect("tick");
-        assert!(clf_active(&p), "keep = {keep}: left the goal");
+        assert_eq!(clf_weight(&p), 1.0, "w = {w}: left the goal");
     }
 }

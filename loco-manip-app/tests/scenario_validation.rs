@@ -721,6 +721,16 @@ fn rejects_bad_planner_and_sim() {
     assert_err(&planner("rate_hz = 0"), "planner.rate_hz", "> 0");
     assert_err(&planner("rate_hz = -100"), "planner.rate_hz", "> 0");
     assert_err(
+        &planner("goal_hold_clf_weight = -0.1"),
+        "planner.goal_hold_clf_weight",
+        ">= 0",
+    );
+    assert_err(
+        &planner("goal_hold_clf_weight = 1.5"),
+        "planner.goal_hold_clf_weight",
+        "at most 1",
+    );
+    assert_err(
         &planner("gamma_i = [300, -200, 100, 100]"),
         "planner.gamma_i[1]",
         ">= 0",

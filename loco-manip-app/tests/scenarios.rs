@@ -259,8 +259,10 @@ fn fig6_configurations_go_round_opposite_sides() {
     );
 }
 
+/// Both Fig. 6 configurations reach the goal (deterministic ideal runs). Ignored until session
+/// 9 (config b ended 0.08 m and 0.12 rad off); passing since the CLF weighs 0.2 at the goal
+/// (docs/adaptation.md, "The CLF at the goal").
 #[test]
-#[ignore = "known failure: the deterministic config b run ends 0.08 m off with a 0.12 rad yaw error (session 8 build), while 7 and 8 of 8 noisy ideal runs of configurations a and b reach (docs/adaptation.md, session 8)"]
 fn fig6_configurations_reach_the_goal() {
     for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
         assert_reached(file, &run(file));
@@ -365,7 +367,8 @@ fn fig10_every_clearance_stays_positive_among_walking_people() {
 }
 
 /// The hardware experiment (Sec. 7.2) succeeds: tested over eight noisy runs at ideal fidelity
-/// (measured with the session-5 build: 5 of 8 reach, the deterministic run too); the object
+/// (at least 6 reach: measured 8 of 8 with the session-9 build, 29 of 32 over seeds 0-31;
+/// 5 of 8 with session 5's, 10 of 16 before the CLF weighed less at the goal); the object
 /// never touches the obstacle. The robots' barrier is `hardware_is_safe`'s business (ignored:
 /// the relaxed robot barrier overshoots).
 #[test]
@@ -377,7 +380,7 @@ fn hardware_experiment_succeeds() {
             "seed {seed}: object contact"
         );
     }
-    assert_most_reach(&logs, 4);
+    assert_most_reach(&logs, 6);
 }
 
 #[test]
@@ -450,7 +453,7 @@ fn fig6_runs_are_safe() {
 }
 
 #[test]
-#[ignore = "known failure: the relaxed robot barrier of the Aliengo dips to -0.006 m (session 8 build; -0.034 m with the session-7 build; no contact; docs/safety.md)"]
+#[ignore = "known failure: the relaxed robot barrier of the Aliengo dips to -0.005 m (session 9 build; -0.006 m with session 8's, -0.034 m with session 7's; no contact; docs/safety.md)"]
 fn hardware_is_safe() {
     assert_safe("paper_hardware.toml");
 }
@@ -580,8 +583,9 @@ fn full_hardware_experiment_succeeds() {
 }
 
 /// The hardware experiment over eight noisy runs at full fidelity: every run physically safe,
-/// and most reach the goal (measured with the session-8 build: 7 of 8 for these seeds, 13 of 16
-/// over seeds 0-15; 2 of 16 before the robots' footprints were kept apart, docs/adaptation.md).
+/// and at least 7 reach the goal (measured with the session-9 build: 8 of 8 for these seeds,
+/// 32 of 32 over seeds 0-31; 13 of 16 with session 8's, 2 of 16 before the robots' footprints
+/// were kept apart, docs/adaptation.md).
 #[test]
 fn full_hardware_reaches_the_goal_safely_in_noisy_runs() {
     let file = "paper_hardware.toml";
@@ -589,7 +593,7 @@ fn full_hardware_reaches_the_goal_safely_in_noisy_runs() {
     for l in &logs {
         assert_physically_safe(file, l);
     }
-    assert_most_reach(&logs, 6);
+    assert_most_reach(&logs, 7);
 }
 
 #[test]

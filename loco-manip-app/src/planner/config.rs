@@ -175,15 +175,14 @@ pub struct PlannerConfig {
     /// it (the paper preset): eq. 18 then pulls to the exact goal point, which a team that can
     /// only push may be unable to reach without overshooting.
     pub goal_hold_fraction: f64,
-    /// Keep the CLF penalty while the position reference holds at the goal
-    /// (`goal_hold_fraction`); `false` switches it off in that phase. At ideal fidelity the
-    /// CLF's demanded decrease cannot be met there against static friction, its violations
-    /// (to -160) dominated the plans, and the box stayed 0.1-0.2 rad off the goal yaw with
-    /// the robots idle: without it 108 of 112 noisy ideal runs reach the goal instead of 100
-    /// (hardware 16 of 16 instead of 10). At full fidelity the same switch loses (87 of 112
-    /// instead of 105), so the default keeps the CLF (`true`, as the paper preset does);
-    /// docs/adaptation.md, session 9.
-    pub goal_hold_clf: bool,
+    /// Weight of the CLF penalty while the position reference holds at the goal
+    /// (`goal_hold_fraction`), in `[0, 1]`; 1 elsewhere. At the goal the CLF's demanded
+    /// decrease cannot be met against static friction: at full weight its violations (to
+    /// -160) dominated the end-game plans and, at ideal fidelity, the box stayed 0.1-0.2 rad
+    /// off the goal yaw with the robots idle; at weight 0 the full-fidelity runs lost the last
+    /// tenth of a radian the CLF had turned them (docs/adaptation.md, session 9, has the
+    /// studies of 1, 0.2 and 0). 1 (no change) in the paper preset, which never holds.
+    pub goal_hold_clf_weight: f64,
     /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to
     /// more than [`PUSH_GATE_N`]) or the object moves. At rest without a push the tracking
     /// error carries no information about friction, but the prediction's friction (read on the
@@ -231,6 +230,9 @@ pub struct PlannerConfig {
 /// Total planned push (N) below which the plan counts as not pushing
 /// ([`PlannerConfig::adapt_only_pushing`]).
 pub const PUSH_GATE_N: f64 = 1.0;
+
+/// Default [`PlannerConfig::goal_hold_clf_weight`].
+pub const GOAL_HOLD_CLF_WEIGHT: f64 = 0.2;
 
 impl Default for PlannerConfig {
     /// SPEC 3.9.
@@ -288,7 +290,7 @@ impl Default for PlannerConfig {
             friction_on_motion: true,
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
-            goal_hold_clf: true,
+            goal_hold_clf_weight: GOAL_HOLD_CLF_WEIGHT,
             adapt_only_pushing: true,
             isotropic_friction: true,
             robot_spacing: true,
@@ -319,7 +321,7 @@ impl PlannerConfig {
             friction_rest_damping: false,
             friction_on_motion: false,
             goal_hold_fraction: 0.0,
-            goal_hold_clf: true,
+            goal_hold_clf_weight: 1.0,
             adapt_only_pushing: false,
             isotropic_friction: false,
             robot_spacing: false,

@@ -373,11 +373,12 @@ impl Planner {
         let (times, states) = self.reference.samples();
         let solver = self.mpc.solver_mut();
         let problem = solver.problem_mut();
-        if self.config.clf && !self.config.goal_hold_clf {
-            // At the goal only the turn is left: no CLF on request (`PlannerConfig::goal_hold_clf`).
+        let w = self.config.goal_hold_clf_weight;
+        if self.config.clf && w != 1.0 {
+            // At the goal only the turn is left: a lighter CLF (`goal_hold_clf_weight`).
             problem
                 .stage_constraints
-                .set_active(TermNames::CLF, !self.holding)
+                .set_weight(TermNames::CLF, if self.holding { w } else { 1.0 })
                 .map_err(SqpError::Problem)?;
         }
         problem

@@ -102,8 +102,8 @@ pub struct PlannerSection {
     pub friction_on_motion: Option<bool>,
     /// Position hold near the goal; see `PlannerConfig::goal_hold_fraction`.
     pub goal_hold_fraction: Option<f64>,
-    /// The CLF while the position holds; see `PlannerConfig::goal_hold_clf`.
-    pub goal_hold_clf: Option<bool>,
+    /// The CLF's weight while the position holds; see `PlannerConfig::goal_hold_clf_weight`.
+    pub goal_hold_clf_weight: Option<f64>,
     /// Adaptation only while the plan pushes or the object moves; see
     /// `PlannerConfig::adapt_only_pushing`.
     pub adapt_only_pushing: Option<bool>,
@@ -190,7 +190,7 @@ impl PlannerSection {
             friction_on_motion,
             friction_damping_scale,
             goal_hold_fraction,
-            goal_hold_clf,
+            goal_hold_clf_weight,
             adapt_only_pushing,
             isotropic_friction,
             robot_spacing,

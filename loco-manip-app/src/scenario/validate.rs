@@ -341,6 +341,8 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
         positive,
     )?;
     non_negative("planner.goal_hold_fraction", s.goal_hold_fraction)?;
+    non_negative("planner.goal_hold_clf_weight", s.goal_hold_clf_weight)?;
+    at_most("planner.goal_hold_clf_weight", s.goal_hold_clf_weight, 1.0)?;
     at_most("planner.goal_hold_fraction", s.goal_hold_fraction, 1.0)?;
     Ok(())
 }
