@@ -4,9 +4,10 @@
 //! non-negative over the whole run, no contact with an obstacle). Tests named `full_*` run the
 //! files as shipped; the others run the `ideal` variant.
 //!
-//! Each scenario runs once per test binary and is shared by its tests. Tests that the current
-//! planner does not pass are `#[ignore]`d with the measured reason (docs/scenarios.md); run
-//! them with `cargo test -p loco-manip-app --test scenarios -- --ignored`.
+//! Each scenario runs once per test binary and is shared by its tests. A test that the current
+//! planner does not pass is `#[ignore]`d with the measured reason (docs/scenarios.md; none is
+//! since session 9); run such tests with `cargo test -p loco-manip-app --test scenarios --
+//! --ignored`.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -367,10 +368,9 @@ fn fig10_every_clearance_stays_positive_among_walking_people() {
 }
 
 /// The hardware experiment (Sec. 7.2) succeeds: tested over eight noisy runs at ideal fidelity
-/// (at least 6 reach: measured 8 of 8 with the session-9 build, 29 of 32 over seeds 0-31;
+/// (at least 6 reach: measured 8 of 8 with the session-9 build, 15 of 16 over seeds 0-15;
 /// 5 of 8 with session 5's, 10 of 16 before the CLF weighed less at the goal); the object
-/// never touches the obstacle. The robots' barrier is `hardware_is_safe`'s business (ignored:
-/// the relaxed robot barrier overshoots).
+/// never touches the obstacle. The robots' barriers are `hardware_is_safe`'s business.
 #[test]
 fn hardware_experiment_succeeds() {
     let logs = noisy_runs("paper_hardware.toml", Fidelity::Ideal);
@@ -452,8 +452,10 @@ fn fig6_runs_are_safe() {
     assert_safe("paper_fig6_config_b.toml");
 }
 
+/// Every barrier of the deterministic ideal hardware run stays non-negative. Ignored until
+/// session 9 (the Aliengo's relaxed barrier dipped to -0.005 m, no contact); passing since the
+/// planner's barriers are tightened by 0.02 m (docs/safety.md).
 #[test]
-#[ignore = "known failure: the relaxed robot barrier of the Aliengo dips to -0.005 m (session 9 build; -0.006 m with session 8's, -0.034 m with session 7's; no contact; docs/safety.md)"]
 fn hardware_is_safe() {
     assert_safe("paper_hardware.toml");
 }
@@ -584,7 +586,7 @@ fn full_hardware_experiment_succeeds() {
 
 /// The hardware experiment over eight noisy runs at full fidelity: every run physically safe,
 /// and at least 7 reach the goal (measured with the session-9 build: 8 of 8 for these seeds,
-/// 32 of 32 over seeds 0-31; 13 of 16 with session 8's, 2 of 16 before the robots' footprints
+/// 16 of 16 over seeds 0-15; 13 of 16 with session 8's, 2 of 16 before the robots' footprints
 /// were kept apart, docs/adaptation.md).
 #[test]
 fn full_hardware_reaches_the_goal_safely_in_noisy_runs() {

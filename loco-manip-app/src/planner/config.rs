@@ -116,7 +116,8 @@ pub struct PlannerConfig {
     /// Constraint tightening (m): the planner's CBFs use barrier radii this much larger than
     /// the scenario's `R_jm`, `R_jr`, so that the overshoot a relaxed barrier allows stays
     /// inside the tightening and the scenario's barriers hold (docs/safety.md has the study).
-    /// The paper preset has none.
+    /// 0.02 m by default since session 9 (no ideal-fidelity run of the 112 measured dips below
+    /// a barrier, against one at -0.007 m without; docs/safety.md). The paper preset has none.
     pub cbf_tightening_m: f64,
     /// Approach speed of the reference after the pose reference has arrived while the object
     /// is outside the goal tolerance (m/s, rad/s): SPEC 3.6's remedy against stopping short.
@@ -276,7 +277,7 @@ impl Default for PlannerConfig {
             bound_rho: 0.1,
             bound_eps: 0.01,
             k_d: 3.0,
-            cbf_tightening_m: 0.0,
+            cbf_tightening_m: 0.02,
             approach_speed: 0.15,
             approach_deceleration: 0.4,
             rti_full_step: false,
@@ -328,6 +329,7 @@ impl PlannerConfig {
             adapt_on_measured_push: false,
             contact_from_robots: false,
             r_force: None,
+            cbf_tightening_m: 0.0,
             ..PlannerConfig::default()
         }
     }
