@@ -212,3 +212,26 @@ fn the_clf_weighs_less_while_the_position_holds_at_the_goal() {
         assert_eq!(clf_weight(&p), 1.0, "w = {w}: left the goal");
     }
 }
+
+/// With a hard CLF (`hard = ["clf"]`) there is no CLF penalty to weigh: the planner leaves it
+/// as it is, and its ticks at the goal run like any other.
+#[test]
+fn a_hard_clf_is_left_as_it_is_at_the_goal() {
+    let s = scenario("hard = [\"clf\"]");
+    assert!(s.planner.goal_hold_clf_weight < 1.0);
+    let mut p = planner(&s);
+    let goal = s.object.goal;
+    let tol = s.goal_tolerance_m;
+    p.tick(0.0, [goal[0] - 3.0, goal[1], 0.0], [0.0; 3], &[])
+        .expect("tick far from the goal");
+    let near = [goal[0] - 0.2 * tol, goal[1], goal[2] + 0.5];
+    p.tick(0.01, near, [0.0; 3], &[])
+        .expect("tick holding at the goal");
+    assert!(p
+        .mpc()
+        .solver()
+        .problem()
+        .stage_constraints
+        .get(TermNames::CLF)
+        .is_err());
+}

@@ -85,7 +85,7 @@ fn check_every_kernel(seed: u64) {
             assert!(e < 1e-13 * m as f64, "gemv T {m}x{n}: {e:e}");
         }
     }
-    for &nu in &[1usize, 2, 3, 4, 5, 6, 8, 12, 13] {
+    for &nu in &[1usize, 2, 3, 4, 5, 6, 8, 12, 13, 70] {
         let quu = spd(&mut rng, nu);
         let mut l = quu.clone();
         cholesky_in_place(&mut l).unwrap();
@@ -144,8 +144,11 @@ fn every_result() -> Vec<f64> {
         let at = random(&mut rng, k, m);
         let b = random(&mut rng, k, n);
         let mut c = random(&mut rng, m, n);
+        let bt = random(&mut rng, n, k);
         gemm(&mut c, 0.7, &a, Op::N, &b, Op::N, 1.0);
         gemm(&mut c, -0.3, &at, Op::T, &b, Op::N, 1.0);
+        gemm(&mut c, 0.4, &a, Op::N, &bt, Op::T, 1.0);
+        gemm(&mut c, 0.2, &at, Op::T, &bt, Op::T, 1.0);
         out.extend_from_slice(c.as_slice());
         let x = DVector::from_fn(k, |_, _| rng.random_range(-1.0..1.0));
         let mut y = DVector::zeros(m);
@@ -162,8 +165,22 @@ fn every_result() -> Vec<f64> {
         schur_update_t(&l, &qux, &mut kt, &mut p);
         let mut v = DVector::from_fn(nu, |_, _| rng.random_range(-1.0..1.0));
         cholesky_solve_in_place(&l, v.as_mut_slice());
-        out.extend(l.iter().chain(kt.iter()).chain(p.iter()).chain(v.iter()));
+        let mut xm = random(&mut rng, nu, 3);
+        cholesky_solve_matrix_in_place(&l, &mut xm);
+        out.extend(
+            l.iter()
+                .chain(kt.iter())
+                .chain(p.iter())
+                .chain(v.iter())
+                .chain(xm.iter()),
+        );
     }
+    // A factor beyond the solves' stack-held reciprocals (more than 64 rows).
+    let mut l = spd(&mut rng, 70);
+    cholesky_in_place(&mut l).unwrap();
+    let mut v = DVector::from_fn(70, |_, _| rng.random_range(-1.0..1.0));
+    cholesky_solve_in_place(&l, v.as_mut_slice());
+    out.extend(l.iter().chain(v.iter()));
     out
 }
 

@@ -177,7 +177,8 @@ pub struct PlannerConfig {
     /// only push may be unable to reach without overshooting.
     pub goal_hold_fraction: f64,
     /// Weight of the CLF penalty while the position reference holds at the goal
-    /// (`goal_hold_fraction`), in `[0, 1]`; 1 elsewhere. At the goal the CLF's demanded
+    /// (`goal_hold_fraction`), in `[0, 1]`; 1 elsewhere. Applies to the soft CLF only (a hard
+    /// one, `hard = ["clf"]`, is left as it is). At the goal the CLF's demanded
     /// decrease cannot be met against static friction: at full weight its violations (to
     /// -160) dominated the end-game plans and, at ideal fidelity, the box stayed 0.1-0.2 rad
     /// off the goal yaw with the robots idle; at weight 0 the full-fidelity runs lost the last

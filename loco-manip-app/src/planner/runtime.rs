@@ -7,7 +7,7 @@ use nalgebra::DVector;
 use ocp_sqp::{HessianMode, Mpc, MpcSettings, Plan, SqpError, SqpSettings, SqpSolver, SqpStatus};
 
 use super::adaptive::AdaptiveLaw;
-use super::config::PlannerConfig;
+use super::config::{ConstraintFamily, PlannerConfig};
 use super::model::{ParamLayout, RobotCbf};
 use super::problem::{build_problem, PlannerLayout, TermNames};
 use super::reference::ReferenceGenerator;
@@ -374,8 +374,10 @@ impl Planner {
         let solver = self.mpc.solver_mut();
         let problem = solver.problem_mut();
         let w = self.config.goal_hold_clf_weight;
-        if self.config.clf && w != 1.0 {
-            // At the goal only the turn is left: a lighter CLF (`goal_hold_clf_weight`).
+        let soft_clf = self.config.clf && !self.config.is_hard(ConstraintFamily::Clf);
+        if soft_clf && w != 1.0 {
+            // At the goal only the turn is left: a lighter CLF penalty (`goal_hold_clf_weight`;
+            // a hard CLF has no weight and is left as it is).
             problem
                 .stage_constraints
                 .set_weight(TermNames::CLF, if self.holding { w } else { 1.0 })

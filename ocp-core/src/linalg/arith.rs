@@ -1,4 +1,4 @@
-//! The two builds of the dense kernels, chosen at run time:
+//! The three builds of the dense kernels, chosen at run time:
 //!
 //! - **portable**: `a * b + c` on the baseline instruction set of the target (SSE2 on
 //!   x86-64);
@@ -144,9 +144,12 @@ pub fn active_kernels() -> Kernels {
 pub(super) fn active() -> u8 {
     match ACTIVE.load(Ordering::Relaxed) {
         0 => {
+            // A `set_kernels` from another thread in the meantime wins.
             let v = detect();
-            ACTIVE.store(v, Ordering::Relaxed);
-            v
+            match ACTIVE.compare_exchange(0, v, Ordering::Relaxed, Ordering::Relaxed) {
+                Ok(_) => v,
+                Err(set) => set,
+            }
         }
         v => v,
     }

@@ -98,7 +98,7 @@ const PACK_K: usize = 64;
 /// `C = beta C + alpha op(A) op(B)`.
 ///
 /// `beta = 0` overwrites `C` (NaN in the old `C` does not survive). Products are tiled in
-/// registers (4 x 4 tiles, or 8 x 4 with fused multiply-adds: see [`Kernels`]); a
+/// registers (4 x 4 tiles, or 8 x 4 with AVX2: see [`Kernels`]); a
 /// transposed `A` is packed on the stack in stretches of 64 along the inner dimension, so
 /// nothing is allocated.
 ///

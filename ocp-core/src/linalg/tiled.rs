@@ -1,10 +1,11 @@
 //! The register-tiled product `C += alpha A B` behind [`super::gemm`] and the Riccati
-//! kernels: 4 x 4 tiles in the portable build, 8 x 4 in the fused one (each tile column is
-//! then one 256-bit fused multiply-add per inner index). See [`super::arith`].
+//! kernels: 4 x 4 tiles in the portable build, 8 x 4 in the AVX2 ones (each tile column is
+//! then two 256-bit registers; one fused multiply-add each per inner index in the fused
+//! build). See [`super::arith`].
 
 use super::arith::MulAdd;
 
-/// Rows of a packed transposed panel: the fused build's tallest tile (two of the portable
+/// Rows of a packed transposed panel: the AVX2 builds' tallest tile (two of the portable
 /// build's).
 pub(super) const MR: usize = 8;
 /// Columns of the register tile.
@@ -107,7 +108,7 @@ unsafe fn micro_kernel<M: MulAdd, const R: usize, const S: usize>(
 }
 
 /// Runs the micro-kernel with the tile width `S` over rows: tiles of `M::TALL` rows, then
-/// one of 4 (fused build), then the remainder.
+/// one of 4 (AVX2 builds), then the remainder.
 ///
 /// # Safety
 /// As [`micro_kernel`], for rows `0..m`.
