@@ -668,52 +668,8 @@ mod tests {
         DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0))
     }
 
-    #[test]
-    fn gemm_matches_nalgebra_for_every_op() {
-        let mut rng = StdRng::seed_from_u64(0);
-        for &(m, n, k) in &[
-            (3, 4, 5),
-            (8, 8, 8),
-            (1, 7, 2),
-            (6, 1, 9),
-            (13, 9, 70),
-            (5, 6, 130),
-            (12, 15, 12),
-        ] {
-            for &(oa, ob) in &[
-                (Op::N, Op::N),
-                (Op::T, Op::N),
-                (Op::N, Op::T),
-                (Op::T, Op::T),
-            ] {
-                let a = if oa == Op::N {
-                    random(&mut rng, m, k)
-                } else {
-                    random(&mut rng, k, m)
-                };
-                let b = if ob == Op::N {
-                    random(&mut rng, k, n)
-                } else {
-                    random(&mut rng, n, k)
-                };
-                let c0 = random(&mut rng, m, n);
-                let aa = if oa == Op::N {
-                    a.clone()
-                } else {
-                    a.transpose()
-                };
-                let bb = if ob == Op::N {
-                    b.clone()
-                } else {
-                    b.transpose()
-                };
-                let expected = &c0 * 0.5 + &aa * &bb * 2.0;
-                let mut c = c0.clone();
-                gemm(&mut c, 2.0, &a, oa, &b, ob, 0.5);
-                assert!((c - expected).abs().max() < 1e-12);
-            }
-        }
-    }
+    // Products against nalgebra, every operand form and tile shape, in every kernel build:
+    // `ocp-core/tests/kernels.rs`.
 
     #[test]
     fn transpose_into_matches_nalgebra() {
