@@ -233,9 +233,6 @@ pub struct PlannerConfig {
 /// ([`PlannerConfig::adapt_only_pushing`]).
 pub const PUSH_GATE_N: f64 = 1.0;
 
-/// Default [`PlannerConfig::goal_hold_clf_weight`].
-pub const GOAL_HOLD_CLF_WEIGHT: f64 = 0.2;
-
 impl Default for PlannerConfig {
     /// SPEC 3.9.
     fn default() -> Self {
@@ -292,7 +289,7 @@ impl Default for PlannerConfig {
             friction_on_motion: true,
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
-            goal_hold_clf_weight: GOAL_HOLD_CLF_WEIGHT,
+            goal_hold_clf_weight: 0.2,
             adapt_only_pushing: true,
             isotropic_friction: true,
             robot_spacing: true,

@@ -720,32 +720,8 @@ mod tests {
         assert_eq!(cholesky_in_place(&mut nan), Err(0));
     }
 
-    #[test]
-    fn schur_update_matches_the_explicit_formula() {
-        let mut rng = StdRng::seed_from_u64(4);
-        for &(nu, nx) in &[(1, 3), (4, 8), (6, 12), (9, 5)] {
-            let m = random(&mut rng, nu, nu);
-            let quu = &m * m.transpose() + DMatrix::identity(nu, nu) * 0.5;
-            let qux = random(&mut rng, nu, nx);
-            let p0 = random(&mut rng, nx, nx);
-            let p0 = &p0 + p0.transpose();
-            let inv = quu.clone().try_inverse().unwrap();
-            let k_expected = -&inv * &qux;
-            let p_expected = &p0 + qux.transpose() * &k_expected;
-            let mut l = quu.clone();
-            cholesky_in_place(&mut l).unwrap();
-            let mut kt = DMatrix::zeros(nx, nu);
-            let mut pt = p0.clone();
-            schur_update_t(&l, &qux.transpose(), &mut kt, &mut pt);
-            assert!((kt.transpose() - &k_expected).abs().max() < 1e-10);
-            assert!((&pt - &p_expected).abs().max() < 1e-10);
-            assert_eq!(pt, pt.transpose());
-            let mut x = DMatrix::from_fn(nu, 3, |i, j| (i + 2 * j) as f64);
-            let b = x.clone();
-            cholesky_solve_matrix_in_place(&l, &mut x);
-            assert!((&quu * x - b).abs().max() < 1e-10);
-        }
-    }
+    // The Schur step and the matrix solves against the explicit formulas, in every kernel
+    // build: `ocp-core/tests/kernels.rs`.
 
     #[test]
     fn projection_raises_negative_eigenvalues_and_keeps_the_rest() {
