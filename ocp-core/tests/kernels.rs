@@ -6,7 +6,8 @@
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
     active_kernels, cholesky_in_place, cholesky_solve_in_place, cholesky_solve_matrix_in_place,
-    gemm, gemv, schur_update_t, set_kernels, Kernels, Op,
+    gemm, gemv, riccati_rollout_step, riccati_step, schur_update_t, set_kernels, Kernels,
+    NotPositiveDefinite, Op, Regularization, RiccatiPolicy, RiccatiScratch, RiccatiStage,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -122,6 +123,194 @@ fn check_every_kernel(seed: u64) {
     }
 }
 
+/// A random LQ stage `(A, B, b, Q, S, R, q, r)` with a convex input block, and a next value
+/// function `(P', p')`.
+struct Step {
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    bv: DVector<f64>,
+    q: DMatrix<f64>,
+    s: DMatrix<f64>,
+    r: DMatrix<f64>,
+    qv: DVector<f64>,
+    rv: DVector<f64>,
+    p1: DMatrix<f64>,
+    p1v: DVector<f64>,
+}
+
+impl Step {
+    fn random(rng: &mut StdRng, nx: usize, nu: usize) -> Self {
+        let mut rv = |n| DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
+        let (bv, qv, rvec, p1v) = (rv(nx), rv(nx), rv(nu), rv(nx));
+        Self {
+            a: random(rng, nx, nx),
+            b: random(rng, nx, nu),
+            bv,
+            q: spd(rng, nx),
+            s: random(rng, nu, nx) * 0.3,
+            r: spd(rng, nu),
+            qv,
+            rv: rvec,
+            p1: spd(rng, nx),
+            p1v,
+        }
+    }
+
+    /// `riccati_step` on this stage: `(P, p, K, k)` or the error, and the regularisations.
+    #[allow(clippy::type_complexity)]
+    fn run(
+        &self,
+        reg: Regularization,
+    ) -> Result<(DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>, u32), NotPositiveDefinite>
+    {
+        let (nx, nu) = (self.a.nrows(), self.b.ncols());
+        let mut scratch = RiccatiScratch::new(nx, nu);
+        let mut p = DMatrix::from_element(nx, nx, f64::NAN);
+        let mut pv = DVector::from_element(nx, f64::NAN);
+        let mut k = DMatrix::from_element(nu, nx, f64::NAN);
+        let mut kv = DVector::from_element(nu, f64::NAN);
+        let stage = RiccatiStage {
+            A: &self.a,
+            B: &self.b,
+            b: self.bv.as_slice(),
+            Q: &self.q,
+            S: &self.s,
+            R: &self.r,
+            q: self.qv.as_slice(),
+            r: self.rv.as_slice(),
+        };
+        let out = RiccatiPolicy {
+            P: &mut p,
+            p: pv.as_mut_slice(),
+            K: &mut k,
+            k: kv.as_mut_slice(),
+        };
+        let tries = riccati_step(stage, &self.p1, self.p1v.as_slice(), reg, &mut scratch, out)?;
+        Ok((p, pv, k, kv, tries))
+    }
+
+    /// The textbook step with nalgebra, `mu I` added to `Quu`.
+    fn reference(&self, mu: f64) -> (DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>) {
+        let (a, b, p1) = (&self.a, &self.b, &self.p1);
+        let nu = b.ncols();
+        let pb = &self.p1v + p1 * &self.bv;
+        let quu = &self.r + b.transpose() * p1 * b + DMatrix::identity(nu, nu) * mu;
+        let qux = &self.s + b.transpose() * p1 * a;
+        let qxx = &self.q + a.transpose() * p1 * a;
+        let qu = &self.rv + b.transpose() * &pb;
+        let qx = &self.qv + a.transpose() * &pb;
+        let inv = quu.try_inverse().expect("invertible");
+        let k = -(&inv * &qux);
+        let kv = -(&inv * &qu);
+        let p = &qxx + qux.transpose() * &k;
+        let pv = &qx + qux.transpose() * &kv;
+        (p, pv, k, kv)
+    }
+}
+
+fn close(what: &str, got: &DMatrix<f64>, want: &DMatrix<f64>, tol: f64) {
+    let scale = want.amax().max(1.0);
+    let err = (got - want).amax() / scale;
+    assert!(err < tol, "{what}: relative error {err:e}\n{got}\n{want}");
+}
+
+const REG: Regularization = Regularization {
+    first: 1e-9,
+    max_tries: 12,
+};
+
+/// `riccati_step` against the textbook recursion on every tile shape and remainder (no
+/// inputs, one input, more inputs than states), then its regularisation and its failure.
+fn check_riccati_step(seed: u64) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    for &(nx, nu) in &[(8, 4), (1, 1), (3, 5), (13, 6), (6, 0), (17, 9), (4, 12)] {
+        let st = Step::random(&mut rng, nx, nu);
+        let (p, pv, k, kv, tries) = st.run(REG).unwrap();
+        assert_eq!(
+            tries, 0,
+            "{nx} x {nu}: a convex stage needs no regularisation"
+        );
+        let (rp, rpv, rk, rkv) = st.reference(0.0);
+        close(&format!("P {nx}x{nu}"), &p, &rp, 1e-10);
+        assert_eq!(p, p.transpose(), "P exactly symmetric");
+        close(&format!("K {nx}x{nu}"), &k, &rk, 1e-10);
+        close(
+            &format!("p {nx}x{nu}"),
+            &DMatrix::from_column_slice(nx, 1, pv.as_slice()),
+            &DMatrix::from_column_slice(nx, 1, rpv.as_slice()),
+            1e-10,
+        );
+        close(
+            &format!("k {nx}x{nu}"),
+            &DMatrix::from_column_slice(nu, 1, kv.as_slice()),
+            &DMatrix::from_column_slice(nu, 1, rkv.as_slice()),
+            1e-10,
+        );
+    }
+    // The forward pass of one node from the step's policy.
+    for &(nx, nu) in &[(8, 4), (5, 0), (3, 7)] {
+        let st = Step::random(&mut rng, nx, nu);
+        let (p, pv, k, kv, _) = st.run(REG).unwrap();
+        let dx = DVector::from_fn(nx, |_, _| rng.random_range(-1.0..1.0));
+        let (mut du, mut lambda, mut next) =
+            (DVector::zeros(nu), DVector::zeros(nx), DVector::zeros(nx));
+        riccati_rollout_step(
+            &k,
+            kv.as_slice(),
+            &p,
+            pv.as_slice(),
+            &st.a,
+            &st.b,
+            st.bv.as_slice(),
+            dx.as_slice(),
+            du.as_mut_slice(),
+            lambda.as_mut_slice(),
+            next.as_mut_slice(),
+        );
+        let want_du = &k * &dx + &kv;
+        let want_next = &st.a * &dx + &st.b * &want_du + &st.bv;
+        let as_m = |v: &DVector<f64>| DMatrix::from_column_slice(v.len(), 1, v.as_slice());
+        close("du", &as_m(&du), &as_m(&want_du), 1e-13);
+        close("lambda", &as_m(&lambda), &as_m(&(&p * &dx + &pv)), 1e-13);
+        close("next", &as_m(&next), &as_m(&want_next), 1e-13);
+    }
+    // Quu = diag(2, -1e-10) (no B): the second pivot fails, one retry with mu = 1e-9 * 2
+    // makes it positive.
+    let mut st = Step::random(&mut rng, 5, 2);
+    st.b.fill(0.0);
+    st.r = DMatrix::from_diagonal(&DVector::from_row_slice(&[2.0, -1e-10]));
+    let (p, _, k, kv, tries) = st.run(REG).unwrap();
+    assert_eq!(tries, 1);
+    let (rp, _, rk, rkv) = st.reference(2e-9);
+    close("regularised K", &k, &rk, 1e-6);
+    close("regularised P", &p, &rp, 1e-6);
+    close(
+        "regularised k",
+        &DMatrix::from_column_slice(2, 1, kv.as_slice()),
+        &DMatrix::from_column_slice(2, 1, rkv.as_slice()),
+        1e-6,
+    );
+    // An input Hessian no small shift repairs, and one with NaN: reported with the pivot.
+    st.r = DMatrix::from_diagonal(&DVector::from_row_slice(&[-1.0, 1.0]));
+    let few = Regularization {
+        first: 1e-9,
+        max_tries: 3,
+    };
+    assert_eq!(st.run(few).unwrap_err(), NotPositiveDefinite { pivot: 0 });
+    st.r = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, f64::NAN]));
+    assert_eq!(st.run(few).unwrap_err(), NotPositiveDefinite { pivot: 1 });
+}
+
+#[test]
+fn every_build_of_the_riccati_step_matches_the_textbook_recursion() {
+    let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());
+    for k in [Kernels::Portable, Kernels::Wide, Kernels::Fused] {
+        set_kernels(k);
+        eprintln!("asked for {k:?}, running {:?}", active_kernels());
+        check_riccati_step(3);
+    }
+}
+
 #[test]
 fn every_kernel_build_matches_nalgebra() {
     let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());
@@ -174,6 +363,10 @@ fn every_result() -> Vec<f64> {
                 .chain(v.iter())
                 .chain(xm.iter()),
         );
+    }
+    for &(nx, nu) in &[(8, 4), (13, 6), (3, 5)] {
+        let (p, pv, k, kv, _) = Step::random(&mut rng, nx, nu).run(REG).unwrap();
+        out.extend(p.iter().chain(pv.iter()).chain(k.iter()).chain(kv.iter()));
     }
     // A factor beyond the solves' stack-held reciprocals (more than 64 rows).
     let mut l = spd(&mut rng, 70);

@@ -14,8 +14,8 @@
 
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
-    cholesky_in_place, cholesky_solve_in_place, copy, gemm, gemv, schur_update_t, symmetrize,
-    transpose_into, Op,
+    copy, gemv, riccati_rollout_step, riccati_step, symmetrize, Op, Regularization, RiccatiPolicy,
+    RiccatiScratch, RiccatiStage,
 };
 
 /// One stage of an LQ problem.
@@ -86,22 +86,11 @@ pub struct RiccatiError {
 
 #[derive(Debug, Clone)]
 struct StageWork {
-    /// The gain, `nu x nx` (the transpose of `Kt`, kept for [`Riccati::gain`]).
+    /// The gain, `nu x nx`.
     K: DMatrix<f64>,
-    /// `K'`, `nx x nu`, as [`schur_update_t`] writes it.
-    Kt: DMatrix<f64>,
     k: DVector<f64>,
     P: DMatrix<f64>,
     p: DVector<f64>,
-    Quu: DMatrix<f64>,
-    /// `Qux'`, `nx x nu`.
-    Quxt: DMatrix<f64>,
-    PA: DMatrix<f64>,
-    PB: DMatrix<f64>,
-    AtP: DMatrix<f64>,
-    BtP: DMatrix<f64>,
-    pb: DVector<f64>,
-    diag: DVector<f64>,
 }
 
 /// Workspace and result of the Riccati recursion for a fixed horizon and size.
@@ -110,6 +99,7 @@ pub struct Riccati {
     work: Vec<StageWork>,
     P_N: DMatrix<f64>,
     p_N: DVector<f64>,
+    scratch: RiccatiScratch,
     regularizations: usize,
 }
 
@@ -118,23 +108,15 @@ impl Riccati {
     pub fn new(nx: usize, nu: usize, n: usize) -> Self {
         let w = StageWork {
             K: DMatrix::zeros(nu, nx),
-            Kt: DMatrix::zeros(nx, nu),
             k: DVector::zeros(nu),
             P: DMatrix::zeros(nx, nx),
             p: DVector::zeros(nx),
-            Quu: DMatrix::zeros(nu, nu),
-            Quxt: DMatrix::zeros(nx, nu),
-            PA: DMatrix::zeros(nx, nx),
-            PB: DMatrix::zeros(nx, nu),
-            AtP: DMatrix::zeros(nx, nx),
-            BtP: DMatrix::zeros(nu, nx),
-            pb: DVector::zeros(nx),
-            diag: DVector::zeros(nu),
         };
         Self {
             work: vec![w; n],
             P_N: DMatrix::zeros(nx, nx),
             p_N: DVector::zeros(nx),
+            scratch: RiccatiScratch::new(nx, nu),
             regularizations: 0,
         }
     }
@@ -191,6 +173,10 @@ impl Riccati {
         symmetrize(&mut self.P_N);
         copy(&mut self.p_N, &terminal.q);
         let n = stages.len();
+        let reg = Regularization {
+            first: 1e-9,
+            max_tries: 12,
+        };
         for kk in (0..n).rev() {
             let (head, tail) = self.work.split_at_mut(kk + 1);
             let (P1, p1) = match tail.first() {
@@ -199,59 +185,31 @@ impl Riccati {
             };
             let w = &mut head[kk];
             let s = &stages[kk];
-            // pb = p' + P' b
-            copy(&mut w.pb, p1);
-            gemv(w.pb.as_mut_slice(), 1.0, P1, Op::N, s.b.as_slice(), 1.0);
-            // P' is symmetric, so A'P' = (P'A)' and B'P' = (P'B)': two untransposed
-            // products and two transposed copies instead of transposed products.
-            gemm(&mut w.PA, 1.0, P1, Op::N, &s.A, Op::N, 0.0);
-            gemm(&mut w.PB, 1.0, P1, Op::N, &s.B, Op::N, 0.0);
-            transpose_into(&mut w.AtP, &w.PA);
-            transpose_into(&mut w.BtP, &w.PB);
-            // Quu = R + B'PB; Qux' = S' + A'PB; Qxx (into P) = Q + A'PA
-            copy(&mut w.Quu, &s.R);
-            gemm(&mut w.Quu, 1.0, &w.BtP, Op::N, &s.B, Op::N, 1.0);
-            transpose_into(&mut w.Quxt, &s.S);
-            gemm(&mut w.Quxt, 1.0, &w.AtP, Op::N, &s.B, Op::N, 1.0);
-            copy(&mut w.P, &s.Q);
-            gemm(&mut w.P, 1.0, &w.AtP, Op::N, &s.A, Op::N, 1.0);
-            // qu (into k) = r + B' pb; qx (into p) = q + A' pb
-            copy(&mut w.k, &s.r);
-            gemv(w.k.as_mut_slice(), 1.0, &s.B, Op::T, w.pb.as_slice(), 1.0);
-            copy(&mut w.p, &s.q);
-            gemv(w.p.as_mut_slice(), 1.0, &s.A, Op::T, w.pb.as_slice(), 1.0);
-            // Factor Quu, regularising if needed.
-            symmetrize(&mut w.Quu);
-            let nu = w.Quu.nrows();
-            let scale = (0..nu).map(|i| w.Quu[(i, i)].abs()).fold(1e-12, f64::max);
-            for i in 0..nu {
-                w.diag[i] = w.Quu[(i, i)];
-            }
-            let mut mu = 0.0;
-            let mut tries = 0;
-            // The factorisation overwrites the lower triangle and the diagonal only; on
-            // failure both are restored from the upper triangle and `diag`, plus `mu I`.
-            while let Err(pivot) = cholesky_in_place(&mut w.Quu) {
-                tries += 1;
-                if tries > 12 {
-                    return Err(RiccatiError { stage: kk, pivot });
-                }
-                self.regularizations += 1;
-                mu = if mu == 0.0 { 1e-9 * scale } else { mu * 10.0 };
-                for j in 0..nu {
-                    w.Quu[(j, j)] = w.diag[j] + mu;
-                    for i in (j + 1)..nu {
-                        w.Quu[(i, j)] = w.Quu[(j, i)];
-                    }
+            let stage = RiccatiStage {
+                A: &s.A,
+                B: &s.B,
+                b: s.b.as_slice(),
+                Q: &s.Q,
+                S: &s.S,
+                R: &s.R,
+                q: s.q.as_slice(),
+                r: s.r.as_slice(),
+            };
+            let policy = RiccatiPolicy {
+                P: &mut w.P,
+                p: w.p.as_mut_slice(),
+                K: &mut w.K,
+                k: w.k.as_mut_slice(),
+            };
+            match riccati_step(stage, P1, p1.as_slice(), reg, &mut self.scratch, policy) {
+                Ok(tries) => self.regularizations += tries as usize,
+                Err(e) => {
+                    return Err(RiccatiError {
+                        stage: kk,
+                        pivot: e.pivot,
+                    })
                 }
             }
-            // K' = -Qux' Quu^{-1} and P = Qxx + Qux'K = Qxx - W W'; k = -Quu^{-1} qu;
-            // p = qx + Qux'k.
-            schur_update_t(&w.Quu, &w.Quxt, &mut w.Kt, &mut w.P);
-            transpose_into(&mut w.K, &w.Kt);
-            w.k.iter_mut().for_each(|v| *v = -*v);
-            cholesky_solve_in_place(&w.Quu, w.k.as_mut_slice());
-            gemv(w.p.as_mut_slice(), 1.0, &w.Quxt, Op::N, w.k.as_slice(), 1.0);
         }
         Ok(())
     }
@@ -272,22 +230,19 @@ impl Riccati {
             let w = &self.work[k];
             let s = &stages[k];
             let (dxk, dxn) = dx.split_at_mut(k + 1);
-            let dxk = &dxk[k];
-            copy(&mut du[k], &w.k);
-            gemv(du[k].as_mut_slice(), 1.0, &w.K, Op::N, dxk.as_slice(), 1.0);
-            copy(&mut lambda[k], &w.p);
-            gemv(
-                lambda[k].as_mut_slice(),
-                1.0,
+            riccati_rollout_step(
+                &w.K,
+                w.k.as_slice(),
                 &w.P,
-                Op::N,
-                dxk.as_slice(),
-                1.0,
+                w.p.as_slice(),
+                &s.A,
+                &s.B,
+                s.b.as_slice(),
+                dxk[k].as_slice(),
+                du[k].as_mut_slice(),
+                lambda[k].as_mut_slice(),
+                dxn[0].as_mut_slice(),
             );
-            let next = &mut dxn[0];
-            copy(next, &s.b);
-            gemv(next.as_mut_slice(), 1.0, &s.A, Op::N, dxk.as_slice(), 1.0);
-            gemv(next.as_mut_slice(), 1.0, &s.B, Op::N, du[k].as_slice(), 1.0);
         }
         copy(&mut lambda[n], &self.p_N);
         gemv(

@@ -11,10 +11,15 @@ use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, OMatrix};
 use std::mem::MaybeUninit;
 
 mod arith;
+mod riccati;
 mod tiled;
 
 pub use arith::{active_kernels, set_kernels, Kernels};
 use arith::{dispatch, MulAdd};
+pub use riccati::{
+    riccati_rollout_step, riccati_step, NotPositiveDefinite, Regularization, RiccatiPolicy,
+    RiccatiScratch, RiccatiStage,
+};
 use tiled::{tiled_product, Out, Panel, Strided, MR};
 
 /// Whether an operand enters a product as is or transposed.

@@ -1,0 +1,75 @@
+//! Profiling driver: the `planner/b1_rti_iteration` workload in a loop (for perf /
+//! callgrind), printing the solver's own split of the iteration's time.
+//!
+//! `cargo run --release -p stack-benches --example rti_loop -- REPS [THREADS [NODES]]`
+//! (defaults 2000, 1, 50; the horizon is 5 s whatever the number of nodes, and with
+//! `THREADS > 1` every horizon is linearised in parallel).
+use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings};
+use nalgebra::DVector;
+use ocp_sqp::{HessianMode, SqpSolver, SqpStatus};
+use std::hint::black_box;
+use std::time::Duration;
+
+fn main() {
+    let reps: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2000);
+    let arg = |i: usize, default: usize| {
+        std::env::args()
+            .nth(i)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(default)
+    };
+    let (threads, nodes) = (arg(2, 1), arg(3, 50));
+    let layout = b1_layout();
+    let dt = 5.0 / nodes as f64;
+    let problem = b1_problem_with(&b1_config(), &layout, nodes, dt).expect("well formed");
+    let mut settings = b1_settings(HessianMode::GaussNewton)
+        .with_horizon(nodes, dt)
+        .with_threads(threads);
+    settings.parallel_min_nodes = 0;
+    let mut solver = SqpSolver::new(problem, settings).expect("valid settings");
+    let (nx, nu) = (layout.model.nx(), layout.model.nu());
+    let xs = vec![DVector::zeros(nx); nodes + 1];
+    let us = vec![DVector::zeros(nu); nodes];
+    solver.set_initial_guess(&xs, &us).unwrap();
+    let status = solver.solve(0.0, xs[0].as_slice()).unwrap().status;
+    if status != SqpStatus::Converged {
+        eprintln!("warning: the set-up solve stopped with {status:?}");
+    }
+    let states = solver.states().to_vec();
+    let inputs = solver.inputs().to_vec();
+    let mut sx = states[1..].to_vec();
+    sx.push(states[nodes].clone());
+    let mut su = inputs[1..].to_vec();
+    su.push(inputs[nodes - 1].clone());
+    let x1 = states[1].as_slice().to_vec();
+    solver.settings_mut().max_iterations = 1;
+    solver.settings_mut().qp_tolerance = ocp_sqp::MpcSettings::default().qp_tolerance;
+    let (mut lin, mut lq, mut ls, mut tot) = (
+        Duration::ZERO,
+        Duration::ZERO,
+        Duration::ZERO,
+        Duration::ZERO,
+    );
+    let t0 = std::time::Instant::now();
+    for _ in 0..reps {
+        solver.set_initial_guess(&sx, &su).unwrap();
+        let r = solver.solve(0.0, black_box(&x1)).unwrap();
+        lin += r.timings.linearization;
+        lq += r.timings.lq_solve;
+        ls += r.timings.line_search;
+        tot += r.timings.total;
+    }
+    let wall = t0.elapsed();
+    let per = |d: Duration| d.as_secs_f64() * 1e6 / reps as f64;
+    println!(
+        "nx {nx}, nu {nu}, {nodes} nodes, {threads} threads; per iteration: wall {:.1} us, total {:.1} us, linearisation {:.1}, LQ {:.1}, line search {:.1}",
+        per(wall),
+        per(tot),
+        per(lin),
+        per(lq),
+        per(ls)
+    );
+}

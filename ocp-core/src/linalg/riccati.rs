@@ -1,0 +1,533 @@
+//! One backward step of the Riccati recursion as a single kernel.
+//!
+//! The step of an LQ stage (`A`, `B`, `b`, `Q`, `S`, `R`, `q`, `r`) from the next value
+//! function (`P'`, `p'`) is written on one stacked matrix, inputs first:
+//!
+//! ```text
+//! G' = [B'; A']   (nz x nx, nz = nu + nx),    M' = G' P'  (= (P' G)', P' symmetric)
+//! H  = [R  . | r]   + M' [B A | b] + G' p'     (nz x (nz + 1), lower triangle)
+//!      [S' Q | q]
+//! ```
+//!
+//! so that `H = [Quu . | qu; Qxu Qxx | qx]`. A Cholesky factorisation of its first `nu`
+//! columns (`Quu = L L'` and `L_xu = Qxu L^{-T}` below it), carried on to the gradient column
+//! (`y = L^{-1} qu`, `qx - L_xu y`), leaves the new value function in the rest:
+//! `P = Qxx - L_xu L_xu'` and `p = qx - L_xu y`; the policy is `K' = -L_xu L^{-1}`,
+//! `k = -L^{-T} y`. Every step reads contiguous columns (no transposed products and no
+//! matrix-vector products by rows), and everything runs in one call of one kernel build
+//! instead of a dozen, which is what matters at the sizes of optimal control (a few to a few
+//! dozen states).
+
+use super::arith::{dispatch, MulAdd};
+use super::tiled::{tiled_product, Out, Panel, Strided};
+use super::{axpy, gemv_impl, Op};
+use nalgebra::DMatrix;
+
+/// One stage of the LQ problem, borrowed (see the module's equations).
+#[allow(non_snake_case)]
+#[derive(Clone, Copy)]
+pub struct RiccatiStage<'a> {
+    /// `dF/dx`, `nx x nx`.
+    pub A: &'a DMatrix<f64>,
+    /// `dF/du`, `nx x nu`.
+    pub B: &'a DMatrix<f64>,
+    /// The dynamics' affine term, length `nx`.
+    pub b: &'a [f64],
+    /// State Hessian, `nx x nx` (its lower triangle is read).
+    pub Q: &'a DMatrix<f64>,
+    /// Mixed Hessian, `nu x nx`.
+    pub S: &'a DMatrix<f64>,
+    /// Input Hessian, `nu x nu` (its lower triangle is read).
+    pub R: &'a DMatrix<f64>,
+    /// State gradient, length `nx`.
+    pub q: &'a [f64],
+    /// Input gradient, length `nu`.
+    pub r: &'a [f64],
+}
+
+/// What one backward step writes.
+#[allow(non_snake_case)]
+pub struct RiccatiPolicy<'a> {
+    /// The value function's Hessian `P` (`nx x nx`, exactly symmetric).
+    pub P: &'a mut DMatrix<f64>,
+    /// Its gradient `p`, length `nx`.
+    pub p: &'a mut [f64],
+    /// The feedback gain `K` (`nu x nx`).
+    pub K: &'a mut DMatrix<f64>,
+    /// The feed-forward term `k`, length `nu`.
+    pub k: &'a mut [f64],
+}
+
+/// How a step regularises an input Hessian that is not numerically positive definite:
+/// `Quu + mu I` with `mu = first * max_i |Quu_ii|`, ten times larger at each retry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Regularization {
+    /// The first `mu`, relative to the largest diagonal entry of `Quu`.
+    pub first: f64,
+    /// Retries before the step gives up.
+    pub max_tries: u32,
+}
+
+/// Scratch of [`riccati_step`] for one size, allocated once.
+#[derive(Debug, Clone)]
+pub struct RiccatiScratch {
+    nx: usize,
+    nu: usize,
+    /// `G'`, `nz x nx`.
+    gt: Vec<f64>,
+    /// `M' = G' P'`, `nz x nx`.
+    mt: Vec<f64>,
+    /// `P' b + p'`.
+    pb: Vec<f64>,
+    /// `H`, `nz x (nz + 1)`.
+    h: Vec<f64>,
+    /// The first `nu` columns of `H`, kept for a regularised retry.
+    saved: Vec<f64>,
+    /// Reciprocal pivots of `L`.
+    inv: Vec<f64>,
+    /// `K'`, `nx x nu`.
+    kt: Vec<f64>,
+}
+
+impl RiccatiScratch {
+    /// Scratch for `nx` states and `nu` inputs.
+    pub fn new(nx: usize, nu: usize) -> Self {
+        let nz = nx + nu;
+        Self {
+            nx,
+            nu,
+            gt: vec![0.0; nz * nx],
+            mt: vec![0.0; nz * nx],
+            pb: vec![0.0; nx],
+            h: vec![0.0; nz * (nz + 1)],
+            saved: vec![0.0; nz * nu],
+            inv: vec![0.0; nu],
+            kt: vec![0.0; nx * nu],
+        }
+    }
+
+    /// `(nx, nu)` this scratch was made for.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.nx, self.nu)
+    }
+}
+
+/// The input Hessian stayed not positive definite after every regularisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NotPositiveDefinite {
+    /// The failing pivot of the factorisation.
+    pub pivot: usize,
+}
+
+/// One backward Riccati step (module docs): from the next value function `P'`, `p'` (`p_next`
+/// symmetric) and a stage, the value function and policy of the stage. Returns how many
+/// regularisations the input Hessian needed.
+///
+/// Nothing is allocated.
+///
+/// # Errors
+/// [`NotPositiveDefinite`] when `Quu` stays indefinite after `reg.max_tries` regularisations
+/// (or holds NaN).
+///
+/// # Panics
+/// When the shapes disagree with the scratch's.
+pub fn riccati_step(
+    stage: RiccatiStage<'_>,
+    p_next: &DMatrix<f64>,
+    p_next_vec: &[f64],
+    reg: Regularization,
+    scratch: &mut RiccatiScratch,
+    out: RiccatiPolicy<'_>,
+) -> Result<u32, NotPositiveDefinite> {
+    let (nx, nu) = scratch.dims();
+    assert_eq!(stage.A.shape(), (nx, nx), "riccati_step: A");
+    assert_eq!(stage.B.shape(), (nx, nu), "riccati_step: B");
+    assert_eq!(stage.Q.shape(), (nx, nx), "riccati_step: Q");
+    assert_eq!(stage.S.shape(), (nu, nx), "riccati_step: S");
+    assert_eq!(stage.R.shape(), (nu, nu), "riccati_step: R");
+    assert_eq!(
+        (stage.b.len(), stage.q.len(), stage.r.len()),
+        (nx, nx, nu),
+        "riccati_step: vectors"
+    );
+    assert_eq!(p_next.shape(), (nx, nx), "riccati_step: P'");
+    assert_eq!(p_next_vec.len(), nx, "riccati_step: p'");
+    assert_eq!(out.P.shape(), (nx, nx), "riccati_step: P");
+    assert_eq!(out.K.shape(), (nu, nx), "riccati_step: K");
+    assert_eq!((out.p.len(), out.k.len()), (nx, nu), "riccati_step: p, k");
+    step_dispatch(stage, p_next, p_next_vec, reg, scratch, out)
+}
+
+dispatch! {
+    fn step_dispatch(
+        stage: RiccatiStage<'_>,
+        p_next: &DMatrix<f64>,
+        p_next_vec: &[f64],
+        reg: Regularization,
+        scratch: &mut RiccatiScratch,
+        out: RiccatiPolicy<'_>,
+    ) -> Result<u32, NotPositiveDefinite> => step_impl
+}
+
+/// `C += alpha A B` on the lower block triangle of the square `n x n` result, in column blocks
+/// of four (the blocks above the diagonal are left as they were).
+#[inline(always)]
+fn lower_product<M: MulAdd>(n: usize, k: usize, alpha: f64, a: Panel, b: Strided, mut c: Out) {
+    let mut j = 0;
+    while j < n {
+        let w = (n - j).min(4);
+        tiled_product::<M>(
+            n - j,
+            w,
+            k,
+            alpha,
+            Panel {
+                a: &a.a[j..],
+                ld: a.ld,
+            },
+            Strided {
+                b: &b.b[j * b.sj..],
+                ..b
+            },
+            c.at(j, j),
+        );
+        j += w;
+    }
+}
+
+#[allow(non_snake_case)]
+#[inline(always)]
+fn step_impl<M: MulAdd>(
+    stage: RiccatiStage<'_>,
+    p_next: &DMatrix<f64>,
+    p_next_vec: &[f64],
+    reg: Regularization,
+    s: &mut RiccatiScratch,
+    out: RiccatiPolicy<'_>,
+) -> Result<u32, NotPositiveDefinite> {
+    let (nx, nu) = (s.nx, s.nu);
+    let nz = nx + nu;
+    let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
+    // G' = [B'; A'].
+    for l in 0..nx {
+        let row = &mut s.gt[l * nz..(l + 1) * nz];
+        for i in 0..nu {
+            row[i] = b[l + i * nx];
+        }
+        for i in 0..nx {
+            row[nu + i] = a[l + i * nx];
+        }
+    }
+    // M' = G' P' (P' symmetric: M' = (P' G)').
+    s.mt.fill(0.0);
+    if nx > 0 {
+        tiled_product::<M>(
+            nz,
+            nx,
+            nx,
+            1.0,
+            Panel { a: &s.gt, ld: nz },
+            Strided {
+                b: p1,
+                sp: 1,
+                sj: nx,
+            },
+            Out {
+                c: &mut s.mt,
+                ld: nz,
+            },
+        );
+    }
+    // pb = P' b + p'.
+    s.pb.copy_from_slice(p_next_vec);
+    for (j, &bj) in stage.b.iter().enumerate() {
+        axpy::<M>(bj, &p1[j * nx..(j + 1) * nx], &mut s.pb);
+    }
+    // H's constant part: [R . | r; S' Q | q] (lower triangle and gradient column).
+    let (r, sm, q) = (stage.R.as_slice(), stage.S.as_slice(), stage.Q.as_slice());
+    let h = &mut s.h;
+    for j in 0..nu {
+        let col = &mut h[j * nz..(j + 1) * nz];
+        // Whole columns, so the unread upper entries stay bounded.
+        col[..nu].copy_from_slice(&r[j * nu..(j + 1) * nu]);
+        for i in 0..nx {
+            col[nu + i] = sm[j + i * nu];
+        }
+    }
+    for j in 0..nx {
+        h[(nu + j) * nz + nu..(nu + j + 1) * nz].copy_from_slice(&q[j * nx..(j + 1) * nx]);
+    }
+    {
+        let g = &mut h[nz * nz..];
+        g[..nu].copy_from_slice(stage.r);
+        g[nu..].copy_from_slice(stage.q);
+    }
+    if nx > 0 {
+        let mt = Panel { a: &s.mt, ld: nz };
+        // Input columns: [Quu; Qxu] += M' B (all rows).
+        if nu > 0 {
+            tiled_product::<M>(
+                nz,
+                nu,
+                nx,
+                1.0,
+                mt,
+                Strided { b, sp: 1, sj: nx },
+                Out { c: h, ld: nz },
+            );
+        }
+        // State columns, lower block triangle: Qxx += A'P'A.
+        lower_product::<M>(
+            nx,
+            nx,
+            1.0,
+            Panel {
+                a: &s.mt[nu..],
+                ld: nz,
+            },
+            Strided {
+                b: a,
+                sp: 1,
+                sj: nx,
+            },
+            Out {
+                c: &mut h[nu * nz + nu..],
+                ld: nz,
+            },
+        );
+        // Gradient column: [qu; qx] += G' pb.
+        tiled_product::<M>(
+            nz,
+            1,
+            nx,
+            1.0,
+            Panel { a: &s.gt, ld: nz },
+            Strided {
+                b: &s.pb,
+                sp: 1,
+                sj: 1,
+            },
+            Out {
+                c: &mut h[nz * nz..],
+                ld: nz,
+            },
+        );
+    }
+    // Factor the input columns, regularising Quu when a pivot fails.
+    let mut regularizations = 0;
+    if nu > 0 {
+        let scale = (0..nu).map(|i| h[i * nz + i].abs()).fold(1e-12, f64::max);
+        s.saved.copy_from_slice(&h[..nu * nz]);
+        let mut mu = 0.0;
+        loop {
+            match factor_input_columns::<M>(h, &mut s.inv, nz, nu) {
+                Ok(()) => break,
+                Err(pivot) => {
+                    if regularizations >= reg.max_tries {
+                        return Err(NotPositiveDefinite { pivot });
+                    }
+                    regularizations += 1;
+                    mu = if mu == 0.0 {
+                        reg.first * scale
+                    } else {
+                        mu * 10.0
+                    };
+                    h[..nu * nz].copy_from_slice(&s.saved);
+                    for i in 0..nu {
+                        h[i * nz + i] += mu;
+                    }
+                }
+            }
+        }
+        // y = L^{-1} qu and qx - L_xu y, column by column.
+        let (cols, g) = h.split_at_mut(nz * nz);
+        for k in 0..nu {
+            let yk = g[k] * s.inv[k];
+            g[k] = yk;
+            axpy::<M>(-yk, &cols[k * nz + k + 1..(k + 1) * nz], &mut g[k + 1..]);
+        }
+        // P = Qxx - L_xu L_xu' (lower block triangle).
+        let (lcols, rest) = h.split_at_mut(nu * nz);
+        let lxu = &lcols[nu..];
+        lower_product::<M>(
+            nx,
+            nu,
+            -1.0,
+            Panel { a: lxu, ld: nz },
+            Strided {
+                b: lxu,
+                sp: nz,
+                sj: 1,
+            },
+            Out {
+                c: &mut rest[nu..],
+                ld: nz,
+            },
+        );
+        // K' = -L_xu L^{-1}: K' L = -L_xu, from the rightmost column.
+        for j in 0..nu {
+            s.kt[j * nx..(j + 1) * nx].copy_from_slice(&h[j * nz + nu..(j + 1) * nz]);
+        }
+        for i in (0..nu).rev() {
+            let (head, tail) = s.kt.split_at_mut((i + 1) * nx);
+            let xi = &mut head[i * nx..];
+            for (m, xm) in tail.chunks_exact(nx).enumerate() {
+                // K'_i = -(L_xu,i + sum_{m > i} K'_m L_mi) / L_ii.
+                axpy::<M>(h[i * nz + i + 1 + m], xm, xi);
+            }
+            let d = -s.inv[i];
+            xi.iter_mut().for_each(|v| *v *= d);
+        }
+        // k = -z with L'z = y: z_i = (y_i + sum_{m > i} L_mi k_m) / L_ii.
+        let g = &h[nz * nz..];
+        for i in (0..nu).rev() {
+            let mut v = g[i];
+            for m in (i + 1)..nu {
+                v = M::madd(h[i * nz + m], out.k[m], v);
+            }
+            out.k[i] = -v * s.inv[i];
+        }
+        let kv = out.K.as_mut_slice();
+        for j in 0..nx {
+            for i in 0..nu {
+                kv[i + j * nu] = s.kt[j + i * nx];
+            }
+        }
+    }
+    // P (mirror the lower triangle) and p.
+    let pv = out.P.as_mut_slice();
+    for j in 0..nx {
+        for i in j..nx {
+            let v = h[(nu + j) * nz + nu + i];
+            pv[i + j * nx] = v;
+            pv[j + i * nx] = v;
+        }
+    }
+    out.p.copy_from_slice(&h[nz * nz + nu..]);
+    Ok(regularizations)
+}
+
+/// Left-looking Cholesky factorisation of the first `nu` columns of the `nz`-row column-major
+/// `h` (the whole columns below the diagonal: `L` and `L_xu`), with the reciprocal pivots in
+/// `inv`. `Err(j)`: pivot `j` is not positive (or not finite).
+#[inline(always)]
+fn factor_input_columns<M: MulAdd>(
+    h: &mut [f64],
+    inv: &mut [f64],
+    nz: usize,
+    nu: usize,
+) -> Result<(), usize> {
+    for j in 0..nu {
+        let (done, rest) = h.split_at_mut(j * nz);
+        let cj = &mut rest[j..nz];
+        for k in 0..j {
+            let ljk = done[k * nz + j];
+            axpy::<M>(-ljk, &done[k * nz + j..(k + 1) * nz], cj);
+        }
+        let d = cj[0];
+        if d.is_nan() || d <= 0.0 || d.is_infinite() {
+            return Err(j);
+        }
+        let d = d.sqrt();
+        let r = 1.0 / d;
+        cj[0] = d;
+        cj[1..].iter_mut().for_each(|v| *v *= r);
+        inv[j] = r;
+    }
+    Ok(())
+}
+
+/// One node of the forward pass of the Riccati recursion, as one kernel: from the state step
+/// `dx` and the node's policy (`gain` `K`, `feedforward` `k`), value function (`hessian` `P`,
+/// `gradient` `p`) and dynamics (`a`, `b`, `offset`), the input step `du = K dx + k`, the
+/// costate `lambda = P dx + p` and the next state step `dx' = A dx + B du + offset`.
+///
+/// # Panics
+/// When the shapes disagree.
+#[allow(clippy::too_many_arguments)]
+pub fn riccati_rollout_step(
+    gain: &DMatrix<f64>,
+    feedforward: &[f64],
+    hessian: &DMatrix<f64>,
+    gradient: &[f64],
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    offset: &[f64],
+    dx: &[f64],
+    du: &mut [f64],
+    lambda: &mut [f64],
+    dx_next: &mut [f64],
+) {
+    let (nx, nu) = (a.nrows(), b.ncols());
+    assert_eq!(
+        (gain.shape(), hessian.shape(), a.shape(), b.shape()),
+        ((nu, nx), (nx, nx), (nx, nx), (nx, nu)),
+        "riccati_rollout_step: matrices"
+    );
+    assert_eq!(
+        (
+            feedforward.len(),
+            gradient.len(),
+            offset.len(),
+            dx.len(),
+            du.len(),
+            lambda.len(),
+            dx_next.len()
+        ),
+        (nu, nx, nx, nx, nu, nx, nx),
+        "riccati_rollout_step: vectors"
+    );
+    rollout_dispatch(
+        gain,
+        feedforward,
+        hessian,
+        gradient,
+        a,
+        b,
+        offset,
+        dx,
+        du,
+        lambda,
+        dx_next,
+    )
+}
+
+dispatch! {
+    fn rollout_dispatch(
+        gain: &DMatrix<f64>,
+        feedforward: &[f64],
+        hessian: &DMatrix<f64>,
+        gradient: &[f64],
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        offset: &[f64],
+        dx: &[f64],
+        du: &mut [f64],
+        lambda: &mut [f64],
+        dx_next: &mut [f64],
+    ) => rollout_impl
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rollout_impl<M: MulAdd>(
+    gain: &DMatrix<f64>,
+    feedforward: &[f64],
+    hessian: &DMatrix<f64>,
+    gradient: &[f64],
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    offset: &[f64],
+    dx: &[f64],
+    du: &mut [f64],
+    lambda: &mut [f64],
+    dx_next: &mut [f64],
+) {
+    du.copy_from_slice(feedforward);
+    gemv_impl::<M>(du, 1.0, gain, Op::N, dx, 1.0);
+    lambda.copy_from_slice(gradient);
+    gemv_impl::<M>(lambda, 1.0, hessian, Op::N, dx, 1.0);
+    dx_next.copy_from_slice(offset);
+    gemv_impl::<M>(dx_next, 1.0, a, Op::N, dx, 1.0);
+    gemv_impl::<M>(dx_next, 1.0, b, Op::N, du, 1.0);
+}
