@@ -80,8 +80,9 @@ pub struct SqpSettings {
     /// allocation-free). Default 1.
     pub threads: usize,
     /// With `threads > 1`, stages are linearised in parallel only from this horizon length
-    /// on. Default 32 (a placeholder: the break-even point is not measured yet, see
-    /// `docs/performance.md`).
+    /// on. Default 200: on the planner's problem on a 2-core machine two threads were slower
+    /// than one up to 150 nodes and 20 % faster at 200 (`docs/performance.md`, session 10).
+    /// Merit evaluations of the line search always run on the calling thread.
     pub parallel_min_nodes: usize,
 }
 
@@ -105,7 +106,7 @@ impl Default for SqpSettings {
             merit_penalty: 1.0,
             print_iterations: false,
             threads: 1,
-            parallel_min_nodes: 32,
+            parallel_min_nodes: 200,
         }
     }
 }

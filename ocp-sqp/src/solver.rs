@@ -597,7 +597,7 @@ impl SqpSolver {
             let mut alpha = 1.0;
             let mut accepted: Option<MeritPoint> = None;
             while alpha >= s.min_step_length {
-                let trial = self.evaluate_candidate(alpha, s.parallel(n));
+                let trial = self.evaluate_candidate(alpha);
                 values_current = false;
                 if let Some(t) = trial {
                     let ok = match s.line_search {
@@ -643,7 +643,7 @@ impl SqpSolver {
             }
         }
         if !values_current {
-            let p = self.evaluate_current(s.parallel(n));
+            let p = self.evaluate_current();
             current = Some(p.0);
             if self.report.failure.is_none() {
                 self.report.failure = p.1;
@@ -774,7 +774,7 @@ impl SqpSolver {
     }
 
     /// Evaluates `x + alpha dx`, `u + alpha du` into the candidate trajectories.
-    fn evaluate_candidate(&mut self, alpha: f64, parallel: bool) -> Option<MeritPoint> {
+    fn evaluate_candidate(&mut self, alpha: f64) -> Option<MeritPoint> {
         for k in 0..self.xs.len() {
             copy(&mut self.cand_xs[k], &self.xs[k]);
             axpy_matrix(&mut self.cand_xs[k], alpha, &self.dxs[k]);
@@ -783,7 +783,7 @@ impl SqpSolver {
             copy(&mut self.cand_us[k], &self.us[k]);
             axpy_matrix(&mut self.cand_us[k], alpha, &self.dus[k]);
         }
-        let (p, failure) = self.evaluate_trajectory(true, parallel);
+        let (p, failure) = self.evaluate_trajectory(true);
         if failure.is_some() {
             None
         } else {
@@ -791,15 +791,15 @@ impl SqpSolver {
         }
     }
 
-    fn evaluate_current(&mut self, parallel: bool) -> (MeritPoint, Option<Failure>) {
-        self.evaluate_trajectory(false, parallel)
+    fn evaluate_current(&mut self) -> (MeritPoint, Option<Failure>) {
+        self.evaluate_trajectory(false)
     }
 
-    fn evaluate_trajectory(
-        &mut self,
-        candidate: bool,
-        parallel: bool,
-    ) -> (MeritPoint, Option<Failure>) {
+    /// Values (cost, penalties, defects) of the current or the candidate trajectory, always on
+    /// the calling thread: an evaluation is about a fifth of a linearisation, and waking the
+    /// pool's workers cost more than it saved at every horizon measured (up to 200 nodes, 2
+    /// cores: docs/performance.md, session 10).
+    fn evaluate_trajectory(&mut self, candidate: bool) -> (MeritPoint, Option<Failure>) {
         let n = self.nodes.len();
         let Self {
             problem,
@@ -811,7 +811,6 @@ impl SqpSolver {
             lq,
             nodes,
             terminal,
-            pool,
             t0,
             ..
         } = self;
@@ -821,10 +820,9 @@ impl SqpSolver {
             (&*xs, &*us)
         };
         let dt = settings.dt;
-        let pool = if parallel { pool.as_ref() } else { None };
         let problem = &*problem;
         let t0 = *t0;
-        run_stages(pool, nodes, lq, |k, node, _| {
+        run_stages(None, nodes, lq, |k, node, _| {
             let input = NodeInput {
                 problem,
                 k,
