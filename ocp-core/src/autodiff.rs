@@ -2,9 +2,10 @@
 //! [`Scalar`], and [`AutoDiff`] turns it into a solver-facing term with exact Jacobians and
 //! Hessians.
 //!
-//! Derivatives are taken in chunks of [`CHUNK`] directions with stack-allocated dual numbers
-//! ([`Jet`] for Jacobians, [`HyperJet`] for Hessian blocks), so the cost of a Jacobian is
-//! `ceil(n / CHUNK)` evaluations of the function and nothing is allocated per call: every
+//! Derivatives are taken in chunks of directions with stack-allocated dual numbers ([`Jet`],
+//! [`JACOBIAN_CHUNK`] directions, for Jacobians; [`HyperJet`], [`HESSIAN_CHUNK`] x
+//! [`HESSIAN_CHUNK`], for Hessian blocks), so the cost of a Jacobian is
+//! `ceil(n / JACOBIAN_CHUNK)` evaluations of the function and nothing is allocated per call: every
 //! buffer of dual numbers lives in an [`AdScratch`] made at set-up.
 
 use nalgebra::DMatrix;
@@ -18,13 +19,19 @@ use num_dual::{DualNum, DualSVec64, HyperDualSVec64};
 pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
 impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
 
-/// Number of derivative directions carried by one dual number.
-pub const CHUNK: usize = 4;
+/// Directions of each side of a [`HyperJet`]'s block of second derivatives.
+pub const HESSIAN_CHUNK: usize = 4;
 
-/// Dual number carrying [`CHUNK`] first-derivative directions.
-pub type Jet = DualSVec64<CHUNK>;
-/// Hyper-dual number carrying a `CHUNK x CHUNK` block of second derivatives.
-pub type HyperJet = HyperDualSVec64<CHUNK, CHUNK>;
+/// First-derivative directions carried by one [`Jet`]: six, so that a stage of 8 states and 4
+/// inputs takes two passes (fewer real parts and elementary functions than three passes of
+/// four; wider `num-dual` numbers cost more in copies than they save: docs/performance.md,
+/// session 10).
+pub const JACOBIAN_CHUNK: usize = 6;
+
+/// Dual number carrying [`JACOBIAN_CHUNK`] first-derivative directions.
+pub type Jet = DualSVec64<JACOBIAN_CHUNK>;
+/// Hyper-dual number carrying a `HESSIAN_CHUNK x HESSIAN_CHUNK` block of second derivatives.
+pub type HyperJet = HyperDualSVec64<HESSIAN_CHUNK, HESSIAN_CHUNK>;
 
 /// Buffers of dual numbers (and plain reals) used by automatic differentiation.
 ///
@@ -104,7 +111,7 @@ fn input(x: &[f64], u: &[f64], i: usize) -> f64 {
 
 /// Value and Jacobian of `g` at `(x, u)`: `value = g`, `jx = dg/dx`, `ju = dg/du`.
 ///
-/// Costs `ceil((nx + nu) / CHUNK)` evaluations of `g` in [`Jet`] arithmetic.
+/// Costs `ceil((nx + nu) / JACOBIAN_CHUNK)` evaluations of `g` in [`Jet`] arithmetic.
 #[allow(clippy::too_many_arguments)]
 pub fn jacobian<G: VectorFn>(
     g: &G,
@@ -131,7 +138,7 @@ pub fn jacobian<G: VectorFn>(
     }
     let mut start = 0;
     while start < n {
-        let width = CHUNK.min(n - start);
+        let width = JACOBIAN_CHUNK.min(n - start);
         for (i, zi) in zd.iter_mut().enumerate() {
             let v = Jet::from(input(x, u, i));
             *zi = if i >= start && i < start + width {
@@ -179,7 +186,7 @@ pub struct SecondOrderOut<'a> {
 ///
 /// This is how the Hessian of a scalar cost (`w = [1]`), of a penalty's curvature term
 /// (`w = P'(h)`) or of the dynamics' Lagrangian term (`w = lambda`) is taken. Costs
-/// `nc (nc + 1) / 2` evaluations in [`HyperJet`] arithmetic with `nc = ceil((nx + nu) / CHUNK)`.
+/// `nc (nc + 1) / 2` evaluations in [`HyperJet`] arithmetic with `nc = ceil((nx + nu) / HESSIAN_CHUNK)`.
 pub fn weighted_hessian<G: VectorFn>(
     g: &G,
     x: &[f64],
@@ -233,10 +240,10 @@ pub fn weighted_hessian<G: VectorFn>(
     }
     let mut a = 0;
     while a < n {
-        let wa = CHUNK.min(n - a);
+        let wa = HESSIAN_CHUNK.min(n - a);
         let mut b = a;
         while b < n {
-            let wb = CHUNK.min(n - b);
+            let wb = HESSIAN_CHUNK.min(n - b);
             for (i, zi) in zd.iter_mut().enumerate() {
                 let mut v = HyperJet::from(input(x, u, i));
                 if i >= a && i < a + wa {
