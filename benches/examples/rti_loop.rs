@@ -3,7 +3,8 @@
 //!
 //! `cargo run --release -p stack-benches --example rti_loop -- REPS [THREADS [NODES]]`
 //! (defaults 2000, 1, 50; the horizon is 5 s whatever the number of nodes, and with
-//! `THREADS > 1` every horizon is linearised in parallel).
+//! `THREADS > 1` every horizon is linearised in parallel). `RTI_HARD_BOUNDS=1` makes the input
+//! bounds hard (`planner/b1_rti_iteration/hard_bounds`).
 use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings};
 use nalgebra::DVector;
 use ocp_sqp::{HessianMode, SqpSolver, SqpStatus};
@@ -24,7 +25,11 @@ fn main() {
     let (threads, nodes) = (arg(2, 1), arg(3, 50));
     let layout = b1_layout();
     let dt = 5.0 / nodes as f64;
-    let problem = b1_problem_with(&b1_config(), &layout, nodes, dt).expect("well formed");
+    let mut config = b1_config();
+    if std::env::var_os("RTI_HARD_BOUNDS").is_some() {
+        config.hard = vec![loco_manip_app::planner::config::ConstraintFamily::Bounds];
+    }
+    let problem = b1_problem_with(&config, &layout, nodes, dt).expect("well formed");
     let mut settings = b1_settings(HessianMode::GaussNewton)
         .with_horizon(nodes, dt)
         .with_threads(threads);
@@ -36,7 +41,13 @@ fn main() {
     solver.set_initial_guess(&xs, &us).unwrap();
     let status = solver.solve(0.0, xs[0].as_slice()).unwrap().status;
     if status != SqpStatus::Converged {
-        eprintln!("warning: the set-up solve stopped with {status:?}");
+        // As the benchmark: exact-Hessian iterations from where Gauss-Newton stopped.
+        solver.settings_mut().hessian = HessianMode::Exact;
+        let status = solver.solve(0.0, xs[0].as_slice()).unwrap().status;
+        solver.settings_mut().hessian = HessianMode::GaussNewton;
+        if status != SqpStatus::Converged {
+            eprintln!("warning: the set-up solve stopped with {status:?}");
+        }
     }
     let states = solver.states().to_vec();
     let inputs = solver.inputs().to_vec();

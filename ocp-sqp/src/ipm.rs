@@ -350,6 +350,23 @@ fn quad(m: &DMatrix<f64>, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
     s
 }
 
+/// `out = diag(w) m`, column by column through the slices.
+fn scale_rows(out: &mut DMatrix<f64>, w: &DVector<f64>, m: &DMatrix<f64>) {
+    let r = m.nrows();
+    if r == 0 {
+        return;
+    }
+    for (oc, mc) in out
+        .as_mut_slice()
+        .chunks_exact_mut(r)
+        .zip(m.as_slice().chunks_exact(r))
+    {
+        for ((o, &v), &wi) in oc.iter_mut().zip(mc).zip(w.as_slice()) {
+            *o = wi * v;
+        }
+    }
+}
+
 fn dim(stage: usize, what: &'static str, expected: usize, found: usize) -> Result<(), IpmError> {
     if expected == found {
         Ok(())
@@ -364,10 +381,22 @@ fn dim(stage: usize, what: &'static str, expected: usize, found: usize) -> Resul
 }
 
 fn finite(stage: usize, what: &'static str, v: &[f64]) -> Result<(), IpmError> {
-    match v.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(IpmError::NonFinite { stage, what, index }),
-        None => Ok(()),
+    // `x * 0` is NaN exactly when `x` is infinite or NaN, and NaN survives the sum: a
+    // branch-free pass the compiler vectorises (this runs on every solve), then the search
+    // for the index only when something is wrong.
+    let mut acc = [0.0f64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for l in 0..4 {
+            acc[l] += c[l] * 0.0;
+        }
     }
+    let tail: f64 = chunks.remainder().iter().map(|x| x * 0.0).sum();
+    if (acc[0] + acc[1] + acc[2] + acc[3] + tail).is_nan() {
+        let index = v.iter().position(|x| !x.is_finite()).unwrap_or(0);
+        return Err(IpmError::NonFinite { stage, what, index });
+    }
+    Ok(())
 }
 
 /// Misuse found before any iteration runs.
@@ -789,13 +818,15 @@ impl Node {
                     .gemv_n(self.cz.as_mut_slice(), 1.0, &ineq.D, u.as_slice());
             }
         }
-        for (i, c) in self.ineqs.iter().enumerate() {
+        // Slices, not nalgebra's generic indexing, in the per-row loops.
+        let (cz, xv, uv) = (self.cz.as_slice(), x.as_slice(), u.as_slice());
+        for (az, c) in self.az.as_mut_slice().iter_mut().zip(&self.ineqs) {
             let v = match c.kind {
-                RowKind::General => self.cz[c.row],
-                RowKind::StateBound => x[c.var],
-                RowKind::InputBound => u[c.var],
+                RowKind::General => cz[c.row],
+                RowKind::StateBound => xv[c.var],
+                RowKind::InputBound => uv[c.var],
             };
-            self.az[i] = c.sign * v;
+            *az = c.sign * v;
         }
     }
 
@@ -811,34 +842,33 @@ impl Node {
         self.St.as_mut_slice().copy_from_slice(S.as_slice());
         self.Rt.as_mut_slice().copy_from_slice(R.as_slice());
         self.wrow.as_mut_slice().fill(0.0);
-        for (i, c) in self.ineqs.iter().enumerate() {
-            let w = self.lam[i] / self.s[i];
+        let (nx, nu) = (self.Qt.nrows(), self.Rt.nrows());
+        let (wrow, qt, rt) = (
+            self.wrow.as_mut_slice(),
+            self.Qt.as_mut_slice(),
+            self.Rt.as_mut_slice(),
+        );
+        let (lam, sl) = (self.lam.as_slice(), self.s.as_slice());
+        for ((c, &l), &si) in self.ineqs.iter().zip(lam).zip(sl) {
+            let w = l / si;
             match c.kind {
-                RowKind::General => self.wrow[c.row] += w,
-                RowKind::StateBound => self.Qt[(c.var, c.var)] += w,
-                RowKind::InputBound => self.Rt[(c.var, c.var)] += w,
+                RowKind::General => wrow[c.row] += w,
+                RowKind::StateBound => qt[c.var * (nx + 1)] += w,
+                RowKind::InputBound => rt[c.var * (nu + 1)] += w,
             }
         }
         let nc = self.wrow.len();
         if nc > 0 {
             // Rows without a state part (C = 0, e.g. input-only rows) add to R only.
             if !self.sc.is_zero() {
-                for j in 0..ineq.C.ncols() {
-                    for i in 0..nc {
-                        self.WC[(i, j)] = self.wrow[i] * ineq.C[(i, j)];
-                    }
-                }
+                scale_rows(&mut self.WC, &self.wrow, &ineq.C);
                 self.sc.t_times_dense(&mut self.Qt, &ineq.C, &self.WC);
                 if self.nu > 0 {
                     self.sd.t_times_dense(&mut self.St, &ineq.D, &self.WC);
                 }
             }
             if self.nu > 0 && !self.sd.is_zero() {
-                for j in 0..self.nu {
-                    for i in 0..nc {
-                        self.WD[(i, j)] = self.wrow[i] * ineq.D[(i, j)];
-                    }
-                }
+                scale_rows(&mut self.WD, &self.wrow, &ineq.D);
                 self.sd.t_times_dense(&mut self.Rt, &ineq.D, &self.WD);
             }
         }
@@ -850,12 +880,23 @@ impl Node {
         self.qt.as_mut_slice().copy_from_slice(self.rdx.as_slice());
         self.rt.as_mut_slice().copy_from_slice(self.rdu.as_slice());
         self.nurow.as_mut_slice().fill(0.0);
+        let (nurow, qt, rt) = (
+            self.nurow.as_mut_slice(),
+            self.qt.as_mut_slice(),
+            self.rt.as_mut_slice(),
+        );
+        let (rc, lam, rp, sl) = (
+            self.rc.as_slice(),
+            self.lam.as_slice(),
+            self.rp.as_slice(),
+            self.s.as_slice(),
+        );
         for (i, c) in self.ineqs.iter().enumerate() {
-            let v = c.sign * (self.rc[i] + self.lam[i] * self.rp[i]) / self.s[i];
+            let v = c.sign * (rc[i] + lam[i] * rp[i]) / sl[i];
             match c.kind {
-                RowKind::General => self.nurow[c.row] += v,
-                RowKind::StateBound => self.qt[c.var] += v,
-                RowKind::InputBound => self.rt[c.var] += v,
+                RowKind::General => nurow[c.row] += v,
+                RowKind::StateBound => qt[c.var] += v,
+                RowKind::InputBound => rt[c.var] += v,
             }
         }
         if !self.nurow.is_empty() {
@@ -1828,7 +1869,8 @@ impl IpmSolver {
             self.solve_newton(problem, false);
         }
         // A non-finite step is not taken: the iterate stays finite.
-        let finite = |v: &[DVector<f64>]| v.iter().all(|x| x.iter().all(|e| e.is_finite()));
+        let finite =
+            |v: &[DVector<f64>]| v.iter().all(|x| x.as_slice().iter().all(|e| e.is_finite()));
         if !(finite(&self.xp) && finite(&self.up) && finite(&self.pip))
             || self.nodes.iter().any(|node| {
                 let m = node.m();
@@ -1892,8 +1934,9 @@ impl Sparse {
             nrows,
             ncols,
             ptr: vec![0; ncols + 1],
-            idx: Vec::with_capacity(nrows * ncols),
-            val: Vec::with_capacity(nrows * ncols),
+            // One slot more than the entries: the compaction below writes before it counts.
+            idx: vec![0; nrows * ncols + 1],
+            val: vec![0.0; nrows * ncols + 1],
             sparse: false,
             sparse_axpy: false,
         }
@@ -1902,25 +1945,25 @@ impl Sparse {
     /// Re-reads the pattern and values of `m` (same shape as at construction).
     fn refresh(&mut self, m: &DMatrix<f64>) {
         debug_assert_eq!(m.shape(), (self.nrows, self.ncols));
-        self.idx.clear();
-        self.val.clear();
         let v = m.as_slice();
+        let mut nnz = 0;
         for j in 0..self.ncols {
-            self.ptr[j] = self.idx.len();
+            self.ptr[j] = nnz;
+            // Branch-free compaction: every entry is written at the next free slot, and the
+            // slot is kept only when the entry is non-zero.
             for (i, &x) in v[j * self.nrows..(j + 1) * self.nrows].iter().enumerate() {
-                if x != 0.0 {
-                    self.idx.push(i);
-                    self.val.push(x);
-                }
+                self.idx[nnz] = i;
+                self.val[nnz] = x;
+                nnz += usize::from(x != 0.0);
             }
         }
-        self.ptr[self.ncols] = self.idx.len();
-        self.sparse = 4 * self.idx.len() <= self.nrows * self.ncols;
-        self.sparse_axpy = 3 * self.idx.len() <= self.nrows * self.ncols;
+        self.ptr[self.ncols] = nnz;
+        self.sparse = 4 * nnz <= self.nrows * self.ncols;
+        self.sparse_axpy = 3 * nnz <= self.nrows * self.ncols;
     }
 
     fn is_zero(&self) -> bool {
-        self.idx.is_empty()
+        self.ptr[self.ncols] == 0
     }
 
     /// `y += alpha M x`.
@@ -1994,15 +2037,17 @@ impl Sparse {
         // Row i of the result gains val * row idx of d for every entry (idx, i) of M: one pass
         // over the entries instead of a short sparse dot product per result entry.
         let r = d.nrows();
-        let cr = c.nrows();
+        let (cr, n) = c.shape();
+        debug_assert_eq!(d.ncols(), n);
         let dv = d.as_slice();
         let cv = c.as_mut_slice();
+        assert!(self.ncols <= cr && self.nrows <= r, "t_times_dense: shapes");
         for i in 0..self.ncols {
             let range = self.ptr[i]..self.ptr[i + 1];
             for (&row, &a) in self.idx[range.clone()].iter().zip(&self.val[range]) {
-                let ci = cv[i..].iter_mut().step_by(cr);
-                for (cij, dj) in ci.zip(dv[row..].iter().step_by(r)) {
-                    *cij += a * dj;
+                // Plain strided indices (a `step_by` iterator pair costs several times more).
+                for j in 0..n {
+                    cv[i + j * cr] += a * dv[row + j * r];
                 }
             }
         }

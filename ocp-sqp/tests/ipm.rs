@@ -558,14 +558,27 @@ fn dimension_mismatches_and_bad_data_are_errors() {
     ));
     let mut bad = p.clone();
     bad.stages[1].lq.Q[(0, 1)] = f64::NAN;
-    assert!(matches!(
+    let nx = bad.nx();
+    assert_eq!(
         bad.check(),
         Err(IpmError::NonFinite {
             stage: 1,
             what: "Q",
-            ..
+            index: nx, // column-major (0, 1)
         })
-    ));
+    );
+    // Infinities too, anywhere in a block (here past the first stretch of four entries).
+    let mut bad = p.clone();
+    let last = bad.stages[3].lq.B.len() - 1;
+    bad.stages[3].lq.B.as_mut_slice()[last] = f64::NEG_INFINITY;
+    assert_eq!(
+        bad.check(),
+        Err(IpmError::NonFinite {
+            stage: 3,
+            what: "B",
+            index: last,
+        })
+    );
     let mut bad = p.clone();
     bad.stages[0].ineq.input_bounds.idx[0] = 5;
     assert!(matches!(

@@ -21,6 +21,7 @@
 //! every step), in a small cache; a new pattern allocates once, a known one reuses everything.
 
 use nalgebra::{DMatrix, DVector};
+use ocp_core::linalg::zero;
 use ocp_sqp::ipm::{
     ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmSettings, IpmSolver,
     IpmStatus,
@@ -260,14 +261,14 @@ impl RiccatiIpmQp {
                 lq.b[r] = (NR..NX).map(|c| ad[(r, c)] * problem.x0[c]).sum();
             }
             // Stage k's state cost is on x_k (k >= 1), with the reference x_ref[k - 1].
-            lq.Q.fill(0.0);
-            lq.q.fill(0.0);
+            zero(&mut lq.Q);
+            zero(&mut lq.q);
             if k > 0 {
                 cost_on_state(&mut lq.Q, &mut lq.q, &w, &problem.x_ref[k - 1]);
             }
-            lq.R.fill(0.0);
+            zero(&mut lq.R);
             let ineq = &mut st.ineq;
-            ineq.D.fill(0.0);
+            zero(&mut ineq.D);
             for n in 0..self.stance[k] {
                 let f = self.stance_feet[k][n];
                 for a in 0..3 {
@@ -294,8 +295,8 @@ impl RiccatiIpmQp {
             }
         }
         let t = &mut p.terminal.lq;
-        t.Q.fill(0.0);
-        t.q.fill(0.0);
+        zero(&mut t.Q);
+        zero(&mut t.q);
         cost_on_state(&mut t.Q, &mut t.q, &w, &problem.x_ref[kh - 1]);
         constant += state_constant(&w, &problem.x_ref[kh - 1]);
         self.constant = constant;
