@@ -1,11 +1,17 @@
-//! Profiling driver: one backward Riccati step (`ocp_core::linalg::riccati_step`, 8 states,
-//! 4 inputs) in a loop.
+//! Profiling driver: one backward Riccati step (`ocp_core::linalg::riccati_step`) in a loop:
+//! `step_loop [REPS [NX [NU]]]` (defaults 2 000 000, 8, 4).
 use nalgebra::DMatrix;
 use ocp_core::linalg::{riccati_step, Regularization, RiccatiPolicy, RiccatiScratch, RiccatiStage};
 use std::hint::black_box;
 
 fn main() {
-    let (nx, nu) = (8, 4);
+    let arg = |i: usize, default: usize| {
+        std::env::args()
+            .nth(i)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(default)
+    };
+    let (nx, nu) = (arg(2, 8), arg(3, 4));
     let (stages, terminal) = stack_benches::random_lq(1, nx, nu);
     let s = &stages[0];
     let mut scratch = RiccatiScratch::new(nx, nu);
@@ -19,10 +25,7 @@ fn main() {
         first: 1e-9,
         max_tries: 12,
     };
-    let reps: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(2_000_000);
+    let reps = arg(1, 2_000_000);
     let t0 = std::time::Instant::now();
     for _ in 0..reps {
         let stage = RiccatiStage {

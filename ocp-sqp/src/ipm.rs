@@ -1950,9 +1950,23 @@ impl Sparse {
         for j in 0..self.ncols {
             self.ptr[j] = nnz;
             // Branch-free compaction: every entry is written at the next free slot, and the
-            // slot is kept only when the entry is non-zero.
-            for (i, &x) in v[j * self.nrows..(j + 1) * self.nrows].iter().enumerate() {
-                self.idx[nnz] = i;
+            // slot is kept only when the entry is non-zero; stretches of four zeros (most of
+            // a sparse column) are skipped in one test.
+            let col = &v[j * self.nrows..(j + 1) * self.nrows];
+            let mut chunks = col.chunks_exact(4);
+            let mut i0 = 0;
+            for c in &mut chunks {
+                if c.iter().any(|&x| x != 0.0) {
+                    for (l, &x) in c.iter().enumerate() {
+                        self.idx[nnz] = i0 + l;
+                        self.val[nnz] = x;
+                        nnz += usize::from(x != 0.0);
+                    }
+                }
+                i0 += 4;
+            }
+            for (l, &x) in chunks.remainder().iter().enumerate() {
+                self.idx[nnz] = i0 + l;
                 self.val[nnz] = x;
                 nnz += usize::from(x != 0.0);
             }
