@@ -27,7 +27,8 @@
 use crate::riccati::{LqStage, LqTerminal};
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
-    cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update_t, symmetrize, Op,
+    all_finite, cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update_t, symmetrize,
+    Op,
 };
 use thiserror::Error;
 
@@ -381,18 +382,8 @@ fn dim(stage: usize, what: &'static str, expected: usize, found: usize) -> Resul
 }
 
 fn finite(stage: usize, what: &'static str, v: &[f64]) -> Result<(), IpmError> {
-    // `x * 0` is NaN exactly when `x` is infinite or NaN, and NaN survives the sum: a
-    // branch-free pass the compiler vectorises (this runs on every solve), then the search
-    // for the index only when something is wrong.
-    let mut acc = [0.0f64; 4];
-    let mut chunks = v.chunks_exact(4);
-    for c in &mut chunks {
-        for l in 0..4 {
-            acc[l] += c[l] * 0.0;
-        }
-    }
-    let tail: f64 = chunks.remainder().iter().map(|x| x * 0.0).sum();
-    if (acc[0] + acc[1] + acc[2] + acc[3] + tail).is_nan() {
+    // A vectorised pass on every solve; the index is searched only when something is wrong.
+    if !all_finite(v) {
         let index = v.iter().position(|x| !x.is_finite()).unwrap_or(0);
         return Err(IpmError::NonFinite { stage, what, index });
     }

@@ -4,7 +4,7 @@ use crate::riccati::{LqStage, LqTerminal};
 use crate::settings::HessianMode;
 use crate::workspace::{NodeEval, NodeValues};
 use nalgebra::DVector;
-use ocp_core::linalg::{axpy_matrix, copy, project_to_min_eigenvalue};
+use ocp_core::linalg::{all_finite, axpy_matrix, copy, project_to_min_eigenvalue};
 use ocp_core::{discrete_jacobian, discrete_step, Curvature, OcpProblem, StageContext};
 
 /// What a node evaluation needs besides the node's own storage.
@@ -17,10 +17,6 @@ pub(crate) struct NodeInput<'a> {
     pub u: &'a [f64],
     /// `x_{k+1}` (stage nodes only).
     pub x_next: &'a [f64],
-}
-
-fn all_finite(v: &[f64]) -> bool {
-    v.iter().all(|x| x.is_finite())
 }
 
 fn curvature(mode: HessianMode) -> Curvature {

@@ -79,6 +79,21 @@ where
     m.as_mut_slice().fill(0.0);
 }
 
+/// Whether every entry is finite, in one branch-free pass the compiler vectorises (`x * 0` is
+/// NaN exactly when `x` is infinite or NaN, and a NaN survives the sum); solvers run this on
+/// every block they are handed.
+pub fn all_finite(v: &[f64]) -> bool {
+    let mut acc = [0.0f64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for l in 0..4 {
+            acc[l] += c[l] * 0.0;
+        }
+    }
+    let tail: f64 = chunks.remainder().iter().map(|x| x * 0.0).sum();
+    !(acc[0] + acc[1] + acc[2] + acc[3] + tail).is_nan()
+}
+
 /// `Y *= alpha` through the slice.
 #[inline]
 pub fn scale<R: Dim, C: Dim>(m: &mut OMatrix<f64, R, C>, alpha: f64)
@@ -675,6 +690,25 @@ mod tests {
 
     // Products against nalgebra, every operand form and tile shape, in every kernel build:
     // `ocp-core/tests/kernels.rs`.
+
+    #[test]
+    fn all_finite_finds_every_non_finite_entry_wherever_it_is() {
+        assert!(all_finite(&[]));
+        for len in 1..12 {
+            let mut v: Vec<f64> = (0..len)
+                .map(|i| if i % 2 == 0 { 1e308 } else { -0.0 })
+                .collect();
+            assert!(all_finite(&v), "{v:?}");
+            for at in 0..len {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let keep = v[at];
+                    v[at] = bad;
+                    assert!(!all_finite(&v), "{bad} at {at} of {len}");
+                    v[at] = keep;
+                }
+            }
+        }
+    }
 
     #[test]
     fn transpose_into_matches_nalgebra() {
