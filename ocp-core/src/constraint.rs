@@ -63,6 +63,24 @@ pub trait Constraint: Send + Sync {
     ) -> bool {
         false
     }
+
+    /// When every row reads one entry of `x` or `u` with a constant coefficient (a box:
+    /// `h_i = c_i (z_i - b_i)`), those rows in order. A penalty of such a constraint then takes
+    /// its Gauss-Newton term without a Jacobian (one diagonal entry a row). `None`, the
+    /// default, for any other constraint.
+    fn single_entry_rows(&self) -> Option<&[SingleEntryRow]> {
+        None
+    }
+}
+
+/// A row `h = coefficient * (z - b)` on the single entry `z` named by `target`
+/// ([`Constraint::single_entry_rows`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SingleEntryRow {
+    /// The entry.
+    pub target: BoundTarget,
+    /// `dh/dz`.
+    pub coefficient: f64,
 }
 
 struct ConstraintAsVectorFn<'a, T> {
@@ -193,6 +211,8 @@ pub struct BoxConstraint {
     nu: usize,
     // (target, sign, bound): h = sign * (z - bound)
     rows: Vec<(BoundTarget, f64, f64)>,
+    // The same rows as `(target, sign)`.
+    entries: Vec<SingleEntryRow>,
 }
 
 impl BoxConstraint {
@@ -229,7 +249,19 @@ impl BoxConstraint {
         if rows.is_empty() {
             return Err(OcpError::invalid("BoxConstraint", "has no finite bound"));
         }
-        Ok(Self { nx, nu, rows })
+        let entries = rows
+            .iter()
+            .map(|&(target, coefficient, _)| SingleEntryRow {
+                target,
+                coefficient,
+            })
+            .collect();
+        Ok(Self {
+            nx,
+            nu,
+            rows,
+            entries,
+        })
     }
 }
 
@@ -292,5 +324,8 @@ impl Constraint for BoxConstraint {
     ) -> bool {
         out.set_zero();
         true
+    }
+    fn single_entry_rows(&self) -> Option<&[SingleEntryRow]> {
+        Some(&self.entries)
     }
 }

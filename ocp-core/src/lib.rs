@@ -63,7 +63,7 @@ pub mod testing;
 pub use approx::{ConstraintApprox, CostApprox, FlowJacobian, HessianBlock};
 pub use autodiff::{AdScratch, AutoDiff, Scalar, VectorFn};
 pub use collection::{Term, TermSet};
-pub use constraint::{BoundTarget, BoxConstraint, Constraint, ConstraintFn};
+pub use constraint::{BoundTarget, BoxConstraint, Constraint, ConstraintFn, SingleEntryRow};
 pub use context::StageContext;
 pub use cost::{Cost, CostFn, QuadraticTrackingCost};
 pub use discretization::{discrete_jacobian, discrete_step, DiscretizationBuffers, Integrator};

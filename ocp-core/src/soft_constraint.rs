@@ -2,7 +2,7 @@
 
 use crate::approx::{ConstraintApprox, CostApprox, HessianBlock};
 use crate::autodiff::AdScratch;
-use crate::constraint::Constraint;
+use crate::constraint::{BoundTarget, Constraint, SingleEntryRow};
 use crate::context::StageContext;
 use crate::linalg::axpy_matrix;
 use crate::penalty::Penalty;
@@ -119,6 +119,12 @@ impl SoftConstraint {
         out: &mut CostApprox,
         scratch: &mut AdScratch,
     ) {
+        if let Some(rows) = self.constraint.single_entry_rows() {
+            self.add_single_entry_approximation(
+                ctx, x, u, curvature, scale, rows, buf, out, scratch,
+            );
+            return;
+        }
         self.constraint
             .linear_approximation(ctx, x, u, &mut buf.lin, scratch);
         let (nx, nu) = (x.len(), u.len());
@@ -215,6 +221,67 @@ impl SoftConstraint {
                 }
             }
         }
+        self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
+    }
+
+    /// [`SoftConstraint::add_quadratic_approximation`] for a constraint whose rows each read one
+    /// entry (`rows`, from [`Constraint::single_entry_rows`]): the gradient and the diagonal of
+    /// the Gauss-Newton term row by row, no Jacobian (the same sums, in the same order, as the
+    /// general path's rank-one updates of one non-zero). `buf.lin.h` gets the values; its
+    /// Jacobians are not written.
+    #[allow(clippy::too_many_arguments)]
+    fn add_single_entry_approximation(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        curvature: Curvature,
+        scale: f64,
+        rows: &[SingleEntryRow],
+        buf: &mut SoftConstraintBuffers,
+        out: &mut CostApprox,
+        scratch: &mut AdScratch,
+    ) {
+        let nu = u.len();
+        self.constraint
+            .value(ctx, x, u, buf.lin.h.as_mut_slice(), scratch);
+        let mut any_curvature = false;
+        for (i, row) in rows.iter().enumerate() {
+            let p = self.penalty.evaluate(buf.lin.h[i]);
+            out.value += scale * p.value;
+            buf.weights[i] = scale * p.d1;
+            any_curvature |= p.d1 != 0.0;
+            let (d1, d2, c) = (scale * p.d1, scale * p.d2, row.coefficient);
+            match row.target {
+                BoundTarget::State(j) => {
+                    out.dfdx[j] += d1 * c;
+                    out.dfdxx[(j, j)] += (d2 * c) * c;
+                }
+                // No input at the terminal node: the row has no gradient there.
+                BoundTarget::Input(j) if j < nu => {
+                    out.dfdu[j] += d1 * c;
+                    out.dfduu[(j, j)] += (d2 * c) * c;
+                }
+                BoundTarget::Input(_) => {}
+            }
+        }
+        self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
+    }
+
+    /// In the exact mode, adds the constraint's own curvature `sum_i P'(h_i) grad^2 h_i` (the
+    /// weights `P'(h_i)` already in `buf.weights`).
+    #[allow(clippy::too_many_arguments)]
+    fn add_exact_curvature(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        curvature: Curvature,
+        any_curvature: bool,
+        buf: &mut SoftConstraintBuffers,
+        out: &mut CostApprox,
+        scratch: &mut AdScratch,
+    ) {
         if curvature == Curvature::Exact
             && any_curvature
             && self.constraint.weighted_hessian(

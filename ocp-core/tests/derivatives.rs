@@ -311,3 +311,108 @@ fn soft_constraint_gradient_and_exact_hessian_match_finite_differences() {
         }
     }
 }
+
+/// A box penalised through the single-entry path (`Constraint::single_entry_rows`) gives
+/// bitwise what the general path (its Jacobian, rank-one updates) gives: value, gradient and
+/// every Hessian block, at stage and terminal nodes, in both curvature modes, with two rows on
+/// one entry and one-sided bounds (the general path's derivatives are checked against
+/// differences above).
+#[test]
+fn a_box_penalty_takes_the_single_entry_path_with_the_general_paths_result() {
+    /// The same box, hiding its single-entry rows.
+    struct General(BoxConstraint);
+    impl Constraint for General {
+        fn nx(&self) -> usize {
+            self.0.nx()
+        }
+        fn nu(&self) -> usize {
+            self.0.nu()
+        }
+        fn nh(&self) -> usize {
+            self.0.nh()
+        }
+        fn value(&self, c: &StageContext, x: &[f64], u: &[f64], h: &mut [f64], s: &mut AdScratch) {
+            self.0.value(c, x, u, h, s)
+        }
+        fn linear_approximation(
+            &self,
+            c: &StageContext,
+            x: &[f64],
+            u: &[f64],
+            out: &mut ConstraintApprox,
+            s: &mut AdScratch,
+        ) {
+            self.0.linear_approximation(c, x, u, out, s)
+        }
+        fn weighted_hessian(
+            &self,
+            c: &StageContext,
+            x: &[f64],
+            u: &[f64],
+            w: &[f64],
+            out: &mut HessianBlock,
+            s: &mut AdScratch,
+        ) -> bool {
+            self.0.weighted_hessian(c, x, u, w, out, s)
+        }
+    }
+    let bounds = [
+        (BoundTarget::State(1), -0.5, 0.5),
+        (BoundTarget::Input(0), 0.0, 2.0),
+        (BoundTarget::State(1), -0.2, f64::INFINITY),
+        (BoundTarget::Input(1), -1.0, 1.0),
+        (BoundTarget::State(2), f64::NEG_INFINITY, 0.3),
+    ];
+    let make = || BoxConstraint::new(3, 2, &bounds).unwrap();
+    assert!(make().single_entry_rows().is_some());
+    let fast = SoftConstraint::new(make(), RelaxedBarrier::new(0.1, 0.05).unwrap());
+    let slow = SoftConstraint::new(General(make()), RelaxedBarrier::new(0.1, 0.05).unwrap());
+    let ctx = StageContext::at_time(0.0);
+    let mut rng = StdRng::seed_from_u64(23);
+    for trial in 0..40 {
+        let x = random_vec(&mut rng, 3, 1.0);
+        let u = if trial % 4 == 3 {
+            Vec::new() // the terminal node
+        } else {
+            random_vec(&mut rng, 2, 1.5)
+        };
+        for curvature in [Curvature::GaussNewton, Curvature::Exact] {
+            let (mut a, mut b) = (CostApprox::zeros(3, u.len()), CostApprox::zeros(3, u.len()));
+            let (mut ba, mut bb) = (fast.buffers(3, u.len()), slow.buffers(3, u.len()));
+            let mut scratch = AdScratch::default();
+            fast.add_quadratic_approximation(
+                &ctx,
+                &x,
+                &u,
+                curvature,
+                0.7,
+                &mut ba,
+                &mut a,
+                &mut scratch,
+            );
+            slow.add_quadratic_approximation(
+                &ctx,
+                &x,
+                &u,
+                curvature,
+                0.7,
+                &mut bb,
+                &mut b,
+                &mut scratch,
+            );
+            let bits = |m: &CostApprox| -> Vec<u64> {
+                std::iter::once(m.value)
+                    .chain(m.dfdx.iter().copied())
+                    .chain(m.dfdu.iter().copied())
+                    .chain(m.dfdxx.iter().copied())
+                    .chain(m.dfdux.iter().copied())
+                    .chain(m.dfduu.iter().copied())
+                    .map(f64::to_bits)
+                    .collect()
+            };
+            assert_eq!(bits(&a), bits(&b), "trial {trial}, {curvature:?}");
+            assert_eq!(ba.lin.h, bb.lin.h, "values");
+            assert_eq!(ba.weights, bb.weights, "weights");
+        }
+    }
+}
