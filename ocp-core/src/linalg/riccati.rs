@@ -209,15 +209,8 @@ fn step_impl<M: MulAdd>(
     let nz = nx + nu;
     let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
     // G' = [B'; A'].
-    for l in 0..nx {
-        let row = &mut s.gt[l * nz..(l + 1) * nz];
-        for i in 0..nu {
-            row[i] = b[l + i * nx];
-        }
-        for i in 0..nx {
-            row[nu + i] = a[l + i * nx];
-        }
-    }
+    transpose_block(b, nx, nx, nu, &mut s.gt, nz);
+    transpose_block(a, nx, nx, nx, &mut s.gt[nu..], nz);
     // M' = G' P' (P' symmetric: M' = (P' G)').
     s.mt.fill(0.0);
     if nx > 0 {
@@ -387,12 +380,7 @@ fn step_impl<M: MulAdd>(
             }
             out.k[i] = -v * s.inv[i];
         }
-        let kv = out.K.as_mut_slice();
-        for j in 0..nx {
-            for i in 0..nu {
-                kv[i + j * nu] = s.kt[j + i * nx];
-            }
-        }
+        transpose_block(&s.kt, nx, nx, nu, out.K.as_mut_slice(), nu);
     }
     // P (mirror the lower triangle) and p.
     let pv = out.P.as_mut_slice();
@@ -405,6 +393,44 @@ fn step_impl<M: MulAdd>(
     }
     out.p.copy_from_slice(&h[nz * nz + nu..]);
     Ok(regularizations)
+}
+
+/// `dst(j, i) = src(i, j)` for the `r x c` matrix `src` (column-major, leading dimension
+/// `lds`) into `dst` (leading dimension `ldd`), in 4 x 4 tiles: four contiguous column pieces
+/// read, four contiguous row pieces written, instead of a bounds-checked strided access per
+/// entry.
+#[inline(always)]
+fn transpose_block(src: &[f64], lds: usize, r: usize, c: usize, dst: &mut [f64], ldd: usize) {
+    let (r4, c4) = (r - r % 4, c - c % 4);
+    let mut j = 0;
+    while j < c4 {
+        let mut i = 0;
+        while i < r4 {
+            let mut t = [[0.0f64; 4]; 4];
+            for (jj, tj) in t.iter_mut().enumerate() {
+                let col = &src[(j + jj) * lds + i..(j + jj) * lds + i + 4];
+                tj.copy_from_slice(col);
+            }
+            for ii in 0..4 {
+                let row = &mut dst[(i + ii) * ldd + j..(i + ii) * ldd + j + 4];
+                for (jj, v) in row.iter_mut().enumerate() {
+                    *v = t[jj][ii];
+                }
+            }
+            i += 4;
+        }
+        for i in r4..r {
+            for jj in 0..4 {
+                dst[i * ldd + j + jj] = src[(j + jj) * lds + i];
+            }
+        }
+        j += 4;
+    }
+    for j in c4..c {
+        for i in 0..r {
+            dst[i * ldd + j] = src[j * lds + i];
+        }
+    }
 }
 
 /// Left-looking Cholesky factorisation of the first `nu` columns of the `nz`-row column-major
