@@ -175,6 +175,13 @@ impl ObjectModel {
         }
     }
 
+    /// `qdot_r` of [`ObjectModel::tracking`] alone (the friction prediction needs only it; the
+    /// same operations, so the same values).
+    pub fn reference_velocity<D: Scalar>(&self, ctx: &StageContext, x: &[D]) -> [D; 3] {
+        let r = ctx.x_ref;
+        std::array::from_fn(|i| -((x[i] - r[i]) * self.lambda) + r[3 + i])
+    }
+
     /// Robot `i`'s contact coordinate as it acts: saturated when [`ObjectModel::contact_range`]
     /// is set.
     #[inline]
@@ -204,7 +211,7 @@ impl ObjectModel {
     ) -> [D; 3] {
         let (speed, rate, on_motion) = match self.friction {
             FrictionPrediction::Tracking => {
-                return friction_regressor(self.tracking(ctx, x).qdot_r);
+                return friction_regressor(self.reference_velocity(ctx, x));
             }
             FrictionPrediction::RestDamped { speed, rate } => (speed, rate, false),
             FrictionPrediction::Motion { speed, rate } => (speed, rate, true),
@@ -533,6 +540,43 @@ impl ConstraintFn for TerminalClearance {
                 h[row] = (ex * ex + ey * ey).sqrt() - radius;
                 row += 1;
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::b1::b1_layout;
+    use ocp_core::autodiff::Jet;
+
+    /// The friction prediction's shortcut gives exactly `tracking`'s `qdot_r`, values and
+    /// derivatives.
+    #[test]
+    fn reference_velocity_is_trackings_qdot_r() {
+        let model = b1_layout().model;
+        let x_ref = [0.3, -0.2, 0.1, 0.4, 0.5, -0.6, 0.0, 0.0];
+        let ctx = StageContext {
+            x_ref: &x_ref,
+            ..StageContext::at_time(0.0)
+        };
+        let x: Vec<Jet> = [1.1, -0.7, 0.4, 0.2, -0.3, 0.9, 0.05, -0.1]
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                let j = Jet::from(v);
+                if i < 6 {
+                    j.derivative(i % 6)
+                } else {
+                    j
+                }
+            })
+            .collect();
+        let full = model.tracking(&ctx, &x).qdot_r;
+        let short = model.reference_velocity(&ctx, &x);
+        for (a, b) in full.iter().zip(&short) {
+            assert_eq!(a.re.to_bits(), b.re.to_bits());
+            assert_eq!(a.eps, b.eps);
         }
     }
 }
