@@ -164,7 +164,18 @@ impl Step {
     ) -> Result<(DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>, u32), NotPositiveDefinite>
     {
         let (nx, nu) = (self.a.nrows(), self.b.ncols());
-        let mut scratch = RiccatiScratch::new(nx, nu);
+        self.run_with(reg, RiccatiScratch::new(nx, nu))
+    }
+
+    /// [`Step::run`] with the given scratch.
+    #[allow(clippy::type_complexity)]
+    fn run_with(
+        &self,
+        reg: Regularization,
+        mut scratch: RiccatiScratch,
+    ) -> Result<(DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>, u32), NotPositiveDefinite>
+    {
+        let (nx, nu) = (self.a.nrows(), self.b.ncols());
         let mut p = DMatrix::from_element(nx, nx, f64::NAN);
         let mut pv = DVector::from_element(nx, f64::NAN);
         let mut k = DMatrix::from_element(nu, nx, f64::NAN);
@@ -299,6 +310,52 @@ fn check_riccati_step(seed: u64) {
     assert_eq!(st.run(few).unwrap_err(), NotPositiveDefinite { pivot: 0 });
     st.r = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, f64::NAN]));
     assert_eq!(st.run(few).unwrap_err(), NotPositiveDefinite { pivot: 1 });
+}
+
+/// The fixed-size path (stages of up to 8 states and 4 inputs) gives bitwise what the general
+/// path gives, on every shape up to that size, with a regularised retry and a failure.
+fn check_fixed_step_is_the_general_one(seed: u64) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    for nx in 1..=8 {
+        for nu in 0..=4 {
+            for variant in 0..3 {
+                let mut st = Step::random(&mut rng, nx, nu);
+                if variant == 1 && nu >= 2 {
+                    // A retry: Quu = R = diag(2, ..., -1e-10) with no B.
+                    st.b.fill(0.0);
+                    st.r = DMatrix::identity(nu, nu) * 2.0;
+                    st.r[(nu - 1, nu - 1)] = -1e-10;
+                }
+                if variant == 2 && nu >= 1 {
+                    st.b.fill(0.0);
+                    st.r = -DMatrix::identity(nu, nu);
+                }
+                let fixed = st.run_with(REG, RiccatiScratch::new(nx, nu));
+                let general = st.run_with(REG, RiccatiScratch::new(nx, nu).general_only());
+                match (fixed, general) {
+                    (Ok(f), Ok(g)) => {
+                        let what = format!("{nx} x {nu}, variant {variant}");
+                        assert_eq!(bits(f.0.as_slice()), bits(g.0.as_slice()), "P {what}");
+                        assert_eq!(bits(f.1.as_slice()), bits(g.1.as_slice()), "p {what}");
+                        assert_eq!(bits(f.2.as_slice()), bits(g.2.as_slice()), "K {what}");
+                        assert_eq!(bits(f.3.as_slice()), bits(g.3.as_slice()), "k {what}");
+                        assert_eq!(f.4, g.4, "regularisations {what}");
+                    }
+                    (f, g) => assert_eq!(f.err(), g.err(), "{nx} x {nu}, variant {variant}"),
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_fixed_size_riccati_step_is_bitwise_the_general_one() {
+    let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());
+    for k in [Kernels::Portable, Kernels::Wide, Kernels::Fused] {
+        set_kernels(k);
+        check_fixed_step_is_the_general_one(11);
+    }
 }
 
 #[test]

@@ -87,6 +87,8 @@ pub struct RiccatiScratch {
     inv: Vec<f64>,
     /// `K'`, `nx x nu`.
     kt: Vec<f64>,
+    /// Use the general path even where a fixed-size one exists (for tests).
+    general_only: bool,
 }
 
 impl RiccatiScratch {
@@ -103,7 +105,17 @@ impl RiccatiScratch {
             saved: vec![0.0; nz * nu],
             inv: vec![0.0; nu],
             kt: vec![0.0; nx * nu],
+            general_only: false,
         }
+    }
+
+    /// The same scratch, but [`riccati_step`] always takes its general (any size) path: the
+    /// fixed-size path for stages of up to 8 states and 4 inputs gives bitwise the same
+    /// results, and this is how a test shows it.
+    #[doc(hidden)]
+    pub fn general_only(mut self) -> Self {
+        self.general_only = true;
+        self
     }
 
     /// `(nx, nu)` this scratch was made for.
@@ -206,6 +218,9 @@ fn step_impl<M: MulAdd>(
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
     let (nx, nu) = (s.nx, s.nu);
+    if nx <= 8 && nu <= 4 && !s.general_only {
+        return step_fixed::<M, 8, 4, 12>(stage, p_next, p_next_vec, reg, nx, nu, out);
+    }
     let nz = nx + nu;
     let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
     // G' = [B'; A'].
@@ -431,6 +446,297 @@ fn transpose_block(src: &[f64], lds: usize, r: usize, c: usize, dst: &mut [f64],
             dst[i * ldd + j] = src[j * lds + i];
         }
     }
+}
+
+/// [`step_impl`] for stages of at most `FX` states and `FU` inputs (`FZ = FX + FU`), on
+/// stack arrays of those sizes: inputs padded with decoupled unit pivots, states with zeros,
+/// so every loop has a constant trip count. Each real entry goes through the same operations
+/// in the same order as in the general path (the padding adds exact zeros after the real
+/// terms), so the results are bitwise the same.
+#[allow(
+    non_snake_case,
+    clippy::too_many_arguments,
+    clippy::needless_range_loop
+)]
+#[inline(always)]
+fn step_fixed<M: MulAdd, const FX: usize, const FU: usize, const FZ: usize>(
+    stage: RiccatiStage<'_>,
+    p_next: &DMatrix<f64>,
+    p_next_vec: &[f64],
+    reg: Regularization,
+    nx: usize,
+    nu: usize,
+    out: RiccatiPolicy<'_>,
+) -> Result<u32, NotPositiveDefinite> {
+    debug_assert!(nx <= FX && nu <= FU && FZ == FX + FU);
+    let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
+    let (q, sm, r) = (stage.Q.as_slice(), stage.S.as_slice(), stage.R.as_slice());
+    // Columns: `x[c][row]`. z = [u (FU); x (FX)].
+    let mut gt = [[0.0f64; FZ]; FX]; // G' columns: gt[l][z] = G(l, z)
+    let mut pm = [[0.0f64; FX]; FX]; // P'
+    let mut am = [[0.0f64; FX]; FX]; // A
+    let mut bm = [[0.0f64; FX]; FU]; // B
+    if nx == FX && nu == FU {
+        // Exactly the fixed size: constant-length column copies (no padding).
+        for j in 0..FX {
+            pm[j].copy_from_slice(&p1[j * FX..(j + 1) * FX]);
+            am[j].copy_from_slice(&a[j * FX..(j + 1) * FX]);
+        }
+        for j in 0..FU {
+            bm[j].copy_from_slice(&b[j * FX..(j + 1) * FX]);
+        }
+        for j in 0..FX {
+            for i in 0..FX {
+                gt[i][FU + j] = am[j][i];
+            }
+        }
+        for j in 0..FU {
+            for i in 0..FX {
+                gt[i][j] = bm[j][i];
+            }
+        }
+    } else {
+        for j in 0..nx {
+            for i in 0..nx {
+                pm[j][i] = p1[i + j * nx];
+                am[j][i] = a[i + j * nx];
+                gt[i][FU + j] = a[i + j * nx];
+            }
+        }
+        for j in 0..nu {
+            for i in 0..nx {
+                bm[j][i] = b[i + j * nx];
+                gt[i][j] = b[i + j * nx];
+            }
+        }
+    }
+    // M' = G' P'.
+    let mut mt = [[0.0f64; FZ]; FX];
+    for j in 0..FX {
+        let mut acc = [0.0f64; FZ];
+        for p in 0..FX {
+            for i in 0..FZ {
+                acc[i] = M::madd(gt[p][i], pm[j][p], acc[i]);
+            }
+        }
+        for i in 0..FZ {
+            mt[j][i] = M::madd(1.0, acc[i], 0.0);
+        }
+    }
+    // pb = P' b + p'.
+    let mut pb = [0.0f64; FX];
+    pb[..nx].copy_from_slice(p_next_vec);
+    for (j, &bj) in stage.b.iter().enumerate() {
+        for i in 0..FX {
+            pb[i] = M::madd(bj, pm[j][i], pb[i]);
+        }
+    }
+    // H = [R . | r; S' Q | q] + M'[B A | 0] + G'pb.
+    let mut h = [[0.0f64; FZ]; FZ];
+    let mut g = [0.0f64; FZ];
+    for j in 0..FU {
+        if j < nu {
+            for i in 0..nu {
+                h[j][i] = r[i + j * nu];
+            }
+            for i in 0..nx {
+                h[j][FU + i] = sm[j + i * nu];
+            }
+        } else {
+            h[j][j] = 1.0;
+        }
+    }
+    if nx == FX {
+        for j in 0..FX {
+            h[FU + j][FU..].copy_from_slice(&q[j * FX..(j + 1) * FX]);
+        }
+    } else {
+        for j in 0..nx {
+            for i in 0..nx {
+                h[FU + j][FU + i] = q[i + j * nx];
+            }
+        }
+    }
+    g[..nu].copy_from_slice(stage.r);
+    g[FU..FU + nx].copy_from_slice(stage.q);
+    for j in 0..FU {
+        let mut acc = [0.0f64; FZ];
+        for p in 0..FX {
+            for i in 0..FZ {
+                acc[i] = M::madd(mt[p][i], bm[j][p], acc[i]);
+            }
+        }
+        for i in 0..FZ {
+            h[j][i] = M::madd(1.0, acc[i], h[j][i]);
+        }
+    }
+    for j in 0..FX {
+        let mut acc = [0.0f64; FX];
+        for p in 0..FX {
+            for i in 0..FX {
+                acc[i] = M::madd(mt[p][FU + i], am[j][p], acc[i]);
+            }
+        }
+        for i in 0..FX {
+            h[FU + j][FU + i] = M::madd(1.0, acc[i], h[FU + j][FU + i]);
+        }
+    }
+    {
+        let mut acc = [0.0f64; FZ];
+        for p in 0..FX {
+            for i in 0..FZ {
+                acc[i] = M::madd(gt[p][i], pb[p], acc[i]);
+            }
+        }
+        for i in 0..FZ {
+            g[i] = M::madd(1.0, acc[i], g[i]);
+        }
+    }
+    // Factor the input columns (the padded ones are unit pivots), regularising Quu.
+    let mut regularizations = 0;
+    let mut inv = [0.0f64; FU];
+    if nu > 0 {
+        let scale = (0..nu).map(|i| h[i][i].abs()).fold(1e-12, f64::max);
+        // The factorisation changes the input columns only.
+        let mut saved = [[0.0f64; FZ]; FU];
+        saved.copy_from_slice(&h[..FU]);
+        let mut mu = 0.0;
+        loop {
+            match factor_fixed::<M, FU, FZ>(&mut h, &mut inv) {
+                Ok(()) => break,
+                Err(pivot) => {
+                    if regularizations >= reg.max_tries {
+                        return Err(NotPositiveDefinite { pivot });
+                    }
+                    regularizations += 1;
+                    mu = if mu == 0.0 {
+                        reg.first * scale
+                    } else {
+                        mu * 10.0
+                    };
+                    h[..FU].copy_from_slice(&saved);
+                    for i in 0..nu {
+                        h[i][i] += mu;
+                    }
+                }
+            }
+        }
+        // y = L^{-1} qu and qx - L_xu y.
+        for k in 0..FU {
+            let yk = g[k] * inv[k];
+            g[k] = yk;
+            for i in k + 1..FZ {
+                g[i] = M::madd(-yk, h[k][i], g[i]);
+            }
+        }
+        // P = Qxx - L_xu L_xu'.
+        for j in 0..FX {
+            let mut acc = [0.0f64; FX];
+            for p in 0..FU {
+                for i in 0..FX {
+                    acc[i] = M::madd(h[p][FU + i], h[p][FU + j], acc[i]);
+                }
+            }
+            for i in 0..FX {
+                h[FU + j][FU + i] = M::madd(-1.0, acc[i], h[FU + j][FU + i]);
+            }
+        }
+        // K' = -L_xu L^{-1}, from the rightmost column.
+        let mut kt = [[0.0f64; FX]; FU];
+        for j in 0..FU {
+            kt[j].copy_from_slice(&h[j][FU..]);
+        }
+        for i in (0..FU).rev() {
+            for m in i + 1..FU {
+                let l = h[i][m];
+                for e in 0..FX {
+                    kt[i][e] = M::madd(l, kt[m][e], kt[i][e]);
+                }
+            }
+            let d = -inv[i];
+            for e in 0..FX {
+                kt[i][e] *= d;
+            }
+        }
+        // k = -z with L'z = y.
+        let mut kv = [0.0f64; FU];
+        for i in (0..FU).rev() {
+            let mut v = g[i];
+            for m in i + 1..FU {
+                v = M::madd(h[i][m], kv[m], v);
+            }
+            kv[i] = -v * inv[i];
+        }
+        out.k.copy_from_slice(&kv[..nu]);
+        let kout = out.K.as_mut_slice();
+        if nx == FX && nu == FU {
+            for j in 0..FX {
+                for i in 0..FU {
+                    kout[i + j * FU] = kt[i][j];
+                }
+            }
+        } else {
+            for j in 0..nx {
+                for i in 0..nu {
+                    kout[i + j * nu] = kt[i][j];
+                }
+            }
+        }
+    }
+    let pv = out.P.as_mut_slice();
+    if nx == FX {
+        let mut pf = [[0.0f64; FX]; FX];
+        for j in 0..FX {
+            for i in j..FX {
+                let v = h[FU + j][FU + i];
+                pf[j][i] = v;
+                pf[i][j] = v;
+            }
+        }
+        for j in 0..FX {
+            pv[j * FX..(j + 1) * FX].copy_from_slice(&pf[j]);
+        }
+    } else {
+        for j in 0..nx {
+            for i in j..nx {
+                let v = h[FU + j][FU + i];
+                pv[i + j * nx] = v;
+                pv[j + i * nx] = v;
+            }
+        }
+    }
+    out.p.copy_from_slice(&g[FU..FU + nx]);
+    Ok(regularizations)
+}
+
+/// [`factor_input_columns`] on the fixed-size stacked matrix (all `FU` input columns: the
+/// padded ones are unit pivots).
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn factor_fixed<M: MulAdd, const FU: usize, const FZ: usize>(
+    h: &mut [[f64; FZ]; FZ],
+    inv: &mut [f64; FU],
+) -> Result<(), usize> {
+    for j in 0..FU {
+        for k in 0..j {
+            let ljk = h[k][j];
+            for i in j..FZ {
+                h[j][i] = M::madd(-ljk, h[k][i], h[j][i]);
+            }
+        }
+        let d = h[j][j];
+        if d.is_nan() || d <= 0.0 || d.is_infinite() {
+            return Err(j);
+        }
+        let d = d.sqrt();
+        let r = 1.0 / d;
+        h[j][j] = d;
+        for i in j + 1..FZ {
+            h[j][i] *= r;
+        }
+        inv[j] = r;
+    }
+    Ok(())
 }
 
 /// Left-looking Cholesky factorisation of the first `nu` columns of the `nz`-row column-major
