@@ -218,8 +218,15 @@ fn step_impl<M: MulAdd>(
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
     let (nx, nu) = (s.nx, s.nu);
-    if nx <= 8 && nu <= 4 && !s.general_only {
-        return step_fixed::<M, 8, 4, 12>(stage, p_next, p_next_vec, reg, nx, nu, out);
+    // Fixed-size paths: at most 4 states and 2 inputs (a cart-pole), at most 8 and 4 (B1);
+    // the padding of a larger path would cost more than it saves on a small stage.
+    if !s.general_only {
+        if nx <= 4 && nu <= 2 {
+            return step_fixed::<M, 4, 2, 6>(stage, p_next, p_next_vec, reg, nx, nu, out);
+        }
+        if nx <= 8 && nu <= 4 {
+            return step_fixed::<M, 8, 4, 12>(stage, p_next, p_next_vec, reg, nx, nu, out);
+        }
     }
     let nz = nx + nu;
     let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
