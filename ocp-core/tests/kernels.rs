@@ -234,7 +234,17 @@ const REG: Regularization = Regularization {
 /// inputs, one input, more inputs than states), then its regularisation and its failure.
 fn check_riccati_step(seed: u64) {
     let mut rng = StdRng::seed_from_u64(seed);
-    for &(nx, nu) in &[(8, 4), (1, 1), (3, 5), (13, 6), (6, 0), (17, 9), (4, 12)] {
+    for &(nx, nu) in &[
+        (8, 4),
+        (1, 1),
+        (3, 5),
+        (13, 6),
+        (6, 0),
+        (17, 9),
+        (4, 12),
+        (0, 3),
+        (0, 6),
+    ] {
         let st = Step::random(&mut rng, nx, nu);
         let (p, pv, k, kv, tries) = st.run(REG).unwrap();
         assert_eq!(
@@ -317,7 +327,7 @@ fn check_riccati_step(seed: u64) {
 fn check_fixed_step_is_the_general_one(seed: u64) {
     let mut rng = StdRng::seed_from_u64(seed);
     let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-    for nx in 1..=8 {
+    for nx in 0..=8 {
         for nu in 0..=4 {
             for variant in 0..3 {
                 let mut st = Step::random(&mut rng, nx, nu);

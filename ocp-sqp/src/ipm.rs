@@ -1925,9 +1925,9 @@ impl Sparse {
             nrows,
             ncols,
             ptr: vec![0; ncols + 1],
-            // One slot more than the entries: the compaction below writes before it counts.
-            idx: vec![0; nrows * ncols + 1],
-            val: vec![0.0; nrows * ncols + 1],
+            // One slot per entry: the compaction writes every entry before it counts it.
+            idx: vec![0; nrows * ncols],
+            val: vec![0.0; nrows * ncols],
             sparse: false,
             sparse_axpy: false,
         }

@@ -27,11 +27,11 @@ pub struct LqStage {
     pub B: DMatrix<f64>,
     /// Affine term of the dynamics (the defect), length `nx`.
     pub b: DVector<f64>,
-    /// State Hessian, `nx x nx`.
+    /// State Hessian, `nx x nx` (symmetric: [`Riccati::backward`] reads its lower triangle).
     pub Q: DMatrix<f64>,
     /// Mixed Hessian, `nu x nx`.
     pub S: DMatrix<f64>,
-    /// Input Hessian, `nu x nu`.
+    /// Input Hessian, `nu x nu` (symmetric: its lower triangle is read).
     pub R: DMatrix<f64>,
     /// State gradient.
     pub q: DVector<f64>,

@@ -13,8 +13,9 @@
 //! columns (`Quu = L L'` and `L_xu = Qxu L^{-T}` below it), carried on to the gradient column
 //! (`y = L^{-1} qu`, `qx - L_xu y`), leaves the new value function in the rest:
 //! `P = Qxx - L_xu L_xu'` and `p = qx - L_xu y`; the policy is `K' = -L_xu L^{-1}`,
-//! `k = -L^{-T} y`. Every step reads contiguous columns (no transposed products and no
-//! matrix-vector products by rows), and everything runs in one call of one kernel build
+//! `k = -L^{-T} y`. Every step reads contiguous columns (no packed transposed products, only
+//! the Schur product's right operand read with strides, and no matrix-vector products by
+//! rows), and everything runs in one call of one kernel build
 //! instead of a dozen, which is what matters at the sizes of optimal control (a few to a few
 //! dozen states).
 
@@ -110,8 +111,8 @@ impl RiccatiScratch {
     }
 
     /// The same scratch, but [`riccati_step`] always takes its general (any size) path: the
-    /// fixed-size path for stages of up to 8 states and 4 inputs gives bitwise the same
-    /// results, and this is how a test shows it.
+    /// fixed-size paths (stages of up to 4 x 2 and 8 x 4) give bitwise the same results on
+    /// finite data, and this is how a test shows it.
     #[doc(hidden)]
     pub fn general_only(mut self) -> Self {
         self.general_only = true;
@@ -232,7 +233,9 @@ fn step_impl<M: MulAdd>(
     let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
     // G' = [B'; A'].
     transpose_block(b, nx, nx, nu, &mut s.gt, nz);
-    transpose_block(a, nx, nx, nx, &mut s.gt[nu..], nz);
+    if nx > 0 {
+        transpose_block(a, nx, nx, nx, &mut s.gt[nu..], nz);
+    }
     // M' = G' P' (P' symmetric: M' = (P' G)').
     s.mt.fill(0.0);
     if nx > 0 {
@@ -379,19 +382,21 @@ fn step_impl<M: MulAdd>(
                 ld: nz,
             },
         );
-        // K' = -L_xu L^{-1}: K' L = -L_xu, from the rightmost column.
-        for j in 0..nu {
-            s.kt[j * nx..(j + 1) * nx].copy_from_slice(&h[j * nz + nu..(j + 1) * nz]);
-        }
-        for i in (0..nu).rev() {
-            let (head, tail) = s.kt.split_at_mut((i + 1) * nx);
-            let xi = &mut head[i * nx..];
-            for (m, xm) in tail.chunks_exact(nx).enumerate() {
-                // K'_i = -(L_xu,i + sum_{m > i} K'_m L_mi) / L_ii.
-                axpy::<M>(h[i * nz + i + 1 + m], xm, xi);
+        // K' = -L_xu L^{-1}: K' L = -L_xu, from the rightmost column (nothing without states).
+        if nx > 0 {
+            for j in 0..nu {
+                s.kt[j * nx..(j + 1) * nx].copy_from_slice(&h[j * nz + nu..(j + 1) * nz]);
             }
-            let d = -s.inv[i];
-            xi.iter_mut().for_each(|v| *v *= d);
+            for i in (0..nu).rev() {
+                let (head, tail) = s.kt.split_at_mut((i + 1) * nx);
+                let xi = &mut head[i * nx..];
+                for (m, xm) in tail.chunks_exact(nx).enumerate() {
+                    // K'_i = -(L_xu,i + sum_{m > i} K'_m L_mi) / L_ii.
+                    axpy::<M>(h[i * nz + i + 1 + m], xm, xi);
+                }
+                let d = -s.inv[i];
+                xi.iter_mut().for_each(|v| *v *= d);
+            }
         }
         // k = -z with L'z = y: z_i = (y_i + sum_{m > i} L_mi k_m) / L_ii.
         let g = &h[nz * nz..];
