@@ -7,10 +7,7 @@ use loco_manip_app::controller::{ForceSolver, RiccatiIpmQp, DEFAULT_QP_TOLERANCE
 use std::hint::black_box;
 
 fn main() {
-    let reps: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1000);
+    let reps = stack_benches::arg(1, 1000);
     let (settings, problem) = loco_manip_app::q1::q1_problem();
     let mut solver = RiccatiIpmQp::with_tolerance(settings.horizon, DEFAULT_QP_TOLERANCE);
     let mut forces = vec![[[0.0; 3]; FEET]; settings.horizon];

@@ -5,10 +5,7 @@ use std::hint::black_box;
 
 fn main() {
     let (n, nx, nu) = (50, 8, 4);
-    let reps: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1000);
+    let reps = stack_benches::arg(1, 1000);
     let (stages, terminal) = stack_benches::random_lq(n, nx, nu);
     let mut ric = Riccati::new(nx, nu, n);
     let mut dx = vec![DVector::zeros(nx); n + 1];

@@ -8,21 +8,11 @@
 use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings};
 use nalgebra::DVector;
 use ocp_sqp::{HessianMode, SqpSolver, SqpStatus};
+use stack_benches::{arg, split_times};
 use std::hint::black_box;
-use std::time::Duration;
 
 fn main() {
-    let reps: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(2000);
-    let arg = |i: usize, default: usize| {
-        std::env::args()
-            .nth(i)
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(default)
-    };
-    let (threads, nodes) = (arg(2, 1), arg(3, 50));
+    let (reps, threads, nodes) = (arg(1, 2000), arg(2, 1), arg(3, 50));
     let layout = b1_layout();
     let dt = 5.0 / nodes as f64;
     let mut config = b1_config();
@@ -58,29 +48,13 @@ fn main() {
     let x1 = states[1].as_slice().to_vec();
     solver.settings_mut().max_iterations = 1;
     solver.settings_mut().qp_tolerance = ocp_sqp::MpcSettings::default().qp_tolerance;
-    let (mut lin, mut lq, mut ls, mut tot) = (
-        Duration::ZERO,
-        Duration::ZERO,
-        Duration::ZERO,
-        Duration::ZERO,
-    );
     let t0 = std::time::Instant::now();
-    for _ in 0..reps {
+    let split = split_times(reps, || {
         solver.set_initial_guess(&sx, &su).unwrap();
-        let r = solver.solve(0.0, black_box(&x1)).unwrap();
-        lin += r.timings.linearization;
-        lq += r.timings.lq_solve;
-        ls += r.timings.line_search;
-        tot += r.timings.total;
-    }
-    let wall = t0.elapsed();
-    let per = |d: Duration| d.as_secs_f64() * 1e6 / reps as f64;
+        solver.solve(0.0, black_box(&x1)).unwrap().timings
+    });
+    let wall = t0.elapsed().as_secs_f64() * 1e6 / reps as f64;
     println!(
-        "nx {nx}, nu {nu}, {nodes} nodes, {threads} threads; per iteration: wall {:.1} us, total {:.1} us, linearisation {:.1}, LQ {:.1}, line search {:.1}",
-        per(wall),
-        per(tot),
-        per(lin),
-        per(lq),
-        per(ls)
+        "nx {nx}, nu {nu}, {nodes} nodes, {threads} threads; per iteration: wall {wall:.1} us, {split}"
     );
 }

@@ -2,15 +2,10 @@
 //! `step_loop [REPS [NX [NU]]]` (defaults 2 000 000, 8, 4).
 use nalgebra::DMatrix;
 use ocp_core::linalg::{riccati_step, Regularization, RiccatiPolicy, RiccatiScratch, RiccatiStage};
+use stack_benches::arg;
 use std::hint::black_box;
 
 fn main() {
-    let arg = |i: usize, default: usize| {
-        std::env::args()
-            .nth(i)
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(default)
-    };
     let (nx, nu) = (arg(2, 8), arg(3, 4));
     let (stages, terminal) = stack_benches::random_lq(1, nx, nu);
     let s = &stages[0];

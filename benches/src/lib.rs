@@ -37,3 +37,35 @@ pub fn random_lq(n: usize, nx: usize, nu: usize) -> (Vec<LqStage>, LqTerminal) {
         },
     )
 }
+
+/// Command-line argument `i` of a profiling driver as a number, `default` when absent.
+pub fn arg(i: usize, default: usize) -> usize {
+    std::env::args()
+        .nth(i)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+/// Runs `reps` solves from `iterate` and formats the solver's own split of their time, per
+/// solve: total, linearisation, LQ solve, line search (microseconds).
+pub fn split_times(reps: usize, mut iterate: impl FnMut() -> ocp_sqp::SqpTimings) -> String {
+    use std::time::Duration;
+    let mut sum = [Duration::ZERO; 4];
+    for _ in 0..reps {
+        let t = iterate();
+        for (s, d) in sum
+            .iter_mut()
+            .zip([t.total, t.linearization, t.lq_solve, t.line_search])
+        {
+            *s += d;
+        }
+    }
+    let per = |d: Duration| d.as_secs_f64() * 1e6 / reps as f64;
+    format!(
+        "total {:.1} us, linearisation {:.1}, LQ {:.1}, line search {:.1}",
+        per(sum[0]),
+        per(sum[1]),
+        per(sum[2]),
+        per(sum[3])
+    )
+}

@@ -143,13 +143,8 @@ impl SoftConstraint {
         );
         let (gx_out, gu_out) = (out.dfdx.as_mut_slice(), out.dfdu.as_mut_slice());
         for i in 0..nh {
-            let p = self.penalty.evaluate(lin.h[i]);
-            out.value += scale * p.value;
-            buf.weights[i] = scale * p.d1;
-            if p.d1 != 0.0 {
-                any_curvature = true;
-            }
-            let (d1, d2) = (scale * p.d1, scale * p.d2);
+            let (d1, d2) = self.row_penalty(lin.h[i], scale, &mut out.value, &mut buf.weights[i]);
+            any_curvature |= d1 != 0.0;
             // Gather row i of the column-major Jacobians; non-zero x entries first, then u.
             let mut count = 0;
             for a in 0..nx {
@@ -247,11 +242,10 @@ impl SoftConstraint {
             .value(ctx, x, u, buf.lin.h.as_mut_slice(), scratch);
         let mut any_curvature = false;
         for (i, row) in rows.iter().enumerate() {
-            let p = self.penalty.evaluate(buf.lin.h[i]);
-            out.value += scale * p.value;
-            buf.weights[i] = scale * p.d1;
-            any_curvature |= p.d1 != 0.0;
-            let (d1, d2, c) = (scale * p.d1, scale * p.d2, row.coefficient);
+            let (d1, d2) =
+                self.row_penalty(buf.lin.h[i], scale, &mut out.value, &mut buf.weights[i]);
+            any_curvature |= d1 != 0.0;
+            let c = row.coefficient;
             match row.target {
                 BoundTarget::State(j) => {
                     out.dfdx[j] += d1 * c;
@@ -266,6 +260,16 @@ impl SoftConstraint {
             }
         }
         self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
+    }
+
+    /// One row's penalty at `h`: adds `scale P(h)` to `value`, sets `weight = scale P'(h)` and
+    /// returns `(scale P'(h), scale P''(h))`.
+    #[inline]
+    fn row_penalty(&self, h: f64, scale: f64, value: &mut f64, weight: &mut f64) -> (f64, f64) {
+        let p = self.penalty.evaluate(h);
+        *value += scale * p.value;
+        *weight = scale * p.d1;
+        (scale * p.d1, scale * p.d2)
     }
 
     /// In the exact mode, adds the constraint's own curvature `sum_i P'(h_i) grad^2 h_i` (the

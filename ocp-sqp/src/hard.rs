@@ -15,7 +15,7 @@ use crate::report::Failure;
 use crate::riccati::{LqStage, LqTerminal};
 use crate::workspace::NodeEval;
 use nalgebra::{DMatrix, DVector};
-use ocp_core::linalg::{gemv, Op};
+use ocp_core::linalg::{all_finite, gemv, Op};
 use ocp_core::{ConstraintApprox, OcpProblem, StageContext};
 
 /// QP data, solver and per-node storage of the hard constraints.
@@ -155,11 +155,7 @@ impl HardConstraints {
                     let lin = &mut lins[j];
                     c.linear_approximation(&ctx, x, u, lin, &mut node.buffers.scratch);
                     hj.copy_from(&lin.h);
-                    let finite = lin
-                        .dhdx
-                        .iter()
-                        .chain(lin.dhdu.iter())
-                        .all(|v| v.is_finite());
+                    let finite = all_finite(lin.dhdx.as_slice()) && all_finite(lin.dhdu.as_slice());
                     if !finite {
                         return Err(Failure {
                             node: k,

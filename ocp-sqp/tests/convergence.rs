@@ -126,54 +126,22 @@ fn switching_a_term_off_changes_the_solution_without_a_rebuild() {
 #[test]
 fn parallel_linearisation_reproduces_the_serial_solve_bitwise() {
     for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+        // (status, iterations, the bits of the objective and of every state and input)
         let run = |threads: usize| {
             let (problem, mut settings, x0) = cartpole::build(hessian);
             settings = settings.with_threads(threads);
             settings.parallel_min_nodes = 1;
             let mut solver = SqpSolver::new(problem, settings).unwrap();
             let report = solver.solve(0.0, &x0).unwrap().clone();
-            let states: Vec<f64> = solver
-                .states()
-                .iter()
-                .flat_map(|x| x.iter().copied())
+            let bits: Vec<u64> = std::iter::once(report.objective)
+                .chain(solver.states().iter().flat_map(|x| x.iter().copied()))
+                .chain(solver.inputs().iter().flat_map(|u| u.iter().copied()))
+                .map(f64::to_bits)
                 .collect();
-            let inputs: Vec<f64> = solver
-                .inputs()
-                .iter()
-                .flat_map(|u| u.iter().copied())
-                .collect();
-            (
-                report.status,
-                report.iterations,
-                report.objective,
-                states,
-                inputs,
-            )
+            (report.status, report.iterations, bits)
         };
         let serial = run(1);
-        let parallel = run(2);
         assert_eq!(serial.0, SqpStatus::Converged, "{hessian:?}");
-        assert_eq!(serial.1, parallel.1, "{hessian:?}: iterations");
-        assert_eq!(
-            serial.2.to_bits(),
-            parallel.2.to_bits(),
-            "{hessian:?}: objective"
-        );
-        assert!(
-            serial
-                .3
-                .iter()
-                .zip(&parallel.3)
-                .all(|(a, b)| a.to_bits() == b.to_bits()),
-            "{hessian:?}: states differ"
-        );
-        assert!(
-            serial
-                .4
-                .iter()
-                .zip(&parallel.4)
-                .all(|(a, b)| a.to_bits() == b.to_bits()),
-            "{hessian:?}: inputs differ"
-        );
+        assert_eq!(serial, run(2), "{hessian:?}: the pooled solve differs");
     }
 }

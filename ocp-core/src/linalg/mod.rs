@@ -303,19 +303,54 @@ fn gemv_impl<M: MulAdd>(
     }
 }
 
-/// `dst = src^T` (`dst` already shaped as the transpose), through the slices.
+/// `dst = src^T` (`dst` already shaped as the transpose), in 4 x 4 tiles.
 pub fn transpose_into(dst: &mut DMatrix<f64>, src: &DMatrix<f64>) {
     let (r, c) = src.shape();
-    debug_assert_eq!(dst.shape(), (c, r));
-    if r == 0 || c == 0 {
-        return;
+    assert_eq!(dst.shape(), (c, r), "transpose_into: shapes");
+    transpose_block(src.as_slice(), r, r, c, dst.as_mut_slice(), c);
+}
+
+/// `dst(j, i) = src(i, j)` for the `r x c` matrix `src` (column-major, leading dimension
+/// `lds`) into `dst` (leading dimension `ldd`), in 4 x 4 tiles: four contiguous column pieces
+/// read, four contiguous row pieces written, instead of a bounds-checked strided access per
+/// entry.
+#[inline(always)]
+pub(super) fn transpose_block(
+    src: &[f64],
+    lds: usize,
+    r: usize,
+    c: usize,
+    dst: &mut [f64],
+    ldd: usize,
+) {
+    let (r4, c4) = (r - r % 4, c - c % 4);
+    let mut j = 0;
+    while j < c4 {
+        let mut i = 0;
+        while i < r4 {
+            let mut t = [[0.0f64; 4]; 4];
+            for (jj, tj) in t.iter_mut().enumerate() {
+                let col = &src[(j + jj) * lds + i..(j + jj) * lds + i + 4];
+                tj.copy_from_slice(col);
+            }
+            for ii in 0..4 {
+                let row = &mut dst[(i + ii) * ldd + j..(i + ii) * ldd + j + 4];
+                for (jj, v) in row.iter_mut().enumerate() {
+                    *v = t[jj][ii];
+                }
+            }
+            i += 4;
+        }
+        for i in r4..r {
+            for jj in 0..4 {
+                dst[i * ldd + j + jj] = src[(j + jj) * lds + i];
+            }
+        }
+        j += 4;
     }
-    let sv = src.as_slice();
-    // Column j of src is row j of dst.
-    for (j, col) in sv.chunks_exact(r).enumerate() {
-        let dv = &mut dst.as_mut_slice()[j..];
-        for (i, &v) in col.iter().enumerate() {
-            dv[i * c] = v;
+    for j in c4..c {
+        for i in 0..r {
+            dst[i * ldd + j] = src[j * lds + i];
         }
     }
 }
@@ -713,7 +748,16 @@ mod tests {
     #[test]
     fn transpose_into_matches_nalgebra() {
         let mut rng = StdRng::seed_from_u64(5);
-        for &(r, c) in &[(1, 1), (4, 8), (8, 4), (3, 5), (0, 2)] {
+        for &(r, c) in &[
+            (1, 1),
+            (4, 8),
+            (8, 4),
+            (3, 5),
+            (0, 2),
+            (5, 9),
+            (9, 6),
+            (12, 13),
+        ] {
             let a = random(&mut rng, r, c);
             let mut t = DMatrix::from_element(c, r, f64::NAN);
             transpose_into(&mut t, &a);

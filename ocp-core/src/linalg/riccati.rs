@@ -21,7 +21,7 @@
 
 use super::arith::{dispatch, MulAdd};
 use super::tiled::{tiled_product, Out, Panel, Strided};
-use super::{axpy, gemv_impl, Op};
+use super::{axpy, gemv_impl, transpose_block, Op};
 use nalgebra::DMatrix;
 
 /// One stage of the LQ problem, borrowed (see the module's equations).
@@ -219,8 +219,8 @@ fn step_impl<M: MulAdd>(
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
     let (nx, nu) = (s.nx, s.nu);
-    // Fixed-size paths: at most 4 states and 2 inputs (a cart-pole), at most 8 and 4 (B1);
-    // the padding of a larger path would cost more than it saves on a small stage.
+    // Fixed-size paths for at most 4 states and 2 inputs, and at most 8 and 4; a stage padded
+    // to the larger one when it fits the smaller cost more than the general path (measured).
     if !s.general_only {
         if nx <= 4 && nu <= 2 {
             return step_fixed::<M, 4, 2, 6>(stage, p_next, p_next_vec, reg, nx, nu, out);
@@ -420,44 +420,6 @@ fn step_impl<M: MulAdd>(
     }
     out.p.copy_from_slice(&h[nz * nz + nu..]);
     Ok(regularizations)
-}
-
-/// `dst(j, i) = src(i, j)` for the `r x c` matrix `src` (column-major, leading dimension
-/// `lds`) into `dst` (leading dimension `ldd`), in 4 x 4 tiles: four contiguous column pieces
-/// read, four contiguous row pieces written, instead of a bounds-checked strided access per
-/// entry.
-#[inline(always)]
-fn transpose_block(src: &[f64], lds: usize, r: usize, c: usize, dst: &mut [f64], ldd: usize) {
-    let (r4, c4) = (r - r % 4, c - c % 4);
-    let mut j = 0;
-    while j < c4 {
-        let mut i = 0;
-        while i < r4 {
-            let mut t = [[0.0f64; 4]; 4];
-            for (jj, tj) in t.iter_mut().enumerate() {
-                let col = &src[(j + jj) * lds + i..(j + jj) * lds + i + 4];
-                tj.copy_from_slice(col);
-            }
-            for ii in 0..4 {
-                let row = &mut dst[(i + ii) * ldd + j..(i + ii) * ldd + j + 4];
-                for (jj, v) in row.iter_mut().enumerate() {
-                    *v = t[jj][ii];
-                }
-            }
-            i += 4;
-        }
-        for i in r4..r {
-            for jj in 0..4 {
-                dst[i * ldd + j + jj] = src[(j + jj) * lds + i];
-            }
-        }
-        j += 4;
-    }
-    for j in c4..c {
-        for i in 0..r {
-            dst[i * ldd + j] = src[j * lds + i];
-        }
-    }
 }
 
 /// [`step_impl`] for stages of at most `FX` states and `FU` inputs (`FZ = FX + FU`), on
