@@ -359,6 +359,75 @@ fn check_fixed_step_is_the_general_one(seed: u64) {
     }
 }
 
+/// The forward node (its fixed-size path at 8 states and 4 inputs included) gives bitwise the
+/// composition of the matrix-vector products it replaces.
+fn check_rollout_is_the_composed_products(seed: u64) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let bits = |m: &DVector<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    for &(nx, nu) in &[(8, 4), (8, 3), (7, 4), (4, 2), (12, 4), (3, 0)] {
+        let (k, p, a, b) = (
+            random(&mut rng, nu, nx),
+            random(&mut rng, nx, nx),
+            random(&mut rng, nx, nx),
+            random(&mut rng, nx, nu),
+        );
+        let vec = |rng: &mut StdRng, n| DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
+        let (kv, pv, off, dx) = (
+            vec(&mut rng, nu),
+            vec(&mut rng, nx),
+            vec(&mut rng, nx),
+            vec(&mut rng, nx),
+        );
+        let (mut du, mut lambda, mut next) =
+            (DVector::zeros(nu), DVector::zeros(nx), DVector::zeros(nx));
+        riccati_rollout_step(
+            &k,
+            kv.as_slice(),
+            &p,
+            pv.as_slice(),
+            &a,
+            &b,
+            off.as_slice(),
+            dx.as_slice(),
+            du.as_mut_slice(),
+            lambda.as_mut_slice(),
+            next.as_mut_slice(),
+        );
+        let (mut want_du, mut want_lambda, mut want_next) = (kv.clone(), pv.clone(), off.clone());
+        gemv(want_du.as_mut_slice(), 1.0, &k, Op::N, dx.as_slice(), 1.0);
+        gemv(
+            want_lambda.as_mut_slice(),
+            1.0,
+            &p,
+            Op::N,
+            dx.as_slice(),
+            1.0,
+        );
+        gemv(want_next.as_mut_slice(), 1.0, &a, Op::N, dx.as_slice(), 1.0);
+        gemv(
+            want_next.as_mut_slice(),
+            1.0,
+            &b,
+            Op::N,
+            want_du.as_slice(),
+            1.0,
+        );
+        let what = format!("{nx} x {nu}, {:?}", active_kernels());
+        assert_eq!(bits(&du), bits(&want_du), "du {what}");
+        assert_eq!(bits(&lambda), bits(&want_lambda), "lambda {what}");
+        assert_eq!(bits(&next), bits(&want_next), "next {what}");
+    }
+}
+
+#[test]
+fn every_build_of_the_rollout_is_bitwise_its_products() {
+    let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());
+    for k in [Kernels::Portable, Kernels::Wide, Kernels::Fused] {
+        set_kernels(k);
+        check_rollout_is_the_composed_products(5);
+    }
+}
+
 #[test]
 fn the_fixed_size_riccati_step_is_bitwise_the_general_one() {
     let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());

@@ -15,6 +15,8 @@
 //! picks the build. [`set_kernels`] or the environment variable `OCP_KERNELS`
 //! (`portable`, `wide`, `fused`) chooses one.
 
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::{__m256d, _mm256_add_pd, _mm256_fmadd_pd, _mm256_mul_pd};
 use std::sync::atomic::{AtomicU8, Ordering};
 
 /// How a build multiplies and adds.
@@ -29,6 +31,35 @@ pub(super) trait MulAdd {
     #[inline(always)]
     fn madd4(y: f64, a: [f64; 4], s: [f64; 4]) -> f64 {
         y + ((a[0] * s[0] + a[1] * s[1]) + (a[2] * s[2] + a[3] * s[3]))
+    }
+
+    /// Whether this build runs with AVX2 enabled, so that its kernels may take the paths
+    /// written with 256-bit intrinsics (which must not run in the portable build).
+    const AVX: bool = false;
+
+    /// [`MulAdd::madd`] on four lanes.
+    ///
+    /// # Safety
+    /// The CPU supports AVX2 (call only when [`MulAdd::AVX`]).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn vmadd(a: __m256d, b: __m256d, c: __m256d) -> __m256d {
+        _mm256_add_pd(_mm256_mul_pd(a, b), c)
+    }
+
+    /// [`MulAdd::madd4`] on four lanes.
+    ///
+    /// # Safety
+    /// As [`MulAdd::vmadd`].
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn vmadd4(y: __m256d, a: [__m256d; 4], s: [__m256d; 4]) -> __m256d {
+        let (m0, m1) = (_mm256_mul_pd(a[0], s[0]), _mm256_mul_pd(a[1], s[1]));
+        let (m2, m3) = (_mm256_mul_pd(a[2], s[2]), _mm256_mul_pd(a[3], s[3]));
+        _mm256_add_pd(
+            y,
+            _mm256_add_pd(_mm256_add_pd(m0, m1), _mm256_add_pd(m2, m3)),
+        )
     }
 }
 
@@ -48,6 +79,7 @@ pub(super) struct Wide;
 
 impl MulAdd for Wide {
     const TALL: usize = 8;
+    const AVX: bool = true;
     #[inline(always)]
     fn madd(a: f64, b: f64, c: f64) -> f64 {
         a * b + c
@@ -60,6 +92,7 @@ pub(super) struct Fused;
 
 impl MulAdd for Fused {
     const TALL: usize = 8;
+    const AVX: bool = true;
     #[inline(always)]
     fn madd(a: f64, b: f64, c: f64) -> f64 {
         a.mul_add(b, c)
@@ -71,6 +104,21 @@ impl MulAdd for Fused {
             s[3],
             a[2].mul_add(s[2], a[1].mul_add(s[1], a[0].mul_add(s[0], y))),
         )
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn vmadd(a: __m256d, b: __m256d, c: __m256d) -> __m256d {
+        _mm256_fmadd_pd(a, b, c)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn vmadd4(y: __m256d, a: [__m256d; 4], s: [__m256d; 4]) -> __m256d {
+        let y = _mm256_fmadd_pd(a[0], s[0], y);
+        let y = _mm256_fmadd_pd(a[1], s[1], y);
+        let y = _mm256_fmadd_pd(a[2], s[2], y);
+        _mm256_fmadd_pd(a[3], s[3], y)
     }
 }
 

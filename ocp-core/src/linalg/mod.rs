@@ -12,6 +12,8 @@ use std::mem::MaybeUninit;
 
 mod arith;
 mod riccati;
+#[cfg(target_arch = "x86_64")]
+mod riccati_avx;
 mod tiled;
 
 pub use arith::{active_kernels, set_kernels, Kernels};

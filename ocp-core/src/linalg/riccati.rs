@@ -222,6 +222,14 @@ fn step_impl<M: MulAdd>(
     // Fixed-size paths for at most 4 states and 2 inputs, and at most 8 and 4; a stage padded
     // to the larger one when it fits the smaller cost more than the general path (measured).
     if !s.general_only {
+        #[cfg(target_arch = "x86_64")]
+        if M::AVX && nx == 8 && nu == 4 {
+            // SAFETY: the AVX builds run only where detection found AVX2 (and FMA for the
+            // fused one); `riccati_step` checked the shapes.
+            return unsafe {
+                super::riccati_avx::step_8x4::<M>(stage, p_next, p_next_vec, reg, out)
+            };
+        }
         if nx <= 4 && nu <= 2 {
             return step_fixed::<M, 4, 2, 6>(stage, p_next, p_next_vec, reg, nx, nu, out);
         }
@@ -829,6 +837,26 @@ fn rollout_impl<M: MulAdd>(
     lambda: &mut [f64],
     dx_next: &mut [f64],
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if M::AVX && a.nrows() == 8 && b.ncols() == 4 {
+        // SAFETY: as in `step_impl`; `riccati_rollout_step` checked the shapes.
+        unsafe {
+            super::riccati_avx::rollout_8x4::<M>(
+                gain.as_slice(),
+                feedforward,
+                hessian.as_slice(),
+                gradient,
+                a.as_slice(),
+                b.as_slice(),
+                offset,
+                dx,
+                du,
+                lambda,
+                dx_next,
+            )
+        };
+        return;
+    }
     du.copy_from_slice(feedforward);
     gemv_impl::<M>(du, 1.0, gain, Op::N, dx, 1.0);
     lambda.copy_from_slice(gradient);
