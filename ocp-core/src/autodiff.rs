@@ -9,7 +9,7 @@
 //! buffer of dual numbers lives in an [`AdScratch`] made at set-up.
 
 use nalgebra::DMatrix;
-use num_dual::{DualNum, DualSVec64, HyperDualSVec64};
+use num_dual::{DualNum, HyperDualSVec64};
 
 /// The scalar type a user function is generic over: `f64` itself or one of `num-dual`'s dual
 /// numbers over `f64`.
@@ -22,14 +22,14 @@ impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
 /// Directions of each side of a [`HyperJet`]'s block of second derivatives.
 pub const HESSIAN_CHUNK: usize = 4;
 
-/// First-derivative directions carried by one [`Jet`]: six, so that a stage of 8 states and 4
-/// inputs takes two passes (fewer real parts and elementary functions than three passes of
-/// four; wider `num-dual` numbers cost more in copies than they save: docs/performance.md,
-/// session 10).
-pub const JACOBIAN_CHUNK: usize = 6;
+/// First-derivative directions carried by one [`Jet`]: twelve, so that a stage of 8 states and
+/// 4 inputs takes one pass (the real parts and elementary functions computed once; with inline
+/// derivatives, a wider jet costs only its extra lanes: docs/performance.md, session 11).
+pub const JACOBIAN_CHUNK: usize = 12;
 
-/// Dual number carrying [`JACOBIAN_CHUNK`] first-derivative directions.
-pub type Jet = DualSVec64<JACOBIAN_CHUNK>;
+/// Dual number carrying [`JACOBIAN_CHUNK`] first-derivative directions (inline, without
+/// `num-dual`'s optional derivative part: [`crate::jet`]).
+pub type Jet = crate::jet::Jet<JACOBIAN_CHUNK>;
 /// Hyper-dual number carrying a `HESSIAN_CHUNK x HESSIAN_CHUNK` block of second derivatives.
 pub type HyperJet = HyperDualSVec64<HESSIAN_CHUNK, HESSIAN_CHUNK>;
 
@@ -153,7 +153,7 @@ pub fn jacobian<G: VectorFn>(
                 value[j] = o.re;
             }
             for l in 0..width {
-                let d = o.eps.0.as_ref().map_or(0.0, |e| e[l]);
+                let d = o.eps[l];
                 let col = start + l;
                 if col < nx {
                     jx[(j, col)] = d;
