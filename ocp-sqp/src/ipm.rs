@@ -27,8 +27,9 @@
 use crate::riccati::{LqStage, LqTerminal};
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
-    all_finite, cholesky_in_place, cholesky_solve_in_place, gemm, gemv, schur_update_t, symmetrize,
-    Op,
+    all_finite, cholesky_in_place, cholesky_solve_in_place, gemm, gemv, riccati_rollout_step,
+    riccati_step, schur_update_t, symmetrize, Op, Regularization, RiccatiPolicy, RiccatiScratch,
+    RiccatiStage,
 };
 use thiserror::Error;
 
@@ -641,6 +642,15 @@ struct Node {
     AtP: DMatrix<f64>,
     /// `P_{k+1} B`.
     PB: DMatrix<f64>,
+    /// Whether this stage's Newton steps take the stacked Riccati step
+    /// ([`ocp_core::linalg::riccati_step`]) instead of the sparse-aware recursion: decided at
+    /// each factorisation, when neither `A` nor `B` is sparse enough for the compressed
+    /// products.
+    stacked: bool,
+    /// The gain `K` of the stacked step (`nu x nx`; `Kt` is its transpose).
+    K: DMatrix<f64>,
+    /// The stacked step's scratch, for this stage's size.
+    ric: RiccatiScratch,
     // Compressed copies of the stage data (refreshed each solve).
     sa: Sparse,
     sb: Sparse,
@@ -702,6 +712,9 @@ impl Node {
             Quxt: DMatrix::zeros(nx, nu),
             AtP: DMatrix::zeros(nx, nx),
             PB: DMatrix::zeros(nx, nu),
+            stacked: false,
+            K: DMatrix::zeros(nu, nx),
+            ric: RiccatiScratch::new(nx, nu),
             sa: Sparse::new(nx, nx),
             sb: Sparse::new(nx, nu),
             sq: Sparse::new(nx, nx),
@@ -1650,6 +1663,13 @@ impl IpmSolver {
             node.P.as_mut_slice().copy_from_slice(node.Qt.as_slice());
             symmetrize(&mut node.P);
         }
+        // The stacked step when no stage's dynamics are sparse enough for the compressed
+        // products, for every stage or none: a stage factored here reads the next stage's `P`,
+        // which a stacked stage only forms in `solve_newton`.
+        let stacked = self.nodes[..n].iter().all(|w| {
+            let dense = |m: &Sparse| !m.sparse && !m.sparse_axpy;
+            dense(&w.sa) && (w.nu == 0 || dense(&w.sb))
+        });
         for k in (0..n).rev() {
             let (head, tail) = self.nodes.split_at_mut(k + 1);
             let P1 = &tail[0].P;
@@ -1657,6 +1677,12 @@ impl IpmSolver {
             let st = &problem.stages[k];
             let s = &st.lq;
             w.form_hessians(&st.ineq, &s.Q, &s.S, &s.R);
+            // Dense dynamics: the whole step (matrix and vector parts) is done by the stacked
+            // Riccati kernel in `solve_newton`, once per right-hand side.
+            w.stacked = stacked;
+            if stacked {
+                continue;
+            }
             // P1 symmetric: B'P1 A = B'(P1 A), A'P1 A = A'(P1 A); with sparse A and B the
             // products cost nx nnz instead of nx^3.
             // Qux' = S' + A'(P1 B): nnz(A) nu instead of nu nx^2.
@@ -1707,7 +1733,7 @@ impl IpmSolver {
     /// Vector part of the recursion (gradients from `rc`), then the forward rollout of the
     /// step into `xp`, `up`, `pip`, then the slack and multiplier steps into `ds`, `dlam`.
     /// `P_{k+1} d_k` is computed when `first` and reused otherwise (the corrector).
-    fn solve_newton(&mut self, problem: &ConstrainedLq, first: bool) {
+    fn solve_newton(&mut self, problem: &ConstrainedLq, first: bool) -> Result<(), Option<usize>> {
         let n = problem.horizon();
         {
             let node = &mut self.nodes[n];
@@ -1721,6 +1747,35 @@ impl IpmSolver {
             let st = &problem.stages[k];
             let s = &st.lq;
             w.form_gradients(&st.ineq);
+            if w.stacked {
+                let stage = RiccatiStage {
+                    A: &s.A,
+                    B: &s.B,
+                    b: w.defect.as_slice(),
+                    Q: &w.Qt,
+                    S: &w.St,
+                    R: &w.Rt,
+                    q: w.qt.as_slice(),
+                    r: w.rt.as_slice(),
+                };
+                let policy = RiccatiPolicy {
+                    P: &mut w.P,
+                    p: w.p.as_mut_slice(),
+                    K: &mut w.K,
+                    k: w.kff.as_mut_slice(),
+                };
+                // As the sparse-aware path: mu from 1e-10 of the pivot scale, at most 1e-4.
+                let reg = Regularization {
+                    first: 1e-10,
+                    max_tries: 7,
+                };
+                match riccati_step(stage, P1, p1.as_slice(), reg, &mut w.ric, policy) {
+                    Ok(tries) if first => self.regularizations += tries as usize,
+                    Ok(_) => {}
+                    Err(_) => return Err(Some(k)),
+                }
+                continue;
+            }
             if first {
                 gemv(
                     w.pd.as_mut_slice(),
@@ -1755,6 +1810,22 @@ impl IpmSolver {
             let s = &problem.stages[k].lq;
             let (xk, xn) = self.xp.split_at_mut(k + 1);
             let xk = &xk[k];
+            if w.stacked {
+                riccati_rollout_step(
+                    &w.K,
+                    w.kff.as_slice(),
+                    &w.P,
+                    w.p.as_slice(),
+                    &s.A,
+                    &s.B,
+                    w.defect.as_slice(),
+                    xk.as_slice(),
+                    self.up[k].as_mut_slice(),
+                    self.pip[k].as_mut_slice(),
+                    xn[0].as_mut_slice(),
+                );
+                continue;
+            }
             self.up[k].as_mut_slice().copy_from_slice(w.kff.as_slice());
             gemv(
                 self.up[k].as_mut_slice(),
@@ -1803,6 +1874,7 @@ impl IpmSolver {
                 node.dlam[i] = -(node.rc[i] + node.lam[i] * ds) / node.s[i];
             }
         }
+        Ok(())
     }
 
     /// One Mehrotra predictor-corrector step. `Err(stage)` on a failed factorisation.
@@ -1823,7 +1895,7 @@ impl IpmSolver {
                 node.rc[i] = node.lam[i] * node.s[i];
             }
         }
-        self.solve_newton(problem, true);
+        self.solve_newton(problem, true)?;
         if m_total > 0 {
             let (mut ap, mut ad): (f64, f64) = (1.0, 1.0);
             for node in &self.nodes {
@@ -1857,7 +1929,7 @@ impl IpmSolver {
                         node.lam[i] * node.s[i] + node.ds_aff[i] * node.dlam_aff[i] - target;
                 }
             }
-            self.solve_newton(problem, false);
+            self.solve_newton(problem, false)?;
         }
         // A non-finite step is not taken: the iterate stays finite.
         let finite =
