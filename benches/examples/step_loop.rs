@@ -38,6 +38,7 @@ fn main() {
             p: &mut pv,
             K: &mut k,
             k: &mut kv,
+            factor: None,
         };
         riccati_step(
             stage,

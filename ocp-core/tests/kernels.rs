@@ -195,6 +195,7 @@ impl Step {
             p: pv.as_mut_slice(),
             K: &mut k,
             k: kv.as_mut_slice(),
+            factor: None,
         };
         let tries = riccati_step(stage, &self.p1, self.p1v.as_slice(), reg, &mut scratch, out)?;
         Ok((p, pv, k, kv, tries))
@@ -356,6 +357,72 @@ fn check_fixed_step_is_the_general_one(seed: u64) {
                 }
             }
         }
+    }
+}
+
+/// The input Hessian's factor handed out on request (every path: the AVX2 8 x 4, the fixed
+/// 4 x 2 and padded 8 x 4, the general one, and a regularised retry): lower triangular,
+/// `L L' = Quu` (plus the regularisation), and the rest of the step unchanged by asking.
+fn check_input_factor(seed: u64) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    for &(nx, nu, retry) in &[
+        (8, 4, false),
+        (3, 2, false),
+        (6, 3, false),
+        (13, 6, false),
+        (5, 2, true),
+        (8, 4, true),
+    ] {
+        let mut st = Step::random(&mut rng, nx, nu);
+        if retry {
+            // Quu = R = diag(2, ..., -1e-10) with no B: one retry with mu = 2e-9.
+            st.b.fill(0.0);
+            st.r = DMatrix::identity(nu, nu) * 2.0;
+            st.r[(nu - 1, nu - 1)] = -1e-10;
+        }
+        let (mut p, mut pv) = (DMatrix::zeros(nx, nx), DVector::zeros(nx));
+        let (mut k, mut kv) = (DMatrix::zeros(nu, nx), DVector::zeros(nu));
+        let mut l = DMatrix::from_element(nu, nu, f64::NAN);
+        let stage = RiccatiStage {
+            A: &st.a,
+            B: &st.b,
+            b: st.bv.as_slice(),
+            Q: &st.q,
+            S: &st.s,
+            R: &st.r,
+            q: st.qv.as_slice(),
+            r: st.rv.as_slice(),
+        };
+        let out = RiccatiPolicy {
+            P: &mut p,
+            p: pv.as_mut_slice(),
+            K: &mut k,
+            k: kv.as_mut_slice(),
+            factor: Some(&mut l),
+        };
+        let mut scratch = RiccatiScratch::new(nx, nu);
+        let tries = riccati_step(stage, &st.p1, st.p1v.as_slice(), REG, &mut scratch, out).unwrap();
+        assert_eq!(tries, u32::from(retry), "{nx} x {nu}");
+        let what = format!("{nx} x {nu}, {:?}", active_kernels());
+        for j in 0..nu {
+            for i in 0..j {
+                assert_eq!(l[(i, j)], 0.0, "{what}: above the diagonal");
+            }
+        }
+        let mu = if retry { 2e-9 } else { 0.0 };
+        let quu = &st.r + st.b.transpose() * &st.p1 * &st.b + DMatrix::identity(nu, nu) * mu;
+        close(&format!("L L' {what}"), &(&l * l.transpose()), &quu, 1e-12);
+        let (p0, pv0, k0, kv0, _) = st.run(REG).unwrap();
+        assert_eq!((p, pv, k, kv), (p0, pv0, k0, kv0), "{what}: unchanged");
+    }
+}
+
+#[test]
+fn every_build_hands_out_the_input_factor() {
+    let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());
+    for k in [Kernels::Portable, Kernels::Wide, Kernels::Fused] {
+        set_kernels(k);
+        check_input_factor(9);
     }
 }
 

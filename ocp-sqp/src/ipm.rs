@@ -1748,31 +1748,56 @@ impl IpmSolver {
             let s = &st.lq;
             w.form_gradients(&st.ineq);
             if w.stacked {
-                let stage = RiccatiStage {
-                    A: &s.A,
-                    B: &s.B,
-                    b: w.defect.as_slice(),
-                    Q: &w.Qt,
-                    S: &w.St,
-                    R: &w.Rt,
-                    q: w.qt.as_slice(),
-                    r: w.rt.as_slice(),
-                };
-                let policy = RiccatiPolicy {
-                    P: &mut w.P,
-                    p: w.p.as_mut_slice(),
-                    K: &mut w.K,
-                    k: w.kff.as_mut_slice(),
-                };
-                // As the sparse-aware path: mu from 1e-10 of the pivot scale, at most 1e-4.
-                let reg = Regularization {
-                    first: 1e-10,
-                    max_tries: 7,
-                };
-                match riccati_step(stage, P1, p1.as_slice(), reg, &mut w.ric, policy) {
-                    Ok(tries) if first => self.regularizations += tries as usize,
-                    Ok(_) => {}
-                    Err(_) => return Err(Some(k)),
+                if first {
+                    // P_{k+1} d for the corrector.
+                    gemv(
+                        w.pd.as_mut_slice(),
+                        1.0,
+                        P1,
+                        Op::N,
+                        w.defect.as_slice(),
+                        0.0,
+                    );
+                    let stage = RiccatiStage {
+                        A: &s.A,
+                        B: &s.B,
+                        b: w.defect.as_slice(),
+                        Q: &w.Qt,
+                        S: &w.St,
+                        R: &w.Rt,
+                        q: w.qt.as_slice(),
+                        r: w.rt.as_slice(),
+                    };
+                    let policy = RiccatiPolicy {
+                        P: &mut w.P,
+                        p: w.p.as_mut_slice(),
+                        K: &mut w.K,
+                        k: w.kff.as_mut_slice(),
+                        factor: Some(&mut w.Quu),
+                    };
+                    // As the sparse-aware path: mu from 1e-10 of the pivot scale, at most 1e-4.
+                    let reg = Regularization {
+                        first: 1e-10,
+                        max_tries: 7,
+                    };
+                    match riccati_step(stage, P1, p1.as_slice(), reg, &mut w.ric, policy) {
+                        Ok(tries) => self.regularizations += tries as usize,
+                        Err(_) => return Err(Some(k)),
+                    }
+                } else {
+                    // The corrector: the same matrices, a new gradient. With g_u = r + B'pb,
+                    // k = -Quu^{-1} g_u (Quu's factor from the predictor) and
+                    // p = q + A'pb + Qux'k = q + A'pb + K'g_u (Qux = -Quu K).
+                    w.pb.as_mut_slice().copy_from_slice(p1.as_slice());
+                    add(1.0, w.pd.as_slice(), w.pb.as_mut_slice());
+                    w.ru.as_mut_slice().copy_from_slice(w.rt.as_slice());
+                    gemv(w.ru.as_mut_slice(), 1.0, &s.B, Op::T, w.pb.as_slice(), 1.0);
+                    w.kff.as_mut_slice().copy_from_slice(w.ru.as_slice());
+                    neg(w.kff.as_mut_slice());
+                    cholesky_solve_in_place(&w.Quu, w.kff.as_mut_slice());
+                    w.p.as_mut_slice().copy_from_slice(w.qt.as_slice());
+                    gemv(w.p.as_mut_slice(), 1.0, &s.A, Op::T, w.pb.as_slice(), 1.0);
+                    gemv(w.p.as_mut_slice(), 1.0, &w.K, Op::T, w.ru.as_slice(), 1.0);
                 }
                 continue;
             }

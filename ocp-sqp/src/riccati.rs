@@ -200,6 +200,7 @@ impl Riccati {
                 p: w.p.as_mut_slice(),
                 K: &mut w.K,
                 k: w.k.as_mut_slice(),
+                factor: None,
             };
             match riccati_step(stage, P1, p1.as_slice(), reg, &mut self.scratch, policy) {
                 Ok(tries) => self.regularizations += tries as usize,

@@ -57,6 +57,10 @@ pub struct RiccatiPolicy<'a> {
     pub K: &'a mut DMatrix<f64>,
     /// The feed-forward term `k`, length `nu`.
     pub k: &'a mut [f64],
+    /// When given (`nu x nu`), receives the Cholesky factor `L` of the (regularised) input
+    /// Hessian `Quu = L L'` (zeros above the diagonal), for solving further right-hand sides
+    /// with the same stage (an interior-point corrector) by [`super::cholesky_solve_in_place`].
+    pub factor: Option<&'a mut DMatrix<f64>>,
 }
 
 /// How a step regularises an input Hessian that is not numerically positive definite:
@@ -168,6 +172,9 @@ pub fn riccati_step(
     assert_eq!(out.P.shape(), (nx, nx), "riccati_step: P");
     assert_eq!(out.K.shape(), (nu, nx), "riccati_step: K");
     assert_eq!((out.p.len(), out.k.len()), (nx, nu), "riccati_step: p, k");
+    if let Some(l) = &out.factor {
+        assert_eq!(l.shape(), (nu, nu), "riccati_step: factor");
+    }
     step_dispatch(stage, p_next, p_next_vec, reg, scratch, out)
 }
 
@@ -417,6 +424,14 @@ fn step_impl<M: MulAdd>(
         }
         transpose_block(&s.kt, nx, nx, nu, out.K.as_mut_slice(), nu);
     }
+    if let Some(l) = out.factor {
+        let lv = l.as_mut_slice();
+        for j in 0..nu {
+            for i in 0..nu {
+                lv[i + j * nu] = if i >= j { h[j * nz + i] } else { 0.0 };
+            }
+        }
+    }
     // P (mirror the lower triangle) and p.
     let pv = out.P.as_mut_slice();
     for j in 0..nx {
@@ -650,6 +665,14 @@ fn step_fixed<M: MulAdd, const FX: usize, const FU: usize, const FZ: usize>(
             kv[i] = -v * inv[i];
         }
         out.k.copy_from_slice(&kv[..nu]);
+        if let Some(l) = out.factor {
+            let lv = l.as_mut_slice();
+            for j in 0..nu {
+                for i in 0..nu {
+                    lv[i + j * nu] = if i >= j { h[j][i] } else { 0.0 };
+                }
+            }
+        }
         let kout = out.K.as_mut_slice();
         if nx == FX && nu == FU {
             for j in 0..FX {

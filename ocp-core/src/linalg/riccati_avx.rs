@@ -316,6 +316,14 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         kv[i] = -v * inv[i];
     }
     out.k.copy_from_slice(&kv);
+    if let Some(l) = out.factor {
+        let lv = l.as_mut_slice();
+        for j in 0..U {
+            for i in 0..U {
+                lv[i + j * U] = if i >= j { h[Z * j + i] } else { 0.0 };
+            }
+        }
+    }
     // P, mirrored from the lower triangle in 4 x 4 blocks, and p.
     let (d0, l10, d1) = (
         state_block(&h, 0, 0),
