@@ -148,18 +148,25 @@ pub fn jacobian<G: VectorFn>(
             };
         }
         g.eval(zd, out, tmp);
-        for (j, o) in out.iter().enumerate() {
-            if start == 0 {
-                value[j] = o.re;
+        if start == 0 {
+            for (v, o) in value.iter_mut().zip(out.iter()) {
+                *v = o.re;
             }
-            for l in 0..width {
-                let d = o.eps[l];
-                let col = start + l;
-                if col < nx {
-                    jx[(j, col)] = d;
-                } else {
-                    ju[(j, col - nx)] = d;
-                }
+        }
+        // Directions `start..start + width`: the columns of `jx` below `nx`, of `ju` above.
+        let in_x = nx.saturating_sub(start).min(width);
+        let (jxs, jus) = (jx.as_mut_slice(), ju.as_mut_slice());
+        for l in 0..in_x {
+            let col = &mut jxs[(start + l) * m..(start + l + 1) * m];
+            for (c, o) in col.iter_mut().zip(out.iter()) {
+                *c = o.eps[l];
+            }
+        }
+        for l in in_x..width {
+            let cu = start + l - nx;
+            let col = &mut jus[cu * m..(cu + 1) * m];
+            for (c, o) in col.iter_mut().zip(out.iter()) {
+                *c = o.eps[l];
             }
         }
         start += width;
