@@ -30,13 +30,6 @@ pub const JACOBIAN_CHUNK: usize = 12;
 /// Dual number carrying [`JACOBIAN_CHUNK`] first-derivative directions (inline, without
 /// `num-dual`'s optional derivative part: [`crate::jet`]).
 pub type Jet = crate::jet::Jet<JACOBIAN_CHUNK>;
-
-/// Directions of the narrower jet used when a function has at most this many inputs (a
-/// twelve-lane jet would carry mostly zeros: a cart-pole's five directions ran slower in it).
-pub const NARROW_CHUNK: usize = 6;
-
-/// Dual number carrying [`NARROW_CHUNK`] directions.
-pub type NarrowJet = crate::jet::Jet<NARROW_CHUNK>;
 /// Hyper-dual number carrying a `HESSIAN_CHUNK x HESSIAN_CHUNK` block of second derivatives.
 pub type HyperJet = HyperDualSVec64<HESSIAN_CHUNK, HESSIAN_CHUNK>;
 
@@ -47,7 +40,6 @@ pub type HyperJet = HyperDualSVec64<HESSIAN_CHUNK, HESSIAN_CHUNK>;
 #[derive(Debug, Clone, Default)]
 pub struct AdScratch {
     jets: Vec<Jet>,
-    narrow: Vec<NarrowJet>,
     hyper: Vec<HyperJet>,
     reals: Vec<f64>,
 }
@@ -59,7 +51,6 @@ impl AdScratch {
         let len = n_in + n_out + n_tmp;
         Self {
             jets: vec![Jet::from(0.0); len],
-            narrow: vec![NarrowJet::from(0.0); len],
             hyper: vec![HyperJet::from(0.0); len],
             reals: vec![0.0; len],
         }
@@ -70,13 +61,6 @@ impl AdScratch {
             self.jets.resize(len, Jet::from(0.0));
         }
         &mut self.jets[..len]
-    }
-
-    fn narrow(&mut self, len: usize) -> &mut [NarrowJet] {
-        if self.narrow.len() < len {
-            self.narrow.resize(len, NarrowJet::from(0.0));
-        }
-        &mut self.narrow[..len]
     }
 
     fn hyper(&mut self, len: usize) -> &mut [HyperJet] {
@@ -127,8 +111,7 @@ fn input(x: &[f64], u: &[f64], i: usize) -> f64 {
 
 /// Value and Jacobian of `g` at `(x, u)`: `value = g`, `jx = dg/dx`, `ju = dg/du`.
 ///
-/// Costs one evaluation of `g` in [`NarrowJet`] arithmetic when `nx + nu <= NARROW_CHUNK`, else
-/// `ceil((nx + nu) / JACOBIAN_CHUNK)` evaluations in [`Jet`] arithmetic.
+/// Costs `ceil((nx + nu) / JACOBIAN_CHUNK)` evaluations of `g` in [`Jet`] arithmetic.
 #[allow(clippy::too_many_arguments)]
 pub fn jacobian<G: VectorFn>(
     g: &G,
@@ -143,26 +126,7 @@ pub fn jacobian<G: VectorFn>(
     let n = nx + nu;
     debug_assert_eq!((x.len(), u.len(), value.len()), (nx, nu, m));
     debug_assert_eq!((jx.shape(), ju.shape()), ((m, nx), (m, nu)));
-    if n <= NARROW_CHUNK {
-        jacobian_in(g, x, u, value, jx, ju, scratch.narrow(n + m + t));
-    } else {
-        jacobian_in(g, x, u, value, jx, ju, scratch.jets(n + m + t));
-    }
-}
-
-/// [`jacobian`] in jets of `W` directions, with `buf` holding the inputs, outputs and
-/// temporaries.
-fn jacobian_in<G: VectorFn, const W: usize>(
-    g: &G,
-    x: &[f64],
-    u: &[f64],
-    value: &mut [f64],
-    jx: &mut DMatrix<f64>,
-    ju: &mut DMatrix<f64>,
-    buf: &mut [crate::jet::Jet<W>],
-) {
-    let (nx, nu, m) = (g.nx(), g.nu(), g.n_out());
-    let n = nx + nu;
+    let buf = scratch.jets(n + m + t);
     let (zd, rest) = buf.split_at_mut(n);
     let (out, tmp) = rest.split_at_mut(m);
     if n == 0 {
@@ -174,9 +138,9 @@ fn jacobian_in<G: VectorFn, const W: usize>(
     }
     let mut start = 0;
     while start < n {
-        let width = W.min(n - start);
+        let width = JACOBIAN_CHUNK.min(n - start);
         for (i, zi) in zd.iter_mut().enumerate() {
-            let v = crate::jet::Jet::<W>::constant(input(x, u, i));
+            let v = Jet::from(input(x, u, i));
             *zi = if i >= start && i < start + width {
                 v.derivative(i - start)
             } else {
