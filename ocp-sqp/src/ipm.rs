@@ -1747,17 +1747,19 @@ impl IpmSolver {
             let st = &problem.stages[k];
             let s = &st.lq;
             w.form_gradients(&st.ineq);
+            if first {
+                // P_{k+1} d, the same for the corrector.
+                gemv(
+                    w.pd.as_mut_slice(),
+                    1.0,
+                    P1,
+                    Op::N,
+                    w.defect.as_slice(),
+                    0.0,
+                );
+            }
             if w.stacked {
                 if first {
-                    // P_{k+1} d for the corrector.
-                    gemv(
-                        w.pd.as_mut_slice(),
-                        1.0,
-                        P1,
-                        Op::N,
-                        w.defect.as_slice(),
-                        0.0,
-                    );
                     let stage = RiccatiStage {
                         A: &s.A,
                         B: &s.B,
@@ -1800,16 +1802,6 @@ impl IpmSolver {
                     gemv(w.p.as_mut_slice(), 1.0, &w.K, Op::T, w.ru.as_slice(), 1.0);
                 }
                 continue;
-            }
-            if first {
-                gemv(
-                    w.pd.as_mut_slice(),
-                    1.0,
-                    P1,
-                    Op::N,
-                    w.defect.as_slice(),
-                    0.0,
-                );
             }
             w.pb.as_mut_slice().copy_from_slice(p1.as_slice());
             add(1.0, w.pd.as_slice(), w.pb.as_mut_slice());
