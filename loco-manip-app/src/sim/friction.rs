@@ -431,7 +431,39 @@ impl FrictionPatch {
     }
 
     /// Objective `1/2 |v - v*|_M^2 + D_eps(v)` with gradient and Hessian.
+    ///
+    /// Compiled twice: with AVX2 where the CPU has it (the per-point terms four to a register
+    /// instead of two), else for the baseline. Rust never fuses a multiply and an add on its
+    /// own and the sums run in one order, so both give the same bits.
     fn eval(&self, m: &Matrix3<f64>, nu_star: &Vector3<f64>, nu: &Vector3<f64>, eps: f64) -> Eval {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            /// # Safety
+            /// The CPU supports AVX2.
+            #[target_feature(enable = "avx2")]
+            unsafe fn wide(
+                patch: &FrictionPatch,
+                m: &Matrix3<f64>,
+                nu_star: &Vector3<f64>,
+                nu: &Vector3<f64>,
+                eps: f64,
+            ) -> Eval {
+                patch.eval_impl(m, nu_star, nu, eps)
+            }
+            // SAFETY: detection found AVX2.
+            return unsafe { wide(self, m, nu_star, nu, eps) };
+        }
+        self.eval_impl(m, nu_star, nu, eps)
+    }
+
+    #[inline(always)]
+    fn eval_impl(
+        &self,
+        m: &Matrix3<f64>,
+        nu_star: &Vector3<f64>,
+        nu: &Vector3<f64>,
+        eps: f64,
+    ) -> Eval {
         let e = nu - nu_star;
         let me = m * e;
         let quad = 0.5 * e.dot(&me);
