@@ -5,18 +5,79 @@
 //! At a node, the hard terms' values stack into one block of general rows,
 //! `h(x, u) + dh/dx dx + dh/du du >= 0`, i.e. `C = dh/dx`, `D = dh/du`, `lb = -h`, `ub = +inf`;
 //! a switched-off term keeps its rows with `lb = -inf` (no side), so switching allocates
-//! nothing.
+//! nothing. A stage term whose rows each read one entry ([`Constraint::single_entry_rows`], a
+//! [`ocp_core::BoxConstraint`]) becomes box bounds of the QP instead: `h + c dz_j >= 0` is
+//! `dz_j >= -h / c` (`c > 0`) or `dz_j <= -h / c` (`c < 0`), which the interior-point solver
+//! folds into the diagonal of the stage Hessian, with no `C` and `D` products.
 
 use crate::ipm::{
-    ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmError, IpmSettings,
-    IpmSolver, IpmStatus,
+    BoxBounds, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmError,
+    IpmSettings, IpmSolver, IpmStatus,
 };
 use crate::report::Failure;
 use crate::riccati::{LqStage, LqTerminal};
 use crate::workspace::NodeEval;
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{all_finite, gemv, Op};
-use ocp_core::{ConstraintApprox, OcpProblem, StageContext};
+use ocp_core::{BoundTarget, Constraint, ConstraintApprox, OcpProblem, StageContext};
+
+/// Where a stage term's rows sit in the QP's inequalities.
+#[derive(Debug, Clone)]
+enum TermRows {
+    /// General rows from this row of `C` and `D` on.
+    General(usize),
+    /// One box bound per row (as the term's rows are ordered).
+    Boxed(Vec<BoxRow>),
+}
+
+/// A single-entry row as a box bound: `slot` of the state (or input) bounds, `dh/dz`.
+#[derive(Debug, Clone, Copy)]
+struct BoxRow {
+    state: bool,
+    slot: usize,
+    coefficient: f64,
+}
+
+/// The rows of `c` as box bounds, when each reads one entry with a non-zero coefficient;
+/// pushes their targets onto `state_idx` and `input_idx`.
+fn box_rows(
+    c: &dyn Constraint,
+    nx: usize,
+    nu: usize,
+    state_idx: &mut Vec<usize>,
+    input_idx: &mut Vec<usize>,
+) -> Option<Vec<BoxRow>> {
+    let rows = c.single_entry_rows()?;
+    let fits = |t: BoundTarget| match t {
+        BoundTarget::State(j) => j < nx,
+        BoundTarget::Input(j) => j < nu,
+    };
+    if rows.len() != c.nh() || rows.iter().any(|r| r.coefficient == 0.0 || !fits(r.target)) {
+        return None;
+    }
+    Some(
+        rows.iter()
+            .map(|r| match r.target {
+                BoundTarget::State(j) => {
+                    state_idx.push(j);
+                    BoxRow {
+                        state: true,
+                        slot: state_idx.len() - 1,
+                        coefficient: r.coefficient,
+                    }
+                }
+                BoundTarget::Input(j) => {
+                    input_idx.push(j);
+                    BoxRow {
+                        state: false,
+                        slot: input_idx.len() - 1,
+                        coefficient: r.coefficient,
+                    }
+                }
+            })
+            .collect(),
+    )
+}
 
 /// QP data, solver and per-node storage of the hard constraints.
 pub(crate) struct HardConstraints {
@@ -29,6 +90,8 @@ pub(crate) struct HardConstraints {
     /// terms).
     pub h: Vec<Vec<DVector<f64>>>,
     zero_x0: Vec<f64>,
+    /// Where each stage term's rows are (terminal terms are always general rows).
+    layout: Vec<TermRows>,
     /// Whether the last QP solve succeeded (its multipliers can seed the next solve).
     last_qp_solved: bool,
 }
@@ -51,7 +114,22 @@ impl HardConstraints {
             return Ok(None);
         }
         let (nx, nu) = (problem.nx(), problem.nu());
-        let nc = rows(&problem.hard_constraints);
+        let (mut state_idx, mut input_idx) = (Vec::new(), Vec::new());
+        let mut nc = 0;
+        let layout: Vec<TermRows> = problem
+            .hard_constraints
+            .iter()
+            .map(|t| {
+                let c = t.term();
+                match box_rows(c, nx, nu, &mut state_idx, &mut input_idx) {
+                    Some(b) => TermRows::Boxed(b),
+                    None => {
+                        nc += c.nh();
+                        TermRows::General(nc - c.nh())
+                    }
+                }
+            })
+            .collect();
         let nct = rows(&problem.terminal_hard_constraints);
         let general = |nc: usize, nu: usize| {
             Inequalities::general(
@@ -61,9 +139,19 @@ impl HardConstraints {
                 &vec![f64::INFINITY; nc],
             )
         };
+        let unbounded = |idx: &Vec<usize>| {
+            let n = idx.len();
+            BoxBounds::new(
+                idx.clone(),
+                &vec![f64::NEG_INFINITY; n],
+                &vec![f64::INFINITY; n],
+            )
+        };
         let stage = ConstrainedLqStage {
             lq: LqStage::zeros(nx, nu),
-            ineq: general(nc, nu),
+            ineq: general(nc, nu)
+                .with_state_bounds(unbounded(&state_idx))
+                .with_input_bounds(unbounded(&input_idx)),
         };
         let terminal = ConstrainedLqTerminal {
             lq: LqTerminal::zeros(nx),
@@ -102,6 +190,7 @@ impl HardConstraints {
                 .collect(),
             h,
             zero_x0: vec![0.0; nx],
+            layout,
             last_qp_solved: false,
         }))
     }
@@ -151,7 +240,36 @@ impl HardConstraints {
             for (j, term) in set.iter().enumerate() {
                 let c = term.term();
                 let hj = &mut self.h[k][j];
-                if linearize {
+                let boxed = match self.layout.get(j) {
+                    Some(TermRows::Boxed(b)) if k < n => Some(b),
+                    Some(TermRows::General(r)) if k < n => {
+                        row = *r;
+                        None
+                    }
+                    _ => None,
+                };
+                if let Some(b) = boxed {
+                    c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
+                    if linearize {
+                        for (br, &h) in b.iter().zip(hj.iter()) {
+                            let edge = -h / br.coefficient;
+                            let (lb, ub) = if !term.active || !edge.is_finite() {
+                                (f64::NEG_INFINITY, f64::INFINITY)
+                            } else if br.coefficient > 0.0 {
+                                (edge, f64::INFINITY)
+                            } else {
+                                (f64::NEG_INFINITY, edge)
+                            };
+                            let bounds = if br.state {
+                                &mut ineq.state_bounds
+                            } else {
+                                &mut ineq.input_bounds
+                            };
+                            bounds.lb[br.slot] = lb;
+                            bounds.ub[br.slot] = ub;
+                        }
+                    }
+                } else if linearize {
                     let lin = &mut lins[j];
                     c.linear_approximation(&ctx, x, u, lin, &mut node.buffers.scratch);
                     hj.copy_from(&lin.h);
@@ -191,7 +309,9 @@ impl HardConstraints {
                         v.inf = v.inf.max(viol);
                     }
                 }
-                row += c.nh();
+                if boxed.is_none() {
+                    row += c.nh();
+                }
             }
         }
         Ok(v)
@@ -270,7 +390,16 @@ impl HardConstraints {
     pub fn multiplier_inf(&self) -> f64 {
         let n = self.qp.stages.len();
         (0..=n)
-            .map(|k| self.ipm.general_multipliers(k).amax())
+            .map(|k| {
+                let general = self.ipm.general_multipliers(k).amax();
+                if k < n {
+                    general
+                        .max(self.ipm.state_bound_multipliers(k).amax())
+                        .max(self.ipm.input_bound_multipliers(k).amax())
+                } else {
+                    general
+                }
+            })
             .fold(0.0, f64::max)
     }
 
@@ -304,6 +433,13 @@ impl HardConstraints {
             a.copy_from(&lq[k].q);
             gemv(a.as_mut_slice(), 1.0, &lq[k].A, Op::T, next.as_slice(), 1.0);
             gemv(a.as_mut_slice(), -1.0, &ineq.C, Op::T, y, 1.0);
+            let (ybx, ybu) = (
+                self.ipm.state_bound_multipliers(k),
+                self.ipm.input_bound_multipliers(k),
+            );
+            for (&j, &yb) in ineq.state_bounds.idx.iter().zip(ybx.iter()) {
+                a[j] -= yb;
+            }
             let b = &lq[k].B;
             for j in 0..b.ncols() {
                 let mut g = lq[k].r[j];
@@ -312,6 +448,11 @@ impl HardConstraints {
                 }
                 for i in 0..ineq.D.nrows() {
                     g -= ineq.D[(i, j)] * y[i];
+                }
+                for (&jb, &yb) in ineq.input_bounds.idx.iter().zip(ybu.iter()) {
+                    if jb == j {
+                        g -= yb;
+                    }
                 }
                 kkt = kkt.max(g.abs());
             }

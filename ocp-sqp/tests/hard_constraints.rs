@@ -318,3 +318,101 @@ fn mpc_ticks_with_warm_duals_match_cold_ones_and_keep_the_limits() {
         "no limit was active in the closed loop"
     );
 }
+
+/// [`limits`] written as a general constraint (automatic derivatives, no single-entry rows),
+/// which the SQP hands to the QP as general rows where the box constraint becomes box bounds.
+struct LimitsAsRows;
+
+impl ConstraintFn for LimitsAsRows {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn nh(&self) -> usize {
+        4
+    }
+    fn constraint<D: Scalar>(&self, _: &StageContext, _x: &[D], u: &[D], h: &mut [D]) {
+        h[0] = u[0] + 0.2;
+        h[1] = -u[0] + V_MAX;
+        h[2] = u[1] + W_MAX;
+        h[3] = -u[1] + W_MAX;
+    }
+}
+
+/// A speed cap below [`V_MAX`], as a general row: `0.9 - v >= 0`.
+struct SpeedCap;
+
+impl ConstraintFn for SpeedCap {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn nh(&self) -> usize {
+        1
+    }
+    fn constraint<D: Scalar>(&self, _: &StageContext, _x: &[D], u: &[D], h: &mut [D]) {
+        h[0] = -u[0] + 0.9;
+    }
+}
+
+fn solve_hard(terms: &[(&str, bool)]) -> (SqpReport, Vec<DVector<f64>>) {
+    let (mut problem, settings, x0) = base();
+    for &(name, boxed) in terms {
+        match (name, boxed) {
+            ("limits", true) => problem.add_hard_constraint(name, limits()).unwrap(),
+            ("limits", false) => problem
+                .add_hard_constraint(name, AutoDiff(LimitsAsRows))
+                .unwrap(),
+            _ => problem
+                .add_hard_constraint(name, AutoDiff(SpeedCap))
+                .unwrap(),
+        };
+    }
+    let mut solver = SqpSolver::new(problem, settings).unwrap();
+    let report = solver.solve(0.0, &x0).unwrap().clone();
+    (report, solver.inputs().to_vec())
+}
+
+/// A box constraint made hard reaches the QP as box bounds, a general constraint as general
+/// rows: the same limits either way give the same solution, alone and beside a general term.
+#[test]
+fn hard_box_bounds_and_the_same_general_rows_give_the_same_solution() {
+    for extra in [false, true] {
+        let with = |boxed| {
+            let mut terms = vec![("limits", boxed)];
+            if extra {
+                terms.push(("cap", false));
+            }
+            solve_hard(&terms)
+        };
+        let (rb, ub) = with(true);
+        let (rg, ug) = with(false);
+        for r in [&rb, &rg] {
+            assert_eq!(r.status, SqpStatus::Converged, "{r:?}");
+            assert!(r.hard_violation < 1e-9, "{r:?}");
+        }
+        assert!(
+            (rb.objective - rg.objective).abs() <= 1e-8 * rg.objective.abs().max(1.0),
+            "objectives {} and {}",
+            rb.objective,
+            rg.objective
+        );
+        let worst = ub
+            .iter()
+            .zip(&ug)
+            .map(|(a, b)| (a - b).amax())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-5, "inputs differ by {worst:e} (cap: {extra})");
+        if extra {
+            assert!(ub.iter().all(|u| u[0] <= 0.9 + 1e-7), "the cap holds");
+            assert!(
+                ub.iter().any(|u| u[0] > 0.9 - 1e-4),
+                "the cap is active somewhere"
+            );
+        }
+    }
+}
