@@ -172,7 +172,19 @@ impl Step {
     fn run_with(
         &self,
         reg: Regularization,
+        scratch: RiccatiScratch,
+    ) -> Result<(DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>, u32), NotPositiveDefinite>
+    {
+        self.run_with_factor(reg, scratch, None)
+    }
+
+    /// [`Step::run_with`], asking for `Quu`'s factor into `factor`.
+    #[allow(clippy::type_complexity)]
+    fn run_with_factor(
+        &self,
+        reg: Regularization,
         mut scratch: RiccatiScratch,
+        factor: Option<&mut DMatrix<f64>>,
     ) -> Result<(DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>, u32), NotPositiveDefinite>
     {
         let (nx, nu) = (self.a.nrows(), self.b.ncols());
@@ -195,7 +207,7 @@ impl Step {
             p: pv.as_mut_slice(),
             K: &mut k,
             k: kv.as_mut_slice(),
-            factor: None,
+            factor,
         };
         let tries = riccati_step(stage, &self.p1, self.p1v.as_slice(), reg, &mut scratch, out)?;
         Ok((p, pv, k, kv, tries))
@@ -380,28 +392,10 @@ fn check_input_factor(seed: u64) {
             st.r = DMatrix::identity(nu, nu) * 2.0;
             st.r[(nu - 1, nu - 1)] = -1e-10;
         }
-        let (mut p, mut pv) = (DMatrix::zeros(nx, nx), DVector::zeros(nx));
-        let (mut k, mut kv) = (DMatrix::zeros(nu, nx), DVector::zeros(nu));
         let mut l = DMatrix::from_element(nu, nu, f64::NAN);
-        let stage = RiccatiStage {
-            A: &st.a,
-            B: &st.b,
-            b: st.bv.as_slice(),
-            Q: &st.q,
-            S: &st.s,
-            R: &st.r,
-            q: st.qv.as_slice(),
-            r: st.rv.as_slice(),
-        };
-        let out = RiccatiPolicy {
-            P: &mut p,
-            p: pv.as_mut_slice(),
-            K: &mut k,
-            k: kv.as_mut_slice(),
-            factor: Some(&mut l),
-        };
-        let mut scratch = RiccatiScratch::new(nx, nu);
-        let tries = riccati_step(stage, &st.p1, st.p1v.as_slice(), REG, &mut scratch, out).unwrap();
+        let (p, pv, k, kv, tries) = st
+            .run_with_factor(REG, RiccatiScratch::new(nx, nu), Some(&mut l))
+            .unwrap();
         assert_eq!(tries, u32::from(retry), "{nx} x {nu}");
         let what = format!("{nx} x {nu}, {:?}", active_kernels());
         for j in 0..nu {
