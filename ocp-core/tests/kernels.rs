@@ -138,6 +138,37 @@ struct Step {
     p1v: DVector<f64>,
 }
 
+/// `riccati_rollout_step` into fresh vectors: `(du, lambda, dx')`.
+#[allow(clippy::too_many_arguments)]
+fn rollout(
+    k: &DMatrix<f64>,
+    kv: &DVector<f64>,
+    p: &DMatrix<f64>,
+    pv: &DVector<f64>,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    offset: &DVector<f64>,
+    dx: &DVector<f64>,
+) -> (DVector<f64>, DVector<f64>, DVector<f64>) {
+    let (nx, nu) = (a.nrows(), b.ncols());
+    let (mut du, mut lambda, mut next) =
+        (DVector::zeros(nu), DVector::zeros(nx), DVector::zeros(nx));
+    riccati_rollout_step(
+        k,
+        kv.as_slice(),
+        p,
+        pv.as_slice(),
+        a,
+        b,
+        offset.as_slice(),
+        dx.as_slice(),
+        du.as_mut_slice(),
+        lambda.as_mut_slice(),
+        next.as_mut_slice(),
+    );
+    (du, lambda, next)
+}
+
 impl Step {
     fn random(rng: &mut StdRng, nx: usize, nu: usize) -> Self {
         let mut rv = |n| DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
@@ -286,21 +317,7 @@ fn check_riccati_step(seed: u64) {
         let st = Step::random(&mut rng, nx, nu);
         let (p, pv, k, kv, _) = st.run(REG).unwrap();
         let dx = DVector::from_fn(nx, |_, _| rng.random_range(-1.0..1.0));
-        let (mut du, mut lambda, mut next) =
-            (DVector::zeros(nu), DVector::zeros(nx), DVector::zeros(nx));
-        riccati_rollout_step(
-            &k,
-            kv.as_slice(),
-            &p,
-            pv.as_slice(),
-            &st.a,
-            &st.b,
-            st.bv.as_slice(),
-            dx.as_slice(),
-            du.as_mut_slice(),
-            lambda.as_mut_slice(),
-            next.as_mut_slice(),
-        );
+        let (du, lambda, next) = rollout(&k, &kv, &p, &pv, &st.a, &st.b, &st.bv, &dx);
         let want_du = &k * &dx + &kv;
         let want_next = &st.a * &dx + &st.b * &want_du + &st.bv;
         let as_m = |v: &DVector<f64>| DMatrix::from_column_slice(v.len(), 1, v.as_slice());
@@ -439,21 +456,7 @@ fn check_rollout_is_the_composed_products(seed: u64) {
             vec(&mut rng, nx),
             vec(&mut rng, nx),
         );
-        let (mut du, mut lambda, mut next) =
-            (DVector::zeros(nu), DVector::zeros(nx), DVector::zeros(nx));
-        riccati_rollout_step(
-            &k,
-            kv.as_slice(),
-            &p,
-            pv.as_slice(),
-            &a,
-            &b,
-            off.as_slice(),
-            dx.as_slice(),
-            du.as_mut_slice(),
-            lambda.as_mut_slice(),
-            next.as_mut_slice(),
-        );
+        let (du, lambda, next) = rollout(&k, &kv, &p, &pv, &a, &b, &off, &dx);
         let (mut want_du, mut want_lambda, mut want_next) = (kv.clone(), pv.clone(), off.clone());
         gemv(want_du.as_mut_slice(), 1.0, &k, Op::N, dx.as_slice(), 1.0);
         gemv(
