@@ -352,13 +352,30 @@ fn check_riccati_step(seed: u64) {
     assert_eq!(st.run(few).unwrap_err(), NotPositiveDefinite { pivot: 1 });
 }
 
-/// The fixed-size path (stages of up to 8 states and 4 inputs) gives bitwise what the general
-/// path gives, on every shape up to that size, with a regularised retry and a failure.
+/// The fixed-size paths (the AVX2 8 x 4 kernel, stages of up to 8 states and 4 inputs) and
+/// the AVX2 builds' padded any-size path give bitwise what the general path gives, on every
+/// shape up to 8 x 4 and on larger ones with every remainder of four in states and inputs,
+/// with a regularised retry and a failure.
 fn check_fixed_step_is_the_general_one(seed: u64) {
     let mut rng = StdRng::seed_from_u64(seed);
     let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-    for nx in 0..=8 {
-        for nu in 0..=4 {
+    let mut shapes: Vec<(usize, usize)> = (0..=8)
+        .flat_map(|nx| (0..=4).map(move |nu| (nx, nu)))
+        .collect();
+    shapes.extend([
+        (12, 6),
+        (15, 12),
+        (9, 5),
+        (13, 1),
+        (1, 9),
+        (16, 8),
+        (10, 7),
+        (11, 13),
+        (0, 7),
+        (14, 0),
+    ]);
+    for (nx, nu) in shapes {
+        {
             for variant in 0..3 {
                 let mut st = Step::random(&mut rng, nx, nu);
                 if variant == 1 && nu >= 2 {

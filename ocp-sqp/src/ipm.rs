@@ -1663,12 +1663,15 @@ impl IpmSolver {
             node.P.as_mut_slice().copy_from_slice(node.Qt.as_slice());
             symmetrize(&mut node.P);
         }
-        // The stacked step when no stage's dynamics are sparse enough for the compressed
-        // products, for every stage or none: a stage factored here reads the next stage's `P`,
-        // which a stacked stage only forms in `solve_newton`.
+        // The stacked step for stages of at most `STACKED_MAX_VARIABLES` states and inputs,
+        // and for larger ones when no stage's dynamics are sparse enough for the compressed
+        // products; for every stage or none: a stage factored here reads the next stage's
+        // `P`, which a stacked stage only forms in `solve_newton`. The choice depends on the
+        // problem only, never on the kernel build, so every build gives the same results.
         let stacked = self.nodes[..n].iter().all(|w| {
             let dense = |m: &Sparse| !m.sparse && !m.sparse_axpy;
-            dense(&w.sa) && (w.nu == 0 || dense(&w.sb))
+            w.sa.nrows + w.nu <= STACKED_MAX_VARIABLES
+                || (dense(&w.sa) && (w.nu == 0 || dense(&w.sb)))
         });
         for k in (0..n).rev() {
             let (head, tail) = self.nodes.split_at_mut(k + 1);
@@ -1988,6 +1991,13 @@ impl IpmSolver {
         Ok(())
     }
 }
+
+/// Stages of at most this many states and inputs take the stacked Riccati step even when their
+/// dynamics are sparse: on the quadruped's MPC (12 states, 6 inputs, `Ad` a fifth and `Bd`
+/// half non-zero) it took 1.71 M instructions a solve against 1.89 M for the compressed
+/// products (docs/performance.md, session 12). Larger sparse stages were not measured, and keep
+/// the compressed products.
+const STACKED_MAX_VARIABLES: usize = 32;
 
 /// Column-compressed copy of a stage matrix, refreshed from the dense one at every solve (no
 /// allocation: the buffers hold every entry). The products use it when at most a quarter (dot

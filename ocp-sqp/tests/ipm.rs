@@ -36,6 +36,19 @@ fn random_problem(
     nc: usize,
     with_state_box: bool,
 ) -> (ConstrainedLq, Vec<f64>) {
+    random_problem_with(rng, nx, nus, nc, with_state_box, false)
+}
+
+/// [`random_problem`], with `A` sparse when `sparse_a` (its diagonal and entry `(0, 2)`; the
+/// reference the bounds are drawn around follows the sparse dynamics).
+fn random_problem_with(
+    rng: &mut StdRng,
+    nx: usize,
+    nus: &[usize],
+    nc: usize,
+    with_state_box: bool,
+    sparse_a: bool,
+) -> (ConstrainedLq, Vec<f64>) {
     let n = nus.len();
     let x0: Vec<f64> = (0..nx).map(|_| rng.random_range(-1.0..1.0)).collect();
     let mut xr = DVector::from_row_slice(&x0);
@@ -55,7 +68,16 @@ fn random_problem(
         (lb, ub)
     };
     for &nu in nus {
-        let a = DMatrix::identity(nx, nx) + mat(rng, nx, nx, 0.15);
+        let mut a = DMatrix::identity(nx, nx) + mat(rng, nx, nx, 0.15);
+        if sparse_a {
+            a = DMatrix::from_fn(nx, nx, |i, j| {
+                if i == j || (i, j) == (0, 2) {
+                    a[(i, j)]
+                } else {
+                    0.0
+                }
+            });
+        }
         let b = mat(rng, nx, nu, 0.5);
         let bb = vecr(rng, nx, 0.05);
         let l = mat(rng, nx + nu, nx + nu, 1.0);
@@ -476,29 +498,18 @@ fn bounds_that_contradict_the_dynamics_are_reported_with_stage_and_row() {
 fn stage_varying_input_dimension() {
     // nu_k cycling 2, 0, 1, 3 (as with feet entering and leaving stance, and a flight phase).
     // The same problem padded to nu = 3 with inert inputs (zero B, S, D columns; unit R; zero
-    // r) has the same solution with the padding at zero. Run with dense dynamics and with a
-    // sparse A (diagonal plus one entry), which takes the solver's sparse kernels.
-    for sparse_a in [false, true] {
-        stage_varying_input_dimension_case(sparse_a);
+    // r) has the same solution with the padding at zero. Run with dense dynamics, with a
+    // sparse A (diagonal plus one entry) at 3 states (the stacked Riccati step) and at 31
+    // (more than the stacked step's 32 variables: the solver's compressed sparse products).
+    for (sparse_a, nx) in [(false, 3), (true, 3), (true, 31)] {
+        stage_varying_input_dimension_case(sparse_a, nx);
     }
 }
 
-fn stage_varying_input_dimension_case(sparse_a: bool) {
+fn stage_varying_input_dimension_case(sparse_a: bool, nx: usize) {
     let mut rng = StdRng::seed_from_u64(11);
     let nus: Vec<usize> = (0..12).map(|k| [2, 0, 1, 3][k % 4]).collect();
-    let (mut p, x0) = random_problem(&mut rng, 3, &nus, 2, true);
-    if sparse_a {
-        for st in &mut p.stages {
-            let a = st.lq.A.clone();
-            st.lq.A = DMatrix::from_fn(3, 3, |i, j| {
-                if i == j || (i, j) == (0, 2) {
-                    a[(i, j)]
-                } else {
-                    0.0
-                }
-            });
-        }
-    }
+    let (p, x0) = random_problem_with(&mut rng, nx, &nus, 2, true, sparse_a);
     let s = solve(&p, &x0);
     let k = kkt(&p, &s, &x0);
     assert!(

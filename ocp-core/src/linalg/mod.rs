@@ -11,9 +11,13 @@ use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, OMatrix};
 use std::mem::MaybeUninit;
 
 mod arith;
+#[cfg(target_arch = "x86_64")]
+mod gemv_avx;
 mod riccati;
 #[cfg(target_arch = "x86_64")]
 mod riccati_avx;
+#[cfg(target_arch = "x86_64")]
+mod riccati_padded;
 mod tiled;
 
 pub use arith::{active_kernels, set_kernels, Kernels};
@@ -274,6 +278,22 @@ fn gemv_impl<M: MulAdd>(
         y.iter_mut().for_each(|v| *v *= beta);
     }
     if r == 0 || c == 0 {
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if M::AVX {
+        // SAFETY: the AVX builds run only where detection found AVX2 (and FMA for the fused
+        // one); the lengths are checked here.
+        match op_a {
+            Op::N => {
+                assert!(y.len() >= r && x.len() >= c, "gemv: lengths");
+                unsafe { gemv_avx::gemv_n::<M>(y, alpha, av, r, c, x) }
+            }
+            Op::T => {
+                assert!(y.len() >= c && x.len() >= r, "gemv: lengths");
+                unsafe { gemv_avx::gemv_t::<M>(y, alpha, av, r, c, x) }
+            }
+        }
         return;
     }
     match op_a {

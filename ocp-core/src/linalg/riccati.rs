@@ -92,6 +92,9 @@ pub struct RiccatiScratch {
     inv: Vec<f64>,
     /// `K'`, `nx x nu`.
     kt: Vec<f64>,
+    /// The padded buffers of the AVX2 builds' any-size path.
+    #[cfg(target_arch = "x86_64")]
+    padded: super::riccati_padded::PaddedScratch,
     /// Use the general path even where a fixed-size one exists (for tests).
     general_only: bool,
 }
@@ -110,6 +113,8 @@ impl RiccatiScratch {
             saved: vec![0.0; nz * nu],
             inv: vec![0.0; nu],
             kt: vec![0.0; nx * nu],
+            #[cfg(target_arch = "x86_64")]
+            padded: super::riccati_padded::PaddedScratch::new(nx, nu),
             general_only: false,
         }
     }
@@ -134,6 +139,35 @@ impl RiccatiScratch {
 pub struct NotPositiveDefinite {
     /// The failing pivot of the factorisation.
     pub pivot: usize,
+}
+
+/// Factors a step's input columns by `attempt(None)` and, while a pivot fails, retries
+/// `attempt(Some(mu))` (the caller restores the columns and adds `mu` to their diagonal) with
+/// `mu = reg.first * scale`, ten times larger at each retry, at most `reg.max_tries` times.
+/// Returns the number of retries. Every path of the step regularises through this.
+#[inline(always)]
+pub(super) fn factor_with_retries(
+    reg: Regularization,
+    scale: f64,
+    mut attempt: impl FnMut(Option<f64>) -> Result<(), usize>,
+) -> Result<u32, NotPositiveDefinite> {
+    let mut tries = 0;
+    let mut shift = None;
+    loop {
+        match attempt(shift) {
+            Ok(()) => return Ok(tries),
+            Err(pivot) => {
+                if tries >= reg.max_tries {
+                    return Err(NotPositiveDefinite { pivot });
+                }
+                tries += 1;
+                shift = Some(match shift {
+                    None => reg.first * scale,
+                    Some(mu) => mu * 10.0,
+                });
+            }
+        }
+    }
 }
 
 /// One backward Riccati step (module docs): from the next value function `P'`, `p'` (`p_next`
@@ -226,8 +260,11 @@ fn step_impl<M: MulAdd>(
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
     let (nx, nu) = (s.nx, s.nu);
-    // Fixed-size paths for at most 4 states and 2 inputs, and at most 8 and 4; a stage padded
-    // to the larger one when it fits the smaller cost more than the general path (measured).
+    // Fixed-size paths: the AVX2 kernel of exactly 8 states and 4 inputs; at most 4 states and
+    // 2 inputs; in the AVX2 builds the padded path for every other size with states and
+    // inputs, elsewhere at most 8 and 4 (a stage padded to the larger one when it fits the
+    // smaller cost more than the general path). Each where it was measured the fastest
+    // (docs/performance.md, sessions 11 and 12).
     if !s.general_only {
         #[cfg(target_arch = "x86_64")]
         if M::AVX && nx == 8 && nu == 4 {
@@ -239,6 +276,20 @@ fn step_impl<M: MulAdd>(
         }
         if nx <= 4 && nu <= 2 {
             return step_fixed::<M, 4, 2, 6>(stage, p_next, p_next_vec, reg, nx, nu, out);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if M::AVX && nx >= 1 && nu >= 1 {
+            // SAFETY: as above; the padded scratch was made for this size.
+            return unsafe {
+                super::riccati_padded::step_padded::<M>(
+                    stage,
+                    p_next,
+                    p_next_vec,
+                    reg,
+                    &mut s.padded,
+                    out,
+                )
+            };
         }
         if nx <= 8 && nu <= 4 {
             return step_fixed::<M, 8, 4, 12>(stage, p_next, p_next_vec, reg, nx, nu, out);
@@ -351,27 +402,16 @@ fn step_impl<M: MulAdd>(
     if nu > 0 {
         let scale = (0..nu).map(|i| h[i * nz + i].abs()).fold(1e-12, f64::max);
         s.saved.copy_from_slice(&h[..nu * nz]);
-        let mut mu = 0.0;
-        loop {
-            match factor_input_columns::<M>(h, &mut s.inv, nz, nu) {
-                Ok(()) => break,
-                Err(pivot) => {
-                    if regularizations >= reg.max_tries {
-                        return Err(NotPositiveDefinite { pivot });
-                    }
-                    regularizations += 1;
-                    mu = if mu == 0.0 {
-                        reg.first * scale
-                    } else {
-                        mu * 10.0
-                    };
-                    h[..nu * nz].copy_from_slice(&s.saved);
-                    for i in 0..nu {
-                        h[i * nz + i] += mu;
-                    }
+        let (saved, inv) = (&s.saved, &mut s.inv);
+        regularizations = factor_with_retries(reg, scale, |shift| {
+            if let Some(mu) = shift {
+                h[..nu * nz].copy_from_slice(saved);
+                for i in 0..nu {
+                    h[i * nz + i] += mu;
                 }
             }
-        }
+            factor_input_columns::<M>(h, inv, nz, nu)
+        })?;
         // y = L^{-1} qu and qx - L_xu y, column by column.
         let (cols, g) = h.split_at_mut(nz * nz);
         for k in 0..nu {
@@ -597,27 +637,15 @@ fn step_fixed<M: MulAdd, const FX: usize, const FU: usize, const FZ: usize>(
         // The factorisation changes the input columns only.
         let mut saved = [[0.0f64; FZ]; FU];
         saved.copy_from_slice(&h[..FU]);
-        let mut mu = 0.0;
-        loop {
-            match factor_fixed::<M, FU, FZ>(&mut h, &mut inv) {
-                Ok(()) => break,
-                Err(pivot) => {
-                    if regularizations >= reg.max_tries {
-                        return Err(NotPositiveDefinite { pivot });
-                    }
-                    regularizations += 1;
-                    mu = if mu == 0.0 {
-                        reg.first * scale
-                    } else {
-                        mu * 10.0
-                    };
-                    h[..FU].copy_from_slice(&saved);
-                    for i in 0..nu {
-                        h[i][i] += mu;
-                    }
+        regularizations = factor_with_retries(reg, scale, |shift| {
+            if let Some(mu) = shift {
+                h[..FU].copy_from_slice(&saved);
+                for i in 0..nu {
+                    h[i][i] += mu;
                 }
             }
-        }
+            factor_fixed::<M, FU, FZ>(&mut h, &mut inv)
+        })?;
         // y = L^{-1} qu and qx - L_xu y.
         for k in 0..FU {
             let yk = g[k] * inv[k];

@@ -13,7 +13,9 @@
 #![allow(non_snake_case, clippy::needless_range_loop)]
 
 use super::arith::MulAdd;
-use super::riccati::{NotPositiveDefinite, Regularization, RiccatiPolicy, RiccatiStage};
+use super::riccati::{
+    factor_with_retries, NotPositiveDefinite, Regularization, RiccatiPolicy, RiccatiStage,
+};
 use std::arch::x86_64::{
     __m256d, _mm256_add_pd, _mm256_blend_pd, _mm256_loadu_pd, _mm256_mul_pd,
     _mm256_permute2f128_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
@@ -61,7 +63,7 @@ unsafe fn bc(x: f64) -> V {
 /// # Safety
 /// AVX2.
 #[inline(always)]
-unsafe fn transpose4(c: [V; 4]) -> [V; 4] {
+pub(super) unsafe fn transpose4(c: [V; 4]) -> [V; 4] {
     let t0 = _mm256_unpacklo_pd(c[0], c[1]);
     let t1 = _mm256_unpackhi_pd(c[0], c[1]);
     let t2 = _mm256_unpacklo_pd(c[2], c[3]);
@@ -81,7 +83,7 @@ unsafe fn transpose4(c: [V; 4]) -> [V; 4] {
 /// # Safety
 /// AVX2.
 #[inline(always)]
-unsafe fn mirror4(d: [V; 4], t: [V; 4]) -> [V; 4] {
+pub(super) unsafe fn mirror4(d: [V; 4], t: [V; 4]) -> [V; 4] {
     [
         d[0],
         _mm256_blend_pd::<0b1110>(t[1], d[1]),
@@ -219,32 +221,19 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         }
     }
     // Factor the input columns, regularising Quu when a pivot fails.
-    let mut regularizations = 0;
     let mut inv = [0.0f64; U];
     let scale = (0..U).map(|i| h[Z * i + i].abs()).fold(1e-12, f64::max);
     let mut saved = [0.0f64; Z * U];
     saved.copy_from_slice(&h[..Z * U]);
-    let mut mu = 0.0;
-    loop {
-        match factor_inputs::<M>(&mut h, &mut inv) {
-            Ok(()) => break,
-            Err(pivot) => {
-                if regularizations >= reg.max_tries {
-                    return Err(NotPositiveDefinite { pivot });
-                }
-                regularizations += 1;
-                mu = if mu == 0.0 {
-                    reg.first * scale
-                } else {
-                    mu * 10.0
-                };
-                h[..Z * U].copy_from_slice(&saved);
-                for i in 0..U {
-                    h[Z * i + i] += mu;
-                }
+    let regularizations = factor_with_retries(reg, scale, |shift| {
+        if let Some(mu) = shift {
+            h[..Z * U].copy_from_slice(&saved);
+            for i in 0..U {
+                h[Z * i + i] += mu;
             }
         }
-    }
+        factor_inputs::<M>(&mut h, &mut inv)
+    })?;
     // y = L^{-1} qu and qx - L_xu y.
     let mut gx = [ld(&g, U), ld(&g, U + 4)];
     for k in 0..U {
