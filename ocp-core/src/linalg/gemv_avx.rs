@@ -3,11 +3,12 @@
 //! written with masks, so the results are bitwise the portable build's at every size.
 
 use super::arith::MulAdd;
+use super::riccati_avx::transpose4;
 use super::riccati_padded::{lanes, ld, st};
 use std::arch::x86_64::{
-    __m256d, _mm256_castpd256_pd128, _mm256_extractf128_pd, _mm256_maskload_pd,
-    _mm256_maskstore_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm_add_pd, _mm_cvtsd_f64,
-    _mm_unpackhi_pd,
+    __m256d, _mm256_add_pd, _mm256_castpd256_pd128, _mm256_extractf128_pd, _mm256_maskload_pd,
+    _mm256_maskstore_pd, _mm256_set1_pd, _mm256_setr_pd, _mm256_setzero_pd, _mm_add_pd,
+    _mm_cvtsd_f64, _mm_unpackhi_pd,
 };
 
 /// `y += alpha A x` for the column-major `r x c` matrix `a` (`r, c >= 1`): per entry of `y`, the
@@ -132,9 +133,21 @@ pub(super) unsafe fn gemv_t<M: MulAdd>(
             }
             i += 4;
         }
-        for e in 0..4 {
-            y[j + e] = M::madd(alpha, finish(j + e, acc[e]), y[j + e]);
+        // The four sums at once: lane `l` of `t[l']` is accumulator `l'` of column `j + l`, so
+        // `(t0 + t2) + (t1 + t3)` is each column's `(a0 + a2) + (a1 + a3)`.
+        let t = transpose4(acc);
+        let mut sum = _mm256_add_pd(_mm256_add_pd(t[0], t[2]), _mm256_add_pd(t[1], t[3]));
+        for i in r4..r {
+            let col = _mm256_setr_pd(
+                *cols[0].add(i),
+                *cols[1].add(i),
+                *cols[2].add(i),
+                *cols[3].add(i),
+            );
+            sum = M::vmadd(col, _mm256_set1_pd(x[i]), sum);
         }
+        let yp = y.as_mut_ptr().add(j);
+        st(yp, M::vmadd(_mm256_set1_pd(alpha), sum, ld(yp)));
         j += 4;
     }
     while j < c {
