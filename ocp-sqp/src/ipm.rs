@@ -1273,8 +1273,10 @@ impl IpmSolver {
                     break;
                 }
             }
-            let zmax = self.primal_size();
-            if rp <= set.tol_primal * scale_p && zmax > 1e12 * scale_p.max(scale_d) {
+            // (The primal size only matters, and is only computed, once primal feasible.)
+            if rp <= set.tol_primal * scale_p
+                && self.primal_size() > 1e12 * scale_p.max(scale_d)
+            {
                 status = IpmStatus::DualInfeasible;
                 break;
             }
