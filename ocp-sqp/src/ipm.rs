@@ -1274,9 +1274,7 @@ impl IpmSolver {
                 }
             }
             // (The primal size only matters, and is only computed, once primal feasible.)
-            if rp <= set.tol_primal * scale_p
-                && self.primal_size() > 1e12 * scale_p.max(scale_d)
-            {
+            if rp <= set.tol_primal * scale_p && self.primal_size() > 1e12 * scale_p.max(scale_d) {
                 status = IpmStatus::DualInfeasible;
                 break;
             }

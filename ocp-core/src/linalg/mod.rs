@@ -630,6 +630,19 @@ fn schur_impl<M: MulAdd>(
     }
 }
 
+/// The plane rotation of columns `p < q` of the column-major `n x n` matrix `m`:
+/// `(m_kp, m_kq) <- (c m_kp - s m_kq, s m_kp + c m_kq)` for every row `k`.
+#[inline(always)]
+fn rotate_columns(m: &mut [f64], n: usize, p: usize, q: usize, c: f64, s: f64) {
+    let (head, tail) = m.split_at_mut(q * n);
+    let (cp, cq) = (&mut head[p * n..(p + 1) * n], &mut tail[..n]);
+    for (x, y) in cp.iter_mut().zip(cq.iter_mut()) {
+        let (xp, xq) = (*x, *y);
+        *x = c * xp - s * xq;
+        *y = s * xp + c * xq;
+    }
+}
+
 /// Eigen-decomposes a symmetric matrix in place by cyclic Jacobi rotations and rebuilds it with
 /// every eigenvalue raised to at least `min_eigenvalue`: the projection of an indefinite
 /// Hessian block onto the positive-definite cone.
@@ -655,11 +668,12 @@ pub fn project_to_min_eigenvalue(
         return 0;
     }
     if scale > 0.0 {
+        let (av, vv) = (a.as_mut_slice(), vectors.as_mut_slice());
         for _sweep in 0..60 {
             let mut off = 0.0;
             for j in 0..n {
-                for i in (j + 1)..n {
-                    off += a[(i, j)] * a[(i, j)];
+                for &x in &av[j * n + j + 1..(j + 1) * n] {
+                    off += x * x;
                 }
             }
             if off.sqrt() <= 1e-15 * scale {
@@ -667,11 +681,11 @@ pub fn project_to_min_eigenvalue(
             }
             for p in 0..n {
                 for q in (p + 1)..n {
-                    let apq = a[(p, q)];
+                    let apq = av[p + q * n];
                     if apq.abs() <= 1e-300 {
                         continue;
                     }
-                    let theta = (a[(q, q)] - a[(p, p)]) / (2.0 * apq);
+                    let theta = (av[q + q * n] - av[p + p * n]) / (2.0 * apq);
                     let t = if theta == 0.0 {
                         1.0
                     } else {
@@ -679,24 +693,17 @@ pub fn project_to_min_eigenvalue(
                     };
                     let c = 1.0 / (t * t + 1.0).sqrt();
                     let s = t * c;
+                    // Columns p and q (contiguous), then rows p and q, then the eigenvectors'
+                    // columns: every entry is touched once per pass, so the passes' element
+                    // order does not matter.
+                    rotate_columns(av, n, p, q, c, s);
                     for k in 0..n {
-                        let akp = a[(k, p)];
-                        let akq = a[(k, q)];
-                        a[(k, p)] = c * akp - s * akq;
-                        a[(k, q)] = s * akp + c * akq;
+                        let (ip, iq) = (p + k * n, q + k * n);
+                        let (apk, aqk) = (av[ip], av[iq]);
+                        av[ip] = c * apk - s * aqk;
+                        av[iq] = s * apk + c * aqk;
                     }
-                    for k in 0..n {
-                        let apk = a[(p, k)];
-                        let aqk = a[(q, k)];
-                        a[(p, k)] = c * apk - s * aqk;
-                        a[(q, k)] = s * apk + c * aqk;
-                    }
-                    for k in 0..n {
-                        let vkp = vectors[(k, p)];
-                        let vkq = vectors[(k, q)];
-                        vectors[(k, p)] = c * vkp - s * vkq;
-                        vectors[(k, q)] = s * vkp + c * vkq;
-                    }
+                    rotate_columns(vv, n, p, q, c, s);
                 }
             }
         }
