@@ -9,7 +9,7 @@
 //! buffer of dual numbers lives in an [`AdScratch`] made at set-up.
 
 use nalgebra::DMatrix;
-use num_dual::{DualNum, HyperDualSVec64};
+use num_dual::DualNum;
 
 /// The scalar type a user function is generic over: `f64` itself or one of `num-dual`'s dual
 /// numbers over `f64`.
@@ -31,7 +31,7 @@ pub const JACOBIAN_CHUNK: usize = 12;
 /// `num-dual`'s optional derivative part: [`crate::jet`]).
 pub type Jet = crate::jet::Jet<JACOBIAN_CHUNK>;
 /// Hyper-dual number carrying a `HESSIAN_CHUNK x HESSIAN_CHUNK` block of second derivatives.
-pub type HyperJet = HyperDualSVec64<HESSIAN_CHUNK, HESSIAN_CHUNK>;
+pub type HyperJet = crate::hyperjet::HyperJet<HESSIAN_CHUNK, HESSIAN_CHUNK>;
 
 /// Buffers of dual numbers (and plain reals) used by automatic differentiation.
 ///
@@ -268,7 +268,7 @@ pub fn weighted_hessian<G: VectorFn>(
             }
             if a == b {
                 for l in 0..wa {
-                    let d = s.eps1.0.as_ref().map_or(0.0, |e| e[l]);
+                    let d = s.eps1[l];
                     if a + l < nx {
                         if let Some(gx) = gx.as_deref_mut() {
                             gx[a + l] = d;
@@ -280,11 +280,7 @@ pub fn weighted_hessian<G: VectorFn>(
             }
             for p in 0..wa {
                 for q in 0..wb {
-                    put(
-                        a + p,
-                        b + q,
-                        s.eps1eps2.0.as_ref().map_or(0.0, |e| e[(p, q)]),
-                    );
+                    put(a + p, b + q, s.eps1eps2[p][q]);
                 }
             }
             b += wb;

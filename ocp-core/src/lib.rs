@@ -53,6 +53,7 @@ pub mod cost;
 pub mod discretization;
 pub mod dynamics;
 pub mod error;
+pub mod hyperjet;
 pub mod jet;
 pub mod linalg;
 pub mod penalty;

@@ -1,0 +1,930 @@
+//! [`HyperJet`]: a hyper-dual number with an `M x N` block of second derivatives stored inline,
+//! the scalar the framework's Hessians are taken in.
+//!
+//! The second-order counterpart of [`crate::jet::Jet`]: `num-dual`'s `HyperDualSVec64<M, N>`
+//! keeps each derivative part as an `Option` (so that constants carry none), and every
+//! operation branches on and moves those options (measured: its arithmetic and the moves were
+//! about 30 % of the exact-Hessian mode's time, docs/performance.md, session 12). [`HyperJet`]
+//! keeps plain arrays and implements `num-dual`'s [`DualNum`], so user functions written for
+//! any [`crate::Scalar`] run on it unchanged. Each operation's formula is `num-dual`'s, term
+//! for term and in the same order, so the values and derivatives are the same numbers (up to
+//! the sign of an exact zero where `num-dual` skips an absent part).
+
+use num_dual::{DualNum, DualStruct, Mappable};
+use num_traits::{FromPrimitive, Inv, Num, One, Signed, Zero};
+use std::fmt;
+use std::iter::{Product, Sum};
+use std::ops::{
+    Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Rem, RemAssign, Sub, SubAssign,
+};
+
+/// A hyper-dual number `re + eps1 e1 + eps2 e2 + eps1eps2 e1 e2` with `M` first directions,
+/// `N` second directions and the `M x N` block of mixed second derivatives.
+#[derive(Clone, Copy, Debug)]
+pub struct HyperJet<const M: usize, const N: usize> {
+    /// Real part.
+    pub re: f64,
+    /// Derivatives along the first directions.
+    pub eps1: [f64; M],
+    /// Derivatives along the second directions.
+    pub eps2: [f64; N],
+    /// Mixed second derivatives, `eps1eps2[p][q]` along first direction `p` and second `q`.
+    pub eps1eps2: [[f64; N]; M],
+}
+
+impl<const M: usize, const N: usize> HyperJet<M, N> {
+    /// A constant: `re` with zero derivatives.
+    #[inline(always)]
+    pub fn constant(re: f64) -> Self {
+        Self {
+            re,
+            eps1: [0.0; M],
+            eps2: [0.0; N],
+            eps1eps2: [[0.0; N]; M],
+        }
+    }
+
+    /// Seeds first direction `index` (derivative 1 there, 0 along the others).
+    #[inline]
+    pub fn derivative1(mut self, index: usize) -> Self {
+        self.eps1 = [0.0; M];
+        self.eps1[index] = 1.0;
+        self
+    }
+
+    /// Seeds second direction `index`.
+    #[inline]
+    pub fn derivative2(mut self, index: usize) -> Self {
+        self.eps2 = [0.0; N];
+        self.eps2[index] = 1.0;
+        self
+    }
+
+    /// `f(x)` from `f0 = f(re)`, `f1 = f'(re)`, `f2 = f''(re)`, as `num-dual`:
+    /// `eps1eps2 f1 + (eps1 eps2') f2`.
+    #[inline(always)]
+    fn chain(&self, f0: f64, f1: f64, f2: f64) -> Self {
+        let mut out = *self;
+        out.re = f0;
+        for e in out.eps1.iter_mut() {
+            *e *= f1;
+        }
+        for e in out.eps2.iter_mut() {
+            *e *= f1;
+        }
+        for p in 0..M {
+            for q in 0..N {
+                out.eps1eps2[p][q] = self.eps1eps2[p][q] * f1 + self.eps1[p] * self.eps2[q] * f2;
+            }
+        }
+        out
+    }
+
+    /// Every part of `self` and `other` combined entry by entry.
+    #[inline(always)]
+    fn zip(&self, other: &Self, re: f64, f: impl Fn(f64, f64) -> f64) -> Self {
+        let mut out = Self::constant(re);
+        for p in 0..M {
+            out.eps1[p] = f(self.eps1[p], other.eps1[p]);
+        }
+        for q in 0..N {
+            out.eps2[q] = f(self.eps2[q], other.eps2[q]);
+        }
+        for p in 0..M {
+            for q in 0..N {
+                out.eps1eps2[p][q] = f(self.eps1eps2[p][q], other.eps1eps2[p][q]);
+            }
+        }
+        out
+    }
+
+    /// Every derivative part mapped.
+    #[inline(always)]
+    fn map_parts(&self, re: f64, f: impl Fn(f64) -> f64) -> Self {
+        let mut out = *self;
+        out.re = re;
+        for e in out.eps1.iter_mut() {
+            *e = f(*e);
+        }
+        for e in out.eps2.iter_mut() {
+            *e = f(*e);
+        }
+        for row in out.eps1eps2.iter_mut() {
+            for e in row.iter_mut() {
+                *e = f(*e);
+            }
+        }
+        out
+    }
+
+    #[inline(always)]
+    fn add_hyper(&self, other: &Self) -> Self {
+        self.zip(other, self.re + other.re, |a, b| a + b)
+    }
+
+    #[inline(always)]
+    fn sub_hyper(&self, other: &Self) -> Self {
+        self.zip(other, self.re - other.re, |a, b| a - b)
+    }
+
+    /// Product rule, as `num-dual`: `eps1 = b.eps1 a.re + a.eps1 b.re` (and `eps2`),
+    /// `eps1eps2 = b.eps1eps2 a.re + a.eps1 b.eps2' + b.eps1 a.eps2' + a.eps1eps2 b.re`.
+    #[inline(always)]
+    fn mul_hyper(&self, other: &Self) -> Self {
+        let (a, b) = (self, other);
+        let mut out = Self::constant(a.re * b.re);
+        for p in 0..M {
+            out.eps1[p] = b.eps1[p] * a.re + a.eps1[p] * b.re;
+        }
+        for q in 0..N {
+            out.eps2[q] = b.eps2[q] * a.re + a.eps2[q] * b.re;
+        }
+        for p in 0..M {
+            for q in 0..N {
+                out.eps1eps2[p][q] = b.eps1eps2[p][q] * a.re
+                    + a.eps1[p] * b.eps2[q]
+                    + b.eps1[p] * a.eps2[q]
+                    + a.eps1eps2[p][q] * b.re;
+            }
+        }
+        out
+    }
+
+    /// Quotient rule, as `num-dual`, with `inv = 1 / b.re`, `inv2 = inv inv`.
+    #[inline(always)]
+    fn div_hyper(&self, other: &Self) -> Self {
+        let (a, b) = (self, other);
+        let inv = b.re.recip();
+        let inv2 = inv * inv;
+        let mut out = Self::constant(a.re * inv);
+        for p in 0..M {
+            out.eps1[p] = (a.eps1[p] * b.re - b.eps1[p] * a.re) * inv2;
+        }
+        for q in 0..N {
+            out.eps2[q] = (a.eps2[q] * b.re - b.eps2[q] * a.re) * inv2;
+        }
+        let c = (1.0 + 1.0) * a.re * inv2 * inv;
+        for p in 0..M {
+            for q in 0..N {
+                out.eps1eps2[p][q] = a.eps1eps2[p][q] * inv
+                    - (b.eps1eps2[p][q] * a.re + a.eps1[p] * b.eps2[q] + b.eps1[p] * a.eps2[q])
+                        * inv2
+                    + b.eps1[p] * b.eps2[q] * c;
+            }
+        }
+        out
+    }
+
+    /// `a - b trunc(a / b)`, differentiated where the quotient's integer part is constant.
+    #[inline]
+    fn rem_hyper(&self, other: &Self) -> Self {
+        let q = (self.re / other.re).trunc();
+        self.zip(other, self.re % other.re, |a, b| a - q * b)
+    }
+}
+
+macro_rules! hyper_binop {
+    ($trt:ident, $mth:ident, $imp:ident) => {
+        impl<const M: usize, const N: usize> $trt for HyperJet<M, N> {
+            type Output = HyperJet<M, N>;
+            #[inline(always)]
+            fn $mth(self, rhs: HyperJet<M, N>) -> HyperJet<M, N> {
+                self.$imp(&rhs)
+            }
+        }
+        impl<const M: usize, const N: usize> $trt<&HyperJet<M, N>> for HyperJet<M, N> {
+            type Output = HyperJet<M, N>;
+            #[inline(always)]
+            fn $mth(self, rhs: &HyperJet<M, N>) -> HyperJet<M, N> {
+                self.$imp(rhs)
+            }
+        }
+        impl<const M: usize, const N: usize> $trt<HyperJet<M, N>> for &HyperJet<M, N> {
+            type Output = HyperJet<M, N>;
+            #[inline(always)]
+            fn $mth(self, rhs: HyperJet<M, N>) -> HyperJet<M, N> {
+                self.$imp(&rhs)
+            }
+        }
+        impl<const M: usize, const N: usize> $trt<&HyperJet<M, N>> for &HyperJet<M, N> {
+            type Output = HyperJet<M, N>;
+            #[inline(always)]
+            fn $mth(self, rhs: &HyperJet<M, N>) -> HyperJet<M, N> {
+                self.$imp(rhs)
+            }
+        }
+    };
+}
+
+hyper_binop!(Add, add, add_hyper);
+hyper_binop!(Sub, sub, sub_hyper);
+hyper_binop!(Mul, mul, mul_hyper);
+hyper_binop!(Div, div, div_hyper);
+hyper_binop!(Rem, rem, rem_hyper);
+
+macro_rules! hyper_assign {
+    ($trt:ident, $mth:ident, $imp:ident) => {
+        impl<const M: usize, const N: usize> $trt for HyperJet<M, N> {
+            #[inline(always)]
+            fn $mth(&mut self, rhs: HyperJet<M, N>) {
+                *self = self.$imp(&rhs);
+            }
+        }
+    };
+}
+
+hyper_assign!(AddAssign, add_assign, add_hyper);
+hyper_assign!(SubAssign, sub_assign, sub_hyper);
+hyper_assign!(MulAssign, mul_assign, mul_hyper);
+hyper_assign!(DivAssign, div_assign, div_hyper);
+hyper_assign!(RemAssign, rem_assign, rem_hyper);
+
+// Operations with a real, as `num-dual`: `+`/`-` change the real part only; `*`/`/` scale
+// (divide) every part.
+impl<const M: usize, const N: usize> Add<f64> for HyperJet<M, N> {
+    type Output = HyperJet<M, N>;
+    #[inline(always)]
+    fn add(mut self, rhs: f64) -> HyperJet<M, N> {
+        self.re += rhs;
+        self
+    }
+}
+impl<const M: usize, const N: usize> Sub<f64> for HyperJet<M, N> {
+    type Output = HyperJet<M, N>;
+    #[inline(always)]
+    fn sub(mut self, rhs: f64) -> HyperJet<M, N> {
+        self.re -= rhs;
+        self
+    }
+}
+impl<const M: usize, const N: usize> Mul<f64> for HyperJet<M, N> {
+    type Output = HyperJet<M, N>;
+    #[inline(always)]
+    fn mul(self, rhs: f64) -> HyperJet<M, N> {
+        self.map_parts(self.re * rhs, |e| e * rhs)
+    }
+}
+impl<const M: usize, const N: usize> Div<f64> for HyperJet<M, N> {
+    type Output = HyperJet<M, N>;
+    #[inline(always)]
+    fn div(self, rhs: f64) -> HyperJet<M, N> {
+        self.map_parts(self.re / rhs, |e| e / rhs)
+    }
+}
+impl<const M: usize, const N: usize> Rem<f64> for HyperJet<M, N> {
+    type Output = HyperJet<M, N>;
+    #[inline]
+    fn rem(mut self, rhs: f64) -> HyperJet<M, N> {
+        self.re %= rhs;
+        self
+    }
+}
+impl<const M: usize, const N: usize> AddAssign<f64> for HyperJet<M, N> {
+    #[inline(always)]
+    fn add_assign(&mut self, rhs: f64) {
+        *self = *self + rhs;
+    }
+}
+impl<const M: usize, const N: usize> SubAssign<f64> for HyperJet<M, N> {
+    #[inline(always)]
+    fn sub_assign(&mut self, rhs: f64) {
+        *self = *self - rhs;
+    }
+}
+impl<const M: usize, const N: usize> MulAssign<f64> for HyperJet<M, N> {
+    #[inline(always)]
+    fn mul_assign(&mut self, rhs: f64) {
+        *self = *self * rhs;
+    }
+}
+impl<const M: usize, const N: usize> DivAssign<f64> for HyperJet<M, N> {
+    #[inline(always)]
+    fn div_assign(&mut self, rhs: f64) {
+        *self = *self / rhs;
+    }
+}
+impl<const M: usize, const N: usize> RemAssign<f64> for HyperJet<M, N> {
+    #[inline]
+    fn rem_assign(&mut self, rhs: f64) {
+        *self = *self % rhs;
+    }
+}
+
+impl<const M: usize, const N: usize> Neg for HyperJet<M, N> {
+    type Output = HyperJet<M, N>;
+    #[inline(always)]
+    fn neg(self) -> HyperJet<M, N> {
+        self.map_parts(-self.re, |e| -e)
+    }
+}
+impl<const M: usize, const N: usize> Neg for &HyperJet<M, N> {
+    type Output = HyperJet<M, N>;
+    #[inline(always)]
+    fn neg(self) -> HyperJet<M, N> {
+        -*self
+    }
+}
+
+impl<const M: usize, const N: usize> From<f64> for HyperJet<M, N> {
+    #[inline(always)]
+    fn from(re: f64) -> Self {
+        Self::constant(re)
+    }
+}
+
+impl<const M: usize, const N: usize> Zero for HyperJet<M, N> {
+    #[inline(always)]
+    fn zero() -> Self {
+        Self::constant(0.0)
+    }
+    #[inline]
+    fn is_zero(&self) -> bool {
+        self.re.is_zero()
+    }
+}
+
+impl<const M: usize, const N: usize> One for HyperJet<M, N> {
+    #[inline(always)]
+    fn one() -> Self {
+        Self::constant(1.0)
+    }
+    #[inline]
+    fn is_one(&self) -> bool {
+        self.re.is_one()
+    }
+}
+
+impl<const M: usize, const N: usize> Num for HyperJet<M, N> {
+    type FromStrRadixErr = <f64 as Num>::FromStrRadixErr;
+    /// A constant parsed as `f64` would be.
+    fn from_str_radix(s: &str, radix: u32) -> Result<Self, Self::FromStrRadixErr> {
+        f64::from_str_radix(s, radix).map(Self::constant)
+    }
+}
+
+impl<const M: usize, const N: usize> Signed for HyperJet<M, N> {
+    #[inline]
+    fn abs(&self) -> Self {
+        if self.is_positive() {
+            *self
+        } else {
+            -self
+        }
+    }
+    #[inline]
+    fn abs_sub(&self, other: &Self) -> Self {
+        if self.re > other.re {
+            self - other
+        } else {
+            Self::zero()
+        }
+    }
+    #[inline]
+    fn signum(&self) -> Self {
+        if self.is_positive() {
+            Self::one()
+        } else if self.is_zero() {
+            Self::zero()
+        } else {
+            -Self::one()
+        }
+    }
+    #[inline]
+    fn is_positive(&self) -> bool {
+        Signed::is_positive(&self.re)
+    }
+    #[inline]
+    fn is_negative(&self) -> bool {
+        Signed::is_negative(&self.re)
+    }
+}
+
+impl<const M: usize, const N: usize> Inv for HyperJet<M, N> {
+    type Output = Self;
+    #[inline]
+    fn inv(self) -> Self {
+        self.recip()
+    }
+}
+
+impl<const M: usize, const N: usize> Sum for HyperJet<M, N> {
+    fn sum<I: Iterator<Item = Self>>(iter: I) -> Self {
+        iter.fold(Self::zero(), |acc, c| acc + c)
+    }
+}
+impl<'a, const M: usize, const N: usize> Sum<&'a HyperJet<M, N>> for HyperJet<M, N> {
+    fn sum<I: Iterator<Item = &'a HyperJet<M, N>>>(iter: I) -> Self {
+        iter.fold(Self::zero(), |acc, c| acc + c)
+    }
+}
+impl<const M: usize, const N: usize> Product for HyperJet<M, N> {
+    fn product<I: Iterator<Item = Self>>(iter: I) -> Self {
+        iter.fold(Self::one(), |acc, c| acc * c)
+    }
+}
+impl<'a, const M: usize, const N: usize> Product<&'a HyperJet<M, N>> for HyperJet<M, N> {
+    fn product<I: Iterator<Item = &'a HyperJet<M, N>>>(iter: I) -> Self {
+        iter.fold(Self::one(), |acc, c| acc * c)
+    }
+}
+
+impl<const M: usize, const N: usize> FromPrimitive for HyperJet<M, N> {
+    fn from_i64(n: i64) -> Option<Self> {
+        f64::from_i64(n).map(Self::constant)
+    }
+    fn from_u64(n: u64) -> Option<Self> {
+        f64::from_u64(n).map(Self::constant)
+    }
+    fn from_f64(n: f64) -> Option<Self> {
+        Some(Self::constant(n))
+    }
+}
+
+impl<const M: usize, const N: usize> DualStruct for HyperJet<M, N> {
+    type Real = f64;
+    type Inner = f64;
+    #[inline(always)]
+    fn re(&self) -> f64 {
+        self.re
+    }
+    #[inline(always)]
+    fn from_inner(inner: &f64) -> Self {
+        Self::constant(*inner)
+    }
+}
+
+impl<const M: usize, const N: usize> Mappable<Self> for HyperJet<M, N> {
+    type Output<O> = O;
+    #[inline]
+    fn map_dual<G: Fn(Self) -> O, O>(self, g: G) -> O {
+        g(self)
+    }
+}
+
+/// Comparisons look at the real part only, so that dual code takes the branches real code
+/// takes.
+impl<const M: usize, const N: usize> PartialEq for HyperJet<M, N> {
+    #[inline]
+    fn eq(&self, other: &Self) -> bool {
+        self.re == other.re
+    }
+}
+impl<const M: usize, const N: usize> PartialEq<f64> for HyperJet<M, N> {
+    #[inline]
+    fn eq(&self, other: &f64) -> bool {
+        self.re == *other
+    }
+}
+impl<const M: usize, const N: usize> PartialOrd for HyperJet<M, N> {
+    #[inline]
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        self.re.partial_cmp(&other.re)
+    }
+}
+impl<const M: usize, const N: usize> PartialOrd<f64> for HyperJet<M, N> {
+    #[inline]
+    fn partial_cmp(&self, other: &f64) -> Option<std::cmp::Ordering> {
+        self.re.partial_cmp(other)
+    }
+}
+
+impl<const M: usize, const N: usize> fmt::Display for HyperJet<M, N> {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(
+            f,
+            "{} + {:?}ε1 + {:?}ε2 + {:?}ε1ε2",
+            self.re, self.eps1, self.eps2, self.eps1eps2
+        )
+    }
+}
+
+// The elementary functions: `num-dual`'s `f0`, `f1`, `f2` for each, in its order.
+impl<const M: usize, const N: usize> DualNum for HyperJet<M, N> {
+    type Primitive = f64;
+    const NDERIV: usize = 2;
+    type InnerDual = f64;
+
+    #[inline(always)]
+    fn from_re(re: f64) -> Self {
+        Self::constant(re)
+    }
+    #[inline]
+    fn scale(self, factor: &f64) -> Self {
+        self * *factor
+    }
+    #[inline]
+    fn recip(&self) -> Self {
+        let rec = self.re.recip();
+        let f0 = rec;
+        let f1 = -f0 * rec;
+        let f2 = -f1 * rec * 2.0;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn powi(&self, n: i32) -> Self {
+        match n {
+            0 => Self::one(),
+            1 => *self,
+            2 => self * self,
+            _ => {
+                let pow3 = self.re.powi(n - 3);
+                let re = self.re;
+                let f0 = pow3 * re * re * re;
+                let f1 = pow3 * re * re * n as f64;
+                let f2 = pow3 * re * (n * (n - 1)) as f64;
+                self.chain(f0, f1, f2)
+            }
+        }
+    }
+    #[inline]
+    fn powf(&self, n: f64) -> Self {
+        if n == 0.0 {
+            Self::one()
+        } else if n == 1.0 {
+            *self
+        } else if (n - 1.0 - 1.0).abs() < f64::EPSILON {
+            self * self
+        } else {
+            let n1 = n - 1.0;
+            let n2 = n1 - 1.0;
+            let n3 = n2 - 1.0;
+            let pow3 = self.re.powf(n3);
+            let re = self.re;
+            let f0 = pow3 * re * re * re;
+            let f1 = pow3 * re * re * n;
+            let f2 = pow3 * re * n * n1;
+            self.chain(f0, f1, f2)
+        }
+    }
+    #[inline]
+    fn sqrt(&self) -> Self {
+        let rec = self.re.recip();
+        let half = 0.5;
+        let f0 = self.re.sqrt();
+        let f1 = f0 * rec * half;
+        let f2 = -f1 * rec * half;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn cbrt(&self) -> Self {
+        let rec = self.re.recip();
+        let third = 1.0 / 3.0;
+        let f0 = self.re.cbrt();
+        let f1 = f0 * rec * third;
+        let f2 = f1 * rec * (third - 1.0);
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn exp(&self) -> Self {
+        let f = self.re.exp();
+        self.chain(f, f, f)
+    }
+    #[inline]
+    fn exp2(&self) -> Self {
+        let ln2 = 2.0f64.ln();
+        let f0 = self.re.exp2();
+        let f1 = f0 * ln2;
+        let f2 = f1 * ln2;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn exp_m1(&self) -> Self {
+        let f0 = self.re.exp_m1();
+        let f1 = self.re.exp();
+        self.chain(f0, f1, f1)
+    }
+    #[inline]
+    fn ln(&self) -> Self {
+        let rec = self.re.recip();
+        let f0 = self.re.ln();
+        let f1 = rec;
+        let f2 = -f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn log(&self, base: f64) -> Self {
+        let rec = self.re.recip();
+        let f0 = self.re.log(base);
+        let f1 = rec / base.ln();
+        let f2 = -f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn log2(&self) -> Self {
+        let rec = self.re.recip();
+        let f0 = self.re.log2();
+        let f1 = rec / (1.0f64 + 1.0).ln();
+        let f2 = -f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn log10(&self) -> Self {
+        let rec = self.re.recip();
+        let f0 = self.re.log10();
+        let f1 = rec / std::f64::consts::LN_10;
+        let f2 = -f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn ln_1p(&self) -> Self {
+        let rec = (self.re + 1.0).recip();
+        let f0 = self.re.ln_1p();
+        let f1 = rec;
+        let f2 = -f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn sin(&self) -> Self {
+        let (s, c) = self.re.sin_cos();
+        self.chain(s, c, -s)
+    }
+    #[inline]
+    fn cos(&self) -> Self {
+        let (s, c) = self.re.sin_cos();
+        self.chain(c, -s, -c)
+    }
+    #[inline]
+    fn sin_cos(&self) -> (Self, Self) {
+        let (s, c) = self.re.sin_cos();
+        (self.chain(s, c, -s), self.chain(c, -s, -c))
+    }
+    #[inline]
+    fn tan(&self) -> Self {
+        let (s, c) = self.sin_cos();
+        s / c
+    }
+    #[inline]
+    fn asin(&self) -> Self {
+        let rec = (1.0 - self.re * self.re).recip();
+        let f0 = self.re.asin();
+        let f1 = rec.sqrt();
+        let f2 = self.re * f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn acos(&self) -> Self {
+        let rec = (1.0 - self.re * self.re).recip();
+        let f0 = self.re.acos();
+        let f1 = -rec.sqrt();
+        let f2 = self.re * f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn atan(&self) -> Self {
+        let rec = (1.0 + self.re * self.re).recip();
+        let f0 = self.re.atan();
+        let f1 = rec;
+        let two = 1.0 + 1.0;
+        let f2 = -self.re * f1 * rec * two;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn atan2(&self, other: Self) -> Self {
+        let mut res = (self / other).atan();
+        res.re = self.re.atan2(other.re);
+        res
+    }
+    #[inline]
+    fn sinh(&self) -> Self {
+        let s = self.re.sinh();
+        let c = self.re.cosh();
+        self.chain(s, c, s)
+    }
+    #[inline]
+    fn cosh(&self) -> Self {
+        let s = self.re.sinh();
+        let c = self.re.cosh();
+        self.chain(c, s, c)
+    }
+    #[inline]
+    fn tanh(&self) -> Self {
+        self.sinh() / self.cosh()
+    }
+    #[inline]
+    fn asinh(&self) -> Self {
+        let rec = (1.0 + self.re * self.re).recip();
+        let f0 = self.re.asinh();
+        let f1 = rec.sqrt();
+        let f2 = -self.re * f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn acosh(&self) -> Self {
+        let rec = (self.re * self.re - 1.0).recip();
+        let f0 = self.re.acosh();
+        let f1 = rec.sqrt();
+        let f2 = -self.re * f1 * rec;
+        self.chain(f0, f1, f2)
+    }
+    #[inline]
+    fn atanh(&self) -> Self {
+        let rec = (1.0 - self.re * self.re).recip();
+        let f0 = self.re.atanh();
+        let f1 = rec;
+        let two = 1.0 + 1.0;
+        let f2 = self.re * f1 * rec * two;
+        self.chain(f0, f1, f2)
+    }
+    fn sph_j0(&self) -> Self {
+        if self.re.abs() < f64::EPSILON {
+            Self::one() - self * self / 6.0
+        } else {
+            self.sin() / self
+        }
+    }
+    fn sph_j1(&self) -> Self {
+        if self.re.abs() < f64::EPSILON {
+            *self / 3.0
+        } else {
+            let (s, c) = self.sin_cos();
+            (s - self * c) / (self * self)
+        }
+    }
+    fn sph_j2(&self) -> Self {
+        if self.re.abs() < f64::EPSILON {
+            self * self / 15.0
+        } else {
+            let (s, c) = self.sin_cos();
+            let s2 = self * self;
+            ((s - self * c) * 3.0 - s2 * s) / (s2 * self)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use num_dual::{Derivative, HyperDualSVec64};
+
+    type H = HyperJet<2, 3>;
+    type D = HyperDualSVec64<2, 3>;
+
+    fn pair(re: f64, e1: [f64; 2], e2: [f64; 3], e12: [[f64; 3]; 2]) -> (H, D) {
+        let m = nalgebra::SMatrix::<f64, 2, 3>::from_fn(|p, q| e12[p][q]);
+        (
+            H {
+                re,
+                eps1: e1,
+                eps2: e2,
+                eps1eps2: e12,
+            },
+            D::new(
+                re,
+                Derivative::some(nalgebra::SVector::from(e1)),
+                Derivative::some(nalgebra::RowSVector::<f64, 3>::from_row_slice(&e2)),
+                Derivative::some(m),
+            ),
+        )
+    }
+
+    fn same(what: &str, h: H, d: D) {
+        let bits = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a == 0.0 && b == 0.0);
+        assert!(bits(h.re, d.re), "{what}: value {} vs {}", h.re, d.re);
+        for p in 0..2 {
+            let v = d.eps1.0.as_ref().map_or(0.0, |e| e[p]);
+            assert!(bits(h.eps1[p], v), "{what}: eps1[{p}] {} vs {v}", h.eps1[p]);
+        }
+        for q in 0..3 {
+            let v = d.eps2.0.as_ref().map_or(0.0, |e| e[q]);
+            assert!(bits(h.eps2[q], v), "{what}: eps2[{q}] {} vs {v}", h.eps2[q]);
+        }
+        for p in 0..2 {
+            for q in 0..3 {
+                let v = d.eps1eps2.0.as_ref().map_or(0.0, |e| e[(p, q)]);
+                assert!(
+                    bits(h.eps1eps2[p][q], v),
+                    "{what}: eps1eps2[{p}][{q}] {} vs {v}",
+                    h.eps1eps2[p][q]
+                );
+            }
+        }
+    }
+
+    /// Every operation and elementary function gives num-dual's numbers, bit for bit (an exact
+    /// zero may differ in sign where num-dual had no part).
+    #[test]
+    fn every_operation_is_num_duals() {
+        let (a, da) = pair(
+            0.37,
+            [1.0, -0.25],
+            [2.5, 0.5, -1.0],
+            [[0.3, -0.2, 0.1], [0.0, 0.7, -0.4]],
+        );
+        let (b, db) = pair(
+            -1.9,
+            [0.5, 3.0],
+            [-0.75, 0.25, 1.5],
+            [[-0.6, 0.9, 0.2], [1.1, -0.3, 0.05]],
+        );
+        let (c, dc) = pair(
+            1.6,
+            [0.0, 1.0],
+            [0.3, -0.8, 0.6],
+            [[0.4, 0.0, -0.5], [0.2, 0.3, 0.1]],
+        );
+        let (s, ds) = pair(
+            0.42,
+            [-2.0, 0.1],
+            [0.7, 0.2, -0.3],
+            [[0.15, -0.35, 0.45], [-0.25, 0.55, 0.65]],
+        );
+        same("add", a + b, da + db);
+        same("sub", a - b, da - db);
+        same("mul", a * b, da * db);
+        same("div", a / b, da / db);
+        same("add f", a + 2.5, da + 2.5);
+        same("sub f", a - 2.5, da - 2.5);
+        same("mul f", a * 2.5, da * 2.5);
+        same("div f", a / 2.5, da / 2.5);
+        same("neg", -a, -da);
+        same("recip", a.recip(), da.recip());
+        for n in [0, 1, 2, 3, -2, 5] {
+            same(&format!("powi {n}"), c.powi(n), dc.powi(n));
+        }
+        for n in [0.0, 1.0, 2.0, 0.5, -1.5, 3.25] {
+            same(&format!("powf {n}"), c.powf(n), dc.powf(n));
+        }
+        same("sqrt", c.sqrt(), dc.sqrt());
+        same("cbrt", b.cbrt(), db.cbrt());
+        same("exp", b.exp(), db.exp());
+        same("exp2", b.exp2(), db.exp2());
+        same("exp_m1", a.exp_m1(), da.exp_m1());
+        same("ln", c.ln(), dc.ln());
+        same("log", c.log(3.0), dc.log(3.0));
+        same("log2", c.log2(), dc.log2());
+        same("log10", c.log10(), dc.log10());
+        same("ln_1p", a.ln_1p(), da.ln_1p());
+        same("sin", b.sin(), db.sin());
+        same("cos", b.cos(), db.cos());
+        same("tan", b.tan(), db.tan());
+        let ((hs, hc), (ns, nc)) = (b.sin_cos(), db.sin_cos());
+        same("sin_cos.0", hs, ns);
+        same("sin_cos.1", hc, nc);
+        same("asin", s.asin(), ds.asin());
+        same("acos", s.acos(), ds.acos());
+        same("atan", b.atan(), db.atan());
+        same("atan2", a.atan2(b), da.atan2(db));
+        same("sinh", b.sinh(), db.sinh());
+        same("cosh", b.cosh(), db.cosh());
+        same("tanh", b.tanh(), db.tanh());
+        same("asinh", b.asinh(), db.asinh());
+        same("acosh", c.acosh(), dc.acosh());
+        same("atanh", s.atanh(), ds.atanh());
+        same("sph_j0", b.sph_j0(), db.sph_j0());
+        same("sph_j1", b.sph_j1(), db.sph_j1());
+        same("sph_j2", b.sph_j2(), db.sph_j2());
+        same("abs", b.abs(), db.abs());
+        same("signum", b.signum(), db.signum());
+        same("mul_add", a.mul_add(b, c), da.mul_add(db, dc));
+        same("powd", c.powd(a), dc.powd(da));
+        same("sum", [a, b, c].iter().sum(), [da, db, dc].iter().sum());
+        same(
+            "product",
+            [a, b, c].into_iter().product(),
+            [da, db, dc].into_iter().product(),
+        );
+        let mut x = a;
+        let mut dx = da;
+        x += b;
+        dx += db;
+        x *= c;
+        dx *= dc;
+        x -= s;
+        dx -= ds;
+        x /= b;
+        dx /= db;
+        x *= 1.5;
+        dx *= 1.5;
+        same("assignments", x, dx);
+        assert!(a > b && a < 0.5 && a == 0.37);
+    }
+
+    /// The remainder's derivatives where the quotient's integer part is constant: those of
+    /// `a - 3 b` there.
+    #[test]
+    fn remainder_is_differentiated() {
+        let a = HyperJet::<1, 1>::constant(7.3)
+            .derivative1(0)
+            .derivative2(0);
+        let a2 = a * a;
+        let b = HyperJet::<1, 1>::constant(20.0);
+        let r = a2 % b;
+        let want = a2 - b * 2.0;
+        assert!((r.re - want.re).abs() < 1e-12);
+        assert_eq!(r.eps1, want.eps1);
+        assert_eq!(r.eps1eps2, want.eps1eps2);
+        assert_eq!(r.eps1eps2[0][0], 2.0);
+    }
+
+    #[test]
+    fn seeding_sets_one_direction_each() {
+        let h = HyperJet::<3, 2>::constant(2.0)
+            .derivative1(1)
+            .derivative2(0);
+        assert_eq!(h.eps1, [0.0, 1.0, 0.0]);
+        assert_eq!(h.eps2, [1.0, 0.0]);
+        assert_eq!(h.eps1eps2, [[0.0; 2]; 3]);
+        let sq = h * h;
+        assert_eq!(sq.eps1eps2[1][0], 2.0);
+    }
+}
