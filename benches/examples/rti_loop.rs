@@ -4,7 +4,8 @@
 //! `cargo run --release -p stack-benches --example rti_loop -- REPS [THREADS [NODES]]`
 //! (defaults 2000, 1, 50; the horizon is 5 s whatever the number of nodes, and with
 //! `THREADS > 1` every horizon is linearised in parallel). `RTI_HARD_BOUNDS=1` makes the input
-//! bounds hard (`planner/b1_rti_iteration/hard_bounds`).
+//! bounds hard (`planner/b1_rti_iteration/hard_bounds`); `RTI_EXACT=1` repeats exact-Hessian
+//! iterations instead of Gauss-Newton ones (the `b1` example's exact RTI iteration).
 use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings};
 use nalgebra::DVector;
 use ocp_sqp::{HessianMode, SqpSolver, SqpStatus};
@@ -47,6 +48,9 @@ fn main() {
     su.push(inputs[nodes - 1].clone());
     let x1 = states[1].as_slice().to_vec();
     solver.settings_mut().max_iterations = 1;
+    if std::env::var_os("RTI_EXACT").is_some() {
+        solver.settings_mut().hessian = HessianMode::Exact;
+    }
     solver.settings_mut().qp_tolerance = ocp_sqp::MpcSettings::default().qp_tolerance;
     let t0 = std::time::Instant::now();
     let split = split_times(reps, || {

@@ -643,9 +643,140 @@ fn rotate_columns(m: &mut [f64], n: usize, p: usize, q: usize, c: f64, s: f64) {
     }
 }
 
-/// Eigen-decomposes a symmetric matrix in place by cyclic Jacobi rotations and rebuilds it with
-/// every eigenvalue raised to at least `min_eigenvalue`: the projection of an indefinite
-/// Hessian block onto the positive-definite cone.
+/// Largest block [`project_to_min_eigenvalue`] decomposes by tridiagonal QR (its work vectors
+/// are on the stack); larger blocks take cyclic Jacobi rotations.
+pub const TRIDIAGONAL_QR_MAX: usize = 32;
+
+/// Symmetric eigen-decomposition of the column-major `n x n` matrix `a` (`n <= 32`) with the
+/// eigenvector accumulator `v` holding the identity: on return `a`'s diagonal holds the
+/// eigenvalues (the rest of `a` is left as the reduction made it) and `v`'s columns the
+/// eigenvectors, `a_in = V diag(a) V'`. Householder reduction to tridiagonal form
+/// (`A = Q T Q'`, `Q` accumulated into `v`), then implicit QR steps with Wilkinson shifts on
+/// `T`, each a chase of plane rotations also applied to `v`'s columns, deflating off-diagonal
+/// entries below `eps (|d_i| + |d_i+1|)`.
+fn tridiagonal_eigen(a: &mut [f64], v: &mut [f64], n: usize) {
+    debug_assert!(n <= TRIDIAGONAL_QR_MAX && a.len() == n * n && v.len() == n * n);
+    let mut hv = [0.0f64; TRIDIAGONAL_QR_MAX];
+    let mut w = [0.0f64; TRIDIAGONAL_QR_MAX];
+    // Householder reduction: step k annihilates column k below row k + 1.
+    for k in 0..n.saturating_sub(2) {
+        let (lo, m) = (k + 1, n - k - 1);
+        let col = &a[k * n + lo..(k + 1) * n];
+        let norm = col.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            continue;
+        }
+        let x0 = col[0];
+        let alpha = if x0 >= 0.0 { -norm } else { norm };
+        // v = x - alpha e1, beta = 2 / v'v; the reflector (I - beta v v') x = alpha e1.
+        hv[..m].copy_from_slice(col);
+        hv[0] = x0 - alpha;
+        let vtv: f64 = hv[..m].iter().map(|x| x * x).sum();
+        if vtv == 0.0 {
+            continue;
+        }
+        let beta = 2.0 / vtv;
+        // p = beta A22 v, w = p - (beta p'v / 2) v; A22 -= v w' + w v'.
+        for i in 0..m {
+            let mut s = 0.0;
+            for j in 0..m {
+                s += a[(lo + j) * n + lo + i] * hv[j];
+            }
+            w[i] = beta * s;
+        }
+        let pv: f64 = (0..m).map(|i| w[i] * hv[i]).sum();
+        let half = 0.5 * beta * pv;
+        for i in 0..m {
+            w[i] -= half * hv[i];
+        }
+        for j in 0..m {
+            let colj = &mut a[(lo + j) * n + lo..(lo + j + 1) * n];
+            let (vj, wj) = (hv[j], w[j]);
+            for i in 0..m {
+                colj[i] -= hv[i] * wj + w[i] * vj;
+            }
+        }
+        a[k * n + lo] = alpha;
+        a[lo * n + k] = alpha;
+        for i in 1..m {
+            a[k * n + lo + i] = 0.0;
+            a[(lo + i) * n + k] = 0.0;
+        }
+        // Q <- Q (I - beta v v') on columns lo..n.
+        for r in 0..n {
+            let mut s = 0.0;
+            for j in 0..m {
+                s += v[(lo + j) * n + r] * hv[j];
+            }
+            let s = beta * s;
+            for j in 0..m {
+                v[(lo + j) * n + r] -= s * hv[j];
+            }
+        }
+    }
+    // Implicit symmetric QR on the tridiagonal (d, e).
+    let mut d = [0.0f64; TRIDIAGONAL_QR_MAX];
+    let mut e = [0.0f64; TRIDIAGONAL_QR_MAX];
+    for i in 0..n {
+        d[i] = a[i * n + i];
+        if i + 1 < n {
+            e[i] = a[i * n + i + 1];
+        }
+    }
+    let small = |e: f64, a: f64, b: f64| e.abs() <= f64::EPSILON * (a.abs() + b.abs());
+    let mut end = n.saturating_sub(1);
+    let mut steps = 0;
+    while end > 0 && steps < 30 * n {
+        if small(e[end - 1], d[end - 1], d[end]) {
+            e[end - 1] = 0.0;
+            end -= 1;
+            continue;
+        }
+        let mut start = end - 1;
+        while start > 0 && !small(e[start - 1], d[start - 1], d[start]) {
+            start -= 1;
+        }
+        steps += 1;
+        // Wilkinson shift: the eigenvalue of the trailing 2 x 2 block nearer d[end].
+        let delta = 0.5 * (d[end - 1] - d[end]);
+        let b2 = e[end - 1] * e[end - 1];
+        let sign = if delta >= 0.0 { 1.0 } else { -1.0 };
+        let mu = d[end] - b2 / (delta + sign * delta.hypot(e[end - 1]));
+        let (mut x, mut z) = (d[start] - mu, e[start]);
+        for k in start..end {
+            let r = x.hypot(z);
+            let (c, s) = if r == 0.0 {
+                (1.0, 0.0)
+            } else {
+                (x / r, -z / r)
+            };
+            if k > start {
+                e[k - 1] = r;
+            }
+            let (dk, ek, dk1) = (d[k], e[k], d[k + 1]);
+            let (cc, ss, cs) = (c * c, s * s, c * s);
+            d[k] = cc * dk - 2.0 * cs * ek + ss * dk1;
+            d[k + 1] = ss * dk + 2.0 * cs * ek + cc * dk1;
+            e[k] = cs * (dk - dk1) + (cc - ss) * ek;
+            if k + 1 < end {
+                let f = e[k + 1];
+                z = -s * f;
+                e[k + 1] = c * f;
+                x = e[k];
+            }
+            rotate_columns(v, n, k, k + 1, c, s);
+        }
+    }
+    for i in 0..n {
+        a[i * n + i] = d[i];
+    }
+}
+
+/// Eigen-decomposes a symmetric matrix in place and rebuilds it with every eigenvalue raised
+/// to at least `min_eigenvalue`: the projection of an indefinite Hessian block onto the
+/// positive-definite cone. Blocks of up to [`TRIDIAGONAL_QR_MAX`] rows are decomposed by
+/// Householder tridiagonalisation and implicit symmetric QR steps with Wilkinson shifts
+/// (a few rotations per eigenvalue), larger ones by cyclic Jacobi rotations.
 ///
 /// `vectors` (same shape as `a`) receives the eigenvectors and `values` (length `n`) the
 /// eigenvalues before clipping. Returns how many eigenvalues were raised.
@@ -667,7 +798,9 @@ pub fn project_to_min_eigenvalue(
     if !scale.is_finite() {
         return 0;
     }
-    if scale > 0.0 {
+    if scale > 0.0 && n <= TRIDIAGONAL_QR_MAX {
+        tridiagonal_eigen(a.as_mut_slice(), vectors.as_mut_slice(), n);
+    } else if scale > 0.0 {
         let (av, vv) = (a.as_mut_slice(), vectors.as_mut_slice());
         for _sweep in 0..60 {
             let mut off = 0.0;
@@ -834,6 +967,62 @@ mod tests {
 
     // The Schur step and the matrix solves against the explicit formulas, in every kernel
     // build: `ocp-core/tests/kernels.rs`.
+
+    /// The decomposition behind the projection (tridiagonal QR up to 32 rows, Jacobi above)
+    /// on random symmetric matrices of every size from 1 to 20 and of 32, 33 and 40, on ones
+    /// with repeated eigenvalues (a multiple of the identity, a rank-one matrix, a matrix
+    /// with eigenvalues in equal pairs) and on a diagonal one: orthonormal eigenvectors,
+    /// `V diag(l) V' = A`, and the eigenvalues of nalgebra's independent solver.
+    #[test]
+    fn the_eigen_decomposition_is_exact_on_every_size_and_repeated_eigenvalues() {
+        let mut rng = StdRng::seed_from_u64(17);
+        let mut cases: Vec<DMatrix<f64>> = Vec::new();
+        for n in (1..=20).chain([32, 33, 40]) {
+            let m = random(&mut rng, n, n);
+            cases.push(&m + m.transpose());
+        }
+        cases.push(DMatrix::identity(12, 12) * 3.0);
+        let u = DVector::from_fn(12, |_, _| rng.random_range(-1.0..1.0));
+        cases.push(&u * u.transpose());
+        let q = random(&mut rng, 12, 12).qr().q();
+        let pairs = DVector::from_fn(12, |i, _| (i / 2) as f64 - 2.0);
+        cases.push(&q * DMatrix::from_diagonal(&pairs) * q.transpose());
+        cases.push(DMatrix::from_diagonal(&DVector::from_fn(9, |i, _| {
+            [4.0, -1.0, 0.0, 2.5, -3.0, 1.0, 0.5, -0.5, 7.0][i]
+        })));
+        for a0 in cases {
+            let n = a0.nrows();
+            let scale = a0.abs().max().max(1.0);
+            let mut a = a0.clone();
+            let mut v = DMatrix::zeros(n, n);
+            let mut l = DVector::zeros(n);
+            // Below every eigenvalue: nothing raised, `a` rebuilt from its decomposition.
+            let raised = project_to_min_eigenvalue(&mut a, &mut v, &mut l, -1e6);
+            assert_eq!(raised, 0, "n = {n}");
+            let orth = (v.transpose() * &v - DMatrix::identity(n, n)).abs().max();
+            assert!(orth < 1e-13, "n = {n}: V'V - I = {orth:e}");
+            let rebuilt = &v * DMatrix::from_diagonal(&l) * v.transpose();
+            let err = (rebuilt - &a0).abs().max() / scale;
+            assert!(err < 1e-13, "n = {n}: V L V' - A = {err:e}");
+            assert!((&a - &a0).abs().max() / scale < 1e-13, "n = {n}: rebuilt a");
+            let mut mine: Vec<f64> = l.iter().copied().collect();
+            let mut theirs: Vec<f64> = a0
+                .clone()
+                .symmetric_eigen()
+                .eigenvalues
+                .iter()
+                .copied()
+                .collect();
+            mine.sort_by(f64::total_cmp);
+            theirs.sort_by(f64::total_cmp);
+            for (x, y) in mine.iter().zip(&theirs) {
+                assert!(
+                    (x - y).abs() / scale < 1e-12,
+                    "n = {n}: eigenvalue {x} vs {y}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn projection_raises_negative_eigenvalues_and_keeps_the_rest() {
