@@ -53,6 +53,9 @@ pub mod cost;
 pub mod discretization;
 pub mod dynamics;
 pub mod error;
+#[cfg(test)]
+#[macro_use]
+mod dual_checks;
 pub mod hyperjet;
 pub mod jet;
 pub mod linalg;
