@@ -53,6 +53,8 @@ pub mod cost;
 pub mod discretization;
 pub mod dynamics;
 pub mod error;
+#[macro_use]
+mod dual_common;
 #[cfg(test)]
 #[macro_use]
 mod dual_checks;
