@@ -141,6 +141,21 @@ pub struct NotPositiveDefinite {
     pub pivot: usize,
 }
 
+/// Writes the input factor `L` (`nu x nu`, zeros above the diagonal) from the first `nu`
+/// columns of the stacked matrix `h` (column `j` at `h[ld j..]`) into `out` when one was asked
+/// for ([`RiccatiPolicy::factor`]).
+#[inline(always)]
+pub(super) fn write_input_factor(h: &[f64], ld: usize, nu: usize, out: Option<&mut DMatrix<f64>>) {
+    if let Some(l) = out {
+        let lv = l.as_mut_slice();
+        for j in 0..nu {
+            for i in 0..nu {
+                lv[i + j * nu] = if i >= j { h[ld * j + i] } else { 0.0 };
+            }
+        }
+    }
+}
+
 /// Factors a step's input columns by `attempt(None)` and, while a pivot fails, retries
 /// `attempt(Some(mu))` (the caller restores the columns and adds `mu` to their diagonal) with
 /// `mu = reg.first * scale`, ten times larger at each retry, at most `reg.max_tries` times.
@@ -464,14 +479,7 @@ fn step_impl<M: MulAdd>(
         }
         transpose_block(&s.kt, nx, nx, nu, out.K.as_mut_slice(), nu);
     }
-    if let Some(l) = out.factor {
-        let lv = l.as_mut_slice();
-        for j in 0..nu {
-            for i in 0..nu {
-                lv[i + j * nu] = if i >= j { h[j * nz + i] } else { 0.0 };
-            }
-        }
-    }
+    write_input_factor(h, nz, nu, out.factor);
     // P (mirror the lower triangle) and p.
     let pv = out.P.as_mut_slice();
     for j in 0..nx {

@@ -14,7 +14,8 @@
 
 use super::arith::MulAdd;
 use super::riccati::{
-    factor_with_retries, NotPositiveDefinite, Regularization, RiccatiPolicy, RiccatiStage,
+    factor_with_retries, write_input_factor, NotPositiveDefinite, Regularization, RiccatiPolicy,
+    RiccatiStage,
 };
 use std::arch::x86_64::{
     __m256d, _mm256_add_pd, _mm256_blend_pd, _mm256_loadu_pd, _mm256_mul_pd,
@@ -305,14 +306,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         kv[i] = -v * inv[i];
     }
     out.k.copy_from_slice(&kv);
-    if let Some(l) = out.factor {
-        let lv = l.as_mut_slice();
-        for j in 0..U {
-            for i in 0..U {
-                lv[i + j * U] = if i >= j { h[Z * j + i] } else { 0.0 };
-            }
-        }
-    }
+    write_input_factor(&h, Z, U, out.factor);
     // P, mirrored from the lower triangle in 4 x 4 blocks, and p.
     let (d0, l10, d1) = (
         state_block(&h, 0, 0),

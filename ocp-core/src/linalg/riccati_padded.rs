@@ -16,7 +16,8 @@
 
 use super::arith::MulAdd;
 use super::riccati::{
-    factor_with_retries, NotPositiveDefinite, Regularization, RiccatiPolicy, RiccatiStage,
+    factor_with_retries, write_input_factor, NotPositiveDefinite, Regularization, RiccatiPolicy,
+    RiccatiStage,
 };
 use super::riccati_avx::{mirror4, transpose4};
 use std::arch::x86_64::{
@@ -594,14 +595,7 @@ pub(super) unsafe fn step_padded<M: MulAdd>(
         }
         out.k[i] = -v * s.inv[i];
     }
-    if let Some(l) = out.factor {
-        let lv = l.as_mut_slice();
-        for j in 0..nu {
-            for i in 0..nu {
-                lv[i + j * nu] = if i >= j { s.h[zp * j + i] } else { 0.0 };
-            }
-        }
-    }
+    write_input_factor(&s.h, zp, nu, out.factor);
     // P, mirrored from the lower triangle in 4 x 4 blocks, and p.
     let pv = out.P.as_mut_slice().as_mut_ptr();
     let hs = s.h.as_ptr().add(zp * u4 + u4);
