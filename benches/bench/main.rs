@@ -121,11 +121,13 @@ fn cartpole_iteration(c: &mut Criterion) {
     );
 }
 
-/// `ocp/b1_size/sqp_iteration/{gauss_newton,exact}`: a generic problem of B1's size.
+/// `ocp/b1_size/sqp_iteration/{gauss_newton,exact,exact_objective}`: a generic problem of
+/// B1's size.
 fn b1_size_iteration(c: &mut Criterion) {
     for (mode, name) in [
         (HessianMode::GaussNewton, "gauss_newton"),
         (HessianMode::Exact, "exact"),
+        (HessianMode::ExactObjective, "exact_objective"),
     ] {
         let (problem, settings, x0) = stack_benches::pushed_body::problem(mode);
         warm_iteration(

@@ -162,9 +162,10 @@ fn bench_rti(
     });
 }
 
-/// `planner/b1_solve_cold` (exact Hessian: it converges in fewer iterations than
-/// Gauss-Newton, 32 against 172) and `planner/b1_solve_cold/{gauss_newton,exact}`; the cold
-/// guess is set inside the timed closure.
+/// `planner/b1_solve_cold` (the objective's exact Hessian, the fastest mode: 34 iterations
+/// against Gauss-Newton's 248 and the full exact Hessian's 32 at two thirds of its cost an
+/// iteration) and `planner/b1_solve_cold/{gauss_newton,exact,exact_objective}`; the cold guess
+/// is set inside the timed closure.
 fn solve_cold(c: &mut Criterion) {
     let mut group = c.benchmark_group("planner");
     group
@@ -174,9 +175,10 @@ fn solve_cold(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(4));
     let layout = b1_layout();
     for (id, mode) in [
-        ("b1_solve_cold", HessianMode::Exact),
+        ("b1_solve_cold", HessianMode::ExactObjective),
         ("b1_solve_cold/gauss_newton", HessianMode::GaussNewton),
         ("b1_solve_cold/exact", HessianMode::Exact),
+        ("b1_solve_cold/exact_objective", HessianMode::ExactObjective),
     ] {
         let mut state: Option<(SqpSolver, Trajectory, Trajectory)> = None;
         group.bench_function(id, |b| {

@@ -48,8 +48,11 @@ fn main() {
     su.push(inputs[nodes - 1].clone());
     let x1 = states[1].as_slice().to_vec();
     solver.settings_mut().max_iterations = 1;
-    if std::env::var_os("RTI_EXACT").is_some() {
-        solver.settings_mut().hessian = HessianMode::Exact;
+    // RTI_EXACT=1: exact-Hessian iterations; RTI_EXACT=objective: the objective's alone.
+    match std::env::var("RTI_EXACT").as_deref() {
+        Ok("objective") => solver.settings_mut().hessian = HessianMode::ExactObjective,
+        Ok(_) => solver.settings_mut().hessian = HessianMode::Exact,
+        Err(_) => {}
     }
     solver.settings_mut().qp_tolerance = ocp_sqp::MpcSettings::default().qp_tolerance;
     let t0 = std::time::Instant::now();

@@ -1,7 +1,7 @@
 //! B1 of BENCHMARKS.md: solves the planner's OCP from its cold start in both Hessian modes,
 //! times the cold solve and one warm-started real-time iteration, and prints the JSON line.
 //!
-//! `cargo run --release -p loco-manip-app --example b1 [-- gauss-newton|exact]`
+//! `cargo run --release -p loco-manip-app --example b1 [-- gauss-newton|exact|exact-objective]`
 
 use std::time::Instant;
 
@@ -87,9 +87,14 @@ fn main() {
     let modes: Vec<HessianMode> = match arg.as_deref() {
         Some("gauss-newton") => vec![HessianMode::GaussNewton],
         Some("exact") => vec![HessianMode::Exact],
-        None => vec![HessianMode::GaussNewton, HessianMode::Exact],
+        Some("exact-objective") => vec![HessianMode::ExactObjective],
+        None => vec![
+            HessianMode::GaussNewton,
+            HessianMode::Exact,
+            HessianMode::ExactObjective,
+        ],
         Some(other) => {
-            eprintln!("b1: unknown mode {other:?} (gauss-newton | exact)");
+            eprintln!("b1: unknown mode {other:?} (gauss-newton | exact | exact-objective)");
             std::process::exit(2);
         }
     };
@@ -102,7 +107,7 @@ fn main() {
         );
         results.push((mode, r));
     }
-    // The JSON line reports the mode whose cold solve converged fastest in wall time (both are
+    // The JSON line reports the mode whose cold solve converged fastest in wall time (all are
     // printed above); its real-time iteration is timed in the same mode.
     let (mode, best) = results
         .iter()
@@ -115,6 +120,7 @@ fn main() {
     let hessian = match mode {
         HessianMode::GaussNewton => "gauss_newton",
         HessianMode::Exact => "exact",
+        HessianMode::ExactObjective => "exact_objective",
     };
     let json = serde_json::json!({
         "objective": best.objective,

@@ -113,15 +113,22 @@ fn b1_with_hard_input_bounds() {
     );
 }
 
-/// B1 itself: both Hessian modes converge to the same optimum, the one docs/performance.md
-/// records (-4.211193). Guards B1's definition against the closed-loop planner's defaults.
+/// B1 itself: every Hessian mode converges to the same optimum, the one docs/performance.md
+/// records (-4.211193), and the two with the constraints' curvature in far fewer iterations
+/// than Gauss-Newton (32 and 34 against 248 when this was written). Guards B1's definition
+/// against the closed-loop planner's defaults.
 #[test]
-fn b1_optimum_is_the_recorded_one_in_both_modes() {
+fn b1_optimum_is_the_recorded_one_in_every_mode() {
     let x0 = vec![0.0; 8];
     let cold_x = vec![DVector::from_vec(x0.clone()); N + 1];
     let cold_u = vec![DVector::zeros(4); N];
     let mut objectives = Vec::new();
-    for mode in [HessianMode::GaussNewton, HessianMode::Exact] {
+    let mut iterations = Vec::new();
+    for mode in [
+        HessianMode::GaussNewton,
+        HessianMode::Exact,
+        HessianMode::ExactObjective,
+    ] {
         let mut solver = SqpSolver::new(
             b1_problem_with(&b1_config(), &b1_layout(), N, DT).unwrap(),
             b1_settings(mode),
@@ -131,10 +138,13 @@ fn b1_optimum_is_the_recorded_one_in_both_modes() {
         let r = solver.solve(0.0, &x0).unwrap().clone();
         assert_eq!(r.status, SqpStatus::Converged, "{mode:?}: {r:?}");
         objectives.push(r.objective);
+        iterations.push(r.iterations);
     }
-    assert!(
-        (objectives[0] - objectives[1]).abs() < 1e-6,
-        "{objectives:?}"
-    );
+    for o in &objectives[1..] {
+        assert!((objectives[0] - o).abs() < 1e-6, "{objectives:?}");
+    }
     assert!((objectives[0] - (-4.211193)).abs() < 1e-5, "{objectives:?}");
+    for i in &iterations[1..] {
+        assert!(4 * i < iterations[0], "iterations {iterations:?}");
+    }
 }

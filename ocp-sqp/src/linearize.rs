@@ -2,7 +2,7 @@
 
 use crate::riccati::{LqStage, LqTerminal};
 use crate::settings::HessianMode;
-use crate::workspace::{NodeEval, NodeValues};
+use crate::workspace::{NodeBuffers, NodeEval, NodeValues};
 use nalgebra::DVector;
 use ocp_core::linalg::{all_finite, axpy_matrix, copy, project_to_min_eigenvalue};
 use ocp_core::{discrete_jacobian, discrete_step, Curvature, OcpProblem, StageContext};
@@ -22,7 +22,7 @@ pub(crate) struct NodeInput<'a> {
 fn curvature(mode: HessianMode) -> Curvature {
     match mode {
         HessianMode::GaussNewton => Curvature::GaussNewton,
-        HessianMode::Exact => Curvature::Exact,
+        HessianMode::Exact | HessianMode::ExactObjective => Curvature::Exact,
     }
 }
 
@@ -31,6 +31,7 @@ fn curvature(mode: HessianMode) -> Curvature {
 pub(crate) fn linearize_stage(
     input: &NodeInput,
     mode: HessianMode,
+    min_eigenvalue: f64,
     node: &mut NodeEval,
     lq: &mut LqStage,
 ) -> NodeValues {
@@ -133,6 +134,9 @@ pub(crate) fn linearize_stage(
     copy(&mut lq.R, &t.dfduu);
     copy(&mut lq.q, &t.dfdx);
     copy(&mut lq.r, &t.dfdu);
+    if mode == HessianMode::ExactObjective {
+        values.projected = project_stage_block(x.len(), u.len(), min_eigenvalue, b, lq);
+    }
     values
 }
 
@@ -184,8 +188,18 @@ pub(crate) fn add_curvature_and_project(
         axpy_matrix(&mut lq.S, 1.0, &b.dyn_hess.dfdux);
         axpy_matrix(&mut lq.R, 1.0, &b.dyn_hess.dfduu);
     }
-    let nx = x.len();
-    let nu = u.len();
+    project_stage_block(x.len(), u.len(), min_eigenvalue, b, lq)
+}
+
+/// Projects the stage block `[Q S'; S R]` of `lq` onto the positive-definite cone (eigenvalues
+/// raised to `min_eigenvalue`); returns how many were raised.
+fn project_stage_block(
+    nx: usize,
+    nu: usize,
+    min_eigenvalue: f64,
+    b: &mut NodeBuffers,
+    lq: &mut LqStage,
+) -> usize {
     for j in 0..nx {
         for i in 0..nx {
             b.block[(i, j)] = lq.Q[(i, j)];
@@ -200,8 +214,7 @@ pub(crate) fn add_curvature_and_project(
             b.block[(nx + i, nx + j)] = lq.R[(i, j)];
         }
     }
-    let raised =
-        project_to_min_eigenvalue(&mut b.block, &mut b.eigvec, &mut b.eigval, min_eigenvalue);
+    let raised = project_to_min_eigenvalue(&mut b.block, &mut b.eigen, min_eigenvalue);
     if raised > 0 {
         for j in 0..nx {
             for i in 0..nx {
@@ -220,7 +233,7 @@ pub(crate) fn add_curvature_and_project(
     raised
 }
 
-/// Linearises the terminal node into `lq`; in exact mode projects its Hessian.
+/// Linearises the terminal node into `lq`; in the exact modes projects its Hessian.
 pub(crate) fn linearize_terminal(
     input: &NodeInput,
     mode: HessianMode,
@@ -292,9 +305,8 @@ pub(crate) fn linearize_terminal(
     }
     copy(&mut lq.Q, &b.total.dfdxx);
     copy(&mut lq.q, &b.total.dfdx);
-    if mode == HessianMode::Exact {
-        values.projected =
-            project_to_min_eigenvalue(&mut lq.Q, &mut b.eigvec, &mut b.eigval, min_eigenvalue);
+    if mode.uses_curvature() {
+        values.projected = project_to_min_eigenvalue(&mut lq.Q, &mut b.eigen, min_eigenvalue);
     }
     values
 }

@@ -15,6 +15,23 @@ pub enum HessianMode {
     /// [`SqpSettings::min_hessian_eigenvalue`]). Converges in far fewer iterations where the
     /// penalised constraints are far from linear.
     Exact,
+    /// The exact Hessian of the objective alone: costs and penalties with their constraints'
+    /// curvature `P'(h) grad^2 h`, as [`HessianMode::Exact`], but the dynamics enter through
+    /// their Jacobians only (no `lambda' grad^2 F`). Each stage block is projected as in the
+    /// exact mode, in the same pass as the linearisation (no second pass over the nodes
+    /// waiting for the adjoint). Where the nonlinearity that slows Gauss-Newton down is in
+    /// the penalised constraints, as in the planner's problem, it converges in about as few
+    /// iterations as the exact mode at about half its cost an iteration (B1:
+    /// docs/performance.md, session 13).
+    ExactObjective,
+}
+
+impl HessianMode {
+    /// Whether the soft constraints' second derivatives enter the Hessian (and each stage
+    /// block is projected onto the positive-definite cone).
+    pub fn uses_curvature(self) -> bool {
+        !matches!(self, HessianMode::GaussNewton)
+    }
 }
 
 /// How a step length is accepted (see [`crate::linesearch`]).

@@ -716,7 +716,7 @@ impl SqpSolver {
                 u: us_r[k].as_slice(),
                 x_next: xs_r[k + 1].as_slice(),
             };
-            node.values = linearize_stage(&input, mode, node, lq);
+            node.values = linearize_stage(&input, mode, min_eig, node, lq);
         });
         let input = NodeInput {
             problem,
@@ -753,6 +753,9 @@ impl SqpSolver {
             }
         }
         let mut projected = terminal.values.projected;
+        if mode == HessianMode::ExactObjective {
+            projected += nodes.iter().map(|n| n.values.projected).sum::<usize>();
+        }
         if mode == HessianMode::Exact {
             let adj = &*adjoint;
             run_stages(pool, nodes, lq, |k, node, lq| {

@@ -1,6 +1,7 @@
 //! Per-node storage, made once at set-up and overwritten by every iteration.
 
 use nalgebra::{DMatrix, DVector};
+use ocp_core::linalg::EigenWork;
 use ocp_core::{
     AdScratch, CostApprox, DiscretizationBuffers, FlowJacobian, HessianBlock, OcpProblem,
     SoftConstraintBuffers,
@@ -26,8 +27,8 @@ pub(crate) struct NodeBuffers {
     pub h: Vec<DVector<f64>>,
     pub dyn_hess: HessianBlock,
     pub block: DMatrix<f64>,
-    pub eigvec: DMatrix<f64>,
-    pub eigval: DVector<f64>,
+    /// Work space of the eigenvalue projection (exact-Hessian modes).
+    pub eigen: EigenWork,
     pub f_value: DVector<f64>,
 }
 
@@ -82,8 +83,7 @@ impl NodeEval {
                 h,
                 dyn_hess: HessianBlock::zeros(nx, nu),
                 block: DMatrix::zeros(n, n),
-                eigvec: DMatrix::zeros(n, n),
-                eigval: DVector::zeros(n),
+                eigen: EigenWork::new(n),
                 f_value: DVector::zeros(nx),
             },
             values: NodeValues::default(),

@@ -23,7 +23,11 @@ fn solves_and_ticks_allocate_nothing_after_set_up() {
     let (_, n) = count_allocations(|| std::hint::black_box(vec![1u8; 4]));
     assert!(n > 0, "the counting allocator sees nothing");
     for line_search in [LineSearch::Filter, LineSearch::Merit] {
-        for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+        for hessian in [
+            HessianMode::GaussNewton,
+            HessianMode::Exact,
+            HessianMode::ExactObjective,
+        ] {
             let (problem, mut settings, x0) = unicycle::build(hessian);
             settings.line_search = line_search;
             let mut solver = SqpSolver::new(problem, settings).unwrap();

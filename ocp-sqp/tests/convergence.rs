@@ -15,7 +15,11 @@ use std::f64::consts::PI;
 
 #[test]
 fn cartpole_swing_up_converges_to_a_kkt_point() {
-    for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+    for hessian in [
+        HessianMode::GaussNewton,
+        HessianMode::Exact,
+        HessianMode::ExactObjective,
+    ] {
         let (problem, settings, x0) = cartpole::build(hessian);
         let mut solver = SqpSolver::new(problem, settings).unwrap();
         let report = solver.solve(0.0, &x0).unwrap().clone();
@@ -49,7 +53,11 @@ fn cartpole_swing_up_converges_to_a_kkt_point() {
 #[test]
 fn unicycle_goes_round_the_obstacles_in_both_hessian_modes() {
     let mut objectives = Vec::new();
-    for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+    for hessian in [
+        HessianMode::GaussNewton,
+        HessianMode::Exact,
+        HessianMode::ExactObjective,
+    ] {
         let (problem, settings, x0) = unicycle::build(hessian);
         let mut solver = SqpSolver::new(problem, settings).unwrap();
         let report = solver.solve(0.0, &x0).unwrap().clone();
@@ -125,7 +133,11 @@ fn switching_a_term_off_changes_the_solution_without_a_rebuild() {
 /// serial solve, in both Hessian modes (the exact mode adds a second parallel pass).
 #[test]
 fn parallel_linearisation_reproduces_the_serial_solve_bitwise() {
-    for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+    for hessian in [
+        HessianMode::GaussNewton,
+        HessianMode::Exact,
+        HessianMode::ExactObjective,
+    ] {
         // (status, iterations, the bits of the objective and of every state and input)
         let run = |threads: usize| {
             let (problem, mut settings, x0) = cartpole::build(hessian);

@@ -676,12 +676,11 @@ fn tridiagonal_eigen(a: &mut [f64], v: &mut [f64], n: usize) {
             continue;
         }
         let beta = 2.0 / vtv;
-        // p = beta A22 v, w = p - (beta p'v / 2) v; A22 -= v w' + w v'.
+        // p = beta A22 v, w = p - (beta p'v / 2) v; A22 -= v w' + w v'. (A22 is symmetric:
+        // row i of the product is read down column i, contiguously.)
         for i in 0..m {
-            let mut s = 0.0;
-            for j in 0..m {
-                s += a[(lo + j) * n + lo + i] * hv[j];
-            }
+            let coli = &a[(lo + i) * n + lo..(lo + i + 1) * n];
+            let s: f64 = coli.iter().zip(&hv[..m]).map(|(x, y)| x * y).sum();
             w[i] = beta * s;
         }
         let pv: f64 = (0..m).map(|i| w[i] * hv[i]).sum();
@@ -702,15 +701,24 @@ fn tridiagonal_eigen(a: &mut [f64], v: &mut [f64], n: usize) {
             a[k * n + lo + i] = 0.0;
             a[(lo + i) * n + k] = 0.0;
         }
-        // Q <- Q (I - beta v v') on columns lo..n.
-        for r in 0..n {
-            let mut s = 0.0;
-            for j in 0..m {
-                s += v[(lo + j) * n + r] * hv[j];
+        // Q <- Q (I - beta v v') on columns lo..n: q = beta Q v column by column, then
+        // Q -= q v'.
+        let mut q = [0.0f64; TRIDIAGONAL_QR_MAX];
+        for j in 0..m {
+            let colj = &v[(lo + j) * n..(lo + j + 1) * n];
+            let hj = hv[j];
+            for (qr, x) in q[..n].iter_mut().zip(colj) {
+                *qr += x * hj;
             }
-            let s = beta * s;
-            for j in 0..m {
-                v[(lo + j) * n + r] -= s * hv[j];
+        }
+        for qr in &mut q[..n] {
+            *qr *= beta;
+        }
+        for j in 0..m {
+            let colj = &mut v[(lo + j) * n..(lo + j + 1) * n];
+            let hj = hv[j];
+            for (x, qr) in colj.iter_mut().zip(&q[..n]) {
+                *x -= qr * hj;
             }
         }
     }
@@ -741,10 +749,12 @@ fn tridiagonal_eigen(a: &mut [f64], v: &mut [f64], n: usize) {
         let delta = 0.5 * (d[end - 1] - d[end]);
         let b2 = e[end - 1] * e[end - 1];
         let sign = if delta >= 0.0 { 1.0 } else { -1.0 };
-        let mu = d[end] - b2 / (delta + sign * delta.hypot(e[end - 1]));
+        // (`sqrt(x^2 + y^2)` rather than `hypot`: a Hessian block's entries are nowhere near
+        // 1e150, and `hypot`'s guard costs several times the square root.)
+        let mu = d[end] - b2 / (delta + sign * (delta * delta + b2).sqrt());
         let (mut x, mut z) = (d[start] - mu, e[start]);
         for k in start..end {
-            let r = x.hypot(z);
+            let r = (x * x + z * z).sqrt();
             let (c, s) = if r == 0.0 {
                 (1.0, 0.0)
             } else {
@@ -772,20 +782,95 @@ fn tridiagonal_eigen(a: &mut [f64], v: &mut [f64], n: usize) {
     }
 }
 
-/// Eigen-decomposes a symmetric matrix in place and rebuilds it with every eigenvalue raised
-/// to at least `min_eigenvalue`: the projection of an indefinite Hessian block onto the
-/// positive-definite cone. Blocks of up to [`TRIDIAGONAL_QR_MAX`] rows are decomposed by
-/// Householder tridiagonalisation and implicit symmetric QR steps with Wilkinson shifts
-/// (a few rotations per eigenvalue), larger ones by cyclic Jacobi rotations.
+/// Work space of [`project_to_min_eigenvalue`] for blocks of one size (allocated once).
+#[derive(Debug, Clone)]
+pub struct EigenWork {
+    /// The eigenvectors by columns, after a decomposition.
+    pub vectors: DMatrix<f64>,
+    /// The eigenvalues before clipping, after a decomposition.
+    pub values: DVector<f64>,
+    /// The copy that is factorised or reduced.
+    reduced: DMatrix<f64>,
+}
+
+impl EigenWork {
+    /// Work space for `n x n` blocks.
+    pub fn new(n: usize) -> Self {
+        Self {
+            vectors: DMatrix::zeros(n, n),
+            values: DVector::zeros(n),
+            reduced: DMatrix::zeros(n, n),
+        }
+    }
+}
+
+/// Raises every eigenvalue of a symmetric matrix to at least `min_eigenvalue`, in place: the
+/// projection of an indefinite Hessian block onto the positive-definite cone. Returns how many
+/// eigenvalues were raised.
 ///
-/// `vectors` (same shape as `a`) receives the eigenvectors and `values` (length `n`) the
-/// eigenvalues before clipping. Returns how many eigenvalues were raised.
+/// A block that is already positive definite beyond the bound (`a - min_eigenvalue I` has a
+/// Cholesky factor, about a twentieth of the cost of a decomposition) is left as it is, only
+/// symmetrised. Any other block is decomposed by [`symmetric_eigen_in_place`] (on a copy) and
+/// corrected by the rank-`r` update `a += sum (min_eigenvalue - l_k) v_k v_k'` over its `r`
+/// eigenpairs below the bound, so the part of `a` that needs no correction keeps its entries
+/// instead of being rebuilt from the decomposition's rounding. A block with a non-finite entry
+/// is left alone (returns 0).
 pub fn project_to_min_eigenvalue(
+    a: &mut DMatrix<f64>,
+    work: &mut EigenWork,
+    min_eigenvalue: f64,
+) -> usize {
+    let n = a.nrows();
+    debug_assert_eq!(work.reduced.shape(), (n, n));
+    symmetrize(a);
+    work.reduced.copy_from(a);
+    for i in 0..n {
+        work.reduced[(i, i)] -= min_eigenvalue;
+    }
+    if cholesky_in_place(&mut work.reduced).is_ok() {
+        return 0;
+    }
+    work.reduced.copy_from(a);
+    if !symmetric_eigen_in_place(&mut work.reduced, &mut work.vectors, &mut work.values) {
+        return 0;
+    }
+    let (av, vv) = (a.as_mut_slice(), work.vectors.as_slice());
+    let mut raised = 0;
+    for k in 0..n {
+        let lift = min_eigenvalue - work.values[k];
+        if lift <= 0.0 {
+            continue;
+        }
+        raised += 1;
+        let vk = &vv[k * n..(k + 1) * n];
+        for j in 0..n {
+            let s = lift * vk[j];
+            for (aij, vi) in av[j * n + j..(j + 1) * n].iter_mut().zip(&vk[j..]) {
+                *aij += vi * s;
+            }
+        }
+    }
+    // The lower triangle was updated: mirror it.
+    for j in 0..n {
+        for i in (j + 1)..n {
+            av[i * n + j] = av[j * n + i];
+        }
+    }
+    raised
+}
+
+/// Eigen-decomposition of the symmetric matrix `a` (its lower triangle is read): the
+/// eigenvectors into the columns of `vectors` (same shape as `a`) and the eigenvalues into
+/// `values`, `a_in = V diag(values) V'`; `a` is overwritten by the reduction. Blocks of up to
+/// [`TRIDIAGONAL_QR_MAX`] rows are decomposed by Householder tridiagonalisation and implicit
+/// symmetric QR steps with Wilkinson shifts (a few rotations per eigenvalue), larger ones by
+/// cyclic Jacobi rotations. Returns `false` (with `vectors` the identity and `values` zero)
+/// when `a` has a non-finite entry.
+pub fn symmetric_eigen_in_place(
     a: &mut DMatrix<f64>,
     vectors: &mut DMatrix<f64>,
     values: &mut DVector<f64>,
-    min_eigenvalue: f64,
-) -> usize {
+) -> bool {
     let n = a.nrows();
     debug_assert_eq!(vectors.shape(), (n, n));
     debug_assert_eq!(values.len(), n);
@@ -794,10 +879,11 @@ pub fn project_to_min_eigenvalue(
     for i in 0..n {
         vectors[(i, i)] = 1.0;
     }
-    let scale: f64 = a.iter().map(|v| v.abs()).fold(0.0, f64::max);
-    if !scale.is_finite() {
-        return 0;
+    values.fill(0.0);
+    if !all_finite(a.as_slice()) {
+        return false;
     }
+    let scale: f64 = a.iter().map(|v| v.abs()).fold(0.0, f64::max);
     if scale > 0.0 && n <= TRIDIAGONAL_QR_MAX {
         tridiagonal_eigen(a.as_mut_slice(), vectors.as_mut_slice(), n);
     } else if scale > 0.0 {
@@ -841,38 +927,10 @@ pub fn project_to_min_eigenvalue(
             }
         }
     }
-    let mut raised = 0;
     for k in 0..n {
         values[k] = a[(k, k)];
-        if values[k] < min_eigenvalue {
-            raised += 1;
-        }
     }
-    if raised == 0 {
-        // Rebuild from the decomposition anyway would only add round-off: undo the rotations.
-        for j in 0..n {
-            for i in 0..=j {
-                let mut s = 0.0;
-                for k in 0..n {
-                    s += vectors[(i, k)] * values[k] * vectors[(j, k)];
-                }
-                a[(i, j)] = s;
-                a[(j, i)] = s;
-            }
-        }
-        return 0;
-    }
-    for j in 0..n {
-        for i in 0..=j {
-            let mut s = 0.0;
-            for k in 0..n {
-                s += vectors[(i, k)] * values[k].max(min_eigenvalue) * vectors[(j, k)];
-            }
-            a[(i, j)] = s;
-            a[(j, i)] = s;
-        }
-    }
-    raised
+    true
 }
 
 #[cfg(test)]
@@ -996,15 +1054,12 @@ mod tests {
             let mut a = a0.clone();
             let mut v = DMatrix::zeros(n, n);
             let mut l = DVector::zeros(n);
-            // Below every eigenvalue: nothing raised, `a` rebuilt from its decomposition.
-            let raised = project_to_min_eigenvalue(&mut a, &mut v, &mut l, -1e6);
-            assert_eq!(raised, 0, "n = {n}");
+            assert!(symmetric_eigen_in_place(&mut a, &mut v, &mut l), "n = {n}");
             let orth = (v.transpose() * &v - DMatrix::identity(n, n)).abs().max();
             assert!(orth < 1e-13, "n = {n}: V'V - I = {orth:e}");
             let rebuilt = &v * DMatrix::from_diagonal(&l) * v.transpose();
             let err = (rebuilt - &a0).abs().max() / scale;
             assert!(err < 1e-13, "n = {n}: V L V' - A = {err:e}");
-            assert!((&a - &a0).abs().max() / scale < 1e-13, "n = {n}: rebuilt a");
             let mut mine: Vec<f64> = l.iter().copied().collect();
             let mut theirs: Vec<f64> = a0
                 .clone()
@@ -1032,18 +1087,30 @@ mod tests {
         let d = DMatrix::from_diagonal(&DVector::from_row_slice(&eig));
         let a0 = &q * d * q.transpose();
         let mut a = a0.clone();
-        let mut w = DMatrix::zeros(7, 7);
-        let mut l = DVector::zeros(7);
-        let raised = project_to_min_eigenvalue(&mut a, &mut w, &mut l, 1e-2);
+        let mut w = EigenWork::new(7);
+        let raised = project_to_min_eigenvalue(&mut a, &mut w, 1e-2);
         assert_eq!(raised, 3);
         let clipped: Vec<f64> = eig.iter().map(|&l| f64::max(l, 1e-2)).collect();
         let expected =
             &q * DMatrix::from_diagonal(&DVector::from_row_slice(&clipped)) * q.transpose();
         assert!((a - expected).abs().max() < 1e-10);
-        // A positive-definite matrix comes back unchanged.
-        let spd = &q * DMatrix::from_diagonal(&DVector::from_row_slice(&clipped)) * q.transpose();
+        // A positive-definite matrix comes back exactly as it was (symmetrised).
+        let mut spd =
+            &q * DMatrix::from_diagonal(&DVector::from_row_slice(&clipped)) * q.transpose();
+        symmetrize(&mut spd);
         let mut b = spd.clone();
-        assert_eq!(project_to_min_eigenvalue(&mut b, &mut w, &mut l, 1e-3), 0);
-        assert!((b - spd).abs().max() < 1e-10);
+        assert_eq!(project_to_min_eigenvalue(&mut b, &mut w, 1e-3), 0);
+        assert_eq!(b, spd);
+        // Positive definite, but with eigenvalues below the bound: raised, the rest kept.
+        let mut c = spd.clone();
+        assert_eq!(project_to_min_eigenvalue(&mut c, &mut w, 0.75), 4);
+        let lifted: Vec<f64> = clipped.iter().map(|&l| f64::max(l, 0.75)).collect();
+        let expected =
+            &q * DMatrix::from_diagonal(&DVector::from_row_slice(&lifted)) * q.transpose();
+        assert!((c - expected).abs().max() < 1e-10);
+        // A non-finite block is reported as nothing raised and left alone.
+        let mut bad = spd.clone();
+        bad[(2, 3)] = f64::NAN;
+        assert_eq!(project_to_min_eigenvalue(&mut bad, &mut w, 1e-3), 0);
     }
 }
