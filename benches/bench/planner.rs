@@ -162,8 +162,8 @@ fn bench_rti(
     });
 }
 
-/// `planner/b1_solve_cold` (the objective's exact Hessian, the fastest mode: 34 iterations
-/// against Gauss-Newton's 248 and the full exact Hessian's 32 at two thirds of its cost an
+/// `planner/b1_solve_cold` (the objective's exact Hessian, the fastest mode: 21 iterations
+/// against Gauss-Newton's 248 and the full exact Hessian's 23 at two thirds of its cost an
 /// iteration) and `planner/b1_solve_cold/{gauss_newton,exact,exact_objective}`; the cold guess
 /// is set inside the timed closure.
 fn solve_cold(c: &mut Criterion) {

@@ -2,7 +2,7 @@
 //! can reproduce it.
 
 use ocp_core::{OcpError, OcpProblem};
-use ocp_sqp::{HessianMode, SqpSettings};
+use ocp_sqp::{Convexify, HessianMode, SqpSettings};
 
 use crate::object::InertialParams;
 use crate::planner::{
@@ -115,13 +115,18 @@ pub fn b1_obstacle(j: usize) -> [f64; 2] {
     [along - side * s, along + side * s]
 }
 
-/// B1's solver settings in the given Hessian mode: 50 nodes of 0.1 s, B1's convergence test.
+/// B1's solver settings in the given Hessian mode: 50 nodes of 0.1 s, B1's convergence test,
+/// and the stage blocks projected only where the subproblem is indefinite in both exact modes
+/// ([`Convexify::WhenIndefinite`]: the planner's problem needs no projection near its
+/// optimum, and so converges in 21 objective-exact iterations against 34 with every block
+/// projected; docs/performance.md, session 13).
 pub fn b1_settings(hessian: HessianMode) -> SqpSettings {
     SqpSettings {
         max_iterations: 300,
         tol_step: 1e-6,
         tol_cost: 1e-9,
         tol_defect: 1e-8,
+        convexify: Convexify::WhenIndefinite,
         ..SqpSettings::default()
     }
     .with_horizon(50, 0.1)

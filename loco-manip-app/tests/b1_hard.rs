@@ -115,7 +115,7 @@ fn b1_with_hard_input_bounds() {
 
 /// B1 itself: every Hessian mode converges to the same optimum, the one docs/performance.md
 /// records (-4.211193), and the two with the constraints' curvature in far fewer iterations
-/// than Gauss-Newton (32 and 34 against 248 when this was written). Guards B1's definition
+/// than Gauss-Newton (23 and 21 against 248 when this was written). Guards B1's definition
 /// against the closed-loop planner's defaults.
 #[test]
 fn b1_optimum_is_the_recorded_one_in_every_mode() {

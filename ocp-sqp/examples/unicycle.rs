@@ -109,7 +109,11 @@ pub fn build(hessian: HessianMode) -> (OcpProblem, SqpSettings, Vec<f64>) {
 #[allow(dead_code)]
 fn main() {
     let mut paths = Vec::new();
-    for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+    for hessian in [
+        HessianMode::GaussNewton,
+        HessianMode::Exact,
+        HessianMode::ExactObjective,
+    ] {
         let (problem, settings, x0) = build(hessian);
         let mut solver = SqpSolver::new(problem, settings).expect("valid problem");
         let report = solver.solve(0.0, &x0).expect("valid input").clone();

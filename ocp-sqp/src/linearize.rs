@@ -2,7 +2,7 @@
 
 use crate::riccati::{LqStage, LqTerminal};
 use crate::settings::HessianMode;
-use crate::workspace::{NodeBuffers, NodeEval, NodeValues};
+use crate::workspace::{NodeEval, NodeValues};
 use nalgebra::DVector;
 use ocp_core::linalg::{all_finite, axpy_matrix, copy, project_to_min_eigenvalue};
 use ocp_core::{discrete_jacobian, discrete_step, Curvature, OcpProblem, StageContext};
@@ -31,7 +31,6 @@ fn curvature(mode: HessianMode) -> Curvature {
 pub(crate) fn linearize_stage(
     input: &NodeInput,
     mode: HessianMode,
-    min_eigenvalue: f64,
     node: &mut NodeEval,
     lq: &mut LqStage,
 ) -> NodeValues {
@@ -134,21 +133,17 @@ pub(crate) fn linearize_stage(
     copy(&mut lq.R, &t.dfduu);
     copy(&mut lq.q, &t.dfdx);
     copy(&mut lq.r, &t.dfdu);
-    if mode == HessianMode::ExactObjective {
-        values.projected = project_stage_block(x.len(), u.len(), min_eigenvalue, b, lq);
-    }
     values
 }
 
 /// Exact-Hessian mode, second pass of stage `k`: adds `lambda' grad^2 F` with the adjoint
-/// `lambda = lambda_{k+1}`, then projects the stage block onto the positive-definite cone.
-pub(crate) fn add_curvature_and_project(
+/// `lambda = lambda_{k+1}`.
+pub(crate) fn add_dynamics_curvature(
     input: &NodeInput,
     lambda: &DVector<f64>,
-    min_eigenvalue: f64,
     node: &mut NodeEval,
     lq: &mut LqStage,
-) -> usize {
+) {
     let NodeInput {
         problem,
         k,
@@ -188,18 +183,13 @@ pub(crate) fn add_curvature_and_project(
         axpy_matrix(&mut lq.S, 1.0, &b.dyn_hess.dfdux);
         axpy_matrix(&mut lq.R, 1.0, &b.dyn_hess.dfduu);
     }
-    project_stage_block(x.len(), u.len(), min_eigenvalue, b, lq)
 }
 
 /// Projects the stage block `[Q S'; S R]` of `lq` onto the positive-definite cone (eigenvalues
 /// raised to `min_eigenvalue`); returns how many were raised.
-fn project_stage_block(
-    nx: usize,
-    nu: usize,
-    min_eigenvalue: f64,
-    b: &mut NodeBuffers,
-    lq: &mut LqStage,
-) -> usize {
+pub(crate) fn project_stage(min_eigenvalue: f64, node: &mut NodeEval, lq: &mut LqStage) -> usize {
+    let (nx, nu) = (lq.A.ncols(), lq.B.ncols());
+    let b = &mut node.buffers;
     for j in 0..nx {
         for i in 0..nx {
             b.block[(i, j)] = lq.Q[(i, j)];
@@ -233,11 +223,20 @@ fn project_stage_block(
     raised
 }
 
-/// Linearises the terminal node into `lq`; in the exact modes projects its Hessian.
+/// Projects the terminal Hessian onto the positive-definite cone; returns how many eigenvalues
+/// were raised.
+pub(crate) fn project_terminal(
+    min_eigenvalue: f64,
+    node: &mut NodeEval,
+    lq: &mut LqTerminal,
+) -> usize {
+    project_to_min_eigenvalue(&mut lq.Q, &mut node.buffers.eigen, min_eigenvalue)
+}
+
+/// Linearises the terminal node into `lq`.
 pub(crate) fn linearize_terminal(
     input: &NodeInput,
     mode: HessianMode,
-    min_eigenvalue: f64,
     node: &mut NodeEval,
     lq: &mut LqTerminal,
 ) -> NodeValues {
@@ -305,9 +304,6 @@ pub(crate) fn linearize_terminal(
     }
     copy(&mut lq.Q, &b.total.dfdxx);
     copy(&mut lq.q, &b.total.dfdx);
-    if mode.uses_curvature() {
-        values.projected = project_to_min_eigenvalue(&mut lq.Q, &mut b.eigen, min_eigenvalue);
-    }
     values
 }
 

@@ -10,20 +10,32 @@ pub enum HessianMode {
     #[default]
     GaussNewton,
     /// The Lagrangian's second derivatives: costs, penalties with their constraints'
-    /// curvature, and `lambda' grad^2 F` of the discretised dynamics, through `num-dual`.
-    /// Each stage block is projected onto the positive-definite cone (eigenvalues raised to
-    /// [`SqpSettings::min_hessian_eigenvalue`]). Converges in far fewer iterations where the
+    /// curvature, and `lambda' grad^2 F` of the discretised dynamics, in hyper-dual numbers.
+    /// Where the subproblem is not convex the stage blocks are projected onto the
+    /// positive-definite cone (eigenvalues raised to [`SqpSettings::min_hessian_eigenvalue`];
+    /// when, see [`SqpSettings::convexify`]). Converges in far fewer iterations where the
     /// penalised constraints are far from linear.
     Exact,
     /// The exact Hessian of the objective alone: costs and penalties with their constraints'
     /// curvature `P'(h) grad^2 h`, as [`HessianMode::Exact`], but the dynamics enter through
-    /// their Jacobians only (no `lambda' grad^2 F`). Each stage block is projected as in the
-    /// exact mode, in the same pass as the linearisation (no second pass over the nodes
-    /// waiting for the adjoint). Where the nonlinearity that slows Gauss-Newton down is in
-    /// the penalised constraints, as in the planner's problem, it converges in about as few
-    /// iterations as the exact mode at about half its cost an iteration (B1:
-    /// docs/performance.md, session 13).
+    /// their Jacobians only (no `lambda' grad^2 F`, no second pass over the nodes waiting for
+    /// the adjoint). Its stage blocks are projected at every iteration by default. Where the
+    /// nonlinearity that slows Gauss-Newton down is in the penalised constraints, as in the
+    /// planner's problem, it converges in about as few iterations as the exact mode at about
+    /// two thirds of its cost an iteration; where the dynamics' curvature matters it is
+    /// closer to Gauss-Newton (docs/performance.md, session 13).
     ExactObjective,
+}
+
+impl Convexify {
+    /// The policy [`Convexify::Auto`] stands for in `mode`.
+    pub fn resolved(self, mode: HessianMode) -> Self {
+        match (self, mode) {
+            (Convexify::Auto, HessianMode::ExactObjective) => Convexify::Always,
+            (Convexify::Auto, _) => Convexify::WhenIndefinite,
+            (other, _) => other,
+        }
+    }
 }
 
 impl HessianMode {
@@ -32,6 +44,29 @@ impl HessianMode {
     pub fn uses_curvature(self) -> bool {
         !matches!(self, HessianMode::GaussNewton)
     }
+}
+
+/// When the exact-Hessian modes convexify the LQ subproblem.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Convexify {
+    /// [`Convexify::WhenIndefinite`] in [`HessianMode::Exact`], whose blocks are the
+    /// Lagrangian's, and [`Convexify::Always`] in [`HessianMode::ExactObjective`], whose blocks
+    /// leave the dynamics' curvature out: there a subproblem that is convex without projection
+    /// can still be a poor model (unprojected, the unicycle example never converged in that
+    /// mode; projected, in 77 iterations).
+    #[default]
+    Auto,
+    /// Only when it needs it: the Riccati recursion first runs on the exact stage blocks, and
+    /// only if one of its input Hessians `R + B'PB` is not positive definite (the LQ
+    /// subproblem is not convex on the linearised dynamics: it failed or needed a
+    /// regularised retry) is every stage block projected and the recursion run again. Near a
+    /// solution whose reduced Hessian is positive definite the steps are Newton's, so the
+    /// convergence is quadratic; per-block projection alone converges linearly there (B1:
+    /// docs/performance.md, session 13). With hard constraints the blocks are always
+    /// projected (the interior-point solver needs a convex QP).
+    WhenIndefinite,
+    /// Every stage block is projected onto the positive-definite cone at every iteration.
+    Always,
 }
 
 /// How a step length is accepted (see [`crate::linesearch`]).
@@ -76,9 +111,11 @@ pub struct SqpSettings {
     pub qp_tolerance: f64,
     /// Hessian approximation. Default [`HessianMode::GaussNewton`].
     pub hessian: HessianMode,
-    /// Smallest eigenvalue a stage block keeps after projection in [`HessianMode::Exact`].
+    /// Smallest eigenvalue a stage block keeps after projection in the exact-Hessian modes.
     /// Default 1e-6.
     pub min_hessian_eigenvalue: f64,
+    /// When the exact-Hessian modes project the stage blocks. Default [`Convexify::Auto`].
+    pub convexify: Convexify,
     /// Step acceptance rule. Default [`LineSearch::Filter`].
     pub line_search: LineSearch,
     /// Armijo constant of the merit line search (sufficient decrease). Default 1e-4.
@@ -116,6 +153,7 @@ impl Default for SqpSettings {
             qp_tolerance: 1e-8,
             hessian: HessianMode::GaussNewton,
             min_hessian_eigenvalue: 1e-6,
+            convexify: Convexify::Auto,
             line_search: LineSearch::Filter,
             armijo: 1e-4,
             backtracking: 0.5,

@@ -2,13 +2,13 @@
 
 use crate::hard::HardConstraints;
 use crate::linearize::{
-    add_curvature_and_project, evaluate_stage, evaluate_terminal, linearize_stage,
-    linearize_terminal, NodeInput,
+    add_dynamics_curvature, evaluate_stage, evaluate_terminal, linearize_stage, linearize_terminal,
+    project_stage, project_terminal, NodeInput,
 };
 use crate::linesearch::{armijo_accepts, updated_penalty, Filter, MeritPoint};
 use crate::report::{ConstraintReport, Failure, SqpReport, SqpStatus};
 use crate::riccati::{LqStage, LqTerminal, Riccati};
-use crate::settings::{HessianMode, LineSearch, SettingsError, SqpSettings};
+use crate::settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings};
 use crate::workspace::{NodeEval, NodeValues, Structure};
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{axpy_matrix, copy, gemv, zero, Op};
@@ -477,8 +477,19 @@ impl SqpSolver {
         for _iter in 0..s.max_iterations {
             // 1. Linearise every node at the current iterate.
             let tl = Instant::now();
-            let (point, failure, kkt, projected) =
-                self.linearize_all(s.hessian, s.min_hessian_eigenvalue, s.parallel(n));
+            let (point, failure, kkt) = self.linearize_all(s.hessian, s.parallel(n));
+            // Convexification up front: always with hard constraints (the interior-point
+            // solver needs a convex QP) or when asked; otherwise only if the Riccati recursion
+            // finds the subproblem indefinite (below).
+            let curved = s.hessian.uses_curvature();
+            let mut projected = 0;
+            let convexify = s.convexify.resolved(s.hessian);
+            if failure.is_none()
+                && curved
+                && (self.hard.is_some() || convexify == Convexify::Always)
+            {
+                projected = self.project_all(s.min_hessian_eigenvalue, s.parallel(n));
+            }
             self.report.timings.linearization += tl.elapsed();
             if let Some(f) = failure {
                 self.report.status = SqpStatus::NumericalFailure;
@@ -544,8 +555,18 @@ impl SqpSolver {
             let lq_ok = if self.hard.is_some() {
                 Ok(())
             } else {
-                self.riccati.backward(&self.lq, &self.lq_terminal)
+                let mut ok = self.riccati.backward(&self.lq, &self.lq_terminal);
+                if curved
+                    && convexify == Convexify::WhenIndefinite
+                    && (ok.is_err() || self.riccati.regularizations() > 0)
+                {
+                    // Not convex on the linearised dynamics: project the blocks and redo.
+                    projected = self.project_all(s.min_hessian_eigenvalue, s.parallel(n));
+                    ok = self.riccati.backward(&self.lq, &self.lq_terminal);
+                }
+                ok
             };
+            self.report.projected_eigenvalues = projected;
             self.report.regularizations += self.riccati.regularizations();
             if let Err(e) = lq_ok {
                 self.report.timings.lq_solve += tq.elapsed();
@@ -678,14 +699,12 @@ impl SqpSolver {
         );
     }
 
-    /// Linearises all nodes; returns the merit point, the first failure, the KKT residual and
-    /// the number of projected eigenvalues.
+    /// Linearises all nodes; returns the merit point, the first failure and the KKT residual.
     fn linearize_all(
         &mut self,
         mode: HessianMode,
-        min_eig: f64,
         parallel: bool,
-    ) -> (MeritPoint, Option<Failure>, f64, usize) {
+    ) -> (MeritPoint, Option<Failure>, f64) {
         let n = self.nodes.len();
         let Self {
             problem,
@@ -716,7 +735,7 @@ impl SqpSolver {
                 u: us_r[k].as_slice(),
                 x_next: xs_r[k + 1].as_slice(),
             };
-            node.values = linearize_stage(&input, mode, min_eig, node, lq);
+            node.values = linearize_stage(&input, mode, node, lq);
         });
         let input = NodeInput {
             problem,
@@ -727,10 +746,10 @@ impl SqpSolver {
             u: &[],
             x_next: &[],
         };
-        terminal.values = linearize_terminal(&input, mode, min_eig, terminal, lq_terminal);
+        terminal.values = linearize_terminal(&input, mode, terminal, lq_terminal);
         let (point, failure) = sum_values(nodes, &terminal.values);
         if failure.is_some() {
-            return (point, failure, f64::INFINITY, 0);
+            return (point, failure, f64::INFINITY);
         }
         // Adjoint multipliers at this point: lambda_N = q_N, lambda_k = q_k + A_k' lambda_{k+1};
         // the KKT residual is max_k |r_k + B_k' lambda_{k+1}|_inf.
@@ -752,10 +771,6 @@ impl SqpSolver {
                 kkt = kkt.max(g.abs());
             }
         }
-        let mut projected = terminal.values.projected;
-        if mode == HessianMode::ExactObjective {
-            projected += nodes.iter().map(|n| n.values.projected).sum::<usize>();
-        }
         if mode == HessianMode::Exact {
             let adj = &*adjoint;
             run_stages(pool, nodes, lq, |k, node, lq| {
@@ -768,12 +783,21 @@ impl SqpSolver {
                     u: us_r[k].as_slice(),
                     x_next: xs_r[k + 1].as_slice(),
                 };
-                node.values.projected =
-                    add_curvature_and_project(&input, &adj[k + 1], min_eig, node, lq);
+                add_dynamics_curvature(&input, &adj[k + 1], node, lq);
             });
-            projected += nodes.iter().map(|n| n.values.projected).sum::<usize>();
         }
-        (point, None, kkt, projected)
+        (point, None, kkt)
+    }
+
+    /// Projects every stage block and the terminal Hessian onto the positive-definite cone;
+    /// returns how many eigenvalues were raised.
+    fn project_all(&mut self, min_eig: f64, parallel: bool) -> usize {
+        let pool = if parallel { self.pool.as_ref() } else { None };
+        run_stages(pool, &mut self.nodes, &mut self.lq, |_, node, lq| {
+            node.values.projected = project_stage(min_eig, node, lq);
+        });
+        self.nodes.iter().map(|n| n.values.projected).sum::<usize>()
+            + project_terminal(min_eig, &mut self.terminal, &mut self.lq_terminal)
     }
 
     /// Evaluates `x + alpha dx`, `u + alpha du` into the candidate trajectories.

@@ -37,7 +37,11 @@ fn solves_and_ticks_allocate_nothing_after_set_up() {
                     .map(|r| (r.status, r.iterations))
                     .unwrap()
             });
-            assert_eq!(status.0, SqpStatus::Converged);
+            assert_eq!(
+                status.0,
+                SqpStatus::Converged,
+                "{hessian:?} {line_search:?} {status:?}"
+            );
             assert!(
                 status.1 > 10,
                 "the solve must iterate for the test to mean anything"

@@ -83,10 +83,54 @@ fn unicycle_goes_round_the_obstacles_in_both_hessian_modes() {
         );
         objectives.push(report.objective);
     }
-    // Both modes find the same local optimum.
+    // Every mode finds the same local optimum.
+    for o in &objectives[1..] {
+        assert!(
+            (objectives[0] - o).abs() < 1e-6 * objectives[0].abs().max(1.0),
+            "{objectives:?}"
+        );
+    }
+}
+
+/// The exact mode projects its stage blocks only where the Riccati recursion finds the
+/// subproblem indefinite: near the optimum its steps are Newton's, and it converges in a
+/// fraction of the iterations it takes when every block is projected at every iteration
+/// (14 against 87 when this was written), to the same optimum, with the last iterations
+/// unprojected.
+#[test]
+fn exact_mode_projects_only_where_the_subproblem_is_indefinite() {
+    let mut runs = Vec::new();
+    for convexify in [Convexify::Auto, Convexify::Always] {
+        let (problem, mut settings, x0) = unicycle::build(HessianMode::Exact);
+        settings.convexify = convexify;
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        let report = solver.solve(0.0, &x0).unwrap().clone();
+        assert_eq!(report.status, SqpStatus::Converged, "{convexify:?}");
+        runs.push(report);
+    }
+    let (auto, always) = (&runs[0], &runs[1]);
     assert!(
-        (objectives[0] - objectives[1]).abs() < 1e-6 * objectives[0].abs().max(1.0),
-        "{objectives:?}"
+        (auto.objective - always.objective).abs() < 1e-6,
+        "{} vs {}",
+        auto.objective,
+        always.objective
+    );
+    assert_eq!(auto.projected_eigenvalues, 0, "{auto:?}");
+    assert!(always.projected_eigenvalues > 0, "{always:?}");
+    assert!(
+        3 * auto.iterations < always.iterations,
+        "{} against {} iterations",
+        auto.iterations,
+        always.iterations
+    );
+    // The setting resolves as documented.
+    assert_eq!(
+        Convexify::Auto.resolved(HessianMode::Exact),
+        Convexify::WhenIndefinite
+    );
+    assert_eq!(
+        Convexify::Auto.resolved(HessianMode::ExactObjective),
+        Convexify::Always
     );
 }
 
