@@ -3,8 +3,8 @@
 //! Hessians.
 //!
 //! Derivatives are taken in chunks of directions with stack-allocated dual numbers ([`Jet`],
-//! [`JACOBIAN_CHUNK`] directions, for Jacobians; [`HyperJet`], [`HESSIAN_CHUNK`] x
-//! [`HESSIAN_CHUNK`], for Hessian blocks), so the cost of a Jacobian is
+//! [`JACOBIAN_CHUNK`] directions, for Jacobians; [`SymJet`] and [`HyperJet`], [`HESSIAN_CHUNK`]
+//! x [`HESSIAN_CHUNK`], for Hessian blocks), so the cost of a Jacobian is
 //! `ceil(n / JACOBIAN_CHUNK)` evaluations of the function and nothing is allocated per call: every
 //! buffer of dual numbers lives in an [`AdScratch`] made at set-up.
 
@@ -19,8 +19,11 @@ use num_dual::DualNum;
 pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
 impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
 
-/// Directions of each side of a [`HyperJet`]'s block of second derivatives.
-pub const HESSIAN_CHUNK: usize = 4;
+/// Directions of each side of a Hessian block: a [`SymJet`]'s on the diagonal, a
+/// [`HyperJet`]'s off it. Six (session 13, with [`SymJet`] on the diagonal: the planner's
+/// objective-exact iteration took 10.65 M instructions at 6, 11.06 M at 4, 10.77 M at 12 and
+/// 12.64 M at 3; docs/performance.md).
+pub const HESSIAN_CHUNK: usize = 6;
 
 /// First-derivative directions carried by one [`Jet`]: twelve, so that a stage of 8 states and
 /// 4 inputs takes one pass (the real parts and elementary functions computed once; with inline
@@ -32,6 +35,9 @@ pub const JACOBIAN_CHUNK: usize = 12;
 pub type Jet = crate::jet::Jet<JACOBIAN_CHUNK>;
 /// Hyper-dual number carrying a `HESSIAN_CHUNK x HESSIAN_CHUNK` block of second derivatives.
 pub type HyperJet = crate::hyperjet::HyperJet<HESSIAN_CHUNK, HESSIAN_CHUNK>;
+/// Second-order jet in `HESSIAN_CHUNK` directions with its symmetric block of second
+/// derivatives stored once: the diagonal blocks of a chunked Hessian.
+pub type SymJet = crate::symjet::SymJet<HESSIAN_CHUNK, { HESSIAN_CHUNK * (HESSIAN_CHUNK + 1) / 2 }>;
 
 /// Buffers of dual numbers (and plain reals) used by automatic differentiation.
 ///
@@ -41,6 +47,7 @@ pub type HyperJet = crate::hyperjet::HyperJet<HESSIAN_CHUNK, HESSIAN_CHUNK>;
 pub struct AdScratch {
     jets: Vec<Jet>,
     hyper: Vec<HyperJet>,
+    sym: Vec<SymJet>,
     reals: Vec<f64>,
 }
 
@@ -52,6 +59,7 @@ impl AdScratch {
         Self {
             jets: vec![Jet::from(0.0); len],
             hyper: vec![HyperJet::from(0.0); len],
+            sym: vec![SymJet::from(0.0); len],
             reals: vec![0.0; len],
         }
     }
@@ -68,6 +76,13 @@ impl AdScratch {
             self.hyper.resize(len, HyperJet::from(0.0));
         }
         &mut self.hyper[..len]
+    }
+
+    fn sym(&mut self, len: usize) -> &mut [SymJet] {
+        if self.sym.len() < len {
+            self.sym.resize(len, SymJet::from(0.0));
+        }
+        &mut self.sym[..len]
     }
 
     /// A slice of `len` reals, for temporaries of an `f64` evaluation.
@@ -193,7 +208,9 @@ pub struct SecondOrderOut<'a> {
 ///
 /// This is how the Hessian of a scalar cost (`w = [1]`), of a penalty's curvature term
 /// (`w = P'(h)`) or of the dynamics' Lagrangian term (`w = lambda`) is taken. Costs
-/// `nc (nc + 1) / 2` evaluations in [`HyperJet`] arithmetic with `nc = ceil((nx + nu) / HESSIAN_CHUNK)`.
+/// `nc (nc + 1) / 2` evaluations with `nc = ceil((nx + nu) / HESSIAN_CHUNK)`: the `nc` diagonal
+/// blocks in [`SymJet`] arithmetic (each symmetric block stored once), the others in
+/// [`HyperJet`] arithmetic.
 pub fn weighted_hessian<G: VectorFn>(
     g: &G,
     x: &[f64],
@@ -205,18 +222,6 @@ pub fn weighted_hessian<G: VectorFn>(
     let (nx, nu, m, t) = (g.nx(), g.nu(), g.n_out(), g.n_tmp());
     let n = nx + nu;
     debug_assert_eq!((x.len(), u.len(), w.len()), (nx, nu, m));
-    let buf = scratch.hyper(n + m + t);
-    let (zd, rest) = buf.split_at_mut(n);
-    let (vals, tmp) = rest.split_at_mut(m);
-    let weighted = |vals: &[HyperJet]| -> HyperJet {
-        let mut s = HyperJet::from(0.0);
-        for (o, wj) in vals.iter().zip(w) {
-            if *wj != 0.0 {
-                s += *o * *wj;
-            }
-        }
-        s
-    };
     let SecondOrderOut {
         value,
         mut gx,
@@ -241,16 +246,55 @@ pub fn weighted_hessian<G: VectorFn>(
         }
     };
     if n == 0 {
-        g.eval(zd, vals, tmp);
-        *value = weighted(vals).re;
+        let buf = scratch.hyper(m + t);
+        let (vals, tmp) = buf.split_at_mut(m);
+        g.eval(&[], vals, tmp);
+        *value = weighted_sum(vals, w).re;
         return;
     }
     let mut a = 0;
     while a < n {
         let wa = HESSIAN_CHUNK.min(n - a);
-        let mut b = a;
+        // The diagonal block (a, a) in symmetric jets: value, gradient and upper triangle.
+        {
+            let buf = scratch.sym(n + m + t);
+            let (zd, rest) = buf.split_at_mut(n);
+            let (vals, tmp) = rest.split_at_mut(m);
+            for (i, zi) in zd.iter_mut().enumerate() {
+                let mut v = SymJet::from(input(x, u, i));
+                if i >= a && i < a + wa {
+                    v = v.derivative(i - a);
+                }
+                *zi = v;
+            }
+            g.eval(zd, vals, tmp);
+            let s = weighted_sum(vals, w);
+            if a == 0 {
+                *value = s.re;
+            }
+            for l in 0..wa {
+                let d = s.eps[l];
+                if a + l < nx {
+                    if let Some(gx) = gx.as_deref_mut() {
+                        gx[a + l] = d;
+                    }
+                } else if let Some(gu) = gu.as_deref_mut() {
+                    gu[a + l - nx] = d;
+                }
+            }
+            for p in 0..wa {
+                for q in p..wa {
+                    put(a + p, a + q, s.second(p, q));
+                }
+            }
+        }
+        // The blocks (a, b), b > a, in hyper-dual numbers.
+        let mut b = a + wa;
         while b < n {
             let wb = HESSIAN_CHUNK.min(n - b);
+            let buf = scratch.hyper(n + m + t);
+            let (zd, rest) = buf.split_at_mut(n);
+            let (vals, tmp) = rest.split_at_mut(m);
             for (i, zi) in zd.iter_mut().enumerate() {
                 let mut v = HyperJet::from(input(x, u, i));
                 if i >= a && i < a + wa {
@@ -262,22 +306,7 @@ pub fn weighted_hessian<G: VectorFn>(
                 *zi = v;
             }
             g.eval(zd, vals, tmp);
-            let s = weighted(vals);
-            if a == 0 && b == 0 {
-                *value = s.re;
-            }
-            if a == b {
-                for l in 0..wa {
-                    let d = s.eps1[l];
-                    if a + l < nx {
-                        if let Some(gx) = gx.as_deref_mut() {
-                            gx[a + l] = d;
-                        }
-                    } else if let Some(gu) = gu.as_deref_mut() {
-                        gu[a + l - nx] = d;
-                    }
-                }
-            }
+            let s = weighted_sum(vals, w);
             for p in 0..wa {
                 for q in 0..wb {
                     put(a + p, b + q, s.eps1eps2[p][q]);
@@ -287,6 +316,18 @@ pub fn weighted_hessian<G: VectorFn>(
         }
         a += wa;
     }
+}
+
+/// `sum_j w_j vals_j`, skipping zero weights.
+#[inline]
+fn weighted_sum<D: Scalar>(vals: &[D], w: &[f64]) -> D {
+    let mut s = D::from(0.0);
+    for (o, wj) in vals.iter().zip(w) {
+        if *wj != 0.0 {
+            s += *o * *wj;
+        }
+    }
+    s
 }
 
 /// Wraps a user function written once over [`Scalar`] (a [`crate::DynamicsFn`],

@@ -55,6 +55,8 @@ pub mod dynamics;
 pub mod error;
 #[macro_use]
 mod dual_common;
+#[macro_use]
+mod second_order;
 #[cfg(test)]
 #[macro_use]
 mod dual_checks;
@@ -65,6 +67,7 @@ pub mod penalty;
 pub mod problem;
 pub mod reference;
 pub mod soft_constraint;
+pub mod symjet;
 pub mod testing;
 
 pub use approx::{ConstraintApprox, CostApprox, FlowJacobian, HessianBlock};

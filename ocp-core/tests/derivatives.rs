@@ -56,6 +56,34 @@ impl ConstraintFn for Clearance {
     }
 }
 
+/// A constraint coupling every one of `NX + NU` variables nonlinearly, for Hessians that span
+/// several chunks of directions with a partial last one (every block kind: diagonal and
+/// off-diagonal, whole and partial).
+struct Coupled<const NX: usize, const NU: usize>;
+impl<const NX: usize, const NU: usize> ConstraintFn for Coupled<NX, NU> {
+    fn nx(&self) -> usize {
+        NX
+    }
+    fn nu(&self) -> usize {
+        NU
+    }
+    fn nh(&self) -> usize {
+        2
+    }
+    fn constraint<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        let z: Vec<D> = x.iter().chain(u).copied().collect();
+        let mut a = D::from(0.0);
+        let mut b = D::from(1.0);
+        for (i, zi) in z.iter().enumerate() {
+            let next = z[(i + 3) % z.len()];
+            a += (*zi * next * (0.3 + 0.1 * i as f64)).sin();
+            b *= (*zi * 0.2).exp() + next * next * 0.05;
+        }
+        h[0] = a;
+        h[1] = b.ln() + z[0] / (z[z.len() - 1] * z[z.len() - 1] + 1.5);
+    }
+}
+
 struct Smooth;
 impl CostFn for Smooth {
     fn nx(&self) -> usize {
@@ -250,6 +278,27 @@ fn constraint_jacobians_and_weighted_hessians_match_finite_differences() {
         let c = check_constraint(&boxed, &ctx, &x, &u, &w3);
         assert!(c.passed(TOL), "{c:?}");
     }
+}
+
+/// Weighted Hessians over several chunks of directions (7, 13 and 20 variables with chunks of
+/// `HESSIAN_CHUNK`), against differences of the Jacobian.
+#[test]
+fn weighted_hessians_across_chunks_match_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(21);
+    let ctx = StageContext::at_time(0.0);
+    fn check<const NX: usize, const NU: usize>(rng: &mut StdRng, ctx: &StageContext) {
+        let term = AutoDiff(Coupled::<NX, NU>);
+        for _ in 0..5 {
+            let x = random_vec(rng, NX, 1.0);
+            let u = random_vec(rng, NU, 1.0);
+            let w = random_vec(rng, 2, 1.0);
+            let c = check_constraint(&term, ctx, &x, &u, &w);
+            assert!(c.passed(TOL), "{NX} + {NU}: {c:?}");
+        }
+    }
+    check::<4, 3>(&mut rng, &ctx);
+    check::<9, 4>(&mut rng, &ctx);
+    check::<12, 8>(&mut rng, &ctx);
 }
 
 #[test]
