@@ -95,6 +95,9 @@ pub struct RiccatiScratch {
     /// The padded buffers of the AVX2 builds' any-size path.
     #[cfg(target_arch = "x86_64")]
     padded: super::riccati_padded::PaddedScratch,
+    /// The buffers of the AVX2 builds' 8 x 4 path (only for that size).
+    #[cfg(target_arch = "x86_64")]
+    avx8x4: Option<Box<super::riccati_avx::Scratch8x4>>,
     /// Use the general path even where a fixed-size one exists (for tests).
     general_only: bool,
 }
@@ -115,6 +118,8 @@ impl RiccatiScratch {
             kt: vec![0.0; nx * nu],
             #[cfg(target_arch = "x86_64")]
             padded: super::riccati_padded::PaddedScratch::new(nx, nu),
+            #[cfg(target_arch = "x86_64")]
+            avx8x4: (nx == 8 && nu == 4).then(Box::default),
             general_only: false,
         }
     }
@@ -282,12 +287,15 @@ fn step_impl<M: MulAdd>(
     // (docs/performance.md, sessions 11 and 12).
     if !s.general_only {
         #[cfg(target_arch = "x86_64")]
-        if M::AVX && nx == 8 && nu == 4 {
-            // SAFETY: the AVX builds run only where detection found AVX2 (and FMA for the
-            // fused one); `riccati_step` checked the shapes.
-            return unsafe {
-                super::riccati_avx::step_8x4::<M>(stage, p_next, p_next_vec, reg, out)
-            };
+        if M::AVX {
+            if let Some(buffers) = s.avx8x4.as_deref_mut() {
+                // SAFETY: the AVX builds run only where detection found AVX2 (and FMA for the
+                // fused one); the buffers exist only for 8 x 4, and `riccati_step` checked
+                // the shapes.
+                return unsafe {
+                    super::riccati_avx::step_8x4::<M>(stage, p_next, p_next_vec, reg, buffers, out)
+                };
+            }
         }
         if nx <= 4 && nu <= 2 {
             return step_fixed::<M, 4, 2, 6>(stage, p_next, p_next_vec, reg, nx, nu, out);

@@ -93,6 +93,29 @@ pub(super) unsafe fn mirror4(d: [V; 4], t: [V; 4]) -> [V; 4] {
     ]
 }
 
+/// The buffers of [`step_8x4`] that every call writes in full before it reads them, kept with
+/// the step's scratch so that no call spends its time zeroing them (they were 60 % of the
+/// step's `memset`s).
+#[derive(Debug, Clone)]
+pub(super) struct Scratch8x4 {
+    /// `G'` by columns.
+    gt: [f64; Z * X],
+    /// `M' = G' P'` by columns.
+    mt: [f64; Z * X],
+    /// The input columns of `H`, for a regularised retry.
+    saved: [f64; Z * U],
+}
+
+impl Default for Scratch8x4 {
+    fn default() -> Self {
+        Self {
+            gt: [0.0; Z * X],
+            mt: [0.0; Z * X],
+            saved: [0.0; Z * U],
+        }
+    }
+}
+
 /// The backward step of [`super::riccati_step`] for `nx = 8`, `nu = 4`.
 ///
 /// # Safety
@@ -104,39 +127,39 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     p_next: &nalgebra::DMatrix<f64>,
     p_next_vec: &[f64],
     reg: Regularization,
+    scratch: &mut Scratch8x4,
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
+    let Scratch8x4 { gt, mt, saved } = scratch;
     let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
     let (q, sm, r) = (stage.Q.as_slice(), stage.S.as_slice(), stage.R.as_slice());
     let zero = _mm256_setzero_pd();
     // G' = [B'; A'] by columns: gt[Z p + z] = G(p, z), G = [B A].
-    let mut gt = [0.0f64; Z * X];
     for rb in 0..2 {
         let o = 4 * rb;
         let t = transpose4([ld(b, o), ld(b, X + o), ld(b, 2 * X + o), ld(b, 3 * X + o)]);
         for m in 0..4 {
-            st(&mut gt, Z * (o + m), t[m]);
+            st(gt, Z * (o + m), t[m]);
         }
         for cb in 0..2 {
             let c = X * 4 * cb + o;
             let t = transpose4([ld(a, c), ld(a, c + X), ld(a, c + 2 * X), ld(a, c + 3 * X)]);
             for m in 0..4 {
-                st(&mut gt, Z * (o + m) + U + 4 * cb, t[m]);
+                st(gt, Z * (o + m) + U + 4 * cb, t[m]);
             }
         }
     }
     // M' = G' P' by columns (P' symmetric), each column finished as `1 * acc + 0`.
-    let mut mt = [0.0f64; Z * X];
     for j in 0..X {
         let mut acc = [zero; 3];
         for p in 0..X {
             let s = bc(p1[p + X * j]);
             for v in 0..3 {
-                acc[v] = M::vmadd(ld(&gt, Z * p + 4 * v), s, acc[v]);
+                acc[v] = M::vmadd(ld(gt, Z * p + 4 * v), s, acc[v]);
             }
         }
         for v in 0..3 {
-            st(&mut mt, Z * j + 4 * v, _mm256_add_pd(acc[v], zero));
+            st(mt, Z * j + 4 * v, _mm256_add_pd(acc[v], zero));
         }
     }
     // pb = P' b + p'.
@@ -174,7 +197,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         for p in 0..X {
             let s = bc(b[p + X * j]);
             for v in 0..3 {
-                acc[v] = M::vmadd(ld(&mt, Z * p + 4 * v), s, acc[v]);
+                acc[v] = M::vmadd(ld(mt, Z * p + 4 * v), s, acc[v]);
             }
         }
         for v in 0..3 {
@@ -189,7 +212,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         for p in 0..X {
             let s = bc(a[p + X * j]);
             for v in 0..2 {
-                acc[v] = M::vmadd(ld(&mt, Z * p + U + 4 * v), s, acc[v]);
+                acc[v] = M::vmadd(ld(mt, Z * p + U + 4 * v), s, acc[v]);
             }
         }
         for v in 0..2 {
@@ -201,7 +224,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     for j in 4..X {
         let mut acc = zero;
         for p in 0..X {
-            acc = M::vmadd(ld(&mt, Z * p + U + 4), bc(a[p + X * j]), acc);
+            acc = M::vmadd(ld(mt, Z * p + U + 4), bc(a[p + X * j]), acc);
         }
         let at = Z * (U + j) + U + 4;
         let sum = _mm256_add_pd(acc, ld(&h, at));
@@ -213,7 +236,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         for p in 0..X {
             let s = bc(pb[p]);
             for v in 0..3 {
-                acc[v] = M::vmadd(ld(&gt, Z * p + 4 * v), s, acc[v]);
+                acc[v] = M::vmadd(ld(gt, Z * p + 4 * v), s, acc[v]);
             }
         }
         for v in 0..3 {
@@ -224,11 +247,10 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     // Factor the input columns, regularising Quu when a pivot fails.
     let mut inv = [0.0f64; U];
     let scale = (0..U).map(|i| h[Z * i + i].abs()).fold(1e-12, f64::max);
-    let mut saved = [0.0f64; Z * U];
     saved.copy_from_slice(&h[..Z * U]);
     let regularizations = factor_with_retries(reg, scale, |shift| {
         if let Some(mu) = shift {
-            h[..Z * U].copy_from_slice(&saved);
+            h[..Z * U].copy_from_slice(saved);
             for i in 0..U {
                 h[Z * i + i] += mu;
             }
