@@ -31,9 +31,11 @@ pub struct Failure {
 /// Time spent per phase, summed over the iterations of one solve.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SqpTimings {
-    /// Evaluating and differentiating every stage (and the Hessian projection).
+    /// Evaluating and differentiating every stage (and the Hessian projection when it is done
+    /// up front: `Convexify::Always`, or hard constraints).
     pub linearization: Duration,
-    /// Riccati recursion and forward pass of the LQ subproblem.
+    /// Riccati recursion and forward pass of the LQ subproblem (with an on-demand projection
+    /// and the recursion run again after it, `Convexify::WhenIndefinite`).
     pub lq_solve: Duration,
     /// Merit evaluations of the line search.
     pub line_search: Duration,
@@ -77,7 +79,8 @@ pub struct SqpReport {
     pub step_norm: f64,
     /// Step length of the last line search.
     pub step_length: f64,
-    /// Riccati regularisations needed (input Hessian not positive definite).
+    /// Riccati regularisations needed (input Hessian not positive definite), in the recursion
+    /// whose step was taken (an on-demand projection replaces the first one's).
     pub regularizations: usize,
     /// Eigenvalues raised by the Hessian projection in the last iteration.
     pub projected_eigenvalues: usize,
