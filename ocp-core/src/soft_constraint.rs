@@ -40,6 +40,8 @@ pub struct SoftConstraintBuffers {
     /// Indices of that row's non-zero entries (the first `count` of them; fixed length, so a
     /// clone keeps its storage).
     nonzero: Vec<usize>,
+    /// Whether each row was dense at the last call (a hint for the gathering).
+    dense_rows: Vec<bool>,
 }
 
 impl SoftConstraint {
@@ -75,6 +77,7 @@ impl SoftConstraint {
             weights: DVector::zeros(nh),
             row: vec![0.0; nx + nu],
             nonzero: vec![0; nx + nu],
+            dense_rows: vec![false; nh],
         }
     }
 
@@ -132,89 +135,80 @@ impl SoftConstraint {
         let nh = lin.h.len();
         let (dhdx, dhdu) = (lin.dhdx.as_slice(), lin.dhdu.as_slice());
         let mut any_curvature = false;
-        // Gauss-Newton accumulation `P'' g g^T`, one rank-one update per row on the non-zero
-        // entries of its gradient `g = [dh_i/dx, dh_i/du]`: by index pairs when the row is
-        // sparse, by contiguous columns of the blocks when it is not (the same sums either
-        // way: the skipped products are zeros).
-        let (hxx, hux, huu) = (
-            out.dfdxx.as_mut_slice(),
-            out.dfdux.as_mut_slice(),
-            out.dfduu.as_mut_slice(),
-        );
-        let (gx_out, gu_out) = (out.dfdx.as_mut_slice(), out.dfdu.as_mut_slice());
+        // Gauss-Newton accumulation `P'' g g^T`, one rank-one update per row `g = [dh_i/dx,
+        // dh_i/du]`. A row with more than half its entries non-zero updates whole rows of the
+        // blocks (contiguous, vectorised); a sparser one only its index pairs. Either way every
+        // cell receives the same non-zero products in the same order: the dense kernel's extra
+        // products are zeros, and adding a zero changes no sum but a -0 (to +0).
+        let mut sums = RowSums {
+            gx: out.dfdx.as_mut_slice(),
+            gu: out.dfdu.as_mut_slice(),
+            hxx: out.dfdxx.as_mut_slice(),
+            hux: out.dfdux.as_mut_slice(),
+            huu: out.dfduu.as_mut_slice(),
+        };
         for i in 0..nh {
             let (d1, d2) = self.row_penalty(lin.h[i], scale, &mut out.value, &mut buf.weights[i]);
             any_curvature |= d1 != 0.0;
-            // Gather row i of the column-major Jacobians; non-zero x entries first, then u.
+            // Gather row i of the column-major Jacobians. A row that was dense at the last
+            // call is only counted; another also has its non-zero entries' indices recorded
+            // (those of x first). The hint changes the speed, never the sums.
             let mut count = 0;
-            for a in 0..nx {
-                let g = dhdx[i + a * nh];
-                buf.row[a] = g;
-                if g != 0.0 {
-                    buf.nonzero[count] = a;
-                    count += 1;
+            let mut count_x = 0;
+            if buf.dense_rows[i] {
+                for (a, g) in buf.row[..nx].iter_mut().enumerate() {
+                    *g = dhdx[i + a * nh];
+                    count += usize::from(*g != 0.0);
                 }
-            }
-            let count_x = count;
-            for a in 0..nu {
-                let g = dhdu[i + a * nh];
-                buf.row[nx + a] = g;
-                if g != 0.0 {
-                    buf.nonzero[count] = nx + a;
-                    count += 1;
+                for (a, g) in buf.row[nx..nx + nu].iter_mut().enumerate() {
+                    *g = dhdu[i + a * nh];
+                    count += usize::from(*g != 0.0);
                 }
-            }
-            let g = &buf.row[..nx + nu];
-            let (gx, gu) = g.split_at(nx);
-            let (nz_x, nz_u) = buf.nonzero[..count].split_at(count_x);
-            let (sparse_x, sparse_u) = (2 * nz_x.len() <= nx, 2 * nz_u.len() <= nu);
-            for &a in nz_x {
-                gx_out[a] += d1 * gx[a];
-                let s = d2 * gx[a];
-                if s == 0.0 {
-                    continue;
-                }
-                let (cxx, cux) = (
-                    &mut hxx[a * nx..(a + 1) * nx],
-                    &mut hux[a * nu..(a + 1) * nu],
-                );
-                if sparse_x {
-                    for &b in nz_x {
-                        cxx[b] += s * gx[b];
-                    }
-                } else {
-                    for (c, gb) in cxx.iter_mut().zip(gx) {
-                        *c += s * gb;
+            } else {
+                for a in 0..nx {
+                    let g = dhdx[i + a * nh];
+                    buf.row[a] = g;
+                    if g != 0.0 {
+                        buf.nonzero[count] = a;
+                        count += 1;
                     }
                 }
-                if sparse_u {
-                    for &b in nz_u {
-                        cux[b - nx] += s * gu[b - nx];
-                    }
-                } else {
-                    for (c, gb) in cux.iter_mut().zip(gu) {
-                        *c += s * gb;
+                count_x = count;
+                for a in 0..nu {
+                    let g = dhdu[i + a * nh];
+                    buf.row[nx + a] = g;
+                    if g != 0.0 {
+                        buf.nonzero[count] = nx + a;
+                        count += 1;
                     }
                 }
             }
-            for &a in nz_u {
-                let au = a - nx;
-                gu_out[au] += d1 * gu[au];
-                let s = d2 * gu[au];
-                if s == 0.0 {
-                    continue;
-                }
-                let cuu = &mut huu[au * nu..(au + 1) * nu];
-                if sparse_u {
-                    for &b in nz_u {
-                        cuu[b - nx] += s * gu[b - nx];
+            let (gx, gu) = buf.row[..nx + nu].split_at(nx);
+            let dense = 2 * count > nx + nu;
+            if dense {
+                sums.add_dense(d1, d2, gx, gu);
+            } else {
+                if buf.dense_rows[i] {
+                    // Counted only: record the indices now.
+                    count = 0;
+                    for (a, &g) in gx.iter().enumerate() {
+                        if g != 0.0 {
+                            buf.nonzero[count] = a;
+                            count += 1;
+                        }
                     }
-                } else {
-                    for (c, gb) in cuu.iter_mut().zip(gu) {
-                        *c += s * gb;
+                    count_x = count;
+                    for (a, &g) in gu.iter().enumerate() {
+                        if g != 0.0 {
+                            buf.nonzero[count] = nx + a;
+                            count += 1;
+                        }
                     }
                 }
+                let (nz_x, nz_u) = buf.nonzero[..count].split_at(count_x);
+                sums.add_sparse(d1, d2, gx, gu, nz_x, nz_u);
             }
+            buf.dense_rows[i] = dense;
         }
         self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
     }
@@ -301,5 +295,105 @@ impl SoftConstraint {
             axpy_matrix(&mut out.dfdux, 1.0, &buf.hess.dfdux);
             axpy_matrix(&mut out.dfduu, 1.0, &buf.hess.dfduu);
         }
+    }
+}
+
+/// A node's gradient and Hessian blocks (column-major; the mixed block `d2/du dx`, `nu x
+/// nx`), to which the Gauss-Newton terms of penalised rows are added.
+struct RowSums<'a> {
+    gx: &'a mut [f64],
+    gu: &'a mut [f64],
+    hxx: &'a mut [f64],
+    hux: &'a mut [f64],
+    huu: &'a mut [f64],
+}
+
+impl RowSums<'_> {
+    /// Adds `d1 g` and `d2 g g^T` for the row `g = [gx, gu]` over whole rows of the blocks:
+    /// for a dense row.
+    #[inline]
+    fn add_dense(&mut self, d1: f64, d2: f64, gx: &[f64], gu: &[f64]) {
+        let (nx, nu) = (gx.len(), gu.len());
+        axpy_slice(self.gx, d1, gx);
+        axpy_slice(self.gu, d1, gu);
+        if nu == 0 {
+            for (row, &ga) in self.hxx.chunks_exact_mut(nx).zip(gx) {
+                let s = d2 * ga;
+                if s != 0.0 {
+                    axpy_slice(row, s, gx);
+                }
+            }
+            return;
+        }
+        for ((row_xx, row_ux), &ga) in self
+            .hxx
+            .chunks_exact_mut(nx)
+            .zip(self.hux.chunks_exact_mut(nu))
+            .zip(gx)
+        {
+            let s = d2 * ga;
+            if s != 0.0 {
+                axpy_slice(row_xx, s, gx);
+                axpy_slice(row_ux, s, gu);
+            }
+        }
+        for (row, &ga) in self.huu.chunks_exact_mut(nu).zip(gu) {
+            let s = d2 * ga;
+            if s != 0.0 {
+                axpy_slice(row, s, gu);
+            }
+        }
+    }
+
+    /// As [`RowSums::add_dense`] on the non-zero entries of `g` only (`nz_x` those of `gx`,
+    /// `nz_u` those of `gu`, offset by `nx`): for a sparse row.
+    #[inline]
+    fn add_sparse(
+        &mut self,
+        d1: f64,
+        d2: f64,
+        gx: &[f64],
+        gu: &[f64],
+        nz_x: &[usize],
+        nz_u: &[usize],
+    ) {
+        let (nx, nu) = (gx.len(), gu.len());
+        for &a in nz_x {
+            self.gx[a] += d1 * gx[a];
+            let s = d2 * gx[a];
+            if s == 0.0 {
+                continue;
+            }
+            let (cxx, cux) = (
+                &mut self.hxx[a * nx..(a + 1) * nx],
+                &mut self.hux[a * nu..(a + 1) * nu],
+            );
+            for &b in nz_x {
+                cxx[b] += s * gx[b];
+            }
+            for &b in nz_u {
+                cux[b - nx] += s * gu[b - nx];
+            }
+        }
+        for &a in nz_u {
+            let au = a - nx;
+            self.gu[au] += d1 * gu[au];
+            let s = d2 * gu[au];
+            if s == 0.0 {
+                continue;
+            }
+            let cuu = &mut self.huu[au * nu..(au + 1) * nu];
+            for &b in nz_u {
+                cuu[b - nx] += s * gu[b - nx];
+            }
+        }
+    }
+}
+
+/// `c += s g` entry by entry.
+#[inline(always)]
+fn axpy_slice(c: &mut [f64], s: f64, g: &[f64]) {
+    for (c, &g) in c.iter_mut().zip(g) {
+        *c += s * g;
     }
 }

@@ -465,3 +465,136 @@ fn a_box_penalty_takes_the_single_entry_path_with_the_general_paths_result() {
         }
     }
 }
+
+/// Rows whose gradients are dense, sparse or in between depending on the point: each row is a
+/// weighted sum of squares over its own subset of `z = [x; u]`, so an entry of `z` that is
+/// exactly zero zeroes that row's gradient entry.
+struct VaryingSparsity;
+impl ConstraintFn for VaryingSparsity {
+    fn nx(&self) -> usize {
+        5
+    }
+    fn nu(&self) -> usize {
+        3
+    }
+    fn nh(&self) -> usize {
+        4
+    }
+    fn constraint<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        let z: Vec<D> = x.iter().chain(u).copied().collect();
+        let pick = |row: usize, j: usize| match row {
+            0 => true,             // every entry
+            1 => j < 2,            // two states
+            2 => j % 2 == 1,       // every other entry
+            _ => j == 3 || j >= 5, // one state and the inputs
+        };
+        for (row, hr) in h.iter_mut().enumerate() {
+            let mut v = D::from(0.4 + 0.3 * row as f64);
+            for (j, &zj) in z.iter().enumerate() {
+                if pick(row, j) {
+                    v -= zj * zj * (0.2 + 0.1 * ((row + j) % 3) as f64);
+                }
+            }
+            *hr = v;
+        }
+    }
+}
+
+/// The Gauss-Newton accumulation is, bit for bit, the plain sum over the rows in order of
+/// `P'(h_i) g_i` and `(P''(h_i) g_ia) g_ib` into a sum that starts at zero, whether a row takes
+/// the dense or the sparse kernel and whatever the gathering hint remembers from the previous
+/// call (the rows' sparsity changes from call to call here, with and without inputs).
+#[test]
+fn gauss_newton_accumulation_is_the_plain_sum_of_the_rows_outer_products() {
+    let soft = SoftConstraint::new(
+        AutoDiff(VaryingSparsity),
+        RelaxedBarrier::new(0.1, 0.05).unwrap(),
+    );
+    let ctx = StageContext::at_time(0.0);
+    let mut rng = StdRng::seed_from_u64(5);
+    for nu in [3, 0] {
+        let mut buf = soft.buffers(5, nu);
+        let mut scratch = AdScratch::default();
+        let mut lin = ConstraintApprox::zeros(4, 5, nu);
+        for trial in 0..60 {
+            let mut z = random_vec(&mut rng, 5 + nu, 1.0);
+            for zj in z.iter_mut() {
+                if rng.random::<f64>() < 0.4 {
+                    *zj = 0.0;
+                }
+            }
+            let (x, u) = z.split_at(5);
+            let scale = 0.3;
+            let mut out = CostApprox::zeros(5, nu);
+            soft.add_quadratic_approximation(
+                &ctx,
+                x,
+                u,
+                Curvature::GaussNewton,
+                scale,
+                &mut buf,
+                &mut out,
+                &mut scratch,
+            );
+            // The reference: every product, zeros included, row after row; `hess[(a, b)]`
+            // sums `(P'' g_a) g_b`, which the solver's column-major blocks hold at `(b, a)`.
+            soft.constraint()
+                .linear_approximation(&ctx, x, u, &mut lin, &mut scratch);
+            let n = 5 + nu;
+            let mut value = 0.0;
+            let mut grad = vec![0.0; n];
+            let mut hess = DMatrix::<f64>::zeros(n, n);
+            for i in 0..4 {
+                let p = soft.penalty().evaluate(lin.h[i]);
+                value += scale * p.value;
+                let (d1, d2) = (scale * p.d1, scale * p.d2);
+                let g: Vec<f64> = (0..n)
+                    .map(|a| {
+                        if a < 5 {
+                            lin.dhdx[(i, a)]
+                        } else {
+                            lin.dhdu[(i, a - 5)]
+                        }
+                    })
+                    .collect();
+                for a in 0..n {
+                    grad[a] += d1 * g[a];
+                    let s = d2 * g[a];
+                    if s != 0.0 {
+                        for b in 0..n {
+                            hess[(a, b)] += s * g[b];
+                        }
+                    }
+                }
+            }
+            let bits = |v: f64| v.to_bits();
+            assert_eq!(
+                bits(out.value),
+                bits(value),
+                "trial {trial}, nu {nu}: value"
+            );
+            for a in 0..5 {
+                assert_eq!(bits(out.dfdx[a]), bits(grad[a]), "trial {trial}: dfdx[{a}]");
+                for b in 0..5 {
+                    let (got, want) = (out.dfdxx[(a, b)], hess[(b, a)]);
+                    assert_eq!(bits(got), bits(want), "trial {trial}: dfdxx[({a}, {b})]");
+                }
+            }
+            for a in 0..nu {
+                assert_eq!(
+                    bits(out.dfdu[a]),
+                    bits(grad[5 + a]),
+                    "trial {trial}: dfdu[{a}]"
+                );
+                for b in 0..5 {
+                    let (got, want) = (out.dfdux[(a, b)], hess[(b, 5 + a)]);
+                    assert_eq!(bits(got), bits(want), "trial {trial}: dfdux[({a}, {b})]");
+                }
+                for b in 0..nu {
+                    let (got, want) = (out.dfduu[(a, b)], hess[(5 + b, 5 + a)]);
+                    assert_eq!(bits(got), bits(want), "trial {trial}: dfduu[({a}, {b})]");
+                }
+            }
+        }
+    }
+}
