@@ -124,23 +124,21 @@ fn input(x: &[f64], u: &[f64], i: usize) -> f64 {
     }
 }
 
-/// Value and Jacobian of `g` at `(x, u)`: `value = g`, `jx = dg/dx`, `ju = dg/du`.
-///
-/// Costs `ceil((nx + nu) / JACOBIAN_CHUNK)` evaluations of `g` in [`Jet`] arithmetic.
-#[allow(clippy::too_many_arguments)]
-pub fn jacobian<G: VectorFn>(
+/// Evaluates `g` at `(x, u)` in [`Jet`]s, [`JACOBIAN_CHUNK`] directions at a time: writes
+/// `value` from the first pass and hands every pass's outputs to `take(start, width, out)`,
+/// whose dual parts hold the derivatives along directions `start..start + width` of `[x; u]`.
+#[inline(always)]
+fn jacobian_passes<G: VectorFn>(
     g: &G,
     x: &[f64],
     u: &[f64],
     value: &mut [f64],
-    jx: &mut DMatrix<f64>,
-    ju: &mut DMatrix<f64>,
     scratch: &mut AdScratch,
+    mut take: impl FnMut(usize, usize, &[Jet]),
 ) {
     let (nx, nu, m, t) = (g.nx(), g.nu(), g.n_out(), g.n_tmp());
     let n = nx + nu;
     debug_assert_eq!((x.len(), u.len(), value.len()), (nx, nu, m));
-    debug_assert_eq!((jx.shape(), ju.shape()), ((m, nx), (m, nu)));
     let buf = scratch.jets(n + m + t);
     let (zd, rest) = buf.split_at_mut(n);
     let (out, tmp) = rest.split_at_mut(m);
@@ -168,9 +166,29 @@ pub fn jacobian<G: VectorFn>(
                 *v = o.re;
             }
         }
+        take(start, width, out);
+        start += width;
+    }
+}
+
+/// Value and Jacobian of `g` at `(x, u)`: `value = g`, `jx = dg/dx`, `ju = dg/du`.
+///
+/// Costs `ceil((nx + nu) / JACOBIAN_CHUNK)` evaluations of `g` in [`Jet`] arithmetic.
+pub fn jacobian<G: VectorFn>(
+    g: &G,
+    x: &[f64],
+    u: &[f64],
+    value: &mut [f64],
+    jx: &mut DMatrix<f64>,
+    ju: &mut DMatrix<f64>,
+    scratch: &mut AdScratch,
+) {
+    let (nx, m) = (g.nx(), g.n_out());
+    debug_assert_eq!((jx.shape(), ju.shape()), ((m, nx), (m, g.nu())));
+    let (jxs, jus) = (jx.as_mut_slice(), ju.as_mut_slice());
+    jacobian_passes(g, x, u, value, scratch, |start, width, out| {
         // Directions `start..start + width`: the columns of `jx` below `nx`, of `ju` above.
         let in_x = nx.saturating_sub(start).min(width);
-        let (jxs, jus) = (jx.as_mut_slice(), ju.as_mut_slice());
         for l in 0..in_x {
             let col = &mut jxs[(start + l) * m..(start + l + 1) * m];
             for (c, o) in col.iter_mut().zip(out.iter()) {
@@ -184,8 +202,27 @@ pub fn jacobian<G: VectorFn>(
                 *c = o.eps[l];
             }
         }
-        start += width;
-    }
+    });
+}
+
+/// As [`jacobian`], with the derivatives by rows: row `i` of `rows` (`m x (nx + nu)`,
+/// row-major) receives `[dg_i/dx, dg_i/du]`, each pass's directions copied from one output's
+/// dual part as it stands (the same numbers as [`jacobian`]'s).
+pub fn jacobian_rows<G: VectorFn>(
+    g: &G,
+    x: &[f64],
+    u: &[f64],
+    value: &mut [f64],
+    rows: &mut [f64],
+    scratch: &mut AdScratch,
+) {
+    let n = g.nx() + g.nu();
+    debug_assert_eq!(rows.len(), g.n_out() * n);
+    jacobian_passes(g, x, u, value, scratch, |start, width, out| {
+        for (row, o) in rows.chunks_exact_mut(n).zip(out.iter()) {
+            row[start..start + width].copy_from_slice(&o.eps[..width]);
+        }
+    });
 }
 
 /// Where [`weighted_hessian`] writes: gradient and Hessian blocks of a scalar of `(x, u)`.

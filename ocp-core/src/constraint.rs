@@ -2,7 +2,8 @@
 
 use crate::approx::{ConstraintApprox, HessianBlock};
 use crate::autodiff::{
-    jacobian, weighted_hessian, AdScratch, AutoDiff, Scalar, SecondOrderOut, VectorFn,
+    jacobian, jacobian_rows, weighted_hessian, AdScratch, AutoDiff, Scalar, SecondOrderOut,
+    VectorFn,
 };
 use crate::context::StageContext;
 use crate::error::OcpError;
@@ -47,6 +48,23 @@ pub trait Constraint: Send + Sync {
         out: &mut ConstraintApprox,
         scratch: &mut AdScratch,
     );
+    /// Writes `h` and its gradients by rows: row `i` of `rows` (`nh x (nx + nu)` with
+    /// `nu = u.len()`, row-major) receives `[dh_i/dx, dh_i/du]`, the same numbers as
+    /// [`Constraint::linear_approximation`]'s Jacobians. Returns `false` when the term does
+    /// not provide this layout (the default); the penalties' Gauss-Newton terms are then
+    /// formed from [`Constraint::linear_approximation`].
+    fn gradient_rows(
+        &self,
+        _ctx: &StageContext,
+        _x: &[f64],
+        _u: &[f64],
+        _h: &mut [f64],
+        _rows: &mut [f64],
+        _scratch: &mut AdScratch,
+    ) -> bool {
+        false
+    }
+
     /// Writes the second derivatives of `sum_i w_i h_i(x, u)` into `out`.
     ///
     /// Returns `false` when the term provides no second-order information (the default); the
@@ -147,6 +165,23 @@ impl<T: ConstraintFn> Constraint for AutoDiff<T> {
             &mut out.dhdu,
             scratch,
         );
+    }
+    fn gradient_rows(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        h: &mut [f64],
+        rows: &mut [f64],
+        scratch: &mut AdScratch,
+    ) -> bool {
+        let g = ConstraintAsVectorFn {
+            f: &self.0,
+            ctx,
+            nu: u.len(),
+        };
+        jacobian_rows(&g, x, u, h, rows, scratch);
+        true
     }
     fn weighted_hessian(
         &self,

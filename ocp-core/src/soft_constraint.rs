@@ -29,14 +29,15 @@ pub struct SoftConstraint {
 /// [`SoftConstraint::buffers`].
 #[derive(Debug, Clone)]
 pub struct SoftConstraintBuffers {
-    /// `h` and its Jacobians from the last evaluation.
+    /// `h` from the last evaluation, and its Jacobians where the constraint gives no gradient
+    /// rows ([`Constraint::gradient_rows`]) and reads more than single entries.
     pub lin: ConstraintApprox,
     /// Second derivatives of `sum_i P'(h_i) h_i`.
     pub hess: HessianBlock,
     /// `P'(h_i)`, the weights of that sum.
     pub weights: DVector<f64>,
-    /// One row of `[dh/dx, dh/du]`, gathered contiguously for the rank-one updates.
-    row: Vec<f64>,
+    /// The rows `[dh_i/dx, dh_i/du]`, contiguous (row-major), for the rank-one updates.
+    rows: Vec<f64>,
     /// Indices of that row's non-zero entries (the first `count` of them; fixed length, so a
     /// clone keeps its storage).
     nonzero: Vec<usize>,
@@ -75,7 +76,7 @@ impl SoftConstraint {
             lin: ConstraintApprox::zeros(nh, nx, nu),
             hess: HessianBlock::zeros(nx, nu),
             weights: DVector::zeros(nh),
-            row: vec![0.0; nx + nu],
+            rows: vec![0.0; nh * (nx + nu)],
             nonzero: vec![0; nx + nu],
             dense_rows: vec![false; nh],
         }
@@ -128,18 +129,35 @@ impl SoftConstraint {
             );
             return;
         }
-        self.constraint
-            .linear_approximation(ctx, x, u, &mut buf.lin, scratch);
         let (nx, nu) = (x.len(), u.len());
-        let lin = &buf.lin;
-        let nh = lin.h.len();
-        let (dhdx, dhdu) = (lin.dhdx.as_slice(), lin.dhdu.as_slice());
+        let n = nx + nu;
+        let nh = buf.lin.h.len();
+        // The rows `g = [dh_i/dx, dh_i/du]`, from the constraint directly where it gives them
+        // (automatic derivatives: each output's dual part), else gathered from its Jacobians.
+        let rows = &mut buf.rows[..nh * n];
+        let by_rows =
+            self.constraint
+                .gradient_rows(ctx, x, u, buf.lin.h.as_mut_slice(), rows, scratch);
+        if !by_rows {
+            self.constraint
+                .linear_approximation(ctx, x, u, &mut buf.lin, scratch);
+            let (dhdx, dhdu) = (buf.lin.dhdx.as_slice(), buf.lin.dhdu.as_slice());
+            for i in 0..nh {
+                let row = &mut rows[i * n..(i + 1) * n];
+                for a in 0..nx {
+                    row[a] = dhdx[i + a * nh];
+                }
+                for a in 0..nu {
+                    row[nx + a] = dhdu[i + a * nh];
+                }
+            }
+        }
         let mut any_curvature = false;
-        // Gauss-Newton accumulation `P'' g g^T`, one rank-one update per row `g = [dh_i/dx,
-        // dh_i/du]`. A row with more than half its entries non-zero updates whole rows of the
-        // blocks (contiguous, vectorised); a sparser one only its index pairs. Either way every
-        // cell receives the same non-zero products in the same order: the dense kernel's extra
-        // products are zeros, and adding a zero changes no sum but a -0 (to +0).
+        // Gauss-Newton accumulation `P'' g g^T`, one rank-one update per row. A row with more
+        // than half its entries non-zero updates whole rows of the blocks (contiguous,
+        // vectorised); a sparser one only its index pairs. Either way every cell receives the
+        // same non-zero products in the same order: the dense kernel's extra products are
+        // zeros, and adding a zero changes no sum but a -0 (to +0).
         let mut sums = RowSums {
             gx: out.dfdx.as_mut_slice(),
             gu: out.dfdu.as_mut_slice(),
@@ -148,42 +166,34 @@ impl SoftConstraint {
             huu: out.dfduu.as_mut_slice(),
         };
         for i in 0..nh {
-            let (d1, d2) = self.row_penalty(lin.h[i], scale, &mut out.value, &mut buf.weights[i]);
+            let (d1, d2) =
+                self.row_penalty(buf.lin.h[i], scale, &mut out.value, &mut buf.weights[i]);
             any_curvature |= d1 != 0.0;
-            // Gather row i of the column-major Jacobians. A row that was dense at the last
-            // call is only counted; another also has its non-zero entries' indices recorded
-            // (those of x first). The hint changes the speed, never the sums.
+            let row = &buf.rows[i * n..(i + 1) * n];
+            // A row that was dense at the last call is only counted; another also has its
+            // non-zero entries' indices recorded (those of x first). The hint changes the
+            // speed, never the sums.
             let mut count = 0;
             let mut count_x = 0;
             if buf.dense_rows[i] {
-                for (a, g) in buf.row[..nx].iter_mut().enumerate() {
-                    *g = dhdx[i + a * nh];
-                    count += usize::from(*g != 0.0);
-                }
-                for (a, g) in buf.row[nx..nx + nu].iter_mut().enumerate() {
-                    *g = dhdu[i + a * nh];
-                    count += usize::from(*g != 0.0);
+                for &g in row {
+                    count += usize::from(g != 0.0);
                 }
             } else {
-                for a in 0..nx {
-                    let g = dhdx[i + a * nh];
-                    buf.row[a] = g;
+                for (a, &g) in row.iter().enumerate() {
+                    if a == nx {
+                        count_x = count;
+                    }
                     if g != 0.0 {
                         buf.nonzero[count] = a;
                         count += 1;
                     }
                 }
-                count_x = count;
-                for a in 0..nu {
-                    let g = dhdu[i + a * nh];
-                    buf.row[nx + a] = g;
-                    if g != 0.0 {
-                        buf.nonzero[count] = nx + a;
-                        count += 1;
-                    }
+                if nu == 0 {
+                    count_x = count;
                 }
             }
-            let (gx, gu) = buf.row[..nx + nu].split_at(nx);
+            let (gx, gu) = row.split_at(nx);
             let dense = 2 * count > nx + nu;
             if dense {
                 sums.add_dense(d1, d2, gx, gu);

@@ -361,6 +361,45 @@ fn soft_constraint_gradient_and_exact_hessian_match_finite_differences() {
     }
 }
 
+/// A constraint with only the required methods and second derivatives: no single-entry rows,
+/// no gradient rows, so a penalty takes its general path (the Jacobians' rows gathered).
+struct Plain<C>(C);
+impl<C: Constraint> Constraint for Plain<C> {
+    fn nx(&self) -> usize {
+        self.0.nx()
+    }
+    fn nu(&self) -> usize {
+        self.0.nu()
+    }
+    fn nh(&self) -> usize {
+        self.0.nh()
+    }
+    fn value(&self, c: &StageContext, x: &[f64], u: &[f64], h: &mut [f64], s: &mut AdScratch) {
+        self.0.value(c, x, u, h, s)
+    }
+    fn linear_approximation(
+        &self,
+        c: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        out: &mut ConstraintApprox,
+        s: &mut AdScratch,
+    ) {
+        self.0.linear_approximation(c, x, u, out, s)
+    }
+    fn weighted_hessian(
+        &self,
+        c: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        w: &[f64],
+        out: &mut HessianBlock,
+        s: &mut AdScratch,
+    ) -> bool {
+        self.0.weighted_hessian(c, x, u, w, out, s)
+    }
+}
+
 /// A box penalised through the single-entry path (`Constraint::single_entry_rows`) gives
 /// bitwise what the general path (its Jacobian, rank-one updates) gives: value, gradient and
 /// every Hessian block, at stage and terminal nodes, in both curvature modes, with two rows on
@@ -368,43 +407,6 @@ fn soft_constraint_gradient_and_exact_hessian_match_finite_differences() {
 /// differences above).
 #[test]
 fn a_box_penalty_takes_the_single_entry_path_with_the_general_paths_result() {
-    /// The same box, hiding its single-entry rows.
-    struct General(BoxConstraint);
-    impl Constraint for General {
-        fn nx(&self) -> usize {
-            self.0.nx()
-        }
-        fn nu(&self) -> usize {
-            self.0.nu()
-        }
-        fn nh(&self) -> usize {
-            self.0.nh()
-        }
-        fn value(&self, c: &StageContext, x: &[f64], u: &[f64], h: &mut [f64], s: &mut AdScratch) {
-            self.0.value(c, x, u, h, s)
-        }
-        fn linear_approximation(
-            &self,
-            c: &StageContext,
-            x: &[f64],
-            u: &[f64],
-            out: &mut ConstraintApprox,
-            s: &mut AdScratch,
-        ) {
-            self.0.linear_approximation(c, x, u, out, s)
-        }
-        fn weighted_hessian(
-            &self,
-            c: &StageContext,
-            x: &[f64],
-            u: &[f64],
-            w: &[f64],
-            out: &mut HessianBlock,
-            s: &mut AdScratch,
-        ) -> bool {
-            self.0.weighted_hessian(c, x, u, w, out, s)
-        }
-    }
     let bounds = [
         (BoundTarget::State(1), -0.5, 0.5),
         (BoundTarget::Input(0), 0.0, 2.0),
@@ -415,7 +417,7 @@ fn a_box_penalty_takes_the_single_entry_path_with_the_general_paths_result() {
     let make = || BoxConstraint::new(3, 2, &bounds).unwrap();
     assert!(make().single_entry_rows().is_some());
     let fast = SoftConstraint::new(make(), RelaxedBarrier::new(0.1, 0.05).unwrap());
-    let slow = SoftConstraint::new(General(make()), RelaxedBarrier::new(0.1, 0.05).unwrap());
+    let slow = SoftConstraint::new(Plain(make()), RelaxedBarrier::new(0.1, 0.05).unwrap());
     let ctx = StageContext::at_time(0.0);
     let mut rng = StdRng::seed_from_u64(23);
     for trial in 0..40 {
@@ -503,13 +505,21 @@ impl ConstraintFn for VaryingSparsity {
 /// The Gauss-Newton accumulation is, bit for bit, the plain sum over the rows in order of
 /// `P'(h_i) g_i` and `(P''(h_i) g_ia) g_ib` into a sum that starts at zero, whether a row takes
 /// the dense or the sparse kernel and whatever the gathering hint remembers from the previous
-/// call (the rows' sparsity changes from call to call here, with and without inputs).
+/// call (the rows' sparsity changes from call to call here, with and without inputs), and
+/// whether the rows come from the constraint ([`Constraint::gradient_rows`]) or are gathered
+/// from its Jacobians.
 #[test]
 fn gauss_newton_accumulation_is_the_plain_sum_of_the_rows_outer_products() {
-    let soft = SoftConstraint::new(
-        AutoDiff(VaryingSparsity),
-        RelaxedBarrier::new(0.1, 0.05).unwrap(),
-    );
+    let penalty = || RelaxedBarrier::new(0.1, 0.05).unwrap();
+    for soft in [
+        SoftConstraint::new(AutoDiff(VaryingSparsity), penalty()),
+        SoftConstraint::new(Plain(AutoDiff(VaryingSparsity)), penalty()),
+    ] {
+        check_gauss_newton_sums(&soft);
+    }
+}
+
+fn check_gauss_newton_sums(soft: &SoftConstraint) {
     let ctx = StageContext::at_time(0.0);
     let mut rng = StdRng::seed_from_u64(5);
     for nu in [3, 0] {
@@ -597,4 +607,44 @@ fn gauss_newton_accumulation_is_the_plain_sum_of_the_rows_outer_products() {
             }
         }
     }
+}
+
+/// `AutoDiff`'s gradient rows are its Jacobians' rows, bit for bit, in one pass of directions
+/// and across several (7, 13 and 20 variables), with and without inputs.
+#[test]
+fn gradient_rows_are_the_jacobians_rows() {
+    let mut rng = StdRng::seed_from_u64(8);
+    let ctx = StageContext::at_time(0.0);
+    fn check<const NX: usize, const NU: usize>(rng: &mut StdRng, ctx: &StageContext) {
+        let term = AutoDiff(Coupled::<NX, NU>);
+        let mut scratch = AdScratch::default();
+        for nu in [NU, 0] {
+            let x = random_vec(rng, NX, 1.0);
+            let u = random_vec(rng, nu, 1.0);
+            let n = NX + nu;
+            let mut lin = ConstraintApprox::zeros(2, NX, nu);
+            term.linear_approximation(ctx, &x, &u, &mut lin, &mut scratch);
+            let mut h = vec![0.0; 2];
+            let mut rows = vec![f64::NAN; 2 * n];
+            assert!(term.gradient_rows(ctx, &x, &u, &mut h, &mut rows, &mut scratch));
+            for i in 0..2 {
+                assert_eq!(h[i].to_bits(), lin.h[i].to_bits(), "{NX} + {nu}: h[{i}]");
+                for a in 0..n {
+                    let want = if a < NX {
+                        lin.dhdx[(i, a)]
+                    } else {
+                        lin.dhdu[(i, a - NX)]
+                    };
+                    assert_eq!(
+                        rows[i * n + a].to_bits(),
+                        want.to_bits(),
+                        "{NX} + {nu}: ({i}, {a})"
+                    );
+                }
+            }
+        }
+    }
+    check::<4, 3>(&mut rng, &ctx);
+    check::<9, 4>(&mut rng, &ctx);
+    check::<12, 8>(&mut rng, &ctx);
 }
