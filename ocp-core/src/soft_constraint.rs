@@ -320,9 +320,86 @@ struct RowSums<'a> {
 
 impl RowSums<'_> {
     /// Adds `d1 g` and `d2 g g^T` for the row `g = [gx, gu]` over whole rows of the blocks:
-    /// for a dense row.
+    /// for a dense row. Stages of up to 16 states and 8 inputs take a kernel compiled for
+    /// their size (unrolled, no loop bookkeeping: 7 % of the planner's Gauss-Newton iteration,
+    /// docs/performance.md, session 14); larger ones the general loops. Both do the same
+    /// operations in the same order.
     #[inline]
     fn add_dense(&mut self, d1: f64, d2: f64, gx: &[f64], gu: &[f64]) {
+        macro_rules! sizes {
+            ($(($nx:literal, [$($nu:literal),*])),*) => {
+                match (gx.len(), gu.len()) {
+                    $($(($nx, $nu) => self.add_dense_fixed::<$nx, $nu>(d1, d2, gx, gu),)*)*
+                    _ => self.add_dense_any(d1, d2, gx, gu),
+                }
+            };
+        }
+        sizes!(
+            (1, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (2, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (3, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (4, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (5, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (6, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (7, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (8, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (9, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (10, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (11, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (12, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (13, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (14, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (15, [0, 1, 2, 3, 4, 5, 6, 7, 8]),
+            (16, [0, 1, 2, 3, 4, 5, 6, 7, 8])
+        )
+    }
+
+    /// [`RowSums::add_dense`] for `NX` states and `NU` inputs.
+    #[inline(always)]
+    fn add_dense_fixed<const NX: usize, const NU: usize>(
+        &mut self,
+        d1: f64,
+        d2: f64,
+        gx: &[f64],
+        gu: &[f64],
+    ) {
+        let gx: &[f64; NX] = gx.try_into().unwrap();
+        let gu: &[f64; NU] = gu.try_into().unwrap();
+        let gxo: &mut [f64; NX] = (&mut *self.gx).try_into().unwrap();
+        let guo: &mut [f64; NU] = (&mut *self.gu).try_into().unwrap();
+        for a in 0..NX {
+            gxo[a] += d1 * gx[a];
+        }
+        for a in 0..NU {
+            guo[a] += d1 * gu[a];
+        }
+        for a in 0..NX {
+            let s = d2 * gx[a];
+            if s != 0.0 {
+                let rx: &mut [f64; NX] = (&mut self.hxx[a * NX..(a + 1) * NX]).try_into().unwrap();
+                for b in 0..NX {
+                    rx[b] += s * gx[b];
+                }
+                let ru: &mut [f64; NU] = (&mut self.hux[a * NU..(a + 1) * NU]).try_into().unwrap();
+                for b in 0..NU {
+                    ru[b] += s * gu[b];
+                }
+            }
+        }
+        for a in 0..NU {
+            let s = d2 * gu[a];
+            if s != 0.0 {
+                let r: &mut [f64; NU] = (&mut self.huu[a * NU..(a + 1) * NU]).try_into().unwrap();
+                for b in 0..NU {
+                    r[b] += s * gu[b];
+                }
+            }
+        }
+    }
+
+    /// [`RowSums::add_dense`] for any size.
+    #[inline]
+    fn add_dense_any(&mut self, d1: f64, d2: f64, gx: &[f64], gu: &[f64]) {
         let (nx, nu) = (gx.len(), gu.len());
         axpy_slice(self.gx, d1, gx);
         axpy_slice(self.gu, d1, gu);

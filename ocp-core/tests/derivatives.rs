@@ -471,13 +471,16 @@ fn a_box_penalty_takes_the_single_entry_path_with_the_general_paths_result() {
 /// Rows whose gradients are dense, sparse or in between depending on the point: each row is a
 /// weighted sum of squares over its own subset of `z = [x; u]`, so an entry of `z` that is
 /// exactly zero zeroes that row's gradient entry.
-struct VaryingSparsity;
+struct VaryingSparsity {
+    nx: usize,
+    nu: usize,
+}
 impl ConstraintFn for VaryingSparsity {
     fn nx(&self) -> usize {
-        5
+        self.nx
     }
     fn nu(&self) -> usize {
-        3
+        self.nu
     }
     fn nh(&self) -> usize {
         4
@@ -485,10 +488,10 @@ impl ConstraintFn for VaryingSparsity {
     fn constraint<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
         let z: Vec<D> = x.iter().chain(u).copied().collect();
         let pick = |row: usize, j: usize| match row {
-            0 => true,             // every entry
-            1 => j < 2,            // two states
-            2 => j % 2 == 1,       // every other entry
-            _ => j == 3 || j >= 5, // one state and the inputs
+            0 => true,                   // every entry
+            1 => j < 2,                  // two states
+            2 => j % 2 == 1,             // every other entry
+            _ => j == 3 || j >= self.nx, // one state and the inputs
         };
         for (row, hr) in h.iter_mut().enumerate() {
             let mut v = D::from(0.4 + 0.3 * row as f64);
@@ -511,31 +514,35 @@ impl ConstraintFn for VaryingSparsity {
 #[test]
 fn gauss_newton_accumulation_is_the_plain_sum_of_the_rows_outer_products() {
     let penalty = || RelaxedBarrier::new(0.1, 0.05).unwrap();
-    for soft in [
-        SoftConstraint::new(AutoDiff(VaryingSparsity), penalty()),
-        SoftConstraint::new(Plain(AutoDiff(VaryingSparsity)), penalty()),
-    ] {
-        check_gauss_newton_sums(&soft);
+    // 5 + 3 takes the fixed-size dense kernel, 18 + 9 the general one.
+    for (nx, nu) in [(5, 3), (18, 9)] {
+        let f = || VaryingSparsity { nx, nu };
+        for soft in [
+            SoftConstraint::new(AutoDiff(f()), penalty()),
+            SoftConstraint::new(Plain(AutoDiff(f())), penalty()),
+        ] {
+            check_gauss_newton_sums(&soft, nx, nu);
+        }
     }
 }
 
-fn check_gauss_newton_sums(soft: &SoftConstraint) {
+fn check_gauss_newton_sums(soft: &SoftConstraint, nx: usize, nu_full: usize) {
     let ctx = StageContext::at_time(0.0);
     let mut rng = StdRng::seed_from_u64(5);
-    for nu in [3, 0] {
-        let mut buf = soft.buffers(5, nu);
+    for nu in [nu_full, 0] {
+        let mut buf = soft.buffers(nx, nu);
         let mut scratch = AdScratch::default();
-        let mut lin = ConstraintApprox::zeros(4, 5, nu);
+        let mut lin = ConstraintApprox::zeros(4, nx, nu);
         for trial in 0..60 {
-            let mut z = random_vec(&mut rng, 5 + nu, 1.0);
+            let mut z = random_vec(&mut rng, nx + nu, 1.0);
             for zj in z.iter_mut() {
                 if rng.random::<f64>() < 0.4 {
                     *zj = 0.0;
                 }
             }
-            let (x, u) = z.split_at(5);
+            let (x, u) = z.split_at(nx);
             let scale = 0.3;
-            let mut out = CostApprox::zeros(5, nu);
+            let mut out = CostApprox::zeros(nx, nu);
             soft.add_quadratic_approximation(
                 &ctx,
                 x,
@@ -550,7 +557,7 @@ fn check_gauss_newton_sums(soft: &SoftConstraint) {
             // sums `(P'' g_a) g_b`, which the solver's column-major blocks hold at `(b, a)`.
             soft.constraint()
                 .linear_approximation(&ctx, x, u, &mut lin, &mut scratch);
-            let n = 5 + nu;
+            let n = nx + nu;
             let mut value = 0.0;
             let mut grad = vec![0.0; n];
             let mut hess = DMatrix::<f64>::zeros(n, n);
@@ -560,10 +567,10 @@ fn check_gauss_newton_sums(soft: &SoftConstraint) {
                 let (d1, d2) = (scale * p.d1, scale * p.d2);
                 let g: Vec<f64> = (0..n)
                     .map(|a| {
-                        if a < 5 {
+                        if a < nx {
                             lin.dhdx[(i, a)]
                         } else {
-                            lin.dhdu[(i, a - 5)]
+                            lin.dhdu[(i, a - nx)]
                         }
                     })
                     .collect();
@@ -583,9 +590,9 @@ fn check_gauss_newton_sums(soft: &SoftConstraint) {
                 bits(value),
                 "trial {trial}, nu {nu}: value"
             );
-            for a in 0..5 {
+            for a in 0..nx {
                 assert_eq!(bits(out.dfdx[a]), bits(grad[a]), "trial {trial}: dfdx[{a}]");
-                for b in 0..5 {
+                for b in 0..nx {
                     let (got, want) = (out.dfdxx[(a, b)], hess[(b, a)]);
                     assert_eq!(bits(got), bits(want), "trial {trial}: dfdxx[({a}, {b})]");
                 }
@@ -593,15 +600,15 @@ fn check_gauss_newton_sums(soft: &SoftConstraint) {
             for a in 0..nu {
                 assert_eq!(
                     bits(out.dfdu[a]),
-                    bits(grad[5 + a]),
+                    bits(grad[nx + a]),
                     "trial {trial}: dfdu[{a}]"
                 );
-                for b in 0..5 {
-                    let (got, want) = (out.dfdux[(a, b)], hess[(b, 5 + a)]);
+                for b in 0..nx {
+                    let (got, want) = (out.dfdux[(a, b)], hess[(b, nx + a)]);
                     assert_eq!(bits(got), bits(want), "trial {trial}: dfdux[({a}, {b})]");
                 }
                 for b in 0..nu {
-                    let (got, want) = (out.dfduu[(a, b)], hess[(5 + b, 5 + a)]);
+                    let (got, want) = (out.dfduu[(a, b)], hess[(nx + b, nx + a)]);
                     assert_eq!(bits(got), bits(want), "trial {trial}: dfduu[({a}, {b})]");
                 }
             }
