@@ -41,8 +41,6 @@ pub struct SoftConstraintBuffers {
     /// Indices of that row's non-zero entries (the first `count` of them; fixed length, so a
     /// clone keeps its storage).
     nonzero: Vec<usize>,
-    /// Whether each row was dense at the last call (a hint for the gathering).
-    dense_rows: Vec<bool>,
 }
 
 impl SoftConstraint {
@@ -78,7 +76,6 @@ impl SoftConstraint {
             weights: DVector::zeros(nh),
             rows: vec![0.0; nh * (nx + nu)],
             nonzero: vec![0; nx + nu],
-            dense_rows: vec![false; nh],
         }
     }
 
@@ -170,55 +167,23 @@ impl SoftConstraint {
                 self.row_penalty(buf.lin.h[i], scale, &mut out.value, &mut buf.weights[i]);
             any_curvature |= d1 != 0.0;
             let row = &buf.rows[i * n..(i + 1) * n];
-            // A row that was dense at the last call is only counted; another also has its
-            // non-zero entries' indices recorded (those of x first). The hint changes the
-            // speed, never the sums.
-            let mut count = 0;
-            let mut count_x = 0;
-            if buf.dense_rows[i] {
-                for &g in row {
-                    count += usize::from(g != 0.0);
-                }
-            } else {
-                for (a, &g) in row.iter().enumerate() {
-                    if a == nx {
-                        count_x = count;
-                    }
-                    if g != 0.0 {
-                        buf.nonzero[count] = a;
-                        count += 1;
-                    }
-                }
-                if nu == 0 {
-                    count_x = count;
-                }
-            }
             let (gx, gu) = row.split_at(nx);
-            let dense = 2 * count > nx + nu;
-            if dense {
+            let count = row.iter().filter(|&&g| g != 0.0).count();
+            if 2 * count > n {
                 sums.add_dense(d1, d2, gx, gu);
             } else {
-                if buf.dense_rows[i] {
-                    // Counted only: record the indices now.
-                    count = 0;
-                    for (a, &g) in gx.iter().enumerate() {
-                        if g != 0.0 {
-                            buf.nonzero[count] = a;
-                            count += 1;
-                        }
-                    }
-                    count_x = count;
-                    for (a, &g) in gu.iter().enumerate() {
-                        if g != 0.0 {
-                            buf.nonzero[count] = nx + a;
-                            count += 1;
-                        }
+                // The non-zero entries' indices, those of x first.
+                let mut k = 0;
+                for (a, &g) in row.iter().enumerate() {
+                    if g != 0.0 {
+                        buf.nonzero[k] = a;
+                        k += 1;
                     }
                 }
-                let (nz_x, nz_u) = buf.nonzero[..count].split_at(count_x);
+                let nz = &buf.nonzero[..k];
+                let (nz_x, nz_u) = nz.split_at(nz.partition_point(|&a| a < nx));
                 sums.add_sparse(d1, d2, gx, gu, nz_x, nz_u);
             }
-            buf.dense_rows[i] = dense;
         }
         self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
     }
