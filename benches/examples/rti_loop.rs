@@ -56,12 +56,15 @@ fn main() {
     }
     solver.settings_mut().qp_tolerance = ocp_sqp::MpcSettings::default().qp_tolerance;
     let t0 = std::time::Instant::now();
+    let mut qp_iterations = 0;
     let split = split_times(reps, || {
         solver.set_initial_guess(&sx, &su).unwrap();
-        solver.solve(0.0, black_box(&x1)).unwrap().timings
+        let report = solver.solve(0.0, black_box(&x1)).unwrap();
+        qp_iterations = report.qp_iterations;
+        report.timings
     });
     let wall = t0.elapsed().as_secs_f64() * 1e6 / reps as f64;
     println!(
-        "nx {nx}, nu {nu}, {nodes} nodes, {threads} threads; per iteration: wall {wall:.1} us, {split}"
+        "nx {nx}, nu {nu}, {nodes} nodes, {threads} threads; per iteration: wall {wall:.1} us, {split}; {qp_iterations} interior-point iterations"
     );
 }

@@ -354,8 +354,8 @@ fn check_riccati_step(seed: u64) {
 
 /// The fixed-size paths (the AVX2 8 x 4 kernel, stages of up to 8 states and 4 inputs) and
 /// the AVX2 builds' padded any-size path give bitwise what the general path gives, on every
-/// shape up to 8 x 4 and on larger ones with every remainder of four in states and inputs,
-/// with a regularised retry and a failure.
+/// shape up to 8 x 4 and on larger ones with every remainder of four in states and inputs
+/// and every state count up to 19, with a regularised retry and a failure.
 fn check_fixed_step_is_the_general_one(seed: u64) {
     let mut rng = StdRng::seed_from_u64(seed);
     let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
@@ -374,6 +374,9 @@ fn check_fixed_step_is_the_general_one(seed: u64) {
         (0, 7),
         (14, 0),
     ]);
+    // The padded path has a copy per state count up to 16 and loops beyond: every count once
+    // with more inputs than the fixed paths take, and 17 and 19 states.
+    shapes.extend((1..=19).map(|nx| (nx, 5 + nx % 6)));
     for (nx, nu) in shapes {
         {
             for variant in 0..3 {

@@ -94,6 +94,8 @@ pub(crate) struct HardConstraints {
     layout: Vec<TermRows>,
     /// Whether the last QP solve succeeded (its multipliers can seed the next solve).
     last_qp_solved: bool,
+    /// Interior-point iterations of the last QP solve.
+    last_qp_iterations: usize,
 }
 
 /// Violation of the hard constraints: `sum max(0, -h)` and `max max(0, -h)` over active terms.
@@ -192,6 +194,7 @@ impl HardConstraints {
             zero_x0: vec![0.0; nx],
             layout,
             last_qp_solved: false,
+            last_qp_iterations: 0,
         }))
     }
 
@@ -358,7 +361,9 @@ impl HardConstraints {
         let res = self
             .ipm
             .solve(&self.qp, &self.zero_x0)
-            .map(|r| (r.status, r.infeasible_row, r.failed_stage));
+            .map(|r| (r.status, r.infeasible_row, r.failed_stage, r.iterations));
+        self.last_qp_iterations = res.as_ref().map_or(0, |r| r.3);
+        let res = res.map(|r| (r.0, r.1, r.2));
         // Later QPs of the same SQP solve start from this one's step and multipliers.
         self.ipm.settings_mut().warm_start = true;
         self.last_qp_solved =
@@ -384,6 +389,11 @@ impl HardConstraints {
                 }),
             },
         }
+    }
+
+    /// Interior-point iterations of the last QP solve (0 if its data were rejected).
+    pub fn last_qp_iterations(&self) -> usize {
+        self.last_qp_iterations
     }
 
     /// Largest multiplier of the last QP solve.

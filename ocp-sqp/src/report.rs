@@ -84,6 +84,9 @@ pub struct SqpReport {
     pub regularizations: usize,
     /// Eigenvalues raised by the Hessian projection in the last iteration.
     pub projected_eigenvalues: usize,
+    /// Interior-point iterations spent on the QP subproblems of this solve (0 without hard
+    /// constraints: the Riccati recursion solves the subproblem directly).
+    pub qp_iterations: usize,
     /// Where a numerical failure happened, if one did.
     pub failure: Option<Failure>,
     /// Time per phase.
@@ -131,6 +134,7 @@ impl SqpReport {
             step_length: 0.0,
             regularizations: 0,
             projected_eigenvalues: 0,
+            qp_iterations: 0,
             failure: None,
             timings: SqpTimings::default(),
             constraints: make(stage_names),

@@ -463,6 +463,7 @@ impl SqpSolver {
         report.failure = None;
         report.regularizations = 0;
         report.projected_eigenvalues = 0;
+        report.qp_iterations = 0;
         report.step_norm = 0.0;
         report.step_length = 0.0;
         report.kkt_residual = f64::INFINITY;
@@ -536,7 +537,9 @@ impl SqpSolver {
             let tq = Instant::now();
             if let Some(hard) = self.hard.as_mut() {
                 hard.load_lq(&self.lq, &self.lq_terminal);
-                if let Err(f) = hard.solve_qp() {
+                let qp = hard.solve_qp();
+                self.report.qp_iterations += hard.last_qp_iterations();
+                if let Err(f) = qp {
                     self.report.timings.lq_solve += tq.elapsed();
                     self.report.status = SqpStatus::NumericalFailure;
                     self.report.failure = Some(f);

@@ -419,8 +419,35 @@ pub(super) unsafe fn step_padded<M: MulAdd>(
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
     let (nx, nu) = (stage.A.nrows(), stage.B.ncols());
-    let (u4, x4, zp) = (s.u4, s.x4, s.zp);
-    debug_assert!(nx >= 1 && nu >= 1 && u4 == up4(nu) && x4 == up4(nx));
+    // Each state count up to 16 gets its own copy with `nx` a constant: every loop over the
+    // states then has a fixed trip count and unrolls (Q1's 12 x 6 stage: 10 % fewer
+    // instructions a solve, docs/performance.md, session 15); more states take the loops.
+    macro_rules! by_states {
+        ($($n:literal)*) => {
+            match nx {
+                $($n => step_padded_sized::<M>($n, nu, stage, p_next, p_next_vec, reg, s, out),)*
+                _ => step_padded_sized::<M>(nx, nu, stage, p_next, p_next_vec, reg, s, out),
+            }
+        };
+    }
+    by_states!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn step_padded_sized<M: MulAdd>(
+    nx: usize,
+    nu: usize,
+    stage: RiccatiStage<'_>,
+    p_next: &nalgebra::DMatrix<f64>,
+    p_next_vec: &[f64],
+    reg: Regularization,
+    s: &mut PaddedScratch,
+    out: RiccatiPolicy<'_>,
+) -> Result<u32, NotPositiveDefinite> {
+    let (u4, x4) = (s.u4, up4(nx));
+    let zp = u4 + x4;
+    debug_assert!(nx >= 1 && nu >= 1 && u4 == up4(nu) && x4 == s.x4 && zp == s.zp);
     let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
     let (q, sm, r) = (stage.Q.as_slice(), stage.S.as_slice(), stage.R.as_slice());
     let (ap, bp, p1p) = (a.as_ptr(), b.as_ptr(), p1.as_ptr());
