@@ -462,7 +462,11 @@ fn every_build_hands_out_the_input_factor() {
 fn check_rollout_is_the_composed_products(seed: u64) {
     let mut rng = StdRng::seed_from_u64(seed);
     let bits = |m: &DVector<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-    for &(nx, nu) in &[(8, 4), (8, 3), (7, 4), (4, 2), (12, 4), (3, 0)] {
+    // Every state count up to 16 (each has its own copy in the AVX2 builds) and beyond.
+    let shapes = [(8, 4), (8, 3), (7, 4), (4, 2), (12, 4), (3, 0), (12, 0)]
+        .into_iter()
+        .chain((1..=18).map(|nx| (nx, nx % 7)));
+    for (nx, nu) in shapes {
         let (k, p, a, b) = (
             random(&mut rng, nu, nx),
             random(&mut rng, nx, nx),

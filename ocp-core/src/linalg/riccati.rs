@@ -924,6 +924,26 @@ fn rollout_impl<M: MulAdd>(
         };
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if M::AVX && (1..=16).contains(&a.nrows()) {
+        let (nx, nu) = (a.nrows(), b.ncols());
+        // Each state count up to 16 with its own copy, as the padded Riccati step: the same
+        // products as below (`gemv_impl`'s AVX2 kernels), with constant trip counts.
+        macro_rules! by_states {
+            ($($n:literal)*) => {
+                match nx {
+                    $($n => rollout_avx_sized::<M>(
+                        $n, nu, gain.as_slice(), feedforward, hessian.as_slice(), gradient,
+                        a.as_slice(), b.as_slice(), offset, dx, du, lambda, dx_next,
+                    ),)*
+                    _ => unreachable!("state count checked above"),
+                }
+            };
+        }
+        // SAFETY: as in `step_impl`; `riccati_rollout_step` checked the shapes.
+        unsafe { by_states!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16) };
+        return;
+    }
     du.copy_from_slice(feedforward);
     gemv_impl::<M>(du, 1.0, gain, Op::N, dx, 1.0);
     lambda.copy_from_slice(gradient);
@@ -931,4 +951,41 @@ fn rollout_impl<M: MulAdd>(
     dx_next.copy_from_slice(offset);
     gemv_impl::<M>(dx_next, 1.0, a, Op::N, dx, 1.0);
     gemv_impl::<M>(dx_next, 1.0, b, Op::N, du, 1.0);
+}
+
+/// [`rollout_impl`]'s products for `nx >= 1` states through the AVX2 matrix-vector kernels
+/// (those `gemv_impl` takes in these builds, in its order: the same bits).
+///
+/// # Safety
+/// AVX2 (and FMA for the fused build); the shapes of [`riccati_rollout_step`].
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn rollout_avx_sized<M: MulAdd>(
+    nx: usize,
+    nu: usize,
+    gain: &[f64],
+    feedforward: &[f64],
+    hessian: &[f64],
+    gradient: &[f64],
+    a: &[f64],
+    b: &[f64],
+    offset: &[f64],
+    dx: &[f64],
+    du: &mut [f64],
+    lambda: &mut [f64],
+    dx_next: &mut [f64],
+) {
+    use super::gemv_avx::gemv_n;
+    du.copy_from_slice(feedforward);
+    if nu > 0 {
+        gemv_n::<M>(du, 1.0, gain, nu, nx, dx);
+    }
+    lambda.copy_from_slice(gradient);
+    gemv_n::<M>(lambda, 1.0, hessian, nx, nx, dx);
+    dx_next.copy_from_slice(offset);
+    gemv_n::<M>(dx_next, 1.0, a, nx, nx, dx);
+    if nu > 0 {
+        gemv_n::<M>(dx_next, 1.0, b, nx, nu, du);
+    }
 }
