@@ -105,6 +105,8 @@ pub struct FrictionPatch {
     pressure_theta: [f64; 3],
     /// Area-weighted second moments `sum a_c x_c^2`, `sum a_c y_c^2` of the points.
     second_moment: [f64; 2],
+    /// The grid's rows and columns (the grid models), for the clipped-pressure solve's sums.
+    lattice: Option<Lattice>,
     /// `K = sum_c mu N_c J_c^T J_c` and its inverse (if `K` is positive definite).
     k: Matrix3<f64>,
     k_inv: Option<Matrix3<f64>>,
@@ -153,6 +155,7 @@ impl FrictionPatch {
                 "normal load must be finite and non-negative",
             ));
         }
+        let mut lattice = None;
         let (points, area_fraction) = match pressure {
             PressureModel::Corners => {
                 let (hx, hy) = (0.5 * size[0], 0.5 * size[1]);
@@ -178,6 +181,7 @@ impl FrictionPatch {
                         ]);
                     }
                 }
+                lattice = Some(Lattice::new(&pts, grid, 1.0 / n as f64));
                 (pts, vec![1.0 / n as f64; n])
             }
         };
@@ -209,6 +213,7 @@ impl FrictionPatch {
             second_moment,
             span,
             pressure_theta: [1.0, 0.0, 0.0],
+            lattice,
             k: Matrix3::zeros(),
             k_inv: None,
         };
@@ -291,10 +296,13 @@ impl FrictionPatch {
             cop[0] / self.second_moment[0].max(f64::MIN_POSITIVE),
             cop[1] / self.second_moment[1].max(f64::MIN_POSITIVE),
         ];
-        let clipped = self
-            .points
-            .iter()
-            .any(|p| theta[0] + theta[1] * p[0] + theta[2] * p[1] < 0.0);
+        let clipped = match &self.lattice {
+            Some(l) => l.clipped(&theta),
+            None => self
+                .points
+                .iter()
+                .any(|p| theta[0] + theta[1] * p[0] + theta[2] * p[1] < 0.0),
+        };
         if clipped {
             theta = self.clipped_linear_pressure(cop, theta);
         }
@@ -327,6 +335,10 @@ impl FrictionPatch {
     fn clipped_linear_pressure(&self, cop: [f64; 2], unclipped: [f64; 3]) -> [f64; 3] {
         let b = Vector3::new(1.0, cop[0], cop[1]);
         let eval = |t: &Vector3<f64>, with_hessian: bool| {
+            if let Some(l) = &self.lattice {
+                let (phi, g, h) = l.clipped_sums(t);
+                return (phi - t.dot(&b), g - b, sym3(h));
+            }
             let mut phi = 0.0;
             let mut g = Vector3::zeros();
             let mut h = [0.0; 6];
@@ -474,9 +486,12 @@ impl FrictionPatch {
         if eps > 0.0 {
             // With smoothing every term is finite, zero-load points included, so the loop runs
             // without a branch. Each chunk's terms are computed first (independent per point,
-            // so the compiler can pair them in vector registers) and then summed point by point
-            // in the original order: the sums are the same as those of a single loop.
+            // so the compiler can pair them in vector registers) and then added into four
+            // interleaved partial sums (point `c` into lane `c % 4`; chunks start at multiples
+            // of four), combined as `(s0 + s1) + (s2 + s3)`: one order of additions in every
+            // build, which the AVX2 build runs four lanes at a time.
             let n = self.xs.len();
+            let mut acc = [[0.0; 4]; 10];
             let mut start = 0;
             while start < n {
                 let len = CHUNK.min(n - start);
@@ -508,16 +523,31 @@ impl FrictionPatch {
                     t[8][c] = x * p22 - y * p12;
                     t[9][c] = y * y * p11 - 2.0 * x * y * p12 + x * x * p22;
                 }
-                for c in 0..len {
-                    d += t[0][c];
-                    g[0] += t[1][c];
-                    g[1] += t[2][c];
-                    g[2] += t[3][c];
-                    for (hi, ti) in h.iter_mut().zip(&t[4..]) {
-                        *hi += ti[c];
+                if len == CHUNK {
+                    for (a, tq) in acc.iter_mut().zip(&t) {
+                        for group in tq.chunks_exact(4) {
+                            for l in 0..4 {
+                                a[l] += group[l];
+                            }
+                        }
+                    }
+                } else {
+                    // The last, partial chunk: point `c` into lane `c % 4` as well.
+                    for (a, tq) in acc.iter_mut().zip(&t) {
+                        for (c, v) in tq[..len].iter().enumerate() {
+                            a[c % 4] += v;
+                        }
                     }
                 }
                 start += len;
+            }
+            let total = |a: &[f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+            d = total(&acc[0]);
+            for q in 0..3 {
+                g[q] = total(&acc[1 + q]);
+            }
+            for q in 0..6 {
+                h[q] = total(&acc[4 + q]);
             }
         } else {
             for ((&x, &y), &w) in self.xs.iter().zip(&self.ys).zip(&self.weights) {
@@ -818,6 +848,127 @@ impl FrictionPatch {
     }
 }
 
+/// A grid of equal cells: point `i gy + j` at `(x_i, y_j)`, each with area fraction `a`. The
+/// clipped-pressure solve sums `max(0, z)` terms of a linear `z = t0 + t1 x + t2 y` over the
+/// points; along one row (`x_i` fixed) `z` is monotone in `j`, so the points where `z > 0` are
+/// a run of consecutive `j`, and the row's sums follow from prefix sums of `1, y, y^2`: `gx`
+/// terms instead of `gx gy`.
+#[derive(Debug, Clone)]
+struct Lattice {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    /// `sum_{j' < j} y_j'` and `sum_{j' < j} y_j'^2`, `gy + 1` entries each.
+    y1: Vec<f64>,
+    y2: Vec<f64>,
+    area: f64,
+}
+
+impl Lattice {
+    fn new(points: &[[f64; 2]], grid: [usize; 2], area: f64) -> Self {
+        let xs: Vec<f64> = (0..grid[0]).map(|i| points[i * grid[1]][0]).collect();
+        let ys: Vec<f64> = (0..grid[1]).map(|j| points[j][1]).collect();
+        let mut y1 = vec![0.0; grid[1] + 1];
+        let mut y2 = vec![0.0; grid[1] + 1];
+        for (j, y) in ys.iter().enumerate() {
+            y1[j + 1] = y1[j] + y;
+            y2[j + 1] = y2[j] + y * y;
+        }
+        Lattice {
+            xs,
+            ys,
+            y1,
+            y2,
+            area,
+        }
+    }
+
+    /// `z` at point `(i, j)`, evaluated as the per-point loops do (so the same sign).
+    #[inline]
+    fn z(t: &[f64], x: f64, y: f64) -> f64 {
+        t[0] + t[1] * x + t[2] * y
+    }
+
+    /// Whether `z < 0` at some point: along each row the smallest `z` is at an end.
+    fn clipped(&self, t: &[f64; 3]) -> bool {
+        let y = if t[2] >= 0.0 {
+            self.ys[0]
+        } else {
+            self.ys[self.ys.len() - 1]
+        };
+        self.xs.iter().any(|&x| Self::z(t, x, y) < 0.0)
+    }
+
+    /// The first `j` of the row at `x` where `z > 0` and one past the last.
+    fn positive_run(&self, t: &[f64], x: f64) -> (usize, usize) {
+        let n = self.ys.len();
+        let positive = |j: usize| Self::z(t, x, self.ys[j]) > 0.0;
+        // z is non-decreasing in j for t2 >= 0 (rounding is monotone), non-increasing
+        // otherwise: the positive points are a suffix or a prefix, found by bisection.
+        if t[2] >= 0.0 {
+            let (mut lo, mut hi) = (0, n);
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                if positive(mid) {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            (lo, n)
+        } else {
+            let (mut lo, mut hi) = (0, n);
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                if positive(mid) {
+                    lo = mid + 1;
+                } else {
+                    hi = mid;
+                }
+            }
+            (0, lo)
+        }
+    }
+
+    /// `sum a max(0, z)^2 / 2`, `sum a max(0, z) phi` and the upper triangle of
+    /// `sum_{z > 0} a phi phi'`, `phi = [1, x, y]`.
+    fn clipped_sums(&self, t: &Vector3<f64>) -> (f64, Vector3<f64>, [f64; 6]) {
+        let t = [t[0], t[1], t[2]];
+        let mut phi = 0.0;
+        let mut g = [0.0; 3];
+        let mut h = [0.0; 6];
+        for &x in &self.xs {
+            let (j0, j1) = self.positive_run(&t, x);
+            if j0 >= j1 {
+                continue;
+            }
+            let count = (j1 - j0) as f64;
+            let sy = self.y1[j1] - self.y1[j0];
+            let syy = self.y2[j1] - self.y2[j0];
+            // z = c + t2 y along the row.
+            let c = t[0] + t[1] * x;
+            let sz = count * c + t[2] * sy;
+            let szy = c * sy + t[2] * syy;
+            let szz = count * c * c + 2.0 * c * t[2] * sy + t[2] * t[2] * syy;
+            phi += 0.5 * szz;
+            g[0] += sz;
+            g[1] += x * sz;
+            g[2] += szy;
+            h[0] += count;
+            h[1] += x * count;
+            h[2] += sy;
+            h[3] += x * x * count;
+            h[4] += x * sy;
+            h[5] += syy;
+        }
+        let a = self.area;
+        (
+            a * phi,
+            Vector3::new(a * g[0], a * g[1], a * g[2]),
+            h.map(|v| a * v),
+        )
+    }
+}
+
 /// Symmetric 3 x 3 matrix from its upper triangle `[a00, a01, a02, a11, a12, a22]`.
 fn sym3(h: [f64; 6]) -> Matrix3<f64> {
     Matrix3::new(h[0], h[1], h[2], h[1], h[3], h[4], h[2], h[4], h[5])
@@ -885,6 +1036,63 @@ mod tests {
         p.set_pressure_centre([0.5, 0.0]);
         let c = p.centre_of_pressure();
         assert!(c[0] > 0.2 && c[0] < 0.25, "{c:?}");
+    }
+
+    /// The clipped-pressure sums by rows of the grid equal the point-by-point sums (the same
+    /// points counted: the clipping test exactly; the sums to rounding), on grids of both
+    /// parities and random linear pressures cutting the footprint anywhere.
+    #[test]
+    fn lattice_sums_are_the_point_sums() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        for (size, grid) in [
+            ([0.5, 0.4], [20, 20]),
+            ([0.3, 0.7], [7, 12]),
+            ([1.0, 1.0], [1, 5]),
+        ] {
+            let p = FrictionPatch::new(size, grid, PressureModel::Balanced, 0.5, 10.0).unwrap();
+            let l = p.lattice.as_ref().unwrap();
+            for _ in 0..2000 {
+                let t = [
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-10.0..10.0),
+                    if rng.random_bool(0.1) {
+                        0.0
+                    } else {
+                        rng.random_range(-10.0..10.0)
+                    },
+                ];
+                let brute_clipped = p
+                    .points
+                    .iter()
+                    .any(|q| t[0] + t[1] * q[0] + t[2] * q[1] < 0.0);
+                assert_eq!(l.clipped(&t), brute_clipped, "{t:?}");
+                let (mut phi, mut g, mut h) = (0.0, [0.0; 3], [0.0; 6]);
+                for (q, a) in p.points.iter().zip(&p.area_fraction) {
+                    let z = t[0] + t[1] * q[0] + t[2] * q[1];
+                    if z > 0.0 {
+                        phi += 0.5 * a * z * z;
+                        for (k, f) in [1.0, q[0], q[1]].into_iter().enumerate() {
+                            g[k] += a * z * f;
+                        }
+                        let f = [1.0, q[0], q[1]];
+                        let upper = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+                        for (k, (r, c)) in upper.into_iter().enumerate() {
+                            h[k] += a * f[r] * f[c];
+                        }
+                    }
+                }
+                let (lphi, lg, lh) = l.clipped_sums(&Vector3::from(t));
+                let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * (1.0 + y.abs());
+                assert!(close(lphi, phi), "phi {t:?}: {lphi} vs {phi}");
+                for k in 0..3 {
+                    assert!(close(lg[k], g[k]), "g{k} {t:?}: {} vs {}", lg[k], g[k]);
+                }
+                for k in 0..6 {
+                    assert!(close(lh[k], h[k]), "h{k} {t:?}: {} vs {}", lh[k], h[k]);
+                }
+            }
+        }
     }
 
     /// Running the stick tests before the sliding fast path (a body that stuck at the last
