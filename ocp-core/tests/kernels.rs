@@ -569,6 +569,18 @@ fn every_result() -> Vec<f64> {
         gemv(y.as_mut_slice(), 0.6, &at, Op::T, x.as_slice(), 1.0);
         out.extend_from_slice(y.as_slice());
     }
+    // gemv has a copy per row count up to 16: every count both ways, and 17.
+    for r in 1..=17 {
+        let c = (3 * r) % 7 + 1;
+        let a = random(&mut rng, r, c);
+        let xc = DVector::from_fn(c, |_, _| rng.random_range(-1.0..1.0));
+        let xr = DVector::from_fn(r, |_, _| rng.random_range(-1.0..1.0));
+        let mut y = DVector::from_fn(r, |_, _| rng.random_range(-1.0..1.0));
+        gemv(y.as_mut_slice(), 0.9, &a, Op::N, xc.as_slice(), 1.0);
+        let mut z = DVector::from_fn(c, |_, _| rng.random_range(-1.0..1.0));
+        gemv(z.as_mut_slice(), -1.1, &a, Op::T, xr.as_slice(), 1.0);
+        out.extend(y.iter().chain(z.iter()));
+    }
     for &(nu, nx) in &[(4, 8), (6, 12), (13, 5)] {
         let mut l = spd(&mut rng, nu);
         cholesky_in_place(&mut l).unwrap();

@@ -284,14 +284,24 @@ fn gemv_impl<M: MulAdd>(
     if M::AVX {
         // SAFETY: the AVX builds run only where detection found AVX2 (and FMA for the fused
         // one); the lengths are checked here.
+        // Each row count up to 16 has its own copy (constant trip counts along the rows; the
+        // same operations): the stage-sized products of the solvers are this small.
+        macro_rules! by_rows {
+            ($kernel:ident, $($n:literal)*) => {
+                match r {
+                    $($n => unsafe { gemv_avx::$kernel::<M>(y, alpha, av, $n, c, x) },)*
+                    _ => unsafe { gemv_avx::$kernel::<M>(y, alpha, av, r, c, x) },
+                }
+            };
+        }
         match op_a {
             Op::N => {
                 assert!(y.len() >= r && x.len() >= c, "gemv: lengths");
-                unsafe { gemv_avx::gemv_n::<M>(y, alpha, av, r, c, x) }
+                by_rows!(gemv_n, 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
             }
             Op::T => {
                 assert!(y.len() >= c && x.len() >= r, "gemv: lengths");
-                unsafe { gemv_avx::gemv_t::<M>(y, alpha, av, r, c, x) }
+                by_rows!(gemv_t, 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
             }
         }
         return;
