@@ -341,13 +341,18 @@ impl ConstrainedLq {
 
 /// `a' M b` without temporaries.
 fn quad(m: &DMatrix<f64>, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+    let r = m.nrows();
+    if r == 0 {
+        return 0.0;
+    }
+    let (a, b) = (&a.as_slice()[..r], b.as_slice());
     let mut s = 0.0;
-    for j in 0..m.ncols() {
+    for (col, &bj) in m.as_slice().chunks_exact(r).zip(b) {
         let mut c = 0.0;
-        for i in 0..m.nrows() {
-            c += a[i] * m[(i, j)];
+        for (&ai, &mij) in a.iter().zip(col) {
+            c += ai * mij;
         }
-        s += c * b[j];
+        s += c * bj;
     }
     s
 }
@@ -2016,6 +2021,8 @@ struct Sparse {
     sparse: bool,
     /// Use it in column kernels (`M x`, `D M`): at most a third non-zero.
     sparse_axpy: bool,
+    /// Non-zero entries at the last refresh.
+    nnz: usize,
 }
 
 impl Sparse {
@@ -2029,13 +2036,25 @@ impl Sparse {
             val: vec![0.0; nrows * ncols],
             sparse: false,
             sparse_axpy: false,
+            nnz: 0,
         }
     }
 
-    /// Re-reads the pattern and values of `m` (same shape as at construction).
+    /// Re-reads the pattern and values of `m` (same shape as at construction). The compressed
+    /// copy is only written when a kernel will read it (the matrix is sparse enough); the
+    /// non-zeros are counted first.
     fn refresh(&mut self, m: &DMatrix<f64>) {
         debug_assert_eq!(m.shape(), (self.nrows, self.ncols));
         let v = m.as_slice();
+        let count = v.iter().map(|&x| usize::from(x != 0.0)).sum::<usize>();
+        let size = self.nrows * self.ncols;
+        self.nnz = count;
+        self.sparse = 4 * count <= size;
+        self.sparse_axpy = 3 * count <= size;
+        if !self.sparse_axpy {
+            // Dense: the products take the dense kernels and never read the copy.
+            return;
+        }
         let mut nnz = 0;
         for j in 0..self.ncols {
             self.ptr[j] = nnz;
@@ -2062,12 +2081,11 @@ impl Sparse {
             }
         }
         self.ptr[self.ncols] = nnz;
-        self.sparse = 4 * nnz <= self.nrows * self.ncols;
-        self.sparse_axpy = 3 * nnz <= self.nrows * self.ncols;
+        debug_assert_eq!(nnz, count);
     }
 
     fn is_zero(&self) -> bool {
-        self.ptr[self.ncols] == 0
+        self.nnz == 0
     }
 
     /// `y += alpha M x`.
