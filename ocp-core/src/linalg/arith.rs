@@ -37,6 +37,9 @@ pub(super) trait MulAdd {
     /// written with 256-bit intrinsics (which must not run in the portable build).
     const AVX: bool = false;
 
+    /// Whether this build also has FMA enabled (the fused build).
+    const FMA: bool = false;
+
     /// [`MulAdd::madd`] on four lanes.
     ///
     /// # Safety
@@ -93,6 +96,7 @@ pub(super) struct Fused;
 impl MulAdd for Fused {
     const TALL: usize = 8;
     const AVX: bool = true;
+    const FMA: bool = true;
     #[inline(always)]
     fn madd(a: f64, b: f64, c: f64) -> f64 {
         a.mul_add(b, c)

@@ -418,10 +418,65 @@ pub(super) unsafe fn step_padded<M: MulAdd>(
     s: &mut PaddedScratch,
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
+    // Out of line, so that the copies below do not crowd the code they are called from (the
+    // 8 x 4 kernel in the same build lost 1.5 % when they were inlined beside it).
+    if M::FMA {
+        step_padded_fma::<M>(stage, p_next, p_next_vec, reg, s, out)
+    } else {
+        step_padded_avx2::<M>(stage, p_next, p_next_vec, reg, s, out)
+    }
+}
+
+/// [`step_by_states`] compiled with AVX2 and FMA (the fused build).
+///
+/// # Safety
+/// As [`step_padded`], on a CPU with FMA.
+#[inline(never)]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn step_padded_fma<M: MulAdd>(
+    stage: RiccatiStage<'_>,
+    p_next: &nalgebra::DMatrix<f64>,
+    p_next_vec: &[f64],
+    reg: Regularization,
+    s: &mut PaddedScratch,
+    out: RiccatiPolicy<'_>,
+) -> Result<u32, NotPositiveDefinite> {
+    step_by_states::<M>(stage, p_next, p_next_vec, reg, s, out)
+}
+
+/// [`step_by_states`] compiled with AVX2 (the wide build).
+///
+/// # Safety
+/// As [`step_padded`].
+#[inline(never)]
+#[target_feature(enable = "avx2")]
+unsafe fn step_padded_avx2<M: MulAdd>(
+    stage: RiccatiStage<'_>,
+    p_next: &nalgebra::DMatrix<f64>,
+    p_next_vec: &[f64],
+    reg: Regularization,
+    s: &mut PaddedScratch,
+    out: RiccatiPolicy<'_>,
+) -> Result<u32, NotPositiveDefinite> {
+    step_by_states::<M>(stage, p_next, p_next_vec, reg, s, out)
+}
+
+/// Each state count up to 16 gets its own copy with `nx` a constant: every loop over the
+/// states then has a fixed trip count and unrolls (Q1's 12 x 6 stage: 10 % fewer
+/// instructions a solve, docs/performance.md, session 15); more states take the loops.
+///
+/// # Safety
+/// As [`step_padded`].
+#[inline(always)]
+unsafe fn step_by_states<M: MulAdd>(
+    stage: RiccatiStage<'_>,
+    p_next: &nalgebra::DMatrix<f64>,
+    p_next_vec: &[f64],
+    reg: Regularization,
+    s: &mut PaddedScratch,
+    out: RiccatiPolicy<'_>,
+) -> Result<u32, NotPositiveDefinite> {
     let (nx, nu) = (stage.A.nrows(), stage.B.ncols());
-    // Each state count up to 16 gets its own copy with `nx` a constant: every loop over the
-    // states then has a fixed trip count and unrolls (Q1's 12 x 6 stage: 10 % fewer
-    // instructions a solve, docs/performance.md, session 15); more states take the loops.
     macro_rules! by_states {
         ($($n:literal)*) => {
             match nx {
