@@ -2055,6 +2055,11 @@ impl Sparse {
             // Dense: the products take the dense kernels and never read the copy.
             return;
         }
+        if count == 0 {
+            // All zeros (a zero `S` or `C`): every column empty.
+            self.ptr.fill(0);
+            return;
+        }
         let mut nnz = 0;
         for j in 0..self.ncols {
             self.ptr[j] = nnz;
