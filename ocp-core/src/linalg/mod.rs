@@ -282,10 +282,10 @@ fn gemv_impl<M: MulAdd>(
     }
     #[cfg(target_arch = "x86_64")]
     if M::AVX {
-        // SAFETY: the AVX builds run only where detection found AVX2 (and FMA for the fused
-        // one); the lengths are checked here.
         // Each row count up to 16 has its own copy (constant trip counts along the rows; the
         // same operations): the stage-sized products of the solvers are this small.
+        // SAFETY (every arm): the AVX builds run only where detection found AVX2 (and FMA for
+        // the fused one); the lengths are checked below.
         macro_rules! by_rows {
             ($kernel:ident, $($n:literal)*) => {
                 match r {

@@ -418,8 +418,8 @@ pub(super) unsafe fn step_padded<M: MulAdd>(
     s: &mut PaddedScratch,
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
-    // Out of line, so that the copies below do not crowd the code they are called from (the
-    // 8 x 4 kernel in the same build lost 1.5 % when they were inlined beside it).
+    // Out of line, so that the copies below do not crowd the code they are called from
+    // (inlined beside the 8 x 4 kernel they cost its `riccati_loop` 0.3 %).
     if M::FMA {
         step_padded_fma::<M>(stage, p_next, p_next_vec, reg, s, out)
     } else {
@@ -488,6 +488,11 @@ unsafe fn step_by_states<M: MulAdd>(
     by_states!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
 }
 
+/// The padded step's body for `nx` states and `nu` inputs (constants in the copies of
+/// [`step_by_states`]).
+///
+/// # Safety
+/// As [`step_padded`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 unsafe fn step_padded_sized<M: MulAdd>(
