@@ -13,7 +13,9 @@ use std::time::{Duration, Instant};
 
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, Criterion, SamplingMode};
-use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings, scaling_layout};
+use loco_manip_app::b1::{
+    b1_cold_settings, b1_config, b1_layout, b1_problem_with, b1_settings, scaling_layout,
+};
 use loco_manip_app::planner::config::{ConstraintFamily, PlannerConfig};
 use loco_manip_app::planner::PlannerLayout;
 use nalgebra::DVector;
@@ -162,10 +164,11 @@ fn bench_rti(
     });
 }
 
-/// `planner/b1_solve_cold` (the objective's exact Hessian, the fastest mode: 21 iterations
-/// against Gauss-Newton's 248 and the full exact Hessian's 23 at two thirds of its cost an
-/// iteration) and `planner/b1_solve_cold/{gauss_newton,exact,exact_objective}`; the cold guess
-/// is set inside the timed closure.
+/// `planner/b1_solve_cold` (the objective's exact Hessian after B1's Gauss-Newton warm-up, the
+/// fastest configuration: 8 + 10 iterations), `planner/b1_solve_cold/exact_warmup` (the full
+/// exact Hessian after the same warm-up) and `planner/b1_solve_cold/{gauss_newton,exact,
+/// exact_objective}` (each mode alone from the start: 248, 23 and 21 iterations); the cold
+/// guess is set inside the timed closure.
 fn solve_cold(c: &mut Criterion) {
     let mut group = c.benchmark_group("planner");
     group
@@ -174,17 +177,31 @@ fn solve_cold(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(4));
     let layout = b1_layout();
-    for (id, mode) in [
-        ("b1_solve_cold", HessianMode::ExactObjective),
-        ("b1_solve_cold/gauss_newton", HessianMode::GaussNewton),
-        ("b1_solve_cold/exact", HessianMode::Exact),
-        ("b1_solve_cold/exact_objective", HessianMode::ExactObjective),
+    for (id, mode, warmup) in [
+        ("b1_solve_cold", HessianMode::ExactObjective, true),
+        ("b1_solve_cold/exact_warmup", HessianMode::Exact, true),
+        (
+            "b1_solve_cold/gauss_newton",
+            HessianMode::GaussNewton,
+            false,
+        ),
+        ("b1_solve_cold/exact", HessianMode::Exact, false),
+        (
+            "b1_solve_cold/exact_objective",
+            HessianMode::ExactObjective,
+            false,
+        ),
     ] {
         let mut state: Option<(SqpSolver, Trajectory, Trajectory)> = None;
         group.bench_function(id, |b| {
             let (solver, xs, us) = state.get_or_insert_with(|| {
                 let (xs, us) = cold_guess(&layout, 50);
-                (solver(&layout, 50, 0.1, mode), xs, us)
+                let mut solver = solver(&layout, 50, 0.1, mode);
+                if warmup {
+                    solver.settings_mut().gauss_newton_warmup =
+                        b1_cold_settings(mode).gauss_newton_warmup;
+                }
+                (solver, xs, us)
             });
             b.iter(|| {
                 solver.set_initial_guess(xs, us).expect("sized guess");

@@ -1,11 +1,13 @@
 //! B1 of BENCHMARKS.md: solves the planner's OCP from its cold start in both Hessian modes,
 //! times the cold solve and one warm-started real-time iteration, and prints the JSON line.
+//! The exact modes' cold solves begin with `B1_COLD_WARMUP` Gauss-Newton iterations
+//! (`b1_cold_settings`; `B1_NO_WARMUP=1` runs them without); the real-time iterations never do.
 //!
 //! `cargo run --release -p loco-manip-app --example b1 [-- gauss-newton|exact|exact-objective]`
 
 use std::time::Instant;
 
-use loco_manip_app::b1::{b1_problem, b1_settings};
+use loco_manip_app::b1::{b1_cold_settings, b1_problem};
 use nalgebra::DVector;
 use ocp_sqp::{HessianMode, SqpSolver};
 
@@ -22,11 +24,17 @@ struct Result {
     solve_ms: f64,
     rti_us: f64,
     clearance: f64,
+    /// Gauss-Newton warm-up iterations of the cold solve (at most).
+    warmup: usize,
 }
 
 fn run(mode: HessianMode) -> Result {
     let x0 = vec![0.0; 8];
-    let mut solver = SqpSolver::new(b1_problem().expect("B1 is well formed"), b1_settings(mode))
+    let mut settings = b1_cold_settings(mode);
+    if std::env::var_os("B1_NO_WARMUP").is_some() {
+        settings.gauss_newton_warmup = 0;
+    }
+    let mut solver = SqpSolver::new(b1_problem().expect("B1 is well formed"), settings)
         .expect("B1 settings are valid");
     let cold_states = vec![DVector::from_vec(x0.clone()); 51];
     let cold_inputs = vec![DVector::zeros(4); 50];
@@ -61,6 +69,7 @@ fn run(mode: HessianMode) -> Result {
     shifted_u.push(inputs[49].clone());
     let x1 = states[1].as_slice().to_vec();
     solver.settings_mut().max_iterations = 1;
+    solver.settings_mut().gauss_newton_warmup = 0;
     let mut rti = Vec::new();
     for _ in 0..rti_reps {
         solver.set_initial_guess(&shifted_x, &shifted_u).unwrap();
@@ -79,6 +88,7 @@ fn run(mode: HessianMode) -> Result {
         solve_ms: median(times),
         rti_us: median(rti),
         clearance,
+        warmup: settings.gauss_newton_warmup.min(report.iterations),
     }
 }
 
@@ -101,8 +111,13 @@ fn main() {
     let mut results = Vec::new();
     for mode in modes {
         let r = run(mode);
+        let warmup = if mode == HessianMode::GaussNewton || r.warmup == 0 {
+            String::new()
+        } else {
+            format!(" ({} of them Gauss-Newton)", r.warmup)
+        };
         println!(
-            "{mode:?}: {} after {} iterations, objective {:.6}, cold solve {:.2} ms, RTI iteration {:.1} us, least CBF h {:.3}",
+            "{mode:?}: {} after {} iterations{warmup}, objective {:.6}, cold solve {:.2} ms, RTI iteration {:.1} us, least CBF h {:.3}",
             r.status, r.iterations, r.objective, r.solve_ms, r.rti_us, r.clearance
         );
         results.push((mode, r));

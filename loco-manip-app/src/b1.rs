@@ -102,6 +102,22 @@ pub fn b1_problem_with(
     Ok(problem)
 }
 
+/// Gauss-Newton iterations before the exact-Hessian modes take over in B1's cold solve
+/// ([`b1_cold_settings`]). From B1's cold start every count from 4 to 30 converged to the same
+/// optimum faster than none; 8 was among the fastest in both exact modes (docs/performance.md,
+/// session 16).
+pub const B1_COLD_WARMUP: usize = 8;
+
+/// [`b1_settings`] for a cold solve: in the exact-Hessian modes the first [`B1_COLD_WARMUP`]
+/// iterations take the Gauss-Newton Hessian ([`SqpSettings::gauss_newton_warmup`]). Set the
+/// warm-up back to 0 before warm-started real-time iterations.
+pub fn b1_cold_settings(hessian: HessianMode) -> SqpSettings {
+    SqpSettings {
+        gauss_newton_warmup: B1_COLD_WARMUP,
+        ..b1_settings(hessian)
+    }
+}
+
 /// Obstacle `j` of B1 and of its scaling extension: B1's two, then a grid off the diagonal path.
 pub fn b1_obstacle(j: usize) -> [f64; 2] {
     if j < 2 {

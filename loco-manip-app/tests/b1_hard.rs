@@ -2,7 +2,9 @@
 //! node, and the hard optimum is no worse than the soft optimum projected onto the bounds
 //! (inputs clipped, states rolled out), evaluated by the same hard problem.
 
-use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings};
+use loco_manip_app::b1::{
+    b1_cold_settings, b1_config, b1_layout, b1_problem_with, b1_settings, B1_COLD_WARMUP,
+};
 use loco_manip_app::planner::config::ConstraintFamily;
 use nalgebra::DVector;
 use ocp_core::{discrete_step, DiscretizationBuffers, StageContext};
@@ -124,14 +126,24 @@ fn b1_optimum_is_the_recorded_one_in_every_mode() {
     let cold_u = vec![DVector::zeros(4); N];
     let mut objectives = Vec::new();
     let mut iterations = Vec::new();
-    for mode in [
-        HessianMode::GaussNewton,
-        HessianMode::Exact,
-        HessianMode::ExactObjective,
+    // Each mode alone, then both exact modes after B1's Gauss-Newton warm-up.
+    let cold = |mode| (mode, b1_cold_settings(mode));
+    for (mode, settings) in [
+        (
+            HessianMode::GaussNewton,
+            b1_settings(HessianMode::GaussNewton),
+        ),
+        (HessianMode::Exact, b1_settings(HessianMode::Exact)),
+        (
+            HessianMode::ExactObjective,
+            b1_settings(HessianMode::ExactObjective),
+        ),
+        cold(HessianMode::Exact),
+        cold(HessianMode::ExactObjective),
     ] {
         let mut solver = SqpSolver::new(
             b1_problem_with(&b1_config(), &b1_layout(), N, DT).unwrap(),
-            b1_settings(mode),
+            settings,
         )
         .unwrap();
         solver.set_initial_guess(&cold_x, &cold_u).unwrap();
@@ -146,5 +158,13 @@ fn b1_optimum_is_the_recorded_one_in_every_mode() {
     assert!((objectives[0] - (-4.211193)).abs() < 1e-5, "{objectives:?}");
     for i in &iterations[1..] {
         assert!(4 * i < iterations[0], "iterations {iterations:?}");
+    }
+    // The warm-up's Gauss-Newton iterations leave fewer exact ones than each exact mode alone
+    // needs (10 against 23 and 21 when recorded).
+    for (alone, after) in [
+        (iterations[1], iterations[3]),
+        (iterations[2], iterations[4]),
+    ] {
+        assert!(after - B1_COLD_WARMUP < alone, "iterations {iterations:?}");
     }
 }

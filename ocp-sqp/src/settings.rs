@@ -111,6 +111,16 @@ pub struct SqpSettings {
     pub qp_tolerance: f64,
     /// Hessian approximation. Default [`HessianMode::GaussNewton`].
     pub hessian: HessianMode,
+    /// In the exact-Hessian modes, the first this many iterations of every `solve` take the
+    /// Gauss-Newton Hessian instead; then the filter and the merit weight restart from the
+    /// iterate reached, and the iterations go on in `hessian`'s mode. For cold solves: far
+    /// from a solution the exact blocks are indefinite, their projection slows the
+    /// convergence, and a Gauss-Newton iteration costs a quarter of an objective-exact one (B1
+    /// from its cold start: 10 Gauss-Newton and 10 objective-exact iterations against 21
+    /// objective-exact ones, about half the time; docs/performance.md, session 16). Keep it 0
+    /// for warm-started MPC ticks: with one iteration a tick, any warm-up makes every tick a
+    /// Gauss-Newton one. Default 0.
+    pub gauss_newton_warmup: usize,
     /// Smallest eigenvalue a stage block keeps after projection in the exact-Hessian modes.
     /// Default 1e-6.
     pub min_hessian_eigenvalue: f64,
@@ -152,6 +162,7 @@ impl Default for SqpSettings {
             tol_kkt: 1e-6,
             qp_tolerance: 1e-8,
             hessian: HessianMode::GaussNewton,
+            gauss_newton_warmup: 0,
             min_hessian_eigenvalue: 1e-6,
             convexify: Convexify::Auto,
             line_search: LineSearch::Filter,

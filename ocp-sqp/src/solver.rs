@@ -475,16 +475,32 @@ impl SqpSolver {
         }
         let mut current: Option<MeritPoint> = None;
         let mut values_current = false;
-        for _iter in 0..s.max_iterations {
+        let warmup = if s.hessian.uses_curvature() {
+            s.gauss_newton_warmup
+        } else {
+            0
+        };
+        for iter in 0..s.max_iterations {
+            let mode = if iter < warmup {
+                HessianMode::GaussNewton
+            } else {
+                s.hessian
+            };
+            if warmup > 0 && iter == warmup {
+                // The switch from the Gauss-Newton warm-up: a restart from the iterate reached
+                // (the warm-up's filter entries and merit weight belong to another model).
+                self.filter.clear();
+                mu = s.merit_penalty;
+            }
             // 1. Linearise every node at the current iterate.
             let tl = Instant::now();
-            let (point, failure, kkt) = self.linearize_all(s.hessian, s.parallel(n));
+            let (point, failure, kkt) = self.linearize_all(mode, s.parallel(n));
             // Convexification up front: always with hard constraints (the interior-point
             // solver needs a convex QP) or when asked; otherwise only if the Riccati recursion
             // finds the subproblem indefinite (below).
-            let curved = s.hessian.uses_curvature();
+            let curved = mode.uses_curvature();
             let mut projected = 0;
-            let convexify = s.convexify.resolved(s.hessian);
+            let convexify = s.convexify.resolved(mode);
             if failure.is_none()
                 && curved
                 && (self.hard.is_some() || convexify == Convexify::Always)

@@ -201,3 +201,52 @@ fn parallel_linearisation_reproduces_the_serial_solve_bitwise() {
         assert_eq!(serial, run(2), "{hessian:?}: the pooled solve differs");
     }
 }
+
+#[test]
+fn gauss_newton_warmup_hands_over_to_the_exact_mode() {
+    let solve = |mode, warmup, max_iterations: Option<usize>| {
+        let (problem, mut settings, x0) = unicycle::build(mode);
+        settings.gauss_newton_warmup = warmup;
+        if let Some(m) = max_iterations {
+            settings.max_iterations = m;
+        }
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        solver.solve(0.0, &x0).unwrap().clone()
+    };
+    // In Gauss-Newton mode the setting changes nothing.
+    let gn = solve(HessianMode::GaussNewton, 0, None);
+    let gn_warm = solve(HessianMode::GaussNewton, 5, None);
+    assert_eq!(gn.iterations, gn_warm.iterations);
+    assert_eq!(gn.objective.to_bits(), gn_warm.objective.to_bits());
+    // A warm-up as long as the iteration limit is Gauss-Newton throughout, bit for bit.
+    let gn_20 = solve(HessianMode::GaussNewton, 0, Some(20));
+    let exact_all_warm = solve(HessianMode::Exact, 20, Some(20));
+    assert_eq!(gn_20.iterations, exact_all_warm.iterations);
+    assert_eq!(
+        gn_20.objective.to_bits(),
+        exact_all_warm.objective.to_bits()
+    );
+    // After the warm-up the exact mode takes over and converges to the exact mode's optimum,
+    // in fewer iterations than Gauss-Newton alone.
+    let exact = solve(HessianMode::Exact, 0, None);
+    let handed_over = solve(HessianMode::Exact, 5, None);
+    eprintln!(
+        "GN {} iterations, exact {}, exact after a warm-up of 5: {}",
+        gn.iterations, exact.iterations, handed_over.iterations
+    );
+    assert_eq!(exact.status, SqpStatus::Converged);
+    assert_eq!(handed_over.status, SqpStatus::Converged);
+    assert!(
+        (handed_over.objective - exact.objective).abs() < 1e-6,
+        "{} vs {}",
+        handed_over.objective,
+        exact.objective
+    );
+    assert!(handed_over.iterations > 5);
+    assert!(
+        handed_over.iterations < gn.iterations,
+        "{} against Gauss-Newton's {}",
+        handed_over.iterations,
+        gn.iterations
+    );
+}
