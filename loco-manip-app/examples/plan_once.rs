@@ -1,9 +1,13 @@
 //! Scratch: one converged plan from a scenario's start, with the robot and object barrier
 //! values along it. `cargo run --release -p loco-manip-app --example plan_once -- FILE [KEY=VALUE...]`
+//! (`PLAN_HESSIAN=gauss-newton|exact|exact-objective` and `PLAN_WARMUP=N` choose the first
+//! solve's Hessian and Gauss-Newton warm-up; `PLAN_TIMES=R` repeats the first solve R times and
+//! prints its best wall time)
 use loco_manip_app::closed_loop::planner_layout;
 use loco_manip_app::object::Rotation;
 use loco_manip_app::planner::{ObstacleObservation, Planner, PlannerSolverSettings, RobotCbf};
 use loco_manip_app::scenario::load_scenario_with_overrides;
+use ocp_sqp::HessianMode;
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -17,15 +21,30 @@ fn main() {
     let s = load_scenario_with_overrides(&file, &overrides).unwrap();
     let layout = planner_layout(&s);
     let half = [0.5 * s.object.length(), 0.5 * s.object.width()];
-    let mut planner = Planner::new(
-        s.planner.clone(),
-        layout.clone(),
-        s.object.goal,
-        [s.goal_tolerance_m, s.goal_tolerance_rad],
-        half,
-        PlannerSolverSettings::default(),
-    )
-    .unwrap();
+    let mut solver_settings = PlannerSolverSettings::default();
+    match std::env::var("PLAN_HESSIAN").as_deref() {
+        Ok("gauss-newton") => solver_settings.initial_hessian = HessianMode::GaussNewton,
+        Ok("exact") => solver_settings.initial_hessian = HessianMode::Exact,
+        Ok("exact-objective") => solver_settings.initial_hessian = HessianMode::ExactObjective,
+        Ok(other) => panic!("PLAN_HESSIAN: unknown mode {other}"),
+        Err(_) => {}
+    }
+    if let Ok(w) = std::env::var("PLAN_WARMUP") {
+        solver_settings.initial_gauss_newton_warmup = w.parse().expect("PLAN_WARMUP: a count");
+    }
+    let times: usize = std::env::var("PLAN_TIMES").map_or(1, |t| t.parse().expect("PLAN_TIMES"));
+    let new_planner = || {
+        Planner::new(
+            s.planner.clone(),
+            layout.clone(),
+            s.object.goal,
+            [s.goal_tolerance_m, s.goal_tolerance_rad],
+            half,
+            solver_settings,
+        )
+        .unwrap()
+    };
+    let mut planner = new_planner();
     let obs: Vec<ObstacleObservation> = s
         .obstacles
         .iter()
@@ -34,7 +53,15 @@ fn main() {
             velocity: [0.0; 2],
         })
         .collect();
+    let mut best = f64::INFINITY;
+    for _ in 1..times {
+        let mut p = new_planner();
+        let t = p.tick(0.0, s.object.start, [0.0; 3], &obs).unwrap();
+        best = best.min(t.solve_time.as_secs_f64() * 1e3);
+    }
     let tick = planner.tick(0.0, s.object.start, [0.0; 3], &obs).unwrap();
+    best = best.min(tick.solve_time.as_secs_f64() * 1e3);
+    println!("first solve: best of {times} {best:.2} ms");
     let report = planner.mpc().solver().report().clone();
     println!(
         "{:?} after {} iterations, objective {:.4}",

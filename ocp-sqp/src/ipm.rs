@@ -675,6 +675,10 @@ struct Node {
     WC: DMatrix<f64>,
     WD: DMatrix<f64>,
     ineqs: Vec<Ineq>,
+    /// Where the general rows' sides end in `ineqs`, and where the state bounds' end (the
+    /// input bounds' follow): `build_ineqs` pushes them in that order, so the per-side loops
+    /// run over three ranges of one kind each instead of matching every side's kind.
+    kind_ends: [usize; 2],
     az: Vec<f64>,
     s: Vec<f64>,
     lam: Vec<f64>,
@@ -726,7 +730,7 @@ impl Node {
             ss: Sparse::new(nu, nx),
             sr: Sparse::new(nu, nu),
             sc: Sparse::new(nc, nx),
-            sd: Sparse::new(nc, nu),
+            sd: Sparse::with_rows(nc, nu),
             pb: DVector::zeros(nx),
             pd: DVector::zeros(nx),
             diag: DVector::zeros(nu),
@@ -736,6 +740,7 @@ impl Node {
             WC: DMatrix::zeros(nc, nx),
             WD: DMatrix::zeros(nc, nu),
             ineqs: Vec::with_capacity(cap),
+            kind_ends: [0, 0],
             az: vec![0.0; cap],
             s: vec![0.0; cap],
             lam: vec![0.0; cap],
@@ -792,6 +797,7 @@ impl Node {
                 ineq.ub[j],
             );
         }
+        self.kind_ends[0] = self.ineqs.len();
         let b = &ineq.state_bounds;
         for i in 0..b.idx.len() {
             push_sides(
@@ -803,6 +809,7 @@ impl Node {
                 b.ub[i],
             );
         }
+        self.kind_ends[1] = self.ineqs.len();
         let b = &ineq.input_bounds;
         for i in 0..b.idx.len() {
             push_sides(
@@ -814,6 +821,21 @@ impl Node {
                 b.ub[i],
             );
         }
+        debug_assert!(self.ineqs[..self.kind_ends[0]]
+            .iter()
+            .all(|c| c.kind == RowKind::General));
+        debug_assert!(self.ineqs[self.kind_ends[0]..self.kind_ends[1]]
+            .iter()
+            .all(|c| c.kind == RowKind::StateBound));
+        debug_assert!(self.ineqs[self.kind_ends[1]..]
+            .iter()
+            .all(|c| c.kind == RowKind::InputBound));
+    }
+
+    /// The sides of `ineqs` by kind: general rows, state bounds, input bounds.
+    fn kind_ranges(&self) -> [std::ops::Range<usize>; 3] {
+        let [g, b] = self.kind_ends;
+        [0..g, g..b, b..self.ineqs.len()]
     }
 
     /// `az_i = sign_i a_i'z` at `(x, u)`.
@@ -829,13 +851,16 @@ impl Node {
         }
         // Slices, not nalgebra's generic indexing, in the per-row loops.
         let (cz, xv, uv) = (self.cz.as_slice(), x.as_slice(), u.as_slice());
-        for (az, c) in self.az.as_mut_slice().iter_mut().zip(&self.ineqs) {
-            let v = match c.kind {
-                RowKind::General => cz[c.row],
-                RowKind::StateBound => xv[c.var],
-                RowKind::InputBound => uv[c.var],
-            };
-            *az = c.sign * v;
+        let [gen, sb, ib] = self.kind_ranges();
+        let (az, ineqs) = (self.az.as_mut_slice(), &self.ineqs);
+        for (a, c) in az[gen.clone()].iter_mut().zip(&ineqs[gen]) {
+            *a = c.sign * cz[c.row];
+        }
+        for (a, c) in az[sb.clone()].iter_mut().zip(&ineqs[sb]) {
+            *a = c.sign * xv[c.var];
+        }
+        for (a, c) in az[ib.clone()].iter_mut().zip(&ineqs[ib]) {
+            *a = c.sign * uv[c.var];
         }
     }
 
@@ -852,19 +877,22 @@ impl Node {
         self.Rt.as_mut_slice().copy_from_slice(R.as_slice());
         self.wrow.as_mut_slice().fill(0.0);
         let (nx, nu) = (self.Qt.nrows(), self.Rt.nrows());
+        let [gen, sb, ib] = self.kind_ranges();
         let (wrow, qt, rt) = (
             self.wrow.as_mut_slice(),
             self.Qt.as_mut_slice(),
             self.Rt.as_mut_slice(),
         );
         let (lam, sl) = (self.lam.as_slice(), self.s.as_slice());
-        for ((c, &l), &si) in self.ineqs.iter().zip(lam).zip(sl) {
-            let w = l / si;
-            match c.kind {
-                RowKind::General => wrow[c.row] += w,
-                RowKind::StateBound => qt[c.var * (nx + 1)] += w,
-                RowKind::InputBound => rt[c.var * (nu + 1)] += w,
-            }
+        let ineqs = &self.ineqs;
+        for i in gen {
+            wrow[ineqs[i].row] += lam[i] / sl[i];
+        }
+        for i in sb {
+            qt[ineqs[i].var * (nx + 1)] += lam[i] / sl[i];
+        }
+        for i in ib {
+            rt[ineqs[i].var * (nu + 1)] += lam[i] / sl[i];
         }
         let nc = self.wrow.len();
         if nc > 0 {
@@ -877,8 +905,14 @@ impl Node {
                 }
             }
             if self.nu > 0 && !self.sd.is_zero() {
-                scale_rows(&mut self.WD, &self.wrow, &ineq.D);
-                self.sd.t_times_dense(&mut self.Rt, &ineq.D, &self.WD);
+                if self.sd.sparse_axpy {
+                    // Rows of a few entries (a friction pyramid's): only their products.
+                    self.sd
+                        .add_weighted_gram(&mut self.Rt, self.wrow.as_slice());
+                } else {
+                    scale_rows(&mut self.WD, &self.wrow, &ineq.D);
+                    self.sd.t_times_dense(&mut self.Rt, &ineq.D, &self.WD);
+                }
             }
         }
     }
@@ -889,6 +923,7 @@ impl Node {
         self.qt.as_mut_slice().copy_from_slice(self.rdx.as_slice());
         self.rt.as_mut_slice().copy_from_slice(self.rdu.as_slice());
         self.nurow.as_mut_slice().fill(0.0);
+        let [gen, sb, ib] = self.kind_ranges();
         let (nurow, qt, rt) = (
             self.nurow.as_mut_slice(),
             self.qt.as_mut_slice(),
@@ -900,13 +935,16 @@ impl Node {
             self.rp.as_slice(),
             self.s.as_slice(),
         );
-        for (i, c) in self.ineqs.iter().enumerate() {
-            let v = c.sign * (rc[i] + lam[i] * rp[i]) / sl[i];
-            match c.kind {
-                RowKind::General => nurow[c.row] += v,
-                RowKind::StateBound => qt[c.var] += v,
-                RowKind::InputBound => rt[c.var] += v,
-            }
+        let ineqs = &self.ineqs;
+        let v = |i: usize| ineqs[i].sign * (rc[i] + lam[i] * rp[i]) / sl[i];
+        for i in gen {
+            nurow[ineqs[i].row] += v(i);
+        }
+        for i in sb {
+            qt[ineqs[i].var] += v(i);
+        }
+        for i in ib {
+            rt[ineqs[i].var] += v(i);
         }
         if !self.nurow.is_empty() {
             self.sc
@@ -1515,6 +1553,7 @@ impl IpmSolver {
         // Multipliers are read through a copy-free split of the node's fields.
         let Node {
             ineqs,
+            kind_ends,
             lam,
             rx,
             ru,
@@ -1527,13 +1566,15 @@ impl IpmSolver {
         rx.as_mut_slice().fill(0.0);
         ru.as_mut_slice().fill(0.0);
         nurow.as_mut_slice().fill(0.0);
-        for (i, c) in ineqs.iter().enumerate() {
-            let v = c.sign * lam[i];
-            match c.kind {
-                RowKind::General => nurow[c.row] += v,
-                RowKind::StateBound => rx[c.var] += v,
-                RowKind::InputBound => ru[c.var] += v,
-            }
+        let [g, b] = *kind_ends;
+        for i in 0..g {
+            nurow[ineqs[i].row] += ineqs[i].sign * lam[i];
+        }
+        for i in g..b {
+            rx[ineqs[i].var] += ineqs[i].sign * lam[i];
+        }
+        for i in b..ineqs.len() {
+            ru[ineqs[i].var] += ineqs[i].sign * lam[i];
         }
         if !nurow.is_empty() {
             sc.gemv_t(rx.as_mut_slice(), 1.0, &ineq.C, nurow.as_slice());
@@ -2023,6 +2064,13 @@ struct Sparse {
     sparse_axpy: bool,
     /// Non-zero entries at the last refresh.
     nnz: usize,
+    /// Whether `refresh` also writes the row copy (`rptr`, `ridx`, `rval`) when the matrix is
+    /// sparse enough for the compressed copy.
+    with_rows: bool,
+    /// The non-zeros by rows: row `r` holds `ridx[rptr[r]..rptr[r + 1]]` (columns, ascending).
+    rptr: Vec<usize>,
+    ridx: Vec<usize>,
+    rval: Vec<f64>,
 }
 
 impl Sparse {
@@ -2037,6 +2085,21 @@ impl Sparse {
             sparse: false,
             sparse_axpy: false,
             nnz: 0,
+            with_rows: false,
+            rptr: Vec::new(),
+            ridx: Vec::new(),
+            rval: Vec::new(),
+        }
+    }
+
+    /// As [`Sparse::new`], with the row copy as well (for [`Sparse::add_weighted_gram`]).
+    fn with_rows(nrows: usize, ncols: usize) -> Self {
+        Self {
+            with_rows: true,
+            rptr: vec![0; nrows + 1],
+            ridx: vec![0; nrows * ncols],
+            rval: vec![0.0; nrows * ncols],
+            ..Self::new(nrows, ncols)
         }
     }
 
@@ -2056,8 +2119,9 @@ impl Sparse {
             return;
         }
         if count == 0 {
-            // All zeros (a zero `S` or `C`): every column empty.
+            // All zeros (a zero `S` or `C`): every column (and row) empty.
             self.ptr.fill(0);
+            self.rptr.fill(0);
             return;
         }
         let mut nnz = 0;
@@ -2087,10 +2151,59 @@ impl Sparse {
         }
         self.ptr[self.ncols] = nnz;
         debug_assert_eq!(nnz, count);
+        if self.with_rows {
+            // Rows from the columns: count per row, offsets, then the entries in column order
+            // (so each row's columns ascend).
+            self.rptr.fill(0);
+            for &i in &self.idx[..nnz] {
+                self.rptr[i + 1] += 1;
+            }
+            for r in 0..self.nrows {
+                self.rptr[r + 1] += self.rptr[r];
+            }
+            for j in 0..self.ncols {
+                for p in self.ptr[j]..self.ptr[j + 1] {
+                    let i = self.idx[p];
+                    // rptr[i] is used as the row's fill position, restored below.
+                    let at = self.rptr[i];
+                    self.ridx[at] = j;
+                    self.rval[at] = self.val[p];
+                    self.rptr[i] += 1;
+                }
+            }
+            // Each rptr[i] now points at the end of row i, i.e. the start of row i + 1.
+            for r in (1..=self.nrows).rev() {
+                self.rptr[r] = self.rptr[r - 1];
+            }
+            self.rptr[0] = 0;
+        }
     }
 
     fn is_zero(&self) -> bool {
         self.nnz == 0
+    }
+
+    /// `c += M' diag(w) M` from the row copy (only valid when `sparse_axpy` and built with
+    /// rows): each row's products of entry pairs, each pair's once into both triangles (so
+    /// exactly symmetric when `c` was).
+    fn add_weighted_gram(&self, c: &mut DMatrix<f64>, w: &[f64]) {
+        debug_assert!(self.sparse_axpy && self.with_rows);
+        debug_assert!(c.nrows() == self.ncols && c.ncols() == self.ncols);
+        let n = self.ncols;
+        let cv = c.as_mut_slice();
+        for (r, &wr) in w.iter().enumerate().take(self.nrows) {
+            let row = self.rptr[r]..self.rptr[r + 1];
+            let (cols, vals) = (&self.ridx[row.clone()], &self.rval[row]);
+            for (a, (&ca, &va)) in cols.iter().zip(vals).enumerate() {
+                let wa = wr * va;
+                cv[ca + ca * n] += wa * va;
+                for (&cb, &vb) in cols[a + 1..].iter().zip(&vals[a + 1..]) {
+                    let t = wa * vb;
+                    cv[ca + cb * n] += t;
+                    cv[cb + ca * n] += t;
+                }
+            }
+        }
     }
 
     /// `y += alpha M x`.
@@ -2178,5 +2291,83 @@ impl Sparse {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `rows x cols` matrix with about `density` of its entries non-zero (deterministic).
+    fn sparse_matrix(rows: usize, cols: usize, density: f64, seed: u64) -> DMatrix<f64> {
+        let mut state = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        DMatrix::from_fn(rows, cols, |_, _| {
+            if next() < density {
+                2.0 * next() - 1.0
+            } else {
+                0.0
+            }
+        })
+    }
+
+    #[test]
+    fn row_copy_and_weighted_gram_match_the_dense_product() {
+        let mut checked = 0;
+        for (seed, (rows, cols, density)) in [
+            (12, 6, 0.28),
+            (8, 6, 0.33),
+            (5, 9, 0.2),
+            (16, 4, 0.3),
+            (7, 7, 0.1),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mut s = Sparse::with_rows(rows, cols);
+            for round in 0..20u64 {
+                let m = sparse_matrix(rows, cols, density, 100 * seed as u64 + round);
+                s.refresh(&m);
+                if !s.sparse_axpy {
+                    continue;
+                }
+                checked += 1;
+                // The row copy holds exactly the non-zeros, columns ascending in each row.
+                for r in 0..rows {
+                    let range = s.rptr[r]..s.rptr[r + 1];
+                    let cols_r: Vec<usize> = s.ridx[range.clone()].to_vec();
+                    let want: Vec<usize> = (0..cols).filter(|&j| m[(r, j)] != 0.0).collect();
+                    assert_eq!(cols_r, want, "row {r} of {m}");
+                    for (&j, &v) in s.ridx[range.clone()].iter().zip(&s.rval[range]) {
+                        assert_eq!(v, m[(r, j)]);
+                    }
+                }
+                // c += M' diag(w) M against the dense product, exactly symmetric.
+                let w = DVector::from_fn(rows, |i, _| 0.5 + i as f64);
+                let base = DMatrix::from_fn(cols, cols, |i, j| (i + j) as f64);
+                let mut c = base.clone();
+                s.add_weighted_gram(&mut c, w.as_slice());
+                let want = &base + m.transpose() * DMatrix::from_diagonal(&w) * &m;
+                for i in 0..cols {
+                    for j in 0..cols {
+                        assert!(
+                            (c[(i, j)] - want[(i, j)]).abs() <= 1e-12 * (1.0 + want[(i, j)].abs()),
+                            "({i}, {j}): {} against {}",
+                            c[(i, j)],
+                            want[(i, j)]
+                        );
+                        assert_eq!(c[(i, j)].to_bits(), c[(j, i)].to_bits());
+                    }
+                }
+            }
+        }
+        assert!(checked >= 40, "only {checked} sparse cases");
     }
 }

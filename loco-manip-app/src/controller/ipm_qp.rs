@@ -11,8 +11,15 @@
 //!                                                   b = Ad[:, 12..15] x_0[12..15])
 //! cost    = 1/2 x'(2 L)x - (2 L x_ref)'x   on x_1..x_K (L = diag(weights); x_0 is fixed)
 //!         + 1/2 u'(2 alpha I)u - (2 alpha f_ref)'u
-//! rows    = foot_rows(mu, f_max) per stance foot as D u <= h (C = 0, lb = -inf)
+//! rows    = the four pyramid rows of foot_rows(mu, f_max) per stance foot as D u <= 0
+//!           (C = 0, lb = -inf), and 0 <= f_z <= f_max as two input bounds per stance foot
 //! ```
+//!
+//! The force bounds as box bounds rather than general rows: the interior-point solver adds
+//! their barrier terms to the diagonal of `R` and never multiplies them through `D` (Q1: 2.5 %
+//! fewer instructions a solve, docs/performance.md, session 16). Two one-sided entries on
+//! `f_z` rather than one two-sided one, so that each side keeps its own multiplier in the
+//! warm start.
 //!
 //! `J` has no `1/2`, hence the doubled weights; the constants `sum |x_ref|^2_L + alpha |f_ref|^2`
 //! are added back, so [`QpInfo::objective`] is `J` exactly.
@@ -23,16 +30,21 @@
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::zero;
 use ocp_sqp::ipm::{
-    ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmSettings, IpmSolver,
-    IpmStatus,
+    BoxBounds, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmSettings,
+    IpmSolver, IpmStatus,
 };
 use ocp_sqp::{LqStage, LqTerminal};
 
-use super::qp::{foot_rows, LocoMpcProblem, LocoMpcSettings, ROWS_PER_FOOT};
+use super::qp::{foot_rows, LocoMpcProblem, LocoMpcSettings};
 use super::srb::{FEET, GRAVITY_STATE, NX};
 
 /// The states that vary along the horizon (all but `-g` and the push states).
 const NR: usize = GRAVITY_STATE;
+/// General rows per stance foot: the friction pyramid's four (the first four of
+/// [`foot_rows`]; its last two, `-f_z <= 0` and `f_z <= f_max`, are input bounds here).
+const PYRAMID_ROWS: usize = 4;
+/// Input-bound entries per stance foot: `f_z >= 0`, then `f_z <= f_max`.
+const BOUNDS_PER_FOOT: usize = 2;
 use super::{ForceSolver, MpcError, QpInfo};
 
 const NAME: &str = "riccati_ipm";
@@ -165,15 +177,19 @@ impl RiccatiIpmQp {
             .iter()
             .map(|&n| {
                 let nu = 3 * n;
-                let nc = ROWS_PER_FOOT * n;
+                let nc = PYRAMID_ROWS * n;
                 let mut lq = LqStage::zeros(NR, nu);
                 lq.A.fill_with_identity();
+                let fz: Vec<usize> = (0..n).flat_map(|a| [3 * a + 2; BOUNDS_PER_FOOT]).collect();
+                let lb: Vec<f64> = (0..n).flat_map(|_| [0.0, f64::NEG_INFINITY]).collect();
+                let ub: Vec<f64> = (0..n).flat_map(|_| [f64::INFINITY, 0.0]).collect();
                 let ineq = Inequalities::general(
                     DMatrix::zeros(nc, NR),
                     DMatrix::zeros(nc, nu),
                     &vec![f64::NEG_INFINITY; nc],
                     &vec![0.0; nc],
-                );
+                )
+                .with_input_bounds(BoxBounds::new(fz, &lb, &ub));
                 ConstrainedLqStage { lq, ineq }
             })
             .collect();
@@ -281,14 +297,15 @@ impl RiccatiIpmQp {
                     lq.r[col] = -2.0 * alpha * fr;
                     constant += alpha * fr * fr;
                 }
-                for (i, row) in g_rows.iter().enumerate() {
-                    let ri = ROWS_PER_FOOT * n + i;
+                for (i, row) in g_rows.iter().take(PYRAMID_ROWS).enumerate() {
+                    let ri = PYRAMID_ROWS * n + i;
                     for a in 0..3 {
                         ineq.D[(ri, 3 * n + a)] = row[a];
                     }
                     ineq.lb[ri] = f64::NEG_INFINITY;
                     ineq.ub[ri] = h[i];
                 }
+                ineq.input_bounds.ub[BOUNDS_PER_FOOT * n + 1] = settings.f_max_n;
             }
             if k > 0 {
                 constant += state_constant(&w, &problem.x_ref[k - 1]);
@@ -342,15 +359,19 @@ impl RiccatiIpmQp {
         }
         let (g_rows, h) = foot_rows(self.mu, f_max);
         for k in 0..self.horizon {
-            let (y_gen, _, _) = pat.solver.multipliers_mut(k);
+            let (y_gen, _, y_bu) = pat.solver.multipliers_mut(k);
             for a in 0..self.stance[k] {
                 let u = &pat.us[k];
-                for (i, row) in g_rows.iter().enumerate() {
+                for (i, row) in g_rows.iter().take(PYRAMID_ROWS).enumerate() {
                     let gu: f64 = (0..3).map(|c| row[c] * u[3 * a + c]).sum();
                     let slack = (h[i] - gu).max(1e-8);
                     // Upper-side rows: net multiplier is minus lam.
-                    y_gen[ROWS_PER_FOOT * a + i] = -1.0 / slack;
+                    y_gen[PYRAMID_ROWS * a + i] = -1.0 / slack;
                 }
+                // f_z >= 0 (lower side: net multiplier lam), f_z <= f_max (upper: minus lam).
+                let fz = u[3 * a + 2];
+                y_bu[BOUNDS_PER_FOOT * a] = 1.0 / fz.max(1e-8);
+                y_bu[BOUNDS_PER_FOOT * a + 1] = -1.0 / (f_max - fz).max(1e-8);
             }
         }
     }

@@ -67,6 +67,14 @@ pub struct PlannerSolverSettings {
     pub hessian: HessianMode,
     /// Iteration limit of the first solve from rest (before the loop starts).
     pub initial_iterations: usize,
+    /// Hessian approximation of the first solve. Default [`HessianMode::GaussNewton`]. The
+    /// objective's exact Hessian after a Gauss-Newton warm-up converges several times faster on
+    /// the paper's scenarios, but on the team of four its line search fails short of
+    /// Gauss-Newton's objective (docs/performance.md, session 16), so it is not the default.
+    pub initial_hessian: HessianMode,
+    /// Gauss-Newton iterations that open the first solve when `initial_hessian` is an exact
+    /// mode ([`ocp_sqp::SqpSettings::gauss_newton_warmup`]). Default 8, as B1's cold solve.
+    pub initial_gauss_newton_warmup: usize,
 }
 
 impl Default for PlannerSolverSettings {
@@ -74,6 +82,8 @@ impl Default for PlannerSolverSettings {
         Self {
             hessian: HessianMode::GaussNewton,
             initial_iterations: 200,
+            initial_hessian: HessianMode::GaussNewton,
+            initial_gauss_newton_warmup: 8,
         }
     }
 }
@@ -88,6 +98,8 @@ pub struct Planner {
     goal: [f64; 3],
     tolerance: [f64; 2],
     initial_iterations: usize,
+    initial_hessian: HessianMode,
+    initial_warmup: usize,
     nodes: usize,
     d_prev: Vec<f64>,
     x0: Vec<f64>,
@@ -157,6 +169,8 @@ impl Planner {
             goal,
             tolerance,
             initial_iterations: solver_settings.initial_iterations,
+            initial_hessian: solver_settings.initial_hessian,
+            initial_warmup: solver_settings.initial_gauss_newton_warmup,
             nodes,
             d_prev: vec![0.0; (nodes + 1) * nr],
             x0: vec![0.0; layout.model.nx()],
@@ -405,15 +419,28 @@ impl Planner {
             solver.set_initial_guess(&states, &inputs)?;
             let per_tick = self.config.sqp_iterations_per_tick;
             self.mpc.settings_mut().iterations_per_tick = self.initial_iterations;
+            let tick_settings = *self.mpc.solver().settings();
+            {
+                let s = self.mpc.solver_mut().settings_mut();
+                s.hessian = self.initial_hessian;
+                s.gauss_newton_warmup = self.initial_warmup;
+                if s.hessian.uses_curvature() {
+                    // Projected only where the exact blocks make the subproblem indefinite:
+                    // the planner's problem needs no projection near its optimum (B1).
+                    s.convexify = ocp_sqp::Convexify::WhenIndefinite;
+                }
+            }
             let mut tick = self.mpc.tick(t, &self.x0);
             if matches!(&tick, Ok(r) if r.kept_previous_plan) {
-                // Gauss-Newton ended in a numerical failure (seen with hard force bounds and a
-                // halved force weight): the exact Hessian, from where it stopped.
-                let mode = self.mpc.solver().settings().hessian;
-                self.mpc.solver_mut().settings_mut().hessian = HessianMode::Exact;
+                // The first solve ended in a numerical failure (seen with Gauss-Newton, hard
+                // force bounds and a halved force weight): the exact Hessian, from where it
+                // stopped.
+                let s = self.mpc.solver_mut().settings_mut();
+                s.hessian = HessianMode::Exact;
+                s.gauss_newton_warmup = 0;
                 tick = self.mpc.tick(t, &self.x0);
-                self.mpc.solver_mut().settings_mut().hessian = mode;
             }
+            *self.mpc.solver_mut().settings_mut() = tick_settings;
             self.mpc.settings_mut().iterations_per_tick = per_tick;
             if self.config.rti_full_step {
                 self.mpc.solver_mut().settings_mut().line_search = ocp_sqp::LineSearch::FullStep;
