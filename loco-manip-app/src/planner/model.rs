@@ -275,9 +275,16 @@ impl DynamicsFn for PlannerDynamics {
     fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
         let n = self.0.robots();
         let a = self.0.acceleration(ctx, &Rotation::new(x[2]), x, u);
-        xdot[..3].copy_from_slice(&x[3..6]);
-        xdot[3..6].copy_from_slice(&a);
-        xdot[6..6 + n].copy_from_slice(&u[n..2 * n]);
+        // Entry by entry: `copy_from_slice` of jets is a `memcpy` call each (2 % of an RTI
+        // iteration's instructions).
+        let (xd, rest) = xdot.split_at_mut(6);
+        for i in 0..3 {
+            xd[i] = x[3 + i];
+            xd[3 + i] = a[i];
+        }
+        for (d, &v) in rest[..n].iter_mut().zip(&u[n..2 * n]) {
+            *d = v;
+        }
     }
 }
 
