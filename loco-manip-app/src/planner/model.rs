@@ -278,6 +278,7 @@ impl DynamicsFn for PlannerDynamics {
         // Entry by entry: `copy_from_slice` of jets is a `memcpy` call each (2 % of an RTI
         // iteration's instructions).
         let (xd, rest) = xdot.split_at_mut(6);
+        #[allow(clippy::manual_memcpy)]
         for i in 0..3 {
             xd[i] = x[3 + i];
             xd[3 + i] = a[i];
