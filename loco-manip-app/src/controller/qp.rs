@@ -26,7 +26,7 @@ use super::srb::{InputMatrix, SrbModel, State, StateMatrix, FEET, NU, NX};
 /// Rows of the friction pyramid and force bounds per stance foot.
 pub const ROWS_PER_FOOT: usize = 6;
 
-/// Settings of one robot's MPC (SPEC 4 defaults come from [`LocoMpcSettings::for_robot`]).
+/// Settings of one robot's MPC (SPEC 4 defaults come from [`super::robot::ControllerSettings::for_robot`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocoMpcSettings {
     /// Steps in the horizon `K`.

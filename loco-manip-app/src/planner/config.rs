@@ -28,7 +28,7 @@ pub enum ConstraintFamily {
     RobotCbf,
 }
 
-/// Every number and switch the planner uses, resolved from a [`PlannerSection`] and its preset.
+/// Every number and switch the planner uses, resolved from a [`crate::scenario::PlannerSection`] and its preset.
 /// Field names are the `[planner]` keys of a scenario file (`crate::scenario`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlannerConfig {
