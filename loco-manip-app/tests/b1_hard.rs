@@ -165,6 +165,6 @@ fn b1_optimum_is_the_recorded_one_in_every_mode() {
         (iterations[1], iterations[3]),
         (iterations[2], iterations[4]),
     ] {
-        assert!(after - B1_COLD_WARMUP < alone, "iterations {iterations:?}");
+        assert!(after < alone + B1_COLD_WARMUP, "iterations {iterations:?}");
     }
 }

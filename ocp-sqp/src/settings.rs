@@ -113,13 +113,14 @@ pub struct SqpSettings {
     pub hessian: HessianMode,
     /// In the exact-Hessian modes, the first this many iterations of every `solve` take the
     /// Gauss-Newton Hessian instead; then the filter and the merit weight restart from the
-    /// iterate reached, and the iterations go on in `hessian`'s mode. For cold solves: far
-    /// from a solution the exact blocks are indefinite, their projection slows the
-    /// convergence, and a Gauss-Newton iteration costs a quarter of an objective-exact one (B1
-    /// from its cold start: 10 Gauss-Newton and 10 objective-exact iterations against 21
-    /// objective-exact ones, about half the time; docs/performance.md, session 16). Keep it 0
-    /// for warm-started MPC ticks: with one iteration a tick, any warm-up makes every tick a
-    /// Gauss-Newton one. Default 0.
+    /// iterate reached, and the iterations go on in `hessian`'s mode. The stopping tests apply
+    /// throughout: a warm-up iteration that converges (or whose line search fails) ends the
+    /// solve there. For cold solves: far from a solution the exact blocks are indefinite,
+    /// their projection slows the convergence, and a Gauss-Newton iteration costs a quarter of
+    /// an objective-exact one (B1 from its cold start with 8: 8 Gauss-Newton and 10
+    /// objective-exact iterations against 21 objective-exact ones, 80 M instructions against
+    /// 180 M; docs/performance.md, session 16). Keep it 0 for warm-started MPC ticks: with
+    /// one iteration a tick, any warm-up makes every tick a Gauss-Newton one. Default 0.
     pub gauss_newton_warmup: usize,
     /// Smallest eigenvalue a stage block keeps after projection in the exact-Hessian modes.
     /// Default 1e-6.

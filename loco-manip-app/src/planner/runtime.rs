@@ -67,10 +67,11 @@ pub struct PlannerSolverSettings {
     pub hessian: HessianMode,
     /// Iteration limit of the first solve from rest (before the loop starts).
     pub initial_iterations: usize,
-    /// Hessian approximation of the first solve. Default [`HessianMode::GaussNewton`]. The
-    /// objective's exact Hessian after a Gauss-Newton warm-up converges several times faster on
-    /// the paper's scenarios, but on the team of four its line search fails short of
-    /// Gauss-Newton's objective (docs/performance.md, session 16), so it is not the default.
+    /// Hessian approximation of the first solve (independent of `hessian`). Default
+    /// [`HessianMode::GaussNewton`]. The objective's exact Hessian after a Gauss-Newton warm-up
+    /// converges several times faster on most of the paper's scenarios, but on the hardware
+    /// scenario and the team of four its line search stops at a clearly worse objective than
+    /// Gauss-Newton's (docs/performance.md, session 16), so it is not the default.
     pub initial_hessian: HessianMode,
     /// Gauss-Newton iterations that open the first solve when `initial_hessian` is an exact
     /// mode ([`ocp_sqp::SqpSettings::gauss_newton_warmup`]). Default 8, as B1's cold solve.
@@ -424,6 +425,9 @@ impl Planner {
                 let s = self.mpc.solver_mut().settings_mut();
                 s.hessian = self.initial_hessian;
                 s.gauss_newton_warmup = self.initial_warmup;
+                // The filter, even when a failed first tick left the full-step setting of the
+                // real-time iterations behind.
+                s.line_search = ocp_sqp::LineSearch::Filter;
                 if s.hessian.uses_curvature() {
                     // Projected only where the exact blocks make the subproblem indefinite:
                     // the planner's problem needs no projection near its optimum (B1).
