@@ -139,12 +139,22 @@ impl<const M: usize, const N: usize> HyperJet<M, N> {
         for q in 0..N {
             out.eps2[q] = b.eps2[q] * a.re + a.eps2[q] * b.re;
         }
+        // Each entry is ((b.e12 a.re + a.eps1_p b.eps2_q) + b.eps1_p a.eps2_q) + a.e12 b.re, in
+        // three passes over the block.
         for p in 0..M {
             for q in 0..N {
-                out.eps1eps2[p][q] = b.eps1eps2[p][q] * a.re
-                    + a.eps1[p] * b.eps2[q]
-                    + b.eps1[p] * a.eps2[q]
-                    + a.eps1eps2[p][q] * b.re;
+                out.eps1eps2[p][q] = b.eps1eps2[p][q] * a.re;
+            }
+        }
+        for p in 0..M {
+            let (ap, bp) = (a.eps1[p], b.eps1[p]);
+            for q in 0..N {
+                out.eps1eps2[p][q] = out.eps1eps2[p][q] + ap * b.eps2[q] + bp * a.eps2[q];
+            }
+        }
+        for p in 0..M {
+            for q in 0..N {
+                out.eps1eps2[p][q] = out.eps1eps2[p][q] + a.eps1eps2[p][q] * b.re;
             }
         }
         out

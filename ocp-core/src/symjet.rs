@@ -74,10 +74,15 @@ impl<const N: usize, const T: usize> SymJet<N, T> {
         for e in out.eps.iter_mut() {
             *e *= f1;
         }
+        // hess f1 + (eps_p eps_q) f2, the first product over the whole contiguous triangle.
+        for t in 0..T {
+            out.hess[t] = self.hess[t] * f1;
+        }
         let mut t = 0;
         for p in 0..N {
+            let ep = self.eps[p];
             for q in p..N {
-                out.hess[t] = self.hess[t] * f1 + self.eps[p] * self.eps[q] * f2;
+                out.hess[t] = out.hess[t] + ep * self.eps[q] * f2;
                 t += 1;
             }
         }
@@ -130,13 +135,21 @@ impl<const N: usize, const T: usize> SymJet<N, T> {
         for p in 0..N {
             out.eps[p] = b.eps[p] * a.re + a.eps[p] * b.re;
         }
+        // Each entry is ((b.hess a.re + a.eps_p b.eps_q) + b.eps_p a.eps_q) + a.hess b.re, in
+        // three passes so that the first and last run over the whole contiguous triangle.
+        for t in 0..T {
+            out.hess[t] = b.hess[t] * a.re;
+        }
         let mut t = 0;
         for p in 0..N {
+            let (ap, bp) = (a.eps[p], b.eps[p]);
             for q in p..N {
-                out.hess[t] =
-                    b.hess[t] * a.re + a.eps[p] * b.eps[q] + b.eps[p] * a.eps[q] + a.hess[t] * b.re;
+                out.hess[t] = out.hess[t] + ap * b.eps[q] + bp * a.eps[q];
                 t += 1;
             }
+        }
+        for t in 0..T {
+            out.hess[t] = out.hess[t] + a.hess[t] * b.re;
         }
         out
     }
