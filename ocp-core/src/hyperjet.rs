@@ -154,7 +154,7 @@ impl<const M: usize, const N: usize> HyperJet<M, N> {
         }
         for p in 0..M {
             for q in 0..N {
-                out.eps1eps2[p][q] = out.eps1eps2[p][q] + a.eps1eps2[p][q] * b.re;
+                out.eps1eps2[p][q] += a.eps1eps2[p][q] * b.re;
             }
         }
         out

@@ -82,7 +82,7 @@ impl<const N: usize, const T: usize> SymJet<N, T> {
         for p in 0..N {
             let ep = self.eps[p];
             for q in p..N {
-                out.hess[t] = out.hess[t] + ep * self.eps[q] * f2;
+                out.hess[t] += ep * self.eps[q] * f2;
                 t += 1;
             }
         }
@@ -149,7 +149,7 @@ impl<const N: usize, const T: usize> SymJet<N, T> {
             }
         }
         for t in 0..T {
-            out.hess[t] = out.hess[t] + a.hess[t] * b.re;
+            out.hess[t] += a.hess[t] * b.re;
         }
         out
     }
