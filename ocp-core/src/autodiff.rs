@@ -267,18 +267,23 @@ pub fn weighted_hessian<G: VectorFn>(
         hux,
         huu,
     } = out;
+    debug_assert_eq!(hxx.shape(), (nx, nx));
+    debug_assert_eq!(hux.shape(), (nu, nx));
+    debug_assert_eq!(huu.shape(), (nu, nu));
+    // Column-major slices: entry (i, j) of an `r`-row block at `i + r j`.
+    let (hxx, hux, huu) = (hxx.as_mut_slice(), hux.as_mut_slice(), huu.as_mut_slice());
     let mut put = |r: usize, c: usize, h: f64| {
         // r, c index z = [x; u]; store both (r, c) and (c, r) in the right block.
         match (r < nx, c < nx) {
             (true, true) => {
-                hxx[(r, c)] = h;
-                hxx[(c, r)] = h;
+                hxx[r + nx * c] = h;
+                hxx[c + nx * r] = h;
             }
-            (false, true) => hux[(r - nx, c)] = h,
-            (true, false) => hux[(c - nx, r)] = h,
+            (false, true) => hux[(r - nx) + nu * c] = h,
+            (true, false) => hux[(c - nx) + nu * r] = h,
             (false, false) => {
-                huu[(r - nx, c - nx)] = h;
-                huu[(c - nx, r - nx)] = h;
+                huu[(r - nx) + nu * (c - nx)] = h;
+                huu[(c - nx) + nu * (r - nx)] = h;
             }
         }
     };

@@ -133,12 +133,15 @@ fn err(v: &[f64], reference: &[f64], i: usize) -> f64 {
 
 fn quad_form(w: &DMatrix<f64>, diagonal: bool, v: &[f64], reference: &[f64]) -> f64 {
     let n = w.nrows();
+    // Entry (i, j) at `i + n j` of the column-major slice (nalgebra's checked 2-D index costs
+    // several times more).
+    let ws = w.as_slice();
     if diagonal {
         return 0.5
             * (0..n)
                 .map(|i| {
                     let e = err(v, reference, i);
-                    w[(i, i)] * e * e
+                    ws[i * (n + 1)] * e * e
                 })
                 .sum::<f64>();
     }
@@ -150,7 +153,7 @@ fn quad_form(w: &DMatrix<f64>, diagonal: bool, v: &[f64], reference: &[f64]) -> 
         }
         let mut c = 0.0;
         for i in 0..n {
-            c += w[(i, j)] * err(v, reference, i);
+            c += ws[i + n * j] * err(v, reference, i);
         }
         s += ej * c;
     }
@@ -181,11 +184,12 @@ impl Cost for QuadraticTrackingCost {
     ) {
         out.value = self.value(ctx, x, u, scratch);
         let nx = self.q.nrows();
+        let qs = self.q.as_slice();
         for i in 0..nx {
             out.dfdx[i] = if self.diagonal {
-                self.q[(i, i)] * err(x, ctx.x_ref, i)
+                qs[i * (nx + 1)] * err(x, ctx.x_ref, i)
             } else {
-                (0..nx).map(|j| self.q[(i, j)] * err(x, ctx.x_ref, j)).sum()
+                (0..nx).map(|j| qs[i + nx * j] * err(x, ctx.x_ref, j)).sum()
             };
         }
         copy(&mut out.dfdxx, &self.q);
@@ -194,11 +198,12 @@ impl Cost for QuadraticTrackingCost {
             return;
         }
         let nu = self.r.nrows();
+        let rs = self.r.as_slice();
         for i in 0..nu {
             out.dfdu[i] = if self.diagonal {
-                self.r[(i, i)] * err(u, ctx.u_ref, i)
+                rs[i * (nu + 1)] * err(u, ctx.u_ref, i)
             } else {
-                (0..nu).map(|j| self.r[(i, j)] * err(u, ctx.u_ref, j)).sum()
+                (0..nu).map(|j| rs[i + nu * j] * err(u, ctx.u_ref, j)).sum()
             };
         }
         copy(&mut out.dfduu, &self.r);
