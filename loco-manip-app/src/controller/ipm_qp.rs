@@ -16,7 +16,7 @@
 //! ```
 //!
 //! The force bounds as box bounds rather than general rows: the interior-point solver adds
-//! their barrier terms to the diagonal of `R` and never multiplies them through `D` (Q1: 2.5 %
+//! their barrier terms to the diagonal of `R` and never multiplies them through `D` (Q1: 2.1 %
 //! fewer instructions a solve, docs/performance.md, session 16). Two one-sided entries on
 //! `f_z` rather than one two-sided one, so that each side keeps its own multiplier in the
 //! warm start.
