@@ -340,3 +340,59 @@ fn default_solver_solves_q1() {
     assert!(j >= optimum - 1e-6 && j <= optimum * 1.002, "{j}");
     assert!(p.constraint_violation(&s, &f) <= 1e-12);
 }
+
+/// The support start's centring: at the closed loop's tolerance, over Q1 and the random
+/// variants, the default `mu0` takes fewer interior-point iterations in total than centring at
+/// 1 (the start before session 17: 68 against 111 measured), every solve stays feasible, and
+/// the default's worst objective excess over the optimum (Clarabel's, to 1e-8) is no larger
+/// than centring at 1 gives (0.24 % against 0.57 % measured). A `mu0` that is not finite and
+/// positive is refused.
+#[test]
+fn support_start_centring_saves_iterations_at_the_closed_loop_tolerance() {
+    use loco_manip_app::controller::ipm_qp::SUPPORT_MU0;
+    let mut rng = StdRng::seed_from_u64(11);
+    let mut cases = vec![q1_problem()];
+    for _ in 0..30 {
+        let (s, p, _) = random_case(&mut rng);
+        cases.push((s, p));
+    }
+    let mut total = [0u32; 2];
+    let mut worst = [0.0f64; 2];
+    for (i, (s, p)) in cases.iter().enumerate() {
+        let mut fc = vec![[[0.0; 3]; FEET]; s.horizon];
+        ClarabelCondensed::new(s.horizon)
+            .solve(s, p, &mut fc)
+            .unwrap();
+        let optimum = p.objective(s, &fc);
+        for (slot, mu0) in [(0, SUPPORT_MU0), (1, 1.0)] {
+            let mut ipm = RiccatiIpmQp::with_tolerance(s.horizon, DEFAULT_QP_TOLERANCE);
+            ipm.set_support_mu0(mu0).unwrap();
+            let mut f = vec![[[0.0; 3]; FEET]; s.horizon];
+            let info = ipm
+                .solve(s, p, &mut f)
+                .unwrap_or_else(|e| panic!("case {i}, mu0 {mu0}: {e}"));
+            let j = p.objective(s, &f);
+            let scale = optimum.abs().max(1.0);
+            assert!(j >= optimum - 1e-6 * scale, "case {i}, mu0 {mu0}: J {j}");
+            worst[slot] = worst[slot].max((j - optimum) / scale);
+            assert!(p.constraint_violation(s, &f) <= VIOL_TOL, "case {i}");
+            total[slot] += info.iterations;
+        }
+    }
+    assert!(
+        total[0] < total[1],
+        "mu0 {SUPPORT_MU0}: {} iterations, mu0 1: {}",
+        total[0],
+        total[1]
+    );
+    assert!(
+        worst[0] <= worst[1] && worst[0] < 5e-3,
+        "worst relative objective excess: mu0 {SUPPORT_MU0} {}, mu0 1 {}",
+        worst[0],
+        worst[1]
+    );
+    let mut ipm = RiccatiIpmQp::new(10);
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(ipm.set_support_mu0(bad).is_err(), "{bad}");
+    }
+}

@@ -58,9 +58,17 @@ pub enum IpmStart {
     /// The IPM's own cold start (zero trajectory, unit multipliers, slacks `max(g, 1)`).
     Cold,
     /// The weight split evenly over the stance feet (strictly inside the friction pyramid),
-    /// states rolled out from it, multipliers `mu0 / s` (centred, `mu0 = 1`).
+    /// states rolled out from it, multipliers `mu0 / s` (centred at `mu0`,
+    /// [`RiccatiIpmQp::set_support_mu0`], default [`SUPPORT_MU0`]).
     Support,
 }
+
+/// The complementarity `s lam` the support start is centred at. Measured over the closed loops
+/// of four paper scenarios at the closed-loop tolerance (docs/ipm.md, "Starting point"):
+/// 2.0-2.3 interior-point iterations a solve on average (at most 5) against 3.3-3.6 (at most 5)
+/// for `mu0 = 1`; smaller values lower the mean a little further but lengthen the tail (0.003:
+/// up to 10).
+pub const SUPPORT_MU0: f64 = 0.02;
 
 /// Set-up for one contact pattern.
 struct Pattern {
@@ -79,6 +87,8 @@ pub struct RiccatiIpmQp {
     horizon: usize,
     ipm_settings: IpmSettings,
     start: IpmStart,
+    /// Centring of the support start.
+    support_mu0: f64,
     patterns: Vec<Pattern>,
     /// Index of the pattern the last build filled.
     current: Option<usize>,
@@ -121,6 +131,7 @@ impl RiccatiIpmQp {
             horizon,
             ipm_settings,
             start: IpmStart::Support,
+            support_mu0: SUPPORT_MU0,
             patterns: Vec::with_capacity(CACHE_PATTERNS),
             current: None,
             clock: 0,
@@ -138,6 +149,22 @@ impl RiccatiIpmQp {
     /// Chooses the starting point (default [`IpmStart::Support`]).
     pub fn set_start(&mut self, start: IpmStart) {
         self.start = start;
+    }
+
+    /// Sets the complementarity `mu0` the support start is centred at (its multipliers are
+    /// `mu0 / s`; default [`SUPPORT_MU0`]).
+    ///
+    /// # Errors
+    /// `mu0` not finite and positive.
+    pub fn set_support_mu0(&mut self, mu0: f64) -> Result<(), MpcError> {
+        if !(mu0.is_finite() && mu0 > 0.0) {
+            return Err(MpcError::SolverFailed {
+                solver: NAME,
+                status: format!("support_mu0 must be finite and positive, got {mu0}"),
+            });
+        }
+        self.support_mu0 = mu0;
+        Ok(())
     }
 
     /// Interior-point settings (applied to every cached solver at the next solve).
@@ -358,6 +385,7 @@ impl RiccatiIpmQp {
             pi.fill(0.0);
         }
         let (g_rows, h) = foot_rows(self.mu, f_max);
+        let mu0 = self.support_mu0;
         for k in 0..self.horizon {
             let (y_gen, _, y_bu) = pat.solver.multipliers_mut(k);
             for a in 0..self.stance[k] {
@@ -366,12 +394,12 @@ impl RiccatiIpmQp {
                     let gu: f64 = (0..3).map(|c| row[c] * u[3 * a + c]).sum();
                     let slack = (h[i] - gu).max(1e-8);
                     // Upper-side rows: net multiplier is minus lam.
-                    y_gen[PYRAMID_ROWS * a + i] = -1.0 / slack;
+                    y_gen[PYRAMID_ROWS * a + i] = -mu0 / slack;
                 }
                 // f_z >= 0 (lower side: net multiplier lam), f_z <= f_max (upper: minus lam).
                 let fz = u[3 * a + 2];
-                y_bu[BOUNDS_PER_FOOT * a] = 1.0 / fz.max(1e-8);
-                y_bu[BOUNDS_PER_FOOT * a + 1] = -1.0 / (f_max - fz).max(1e-8);
+                y_bu[BOUNDS_PER_FOOT * a] = mu0 / fz.max(1e-8);
+                y_bu[BOUNDS_PER_FOOT * a + 1] = -mu0 / (f_max - fz).max(1e-8);
             }
         }
     }
