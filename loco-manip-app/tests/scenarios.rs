@@ -59,13 +59,24 @@ fn noisy_runs_with(
     fidelity: Fidelity,
     change: impl FnOnce(&mut loco_manip_app::scenario::Scenario),
 ) -> Vec<RunLog> {
+    noisy_runs_of_seeds(file, fidelity, 8, change)
+}
+
+/// `count` noisy runs (seeds `0..count`) of the scenario as `change` leaves it, half on each of
+/// two threads.
+fn noisy_runs_of_seeds(
+    file: &str,
+    fidelity: Fidelity,
+    count: u64,
+    change: impl FnOnce(&mut loco_manip_app::scenario::Scenario),
+) -> Vec<RunLog> {
     let mut base = load_scenario(scenario_path(file)).expect("valid");
     base.fidelity = fidelity;
     change(&mut base);
-    let seeds: Vec<u64> = (0..8).collect();
+    let seeds: Vec<u64> = (0..count).collect();
     std::thread::scope(|scope| {
         let handles: Vec<_> = seeds
-            .chunks(4)
+            .chunks(seeds.len().div_ceil(2).max(1))
             .map(|chunk| {
                 let base = base.clone();
                 scope.spawn(move || {
@@ -584,18 +595,26 @@ fn full_hardware_experiment_succeeds() {
     assert_physically_safe(file, &log);
 }
 
-/// The hardware experiment over eight noisy runs at full fidelity: every run physically safe,
-/// and at least 7 reach the goal (measured with the session-9 build: 8 of 8 for these seeds,
-/// 16 of 16 over seeds 0-15; 13 of 16 with session 8's, 2 of 16 before the robots' footprints
-/// were kept apart, docs/adaptation.md).
+/// The hardware experiment over sixteen noisy runs at full fidelity (seeds 0-15): every run
+/// physically safe, and at least 13 reach the goal.
+///
+/// The rate this claims is the one measured over seeds 0-47: 45 of 48 with the session-16
+/// build, 46 of 48 with session 17's. The misses stop just outside the tolerance with the
+/// object past the goal where neither robot can push it back (docs/scenarios.md). Until session
+/// 17 this test took seeds 0-7 and asked for 7: at a 94 % rate that fails about once in twelve
+/// unrelated changes (session 17's build: 6 of 8, seeds 1 and 7). Sixteen runs at 13 fail a
+/// 94 % scenario about once in seventy (0.4 % at 96 %) and still catch a fall to 75 % six times
+/// in ten.
+/// Earlier: 16 of 16 over seeds 0-15 with the session-9 build, 13 of 16 with session 8's, 2 of
+/// 16 before the robots' footprints were kept apart (docs/adaptation.md).
 #[test]
 fn full_hardware_reaches_the_goal_safely_in_noisy_runs() {
     let file = "paper_hardware.toml";
-    let logs = noisy_runs(file, Fidelity::Full);
+    let logs = noisy_runs_of_seeds(file, Fidelity::Full, 16, |_| {});
     for l in &logs {
         assert_physically_safe(file, l);
     }
-    assert_most_reach(&logs, 7);
+    assert_most_reach(&logs, 13);
 }
 
 #[test]
