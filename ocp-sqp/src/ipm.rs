@@ -629,6 +629,9 @@ struct Ineq {
 struct Node {
     nu: usize,
     // Barrier-modified Hessians and gradients.
+    /// Whether `Qt` and `St` hold the barrier-modified `Q` and `S` (else the barrier left
+    /// them unchanged, they are not formed, and the stage's own are read).
+    barrier_on_states: bool,
     Qt: DMatrix<f64>,
     St: DMatrix<f64>,
     Rt: DMatrix<f64>,
@@ -708,6 +711,7 @@ impl Node {
         let cap = 2 * (nc + nbx + nbu);
         Self {
             nu,
+            barrier_on_states: true,
             Qt: DMatrix::zeros(nx, nx),
             St: DMatrix::zeros(nu, nx),
             Rt: DMatrix::zeros(nu, nu),
@@ -872,12 +876,17 @@ impl Node {
         S: &DMatrix<f64>,
         R: &DMatrix<f64>,
     ) {
-        self.Qt.as_mut_slice().copy_from_slice(Q.as_slice());
-        self.St.as_mut_slice().copy_from_slice(S.as_slice());
+        let [gen, sb, ib] = self.kind_ranges();
+        // Without state bounds and without a state part in the rows the barrier leaves `Q` and
+        // `S` as they are: they are then read from the stage instead of copied.
+        self.barrier_on_states = !sb.is_empty() || (!self.wrow.is_empty() && !self.sc.is_zero());
+        if self.barrier_on_states {
+            self.Qt.as_mut_slice().copy_from_slice(Q.as_slice());
+            self.St.as_mut_slice().copy_from_slice(S.as_slice());
+        }
         self.Rt.as_mut_slice().copy_from_slice(R.as_slice());
         self.wrow.as_mut_slice().fill(0.0);
         let (nx, nu) = (self.Qt.nrows(), self.Rt.nrows());
-        let [gen, sb, ib] = self.kind_ranges();
         let (wrow, qt, rt) = (
             self.wrow.as_mut_slice(),
             self.Qt.as_mut_slice(),
@@ -1706,7 +1715,11 @@ impl IpmSolver {
             let t = &problem.terminal;
             let node = &mut self.nodes[n];
             node.form_hessians(&t.ineq, &t.lq.Q, &self.empty_s, &self.empty_r);
-            node.P.as_mut_slice().copy_from_slice(node.Qt.as_slice());
+            if node.barrier_on_states {
+                node.P.copy_from(&node.Qt);
+            } else {
+                node.P.copy_from(&t.lq.Q);
+            }
             symmetrize(&mut node.P);
         }
         // The stacked step for stages of at most `STACKED_MAX_VARIABLES` states and inputs,
@@ -1739,9 +1752,14 @@ impl IpmSolver {
             w.sb.dense_times(&mut w.PB, P1, &s.B);
             w.Quu.as_mut_slice().copy_from_slice(w.Rt.as_slice());
             w.sb.t_times_dense(&mut w.Quu, &s.B, &w.PB);
-            w.Quxt.tr_copy_from(&w.St);
+            if w.barrier_on_states {
+                w.Quxt.tr_copy_from(&w.St);
+                w.P.as_mut_slice().copy_from_slice(w.Qt.as_slice());
+            } else {
+                w.Quxt.tr_copy_from(&s.S);
+                w.P.as_mut_slice().copy_from_slice(s.Q.as_slice());
+            }
             w.sa.t_times_dense(&mut w.Quxt, &s.A, &w.PB);
-            w.P.as_mut_slice().copy_from_slice(w.Qt.as_slice());
             w.sa.t_times_dense(&mut w.P, &s.A, &w.AtP);
             symmetrize(&mut w.Quu);
             let nu = w.nu;
@@ -1809,12 +1827,17 @@ impl IpmSolver {
             }
             if w.stacked {
                 if first {
+                    let (Q, S) = if w.barrier_on_states {
+                        (&w.Qt, &w.St)
+                    } else {
+                        (&s.Q, &s.S)
+                    };
                     let stage = RiccatiStage {
                         A: &s.A,
                         B: &s.B,
                         b: w.defect.as_slice(),
-                        Q: &w.Qt,
-                        S: &w.St,
+                        Q,
+                        S,
                         R: &w.Rt,
                         q: w.qt.as_slice(),
                         r: w.rt.as_slice(),
