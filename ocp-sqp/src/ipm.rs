@@ -2238,11 +2238,14 @@ impl Sparse {
             gemv(y, alpha, m, Op::N, x, 1.0);
             return;
         }
-        for j in 0..self.ncols {
-            let s = alpha * x[j];
+        // Each column's entries through one pair of slices (the same operations in the same
+        // order as indexing entry by entry, without its bounds checks on `idx` and `val`).
+        for (&xj, ends) in x[..self.ncols].iter().zip(self.ptr.windows(2)) {
+            let s = alpha * xj;
             if s != 0.0 {
-                for p in self.ptr[j]..self.ptr[j + 1] {
-                    y[self.idx[p]] += s * self.val[p];
+                let range = ends[0]..ends[1];
+                for (&i, &v) in self.idx[range.clone()].iter().zip(&self.val[range]) {
+                    y[i] += s * v;
                 }
             }
         }
@@ -2257,10 +2260,11 @@ impl Sparse {
             gemv(y, alpha, m, Op::T, x, 1.0);
             return;
         }
-        for (j, yj) in y.iter_mut().enumerate().take(self.ncols) {
+        for (yj, ends) in y.iter_mut().take(self.ncols).zip(self.ptr.windows(2)) {
+            let range = ends[0]..ends[1];
             let mut s = 0.0;
-            for p in self.ptr[j]..self.ptr[j + 1] {
-                s += self.val[p] * x[self.idx[p]];
+            for (&i, &v) in self.idx[range.clone()].iter().zip(&self.val[range]) {
+                s += v * x[i];
             }
             *yj += alpha * s;
         }
