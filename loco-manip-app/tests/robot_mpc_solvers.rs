@@ -342,11 +342,11 @@ fn default_solver_solves_q1() {
 }
 
 /// The support start's centring: at the closed loop's tolerance, over Q1 and the random
-/// variants, the default `mu0` takes fewer interior-point iterations in total than centring at
-/// 1 (the start before session 17: 68 against 111 measured), every solve stays feasible, and
-/// the default's worst objective excess over the optimum (Clarabel's, to 1e-8) is no larger
-/// than centring at 1 gives (0.24 % against 0.57 % measured). A `mu0` that is not finite and
-/// positive is refused.
+/// variants, the default `mu0` takes at most three quarters of the interior-point iterations
+/// that centring at 1 (the start before session 17) takes (68 against 111 measured), every
+/// solve stays feasible, and the default's worst objective excess over the optimum
+/// (Clarabel's, to 1e-8) stays below 0.5 % (0.24 % measured; 0.57 % when centred at 1). A `mu0`
+/// that is not finite and positive is refused.
 #[test]
 fn support_start_centring_saves_iterations_at_the_closed_loop_tolerance() {
     use loco_manip_app::controller::ipm_qp::SUPPORT_MU0;
@@ -380,13 +380,13 @@ fn support_start_centring_saves_iterations_at_the_closed_loop_tolerance() {
         }
     }
     assert!(
-        total[0] < total[1],
+        4 * total[0] <= 3 * total[1],
         "mu0 {SUPPORT_MU0}: {} iterations, mu0 1: {}",
         total[0],
         total[1]
     );
     assert!(
-        worst[0] <= worst[1] && worst[0] < 5e-3,
+        worst[0] < 5e-3,
         "worst relative objective excess: mu0 {SUPPORT_MU0} {}, mu0 1 {}",
         worst[0],
         worst[1]

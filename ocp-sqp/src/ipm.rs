@@ -629,8 +629,9 @@ struct Ineq {
 struct Node {
     nu: usize,
     // Barrier-modified Hessians and gradients.
-    /// Whether `Qt` and `St` hold the barrier-modified `Q` and `S` (else the barrier left
-    /// them unchanged, they are not formed, and the stage's own are read).
+    /// Whether `Qt` and `St` hold the barrier-modified `Q` and `S`. When false the barrier
+    /// left them unchanged, they are not formed (they hold stale values from an earlier
+    /// iteration), and every reader must take the stage's own `Q` and `S` instead.
     barrier_on_states: bool,
     Qt: DMatrix<f64>,
     St: DMatrix<f64>,

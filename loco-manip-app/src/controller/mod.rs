@@ -40,7 +40,7 @@ pub enum MpcError {
         /// Which solver said so.
         solver: &'static str,
     },
-    /// The solver stopped without a solution.
+    /// The solver stopped without a solution (or was given a setting it cannot use).
     #[error("{solver}: {status}")]
     SolverFailed {
         /// Which solver.
