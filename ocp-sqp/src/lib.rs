@@ -37,5 +37,5 @@ pub use ipm::{
 pub use mpc::{Mpc, MpcSettings, MpcTick, Plan};
 pub use report::{ConstraintReport, Failure, SqpReport, SqpStatus, SqpTimings};
 pub use riccati::{LqStage, LqTerminal, Riccati, RiccatiError};
-pub use settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings};
+pub use settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings, StepDamping};
 pub use solver::{SqpError, SqpSolver};

@@ -82,6 +82,41 @@ pub enum LineSearch {
     FullStep,
 }
 
+/// Adaptive Levenberg-Marquardt damping of the SQP step: `lambda I` is added to every node's
+/// state and input Hessian blocks in the LQ subproblem (the KKT residual, the convergence
+/// tests' values and the line search's merit are unchanged, so the solution is the same).
+/// After each line search `lambda` is multiplied by `decrease` when the full step was taken
+/// and by `increase` otherwise, within `[min, max]`. It persists across solves, so an MPC loop
+/// keeps the damping its model needs from tick to tick. With damping on, only the KKT test
+/// ends a solve: the step-size and cost-change tests are skipped, because a damped step can
+/// be short because of the damping alone.
+///
+/// Measured on the planner's Fig. 5 loop (docs/performance.md, session 17): a fixed damping
+/// made the real-time iteration's full step acceptable in nearly every tick, but delayed the
+/// goal; this adaptive form is the experiment that follows, off by default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepDamping {
+    /// Smallest damping (also the starting value). Must be positive.
+    pub min: f64,
+    /// Largest damping, at least `min`.
+    pub max: f64,
+    /// Factor after a shortened step, greater than 1.
+    pub increase: f64,
+    /// Factor after a full step, in (0, 1).
+    pub decrease: f64,
+}
+
+impl Default for StepDamping {
+    fn default() -> Self {
+        Self {
+            min: 1e-6,
+            max: 1e3,
+            increase: 4.0,
+            decrease: 0.5,
+        }
+    }
+}
+
 /// Settings of [`crate::SqpSolver`].
 ///
 /// `horizon_nodes`, `dt` and `threads` are structural: they size the workspace and are fixed
@@ -135,6 +170,8 @@ pub struct SqpSettings {
     pub backtracking: f64,
     /// Smallest step length tried before the line search gives up. Default 1e-4.
     pub min_step_length: f64,
+    /// Adaptive damping of the step ([`StepDamping`]). Default `None` (no damping).
+    pub step_damping: Option<StepDamping>,
     /// Initial weight of the defect's 1-norm in the merit function; raised as the multipliers
     /// require within a solve. Default 1.
     pub merit_penalty: f64,
@@ -170,6 +207,7 @@ impl Default for SqpSettings {
             armijo: 1e-4,
             backtracking: 0.5,
             min_step_length: 1e-4,
+            step_damping: None,
             merit_penalty: 1.0,
             print_iterations: false,
             threads: 1,
@@ -236,6 +274,31 @@ impl SqpSettings {
                 name: "min_step_length",
                 reason: format!("must be in (0, 1], got {}", self.min_step_length),
             });
+        }
+        if let Some(d) = self.step_damping {
+            positive("step_damping.min", d.min)?;
+            positive("step_damping.max", d.max)?;
+            if d.max < d.min {
+                return Err(SettingsError {
+                    name: "step_damping.max",
+                    reason: format!(
+                        "must be at least step_damping.min ({}), got {}",
+                        d.min, d.max
+                    ),
+                });
+            }
+            if !(d.increase > 1.0 && d.increase.is_finite()) {
+                return Err(SettingsError {
+                    name: "step_damping.increase",
+                    reason: format!("must be finite and greater than 1, got {}", d.increase),
+                });
+            }
+            if !(d.decrease > 0.0 && d.decrease < 1.0) {
+                return Err(SettingsError {
+                    name: "step_damping.decrease",
+                    reason: format!("must be in (0, 1), got {}", d.decrease),
+                });
+            }
         }
         if self.threads == 0 {
             return Err(SettingsError {

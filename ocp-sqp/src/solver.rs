@@ -104,6 +104,8 @@ pub struct SqpSolver {
     pool: Option<rayon::ThreadPool>,
     report: SqpReport,
     filter: Filter,
+    /// Current step damping `lambda` of [`SqpSettings::step_damping`] (0 until first used).
+    damping: f64,
     t0: f64,
     /// Hard constraints and the interior-point QP solver; `None` keeps the Riccati-only path.
     hard: Option<HardConstraints>,
@@ -254,6 +256,7 @@ impl SqpSolver {
             pool,
             report,
             filter: Filter::with_capacity(settings.max_iterations.max(64)),
+            damping: 0.0,
             settings,
             problem,
             t0: 0.0,
@@ -548,6 +551,21 @@ impl SqpSolver {
                 self.report.status = SqpStatus::Converged;
                 break;
             }
+            // Step damping: `lambda I` on the state and input blocks of the LQ subproblem
+            // only (the values, the KKT residual and the merit above are the problem's own).
+            let damped = match s.step_damping {
+                Some(d) => {
+                    self.damping = self.damping.clamp(d.min, d.max);
+                    let lambda = self.damping;
+                    for st in self.lq.iter_mut() {
+                        add_to_diagonal(&mut st.Q, lambda);
+                        add_to_diagonal(&mut st.R, lambda);
+                    }
+                    add_to_diagonal(&mut self.lq_terminal.Q, lambda);
+                    true
+                }
+                None => false,
+            };
             // 2. LQ subproblem (a QP with the interior-point solver when there are hard
             // constraints).
             let tq = Instant::now();
@@ -612,7 +630,7 @@ impl SqpSolver {
                 });
                 break;
             }
-            if step_norm <= s.tol_step && point.feasible(s.tol_defect) {
+            if !damped && step_norm <= s.tol_step && point.feasible(s.tol_defect) {
                 self.report.step_norm = step_norm;
                 self.report.status = SqpStatus::Converged;
                 break;
@@ -658,6 +676,11 @@ impl SqpSolver {
                 alpha *= s.backtracking;
             }
             self.report.timings.line_search += ts.elapsed();
+            if let Some(d) = s.step_damping {
+                let full = accepted.is_some() && alpha >= 1.0;
+                let factor = if full { d.decrease } else { d.increase };
+                self.damping = (self.damping * factor).clamp(d.min, d.max);
+            }
             let Some(new_point) = accepted else {
                 self.report.status = SqpStatus::LineSearchFailed;
                 self.report.step_length = 0.0;
@@ -675,7 +698,8 @@ impl SqpSolver {
             let old = current.replace(new_point).expect("set above");
             let rel_change =
                 (new_point.objective - old.objective).abs() / old.objective.abs().max(1.0);
-            if new_point.feasible(s.tol_defect)
+            if !damped
+                && new_point.feasible(s.tol_defect)
                 && (alpha * step_norm <= s.tol_step || rel_change <= s.tol_cost)
             {
                 self.report.status = SqpStatus::Converged;
@@ -972,5 +996,13 @@ impl SqpSolver {
 impl SqpSettings {
     fn parallel(&self, nodes: usize) -> bool {
         self.threads > 1 && nodes >= self.parallel_min_nodes
+    }
+}
+
+/// `m += lambda I` (square `m`).
+fn add_to_diagonal(m: &mut DMatrix<f64>, lambda: f64) {
+    let n = m.nrows().min(m.ncols());
+    for i in 0..n {
+        m[(i, i)] += lambda;
     }
 }

@@ -250,3 +250,99 @@ fn gauss_newton_warmup_hands_over_to_the_exact_mode() {
         gn.iterations
     );
 }
+
+/// The adaptive step damping changes the path, not the solution: on the unicycle (strongly
+/// nonlinear penalties) the damped solve converges to the undamped optimum, in either Hessian
+/// mode; `None` is the undamped solver bit for bit; bad damping settings
+/// are refused by name.
+#[test]
+fn step_damping_changes_the_path_not_the_solution() {
+    use ocp_sqp::StepDamping;
+    let solve = |mode, damping: Option<StepDamping>| {
+        let (problem, mut settings, x0) = unicycle::build(mode);
+        settings.step_damping = damping;
+        settings.max_iterations = 500;
+        if damping.is_some() {
+            // With damping only the KKT test ends the solve.
+            settings.tol_kkt = 1e-8;
+        }
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        let report = solver.solve(0.0, &x0).unwrap().clone();
+        (report, solver.states().to_vec())
+    };
+    for mode in [HessianMode::GaussNewton, HessianMode::Exact] {
+        let (plain, xs_plain) = solve(mode, None);
+        let (again, _) = solve(mode, None);
+        assert_eq!(plain.objective.to_bits(), again.objective.to_bits());
+        for damping in [
+            StepDamping::default(),
+            StepDamping {
+                min: 1e-2,
+                max: 1e2,
+                increase: 10.0,
+                decrease: 0.3,
+            },
+        ] {
+            let (damped, xs_damped) = solve(mode, Some(damping));
+            assert_eq!(damped.status, SqpStatus::Converged, "{mode:?} {damping:?}");
+            eprintln!(
+                "{mode:?} {damping:?}: {} iterations (undamped {}), KKT {:.1e} ({:.1e})",
+                damped.iterations, plain.iterations, damped.kkt_residual, plain.kkt_residual
+            );
+            assert!(
+                (damped.objective - plain.objective).abs() <= 1e-6 * plain.objective.abs().max(1.0),
+                "{mode:?} {damping:?}: {} against {}",
+                damped.objective,
+                plain.objective
+            );
+            // The exact mode's undamped solve ends at a KKT residual of 2e-8: the trajectories
+            // agree. (Gauss-Newton's stops on its step test at 4e-6, too loose to compare
+            // states.)
+            if mode == HessianMode::Exact {
+                let dx = xs_damped
+                    .iter()
+                    .zip(&xs_plain)
+                    .map(|(a, b)| (a - b).amax())
+                    .fold(0.0, f64::max);
+                assert!(dx <= 1e-5, "{mode:?} {damping:?}: states differ by {dx}");
+            }
+        }
+    }
+    let (problem, mut settings, _) = unicycle::build(HessianMode::GaussNewton);
+    for (bad, name) in [
+        (
+            StepDamping {
+                min: 0.0,
+                ..StepDamping::default()
+            },
+            "step_damping.min",
+        ),
+        (
+            StepDamping {
+                max: 1e-9,
+                ..StepDamping::default()
+            },
+            "step_damping.max",
+        ),
+        (
+            StepDamping {
+                increase: 1.0,
+                ..StepDamping::default()
+            },
+            "step_damping.increase",
+        ),
+        (
+            StepDamping {
+                decrease: 1.0,
+                ..StepDamping::default()
+            },
+            "step_damping.decrease",
+        ),
+    ] {
+        settings.step_damping = Some(bad);
+        let e = settings.validate().unwrap_err();
+        assert_eq!(e.name, name);
+    }
+    settings.step_damping = None;
+    assert!(SqpSolver::new(problem, settings).is_ok());
+}
