@@ -92,8 +92,9 @@ pub enum LineSearch {
 /// be short because of the damping alone.
 ///
 /// Measured on the planner's Fig. 5 loop (docs/performance.md, session 17): a fixed damping
-/// made the real-time iteration's full step acceptable in nearly every tick, but delayed the
-/// goal; this adaptive form is the experiment that follows, off by default.
+/// made the real-time iteration's full step acceptable in nearly every tick but delayed the
+/// goal by 2-3 s; this adaptive form took the full step in 68-83 % of the ticks instead of
+/// 51 %, and still reached the goal 0.6-1.2 s later. Off by default.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepDamping {
     /// Smallest damping (also the starting value). Must be positive.
