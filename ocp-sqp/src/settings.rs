@@ -227,6 +227,17 @@ pub struct SettingsError {
     pub reason: String,
 }
 
+fn in_open_unit_interval(name: &'static str, v: f64) -> Result<(), SettingsError> {
+    if v > 0.0 && v < 1.0 {
+        Ok(())
+    } else {
+        Err(SettingsError {
+            name,
+            reason: format!("must be in (0, 1), got {v}"),
+        })
+    }
+}
+
 fn positive(name: &'static str, v: f64) -> Result<(), SettingsError> {
     if v > 0.0 && v.is_finite() {
         Ok(())
@@ -264,12 +275,7 @@ impl SqpSettings {
                 reason: format!("must be in (0, 0.5), got {}", self.armijo),
             });
         }
-        if !(self.backtracking > 0.0 && self.backtracking < 1.0) {
-            return Err(SettingsError {
-                name: "backtracking",
-                reason: format!("must be in (0, 1), got {}", self.backtracking),
-            });
-        }
+        in_open_unit_interval("backtracking", self.backtracking)?;
         if !(self.min_step_length > 0.0 && self.min_step_length <= 1.0) {
             return Err(SettingsError {
                 name: "min_step_length",
@@ -294,12 +300,7 @@ impl SqpSettings {
                     reason: format!("must be finite and greater than 1, got {}", d.increase),
                 });
             }
-            if !(d.decrease > 0.0 && d.decrease < 1.0) {
-                return Err(SettingsError {
-                    name: "step_damping.decrease",
-                    reason: format!("must be in (0, 1), got {}", d.decrease),
-                });
-            }
+            in_open_unit_interval("step_damping.decrease", d.decrease)?;
         }
         if self.threads == 0 {
             return Err(SettingsError {

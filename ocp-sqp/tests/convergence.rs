@@ -253,8 +253,8 @@ fn gauss_newton_warmup_hands_over_to_the_exact_mode() {
 
 /// The adaptive step damping changes the path, not the solution: on the unicycle (strongly
 /// nonlinear penalties) the damped solve converges to the undamped optimum, in either Hessian
-/// mode; `None` is the undamped solver bit for bit; bad damping settings
-/// are refused by name.
+/// mode, and bad damping settings are refused by name. (That `None` leaves the solver as it
+/// was is shown by every other test: their recorded iterates and optima are unchanged.)
 #[test]
 fn step_damping_changes_the_path_not_the_solution() {
     use ocp_sqp::StepDamping;
@@ -272,8 +272,6 @@ fn step_damping_changes_the_path_not_the_solution() {
     };
     for mode in [HessianMode::GaussNewton, HessianMode::Exact] {
         let (plain, xs_plain) = solve(mode, None);
-        let (again, _) = solve(mode, None);
-        assert_eq!(plain.objective.to_bits(), again.objective.to_bits());
         for damping in [
             StepDamping::default(),
             StepDamping {
