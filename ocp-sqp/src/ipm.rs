@@ -28,8 +28,8 @@ use crate::riccati::{LqStage, LqTerminal};
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
     all_finite, cholesky_in_place, cholesky_solve_in_place, gemm, gemv, riccati_rollout_step,
-    riccati_step, schur_update_t, symmetrize, Op, Regularization, RiccatiPolicy, RiccatiScratch,
-    RiccatiStage,
+    riccati_step, same_bits, schur_update_t, symmetrize, Op, Regularization, RiccatiPolicy,
+    RiccatiScratch, RiccatiStage,
 };
 use thiserror::Error;
 
@@ -1349,7 +1349,7 @@ impl IpmSolver {
         self.report.status = status;
         self.report.iterations = iterations;
         self.report.regularizations = self.regularizations;
-        let f = problem.objective(&self.xs, &self.us);
+        let f = self.objective(problem);
         self.report.objective = if f.is_finite() { f } else { f64::MAX };
         if !self.report.primal_residual.is_finite() {
             self.report.primal_residual = f64::MAX;
@@ -1377,6 +1377,25 @@ impl IpmSolver {
                 }
             }
         }
+    }
+
+    /// [`ConstrainedLq::objective`] of the iterate, through the compressed copies where the
+    /// products take them (a diagonal `Q`, a zero `S`): the same sums with the zero products
+    /// left out, so the same value (up to the sign of an exactly zero total).
+    fn objective(&self, problem: &ConstrainedLq) -> f64 {
+        let n = problem.horizon();
+        let mut f = 0.0;
+        for (k, s) in problem.stages.iter().enumerate() {
+            let (x, u, node) = (&self.xs[k], &self.us[k], &self.nodes[k]);
+            let l = &s.lq;
+            f += 0.5 * node.sq.quad(&l.Q, x, x)
+                + node.ss.quad(&l.S, u, x)
+                + 0.5 * node.sr.quad(&l.R, u, u);
+            f += l.q.dot(x) + l.r.dot(u);
+        }
+        let x = &self.xs[n];
+        let t = &problem.terminal.lq;
+        f + 0.5 * self.nodes[n].sq.quad(&t.Q, x, x) + t.q.dot(x)
     }
 
     fn empty_interval(&self, problem: &ConstrainedLq) -> Option<RowRef> {
@@ -2095,6 +2114,11 @@ struct Sparse {
     rptr: Vec<usize>,
     ridx: Vec<usize>,
     rval: Vec<f64>,
+    /// The dense matrix of the last refresh (valid once `seen_once`): a refresh of the same
+    /// bits has nothing to do, which spares the solves of a controller whose costs, constraint
+    /// rows or dynamics stay the same between solves their counting and compaction.
+    seen: Vec<f64>,
+    seen_once: bool,
 }
 
 impl Sparse {
@@ -2113,6 +2137,8 @@ impl Sparse {
             rptr: Vec::new(),
             ridx: Vec::new(),
             rval: Vec::new(),
+            seen: vec![0.0; nrows * ncols],
+            seen_once: false,
         }
     }
 
@@ -2127,12 +2153,18 @@ impl Sparse {
         }
     }
 
-    /// Re-reads the pattern and values of `m` (same shape as at construction). The compressed
-    /// copy is only written when a kernel will read it (the matrix is sparse enough); the
-    /// non-zeros are counted first.
+    /// Re-reads the pattern and values of `m` (same shape as at construction), unless they are
+    /// the bits of the last refresh. The compressed copy is only written when a kernel will
+    /// read it (the matrix is sparse enough); the non-zeros are counted first.
     fn refresh(&mut self, m: &DMatrix<f64>) {
         debug_assert_eq!(m.shape(), (self.nrows, self.ncols));
         let v = m.as_slice();
+        if self.seen_once && same_bits(&self.seen, v) {
+            // Everything below is a function of these bits.
+            return;
+        }
+        self.seen.copy_from_slice(v);
+        self.seen_once = true;
         let count = v.iter().map(|&x| usize::from(x != 0.0)).sum::<usize>();
         let size = self.nrows * self.ncols;
         self.nnz = count;
@@ -2205,6 +2237,32 @@ impl Sparse {
 
     fn is_zero(&self) -> bool {
         self.nnz == 0
+    }
+
+    /// `a' M b` as [`quad`] computes it, over the compressed columns when the column kernels
+    /// take them (each column's non-zeros in the same order, so the same value but for the
+    /// sign of a zero).
+    fn quad(&self, m: &DMatrix<f64>, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+        if self.is_zero() {
+            return 0.0;
+        }
+        if !self.sparse_axpy {
+            return quad(m, a, b);
+        }
+        let a = a.as_slice();
+        let mut s = 0.0;
+        for (&bj, ends) in b.as_slice().iter().zip(self.ptr.windows(2)) {
+            let range = ends[0]..ends[1];
+            if range.is_empty() {
+                continue;
+            }
+            let mut c = 0.0;
+            for (&i, &v) in self.idx[range.clone()].iter().zip(&self.val[range]) {
+                c += a[i] * v;
+            }
+            s += c * bj;
+        }
+        s
     }
 
     /// `c += M' diag(w) M` from the row copy (only valid when `sparse_axpy` and built with

@@ -553,6 +553,76 @@ fn stage_varying_input_dimension_case(sparse_a: bool, nx: usize) {
     }
 }
 
+/// The problem of [`random_problem_with`] with a sparse `A` at 31 states (the compressed
+/// products) and 3 (the stacked step), `Q` made diagonal but for two coupled pairs, `R`
+/// diagonal and `S` zero, so that the solver's compressed copies carry the stage data.
+fn sparse_cost_problem(seed: u64, nx: usize) -> (ConstrainedLq, Vec<f64>) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let (mut p, x0) = random_problem_with(&mut rng, nx, &[2, 3, 1, 2, 3], 2, true, true);
+    for st in &mut p.stages {
+        let l = &mut st.lq;
+        l.Q = DMatrix::from_diagonal(&l.Q.diagonal());
+        // Two coupled pairs, so that a column has three terms to sum in some order (positive
+        // definite still: scaled to a unit diagonal, the eigenvalues are 1 and 1 +- 0.3 sqrt 2).
+        for j in [1, nx - 1] {
+            let c = 0.3 * (l.Q[(0, 0)] * l.Q[(j, j)]).sqrt();
+            l.Q[(0, j)] = c;
+            l.Q[(j, 0)] = c;
+        }
+        l.R = DMatrix::from_diagonal(&l.R.diagonal());
+        l.S.fill(0.0);
+    }
+    (p, x0)
+}
+
+/// Everything a solve leaves behind, as bits.
+fn solve_bits(s: &IpmSolver) -> Vec<u64> {
+    let r = s.report();
+    let mut v = vec![r.objective.to_bits(), r.iterations as u64];
+    for x in s.states().iter().chain(s.inputs()).chain(s.costates()) {
+        v.extend(x.iter().map(|e| e.to_bits()));
+    }
+    v
+}
+
+#[test]
+fn a_reused_solver_rereads_changed_data_and_reports_the_exact_objective() {
+    // The solver keeps compressed copies of the stage matrices and skips re-reading the ones
+    // whose bits did not change since its last solve. A solver reused on changed data (one
+    // ulp of one entry, a new non-zero, a new pattern of constraint rows) must solve exactly
+    // as a fresh solver does; its reported objective is `ConstrainedLq::objective` of its
+    // iterate, to the bit.
+    for nx in [3, 31] {
+        let (mut p, x0) = sparse_cost_problem(21, nx);
+        let mut reused = IpmSolver::new(&p, IpmSettings::default()).unwrap();
+        let edits: [&dyn Fn(&mut ConstrainedLq); 6] = [
+            &|_| {},
+            &|p| {
+                let a = &mut p.stages[2].lq.A;
+                a[(1, 1)] = f64::from_bits(a[(1, 1)].to_bits() + 1);
+            },
+            &|p| p.stages[1].lq.A[(2, 0)] = 0.05,
+            &|p| p.stages[3].lq.Q[(0, 0)] *= 1.5,
+            &|p| p.stages[0].lq.S[(0, 1)] = 0.02,
+            &|p| {
+                p.stages[4].ineq.D[(1, 0)] *= -0.5;
+                p.stages[4].ineq.C[(0, 1)] = 0.0;
+                p.terminal.lq.Q[(0, 0)] *= 2.0;
+            },
+        ];
+        for (e, edit) in edits.iter().enumerate() {
+            edit(&mut p);
+            p.check().unwrap();
+            let r = reused.solve(&p, &x0).unwrap().clone();
+            assert_eq!(r.status, IpmStatus::Solved, "edit {e}: {r:?}");
+            let fresh = solve(&p, &x0);
+            assert_eq!(solve_bits(&reused), solve_bits(&fresh), "nx {nx}, edit {e}");
+            let f = p.objective(reused.states(), reused.inputs());
+            assert_eq!(r.objective.to_bits(), f.to_bits(), "nx {nx}, edit {e}");
+        }
+    }
+}
+
 #[test]
 fn dimension_mismatches_and_bad_data_are_errors() {
     let mut rng = StdRng::seed_from_u64(3);

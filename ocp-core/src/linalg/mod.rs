@@ -100,6 +100,28 @@ pub fn all_finite(v: &[f64]) -> bool {
     !(acc[0] + acc[1] + acc[2] + acc[3] + tail).is_nan()
 }
 
+/// Whether `a` and `b` hold the same bits entry by entry (so `-0.0` differs from `0.0`, and a
+/// NaN equals a NaN of the same payload): the test that a cached copy derived from `b` is still
+/// that of `a`. A branch-free pass over blocks of four; unequal lengths differ.
+pub fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut diff = [0u64; 4];
+    let (mut ca, mut cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for l in 0..4 {
+            diff[l] |= x[l].to_bits() ^ y[l].to_bits();
+        }
+    }
+    let tail = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .fold(0u64, |d, (x, y)| d | (x.to_bits() ^ y.to_bits()));
+    (diff[0] | diff[1] | diff[2] | diff[3] | tail) == 0
+}
+
 /// `Y *= alpha` through the slice.
 #[inline]
 pub fn scale<R: Dim, C: Dim>(m: &mut OMatrix<f64, R, C>, alpha: f64)
@@ -971,6 +993,29 @@ mod tests {
                     assert!(!all_finite(&v), "{bad} at {at} of {len}");
                     v[at] = keep;
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn same_bits_finds_every_changed_entry_wherever_it_is() {
+        assert!(same_bits(&[], &[]));
+        assert!(!same_bits(&[1.0], &[]));
+        for len in 1..11 {
+            let v: Vec<f64> = (0..len).map(|i| 0.25 * i as f64 - 1.0).collect();
+            assert!(same_bits(&v, &v.clone()), "{len}");
+            for at in 0..len {
+                // One ulp, a sign of zero, and a NaN against itself.
+                let mut w = v.clone();
+                w[at] = f64::from_bits(w[at].to_bits() ^ 1);
+                assert!(!same_bits(&v, &w), "ulp at {at} of {len}");
+                let (mut z, mut nz) = (v.clone(), v.clone());
+                z[at] = 0.0;
+                nz[at] = -0.0;
+                assert!(!same_bits(&z, &nz), "signed zero at {at} of {len}");
+                let mut n = v.clone();
+                n[at] = f64::NAN;
+                assert!(same_bits(&n, &n.clone()), "NaN at {at} of {len}");
             }
         }
     }
