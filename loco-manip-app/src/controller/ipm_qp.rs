@@ -295,13 +295,13 @@ impl RiccatiIpmQp {
         for k in 0..kh {
             let st = &mut p.stages[k];
             let lq = &mut st.lq;
+            // Column slices (both column-major): rows 0..NR of each of the first NR columns.
+            let (adv, av) = (ad.as_slice(), lq.A.as_mut_slice());
             for c in 0..NR {
-                for r in 0..NR {
-                    lq.A[(r, c)] = ad[(r, c)];
-                }
+                av[NR * c..NR * (c + 1)].copy_from_slice(&adv[NX * c..NX * c + NR]);
             }
             for r in 0..NR {
-                lq.b[r] = (NR..NX).map(|c| ad[(r, c)] * problem.x0[c]).sum();
+                lq.b[r] = (NR..NX).map(|c| adv[NX * c + r] * problem.x0[c]).sum();
             }
             // Stage k's state cost is on x_k (k >= 1), with the reference x_ref[k - 1].
             zero(&mut lq.Q);
@@ -316,9 +316,9 @@ impl RiccatiIpmQp {
                 let f = self.stance_feet[k][n];
                 for a in 0..3 {
                     let col = 3 * n + a;
-                    for r in 0..NR {
-                        lq.B[(r, col)] = bd[(r, 3 * f + a)];
-                    }
+                    let src = NX * (3 * f + a);
+                    lq.B.as_mut_slice()[NR * col..NR * (col + 1)]
+                        .copy_from_slice(&bd.as_slice()[src..src + NR]);
                     lq.R[(col, col)] = 2.0 * alpha;
                     let fr = problem.force_ref[k][f][a];
                     lq.r[col] = -2.0 * alpha * fr;
