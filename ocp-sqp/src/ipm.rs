@@ -477,6 +477,12 @@ pub struct IpmSettings {
     pub warm_start: bool,
     /// Slacks and multipliers of a warm start are raised to at least this value.
     pub warm_start_margin: f64,
+    /// A warm-started solve that has not converged after this many iterations starts again,
+    /// once, from the cold start (`0`: never). A warm start can stall where a row changes
+    /// activity between solves: measured on the planner's hard-bounds closed loops, a few
+    /// warm starts in a thousand ran to the iteration limit where the cold start converges in
+    /// 4-7 iterations (docs/ipm.md, "Warm start").
+    pub warm_start_patience: usize,
 }
 
 impl Default for IpmSettings {
@@ -490,6 +496,7 @@ impl Default for IpmSettings {
             fraction_to_boundary: 0.995,
             warm_start: false,
             warm_start_margin: 1e-2,
+            warm_start_patience: 25,
         }
     }
 }
@@ -591,6 +598,9 @@ pub struct IpmReport {
     pub failed_stage: Option<usize>,
     /// Regularisations of the Riccati recursion over the solve.
     pub regularizations: usize,
+    /// Whether a warm start ran out of patience (`IpmSettings::warm_start_patience`) and the
+    /// solve started again cold; `iterations` counts both parts.
+    pub restarted: bool,
 }
 
 impl IpmReport {
@@ -606,6 +616,7 @@ impl IpmReport {
             infeasible_row: None,
             failed_stage: None,
             regularizations: 0,
+            restarted: false,
         }
     }
 }
@@ -1294,7 +1305,8 @@ impl IpmSolver {
             self.report.infeasible_row = Some(row);
             return;
         }
-        self.initialize(problem, x0);
+        let mut warm = set.warm_start;
+        self.initialize(problem, x0, warm);
 
         let mut status = IpmStatus::MaxIterations;
         let mut iterations = 0;
@@ -1333,6 +1345,13 @@ impl IpmSolver {
             }
             if iterations >= set.max_iterations {
                 break;
+            }
+            if warm && set.warm_start_patience > 0 && iterations >= set.warm_start_patience {
+                // A stalled warm start: once, from the cold start (the iterations go on).
+                warm = false;
+                self.report.restarted = true;
+                self.initialize(problem, x0, false);
+                continue;
             }
             iterations += 1;
             if let Err(stage) = self.newton_step(problem, mu, m_total) {
@@ -1438,10 +1457,9 @@ impl IpmSolver {
     }
 
     /// Cold start (zero trajectory, unit slacks and multipliers raised to the constraint
-    /// values) or warm start from the current iterate and net multipliers.
-    fn initialize(&mut self, problem: &ConstrainedLq, x0: &[f64]) {
+    /// values) or, when `warm`, a start from the current iterate and net multipliers.
+    fn initialize(&mut self, problem: &ConstrainedLq, x0: &[f64], warm: bool) {
         let n = problem.horizon();
-        let warm = self.settings.warm_start;
         let margin = self.settings.warm_start_margin;
         if !warm {
             for v in self.xs.iter_mut().chain(self.us.iter_mut()) {

@@ -736,6 +736,53 @@ fn warm_start_from_the_previous_solution_takes_fewer_iterations() {
 }
 
 #[test]
+fn a_warm_start_out_of_patience_restarts_cold_once() {
+    // A warm start far from the solution (states and inputs off by 30, every net multiplier
+    // 1e6) with a patience of 3 iterations: the solve starts again cold after 3, and from
+    // there replays a fresh solver's cold solve to the bit. Without patience it does not
+    // restart and needs more iterations than that.
+    let mut rng = StdRng::seed_from_u64(8);
+    let (p, x0) = random_problem(&mut rng, 4, &[2; 12], 2, true);
+    let cold = solve(&p, &x0);
+    let far = |v: &[DVector<f64>]| -> Vec<DVector<f64>> {
+        v.iter().map(|x| x.add_scalar(30.0)).collect()
+    };
+    let run = |patience: usize| {
+        let settings = IpmSettings {
+            warm_start: true,
+            warm_start_patience: patience,
+            ..IpmSettings::default()
+        };
+        let mut s = IpmSolver::new(&p, settings).unwrap();
+        s.set_initial_guess(&far(cold.states()), &far(cold.inputs()))
+            .unwrap();
+        for k in 0..=p.horizon() {
+            let (g, bx, bu) = s.multipliers_mut(k);
+            for y in g.iter_mut().chain(bx.iter_mut()).chain(bu.iter_mut()) {
+                *y = 1e6;
+            }
+        }
+        let r = s.solve(&p, &x0).unwrap().clone();
+        (s, r)
+    };
+    let (restarted, r) = run(3);
+    assert!(r.restarted, "{r:?}");
+    assert_eq!(r.status, IpmStatus::Solved);
+    assert_eq!(r.iterations, 3 + cold.report().iterations);
+    assert_eq!(r.objective.to_bits(), cold.report().objective.to_bits());
+    assert_eq!(solve_bits(&restarted)[2..], solve_bits(&cold)[2..]);
+    let (_, patient) = run(0);
+    eprintln!(
+        "cold {} iterations; far warm start {} without patience, 3 + {} with",
+        cold.report().iterations,
+        patient.iterations,
+        r.iterations - 3
+    );
+    assert!(!patient.restarted);
+    assert!(patient.iterations > 3, "{patient:?}");
+}
+
+#[test]
 fn solve_allocates_nothing_after_set_up() {
     let (_, n) = count_allocations(|| std::hint::black_box(vec![1u8; 4]));
     assert!(n > 0, "the counting allocator sees nothing");
