@@ -477,11 +477,14 @@ pub struct IpmSettings {
     pub warm_start: bool,
     /// Slacks and multipliers of a warm start are raised to at least this value.
     pub warm_start_margin: f64,
-    /// A warm-started solve that has not converged after this many iterations starts again,
-    /// once, from the cold start (`0`: never). A warm start can stall where a row changes
-    /// activity between solves: measured on the planner's hard-bounds closed loops, a few
-    /// warm starts in a thousand ran to the iteration limit where the cold start converges in
-    /// 4-7 iterations (docs/ipm.md, "Warm start").
+    /// A warm-started solve that goes this many iterations without halving its largest
+    /// residual (primal, stationarity or complementarity, each relative to its tolerance)
+    /// starts again, once, from the cold start (`0`: never; the iteration limit counts both
+    /// parts). A warm start can stall where a row changes activity between solves: on the
+    /// planner's hard-bounds closed loops 2 of 2534 (Fig. 5) and 15 of 4399 (team of four)
+    /// warm starts ran to the iteration limit, and those 15 converge cold in 4-7 iterations
+    /// (docs/ipm.md, "Warm start"). A warm start that fails in another way (a numerical
+    /// failure, an infeasibility certificate) is reported, not retried.
     pub warm_start_patience: usize,
 }
 
@@ -496,7 +499,7 @@ impl Default for IpmSettings {
             fraction_to_boundary: 0.995,
             warm_start: false,
             warm_start_margin: 1e-2,
-            warm_start_patience: 25,
+            warm_start_patience: 10,
         }
     }
 }
@@ -598,8 +601,8 @@ pub struct IpmReport {
     pub failed_stage: Option<usize>,
     /// Regularisations of the Riccati recursion over the solve.
     pub regularizations: usize,
-    /// Whether a warm start ran out of patience (`IpmSettings::warm_start_patience`) and the
-    /// solve started again cold; `iterations` counts both parts.
+    /// Whether a warm start stalled (`IpmSettings::warm_start_patience`) and the solve started
+    /// again cold; `iterations` counts both parts.
     pub restarted: bool,
 }
 
@@ -1311,6 +1314,7 @@ impl IpmSolver {
         let mut status = IpmStatus::MaxIterations;
         let mut iterations = 0;
         let mut almost;
+        let (mut best_ratio, mut progress_at) = (f64::INFINITY, 0);
         loop {
             let (rp, rd, mu) = self.residuals(problem, m_total);
             self.report.primal_residual = rp;
@@ -1346,11 +1350,25 @@ impl IpmSolver {
             if iterations >= set.max_iterations {
                 break;
             }
-            if warm && set.warm_start_patience > 0 && iterations >= set.warm_start_patience {
+            // Progress: the largest residual relative to its tolerance, halved at least once
+            // every `warm_start_patience` iterations.
+            let ratio = (rp / (set.tol_primal * scale_p))
+                .max(rd / (set.tol_dual * scale_d))
+                .max(self.max_comp / (set.tol_mu * scale_d));
+            if ratio <= 0.5 * best_ratio {
+                best_ratio = ratio;
+                progress_at = iterations;
+            }
+            if warm
+                && set.warm_start_patience > 0
+                && iterations - progress_at >= set.warm_start_patience
+            {
                 // A stalled warm start: once, from the cold start (the iterations go on).
                 warm = false;
                 self.report.restarted = true;
                 self.initialize(problem, x0, false);
+                best_ratio = f64::INFINITY;
+                progress_at = iterations;
                 continue;
             }
             iterations += 1;

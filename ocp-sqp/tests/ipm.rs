@@ -589,9 +589,11 @@ fn solve_bits(s: &IpmSolver) -> Vec<u64> {
 fn a_reused_solver_rereads_changed_data_and_reports_the_exact_objective() {
     // The solver keeps compressed copies of the stage matrices and skips re-reading the ones
     // whose bits did not change since its last solve. A solver reused on changed data (one
-    // ulp of one entry, a new non-zero, a new pattern of constraint rows) must solve exactly
-    // as a fresh solver does; its reported objective is `ConstrainedLq::objective` of its
-    // iterate, to the bit.
+    // ulp of one entry, a new non-zero in the sparse `A` and in the zero `S`, a changed
+    // diagonal of `Q`, changed entries of the dense `C`, `D` and terminal `Q`) must solve
+    // exactly as a fresh solver does; its reported objective is `ConstrainedLq::objective`
+    // of its iterate, to the bit. (At 31 states `A` and `Q` take the compressed copies; at 3
+    // most matrices are dense enough for the dense kernels.)
     for nx in [3, 31] {
         let (mut p, x0) = sparse_cost_problem(21, nx);
         let mut reused = IpmSolver::new(&p, IpmSettings::default()).unwrap();
@@ -738,9 +740,10 @@ fn warm_start_from_the_previous_solution_takes_fewer_iterations() {
 #[test]
 fn a_warm_start_out_of_patience_restarts_cold_once() {
     // A warm start far from the solution (states and inputs off by 30, every net multiplier
-    // 1e6) with a patience of 3 iterations: the solve starts again cold after 3, and from
-    // there replays a fresh solver's cold solve to the bit. Without patience it does not
-    // restart and needs more iterations than that.
+    // 1e6) does not halve its largest relative residual in its first 3 iterations: with a
+    // patience of 3 the solve starts again cold there, and from there replays a fresh
+    // solver's cold solve to the bit. Without patience it does not restart, and takes longer
+    // than the restarted solve.
     let mut rng = StdRng::seed_from_u64(8);
     let (p, x0) = random_problem(&mut rng, 4, &[2; 12], 2, true);
     let cold = solve(&p, &x0);
@@ -779,7 +782,8 @@ fn a_warm_start_out_of_patience_restarts_cold_once() {
         r.iterations - 3
     );
     assert!(!patient.restarted);
-    assert!(patient.iterations > 3, "{patient:?}");
+    assert_eq!(patient.status, IpmStatus::Solved);
+    assert!(patient.iterations > r.iterations, "{patient:?}");
 }
 
 #[test]
