@@ -327,16 +327,38 @@ impl ConstrainedLq {
 
     /// Objective of a trajectory (`xs` has `N + 1` entries, `us` has `N`).
     pub fn objective(&self, xs: &[DVector<f64>], us: &[DVector<f64>]) -> f64 {
+        self.objective_with(xs, us, |_, _, m, a, b| quad(m, a, b))
+    }
+
+    /// [`ConstrainedLq::objective`] with each quadratic form `a' M b` computed by `form(k,
+    /// block, M, a, b)` (node `k`, which of `Q`, `S`, `R`); the sums around them in one order.
+    fn objective_with(
+        &self,
+        xs: &[DVector<f64>],
+        us: &[DVector<f64>],
+        form: impl Fn(usize, Block, &DMatrix<f64>, &DVector<f64>, &DVector<f64>) -> f64,
+    ) -> f64 {
         let mut f = 0.0;
         for (k, s) in self.stages.iter().enumerate() {
             let (x, u) = (&xs[k], &us[k]);
             let l = &s.lq;
-            f += 0.5 * quad(&l.Q, x, x) + quad(&l.S, u, x) + 0.5 * quad(&l.R, u, u);
+            f += 0.5 * form(k, Block::Q, &l.Q, x, x)
+                + form(k, Block::S, &l.S, u, x)
+                + 0.5 * form(k, Block::R, &l.R, u, u);
             f += l.q.dot(x) + l.r.dot(u);
         }
-        let x = &xs[self.stages.len()];
-        f + 0.5 * quad(&self.terminal.lq.Q, x, x) + self.terminal.lq.q.dot(x)
+        let n = self.stages.len();
+        let x = &xs[n];
+        f + 0.5 * form(n, Block::Q, &self.terminal.lq.Q, x, x) + self.terminal.lq.q.dot(x)
     }
+}
+
+/// A block of a node's cost Hessian.
+#[derive(Clone, Copy)]
+enum Block {
+    Q,
+    S,
+    R,
 }
 
 /// `a' M b` without temporaries.
@@ -1420,19 +1442,14 @@ impl IpmSolver {
     /// products take them (a diagonal `Q`, a zero `S`): the same sums with the zero products
     /// left out, so the same value (up to the sign of an exactly zero total).
     fn objective(&self, problem: &ConstrainedLq) -> f64 {
-        let n = problem.horizon();
-        let mut f = 0.0;
-        for (k, s) in problem.stages.iter().enumerate() {
-            let (x, u, node) = (&self.xs[k], &self.us[k], &self.nodes[k]);
-            let l = &s.lq;
-            f += 0.5 * node.sq.quad(&l.Q, x, x)
-                + node.ss.quad(&l.S, u, x)
-                + 0.5 * node.sr.quad(&l.R, u, u);
-            f += l.q.dot(x) + l.r.dot(u);
-        }
-        let x = &self.xs[n];
-        let t = &problem.terminal.lq;
-        f + 0.5 * self.nodes[n].sq.quad(&t.Q, x, x) + t.q.dot(x)
+        problem.objective_with(&self.xs, &self.us, |k, block, m, a, b| {
+            let node = &self.nodes[k];
+            match block {
+                Block::Q => node.sq.quad(m, a, b),
+                Block::S => node.ss.quad(m, a, b),
+                Block::R => node.sr.quad(m, a, b),
+            }
+        })
     }
 
     fn empty_interval(&self, problem: &ConstrainedLq) -> Option<RowRef> {
