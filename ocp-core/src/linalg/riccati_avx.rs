@@ -131,8 +131,20 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
     let Scratch8x4 { gt, mt, saved } = scratch;
-    let (a, b, p1) = (stage.A.as_slice(), stage.B.as_slice(), p_next.as_slice());
-    let (q, sm, r) = (stage.Q.as_slice(), stage.S.as_slice(), stage.R.as_slice());
+    // As arrays of their sizes, so that indexing by the loops' counters needs no bounds checks
+    // (they were 8 % of the step's instructions).
+    let a = fixed::<{ X * X }>(stage.A.as_slice());
+    let b = fixed::<{ X * U }>(stage.B.as_slice());
+    let p1 = fixed::<{ X * X }>(p_next.as_slice());
+    let q = fixed::<{ X * X }>(stage.Q.as_slice());
+    let sm = fixed::<{ U * X }>(stage.S.as_slice());
+    let r = fixed::<{ U * U }>(stage.R.as_slice());
+    let (sb, sq, sr) = (
+        fixed::<X>(stage.b),
+        fixed::<X>(stage.q),
+        fixed::<U>(stage.r),
+    );
+    let p_next_vec = fixed::<X>(p_next_vec);
     let zero = _mm256_setzero_pd();
     // G' = [B'; A'] by columns: gt[Z p + z] = G(p, z), G = [B A].
     for rb in 0..2 {
@@ -165,7 +177,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     // pb = P' b + p'.
     let mut pbv = [ld(p_next_vec, 0), ld(p_next_vec, 4)];
     for j in 0..X {
-        let s = bc(stage.b[j]);
+        let s = bc(sb[j]);
         for v in 0..2 {
             pbv[v] = M::vmadd(s, ld(p1, X * j + 4 * v), pbv[v]);
         }
@@ -174,23 +186,25 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     st(&mut pb, 0, pbv[0]);
     st(&mut pb, 4, pbv[1]);
     // H = [R . | r; S' Q | q] by columns (h[Z j + i]); the state columns' input rows, above
-    // the diagonal, stay zero and unread.
-    let mut h = [0.0f64; Z * Z];
+    // the diagonal, stay zero and unread. (Kept in the scratch instead of cleared here, it
+    // cost more instructions than the clearing.)
+    let mut h_columns = [0.0f64; Z * Z];
+    let h = &mut h_columns;
     let s0 = transpose4([ld(sm, 0), ld(sm, 4), ld(sm, 8), ld(sm, 12)]);
     let s1 = transpose4([ld(sm, 16), ld(sm, 20), ld(sm, 24), ld(sm, 28)]);
     for j in 0..U {
-        st(&mut h, Z * j, ld(r, U * j));
-        st(&mut h, Z * j + U, s0[j]);
-        st(&mut h, Z * j + U + 4, s1[j]);
+        st(h, Z * j, ld(r, U * j));
+        st(h, Z * j + U, s0[j]);
+        st(h, Z * j + U + 4, s1[j]);
     }
     for j in 0..X {
-        st(&mut h, Z * (U + j) + U, ld(q, X * j));
-        st(&mut h, Z * (U + j) + U + 4, ld(q, X * j + 4));
+        st(h, Z * (U + j) + U, ld(q, X * j));
+        st(h, Z * (U + j) + U + 4, ld(q, X * j + 4));
     }
     let mut g = [0.0f64; Z];
-    st(&mut g, 0, ld(stage.r, 0));
-    st(&mut g, U, ld(stage.q, 0));
-    st(&mut g, U + 4, ld(stage.q, 4));
+    st(&mut g, 0, ld(sr, 0));
+    st(&mut g, U, ld(sq, 0));
+    st(&mut g, U + 4, ld(sq, 4));
     // Input columns: [Quu; Qxu] += M' B.
     for j in 0..U {
         let mut acc = [zero; 3];
@@ -202,8 +216,8 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         }
         for v in 0..3 {
             let at = Z * j + 4 * v;
-            let sum = _mm256_add_pd(acc[v], ld(&h, at));
-            st(&mut h, at, sum);
+            let sum = _mm256_add_pd(acc[v], ld(h, at));
+            st(h, at, sum);
         }
     }
     // State columns, lower block triangle: Qxx += A'P'A (the upper right block is not read).
@@ -217,8 +231,8 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         }
         for v in 0..2 {
             let at = Z * (U + j) + U + 4 * v;
-            let sum = _mm256_add_pd(acc[v], ld(&h, at));
-            st(&mut h, at, sum);
+            let sum = _mm256_add_pd(acc[v], ld(h, at));
+            st(h, at, sum);
         }
     }
     for j in 4..X {
@@ -227,8 +241,8 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
             acc = M::vmadd(ld(mt, Z * p + U + 4), bc(a[p + X * j]), acc);
         }
         let at = Z * (U + j) + U + 4;
-        let sum = _mm256_add_pd(acc, ld(&h, at));
-        st(&mut h, at, sum);
+        let sum = _mm256_add_pd(acc, ld(h, at));
+        st(h, at, sum);
     }
     // Gradient column: [qu; qx] += G' pb.
     {
@@ -255,7 +269,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
                 h[Z * i + i] += mu;
             }
         }
-        factor_inputs::<M>(&mut h, &mut inv)
+        factor_inputs::<M>(h, &mut inv)
     })?;
     // y = L^{-1} qu and qx - L_xu y.
     let mut gx = [ld(&g, U), ld(&g, U + 4)];
@@ -267,7 +281,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         }
         let s = bc(-yk);
         for v in 0..2 {
-            gx[v] = M::vmadd(s, ld(&h, Z * k + U + 4 * v), gx[v]);
+            gx[v] = M::vmadd(s, ld(h, Z * k + U + 4 * v), gx[v]);
         }
     }
     // P = Qxx - L_xu L_xu' (lower block triangle).
@@ -276,28 +290,28 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         for p in 0..U {
             let s = bc(h[Z * p + U + j]);
             for v in 0..2 {
-                acc[v] = M::vmadd(ld(&h, Z * p + U + 4 * v), s, acc[v]);
+                acc[v] = M::vmadd(ld(h, Z * p + U + 4 * v), s, acc[v]);
             }
         }
         for v in 0..2 {
             let at = Z * (U + j) + U + 4 * v;
-            let diff = _mm256_sub_pd(ld(&h, at), acc[v]);
-            st(&mut h, at, diff);
+            let diff = _mm256_sub_pd(ld(h, at), acc[v]);
+            st(h, at, diff);
         }
     }
     for j in 4..X {
         let mut acc = zero;
         for p in 0..U {
-            acc = M::vmadd(ld(&h, Z * p + U + 4), bc(h[Z * p + U + j]), acc);
+            acc = M::vmadd(ld(h, Z * p + U + 4), bc(h[Z * p + U + j]), acc);
         }
         let at = Z * (U + j) + U + 4;
-        let diff = _mm256_sub_pd(ld(&h, at), acc);
-        st(&mut h, at, diff);
+        let diff = _mm256_sub_pd(ld(h, at), acc);
+        st(h, at, diff);
     }
     // K' = -L_xu L^{-1}, from the rightmost column; K is its transpose.
     let mut kt = [[zero; 2]; U];
     for i in 0..U {
-        kt[i] = [ld(&h, Z * i + U), ld(&h, Z * i + U + 4)];
+        kt[i] = [ld(h, Z * i + U), ld(h, Z * i + U + 4)];
     }
     for i in (0..U).rev() {
         for m in i + 1..U {
@@ -328,12 +342,12 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
         kv[i] = -v * inv[i];
     }
     out.k.copy_from_slice(&kv);
-    write_input_factor(&h, Z, U, out.factor);
+    write_input_factor(h, Z, U, out.factor);
     // P, mirrored from the lower triangle in 4 x 4 blocks, and p.
     let (d0, l10, d1) = (
-        state_block(&h, 0, 0),
-        state_block(&h, 0, 1),
-        state_block(&h, 4, 1),
+        state_block(h, 0, 0),
+        state_block(h, 0, 1),
+        state_block(h, 4, 1),
     );
     let p00 = mirror4(d0, transpose4(d0));
     let p11 = mirror4(d1, transpose4(d1));
@@ -348,6 +362,12 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     st(out.p, 0, gx[0]);
     st(out.p, 4, gx[1]);
     Ok(regularizations)
+}
+
+/// `s` as an array of its length `N` (checked by the caller, once per step).
+#[inline(always)]
+fn fixed<const N: usize>(s: &[f64]) -> &[f64; N] {
+    s.try_into().expect("the shapes of an 8 x 4 stage")
 }
 
 /// The 4 x 4 block of `H`'s state columns `j0..j0 + 4`, state rows `4 v..4 v + 4`, by columns.
