@@ -46,6 +46,9 @@ pub type SymJet = crate::symjet::SymJet<HESSIAN_CHUNK, { HESSIAN_CHUNK * (HESSIA
 #[derive(Debug, Clone, Default)]
 pub struct AdScratch {
     jets: Vec<Jet>,
+    /// The unit seeds `e_0..e_{JACOBIAN_CHUNK - 1}` of a single-pass Jacobian: only their real
+    /// parts change from call to call, so their derivative parts are written once.
+    seeds: Vec<Jet>,
     hyper: Vec<HyperJet>,
     sym: Vec<SymJet>,
     reals: Vec<f64>,
@@ -58,6 +61,7 @@ impl AdScratch {
         let len = n_in + n_out + n_tmp;
         Self {
             jets: vec![Jet::from(0.0); len],
+            seeds: unit_seeds(),
             hyper: vec![HyperJet::from(0.0); len],
             sym: vec![SymJet::from(0.0); len],
             reals: vec![0.0; len],
@@ -69,6 +73,19 @@ impl AdScratch {
             self.jets.resize(len, Jet::from(0.0));
         }
         &mut self.jets[..len]
+    }
+
+    /// The unit seeds of `n <= JACOBIAN_CHUNK` inputs (derivative `i` of input `i`, the real
+    /// parts left to the caller) and `len` further jets.
+    fn seeds_and_jets(&mut self, n: usize, len: usize) -> (&mut [Jet], &mut [Jet]) {
+        debug_assert!(n <= JACOBIAN_CHUNK);
+        if self.seeds.len() < JACOBIAN_CHUNK {
+            self.seeds = unit_seeds();
+        }
+        if self.jets.len() < len {
+            self.jets.resize(len, Jet::from(0.0));
+        }
+        (&mut self.seeds[..n], &mut self.jets[..len])
     }
 
     fn hyper(&mut self, len: usize) -> &mut [HyperJet] {
@@ -92,6 +109,13 @@ impl AdScratch {
         }
         &mut self.reals[..len]
     }
+}
+
+/// `e_0..e_{JACOBIAN_CHUNK - 1}` as jets of real part zero.
+fn unit_seeds() -> Vec<Jet> {
+    (0..JACOBIAN_CHUNK)
+        .map(|i| Jet::from(0.0).derivative(i))
+        .collect()
 }
 
 /// A vector function `out = g(x, u)` written once for any [`Scalar`]: the shape every
@@ -139,6 +163,21 @@ fn jacobian_passes<G: VectorFn>(
     let (nx, nu, m, t) = (g.nx(), g.nu(), g.n_out(), g.n_tmp());
     let n = nx + nu;
     debug_assert_eq!((x.len(), u.len(), value.len()), (nx, nu, m));
+    if (1..=JACOBIAN_CHUNK).contains(&n) {
+        // One pass: the seeds keep their derivative parts between calls (writing them was 3 %
+        // of the planner's Gauss-Newton iteration).
+        let (zd, rest) = scratch.seeds_and_jets(n, m + t);
+        let (out, tmp) = rest.split_at_mut(m);
+        for (i, zi) in zd.iter_mut().enumerate() {
+            zi.re = input(x, u, i);
+        }
+        g.eval(zd, out, tmp);
+        for (v, o) in value.iter_mut().zip(out.iter()) {
+            *v = o.re;
+        }
+        take(0, n, out);
+        return;
+    }
     let buf = scratch.jets(n + m + t);
     let (zd, rest) = buf.split_at_mut(n);
     let (out, tmp) = rest.split_at_mut(m);
