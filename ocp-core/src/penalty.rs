@@ -1,6 +1,7 @@
 //! Scalar penalties `P(h)` that turn a constraint `h >= 0` into a cost.
 
 use crate::error::OcpError;
+use crate::linalg::{ln, ln_in_place};
 
 /// A penalty's value and its first and second derivatives at one `h`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,6 +23,20 @@ pub trait Penalty: Send + Sync {
     }
     /// `P(h)`, `P'(h)`, `P''(h)`.
     fn evaluate(&self, h: f64) -> PenaltyValue;
+    /// `out[i] = P(h[i])` for every row, bitwise [`Penalty::value`] of each (`out` as long as
+    /// `h`). A penalty with an expensive elementary function overrides it to batch that
+    /// function.
+    fn values(&self, h: &[f64], out: &mut [f64]) {
+        for (o, &hi) in out.iter_mut().zip(h) {
+            *o = self.value(hi);
+        }
+    }
+    /// [`Penalty::evaluate`] of every row, bitwise: `out[i]` receives `evaluate(h[i])`.
+    fn evaluate_rows(&self, h: &[f64], out: &mut [PenaltyValue]) {
+        for (o, &hi) in out.iter_mut().zip(h) {
+            *o = self.evaluate(hi);
+        }
+    }
 }
 
 /// The relaxed logarithmic barrier of eq. 47 (Hauser and Saccon 2006; Feller and Ebenbauer
@@ -67,21 +82,74 @@ impl RelaxedBarrier {
     }
 }
 
-impl Penalty for RelaxedBarrier {
-    fn evaluate(&self, h: f64) -> PenaltyValue {
+impl RelaxedBarrier {
+    /// The penalty at `h` given `ln_h = ln(h)` when `h >= eps` (read only then).
+    #[inline(always)]
+    fn evaluate_with(&self, h: f64, ln_h: f64) -> PenaltyValue {
         let (rho, eps) = (self.rho, self.eps);
         if h >= eps {
             PenaltyValue {
-                value: -rho * h.ln(),
+                value: -rho * ln_h,
                 d1: -rho / h,
                 d2: rho / (h * h),
             }
         } else {
             let r = (h - 2.0 * eps) / eps;
             PenaltyValue {
-                value: 0.5 * rho * (r * r - 1.0) - rho * eps.ln(),
+                value: 0.5 * rho * (r * r - 1.0) - rho * ln(eps),
                 d1: rho * r / eps,
                 d2: rho / (eps * eps),
+            }
+        }
+    }
+
+    /// `out[i] = ln(h[i])` where `h[i] >= eps` (1 elsewhere: not read), all rows at once.
+    #[inline(always)]
+    fn logs(&self, h: &[f64], out: &mut [f64]) {
+        for (o, &hi) in out.iter_mut().zip(h) {
+            *o = if hi >= self.eps { hi } else { 1.0 };
+        }
+        ln_in_place(out);
+    }
+}
+
+/// Fewer rows than this take [`ln`] one by one: below one register of four the batch's call
+/// and copies cost more than they save.
+const BATCH_MIN_ROWS: usize = 4;
+
+impl Penalty for RelaxedBarrier {
+    fn evaluate(&self, h: f64) -> PenaltyValue {
+        self.evaluate_with(h, if h >= self.eps { ln(h) } else { 0.0 })
+    }
+
+    fn values(&self, h: &[f64], out: &mut [f64]) {
+        if h.len() < BATCH_MIN_ROWS {
+            for (o, &hi) in out.iter_mut().zip(h) {
+                *o = self.evaluate(hi).value;
+            }
+            return;
+        }
+        self.logs(h, out);
+        for (o, &hi) in out.iter_mut().zip(h) {
+            *o = self.evaluate_with(hi, *o).value;
+        }
+    }
+
+    fn evaluate_rows(&self, h: &[f64], out: &mut [PenaltyValue]) {
+        if h.len() < BATCH_MIN_ROWS {
+            for (o, &hi) in out.iter_mut().zip(h) {
+                *o = self.evaluate(hi);
+            }
+            return;
+        }
+        // The logarithms of a block of rows at once, through a buffer on the stack.
+        const BLOCK: usize = 32;
+        let mut logs = [0.0; BLOCK];
+        for (hb, ob) in h.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
+            let l = &mut logs[..hb.len()];
+            self.logs(hb, l);
+            for ((o, &hi), &li) in ob.iter_mut().zip(hb).zip(l.iter()) {
+                *o = self.evaluate_with(hi, li);
             }
         }
     }

@@ -5,7 +5,7 @@ use crate::autodiff::AdScratch;
 use crate::constraint::{BoundTarget, Constraint, SingleEntryRow};
 use crate::context::StageContext;
 use crate::linalg::axpy_matrix;
-use crate::penalty::Penalty;
+use crate::penalty::{Penalty, PenaltyValue};
 use nalgebra::DVector;
 
 /// How second derivatives of a penalised constraint are formed.
@@ -38,6 +38,8 @@ pub struct SoftConstraintBuffers {
     pub weights: DVector<f64>,
     /// The rows `[dh_i/dx, dh_i/du]`, contiguous (row-major), for the rank-one updates.
     rows: Vec<f64>,
+    /// The penalty of each row at the last linearisation.
+    penalties: Vec<PenaltyValue>,
     /// Indices of that row's non-zero entries (the first `count` of them; fixed length, so a
     /// clone keeps its storage).
     nonzero: Vec<usize>,
@@ -74,6 +76,14 @@ impl SoftConstraint {
             lin: ConstraintApprox::zeros(nh, nx, nu),
             hess: HessianBlock::zeros(nx, nu),
             weights: DVector::zeros(nh),
+            penalties: vec![
+                PenaltyValue {
+                    value: 0.0,
+                    d1: 0.0,
+                    d2: 0.0
+                };
+                nh
+            ],
             rows: vec![0.0; nh * (nx + nu)],
             nonzero: vec![0; nx + nu],
         }
@@ -89,7 +99,9 @@ impl SoftConstraint {
         scratch: &mut AdScratch,
     ) -> f64 {
         self.constraint.value(ctx, x, u, h, scratch);
-        h.iter().map(|&hi| self.penalty.value(hi)).sum()
+        let p = scratch.reals(h.len());
+        self.penalty.values(h, p);
+        p.iter().sum()
     }
 
     /// Value, gradient and Hessian of the penalty total, overwriting `out`.
@@ -162,9 +174,11 @@ impl SoftConstraint {
             hux: out.dfdux.as_mut_slice(),
             huu: out.dfduu.as_mut_slice(),
         };
+        self.penalty
+            .evaluate_rows(buf.lin.h.as_slice(), &mut buf.penalties);
         for i in 0..nh {
             let (d1, d2) =
-                self.row_penalty(buf.lin.h[i], scale, &mut out.value, &mut buf.weights[i]);
+                Self::row_penalty(buf.penalties[i], scale, &mut out.value, &mut buf.weights[i]);
             any_curvature |= d1 != 0.0;
             let row = &buf.rows[i * n..(i + 1) * n];
             let (gx, gu) = row.split_at(nx);
@@ -210,9 +224,11 @@ impl SoftConstraint {
         self.constraint
             .value(ctx, x, u, buf.lin.h.as_mut_slice(), scratch);
         let mut any_curvature = false;
+        self.penalty
+            .evaluate_rows(buf.lin.h.as_slice(), &mut buf.penalties);
         for (i, row) in rows.iter().enumerate() {
             let (d1, d2) =
-                self.row_penalty(buf.lin.h[i], scale, &mut out.value, &mut buf.weights[i]);
+                Self::row_penalty(buf.penalties[i], scale, &mut out.value, &mut buf.weights[i]);
             any_curvature |= d1 != 0.0;
             let c = row.coefficient;
             match row.target {
@@ -231,11 +247,10 @@ impl SoftConstraint {
         self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
     }
 
-    /// One row's penalty at `h`: adds `scale P(h)` to `value`, sets `weight = scale P'(h)` and
-    /// returns `(scale P'(h), scale P''(h))`.
+    /// One row's penalty `p = P(h)`: adds `scale P(h)` to `value`, sets `weight = scale P'(h)`
+    /// and returns `(scale P'(h), scale P''(h))`.
     #[inline]
-    fn row_penalty(&self, h: f64, scale: f64, value: &mut f64, weight: &mut f64) -> (f64, f64) {
-        let p = self.penalty.evaluate(h);
+    fn row_penalty(p: PenaltyValue, scale: f64, value: &mut f64, weight: &mut f64) -> (f64, f64) {
         *value += scale * p.value;
         *weight = scale * p.d1;
         (scale * p.d1, scale * p.d2)

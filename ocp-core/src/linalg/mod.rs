@@ -13,6 +13,7 @@ use std::mem::MaybeUninit;
 mod arith;
 #[cfg(target_arch = "x86_64")]
 mod gemv_avx;
+mod ln;
 mod riccati;
 #[cfg(target_arch = "x86_64")]
 mod riccati_avx;
@@ -22,6 +23,7 @@ mod tiled;
 
 pub use arith::{active_kernels, set_kernels, Kernels};
 use arith::{dispatch, MulAdd};
+pub use ln::{ln, ln_in_place};
 pub use riccati::{
     riccati_rollout_step, riccati_step, NotPositiveDefinite, Regularization, RiccatiPolicy,
     RiccatiScratch, RiccatiStage,
