@@ -106,6 +106,29 @@ fn mass_matrix_solve_inverts_h() {
     }
 }
 
+/// `mass_matrix_times` is `H v` with `H` from `mass_matrix`, off-centre and centred masses
+/// alike (the CLF forms `Y_I Psi` through it).
+#[test]
+#[allow(clippy::needless_range_loop)]
+fn mass_matrix_times_is_the_product_with_h() {
+    let mut rng = StdRng::seed_from_u64(5);
+    for trial in 0..40 {
+        let psi = if trial % 2 == 0 {
+            random_params(&mut rng)
+        } else {
+            InertialParams::from_physical(rng.random_range(1.0..20.0), 0.7, [0.0, 0.0])
+        };
+        let rot = Rotation::new(rng.random_range(-3.0..3.0));
+        let v = v3(&mut rng);
+        let h = mass_matrix(&psi, &rot);
+        let hv = mass_matrix_times(&psi, &rot, v);
+        for i in 0..3 {
+            let want: f64 = (0..3).map(|j| h[i][j] * v[j]).sum();
+            assert_relative_eq!(hv[i], want, epsilon = 1e-12);
+        }
+    }
+}
+
 /// With the centre of mass at `p` the solve and the Coriolis term take their diagonal fast
 /// path; it must agree with `H` and `C` built entry by entry, derivatives included.
 #[test]

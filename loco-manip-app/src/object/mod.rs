@@ -9,7 +9,7 @@ mod model;
 mod regressor;
 
 pub use model::{
-    coriolis_times, mass_matrix, robot_wrench, robot_wrench_with, solve_mass_matrix,
-    InertialParams, Rotation,
+    coriolis_times, mass_matrix, mass_matrix_times, robot_wrench, robot_wrench_with,
+    solve_mass_matrix, InertialParams, Rotation,
 };
 pub use regressor::{friction_regressor, inertial_regressor, FRICTION_SMOOTHING};

@@ -102,6 +102,21 @@ pub fn mass_matrix<D: Scalar>(psi: &InertialParams, rot: &Rotation<D>) -> [[D; 3
     ]
 }
 
+/// `H(q) v` (SPEC 3.2) without forming `H`.
+pub fn mass_matrix_times<D: Scalar>(psi: &InertialParams, rot: &Rotation<D>, v: [D; 3]) -> [D; 3] {
+    let (m, i_p) = (psi.mass(), psi.inertia_p());
+    if psi.0[2] == 0.0 && psi.0[3] == 0.0 {
+        // Centre of mass at `p`: `H` is diagonal.
+        return [v[0] * m, v[1] * m, v[2] * i_p];
+    }
+    let mc = mass_moment(psi, rot);
+    [
+        v[0] * m - mc[1] * v[2],
+        v[1] * m + mc[0] * v[2],
+        -(mc[1] * v[0]) + mc[0] * v[1] + v[2] * i_p,
+    ]
+}
+
 /// `C(q, qdot) v` with `C = [[0, 0, -m omega c_x], [0, 0, -m omega c_y], [0, 0, 0]]`.
 pub fn coriolis_times<D: Scalar>(
     psi: &InertialParams,
@@ -159,14 +174,18 @@ pub fn robot_wrench_with<D: Scalar>(
     let mut fb = [D::zero(); 2];
     let mut moment = D::zero();
     for (i, site) in sites.iter().enumerate() {
-        let n = site.normal;
-        let di = d(i);
-        let rx = di * site.tangent[0] + site.origin[0];
-        let ry = di * site.tangent[1] + site.origin[1];
-        fb[0] += f[i] * n[0];
-        fb[1] += f[i] * n[1];
-        // r x (f n) in the body frame equals the world-frame moment (rotation keeps it).
-        moment += (rx * n[1] - ry * n[0]) * f[i];
+        let (n, t, o) = (site.normal, site.tangent, site.origin);
+        // Body-frame components of f n (a face's normal has a zero component: its product
+        // is skipped).
+        for (c, &nc) in fb.iter_mut().zip(&n) {
+            if nc != 0.0 {
+                *c += f[i] * nc;
+            }
+        }
+        // r x (f n) with r = o + d t, that is (d (t x n) + o x n) f, in the body frame (equal to
+        // the world-frame moment: rotation keeps it).
+        let lever = d(i) * (t[0] * n[1] - t[1] * n[0]) + (o[0] * n[1] - o[1] * n[0]);
+        moment += lever * f[i];
     }
     let fw = rot.apply_d(fb);
     [fw[0], fw[1], moment]

@@ -32,7 +32,9 @@ pub fn inertial_regressor<D: Scalar>(
 /// on the reference velocity, smoothed by [`FRICTION_SMOOTHING`].
 pub fn friction_regressor<D: Scalar>(qdot_r: [D; 3]) -> [D; 3] {
     let e2 = FRICTION_SMOOTHING * FRICTION_SMOOTHING;
-    let n = (qdot_r[0] * qdot_r[0] + qdot_r[1] * qdot_r[1] + e2).sqrt();
+    let inv_n = (qdot_r[0] * qdot_r[0] + qdot_r[1] * qdot_r[1] + e2)
+        .sqrt()
+        .recip();
     let w = (qdot_r[2] * qdot_r[2] + e2).sqrt();
-    [qdot_r[0] / n, qdot_r[1] / n, qdot_r[2] / w]
+    [qdot_r[0] * inv_n, qdot_r[1] * inv_n, qdot_r[2] / w]
 }

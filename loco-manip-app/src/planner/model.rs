@@ -8,7 +8,7 @@
 use ocp_core::{ConstraintFn, DynamicsFn, Scalar, StageContext};
 
 use crate::object::{
-    coriolis_times, friction_regressor, inertial_regressor, robot_wrench_with, solve_mass_matrix,
+    coriolis_times, friction_regressor, mass_matrix_times, robot_wrench_with, solve_mass_matrix,
     InertialParams, Rotation, FRICTION_SMOOTHING,
 };
 use crate::robots::ContactSite;
@@ -359,16 +359,16 @@ impl ConstraintFn for ClfConstraint {
         let psi = m.predicted_inertia(ctx.params);
         let tr = m.tracking(ctx, x);
         let rot = Rotation::new(x[2]);
-        let y = inertial_regressor(&rot, x[5], tr.qdot_r, tr.qddot_r);
+        // Y_I Psi = H qddot_r + C qdot_r (the regressor's identity, tested), formed directly:
+        // with the centre of mass at `p` both are a few products.
+        let h_a = mass_matrix_times(&psi, &rot, tr.qddot_r);
+        let c_v = coriolis_times(&psi, &rot, x[5], tr.qdot_r);
         let yf = friction_regressor(tr.qdot_r);
         let pf = &ctx.params[ParamLayout::PSI_F..ParamLayout::PSI_F + 3];
         let tau = m.wrench(&rot, x, u);
         let mut value = D::zero();
         for i in 0..3 {
-            let mut feed = yf[i] * pf[i] - tau[i];
-            for j in 0..4 {
-                feed += y[i][j] * psi.0[j];
-            }
+            let feed = yf[i] * pf[i] - tau[i] + h_a[i] + c_v[i];
             value += tr.s[i] * feed - tr.s[i] * tr.s[i] * (0.5 * self.k_d[i]);
         }
         if let Some(y) = &self.yield_to_barriers {
@@ -394,11 +394,13 @@ pub fn distance_barrier<D: Scalar>(
     radius: f64,
 ) -> (D, D, D) {
     let dist = (e[0] * e[0] + e[1] * e[1]).sqrt();
-    let ee = e[0] * edot[0] + e[1] * edot[1];
+    let inv = dist.recip();
     let b = dist - radius;
-    let bdot = ee / dist;
-    let bddot = (edot[0] * edot[0] + edot[1] * edot[1] + e[0] * eddot[0] + e[1] * eddot[1]) / dist
-        - ee * ee / (dist * dist * dist);
+    let bdot = (e[0] * edot[0] + e[1] * edot[1]) * inv;
+    // (|edot|^2 + e . eddot) / |e| - (e . edot)^2 / |e|^3, with (e . edot) / |e| = Bdot.
+    let bddot = (edot[0] * edot[0] + edot[1] * edot[1] + e[0] * eddot[0] + e[1] * eddot[1]
+        - bdot * bdot)
+        * inv;
     (b, bdot, bddot)
 }
 
