@@ -2,12 +2,16 @@
 //! times the cold solve and one warm-started real-time iteration, and prints the JSON line.
 //! The exact modes' cold solves begin with `B1_COLD_WARMUP` Gauss-Newton iterations
 //! (`b1_cold_settings`; `B1_NO_WARMUP=1` runs them without); the real-time iterations never do.
+//! The exact modes leave the obstacle barriers' curvature to Gauss-Newton, as the planner's
+//! problem does (`planner::problem::set_barrier_exact_curvature`); `B1_BARRIER_CURVATURE=1` adds
+//! it (the fully exact objective of the modes' names).
 //!
 //! `cargo run --release -p loco-manip-app --example b1 [-- gauss-newton|exact|exact-objective]`
 
 use std::time::Instant;
 
 use loco_manip_app::b1::{b1_cold_settings, b1_problem};
+use loco_manip_app::planner::problem::set_barrier_exact_curvature;
 use nalgebra::DVector;
 use ocp_sqp::{HessianMode, SqpSolver};
 
@@ -34,8 +38,11 @@ fn run(mode: HessianMode) -> Result {
     if std::env::var_os("B1_NO_WARMUP").is_some() {
         settings.gauss_newton_warmup = 0;
     }
-    let mut solver = SqpSolver::new(b1_problem().expect("B1 is well formed"), settings)
-        .expect("B1 settings are valid");
+    let mut problem = b1_problem().expect("B1 is well formed");
+    if std::env::var_os("B1_BARRIER_CURVATURE").is_some() {
+        set_barrier_exact_curvature(&mut problem, true);
+    }
+    let mut solver = SqpSolver::new(problem, settings).expect("B1 settings are valid");
     let cold_states = vec![DVector::from_vec(x0.clone()); 51];
     let cold_inputs = vec![DVector::zeros(4); 50];
     let mut times = Vec::new();

@@ -23,6 +23,7 @@ pub enum Curvature {
 pub struct SoftConstraint {
     constraint: Box<dyn Constraint>,
     penalty: Box<dyn Penalty>,
+    exact_curvature: bool,
 }
 
 /// Storage a [`SoftConstraint`] works in at one node, made once by
@@ -51,7 +52,29 @@ impl SoftConstraint {
         Self {
             constraint: Box::new(constraint),
             penalty: Box::new(penalty),
+            exact_curvature: true,
         }
+    }
+
+    /// Whether the exact-Hessian modes add this term's own curvature `sum_i P'(h_i) grad^2 h_i`
+    /// (the default). Switched off, the term contributes its Gauss-Newton curvature only, in
+    /// every mode, and its second derivatives are never evaluated: worth it for a term whose
+    /// curvature is small beside the rest of the stage's Hessian, where it costs an
+    /// exact-Hessian iteration much and buys its convergence little (the planner's barrier
+    /// terms: docs/performance.md, session 19).
+    pub fn exact_curvature(&self) -> bool {
+        self.exact_curvature
+    }
+
+    /// Sets [`SoftConstraint::exact_curvature`].
+    pub fn set_exact_curvature(&mut self, on: bool) {
+        self.exact_curvature = on;
+    }
+
+    /// [`SoftConstraint::set_exact_curvature`] by value, for building.
+    pub fn with_exact_curvature(mut self, on: bool) -> Self {
+        self.exact_curvature = on;
+        self
     }
 
     /// The constraint.
@@ -271,6 +294,7 @@ impl SoftConstraint {
         scratch: &mut AdScratch,
     ) {
         if curvature == Curvature::Exact
+            && self.exact_curvature
             && any_curvature
             && self.constraint.weighted_hessian(
                 ctx,

@@ -405,6 +405,62 @@ impl<C: Constraint> Constraint for Plain<C> {
 /// every Hessian block, at stage and terminal nodes, in both curvature modes, with two rows on
 /// one entry and one-sided bounds (the general path's derivatives are checked against
 /// differences above).
+/// A term with its exact curvature switched off contributes in the exact mode exactly what it
+/// contributes in the Gauss-Newton mode; switched on, its curvature changes the Hessian.
+#[test]
+fn a_term_without_exact_curvature_is_gauss_newton_in_the_exact_mode() {
+    let mut rng = StdRng::seed_from_u64(23);
+    let params = [0.7, -0.4, 0.5];
+    let ctx = StageContext {
+        params: &params,
+        ..StageContext::at_time(0.0)
+    };
+    let bits = |a: &CostApprox| {
+        [
+            a.dfdxx.as_slice(),
+            a.dfdux.as_slice(),
+            a.dfduu.as_slice(),
+            a.dfdx.as_slice(),
+            a.dfdu.as_slice(),
+            &[a.value],
+        ]
+        .concat()
+        .iter()
+        .map(|v| v.to_bits())
+        .collect::<Vec<_>>()
+    };
+    let on = SoftConstraint::new(AutoDiff(Clearance), RelaxedBarrier::new(0.8, 0.05).unwrap());
+    assert!(on.exact_curvature());
+    let off = SoftConstraint::new(AutoDiff(Clearance), RelaxedBarrier::new(0.8, 0.05).unwrap())
+        .with_exact_curvature(false);
+    let mut differs = 0;
+    for _ in 0..20 {
+        let x = random_vec(&mut rng, 3, 2.0);
+        let u = random_vec(&mut rng, 2, 2.0);
+        let run = |soft: &SoftConstraint, curvature| {
+            let mut buf = soft.buffers(3, 2);
+            let mut out = CostApprox::zeros(3, 2);
+            let mut scratch = AdScratch::default();
+            soft.quadratic_approximation(&ctx, &x, &u, curvature, &mut buf, &mut out, &mut scratch);
+            out
+        };
+        let gauss_newton = run(&on, Curvature::GaussNewton);
+        assert_eq!(bits(&run(&off, Curvature::Exact)), bits(&gauss_newton));
+        assert_eq!(
+            bits(&run(&off, Curvature::GaussNewton)),
+            bits(&gauss_newton)
+        );
+        let exact = run(&on, Curvature::Exact);
+        if (&exact.dfdxx - &gauss_newton.dfdxx).abs().max() > 1e-9 {
+            differs += 1;
+        }
+    }
+    assert!(
+        differs >= 15,
+        "the exact curvature changed only {differs} of 20 Hessians"
+    );
+}
+
 #[test]
 fn a_box_penalty_takes_the_single_entry_path_with_the_general_paths_result() {
     let bounds = [

@@ -233,8 +233,24 @@ pub fn build_problem(
             )?;
         }
     }
+    set_barrier_exact_curvature(&mut problem, false);
     problem.reference = ReferenceTrajectory::constant(&vec![0.0; nx], &vec![0.0; nu])?;
     problem.parameters = vec![0.0; layout.params().len()];
     problem.validate()?;
     Ok(problem)
+}
+
+/// Whether the exact-Hessian modes take the penalised obstacle barriers' own curvature
+/// (`SoftConstraint::exact_curvature`). [`build_problem`] switches it off: on B1 their
+/// curvature is 0.1-2 % (robot barriers 0.2-0.7 %) of the stage Hessian against up to 6 times it
+/// for the CLF's, the cold solve converges in the same 18 iterations to the same optimum
+/// without it, and the objective-exact iteration takes half the instructions
+/// (docs/performance.md, session 19). Only the exact modes see a difference: the Gauss-Newton
+/// iterations of the closed loop never read it.
+pub fn set_barrier_exact_curvature(problem: &mut OcpProblem, on: bool) {
+    for name in [TermNames::OBJECT_CBF, TermNames::ROBOT_CBF] {
+        if let Ok(term) = problem.stage_constraints.get_mut(name) {
+            term.term_mut().set_exact_curvature(on);
+        }
+    }
 }
