@@ -167,7 +167,7 @@ fn bench_rti(
 /// `planner/b1_solve_cold` (the objective's exact Hessian after B1's Gauss-Newton warm-up, the
 /// fastest configuration: 8 + 10 iterations), `planner/b1_solve_cold/exact_warmup` (the full
 /// exact Hessian after the same warm-up) and `planner/b1_solve_cold/{gauss_newton,exact,
-/// exact_objective}` (each mode alone from the start: 248, 23 and 21 iterations); the cold
+/// exact_objective}` (each mode alone from the start: 248, 21 and 23 iterations); the cold
 /// guess is set inside the timed closure.
 fn solve_cold(c: &mut Criterion) {
     let mut group = c.benchmark_group("planner");
