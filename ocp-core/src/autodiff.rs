@@ -2,11 +2,12 @@
 //! [`Scalar`], and [`AutoDiff`] turns it into a solver-facing term with exact Jacobians and
 //! Hessians.
 //!
-//! Derivatives are taken in chunks of directions with stack-allocated dual numbers ([`Jet`],
-//! [`JACOBIAN_CHUNK`] directions, for Jacobians; [`SymJet`] and [`HyperJet`], [`HESSIAN_CHUNK`]
-//! x [`HESSIAN_CHUNK`], for Hessian blocks), so the cost of a Jacobian is
-//! `ceil(n / JACOBIAN_CHUNK)` evaluations of the function and nothing is allocated per call: every
-//! buffer of dual numbers lives in an [`AdScratch`] made at set-up.
+//! Derivatives are taken in chunks of directions with stack-allocated dual numbers: [`Jet`]
+//! ([`JACOBIAN_CHUNK`] directions) for Jacobians, [`WideJet`] ([`JACOBIAN_CHUNK_WIDE`]) for
+//! Jacobians of more inputs, [`SymJet`] and [`HyperJet`] ([`HESSIAN_CHUNK`] x
+//! [`HESSIAN_CHUNK`]) for Hessian blocks. A Jacobian of up to [`JACOBIAN_CHUNK_WIDE`] inputs
+//! costs one evaluation of the function, and nothing is allocated per call: every buffer of
+//! dual numbers lives in an [`AdScratch`] made at set-up.
 
 use nalgebra::DMatrix;
 use num_dual::DualNum;
@@ -33,6 +34,14 @@ pub const JACOBIAN_CHUNK: usize = 12;
 /// Dual number carrying [`JACOBIAN_CHUNK`] first-derivative directions (inline, without
 /// `num-dual`'s optional derivative part: [`crate::jet`]).
 pub type Jet = crate::jet::Jet<JACOBIAN_CHUNK>;
+/// Directions of the wider jet that functions of more than [`JACOBIAN_CHUNK`] inputs take:
+/// twenty (five AVX2 registers), so a stage of up to twenty states and inputs (the team of
+/// four's 10 + 8) takes one pass instead of two, and larger ones fewer passes. A lane's
+/// derivative is computed by the same operations whatever the width, so the results are
+/// bitwise those of the narrower passes (docs/performance.md, session 19).
+pub const JACOBIAN_CHUNK_WIDE: usize = 20;
+/// Dual number carrying [`JACOBIAN_CHUNK_WIDE`] first-derivative directions.
+pub type WideJet = crate::jet::Jet<JACOBIAN_CHUNK_WIDE>;
 /// Hyper-dual number carrying a `HESSIAN_CHUNK x HESSIAN_CHUNK` block of second derivatives.
 pub type HyperJet = crate::hyperjet::HyperJet<HESSIAN_CHUNK, HESSIAN_CHUNK>;
 /// Second-order jet in `HESSIAN_CHUNK` directions with its symmetric block of second
@@ -49,6 +58,10 @@ pub struct AdScratch {
     /// The unit seeds `e_0..e_{JACOBIAN_CHUNK - 1}` of a single-pass Jacobian: only their real
     /// parts change from call to call, so their derivative parts are written once.
     seeds: Vec<Jet>,
+    /// The wide jets, and their unit seeds, for functions of more than [`JACOBIAN_CHUNK`]
+    /// inputs (empty until one is differentiated).
+    wide: Vec<WideJet>,
+    wide_seeds: Vec<WideJet>,
     hyper: Vec<HyperJet>,
     sym: Vec<SymJet>,
     reals: Vec<f64>,
@@ -62,6 +75,16 @@ impl AdScratch {
         Self {
             jets: vec![Jet::from(0.0); len],
             seeds: unit_seeds(),
+            wide: if n_in > JACOBIAN_CHUNK {
+                vec![WideJet::from(0.0); len]
+            } else {
+                Vec::new()
+            },
+            wide_seeds: if n_in > JACOBIAN_CHUNK {
+                unit_seeds()
+            } else {
+                Vec::new()
+            },
             hyper: vec![HyperJet::from(0.0); len],
             sym: vec![SymJet::from(0.0); len],
             reals: vec![0.0; len],
@@ -78,14 +101,19 @@ impl AdScratch {
     /// The unit seeds of `n <= JACOBIAN_CHUNK` inputs (derivative `i` of input `i`, the real
     /// parts left to the caller) and `len` further jets.
     fn seeds_and_jets(&mut self, n: usize, len: usize) -> (&mut [Jet], &mut [Jet]) {
-        debug_assert!(n <= JACOBIAN_CHUNK);
-        if self.seeds.len() < JACOBIAN_CHUNK {
-            self.seeds = unit_seeds();
+        seeds_and_buffer(&mut self.seeds, &mut self.jets, n, len)
+    }
+
+    /// As [`AdScratch::seeds_and_jets`] for wide jets (`n <= JACOBIAN_CHUNK_WIDE`).
+    fn wide_seeds_and_jets(&mut self, n: usize, len: usize) -> (&mut [WideJet], &mut [WideJet]) {
+        seeds_and_buffer(&mut self.wide_seeds, &mut self.wide, n, len)
+    }
+
+    fn wide(&mut self, len: usize) -> &mut [WideJet] {
+        if self.wide.len() < len {
+            self.wide.resize(len, WideJet::from(0.0));
         }
-        if self.jets.len() < len {
-            self.jets.resize(len, Jet::from(0.0));
-        }
-        (&mut self.seeds[..n], &mut self.jets[..len])
+        &mut self.wide[..len]
     }
 
     fn hyper(&mut self, len: usize) -> &mut [HyperJet] {
@@ -111,11 +139,28 @@ impl AdScratch {
     }
 }
 
-/// `e_0..e_{JACOBIAN_CHUNK - 1}` as jets of real part zero.
-fn unit_seeds() -> Vec<Jet> {
-    (0..JACOBIAN_CHUNK)
-        .map(|i| Jet::from(0.0).derivative(i))
+/// `e_0..e_{N - 1}` as jets of real part zero.
+fn unit_seeds<const N: usize>() -> Vec<crate::jet::Jet<N>> {
+    (0..N)
+        .map(|i| crate::jet::Jet::from(0.0).derivative(i))
         .collect()
+}
+
+/// The first `n` unit seeds (made on first use) and `len` jets of `buf` (grown on first use).
+fn seeds_and_buffer<'a, const N: usize>(
+    seeds: &'a mut Vec<crate::jet::Jet<N>>,
+    buf: &'a mut Vec<crate::jet::Jet<N>>,
+    n: usize,
+    len: usize,
+) -> (&'a mut [crate::jet::Jet<N>], &'a mut [crate::jet::Jet<N>]) {
+    debug_assert!(n <= N);
+    if seeds.len() < N {
+        *seeds = unit_seeds();
+    }
+    if buf.len() < len {
+        buf.resize(len, crate::jet::Jet::from(0.0));
+    }
+    (&mut seeds[..n], &mut buf[..len])
 }
 
 /// A vector function `out = g(x, u)` written once for any [`Scalar`]: the shape every
@@ -148,51 +193,51 @@ fn input(x: &[f64], u: &[f64], i: usize) -> f64 {
     }
 }
 
-/// Evaluates `g` at `(x, u)` in [`Jet`]s, [`JACOBIAN_CHUNK`] directions at a time: writes
-/// `value` from the first pass and hands every pass's outputs to `take(start, width, out)`,
-/// whose dual parts hold the derivatives along directions `start..start + width` of `[x; u]`.
+/// Evaluates `g` at `(x, u)` in jets: one pass of [`Jet`]s for at most [`JACOBIAN_CHUNK`]
+/// inputs, else [`WideJet`]s, [`JACOBIAN_CHUNK_WIDE`] directions a pass. Writes `value` from
+/// the first pass and hands every pass's outputs to `take`, whose dual parts hold the
+/// derivatives along directions `start..start + width` of `[x; u]`.
 #[inline(always)]
-fn jacobian_passes<G: VectorFn>(
+fn jacobian_passes<G: VectorFn, T: TakeJets>(
     g: &G,
     x: &[f64],
     u: &[f64],
     value: &mut [f64],
     scratch: &mut AdScratch,
-    mut take: impl FnMut(usize, usize, &[Jet]),
+    take: &mut T,
 ) {
     let (nx, nu, m, t) = (g.nx(), g.nu(), g.n_out(), g.n_tmp());
     let n = nx + nu;
     debug_assert_eq!((x.len(), u.len(), value.len()), (nx, nu, m));
-    if (1..=JACOBIAN_CHUNK).contains(&n) {
+    if n == 0 {
+        let buf = scratch.jets(m + t);
+        let (out, tmp) = buf.split_at_mut(m);
+        g.eval(&[] as &[Jet], out, tmp);
+        for (v, o) in value.iter_mut().zip(out.iter()) {
+            *v = o.re;
+        }
+        return;
+    }
+    if n <= JACOBIAN_CHUNK {
         // One pass: the seeds keep their derivative parts between calls (writing them was 3 %
         // of the planner's Gauss-Newton iteration).
         let (zd, rest) = scratch.seeds_and_jets(n, m + t);
-        let (out, tmp) = rest.split_at_mut(m);
-        for (i, zi) in zd.iter_mut().enumerate() {
-            zi.re = input(x, u, i);
-        }
-        g.eval(zd, out, tmp);
-        for (v, o) in value.iter_mut().zip(out.iter()) {
-            *v = o.re;
-        }
-        take(0, n, out);
+        one_pass(g, x, u, value, zd, rest, m, take);
         return;
     }
-    let buf = scratch.jets(n + m + t);
+    if n <= JACOBIAN_CHUNK_WIDE {
+        let (zd, rest) = scratch.wide_seeds_and_jets(n, m + t);
+        one_pass(g, x, u, value, zd, rest, m, take);
+        return;
+    }
+    let buf = scratch.wide(n + m + t);
     let (zd, rest) = buf.split_at_mut(n);
     let (out, tmp) = rest.split_at_mut(m);
-    if n == 0 {
-        g.eval(zd, out, tmp);
-        for (v, o) in value.iter_mut().zip(out.iter()) {
-            *v = o.re;
-        }
-        return;
-    }
     let mut start = 0;
     while start < n {
-        let width = JACOBIAN_CHUNK.min(n - start);
+        let width = JACOBIAN_CHUNK_WIDE.min(n - start);
         for (i, zi) in zd.iter_mut().enumerate() {
-            let v = Jet::from(input(x, u, i));
+            let v = WideJet::from(input(x, u, i));
             *zi = if i >= start && i < start + width {
                 v.derivative(i - start)
             } else {
@@ -205,14 +250,90 @@ fn jacobian_passes<G: VectorFn>(
                 *v = o.re;
             }
         }
-        take(start, width, out);
+        take.take(start, width, out);
         start += width;
+    }
+}
+
+/// One pass over all `n` inputs with the unit seeds `zd` (their real parts set here).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn one_pass<G: VectorFn, T: TakeJets, const N: usize>(
+    g: &G,
+    x: &[f64],
+    u: &[f64],
+    value: &mut [f64],
+    zd: &mut [crate::jet::Jet<N>],
+    rest: &mut [crate::jet::Jet<N>],
+    m: usize,
+    take: &mut T,
+) {
+    let (out, tmp) = rest.split_at_mut(m);
+    for (i, zi) in zd.iter_mut().enumerate() {
+        zi.re = input(x, u, i);
+    }
+    g.eval(zd, out, tmp);
+    for (v, o) in value.iter_mut().zip(out.iter()) {
+        *v = o.re;
+    }
+    take.take(0, zd.len(), out);
+}
+
+/// What a Jacobian pass does with its outputs, for jets of any width.
+trait TakeJets {
+    /// `out`'s dual parts hold the derivatives along directions `start..start + width`.
+    fn take<const N: usize>(&mut self, start: usize, width: usize, out: &[crate::jet::Jet<N>]);
+}
+
+/// Writes the passes into the column-major Jacobians `jx`, `ju` (`m` rows).
+struct IntoColumns<'a> {
+    nx: usize,
+    m: usize,
+    jxs: &'a mut [f64],
+    jus: &'a mut [f64],
+}
+
+impl TakeJets for IntoColumns<'_> {
+    #[inline(always)]
+    fn take<const N: usize>(&mut self, start: usize, width: usize, out: &[crate::jet::Jet<N>]) {
+        let (nx, m) = (self.nx, self.m);
+        // Directions `start..start + width`: the columns of `jx` below `nx`, of `ju` above.
+        let in_x = nx.saturating_sub(start).min(width);
+        for l in 0..in_x {
+            let col = &mut self.jxs[(start + l) * m..(start + l + 1) * m];
+            for (c, o) in col.iter_mut().zip(out.iter()) {
+                *c = o.eps[l];
+            }
+        }
+        for l in in_x..width {
+            let cu = start + l - nx;
+            let col = &mut self.jus[cu * m..(cu + 1) * m];
+            for (c, o) in col.iter_mut().zip(out.iter()) {
+                *c = o.eps[l];
+            }
+        }
+    }
+}
+
+/// Writes the passes into the row-major rows `[dg_i/dx, dg_i/du]` (`n` entries each).
+struct IntoRows<'a> {
+    n: usize,
+    rows: &'a mut [f64],
+}
+
+impl TakeJets for IntoRows<'_> {
+    #[inline(always)]
+    fn take<const N: usize>(&mut self, start: usize, width: usize, out: &[crate::jet::Jet<N>]) {
+        for (row, o) in self.rows.chunks_exact_mut(self.n).zip(out.iter()) {
+            row[start..start + width].copy_from_slice(&o.eps[..width]);
+        }
     }
 }
 
 /// Value and Jacobian of `g` at `(x, u)`: `value = g`, `jx = dg/dx`, `ju = dg/du`.
 ///
-/// Costs `ceil((nx + nu) / JACOBIAN_CHUNK)` evaluations of `g` in [`Jet`] arithmetic.
+/// Costs one evaluation of `g` in [`Jet`] arithmetic for at most [`JACOBIAN_CHUNK`] inputs,
+/// else `ceil((nx + nu) / JACOBIAN_CHUNK_WIDE)` in [`WideJet`] arithmetic.
 pub fn jacobian<G: VectorFn>(
     g: &G,
     x: &[f64],
@@ -224,24 +345,13 @@ pub fn jacobian<G: VectorFn>(
 ) {
     let (nx, m) = (g.nx(), g.n_out());
     debug_assert_eq!((jx.shape(), ju.shape()), ((m, nx), (m, g.nu())));
-    let (jxs, jus) = (jx.as_mut_slice(), ju.as_mut_slice());
-    jacobian_passes(g, x, u, value, scratch, |start, width, out| {
-        // Directions `start..start + width`: the columns of `jx` below `nx`, of `ju` above.
-        let in_x = nx.saturating_sub(start).min(width);
-        for l in 0..in_x {
-            let col = &mut jxs[(start + l) * m..(start + l + 1) * m];
-            for (c, o) in col.iter_mut().zip(out.iter()) {
-                *c = o.eps[l];
-            }
-        }
-        for l in in_x..width {
-            let cu = start + l - nx;
-            let col = &mut jus[cu * m..(cu + 1) * m];
-            for (c, o) in col.iter_mut().zip(out.iter()) {
-                *c = o.eps[l];
-            }
-        }
-    });
+    let mut take = IntoColumns {
+        nx,
+        m,
+        jxs: jx.as_mut_slice(),
+        jus: ju.as_mut_slice(),
+    };
+    jacobian_passes(g, x, u, value, scratch, &mut take);
 }
 
 /// As [`jacobian`], with the derivatives by rows: row `i` of `rows` (`m x (nx + nu)`,
@@ -257,11 +367,7 @@ pub fn jacobian_rows<G: VectorFn>(
 ) {
     let n = g.nx() + g.nu();
     debug_assert_eq!(rows.len(), g.n_out() * n);
-    jacobian_passes(g, x, u, value, scratch, |start, width, out| {
-        for (row, o) in rows.chunks_exact_mut(n).zip(out.iter()) {
-            row[start..start + width].copy_from_slice(&o.eps[..width]);
-        }
-    });
+    jacobian_passes(g, x, u, value, scratch, &mut IntoRows { n, rows });
 }
 
 /// Where [`weighted_hessian`] writes: gradient and Hessian blocks of a scalar of `(x, u)`.

@@ -299,6 +299,63 @@ fn weighted_hessians_across_chunks_match_finite_differences() {
     check::<4, 3>(&mut rng, &ctx);
     check::<9, 4>(&mut rng, &ctx);
     check::<12, 8>(&mut rng, &ctx);
+    check::<14, 16>(&mut rng, &ctx);
+}
+
+/// Jacobians of more than `JACOBIAN_CHUNK` inputs (one wide pass up to
+/// `JACOBIAN_CHUNK_WIDE`, several beyond) are bitwise those of passes of `JACOBIAN_CHUNK`
+/// directions, computed here by hand: each lane's derivative comes from the same operations.
+#[test]
+fn wide_jacobians_are_bitwise_the_narrow_passes() {
+    use ocp_core::autodiff::{Jet, JACOBIAN_CHUNK, JACOBIAN_CHUNK_WIDE};
+    let mut rng = StdRng::seed_from_u64(29);
+    let ctx = StageContext::at_time(0.0);
+    fn check<const NX: usize, const NU: usize>(rng: &mut StdRng, ctx: &StageContext) {
+        let term = AutoDiff(Coupled::<NX, NU>);
+        let x = random_vec(rng, NX, 1.0);
+        let u = random_vec(rng, NU, 1.0);
+        let n = NX + NU;
+        let mut lin = ConstraintApprox::zeros(2, NX, NU);
+        term.linear_approximation(ctx, &x, &u, &mut lin, &mut AdScratch::default());
+        for start in (0..n).step_by(JACOBIAN_CHUNK) {
+            let seed = |i: usize, v: f64| {
+                let j = Jet::from(v);
+                if (start..start + JACOBIAN_CHUNK).contains(&i) {
+                    j.derivative(i - start)
+                } else {
+                    j
+                }
+            };
+            let xs: Vec<Jet> = x.iter().enumerate().map(|(i, &v)| seed(i, v)).collect();
+            let us: Vec<Jet> = u
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| seed(NX + i, v))
+                .collect();
+            let mut h = [Jet::from(0.0); 2];
+            Coupled::<NX, NU>.constraint(ctx, &xs, &us, &mut h);
+            for i in 0..2 {
+                assert_eq!(h[i].re.to_bits(), lin.h[i].to_bits());
+                for a in start..(start + JACOBIAN_CHUNK).min(n) {
+                    let got = if a < NX {
+                        lin.dhdx[(i, a)]
+                    } else {
+                        lin.dhdu[(i, a - NX)]
+                    };
+                    assert_eq!(
+                        got.to_bits(),
+                        h[i].eps[a - start].to_bits(),
+                        "{NX} + {NU}: row {i}, column {a}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(JACOBIAN_CHUNK_WIDE > JACOBIAN_CHUNK);
+    check::<10, 8>(&mut rng, &ctx);
+    check::<12, 8>(&mut rng, &ctx);
+    check::<14, 16>(&mut rng, &ctx);
+    check::<30, 15>(&mut rng, &ctx);
 }
 
 #[test]
