@@ -334,8 +334,8 @@ fn wide_jacobians_are_bitwise_the_narrow_passes() {
                 .collect();
             let mut h = [Jet::from(0.0); 2];
             Coupled::<NX, NU>.constraint(ctx, &xs, &us, &mut h);
-            for i in 0..2 {
-                assert_eq!(h[i].re.to_bits(), lin.h[i].to_bits());
+            for (i, hi) in h.iter().enumerate() {
+                assert_eq!(hi.re.to_bits(), lin.h[i].to_bits());
                 for a in start..(start + JACOBIAN_CHUNK).min(n) {
                     let got = if a < NX {
                         lin.dhdx[(i, a)]
@@ -344,14 +344,14 @@ fn wide_jacobians_are_bitwise_the_narrow_passes() {
                     };
                     assert_eq!(
                         got.to_bits(),
-                        h[i].eps[a - start].to_bits(),
+                        hi.eps[a - start].to_bits(),
                         "{NX} + {NU}: row {i}, column {a}"
                     );
                 }
             }
         }
     }
-    assert!(JACOBIAN_CHUNK_WIDE > JACOBIAN_CHUNK);
+    const { assert!(JACOBIAN_CHUNK_WIDE > JACOBIAN_CHUNK) };
     check::<10, 8>(&mut rng, &ctx);
     check::<12, 8>(&mut rng, &ctx);
     check::<14, 16>(&mut rng, &ctx);
