@@ -807,7 +807,6 @@ impl Node {
     }
 
     /// Refreshes the compressed copies of stage `k`'s data (node `N`: `Q_N`, `C_N`).
-    #[inline(never)]
     fn refresh_sparse(&mut self, problem: &ConstrainedLq, k: usize) {
         if k < problem.horizon() {
             let st = &problem.stages[k];
@@ -827,7 +826,6 @@ impl Node {
     }
 
     /// Rebuilds the list of finite sides from the current bounds (within capacity).
-    #[inline(never)]
     fn build_ineqs(&mut self, ineq: &Inequalities) {
         self.ineqs.clear();
         for j in 0..ineq.lb.len() {
@@ -1443,7 +1441,6 @@ impl IpmSolver {
     /// [`ConstrainedLq::objective`] of the iterate, through the compressed copies where the
     /// products take them (a diagonal `Q`, a zero `S`): the same sums with the zero products
     /// left out, so the same value (up to the sign of an exactly zero total).
-    #[inline(never)]
     fn objective(&self, problem: &ConstrainedLq) -> f64 {
         problem.objective_with(&self.xs, &self.us, |k, block, m, a, b| {
             let node = &self.nodes[k];
@@ -1455,7 +1452,6 @@ impl IpmSolver {
         })
     }
 
-    #[inline(never)]
     fn empty_interval(&self, problem: &ConstrainedLq) -> Option<RowRef> {
         for k in 0..=problem.horizon() {
             let (_, ineq) = self.data(problem, k);
@@ -1497,7 +1493,6 @@ impl IpmSolver {
 
     /// Cold start (zero trajectory, unit slacks and multipliers raised to the constraint
     /// values) or, when `warm`, a start from the current iterate and net multipliers.
-    #[inline(never)]
     fn initialize(&mut self, problem: &ConstrainedLq, x0: &[f64], warm: bool) {
         let n = problem.horizon();
         let margin = self.settings.warm_start_margin;
@@ -1537,7 +1532,6 @@ impl IpmSolver {
     }
 
     /// Primal residual, dual residual and mean complementarity at the current iterate.
-    #[inline(never)]
     fn residuals(&mut self, problem: &ConstrainedLq, m_total: usize) -> (f64, f64, f64) {
         let n = problem.horizon();
         self.max_comp = 0.0;
@@ -1676,7 +1670,6 @@ impl IpmSolver {
     /// `t = max |lam|`, homogeneous stationarity `-G'y + E'pi ~ 0` and
     /// `phi(0) = y'(g(z_0)) - pi'(dyn(z_0)) < 0` at `z_0 = (x0, 0, ..., 0)`: no feasible point
     /// exists. Returns the row with the largest multiplier.
-    #[inline(never)]
     fn infeasibility_certificate(&mut self, problem: &ConstrainedLq, x0: &[f64]) -> Option<RowRef> {
         let n = problem.horizon();
         let mut t: f64 = 0.0;
@@ -1789,7 +1782,6 @@ impl IpmSolver {
     }
 
     /// Backward factorisation of the barrier-modified LQ problem (`W = lam / s`).
-    #[inline(never)]
     fn factor(&mut self, problem: &ConstrainedLq) -> Result<(), Option<usize>> {
         let n = problem.horizon();
         {
@@ -2048,7 +2040,6 @@ impl IpmSolver {
     }
 
     /// One Mehrotra predictor-corrector step. `Err(stage)` on a failed factorisation.
-    #[inline(never)]
     fn newton_step(
         &mut self,
         problem: &ConstrainedLq,
