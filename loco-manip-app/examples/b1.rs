@@ -4,7 +4,8 @@
 //! (`b1_cold_settings`; `B1_NO_WARMUP=1` runs them without); the real-time iterations never do.
 //! The exact modes leave the obstacle barriers' curvature to Gauss-Newton, as the planner's
 //! problem does (`planner::problem::set_barrier_exact_curvature`); `B1_BARRIER_CURVATURE=1` adds
-//! it (the fully exact objective of the modes' names).
+//! it (the fully exact objective of the modes' names). `B1_PRINT=1` prints every iteration of the
+//! cold solves.
 //!
 //! `cargo run --release -p loco-manip-app --example b1 [-- gauss-newton|exact|exact-objective]`
 
@@ -37,6 +38,9 @@ fn run(mode: HessianMode) -> Result {
     let mut settings = b1_cold_settings(mode);
     if std::env::var_os("B1_NO_WARMUP").is_some() {
         settings.gauss_newton_warmup = 0;
+    }
+    if std::env::var_os("B1_PRINT").is_some() {
+        settings.print_iterations = true;
     }
     let mut problem = b1_problem().expect("B1 is well formed");
     if std::env::var_os("B1_BARRIER_CURVATURE").is_some() {
