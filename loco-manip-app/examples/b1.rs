@@ -4,7 +4,7 @@
 //! (`b1_cold_settings`; `B1_NO_WARMUP=1` runs them without); the real-time iterations never do.
 //! The exact modes leave the obstacle barriers' curvature to Gauss-Newton, as the planner's
 //! problem does (`planner::problem::set_barrier_exact_curvature`); `B1_BARRIER_CURVATURE=1` adds
-//! it (the fully exact objective of the modes' names). `B1_PRINT=1` prints every iteration of the
+//! it back (B1 has no other barrier, so the objective is then exact, as the modes' names say). `B1_PRINT=1` prints every iteration of the
 //! cold solves.
 //!
 //! `cargo run --release -p loco-manip-app --example b1 [-- gauss-newton|exact|exact-objective]`

@@ -457,11 +457,6 @@ impl<C: Constraint> Constraint for Plain<C> {
     }
 }
 
-/// A box penalised through the single-entry path (`Constraint::single_entry_rows`) gives
-/// bitwise what the general path (its Jacobian, rank-one updates) gives: value, gradient and
-/// every Hessian block, at stage and terminal nodes, in both curvature modes, with two rows on
-/// one entry and one-sided bounds (the general path's derivatives are checked against
-/// differences above).
 /// A term with its exact curvature switched off contributes in the exact mode exactly what it
 /// contributes in the Gauss-Newton mode; switched on, its curvature changes the Hessian.
 #[test]
@@ -518,6 +513,11 @@ fn a_term_without_exact_curvature_is_gauss_newton_in_the_exact_mode() {
     );
 }
 
+/// A box penalised through the single-entry path (`Constraint::single_entry_rows`) gives
+/// bitwise what the general path (its Jacobian, rank-one updates) gives: value, gradient and
+/// every Hessian block, at stage and terminal nodes, in both curvature modes, with two rows on
+/// one entry and one-sided bounds (the general path's derivatives are checked against
+/// differences above).
 #[test]
 fn a_box_penalty_takes_the_single_entry_path_with_the_general_paths_result() {
     let bounds = [

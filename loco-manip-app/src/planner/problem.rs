@@ -241,7 +241,9 @@ pub fn build_problem(
 }
 
 /// Whether the exact-Hessian modes take the penalised obstacle barriers' own curvature
-/// (`SoftConstraint::exact_curvature`). [`build_problem`] switches it off: on B1 their
+/// (`SoftConstraint::exact_curvature`): the stage terms [`TermNames::OBJECT_CBF`] and
+/// [`TermNames::ROBOT_CBF`] (the terminal clearance and the robots' spacing, which B1 does not
+/// have, keep theirs). [`build_problem`] switches it off: on B1 their
 /// curvature is 0.1-2 % (robot barriers 0.2-0.7 %) of the stage Hessian against up to 6 times it
 /// for the CLF's, the cold solve converges in the same 18 iterations to the same optimum
 /// without it, and the objective-exact iteration takes half the instructions

@@ -15,7 +15,8 @@
 
 use super::arith::{dispatch, MulAdd};
 
-/// `ln 2` to 32 significant bits: `e LN2_HI` is exact for every exponent `e`.
+/// `ln 2` to 33 significant bits (32 stored mantissa bits): `e LN2_HI` is exact for every
+/// exponent `e`.
 const LN2_HI: f64 = 0.6931471804855391;
 /// `ln 2 - LN2_HI`.
 const LN2_LO: f64 = 7.440617110012397e-11;

@@ -186,8 +186,8 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     st(&mut pb, 0, pbv[0]);
     st(&mut pb, 4, pbv[1]);
     // H = [R . | r; S' Q | q] by columns (h[Z j + i]); the state columns' input rows, above
-    // the diagonal, stay zero and unread. (Kept in the scratch instead of cleared here, it
-    // cost more instructions than the clearing.)
+    // the diagonal, stay zero and unread. (A local, cleared at every step: kept uncleared in
+    // the scratch instead, it cost more instructions than the clearing.)
     let mut h_columns = [0.0f64; Z * Z];
     let h = &mut h_columns;
     let s0 = transpose4([ld(sm, 0), ld(sm, 4), ld(sm, 8), ld(sm, 12)]);
