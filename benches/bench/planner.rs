@@ -168,7 +168,9 @@ fn bench_rti(
 /// fastest configuration: 8 + 10 iterations), `planner/b1_solve_cold/exact_warmup` (the full
 /// exact Hessian after the same warm-up) and `planner/b1_solve_cold/{gauss_newton,exact,
 /// exact_objective}` (each mode alone from the start: 248, 21 and 23 iterations); the cold
-/// guess is set inside the timed closure.
+/// guess is set inside the timed closure. In the exact modes the obstacle barriers take
+/// Gauss-Newton curvature, as the planner's problem sets them
+/// (`planner::problem::set_barrier_exact_curvature`; docs/performance.md, session 19).
 fn solve_cold(c: &mut Criterion) {
     let mut group = c.benchmark_group("planner");
     group
