@@ -211,6 +211,36 @@ pub fn riccati_step(
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
     let (nx, nu) = scratch.dims();
+    // Every shape in one test (no branch per operand); the cold path says which one is off.
+    let shapes_agree = (stage.A.shape() == (nx, nx))
+        & (stage.B.shape() == (nx, nu))
+        & (stage.Q.shape() == (nx, nx))
+        & (stage.S.shape() == (nu, nx))
+        & (stage.R.shape() == (nu, nu))
+        & ((stage.b.len(), stage.q.len(), stage.r.len()) == (nx, nx, nu))
+        & (p_next.shape() == (nx, nx))
+        & (p_next_vec.len() == nx)
+        & (out.P.shape() == (nx, nx))
+        & (out.K.shape() == (nu, nx))
+        & ((out.p.len(), out.k.len()) == (nx, nu))
+        & out.factor.as_ref().is_none_or(|l| l.shape() == (nu, nu));
+    if !shapes_agree {
+        shape_mismatch(&stage, p_next, p_next_vec, &out, nx, nu);
+    }
+    step_dispatch(stage, p_next, p_next_vec, reg, scratch, out)
+}
+
+/// Names the first operand of [`riccati_step`] whose shape disagrees with the scratch's.
+#[cold]
+#[inline(never)]
+fn shape_mismatch(
+    stage: &RiccatiStage<'_>,
+    p_next: &DMatrix<f64>,
+    p_next_vec: &[f64],
+    out: &RiccatiPolicy<'_>,
+    nx: usize,
+    nu: usize,
+) -> ! {
     assert_eq!(stage.A.shape(), (nx, nx), "riccati_step: A");
     assert_eq!(stage.B.shape(), (nx, nu), "riccati_step: B");
     assert_eq!(stage.Q.shape(), (nx, nx), "riccati_step: Q");
@@ -229,7 +259,7 @@ pub fn riccati_step(
     if let Some(l) = &out.factor {
         assert_eq!(l.shape(), (nu, nu), "riccati_step: factor");
     }
-    step_dispatch(stage, p_next, p_next_vec, reg, scratch, out)
+    unreachable!("riccati_step: a shape disagreed and then agreed")
 }
 
 dispatch! {
@@ -840,24 +870,32 @@ pub fn riccati_rollout_step(
     dx_next: &mut [f64],
 ) {
     let (nx, nu) = (a.nrows(), b.ncols());
-    assert_eq!(
-        (gain.shape(), hessian.shape(), a.shape(), b.shape()),
-        ((nu, nx), (nx, nx), (nx, nx), (nx, nu)),
-        "riccati_rollout_step: matrices"
-    );
-    assert_eq!(
-        (
-            feedforward.len(),
-            gradient.len(),
-            offset.len(),
-            dx.len(),
-            du.len(),
-            lambda.len(),
-            dx_next.len()
-        ),
-        (nu, nx, nx, nx, nu, nx, nx),
-        "riccati_rollout_step: vectors"
-    );
+    // One test for every shape (no branch per operand), the messages on the cold path.
+    let shapes_agree = (gain.shape() == (nu, nx))
+        & (hessian.shape() == (nx, nx))
+        & (a.ncols() == nx)
+        & (b.nrows() == nx)
+        & (feedforward.len() == nu)
+        & (gradient.len() == nx)
+        & (offset.len() == nx)
+        & (dx.len() == nx)
+        & (du.len() == nu)
+        & (lambda.len() == nx)
+        & (dx_next.len() == nx);
+    if !shapes_agree {
+        rollout_shape_mismatch(
+            [gain.shape(), hessian.shape(), a.shape(), b.shape()],
+            [
+                feedforward.len(),
+                gradient.len(),
+                offset.len(),
+                dx.len(),
+                du.len(),
+                lambda.len(),
+                dx_next.len(),
+            ],
+        );
+    }
     rollout_dispatch(
         gain,
         feedforward,
@@ -871,6 +909,24 @@ pub fn riccati_rollout_step(
         lambda,
         dx_next,
     )
+}
+
+/// The panic of [`riccati_rollout_step`] when a shape disagrees.
+#[cold]
+#[inline(never)]
+fn rollout_shape_mismatch(matrices: [(usize, usize); 4], vectors: [usize; 7]) -> ! {
+    let (nx, nu) = (matrices[2].0, matrices[3].1);
+    assert_eq!(
+        matrices,
+        [(nu, nx), (nx, nx), (nx, nx), (nx, nu)],
+        "riccati_rollout_step: matrices"
+    );
+    assert_eq!(
+        vectors,
+        [nu, nx, nx, nx, nu, nx, nx],
+        "riccati_rollout_step: vectors"
+    );
+    unreachable!("riccati_rollout_step: a shape disagreed and then agreed")
 }
 
 dispatch! {

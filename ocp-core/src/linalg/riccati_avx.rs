@@ -102,8 +102,6 @@ pub(super) struct Scratch8x4 {
     gt: [f64; Z * X],
     /// `M' = G' P'` by columns.
     mt: [f64; Z * X],
-    /// The input columns of `H`, for a regularised retry.
-    saved: [f64; Z * U],
 }
 
 impl Default for Scratch8x4 {
@@ -111,7 +109,6 @@ impl Default for Scratch8x4 {
         Self {
             gt: [0.0; Z * X],
             mt: [0.0; Z * X],
-            saved: [0.0; Z * U],
         }
     }
 }
@@ -130,7 +127,7 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     scratch: &mut Scratch8x4,
     out: RiccatiPolicy<'_>,
 ) -> Result<u32, NotPositiveDefinite> {
-    let Scratch8x4 { gt, mt, saved } = scratch;
+    let Scratch8x4 { gt, mt } = scratch;
     // As arrays of their sizes, so that indexing by the loops' counters needs no bounds checks
     // (they were 8 % of the step's instructions).
     let a = fixed::<{ X * X }>(stage.A.as_slice());
@@ -185,41 +182,47 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     let mut pb = [0.0f64; X];
     st(&mut pb, 0, pbv[0]);
     st(&mut pb, 4, pbv[1]);
-    // H = [R . | r; S' Q | q] by columns (h[Z j + i]); the state columns' input rows, above
-    // the diagonal, stay zero and unread. (A local, cleared at every step: kept uncleared in
-    // the scratch instead, it cost more instructions than the clearing.)
-    let mut h_columns = [0.0f64; Z * Z];
-    let h = &mut h_columns;
+    // H = [R . | r; S' Q | q] by columns (h[Z j + i]). Every entry is stored once before
+    // anything reads it: the input columns in full (R and S' here, `+= M'B` below), the state
+    // columns' state rows from Q, and zeros in the state columns' input rows above the
+    // diagonal, which nothing reads. (Zeroing the whole array first was a `memset` call a
+    // step; kept in the scratch instead, the step cost more instructions than with it.)
     let s0 = transpose4([ld(sm, 0), ld(sm, 4), ld(sm, 8), ld(sm, 12)]);
     let s1 = transpose4([ld(sm, 16), ld(sm, 20), ld(sm, 24), ld(sm, 28)]);
-    for j in 0..U {
-        st(h, Z * j, ld(r, U * j));
-        st(h, Z * j + U, s0[j]);
-        st(h, Z * j + U + 4, s1[j]);
+    // `[Quu; Qxu] = [R; S'] + M'B` into the input columns, the same operations at every call
+    // (a regularised retry rebuilds them instead of keeping a copy).
+    let input_columns = |h: *mut f64| {
+        for j in 0..U {
+            let mut acc = [zero; 3];
+            for p in 0..X {
+                let s = bc(b[p + X * j]);
+                for v in 0..3 {
+                    acc[v] = M::vmadd(ld(mt, Z * p + 4 * v), s, acc[v]);
+                }
+            }
+            let constant = [ld(r, U * j), s0[j], s1[j]];
+            for v in 0..3 {
+                _mm256_storeu_pd(h.add(Z * j + 4 * v), _mm256_add_pd(acc[v], constant[v]));
+            }
+        }
+    };
+    let mut h_columns = std::mem::MaybeUninit::<[f64; Z * Z]>::uninit();
+    {
+        let hp = h_columns.as_mut_ptr().cast::<f64>();
+        input_columns(hp);
+        for j in 0..X {
+            _mm256_storeu_pd(hp.add(Z * (U + j)), zero);
+            _mm256_storeu_pd(hp.add(Z * (U + j) + U), ld(q, X * j));
+            _mm256_storeu_pd(hp.add(Z * (U + j) + U + 4), ld(q, X * j + 4));
+        }
     }
-    for j in 0..X {
-        st(h, Z * (U + j) + U, ld(q, X * j));
-        st(h, Z * (U + j) + U + 4, ld(q, X * j + 4));
-    }
+    // SAFETY: the stores above wrote all Z * Z entries (input columns: three stores of four
+    // in each of the U columns; state columns: three of four in each of the X columns).
+    let h = h_columns.assume_init_mut();
     let mut g = [0.0f64; Z];
     st(&mut g, 0, ld(sr, 0));
     st(&mut g, U, ld(sq, 0));
     st(&mut g, U + 4, ld(sq, 4));
-    // Input columns: [Quu; Qxu] += M' B.
-    for j in 0..U {
-        let mut acc = [zero; 3];
-        for p in 0..X {
-            let s = bc(b[p + X * j]);
-            for v in 0..3 {
-                acc[v] = M::vmadd(ld(mt, Z * p + 4 * v), s, acc[v]);
-            }
-        }
-        for v in 0..3 {
-            let at = Z * j + 4 * v;
-            let sum = _mm256_add_pd(acc[v], ld(h, at));
-            st(h, at, sum);
-        }
-    }
     // State columns, lower block triangle: Qxx += A'P'A (the upper right block is not read).
     for j in 0..4 {
         let mut acc = [zero; 2];
@@ -261,10 +264,9 @@ pub(super) unsafe fn step_8x4<M: MulAdd>(
     // Factor the input columns, regularising Quu when a pivot fails.
     let mut inv = [0.0f64; U];
     let scale = (0..U).map(|i| h[Z * i + i].abs()).fold(1e-12, f64::max);
-    saved.copy_from_slice(&h[..Z * U]);
     let regularizations = factor_with_retries(reg, scale, |shift| {
         if let Some(mu) = shift {
-            h[..Z * U].copy_from_slice(saved);
+            input_columns(h.as_mut_ptr());
             for i in 0..U {
                 h[Z * i + i] += mu;
             }
