@@ -69,13 +69,41 @@ fn parse_overrides(set: &[String]) -> Result<Vec<(String, String)>, CliError> {
         .collect()
 }
 
+/// Creates `dir` (and its parents) and checks that files can be written in it, before any
+/// simulation runs: an output folder that cannot be written is bad input (`--out`), not a
+/// failure found after the run.
+///
+/// # Errors
+/// [`CliError::Input`] naming `--out`, the folder and the reason.
+pub fn prepare_output_dir(dir: &Path) -> Result<(), CliError> {
+    let bad = |e: std::io::Error| {
+        CliError::Input(format!("--out: cannot write into {}: {e}", dir.display()))
+    };
+    std::fs::create_dir_all(dir).map_err(bad)?;
+    let probe = dir.join(".loco-manip-write-test");
+    std::fs::write(&probe, b"").map_err(bad)?;
+    std::fs::remove_file(&probe).map_err(bad)?;
+    Ok(())
+}
+
 /// Runs a scenario and writes its files into `out/<name>/`; prints where and the outcome.
 fn run_and_write(scenario: &Scenario, out: &Path, progress: bool) -> Result<RunLog, CliError> {
     for w in scenario.warnings() {
         eprintln!("warning: {}: {w}", scenario.file.display());
     }
-    let log = run_scenario(scenario, RunOptions { progress })?;
     let dir = out.join(&scenario.name);
+    let existed = dir.exists();
+    prepare_output_dir(&dir)?;
+    let log = match run_scenario(scenario, RunOptions { progress }) {
+        Ok(log) => log,
+        Err(e) => {
+            if !existed {
+                // Only an empty folder this call made (`remove_dir` refuses anything else).
+                let _ = std::fs::remove_dir(&dir);
+            }
+            return Err(e.into());
+        }
+    };
     write_run(&dir, &log)?;
     print_outcome(&log.summary, &dir);
     Ok(log)
@@ -162,6 +190,17 @@ pub fn compare(files: &[PathBuf], out: &Path, progress: bool) -> Result<(), CliE
         .iter()
         .map(load_scenario)
         .collect::<Result<Vec<_>, _>>()?;
+    for (i, a) in scenarios.iter().enumerate() {
+        if let Some(b) = scenarios[..i].iter().find(|b| b.name == a.name) {
+            return Err(CliError::Input(format!(
+                "{}: name: \"{}\" is also the name of {}: their outputs would overwrite each other",
+                a.file.display(),
+                a.name,
+                b.file.display()
+            )));
+        }
+        prepare_output_dir(&out.join(&a.name))?;
+    }
     let mut logs = Vec::new();
     for s in &scenarios {
         logs.push(run_and_write(s, out, progress)?);
@@ -275,6 +314,52 @@ pub fn parse_axis(s: &str) -> Result<SweepAxis, CliError> {
     })
 }
 
+/// Most runs one sweep may ask for: beyond it a typo (an extra zero in `N`) would only
+/// allocate and run for days.
+pub const MAX_SWEEP_RUNS: usize = 100_000;
+
+/// Most parallel jobs of a sweep (more are clamped).
+pub const MAX_SWEEP_JOBS: usize = 256;
+
+/// The number of runs of a sweep, checked against [`MAX_SWEEP_RUNS`] before anything is
+/// allocated.
+///
+/// # Errors
+/// `--samples 0`, or more runs than [`MAX_SWEEP_RUNS`].
+pub fn sweep_size(axes: &[SweepAxis], samples: Option<usize>) -> Result<usize, CliError> {
+    let runs = match samples {
+        Some(0) => {
+            return Err(CliError::Input(
+                "--samples 0: at least one sample".to_string(),
+            ))
+        }
+        Some(n) => Some(n),
+        None => axes.iter().try_fold(1usize, |acc, a| acc.checked_mul(a.n)),
+    };
+    match runs {
+        Some(n) if n <= MAX_SWEEP_RUNS => Ok(n),
+        _ => Err(CliError::Input(format!(
+            "{}: more than {MAX_SWEEP_RUNS} runs in one sweep",
+            if samples.is_some() {
+                "--samples"
+            } else {
+                "--set (the grid's size, the product of the N)"
+            }
+        ))),
+    }
+}
+
+/// A swept value as TOML reads it back: whole numbers as integers (`seed` takes only those),
+/// others in Rust's shortest round-trip form, with an exponent where `{}` would write 21
+/// digits (`1e20`, which TOML would otherwise read as an out-of-range integer).
+fn toml_number(v: f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e15 {
+        format!("{v}")
+    } else {
+        format!("{v:?}")
+    }
+}
+
 /// The points of a sweep: the grid over every axis, or `samples` uniform random points.
 pub fn sweep_points(axes: &[SweepAxis], samples: Option<usize>, seed: u64) -> Vec<Vec<f64>> {
     match samples {
@@ -339,19 +424,38 @@ pub fn sweep(
         .iter()
         .map(|s| parse_axis(s))
         .collect::<Result<Vec<_>, _>>()?;
+    for (i, a) in axes.iter().enumerate() {
+        if axes[..i].iter().any(|b| b.key == a.key) {
+            return Err(CliError::Input(format!(
+                "--set {}: the key is swept twice (one axis a key)",
+                a.key
+            )));
+        }
+    }
+    let runs = sweep_size(&axes, samples)?;
+    if jobs == Some(0) {
+        return Err(CliError::Input("--jobs 0: at least one job".to_string()));
+    }
     let base = load_scenario(file)?;
     let points = sweep_points(&axes, samples, base.seed);
+    debug_assert_eq!(points.len(), runs);
     // Reject an unknown key before any run: the first point must load.
     let overrides = |p: &[f64]| -> Vec<(String, String)> {
         axes.iter()
             .zip(p)
-            .map(|(a, v)| (a.key.clone(), format!("{v}")))
+            .map(|(a, v)| (a.key.clone(), toml_number(*v)))
             .collect()
     };
     if let Some(p) = points.first() {
         load_scenario_with_overrides(file, &overrides(p))?;
     }
-    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let dir = out.join(&base.name);
+    prepare_output_dir(&dir)?;
+    // More threads than runs would only wait (and thousands of them take long to start).
+    let jobs = jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .min(runs.max(1))
+        .min(MAX_SWEEP_JOBS);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
         .build()
@@ -369,8 +473,6 @@ pub fn sweep(
             })
             .collect()
     });
-    let dir = out.join(&base.name);
-    create_dir(&dir)?;
     let path = dir.join("sweep.csv");
     let wr = |e: csv::Error| CliError::Internal(format!("{}: {e}", path.display()));
     let mut w = csv::Writer::from_path(&path).map_err(wr)?;
@@ -470,8 +572,9 @@ pub fn sweep(
     });
     write_json(&dir.join("sweep_summary.json"), &summary)?;
     println!(
-        "{}: {reached}/{ok_runs} runs reached the goal ({} failed to run) in {wall:.1} s with {jobs} jobs -> {}",
+        "{}: {reached}/{} runs reached the goal ({} failed to run) in {wall:.1} s with {jobs} jobs -> {}",
         base.name,
+        points.len(),
         points.len() - ok_runs,
         path.display()
     );
@@ -502,6 +605,8 @@ pub fn check(file: &Path) -> Result<(), CliError> {
 /// Bad input or a failed write.
 pub fn push(file: &Path, out: &Path) -> Result<(), CliError> {
     let pf = load_push_file(file)?;
+    let dir = out.join(&pf.name);
+    prepare_output_dir(&dir)?;
     let props = pf.object.properties();
     let settings = BodySettings {
         grid_cells: [pf.sim.friction_grid; 2],
@@ -516,8 +621,6 @@ pub fn push(file: &Path, out: &Path) -> Result<(), CliError> {
         settings,
     )
     .map_err(|e| CliError::Input(format!("{}: {e}", file.display())))?;
-    let dir = out.join(&pf.name);
-    create_dir(&dir)?;
     let path = dir.join("trajectory.csv");
     write_push_trajectory(&path, &samples)?;
     if let Some(last) = samples.last() {

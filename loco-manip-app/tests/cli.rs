@@ -484,8 +484,9 @@ fn run_default_out_is_out_in_the_working_directory() {
     );
 }
 
+/// An output folder that cannot be written is bad input, found before the run.
 #[test]
-fn run_write_failure_exits_1() {
+fn run_unwritable_out_exits_2_before_running() {
     let tmp = TempDir::new("run-write-failure");
     let file = tmp.write(
         "quick.toml",
@@ -500,9 +501,13 @@ fn run_write_failure_exits_1() {
         blocker.as_os_str(),
         "--quiet".as_ref(),
     ]);
-    assert_eq!(o.code, Some(1), "an internal failure exits 1: {o:#?}");
+    assert_eq!(o.code, Some(2), "an unwritable --out is bad input: {o:#?}");
     o.assert_no_panic();
-    assert!(o.stderr.contains("blocker"), "{o:#?}");
+    assert!(
+        o.stderr.contains("blocker") && o.stderr.contains("--out"),
+        "{o:#?}"
+    );
+    assert!(o.stdout.is_empty(), "nothing ran: {o:#?}");
 }
 
 /// A duration far beyond any run must not abort the process: it is either rejected as bad
@@ -760,6 +765,68 @@ fn bad_sweep_axis() {
         ],
         &["object.mass_kg=6:x:3", "not a number"],
     );
+}
+
+/// Sweep options that cannot mean what they say are refused before anything runs or is
+/// allocated: no job, no sample, a grid of a trillion points, a key swept twice.
+#[test]
+fn bad_sweep_options() {
+    let tmp = TempDir::new("bad-sweep-options");
+    let file = tmp.write("quick.toml", QUICK);
+    let sweep = |extra: &[&'static str]| -> Vec<std::ffi::OsString> {
+        let mut args = vec!["sweep".into(), file.clone().into_os_string()];
+        args.extend(extra.iter().map(|a| (*a).into()));
+        args
+    };
+    for (extra, needle) in [
+        (
+            &["--set", "object.mass_kg=6:10:2", "--jobs", "0"][..],
+            "--jobs",
+        ),
+        (
+            &["--set", "object.mass_kg=6:10:2", "--samples", "0"][..],
+            "--samples",
+        ),
+        (
+            &["--set", "object.mass_kg=6:10:1000000000000"][..],
+            "more than",
+        ),
+        (
+            &[
+                "--set",
+                "object.mass_kg=6:10:100000",
+                "--set",
+                "object.ground_friction=0.1:0.5:100000",
+            ][..],
+            "more than",
+        ),
+        (
+            &[
+                "--set",
+                "object.mass_kg=6:10:2",
+                "--samples",
+                "10000000000000",
+            ][..],
+            "more than",
+        ),
+        (
+            &[
+                "--set",
+                "object.mass_kg=6:10:2",
+                "--set",
+                "object.mass_kg=1:2:2",
+            ][..],
+            "twice",
+        ),
+        // Swept values reach the file as numbers TOML reads back (1e20, not 21 digits that
+        // would read as a string), so the range check names the key.
+        (
+            &["--set", "object.mass_kg=1e20:1e21:2"][..],
+            "object.mass_kg",
+        ),
+    ] {
+        assert_bad_input(&tmp, &sweep(extra), &[needle]);
+    }
 }
 
 #[test]

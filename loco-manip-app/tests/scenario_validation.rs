@@ -773,6 +773,178 @@ fn rejects_bad_planner_and_sim() {
     );
 }
 
+/// Arrays with more entries than their key holds are refused (the TOML reader alone would
+/// drop the extra ones and run with the rest).
+#[test]
+fn rejects_arrays_with_extra_entries() {
+    for (from, to, key) in [
+        (
+            "size_m = [0.5, 0.5, 0.4]",
+            "size_m = [0.5, 0.5, 0.4, 9]",
+            "object.size_m",
+        ),
+        (
+            "goal = [3.0, 0.0, 0.0]",
+            "goal = [3.0, 0.0, 0.0, 1]",
+            "object.goal",
+        ),
+        (
+            "start = [0.0, 0.0, 0.0]",
+            "start = [0.0, 0.0, 0.0, 0]",
+            "object.start",
+        ),
+        (
+            "mass_kg = 8.0",
+            "mass_kg = 8.0\ncom_offset_m = [0, 0, 0]",
+            "object.com_offset_m",
+        ),
+        (
+            "position = [1.5, 1.5]",
+            "position = [1.5, 1.5, 7]",
+            "obstacles[0].position",
+        ),
+        (
+            "face = \"-x\"\nd_range_m = [-0.2, 0.2]",
+            "face = \"-x\"\nd_range_m = [-0.2, 0.2, 0.3]",
+            "robots[0].d_range_m",
+        ),
+        (
+            "radius_m = 0.3",
+            "radius_m = 0.3\nmotion = { sinusoid = { amplitude_m = [0, 1, 2], period_s = 10 } }",
+            "obstacles[0].motion.sinusoid.amplitude_m",
+        ),
+    ] {
+        let e = assert_err(&replaced(from, to), key, "expected an array of");
+        assert!(e.reason.contains("entries"), "{e}");
+    }
+    let e = err(&replaced(
+        "radius_m = 0.3",
+        "radius_m = 0.3\nmotion = { waypoints = { points = [[2, 2], [3, 3, 3]], speed_mps = 0.5 } }",
+    ));
+    assert!(
+        e.key.starts_with("obstacles[0].motion.waypoints.points") && e.reason.contains("3"),
+        "{e}"
+    );
+    for (k, v) in [("qf", "[1, 1, 1, 1, 1, 1, 1]"), ("gamma_f", "[1, 1, 1, 1]")] {
+        assert_err(
+            &format!("{BASE}\n[planner]\n{k} = {v}\n"),
+            &format!("planner.{k}"),
+            "expected an array of",
+        );
+    }
+    // The right lengths still load.
+    parse_scenario_str(
+        &replaced(
+            "radius_m = 0.3",
+            "radius_m = 0.3\nmotion = { waypoints = { points = [[2, 2], [3, 3]], speed_mps = 0.5 } }",
+        ),
+        "test.toml",
+    )
+    .unwrap();
+}
+
+/// Values outside the ranges the simulator and planner are built for (docs/user-guide.md)
+/// are refused by key: each of these ran before, hung, or failed inside the simulator.
+#[test]
+fn rejects_values_outside_the_physical_ranges() {
+    for (from, to, key, reason) in [
+        (
+            "mass_kg = 8.0",
+            "mass_kg = 1e-300",
+            "object.mass_kg",
+            "between",
+        ),
+        (
+            "mass_kg = 8.0",
+            "mass_kg = 0.001",
+            "object.mass_kg",
+            "between",
+        ),
+        (
+            "mass_kg = 8.0",
+            "mass_kg = 1e300",
+            "object.mass_kg",
+            "1e300",
+        ),
+        (
+            "size_m = [0.5, 0.5, 0.4]",
+            "size_m = [1e300, 0.5, 0.4]",
+            "object.size_m[0]",
+            "between",
+        ),
+        (
+            "mass_kg = 8.0",
+            "mass_kg = 8.0\ninertia_kgm2 = 1e-300",
+            "object.inertia_kgm2",
+            "thousandth",
+        ),
+        (
+            "ground_friction = 0.4",
+            "ground_friction = 1e300",
+            "object.ground_friction",
+            "at most",
+        ),
+        (
+            "goal = [3.0, 0.0, 0.0]",
+            "goal = [1e300, 0.0, 0.0]",
+            "object.goal[0]",
+            "between",
+        ),
+        (
+            "start = [0.0, 0.0, 0.0]",
+            "start = [0.0, 0.0, 1e20]",
+            "object.start[2]",
+            "between",
+        ),
+        (
+            "position = [1.5, 1.5]",
+            "position = [1e300, 1.5]",
+            "obstacles[0].position[0]",
+            "between",
+        ),
+        (
+            "radius_m = 0.3",
+            "radius_m = 0.3\nmotion = { sinusoid = { amplitude_m = [0, 1e300], period_s = 10 } }",
+            "obstacles[0].motion.sinusoid.amplitude_m[1]",
+            "between",
+        ),
+    ] {
+        let e = assert_err(&replaced(from, to), key, reason);
+        assert!(
+            !e.reason.contains("000000000000"),
+            "no 300-digit numbers: {e}"
+        );
+    }
+    let planner = |body: &str| format!("{BASE}\n[planner]\n{body}\n");
+    assert_err(
+        &planner("nominal_mass_kg = 1e300"),
+        "planner.nominal_mass_kg",
+        "between",
+    );
+    assert_err(&planner("f_max_n = 1e300"), "planner.f_max_n", "between");
+    assert_err(&planner("r = 1e-300"), "planner.r", "between");
+    assert_err(
+        &planner("q = [1, 1, 1, 1, 1, 1e300]"),
+        "planner.q[5]",
+        "at most",
+    );
+    let sim = |body: &str| format!("{BASE}\n[sim]\n{body}\n");
+    assert_err(&sim("physics_dt_s = 1e-12"), "sim.physics_dt_s", "finer");
+    assert_err(
+        &sim("position_noise_std_m = 1e300"),
+        "sim.position_noise_std_m",
+        "at most",
+    );
+    assert_err(
+        &replaced("model = \"a1\"", "model = \"a1\"\nfoot_friction = 1e300"),
+        "robots[1].foot_friction",
+        "at most",
+    );
+    // The ends of the ranges still load.
+    parse_scenario_str(&replaced("mass_kg = 8.0", "mass_kg = 0.1"), "test.toml").unwrap();
+    parse_scenario_str(&sim("physics_dt_s = 1e-5"), "test.toml").unwrap();
+}
+
 #[test]
 fn rejects_bad_files() {
     let e = load_scenario(data("scenario_bad_syntax.toml")).unwrap_err();
@@ -783,6 +955,15 @@ fn rejects_bad_files() {
     let e = load_scenario(data("does_not_exist.toml")).unwrap_err();
     assert_eq!(e.key, "(file)");
     assert!(e.reason.contains("cannot read"), "{e}");
+    // A folder, and a device that never ends, are refused without reading forever.
+    let e = load_scenario(data("")).unwrap_err();
+    assert_eq!(e.key, "(file)");
+    assert!(e.reason.contains("cannot read"), "{e}");
+    if Path::new("/dev/zero").exists() {
+        let e = load_scenario("/dev/zero").unwrap_err();
+        assert_eq!(e.key, "(file)");
+        assert!(e.reason.contains("larger than"), "{e}");
+    }
     let e = err("");
     assert_eq!(e.key, "name", "{e}");
     let e = err("name = \"x\"\nname = \"y\"\n");

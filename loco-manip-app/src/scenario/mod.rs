@@ -38,6 +38,7 @@
 //! See [`ObstacleSpec::position_at`].
 
 mod demo;
+pub(crate) mod exact;
 mod settings;
 mod toml_doc;
 mod validate;
@@ -203,6 +204,7 @@ pub use crate::sim::obstacles::ObstacleMotion;
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
     /// Start position (m).
+    #[serde(deserialize_with = "crate::scenario::exact::array")]
     pub position: [f64; 2],
     /// Physical radius of the cylinder (m).
     pub radius_m: f64,
@@ -438,12 +440,29 @@ pub struct PushFile {
     pub file: PathBuf,
 }
 
+/// Largest scenario or push file read (bytes): the shipped ones are a few kilobytes, and a
+/// device such as `/dev/zero` would otherwise be read until memory runs out.
+pub const MAX_FILE_BYTES: u64 = 4 << 20;
+
 fn read_file(path: &Path) -> Result<String, ScenarioError> {
-    std::fs::read_to_string(path).map_err(|e| ScenarioError {
+    use std::io::Read;
+    let fail = |reason: String| ScenarioError {
         file: path.to_path_buf(),
         key: "(file)".to_string(),
-        reason: format!("cannot read: {e}"),
-    })
+        reason,
+    };
+    let file = std::fs::File::open(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| fail(format!("cannot read: {e}")))?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(fail(format!(
+            "larger than {} MiB: not a scenario file",
+            MAX_FILE_BYTES >> 20
+        )));
+    }
+    String::from_utf8(bytes).map_err(|e| fail(format!("not UTF-8 text: {e}")))
 }
 
 /// Read and validate a scenario file.

@@ -15,6 +15,7 @@ pub struct PlannerSection {
     /// Nominal yaw inertia about `p`, `I_p` (kg m^2).
     pub nominal_inertia_kgm2: Option<f64>,
     /// Nominal COM offset in the body frame (m).
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     pub nominal_com_offset_m: Option<[f64; 2]>,
     /// Adaptation on at all.
     pub adaptive: Option<bool>,
@@ -47,16 +48,20 @@ pub struct PlannerSection {
     /// Reference yaw rate (rad/s).
     pub omega_avg: Option<f64>,
     /// Inertial adaptation gains.
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     pub gamma_i: Option<[f64; 4]>,
     /// Friction adaptation gains.
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     pub gamma_f: Option<[f64; 3]>,
     /// Leakage (1/s).
     pub sigma: Option<f64>,
     /// Tracking gain `lambda`.
     pub lambda: Option<f64>,
     /// Stage weights.
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     pub q: Option<[f64; 6]>,
     /// Terminal weights.
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     pub qf: Option<[f64; 6]>,
     /// Weight on `d - d_prev*`.
     pub qd: Option<f64>,
@@ -97,6 +102,7 @@ pub struct PlannerSection {
     /// Velocity damping where the reference rests; see `PlannerConfig::friction_rest_damping`.
     pub friction_rest_damping: Option<bool>,
     /// Scales of that damping; see `PlannerConfig::friction_damping_scale`.
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     pub friction_damping_scale: Option<[f64; 2]>,
     /// Friction read on the predicted motion; see `PlannerConfig::friction_on_motion`.
     pub friction_on_motion: Option<bool>,

@@ -55,7 +55,10 @@ fn at_most(key: &str, v: f64, max: f64) -> Check {
     if v <= max {
         Ok(())
     } else {
-        Err(issue(key, format!("must be at most {max}, got {v}")))
+        Err(issue(
+            key,
+            format!("must be at most {}, got {}", num(max), num(v)),
+        ))
     }
 }
 
@@ -65,6 +68,104 @@ fn finite(key: &str, v: f64) -> Check {
     } else {
         Err(issue(key, format!("must be a finite number, got {v}")))
     }
+}
+
+/// `lo <= v <= hi`, with the reason the range exists.
+fn within(key: &str, v: f64, lo: f64, hi: f64, why: &str) -> Check {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(issue(
+            key,
+            format!(
+                "must be between {} and {} ({why}), got {}",
+                num(lo),
+                num(hi),
+                num(v)
+            ),
+        ))
+    }
+}
+
+/// A number as a message shows it: plain when moderate, with an exponent when huge or tiny
+/// (not 300 digits).
+pub(crate) fn num(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e6).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// The physical ranges the simulator and the planner are built and tested for (the user
+/// guide lists them): outside them a value is a typo or a unit slip, and the run would blow
+/// up (a 1 g box pushed with 50 N) or lose all precision.
+pub(crate) mod limits {
+    /// Object mass (kg).
+    pub const MASS_KG: (f64, f64) = (0.1, 1e4);
+    /// Object box dimensions (m).
+    pub const SIZE_M: (f64, f64) = (0.01, 100.0);
+    /// Ground and foot friction coefficients.
+    pub const FRICTION_MAX: f64 = 10.0;
+    /// Positions in the plane, object and obstacles (m).
+    pub const POSITION_M: f64 = 1e4;
+    /// Yaw angles (rad).
+    pub const YAW_RAD: f64 = 1e3;
+    /// Smallest yaw inertia as a fraction of the uniform box's.
+    pub const INERTIA_FRACTION_MIN: f64 = 1e-3;
+    /// Push forces of `loco-manip push` (N).
+    pub const FORCE_N: f64 = 1e5;
+    /// Obstacle speeds and sinusoid amplitudes (m/s, m).
+    pub const OBSTACLE_SPEED_MPS: f64 = 100.0;
+    /// Smallest physics step (s).
+    pub const PHYSICS_DT_MIN_S: f64 = 1e-5;
+    /// Planner numbers (gains, weights, tolerances, speeds): `[GAIN_MIN, GAIN_MAX]` when
+    /// positive, `[0, GAIN_MAX]` when they may be zero.
+    pub const GAIN_MIN: f64 = 1e-9;
+    /// See [`GAIN_MIN`].
+    pub const GAIN_MAX: f64 = 1e9;
+}
+
+/// A planner number that must be positive, within [`limits::GAIN_MIN`]..[`limits::GAIN_MAX`].
+fn gain(key: &str, v: f64) -> Check {
+    positive(key, v)?;
+    within(
+        key,
+        v,
+        limits::GAIN_MIN,
+        limits::GAIN_MAX,
+        "the planner's numbers are meant in SI units",
+    )
+}
+
+/// A planner number that may be zero, at most [`limits::GAIN_MAX`].
+fn gain0(key: &str, v: f64) -> Check {
+    non_negative(key, v)?;
+    at_most(key, v, limits::GAIN_MAX)
+}
+
+fn position(key: &str, v: f64) -> Check {
+    finite(key, v)?;
+    within(
+        key,
+        v,
+        -limits::POSITION_M,
+        limits::POSITION_M,
+        "positions are in metres",
+    )
+}
+
+fn pose(key: &str, v: &[f64; 3]) -> Check {
+    position(&format!("{key}[0]"), v[0])?;
+    position(&format!("{key}[1]"), v[1])?;
+    finite(&format!("{key}[2]"), v[2])?;
+    within(
+        &format!("{key}[2]"),
+        v[2],
+        -limits::YAW_RAD,
+        limits::YAW_RAD,
+        "yaw is in radians",
+    )
 }
 
 fn all<const N: usize>(key: &str, v: &[f64; N], f: fn(&str, f64) -> Check) -> Check {
@@ -97,12 +198,16 @@ pub(crate) struct RawScenario {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawObject {
+    #[serde(deserialize_with = "crate::scenario::exact::array")]
     size_m: [f64; 3],
     mass_kg: f64,
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     com_offset_m: Option<[f64; 2]>,
     inertia_kgm2: Option<f64>,
     ground_friction: f64,
+    #[serde(deserialize_with = "crate::scenario::exact::array")]
     start: [f64; 3],
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     goal: Option<[f64; 3]>,
     pressure: Option<Pressure>,
 }
@@ -113,6 +218,7 @@ pub(crate) struct RawRobot {
     model: RobotKind,
     face: Face,
     offset_m: Option<f64>,
+    #[serde(default, deserialize_with = "crate::scenario::exact::optional")]
     d_range_m: Option<[f64; 2]>,
     foot_friction: Option<f64>,
     gait: Option<crate::controller::gait::GaitKind>,
@@ -160,7 +266,7 @@ fn name(v: &str) -> Check {
         return Err(issue(
             "name",
             format!(
-                "`{c}` is not allowed: the name names the output folder; use letters, digits, `-`, `_`, `.`"
+                "{c:?} is not allowed: the name names the output folder; use ASCII letters and digits, `-`, `_`, `.`"
             ),
         ));
     }
@@ -169,7 +275,24 @@ fn name(v: &str) -> Check {
 
 fn object(raw: &RawObject, require_goal: bool) -> Result<ObjectSpec, Issue> {
     all("object.size_m", &raw.size_m, positive)?;
+    for (k, &v) in raw.size_m.iter().enumerate() {
+        let (lo, hi) = limits::SIZE_M;
+        within(
+            &format!("object.size_m[{k}]"),
+            v,
+            lo,
+            hi,
+            "sizes are in metres",
+        )?;
+    }
     positive("object.mass_kg", raw.mass_kg)?;
+    within(
+        "object.mass_kg",
+        raw.mass_kg,
+        limits::MASS_KG.0,
+        limits::MASS_KG.1,
+        "the range of objects quadrupeds can push",
+    )?;
     let com = raw.com_offset_m.unwrap_or([0.0, 0.0]);
     all("object.com_offset_m", &com, finite)?;
     let (hl, hw) = (0.5 * raw.size_m[0], 0.5 * raw.size_m[1]);
@@ -182,6 +305,19 @@ fn object(raw: &RawObject, require_goal: bool) -> Result<ObjectSpec, Issue> {
     let inertia = match raw.inertia_kgm2 {
         Some(i) => {
             positive("object.inertia_kgm2", i)?;
+            let uniform =
+                ObjectSpec::uniform_box_inertia(raw.mass_kg, raw.size_m[0], raw.size_m[1]);
+            let least = limits::INERTIA_FRACTION_MIN * uniform;
+            if i < least {
+                return Err(issue(
+                    "object.inertia_kgm2",
+                    format!(
+                        "{} is below {}, a thousandth of the uniform box's {uniform:.4}: a unit slip, and the simulator's mass matrix would be singular",
+                        num(i),
+                        num(least)
+                    ),
+                ));
+            }
             let dmax = (hl + com[0].abs()).hypot(hw + com[1].abs());
             let bound = raw.mass_kg * dmax * dmax;
             if i > bound * (1.0 + 1e-9) {
@@ -197,10 +333,17 @@ fn object(raw: &RawObject, require_goal: bool) -> Result<ObjectSpec, Issue> {
         None => ObjectSpec::uniform_box_inertia(raw.mass_kg, raw.size_m[0], raw.size_m[1]),
     };
     non_negative("object.ground_friction", raw.ground_friction)?;
+    at_most(
+        "object.ground_friction",
+        raw.ground_friction,
+        limits::FRICTION_MAX,
+    )?;
     all("object.start", &raw.start, finite)?;
+    pose("object.start", &raw.start)?;
     let goal = match raw.goal {
         Some(g) => {
             all("object.goal", &g, finite)?;
+            pose("object.goal", &g)?;
             g
         }
         None if require_goal => return Err(issue("object.goal", "missing required key")),
@@ -220,6 +363,17 @@ fn object(raw: &RawObject, require_goal: bool) -> Result<ObjectSpec, Issue> {
 
 fn sim(s: &SimSettings) -> Check {
     positive("sim.physics_dt_s", s.physics_dt_s)?;
+    if s.physics_dt_s < limits::PHYSICS_DT_MIN_S {
+        return Err(issue(
+            "sim.physics_dt_s",
+            format!(
+                "{} s is finer than {} s: the run would take {} steps a simulated second",
+                num(s.physics_dt_s),
+                num(limits::PHYSICS_DT_MIN_S),
+                num((1.0 / s.physics_dt_s).round())
+            ),
+        ));
+    }
     if s.physics_dt_s > 0.01 {
         return Err(issue(
             "sim.physics_dt_s",
@@ -236,15 +390,33 @@ fn sim(s: &SimSettings) -> Check {
         ));
     }
     non_negative("sim.position_noise_std_m", s.position_noise_std_m)?;
+    at_most("sim.position_noise_std_m", s.position_noise_std_m, 1.0)?;
     non_negative("sim.yaw_noise_std_rad", s.yaw_noise_std_rad)?;
+    at_most("sim.yaw_noise_std_rad", s.yaw_noise_std_rad, 1.0)?;
     non_negative("sim.velocity_noise_std_mps", s.velocity_noise_std_mps)?;
+    at_most("sim.velocity_noise_std_mps", s.velocity_noise_std_mps, 10.0)?;
     non_negative("sim.omega_noise_std_radps", s.omega_noise_std_radps)?;
+    at_most("sim.omega_noise_std_radps", s.omega_noise_std_radps, 10.0)?;
     Ok(())
 }
 
 fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     positive("planner.nominal_mass_kg", s.nominal_mass_kg)?;
+    within(
+        "planner.nominal_mass_kg",
+        s.nominal_mass_kg,
+        limits::MASS_KG.0,
+        limits::MASS_KG.1,
+        "the range of object masses",
+    )?;
     positive("planner.nominal_inertia_kgm2", s.nominal_inertia_kgm2)?;
+    within(
+        "planner.nominal_inertia_kgm2",
+        s.nominal_inertia_kgm2,
+        1e-6,
+        1e6,
+        "yaw inertias in kg m^2",
+    )?;
     all(
         "planner.nominal_com_offset_m",
         &s.nominal_com_offset_m,
@@ -258,9 +430,9 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
             format!("the COM {c:?} lies outside the footprint (|x| <= {hl}, |y| <= {hw})"),
         ));
     }
-    non_negative("planner.safety_margin_m", s.safety_margin_m)?;
-    positive("planner.horizon_s", s.horizon_s)?;
-    positive("planner.dt_s", s.dt_s)?;
+    gain0("planner.safety_margin_m", s.safety_margin_m)?;
+    gain("planner.horizon_s", s.horizon_s)?;
+    gain("planner.dt_s", s.dt_s)?;
     let n = s.horizon_s / s.dt_s;
     if n < 1.0 - 1e-9 {
         return Err(issue(
@@ -283,7 +455,7 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
             format!("{} nodes over the horizon: at most 10000", n.round()),
         ));
     }
-    positive("planner.rate_hz", s.rate_hz)?;
+    gain("planner.rate_hz", s.rate_hz)?;
     if s.rate_hz > 10_000.0 {
         return Err(issue(
             "planner.rate_hz",
@@ -299,49 +471,49 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
             ),
         ));
     }
-    positive("planner.v_avg", s.v_avg)?;
-    positive("planner.omega_avg", s.omega_avg)?;
-    all("planner.gamma_i", &s.gamma_i, non_negative)?;
-    all("planner.gamma_f", &s.gamma_f, non_negative)?;
-    non_negative("planner.sigma", s.sigma)?;
-    positive("planner.lambda", s.lambda)?;
-    all("planner.q", &s.q, non_negative)?;
-    all("planner.qf", &s.qf, non_negative)?;
-    non_negative("planner.qd", s.qd)?;
-    positive("planner.r", s.r)?;
+    gain("planner.v_avg", s.v_avg)?;
+    gain("planner.omega_avg", s.omega_avg)?;
+    all("planner.gamma_i", &s.gamma_i, gain0)?;
+    all("planner.gamma_f", &s.gamma_f, gain0)?;
+    gain0("planner.sigma", s.sigma)?;
+    gain("planner.lambda", s.lambda)?;
+    all("planner.q", &s.q, gain0)?;
+    all("planner.qf", &s.qf, gain0)?;
+    gain0("planner.qd", s.qd)?;
+    gain("planner.r", s.r)?;
     if let Some(rf) = s.r_force {
-        positive("planner.r_force", rf)?;
+        gain("planner.r_force", rf)?;
     }
-    positive("planner.f_max_n", s.f_max_n)?;
-    positive("planner.v_max", s.v_max)?;
-    positive("planner.cbf_alpha", s.cbf_alpha)?;
-    positive("planner.cbf_beta", s.cbf_beta)?;
-    positive("planner.cbf_rho", s.cbf_rho)?;
-    positive("planner.cbf_eps", s.cbf_eps)?;
-    positive("planner.clf_rho", s.clf_rho)?;
-    positive("planner.clf_eps", s.clf_eps)?;
-    positive("planner.bound_rho", s.bound_rho)?;
-    positive("planner.bound_eps", s.bound_eps)?;
-    non_negative("planner.k_d", s.k_d)?;
-    non_negative("planner.cbf_tightening_m", s.cbf_tightening_m)?;
-    non_negative("planner.approach_speed", s.approach_speed)?;
-    non_negative("planner.approach_deceleration", s.approach_deceleration)?;
-    non_negative("planner.clf_yield", s.clf_yield)?;
+    gain("planner.f_max_n", s.f_max_n)?;
+    gain("planner.v_max", s.v_max)?;
+    gain("planner.cbf_alpha", s.cbf_alpha)?;
+    gain("planner.cbf_beta", s.cbf_beta)?;
+    gain("planner.cbf_rho", s.cbf_rho)?;
+    gain("planner.cbf_eps", s.cbf_eps)?;
+    gain("planner.clf_rho", s.clf_rho)?;
+    gain("planner.clf_eps", s.clf_eps)?;
+    gain("planner.bound_rho", s.bound_rho)?;
+    gain("planner.bound_eps", s.bound_eps)?;
+    gain0("planner.k_d", s.k_d)?;
+    gain0("planner.cbf_tightening_m", s.cbf_tightening_m)?;
+    gain0("planner.approach_speed", s.approach_speed)?;
+    gain0("planner.approach_deceleration", s.approach_deceleration)?;
+    gain0("planner.clf_yield", s.clf_yield)?;
     at_most("planner.clf_yield", s.clf_yield, 1.0)?;
-    positive("planner.clf_yield_distance_m", s.clf_yield_distance_m)?;
-    non_negative("planner.route_clearance_m", s.route_clearance_m)?;
-    non_negative("planner.robot_spacing_margin_m", s.robot_spacing_margin_m)?;
-    non_negative(
+    gain("planner.clf_yield_distance_m", s.clf_yield_distance_m)?;
+    gain0("planner.route_clearance_m", s.route_clearance_m)?;
+    gain0("planner.robot_spacing_margin_m", s.robot_spacing_margin_m)?;
+    gain0(
         "planner.contact_from_robots_gap_m",
         s.contact_from_robots_gap_m,
     )?;
     all(
         "planner.friction_damping_scale",
         &s.friction_damping_scale,
-        positive,
+        gain,
     )?;
-    non_negative("planner.goal_hold_fraction", s.goal_hold_fraction)?;
-    non_negative("planner.goal_hold_clf_weight", s.goal_hold_clf_weight)?;
+    gain0("planner.goal_hold_fraction", s.goal_hold_fraction)?;
+    gain0("planner.goal_hold_clf_weight", s.goal_hold_clf_weight)?;
     at_most("planner.goal_hold_clf_weight", s.goal_hold_clf_weight, 1.0)?;
     at_most("planner.goal_hold_fraction", s.goal_hold_fraction, 1.0)?;
     Ok(())
@@ -396,8 +568,16 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
     }
     let mu = raw.foot_friction.unwrap_or(DEFAULT_FOOT_FRICTION);
     non_negative(&key("foot_friction"), mu)?;
+    at_most(&key("foot_friction"), mu, limits::FRICTION_MAX)?;
     let rate = raw.mpc_rate_hz.unwrap_or(DEFAULT_ROBOT_MPC_RATE_HZ);
     positive(&key("mpc_rate_hz"), rate)?;
+    within(
+        &key("mpc_rate_hz"),
+        rate,
+        1.0,
+        f64::INFINITY,
+        "a robot re-plans its forces at least once a second",
+    )?;
     if rate > 1000.0 {
         return Err(issue(
             key("mpc_rate_hz"),
@@ -408,10 +588,18 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
         .push_feedback_time_s
         .unwrap_or(DEFAULT_PUSH_FEEDBACK_TIME_S);
     non_negative(&key("push_feedback_time_s"), feedback)?;
+    at_most(&key("push_feedback_time_s"), feedback, 10.0)?;
     let qp_tolerance = raw
         .qp_tolerance
         .unwrap_or(crate::controller::DEFAULT_QP_TOLERANCE);
     positive(&key("qp_tolerance"), qp_tolerance)?;
+    within(
+        &key("qp_tolerance"),
+        qp_tolerance,
+        1e-12,
+        f64::INFINITY,
+        "below it the solver cannot converge in double precision",
+    )?;
     if qp_tolerance > 0.1 {
         return Err(issue(
             key("qp_tolerance"),
@@ -434,7 +622,9 @@ fn robot(i: usize, raw: &RawRobot, obj: &ObjectSpec) -> Result<RobotSpec, Issue>
 fn obstacle(j: usize, o: &ObstacleSpec) -> Check {
     let key = |k: &str| format!("obstacles[{j}].{k}");
     all(&key("position"), &o.position, finite)?;
+    all(&key("position"), &o.position, position)?;
     positive(&key("radius_m"), o.radius_m)?;
+    at_most(&key("radius_m"), o.radius_m, 100.0)?;
     match &o.motion {
         ObstacleMotion::Static => {}
         ObstacleMotion::Sinusoid {
@@ -442,7 +632,20 @@ fn obstacle(j: usize, o: &ObstacleSpec) -> Check {
             period_s,
         } => {
             all(&key("motion.sinusoid.amplitude_m"), amplitude_m, finite)?;
+            all(&key("motion.sinusoid.amplitude_m"), amplitude_m, position)?;
             positive(&key("motion.sinusoid.period_s"), *period_s)?;
+            // The obstacle's peak speed, 2 pi |a| / T.
+            let peak = std::f64::consts::TAU * amplitude_m[0].hypot(amplitude_m[1]) / period_s;
+            if peak > limits::OBSTACLE_SPEED_MPS {
+                return Err(issue(
+                    key("motion.sinusoid.period_s"),
+                    format!(
+                        "moves the obstacle at up to {} m/s (2 pi |amplitude| / period): at most {}",
+                        num(peak),
+                        limits::OBSTACLE_SPEED_MPS
+                    ),
+                ));
+            }
         }
         ObstacleMotion::Waypoints {
             points, speed_mps, ..
@@ -455,8 +658,14 @@ fn obstacle(j: usize, o: &ObstacleSpec) -> Check {
             }
             for (k, p) in points.iter().enumerate() {
                 all(&key(&format!("motion.waypoints.points[{k}]")), p, finite)?;
+                all(&key(&format!("motion.waypoints.points[{k}]")), p, position)?;
             }
             positive(&key("motion.waypoints.speed_mps"), *speed_mps)?;
+            at_most(
+                &key("motion.waypoints.speed_mps"),
+                *speed_mps,
+                limits::OBSTACLE_SPEED_MPS,
+            )?;
         }
     }
     Ok(())
@@ -550,6 +759,7 @@ pub(crate) fn push_file(raw: RawPushFile, file: &Path) -> Result<PushFile, Issue
             ));
         }
         non_negative(&key("force_n"), p.force_n)?;
+        at_most(&key("force_n"), p.force_n, limits::FORCE_N)?;
         non_negative(&key("start_s"), p.start_s)?;
         finite(&key("end_s"), p.end_s)?;
         if p.end_s <= p.start_s {

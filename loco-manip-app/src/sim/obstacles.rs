@@ -18,6 +18,7 @@ pub enum ObstacleMotion {
     /// `position(t) = start + amplitude * sin(2 pi t / period)`.
     Sinusoid {
         /// Amplitude along world x and y (m).
+        #[serde(deserialize_with = "crate::scenario::exact::array")]
         amplitude_m: [f64; 2],
         /// Period (s), positive.
         period_s: f64,
@@ -26,6 +27,7 @@ pub enum ObstacleMotion {
     /// it stops at the last point, with it it returns to the start and repeats.
     Waypoints {
         /// The points to visit after the start (world, m).
+        #[serde(deserialize_with = "crate::scenario::exact::list")]
         points: Vec<[f64; 2]>,
         /// Speed along the path (m/s), non-negative.
         speed_mps: f64,
