@@ -1262,6 +1262,25 @@ end_s = 3.0
     )
     .unwrap();
     assert!(e.goal_given);
+    // A scenario given where a push file is expected is recognised as one.
+    let e = parse_push_str(BASE, "push.toml").unwrap_err();
+    assert!(e.reason.contains("looks like a scenario file"), "{e}");
+}
+
+#[test]
+fn warns_hard_family_that_is_off() {
+    let text = format!("{BASE}\n[planner]\nrobot_cbf = false\nhard = [\"robot_cbf\"]\n");
+    let s = parse_scenario_str(&text, "w.toml").unwrap();
+    assert!(
+        s.warnings()
+            .iter()
+            .any(|m| m.contains("planner.hard") && m.contains("robot_cbf")),
+        "{:?}",
+        s.warnings()
+    );
+    let text = format!("{BASE}\n[planner]\nhard = [\"robot_cbf\"]\n");
+    let s = parse_scenario_str(&text, "w.toml").unwrap();
+    assert!(!s.warnings().iter().any(|m| m.contains("planner.hard")));
 }
 
 #[test]

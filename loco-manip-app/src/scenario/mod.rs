@@ -513,7 +513,17 @@ pub fn load_push_file(path: impl AsRef<Path>) -> Result<PushFile, ScenarioError>
 pub fn parse_push_str(text: &str, file_label: impl AsRef<Path>) -> Result<PushFile, ScenarioError> {
     let file = file_label.as_ref();
     let prep = toml_doc::Prepared::new(text, file, &[])?;
-    let raw: validate::RawPushFile = prep.deserialize()?;
+    let raw: validate::RawPushFile = prep.deserialize().map_err(|mut e| {
+        // A scenario handed to `push`: say so instead of naming its first scenario-only key.
+        let scenario_only = ["fidelity", "robots", "planner", "obstacles", "seed"];
+        if e.reason.contains("unknown key") && scenario_only.iter().any(|k| e.key == *k) {
+            e.reason = format!(
+                "{}; this looks like a scenario file, which `loco-manip run` takes",
+                e.reason
+            );
+        }
+        e
+    })?;
     validate::push_file(raw, file).map_err(|i| prep.error(&i.key, &i.reason))
 }
 

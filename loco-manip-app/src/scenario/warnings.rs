@@ -169,6 +169,23 @@ pub(crate) fn scenario_warnings(s: &Scenario) -> Vec<String> {
         }
     }
 
+    // A family declared hard while it is switched off: the declaration does nothing.
+    {
+        use crate::planner::config::ConstraintFamily as F;
+        let p = &s.planner;
+        for (family, on, key) in [
+            (F::Clf, p.clf, "clf"),
+            (F::ObjectCbf, p.object_cbf, "object_cbf"),
+            (F::RobotCbf, p.robot_cbf, "robot_cbf"),
+        ] {
+            if !on && p.hard.contains(&family) {
+                w.push(format!(
+                    "planner.hard lists \"{key}\" but planner.{key} = false: the family is off, so nothing is enforced"
+                ));
+            }
+        }
+    }
+
     // Timing.
     let t_ref = s.reference_time_s();
     if t_ref > s.duration_s {
