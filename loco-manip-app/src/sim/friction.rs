@@ -765,17 +765,20 @@ impl FrictionPatch {
                 return None;
             }
             let e_warm = self.eval(&m, &nu_star_v, &warm_v, eps);
-            let (x, _, iterations, converged) =
+            let (x, ev, iterations, converged) =
                 self.newton(&m, &nu_star_v, warm_v, e_warm, eps, settings);
-            (converged && self.exact_objective(&m, &nu_star_v, &x) < f_zero).then_some(
-                ImplicitOutcome {
-                    velocity: [x[0], x[1], x[2]],
-                    stuck: false,
-                    iterations,
-                    converged,
-                    smoothed: [x[0], x[1], x[2]],
-                },
-            )
+            // The smoothed objective bounds the exact one from above (each point's
+            // `sqrt(|v|^2 + eps^2) >= |v|`), so below `f_zero` it decides without the exact
+            // pass over the points.
+            let slides =
+                converged && (ev.f < f_zero || self.exact_objective(&m, &nu_star_v, &x) < f_zero);
+            slides.then_some(ImplicitOutcome {
+                velocity: [x[0], x[1], x[2]],
+                stuck: false,
+                iterations,
+                converged,
+                smoothed: [x[0], x[1], x[2]],
+            })
         };
         if !stuck_before {
             if let Some(out) = slide_from_warm() {
