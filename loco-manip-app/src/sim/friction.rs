@@ -444,9 +444,11 @@ impl FrictionPatch {
 
     /// Objective `1/2 |v - v*|_M^2 + D_eps(v)` with gradient and Hessian.
     ///
-    /// Compiled twice: with AVX2 where the CPU has it (the per-point terms four to a register
-    /// instead of two), else for the baseline. Rust never fuses a multiply and an add on its
-    /// own and the sums run in one order, so both give the same bits.
+    /// Two paths: where the CPU has AVX2, the per-point terms four points to a register
+    /// ([`smoothed_sums_avx2`], written with intrinsics: the scalar loop as the compiler
+    /// vectorised it took 1.5 times the instructions), else the scalar loop. Both compute
+    /// every term by the same operations and add them in one order, without fused
+    /// multiply-adds, so they give the same bits (test `wide_evaluation_is_bitwise_the_scalar_one`).
     fn eval(&self, m: &Matrix3<f64>, nu_star: &Vector3<f64>, nu: &Vector3<f64>, eps: f64) -> Eval {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -460,16 +462,18 @@ impl FrictionPatch {
                 nu: &Vector3<f64>,
                 eps: f64,
             ) -> Eval {
-                patch.eval_impl(m, nu_star, nu, eps)
+                patch.eval_impl::<true>(m, nu_star, nu, eps)
             }
             // SAFETY: detection found AVX2.
             return unsafe { wide(self, m, nu_star, nu, eps) };
         }
-        self.eval_impl(m, nu_star, nu, eps)
+        self.eval_impl::<false>(m, nu_star, nu, eps)
     }
 
+    /// `AVX`: the smoothed terms through [`smoothed_sums_avx2`] (call only where the CPU has
+    /// AVX2).
     #[inline(always)]
-    fn eval_impl(
+    fn eval_impl<const AVX: bool>(
         &self,
         m: &Matrix3<f64>,
         nu_star: &Vector3<f64>,
@@ -493,6 +497,13 @@ impl FrictionPatch {
             let n = self.xs.len();
             let mut acc = [[0.0; 4]; 10];
             let mut start = 0;
+            #[cfg(target_arch = "x86_64")]
+            if AVX {
+                // SAFETY: `AVX` is set only on the AVX2 path of `eval`.
+                start = unsafe {
+                    smoothed_sums_avx2(&self.xs, &self.ys, &self.weights, nu, eps2, &mut acc)
+                };
+            }
             while start < n {
                 let len = CHUNK.min(n - start);
                 let mut t = [[0.0; CHUNK]; 10];
@@ -851,6 +862,85 @@ impl FrictionPatch {
     }
 }
 
+/// [`FrictionPatch::eval`]'s smoothed terms for the points in whole groups of four, added
+/// into lane `c % 4` of `acc` in point order; returns how many points it took (the rest go
+/// through the scalar loop). Every term is the scalar loop's expression, operation for
+/// operation (IEEE multiplies, adds, square roots and divisions, no fused multiply-add), so the
+/// sums are bitwise the scalar code's.
+///
+/// # Safety
+/// The CPU supports AVX2; `xs`, `ys`, `ws` have the same length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn smoothed_sums_avx2(
+    xs: &[f64],
+    ys: &[f64],
+    ws: &[f64],
+    nu: &Vector3<f64>,
+    eps2: f64,
+    acc: &mut [[f64; 4]; 10],
+) -> usize {
+    use std::arch::x86_64::*;
+    debug_assert!(xs.len() == ys.len() && xs.len() == ws.len());
+    let groups = xs.len() / 4;
+    let (n0, n1, n2) = (
+        _mm256_set1_pd(nu[0]),
+        _mm256_set1_pd(nu[1]),
+        _mm256_set1_pd(nu[2]),
+    );
+    let (one, two, e2) = (
+        _mm256_set1_pd(1.0),
+        _mm256_set1_pd(2.0),
+        _mm256_set1_pd(eps2),
+    );
+    let sign = _mm256_set1_pd(-0.0);
+    let mut a = [_mm256_setzero_pd(); 10];
+    for (q, lane) in a.iter_mut().enumerate() {
+        *lane = _mm256_loadu_pd(acc[q].as_ptr());
+    }
+    let (mul, add, sub) = (_mm256_mul_pd, _mm256_add_pd, _mm256_sub_pd);
+    for g in 0..groups {
+        let i = 4 * g;
+        let x = _mm256_loadu_pd(xs.as_ptr().add(i));
+        let y = _mm256_loadu_pd(ys.as_ptr().add(i));
+        let w = _mm256_loadu_pd(ws.as_ptr().add(i));
+        let vx = sub(n0, mul(n2, y));
+        let vy = add(n1, mul(n2, x));
+        let v2 = add(mul(vx, vx), mul(vy, vy));
+        let s = _mm256_sqrt_pd(add(v2, e2));
+        let inv_s = _mm256_div_pd(one, s);
+        let (ux, uy) = (mul(vx, inv_s), mul(vy, inv_s));
+        let k = mul(w, inv_s);
+        let p11 = mul(k, sub(one, mul(ux, ux)));
+        // -k * ux * uy = ((-k) * ux) * uy, the negation exact.
+        let p12 = mul(mul(_mm256_xor_pd(k, sign), ux), uy);
+        let p22 = mul(k, sub(one, mul(uy, uy)));
+        let t = [
+            mul(w, s),
+            mul(w, ux),
+            mul(w, uy),
+            mul(w, sub(mul(x, uy), mul(y, ux))),
+            p11,
+            p12,
+            sub(mul(x, p12), mul(y, p11)),
+            p22,
+            sub(mul(x, p22), mul(y, p12)),
+            // y * y * p11 - 2.0 * x * y * p12 + x * x * p22, as Rust groups it.
+            add(
+                sub(mul(mul(y, y), p11), mul(mul(mul(two, x), y), p12)),
+                mul(mul(x, x), p22),
+            ),
+        ];
+        for q in 0..10 {
+            a[q] = add(a[q], t[q]);
+        }
+    }
+    for (q, lane) in a.iter().enumerate() {
+        _mm256_storeu_pd(acc[q].as_mut_ptr(), *lane);
+    }
+    4 * groups
+}
+
 /// A grid of equal cells: point `i gy + j` at `(x_i, y_j)`, each with area fraction `a`. The
 /// clipped-pressure solve sums `max(0, z)` terms of a linear `z = t0 + t1 x + t2 y` over the
 /// points; along one row (`x_i` fixed) `z` is monotone in `j`, so the points where `z > 0` are
@@ -1044,6 +1134,39 @@ mod tests {
     /// The clipped-pressure sums by rows of the grid equal the point-by-point sums (the same
     /// points counted: the clipping test exactly; the sums to rounding), on grids of both
     /// parities and random linear pressures cutting the footprint anywhere.
+    /// The AVX2 evaluation (four points to a register) is bitwise the scalar one, on grids
+    /// whose point counts are and are not multiples of four, at random twists.
+    #[test]
+    fn wide_evaluation_is_bitwise_the_scalar_one() {
+        use rand::{Rng, SeedableRng};
+        #[cfg(target_arch = "x86_64")]
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let m = Matrix3::new(8.0, 0.0, 0.3, 0.0, 8.0, -0.2, 0.3, -0.2, 0.4);
+        for grid in [[20, 20], [7, 5], [3, 1], [1, 1]] {
+            let mut p =
+                FrictionPatch::new([0.5, 0.4], grid, PressureModel::Balanced, 0.5, 80.0).unwrap();
+            p.set_pressure_centre([0.02, -0.01]);
+            for _ in 0..200 {
+                let mut r = || rng.random_range(-1.0..1.0);
+                let nu = Vector3::new(r(), r(), 3.0 * r());
+                let nu_star = Vector3::new(r(), r(), r());
+                let eps = if rng.random_bool(0.2) { 0.0 } else { 1e-3 };
+                let scalar = p.eval_impl::<false>(&m, &nu_star, &nu, eps);
+                let wide = p.eval(&m, &nu_star, &nu, eps);
+                let bits = |e: &Eval| {
+                    let mut v = vec![e.f.to_bits()];
+                    v.extend(e.grad.iter().map(|x| x.to_bits()));
+                    v.extend(e.hess.iter().map(|x| x.to_bits()));
+                    v
+                };
+                assert_eq!(bits(&scalar), bits(&wide), "grid {grid:?}, nu {nu:?}");
+            }
+        }
+    }
+
     #[test]
     fn lattice_sums_are_the_point_sums() {
         use rand::{Rng, SeedableRng};
