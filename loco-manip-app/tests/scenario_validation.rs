@@ -1268,6 +1268,21 @@ end_s = 3.0
 }
 
 #[test]
+fn warns_of_a_planner_far_slower_than_real_time() {
+    let text = format!("{BASE}\n[planner]\nhorizon_s = 1000.0\nsqp_iterations_per_tick = 1000\n");
+    let s = parse_scenario_str(&text, "w.toml").unwrap();
+    assert!(
+        s.warnings()
+            .iter()
+            .any(|m| m.starts_with("planner:") && m.contains("10000 nodes")),
+        "{:?}",
+        s.warnings()
+    );
+    let s = parse_scenario_str(BASE, "w.toml").unwrap();
+    assert!(!s.warnings().iter().any(|m| m.starts_with("planner:")));
+}
+
+#[test]
 fn warns_hard_family_that_is_off() {
     let text = format!("{BASE}\n[planner]\nrobot_cbf = false\nhard = [\"robot_cbf\"]\n");
     let s = parse_scenario_str(&text, "w.toml").unwrap();

@@ -186,6 +186,24 @@ pub(crate) fn scenario_warnings(s: &Scenario) -> Vec<String> {
         }
     }
 
+    // Planner work: one SQP iteration on B1's 50 nodes takes about 0.2 ms on this project's
+    // machines, and the cost grows with nodes x iterations x rate.
+    {
+        let p = &s.planner;
+        let work = p.horizon_nodes() as f64 * p.sqp_iterations_per_tick as f64 * p.rate_hz;
+        // 50 nodes x 1 iteration x 100 Hz = 5000 (the default) runs at about 40x real time.
+        let slowdown = work / 5000.0 * 0.025;
+        if slowdown > 1.0 {
+            w.push(format!(
+                "planner: {} nodes x {} SQP iterations a tick x {} Hz is about {:.0} times the default's work: expect roughly {slowdown:.0} s of planning a simulated second",
+                p.horizon_nodes(),
+                p.sqp_iterations_per_tick,
+                p.rate_hz,
+                work / 5000.0
+            ));
+        }
+    }
+
     // Timing.
     let t_ref = s.reference_time_s();
     if t_ref > s.duration_s {
