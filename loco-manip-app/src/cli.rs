@@ -80,32 +80,65 @@ pub fn prepare_output_dir(dir: &Path) -> Result<(), CliError> {
         CliError::Input(format!("--out: cannot write into {}: {e}", dir.display()))
     };
     std::fs::create_dir_all(dir).map_err(bad)?;
-    let probe = dir.join(".loco-manip-write-test");
+    // Named by the process, so that runs writing into one folder at once do not collide.
+    let probe = dir.join(format!(".loco-manip-write-test-{}", std::process::id()));
     std::fs::write(&probe, b"").map_err(bad)?;
     std::fs::remove_file(&probe).map_err(bad)?;
     Ok(())
 }
 
+/// An output folder made ready by [`prepare_output_dir`], with the folders that call created,
+/// so that a command failing before it writes anything leaves no empty folders behind.
+struct OutputDir {
+    /// Created folders, deepest first.
+    created: Vec<PathBuf>,
+}
+
+impl OutputDir {
+    fn prepare(dir: &Path) -> Result<Self, CliError> {
+        let mut created = Vec::new();
+        let mut at = Some(dir);
+        while let Some(d) = at {
+            if d.as_os_str().is_empty() || d.exists() {
+                break;
+            }
+            created.push(d.to_path_buf());
+            at = d.parent();
+        }
+        let out = Self { created };
+        match prepare_output_dir(dir) {
+            Ok(()) => Ok(out),
+            Err(e) => {
+                out.discard();
+                Err(e)
+            }
+        }
+    }
+
+    /// Removes the folders this made, deepest first (`remove_dir` refuses any that is not
+    /// empty, so nothing written is lost).
+    fn discard(self) {
+        for d in &self.created {
+            let _ = std::fs::remove_dir(d);
+        }
+    }
+}
+
 /// Runs a scenario and writes its files into `out/<name>/`; prints where and the outcome.
 fn run_and_write(scenario: &Scenario, out: &Path, progress: bool) -> Result<RunLog, CliError> {
+    let dir = out.join(&scenario.name);
+    let prepared = OutputDir::prepare(&dir)?;
+    run_into(scenario, &dir, progress).inspect_err(|_| prepared.discard())
+}
+
+/// [`run_and_write`] into a folder already prepared.
+fn run_into(scenario: &Scenario, dir: &Path, progress: bool) -> Result<RunLog, CliError> {
     for w in scenario.warnings() {
         eprintln!("warning: {}: {w}", scenario.file.display());
     }
-    let dir = out.join(&scenario.name);
-    let existed = dir.exists();
-    prepare_output_dir(&dir)?;
-    let log = match run_scenario(scenario, RunOptions { progress }) {
-        Ok(log) => log,
-        Err(e) => {
-            if !existed {
-                // Only an empty folder this call made (`remove_dir` refuses anything else).
-                let _ = std::fs::remove_dir(&dir);
-            }
-            return Err(e.into());
-        }
-    };
-    write_run(&dir, &log)?;
-    print_outcome(&log.summary, &dir);
+    let log = run_scenario(scenario, RunOptions { progress })?;
+    write_run(dir, &log)?;
+    print_outcome(&log.summary, dir);
     Ok(log)
 }
 
@@ -199,11 +232,27 @@ pub fn compare(files: &[PathBuf], out: &Path, progress: bool) -> Result<(), CliE
                 b.file.display()
             )));
         }
-        prepare_output_dir(&out.join(&a.name))?;
+    }
+    // Every folder is checked before the first run; a failure removes the empty ones made.
+    let mut prepared = Vec::new();
+    for a in &scenarios {
+        match OutputDir::prepare(&out.join(&a.name)) {
+            Ok(p) => prepared.push(p),
+            Err(e) => {
+                prepared.into_iter().for_each(OutputDir::discard);
+                return Err(e);
+            }
+        }
     }
     let mut logs = Vec::new();
     for s in &scenarios {
-        logs.push(run_and_write(s, out, progress)?);
+        match run_into(s, &out.join(&s.name), progress) {
+            Ok(log) => logs.push(log),
+            Err(e) => {
+                prepared.into_iter().for_each(OutputDir::discard);
+                return Err(e);
+            }
+        }
     }
     let names: Vec<&str> = scenarios.iter().map(|s| s.name.as_str()).collect();
     let mut dir_name = format!("compare-{}", names.join("-"));
@@ -349,11 +398,12 @@ pub fn sweep_size(axes: &[SweepAxis], samples: Option<usize>) -> Result<usize, C
     }
 }
 
-/// A swept value as TOML reads it back: whole numbers as integers (`seed` takes only those),
-/// others in Rust's shortest round-trip form, with an exponent where `{}` would write 21
-/// digits (`1e20`, which TOML would otherwise read as an out-of-range integer).
+/// A swept value as TOML reads it back, to the same bits: whole numbers below 2^53 as integers
+/// (`seed` takes only those), others in Rust's shortest round-trip form (`0.1`, `1e20`), which
+/// TOML reads as floats (`{}` would write `1e20` as 21 digits, an out-of-range integer).
 fn toml_number(v: f64) -> String {
-    if v.fract() == 0.0 && v.abs() < 1e15 {
+    // Below 2^53 every whole f64 is an exact integer that TOML's i64 holds.
+    if v.fract() == 0.0 && v.abs() < 9_007_199_254_740_992.0 {
         format!("{v}")
     } else {
         format!("{v:?}")
@@ -450,7 +500,7 @@ pub fn sweep(
         load_scenario_with_overrides(file, &overrides(p))?;
     }
     let dir = out.join(&base.name);
-    prepare_output_dir(&dir)?;
+    OutputDir::prepare(&dir)?;
     // More threads than runs would only wait (and thousands of them take long to start).
     let jobs = jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -606,7 +656,7 @@ pub fn check(file: &Path) -> Result<(), CliError> {
 pub fn push(file: &Path, out: &Path) -> Result<(), CliError> {
     let pf = load_push_file(file)?;
     let dir = out.join(&pf.name);
-    prepare_output_dir(&dir)?;
+    let prepared = OutputDir::prepare(&dir)?;
     let props = pf.object.properties();
     let settings = BodySettings {
         grid_cells: [pf.sim.friction_grid; 2],
@@ -620,7 +670,14 @@ pub fn push(file: &Path, out: &Path) -> Result<(), CliError> {
         pf.sim.physics_dt_s,
         settings,
     )
-    .map_err(|e| CliError::Input(format!("{}: {e}", file.display())))?;
+    .map_err(|e| CliError::Input(format!("{}: {e}", file.display())));
+    let samples = match samples {
+        Ok(s) => s,
+        Err(e) => {
+            prepared.discard();
+            return Err(e);
+        }
+    };
     let path = dir.join("trajectory.csv");
     write_push_trajectory(&path, &samples)?;
     if let Some(last) = samples.last() {

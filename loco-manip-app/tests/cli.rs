@@ -829,6 +829,29 @@ fn bad_sweep_options() {
     }
 }
 
+/// `compare` of scenarios sharing a name is refused before anything runs, and leaves no
+/// folder behind (not even those of the scenarios listed before the clash).
+#[test]
+fn compare_refuses_shared_names_and_leaves_nothing() {
+    let tmp = TempDir::new("compare-shared-names");
+    let a = tmp.write("a.toml", QUICK);
+    let other = tmp.write(
+        "other.toml",
+        &quick_with("name = \"quick\"", "name = \"other\""),
+    );
+    let b = tmp.write("b.toml", QUICK);
+    assert_bad_input(
+        &tmp,
+        &[
+            "compare".as_ref(),
+            other.as_os_str(),
+            a.as_os_str(),
+            b.as_os_str(),
+        ],
+        &["b.toml", "name", "overwrite"],
+    );
+}
+
 #[test]
 fn bad_sweep_key_and_value() {
     let tmp = TempDir::new("bad-sweep-key");

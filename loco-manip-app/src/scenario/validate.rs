@@ -312,9 +312,10 @@ fn object(raw: &RawObject, require_goal: bool) -> Result<ObjectSpec, Issue> {
                 return Err(issue(
                     "object.inertia_kgm2",
                     format!(
-                        "{} is below {}, a thousandth of the uniform box's {uniform:.4}: a unit slip, and the simulator's mass matrix would be singular",
+                        "{} is below {}, a thousandth of the uniform box's {}: a unit slip, and the simulator's mass matrix would be singular",
                         num(i),
-                        num(least)
+                        num(least),
+                        num(uniform)
                     ),
                 ));
             }
@@ -414,7 +415,7 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
         "planner.nominal_inertia_kgm2",
         s.nominal_inertia_kgm2,
         1e-6,
-        1e6,
+        1e9,
         "yaw inertias in kg m^2",
     )?;
     all(

@@ -1131,9 +1131,6 @@ mod tests {
         assert!(c[0] > 0.2 && c[0] < 0.25, "{c:?}");
     }
 
-    /// The clipped-pressure sums by rows of the grid equal the point-by-point sums (the same
-    /// points counted: the clipping test exactly; the sums to rounding), on grids of both
-    /// parities and random linear pressures cutting the footprint anywhere.
     /// The AVX2 evaluation (four points to a register) is bitwise the scalar one, on grids
     /// whose point counts are and are not multiples of four, at random twists.
     #[test]
@@ -1167,6 +1164,9 @@ mod tests {
         }
     }
 
+    /// The clipped-pressure sums by rows of the grid equal the point-by-point sums (the same
+    /// points counted: the clipping test exactly; the sums to rounding), on grids of both
+    /// parities and random linear pressures cutting the footprint anywhere.
     #[test]
     fn lattice_sums_are_the_point_sums() {
         use rand::{Rng, SeedableRng};
