@@ -474,8 +474,13 @@ pub fn sweep(
         .iter()
         .map(|s| parse_axis(s))
         .collect::<Result<Vec<_>, _>>()?;
+    // One spelling of a key path (`robots[0].offset_m` and `robots.0.offset_m` are one key).
+    let canonical = |k: &str| k.trim().replace('[', ".").replace(']', "");
     for (i, a) in axes.iter().enumerate() {
-        if axes[..i].iter().any(|b| b.key == a.key) {
+        if axes[..i]
+            .iter()
+            .any(|b| canonical(&b.key) == canonical(&a.key))
+        {
             return Err(CliError::Input(format!(
                 "--set {}: the key is swept twice (one axis a key)",
                 a.key

@@ -818,6 +818,15 @@ fn bad_sweep_options() {
             ][..],
             "twice",
         ),
+        (
+            &[
+                "--set",
+                "object.size_m[0]=0.4:0.6:2",
+                "--set",
+                "object.size_m.0=0.5:0.7:2",
+            ][..],
+            "twice",
+        ),
         // Swept values reach the file as numbers TOML reads back (1e20, not 21 digits that
         // would read as a string), so the range check names the key.
         (
