@@ -70,12 +70,9 @@ fn parse_overrides(set: &[String]) -> Result<Vec<(String, String)>, CliError> {
 }
 
 /// Creates `dir` (and its parents) and checks that files can be written in it, before any
-/// simulation runs: an output folder that cannot be written is bad input (`--out`), not a
-/// failure found after the run.
-///
-/// # Errors
-/// [`CliError::Input`] naming `--out`, the folder and the reason.
-pub fn prepare_output_dir(dir: &Path) -> Result<(), CliError> {
+/// simulation runs: an output folder that cannot be written is bad input (`--out`, exit 2
+/// naming the folder and the reason), not a failure found after the run.
+fn prepare_output_dir(dir: &Path) -> Result<(), CliError> {
     let bad = |e: std::io::Error| {
         CliError::Input(format!("--out: cannot write into {}: {e}", dir.display()))
     };
@@ -675,14 +672,8 @@ pub fn push(file: &Path, out: &Path) -> Result<(), CliError> {
         pf.sim.physics_dt_s,
         settings,
     )
-    .map_err(|e| CliError::Input(format!("{}: {e}", file.display())));
-    let samples = match samples {
-        Ok(s) => s,
-        Err(e) => {
-            prepared.discard();
-            return Err(e);
-        }
-    };
+    .map_err(|e| CliError::Input(format!("{}: {e}", file.display())))
+    .inspect_err(|_| prepared.discard())?;
     let path = dir.join("trajectory.csv");
     write_push_trajectory(&path, &samples)?;
     if let Some(last) = samples.last() {

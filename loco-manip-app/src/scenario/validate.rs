@@ -89,7 +89,7 @@ fn within(key: &str, v: f64, lo: f64, hi: f64, why: &str) -> Check {
 
 /// A number as a message shows it: plain when moderate, with an exponent when huge or tiny
 /// (not 300 digits).
-pub(crate) fn num(v: f64) -> String {
+fn num(v: f64) -> String {
     if v == 0.0 || !v.is_finite() || (1e-4..1e6).contains(&v.abs()) {
         format!("{v}")
     } else {
@@ -115,7 +115,7 @@ pub(crate) mod limits {
     pub const INERTIA_FRACTION_MIN: f64 = 1e-3;
     /// Push forces of `loco-manip push` (N).
     pub const FORCE_N: f64 = 1e5;
-    /// Obstacle speeds and sinusoid amplitudes (m/s, m).
+    /// Obstacle speeds: waypoint speeds and a sinusoid's peak speed (m/s).
     pub const OBSTACLE_SPEED_MPS: f64 = 100.0;
     /// Smallest physics step (s).
     pub const PHYSICS_DT_MIN_S: f64 = 1e-5;
