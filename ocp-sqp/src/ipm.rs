@@ -704,6 +704,18 @@ struct Node {
     sr: Sparse,
     sc: Sparse,
     sd: Sparse,
+    /// Whether the stage's `A`, `B`, `Q` and `R` are all too dense for the compressed
+    /// products: the residuals and the corrector then read the stacked copies `hzz` and `fz`,
+    /// three products a stage instead of eight.
+    dense_stage: bool,
+    /// `[Q S'; S R]` (`nx + nu` square; valid when `dense_stage`).
+    hzz: DMatrix<f64>,
+    /// `[A B]` (`nx x (nx + nu)`; valid when `dense_stage`).
+    fz: DMatrix<f64>,
+    /// `(x, u)` stacked, and the products `[Q S'; S R] (x, u)` and `[A B]' v`.
+    zv: DVector<f64>,
+    hz: DVector<f64>,
+    ftv: DVector<f64>,
     pb: DVector<f64>,
     /// `P_{k+1} d_k` (the same for predictor and corrector).
     pd: DVector<f64>,
@@ -724,8 +736,6 @@ struct Node {
     lam: Vec<f64>,
     ds: Vec<f64>,
     dlam: Vec<f64>,
-    ds_aff: Vec<f64>,
-    dlam_aff: Vec<f64>,
     rc: Vec<f64>,
     // Net multipliers per row (lower minus upper).
     y_gen: DVector<f64>,
@@ -772,6 +782,12 @@ impl Node {
             sr: Sparse::new(nu, nu),
             sc: Sparse::new(nc, nx),
             sd: Sparse::with_rows(nc, nu),
+            dense_stage: false,
+            hzz: DMatrix::zeros(nx + nu, nx + nu),
+            fz: DMatrix::zeros(nx, nx + nu),
+            zv: DVector::zeros(nx + nu),
+            hz: DVector::zeros(nx + nu),
+            ftv: DVector::zeros(nx + nu),
             pb: DVector::zeros(nx),
             pd: DVector::zeros(nx),
             diag: DVector::zeros(nu),
@@ -787,8 +803,6 @@ impl Node {
             lam: vec![0.0; cap],
             ds: vec![0.0; cap],
             dlam: vec![0.0; cap],
-            ds_aff: vec![0.0; cap],
-            dlam_aff: vec![0.0; cap],
             rc: vec![0.0; cap],
             y_gen: DVector::zeros(nc),
             y_bx: DVector::zeros(nbx),
@@ -818,6 +832,31 @@ impl Node {
             self.sr.refresh(&l.R);
             self.sc.refresh(&st.ineq.C);
             self.sd.refresh(&st.ineq.D);
+            self.dense_stage = !(self.sa.sparse_axpy
+                || self.sb.sparse_axpy
+                || self.sq.sparse_axpy
+                || self.sr.sparse_axpy);
+            if self.dense_stage {
+                let (nx, nu) = (l.A.nrows(), l.B.ncols());
+                // Column-major: `[A B]` is `A`'s columns then `B`'s.
+                let f = self.fz.as_mut_slice();
+                f[..nx * nx].copy_from_slice(l.A.as_slice());
+                f[nx * nx..].copy_from_slice(l.B.as_slice());
+                let nz = nx + nu;
+                let h = self.hzz.as_mut_slice();
+                for j in 0..nx {
+                    let col = &mut h[j * nz..(j + 1) * nz];
+                    col[..nx].copy_from_slice(&l.Q.as_slice()[j * nx..(j + 1) * nx]);
+                    col[nx..].copy_from_slice(&l.S.as_slice()[j * nu..(j + 1) * nu]);
+                }
+                for j in 0..nu {
+                    let col = &mut h[(nx + j) * nz..(nx + j + 1) * nz];
+                    for (i, c) in col[..nx].iter_mut().enumerate() {
+                        *c = l.S[(j, i)];
+                    }
+                    col[nx..].copy_from_slice(&l.R.as_slice()[j * nu..(j + 1) * nu]);
+                }
+            }
         } else {
             let t = &problem.terminal;
             self.sq.refresh(&t.lq.Q);
@@ -1569,7 +1608,54 @@ impl IpmSolver {
                 // x_0 is fixed: its step is zero and its gradient irrelevant.
                 node.rdx.as_mut_slice().fill(0.0);
             }
-            if k < n {
+            if k < n && node.dense_stage {
+                // The same sums through the stacked copies: H (x, u), [A B]' pi_{k+1} and
+                // [A B] (x, u), three products instead of eight.
+                let l = &problem.stages[k].lq;
+                let nx = self.nx;
+                let z = node.zv.as_mut_slice();
+                z[..nx].copy_from_slice(self.xs[k].as_slice());
+                z[nx..].copy_from_slice(self.us[k].as_slice());
+                gemv(
+                    node.hz.as_mut_slice(),
+                    1.0,
+                    &node.hzz,
+                    Op::N,
+                    node.zv.as_slice(),
+                    0.0,
+                );
+                gemv(
+                    node.ftv.as_mut_slice(),
+                    1.0,
+                    &node.fz,
+                    Op::T,
+                    self.pis[k + 1].as_slice(),
+                    0.0,
+                );
+                let (hz, ftv) = (node.hz.as_slice(), node.ftv.as_slice());
+                for (i, v) in node.rdu.as_mut_slice().iter_mut().enumerate() {
+                    *v = (hz[nx + i] - *v) + l.r[i] + ftv[nx + i];
+                }
+                rd = rd.max(inf_norm(node.rdu.as_slice()));
+                node.defect.as_mut_slice().copy_from_slice(l.b.as_slice());
+                gemv(
+                    node.defect.as_mut_slice(),
+                    1.0,
+                    &node.fz,
+                    Op::N,
+                    node.zv.as_slice(),
+                    1.0,
+                );
+                add(-1.0, self.xs[k + 1].as_slice(), node.defect.as_mut_slice());
+                rp = rp.max(inf_norm(node.defect.as_slice()));
+                if k > 0 {
+                    let pk = self.pis[k].as_slice();
+                    for (i, v) in node.rdx.as_mut_slice().iter_mut().enumerate() {
+                        *v = (hz[i] - *v) + l.q[i] + ftv[i] - pk[i];
+                    }
+                    rd = rd.max(inf_norm(node.rdx.as_slice()));
+                }
+            } else if k < n {
                 let l = &problem.stages[k].lq;
                 // ru = R u + S x + r - G_u'lam + B'pi_{k+1}
                 neg(node.rdu.as_mut_slice());
@@ -1938,12 +2024,27 @@ impl IpmSolver {
                     w.pb.as_mut_slice().copy_from_slice(p1.as_slice());
                     add(1.0, w.pd.as_slice(), w.pb.as_mut_slice());
                     w.ru.as_mut_slice().copy_from_slice(w.rt.as_slice());
-                    gemv(w.ru.as_mut_slice(), 1.0, &s.B, Op::T, w.pb.as_slice(), 1.0);
+                    w.p.as_mut_slice().copy_from_slice(w.qt.as_slice());
+                    if w.dense_stage {
+                        // [A B]' pb in one product.
+                        let nx = self.nx;
+                        gemv(
+                            w.ftv.as_mut_slice(),
+                            1.0,
+                            &w.fz,
+                            Op::T,
+                            w.pb.as_slice(),
+                            0.0,
+                        );
+                        add(1.0, &w.ftv.as_slice()[nx..], w.ru.as_mut_slice());
+                        add(1.0, &w.ftv.as_slice()[..nx], w.p.as_mut_slice());
+                    } else {
+                        gemv(w.ru.as_mut_slice(), 1.0, &s.B, Op::T, w.pb.as_slice(), 1.0);
+                        gemv(w.p.as_mut_slice(), 1.0, &s.A, Op::T, w.pb.as_slice(), 1.0);
+                    }
                     w.kff.as_mut_slice().copy_from_slice(w.ru.as_slice());
                     neg(w.kff.as_mut_slice());
                     cholesky_solve_in_place(&w.Quu, w.kff.as_mut_slice());
-                    w.p.as_mut_slice().copy_from_slice(w.qt.as_slice());
-                    gemv(w.p.as_mut_slice(), 1.0, &s.A, Op::T, w.pb.as_slice(), 1.0);
                     gemv(w.p.as_mut_slice(), 1.0, &w.K, Op::T, w.ru.as_slice(), 1.0);
                 }
                 continue;
@@ -2053,8 +2154,13 @@ impl IpmSolver {
         self.factor(problem)?;
         // Predictor (affine scaling): rc = lam s.
         for node in self.nodes.iter_mut() {
-            for i in 0..node.m() {
-                node.rc[i] = node.lam[i] * node.s[i];
+            let m = node.m();
+            for ((rc, l), s) in node.rc[..m]
+                .iter_mut()
+                .zip(&node.lam[..m])
+                .zip(&node.s[..m])
+            {
+                *rc = l * s;
             }
         }
         self.solve_newton(problem, true)?;
@@ -2067,8 +2173,14 @@ impl IpmSolver {
             }
             let mut comp = 0.0;
             for node in &self.nodes {
-                for i in 0..node.m() {
-                    comp += (node.s[i] + ap * node.ds[i]) * (node.lam[i] + ad * node.dlam[i]);
+                let m = node.m();
+                for (((s, ds), l), dl) in node.s[..m]
+                    .iter()
+                    .zip(&node.ds[..m])
+                    .zip(&node.lam[..m])
+                    .zip(&node.dlam[..m])
+                {
+                    comp += (s + ap * ds) * (l + ad * dl);
                 }
             }
             let mu_aff = comp / m_total as f64;
@@ -2077,34 +2189,40 @@ impl IpmSolver {
             } else {
                 0.0
             };
-            // Corrector: rc = lam s + ds_aff dlam_aff - sigma mu, same factorisation. The
+            // Corrector: rc = lam s + ds dlam - sigma mu (the predictor's ds, dlam), same factorisation. The
             // centring target stays above a tenth of the complementarity tolerance: driving
             // s lam to round-off before the stationarity residual has converged makes lam / s
             // so large that the next steps lose the dual (measured: the residual rose from
             // 3e-9 to 1e-1 once s lam reached 1e-15).
             let target = (sigma * mu).max(self.mu_floor);
             for node in self.nodes.iter_mut() {
-                for i in 0..node.m() {
-                    node.ds_aff[i] = node.ds[i];
-                    node.dlam_aff[i] = node.dlam[i];
-                    node.rc[i] =
-                        node.lam[i] * node.s[i] + node.ds_aff[i] * node.dlam_aff[i] - target;
+                let m = node.m();
+                for ((((rc, l), s), ds), dl) in node.rc[..m]
+                    .iter_mut()
+                    .zip(&node.lam[..m])
+                    .zip(&node.s[..m])
+                    .zip(&node.ds[..m])
+                    .zip(&node.dlam[..m])
+                {
+                    *rc = l * s + ds * dl - target;
                 }
             }
             self.solve_newton(problem, false)?;
         }
-        // A non-finite step is not taken: the iterate stays finite.
-        let finite =
-            |v: &[DVector<f64>]| v.iter().all(|x| x.as_slice().iter().all(|e| e.is_finite()));
-        if !(finite(&self.xp) && finite(&self.up) && finite(&self.pip))
-            || self.nodes.iter().any(|node| {
-                let m = node.m();
-                node.ds[..m]
-                    .iter()
-                    .chain(&node.dlam[..m])
-                    .any(|e| !e.is_finite())
-            })
-        {
+        // A non-finite step is not taken: the iterate stays finite. (A sum is finite only if
+        // every term is: a NaN or an infinity anywhere makes it NaN or infinite; a sum that
+        // overflows from finite terms near 1e308 is refused as well.)
+        let sum = |v: &[DVector<f64>]| {
+            v.iter()
+                .map(|x| x.as_slice().iter().sum::<f64>())
+                .sum::<f64>()
+        };
+        let mut total = sum(&self.xp) + sum(&self.up) + sum(&self.pip);
+        for node in &self.nodes {
+            let m = node.m();
+            total += node.ds[..m].iter().sum::<f64>() + node.dlam[..m].iter().sum::<f64>();
+        }
+        if !total.is_finite() {
             return Err(None);
         }
         // One step length for primal and dual (fraction to the boundary). Separate lengths
@@ -2125,10 +2243,9 @@ impl IpmSolver {
                 add(ap, self.up[k].as_slice(), self.us[k].as_mut_slice());
             }
             let node = &mut self.nodes[k];
-            for i in 0..node.m() {
-                node.s[i] += ap * node.ds[i];
-                node.lam[i] += ad * node.dlam[i];
-            }
+            let m = node.m();
+            add(ap, &node.ds[..m], &mut node.s[..m]);
+            add(ad, &node.dlam[..m], &mut node.lam[..m]);
         }
         Ok(())
     }

@@ -479,10 +479,14 @@ dispatch! {
 #[inline(always)]
 fn cholesky_solve_impl<M: MulAdd>(l: &DMatrix<f64>, b: &mut [f64]) {
     let n = l.nrows();
-    if n <= MAX_SMALL {
-        let mut inv = [0.0; MAX_SMALL];
-        inverse_diagonal(l, &mut inv[..n]);
-        solve_with_inverse_diagonal::<M>(l, &inv[..n], b);
+    // The reciprocal pivots on the stack, in an array no larger than the factor needs (zeroing
+    // 64 entries for a 4 x 4 factor cost more than its substitutions).
+    if n <= 8 {
+        solve_small::<8, M>(l, b);
+    } else if n <= 16 {
+        solve_small::<16, M>(l, b);
+    } else if n <= MAX_SMALL {
+        solve_small::<MAX_SMALL, M>(l, b);
     } else {
         let v = l.as_slice();
         for i in 0..n {
@@ -504,6 +508,15 @@ fn cholesky_solve_impl<M: MulAdd>(l: &DMatrix<f64>, b: &mut [f64]) {
 
 /// Largest factor whose reciprocal diagonal is kept on the stack by the solves.
 const MAX_SMALL: usize = 64;
+
+/// [`solve_with_inverse_diagonal`] with the reciprocal pivots in an array of `N >= n` entries.
+#[inline(always)]
+fn solve_small<const N: usize, M: MulAdd>(l: &DMatrix<f64>, b: &mut [f64]) {
+    let n = l.nrows();
+    let mut inv = [0.0; N];
+    inverse_diagonal(l, &mut inv[..n]);
+    solve_with_inverse_diagonal::<M>(l, &inv[..n], b);
+}
 
 fn inverse_diagonal(l: &DMatrix<f64>, inv: &mut [f64]) {
     let n = l.nrows();
