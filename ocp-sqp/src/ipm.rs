@@ -944,6 +944,150 @@ impl Node {
         }
     }
 
+    /// `cz = C x + D u` for the general rows (nothing without them).
+    fn eval_cz(&mut self, ineq: &Inequalities, x: &[f64], u: &[f64]) {
+        if !self.cz.is_empty() {
+            self.cz.as_mut_slice().fill(0.0);
+            self.sc.gemv_n(self.cz.as_mut_slice(), 1.0, &ineq.C, x);
+            if self.nu > 0 {
+                self.sd.gemv_n(self.cz.as_mut_slice(), 1.0, &ineq.D, u);
+            }
+        }
+    }
+
+    /// The sides' part of the residuals at `(x, u)`, one pass per kind: `rp = g - s` after the
+    /// slack reset, the complementarity products into `comp` (summed in side order) and
+    /// `max_comp`, the largest `|rp|` into `rp_max`, and `G'lam` into `rx`, `ru` (the same
+    /// sums as [`IpmSolver::gty_node`]).
+    fn side_residuals(
+        &mut self,
+        ineq: &Inequalities,
+        x: &[f64],
+        u: &[f64],
+        rp_max: &mut f64,
+        comp: &mut f64,
+        max_comp: &mut f64,
+    ) {
+        self.eval_cz(ineq, x, u);
+        self.rx.as_mut_slice().fill(0.0);
+        self.ru.as_mut_slice().fill(0.0);
+        self.nurow.as_mut_slice().fill(0.0);
+        let [gen, sb, ib] = self.kind_ranges();
+        let Node {
+            ineqs,
+            s,
+            lam,
+            rp,
+            cz,
+            rx,
+            ru,
+            nurow,
+            nu,
+            sc,
+            sd,
+            ..
+        } = self;
+        // One side from its signed row value `az` and multiplier `l`: updates its slack,
+        // writes its `g - s`, returns `sign * lam` for `G'lam`.
+        let mut side = |az: f64, c: &Ineq, s: &mut f64, l: f64, r_out: &mut f64| -> f64 {
+            let g = az - c.beta;
+            let r = g - *s;
+            // Slack reset: once g - s is down to a small fraction of s (or to round-off),
+            // s = g. Otherwise the round-off left in g - s enters the Newton gradients as
+            // lam (g - s) / s, which grows without bound as s -> 0 and stalled the
+            // stationarity residual near 1e-8.
+            let roundoff = 1e-14 * (1.0 + c.beta.abs() + az.abs());
+            if g > 0.0 && (r.abs() <= 1e-3 * *s || r.abs() <= roundoff) {
+                *s = g;
+            }
+            *r_out = g - *s;
+            *rp_max = rp_max.max(r_out.abs());
+            *comp += *s * l;
+            *max_comp = max_comp.max(*s * l);
+            c.sign * l
+        };
+        let (czv, rxv, ruv, nr) = (
+            cz.as_slice(),
+            rx.as_mut_slice(),
+            ru.as_mut_slice(),
+            nurow.as_mut_slice(),
+        );
+        for (((c, s), l), r) in ineqs[gen.clone()]
+            .iter()
+            .zip(&mut s[gen.clone()])
+            .zip(&lam[gen.clone()])
+            .zip(&mut rp[gen])
+        {
+            nr[c.row] += side(c.sign * czv[c.row], c, s, *l, r);
+        }
+        for (((c, s), l), r) in ineqs[sb.clone()]
+            .iter()
+            .zip(&mut s[sb.clone()])
+            .zip(&lam[sb.clone()])
+            .zip(&mut rp[sb])
+        {
+            rxv[c.var] += side(c.sign * x[c.var], c, s, *l, r);
+        }
+        for (((c, s), l), r) in ineqs[ib.clone()]
+            .iter()
+            .zip(&mut s[ib.clone()])
+            .zip(&lam[ib.clone()])
+            .zip(&mut rp[ib])
+        {
+            ruv[c.var] += side(c.sign * u[c.var], c, s, *l, r);
+        }
+        if !nurow.is_empty() {
+            sc.gemv_t(rx.as_mut_slice(), 1.0, &ineq.C, nurow.as_slice());
+            if *nu > 0 {
+                sd.gemv_t(ru.as_mut_slice(), 1.0, &ineq.D, nurow.as_slice());
+            }
+        }
+    }
+
+    /// The slack and multiplier steps for the Newton step `(dx, du)`, one pass per kind:
+    /// `ds = a'dz + rp`, `dlam = -(rc + lam ds) / s`.
+    fn side_steps(&mut self, ineq: &Inequalities, dx: &[f64], du: &[f64]) {
+        self.eval_cz(ineq, dx, du);
+        let [gen, sb, ib] = self.kind_ranges();
+        let Node {
+            ineqs,
+            s,
+            lam,
+            rp,
+            rc,
+            ds,
+            dlam,
+            cz,
+            ..
+        } = self;
+        let czv = cz.as_slice();
+        // One side from its signed row value `az`.
+        let step = |az: f64, s: f64, l: f64, r: f64, q: f64, ds: &mut f64, dl: &mut f64| {
+            let d = az + r;
+            *ds = d;
+            *dl = -(q + l * d) / s;
+        };
+        for range_kind in [(gen, 0u8), (sb, 1), (ib, 2)] {
+            let (range, kind) = range_kind;
+            let sides = ineqs[range.clone()]
+                .iter()
+                .zip(&s[range.clone()])
+                .zip(&lam[range.clone()])
+                .zip(&rp[range.clone()])
+                .zip(&rc[range.clone()])
+                .zip(&mut ds[range.clone()])
+                .zip(&mut dlam[range]);
+            for ((((((c, s), l), r), q), ds), dl) in sides {
+                let v = match kind {
+                    0 => czv[c.row],
+                    1 => dx[c.var],
+                    _ => du[c.var],
+                };
+                step(c.sign * v, *s, *l, *r, *q, ds, dl);
+            }
+        }
+    }
+
     /// Barrier-modified Hessians from `lam / s`.
     fn form_hessians(
         &mut self,
@@ -1582,26 +1726,15 @@ impl IpmSolver {
             let x = &self.xs[k];
             let u = if k < n { &self.us[k] } else { &self.empty_v };
             let node = &mut self.nodes[k];
-            node.eval_az(ineq, x, u);
-            for i in 0..node.m() {
-                let g = node.az[i] - node.ineqs[i].beta;
-                let r = g - node.s[i];
-                // Slack reset: once g - s is down to a small fraction of s (or to round-off),
-                // s = g. Otherwise the round-off left in g - s enters the Newton gradients as
-                // lam (g - s) / s, which grows without bound as s -> 0 and stalled the
-                // stationarity residual near 1e-8.
-                let roundoff = 1e-14 * (1.0 + node.ineqs[i].beta.abs() + node.az[i].abs());
-                if g > 0.0 && (r.abs() <= 1e-3 * node.s[i] || r.abs() <= roundoff) {
-                    node.s[i] = g;
-                }
-                node.rp[i] = g - node.s[i];
-                rp = rp.max(node.rp[i].abs());
-                comp += node.s[i] * node.lam[i];
-                self.max_comp = self.max_comp.max(node.s[i] * node.lam[i]);
-            }
-            // Stationarity residuals, from G'lam.
-            self.gty_node(problem, k);
-            let node = &mut self.nodes[k];
+            // The sides, and G'lam into rx, ru for the stationarity residuals.
+            node.side_residuals(
+                ineq,
+                x.as_slice(),
+                u.as_slice(),
+                &mut rp,
+                &mut comp,
+                &mut self.max_comp,
+            );
             node.rdu.as_mut_slice().copy_from_slice(node.ru.as_slice());
             node.rdx.as_mut_slice().copy_from_slice(node.rx.as_slice());
             if k == 0 {
@@ -2124,18 +2257,16 @@ impl IpmSolver {
                 1.0,
             );
         }
-        // ds = a'dz + rp, dlam = -(rc + lam ds) / s. (az holds a'dz afterwards.)
+        // ds = a'dz + rp, dlam = -(rc + lam ds) / s.
         for k in 0..=n {
             let (_, ineq) = self.data(problem, k);
-            let x = &self.xp[k];
-            let u = if k < n { &self.up[k] } else { &self.empty_v };
-            let node = &mut self.nodes[k];
-            node.eval_az(ineq, x, u);
-            for i in 0..node.m() {
-                let ds = node.az[i] + node.rp[i];
-                node.ds[i] = ds;
-                node.dlam[i] = -(node.rc[i] + node.lam[i] * ds) / node.s[i];
-            }
+            let x = self.xp[k].as_slice();
+            let u = if k < n {
+                self.up[k].as_slice()
+            } else {
+                self.empty_v.as_slice()
+            };
+            self.nodes[k].side_steps(ineq, x, u);
         }
         Ok(())
     }
