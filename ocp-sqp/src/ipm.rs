@@ -1061,31 +1061,26 @@ impl Node {
             ..
         } = self;
         let czv = cz.as_slice();
-        // One side from its signed row value `az`.
-        let step = |az: f64, s: f64, l: f64, r: f64, q: f64, ds: &mut f64, dl: &mut f64| {
-            let d = az + r;
-            *ds = d;
-            *dl = -(q + l * d) / s;
-        };
-        for range_kind in [(gen, 0u8), (sb, 1), (ib, 2)] {
-            let (range, kind) = range_kind;
-            let sides = ineqs[range.clone()]
+        // Each kind's sides by zipped slices, with the row value `v` read by `value`:
+        // ds = sign v + rp, dlam = -(rc + lam ds) / s.
+        let mut steps = |r: std::ops::Range<usize>, value: &dyn Fn(&Ineq) -> f64| {
+            let sides = ineqs[r.clone()]
                 .iter()
-                .zip(&s[range.clone()])
-                .zip(&lam[range.clone()])
-                .zip(&rp[range.clone()])
-                .zip(&rc[range.clone()])
-                .zip(&mut ds[range.clone()])
-                .zip(&mut dlam[range]);
-            for ((((((c, s), l), r), q), ds), dl) in sides {
-                let v = match kind {
-                    0 => czv[c.row],
-                    1 => dx[c.var],
-                    _ => du[c.var],
-                };
-                step(c.sign * v, *s, *l, *r, *q, ds, dl);
+                .zip(&s[r.clone()])
+                .zip(&lam[r.clone()])
+                .zip(&rp[r.clone()])
+                .zip(&rc[r.clone()])
+                .zip(&mut ds[r.clone()])
+                .zip(&mut dlam[r]);
+            for ((((((c, s), l), p), q), ds), dl) in sides {
+                let d = c.sign * value(c) + p;
+                *ds = d;
+                *dl = -(q + l * d) / s;
             }
-        }
+        };
+        steps(gen, &|c| czv[c.row]);
+        steps(sb, &|c| dx[c.var]);
+        steps(ib, &|c| du[c.var]);
     }
 
     /// Barrier-modified Hessians from `lam / s`.
@@ -1114,14 +1109,22 @@ impl Node {
         );
         let (lam, sl) = (self.lam.as_slice(), self.s.as_slice());
         let ineqs = &self.ineqs;
-        for i in gen {
-            wrow[ineqs[i].row] += lam[i] / sl[i];
+        // Each kind's sides by zipped slices: `(side, lam / s)`.
+        let weights = |r: std::ops::Range<usize>| {
+            ineqs[r.clone()]
+                .iter()
+                .zip(&lam[r.clone()])
+                .zip(&sl[r])
+                .map(|((c, l), s)| (c, l / s))
+        };
+        for (c, w) in weights(gen) {
+            wrow[c.row] += w;
         }
-        for i in sb {
-            qt[ineqs[i].var * (nx + 1)] += lam[i] / sl[i];
+        for (c, w) in weights(sb) {
+            qt[c.var * (nx + 1)] += w;
         }
-        for i in ib {
-            rt[ineqs[i].var * (nu + 1)] += lam[i] / sl[i];
+        for (c, w) in weights(ib) {
+            rt[c.var * (nu + 1)] += w;
         }
         let nc = self.wrow.len();
         if nc > 0 {
@@ -1165,15 +1168,24 @@ impl Node {
             self.s.as_slice(),
         );
         let ineqs = &self.ineqs;
-        let v = |i: usize| ineqs[i].sign * (rc[i] + lam[i] * rp[i]) / sl[i];
-        for i in gen {
-            nurow[ineqs[i].row] += v(i);
+        // Each kind's sides by zipped slices: `(side, sign (rc + lam rp) / s)`.
+        let terms = |r: std::ops::Range<usize>| {
+            ineqs[r.clone()]
+                .iter()
+                .zip(&rc[r.clone()])
+                .zip(&lam[r.clone()])
+                .zip(&rp[r.clone()])
+                .zip(&sl[r])
+                .map(|((((c, q), l), p), s)| (c, c.sign * (q + l * p) / s))
+        };
+        for (c, v) in terms(gen) {
+            nurow[c.row] += v;
         }
-        for i in sb {
-            qt[ineqs[i].var] += v(i);
+        for (c, v) in terms(sb) {
+            qt[c.var] += v;
         }
-        for i in ib {
-            rt[ineqs[i].var] += v(i);
+        for (c, v) in terms(ib) {
+            rt[c.var] += v;
         }
         if !self.nurow.is_empty() {
             self.sc
@@ -1224,15 +1236,20 @@ fn inf_norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0, |m, x| f64::max(m, x.abs()))
 }
 
-/// Largest step in `(0, 1]` keeping `v + alpha dv >= (1 - tau) v`.
-fn max_step(v: &[f64], dv: &[f64], tau: f64) -> f64 {
-    let mut a: f64 = 1.0;
-    for (x, d) in v.iter().zip(dv) {
+/// Largest steps in `(0, 1]` keeping `v + alpha dv >= (1 - tau) v`, for the slacks and the
+/// multipliers (equal-length pairs) in one pass.
+fn max_steps(s: (&[f64], &[f64]), lam: (&[f64], &[f64]), tau: f64) -> (f64, f64) {
+    let (mut a, mut b): (f64, f64) = (1.0, 1.0);
+    let sides = s.0.iter().zip(s.1).zip(lam.0.iter().zip(lam.1));
+    for ((x, d), (y, e)) in sides {
         if *d < 0.0 {
             a = a.min(-tau * x / d);
         }
+        if *e < 0.0 {
+            b = b.min(-tau * y / e);
+        }
     }
-    a
+    (a, b)
 }
 
 /// Riccati-based primal-dual interior-point solver for a [`ConstrainedLq`] of fixed structure.
@@ -1766,8 +1783,9 @@ impl IpmSolver {
                     0.0,
                 );
                 let (hz, ftv) = (node.hz.as_slice(), node.ftv.as_slice());
-                for (i, v) in node.rdu.as_mut_slice().iter_mut().enumerate() {
-                    *v = (hz[nx + i] - *v) + l.r[i] + ftv[nx + i];
+                let sums = hz[nx..].iter().zip(l.r.as_slice()).zip(&ftv[nx..]);
+                for (v, ((h, r), f)) in node.rdu.as_mut_slice().iter_mut().zip(sums) {
+                    *v = (h - *v) + r + f;
                 }
                 rd = rd.max(inf_norm(node.rdu.as_slice()));
                 node.defect.as_mut_slice().copy_from_slice(l.b.as_slice());
@@ -1783,8 +1801,9 @@ impl IpmSolver {
                 rp = rp.max(inf_norm(node.defect.as_slice()));
                 if k > 0 {
                     let pk = self.pis[k].as_slice();
-                    for (i, v) in node.rdx.as_mut_slice().iter_mut().enumerate() {
-                        *v = (hz[i] - *v) + l.q[i] + ftv[i] - pk[i];
+                    let sums = hz[..nx].iter().zip(l.q.as_slice()).zip(&ftv[..nx]).zip(pk);
+                    for (v, (((h, q), f), p)) in node.rdx.as_mut_slice().iter_mut().zip(sums) {
+                        *v = (h - *v) + q + f - p;
                     }
                     rd = rd.max(inf_norm(node.rdx.as_slice()));
                 }
@@ -2299,8 +2318,13 @@ impl IpmSolver {
             let (mut ap, mut ad): (f64, f64) = (1.0, 1.0);
             for node in &self.nodes {
                 let m = node.m();
-                ap = ap.min(max_step(&node.s[..m], &node.ds[..m], 1.0));
-                ad = ad.min(max_step(&node.lam[..m], &node.dlam[..m], 1.0));
+                let (a, b) = max_steps(
+                    (&node.s[..m], &node.ds[..m]),
+                    (&node.lam[..m], &node.dlam[..m]),
+                    1.0,
+                );
+                ap = ap.min(a);
+                ad = ad.min(b);
             }
             let mut comp = 0.0;
             for node in &self.nodes {
@@ -2363,8 +2387,12 @@ impl IpmSolver {
         let mut alpha: f64 = 1.0;
         for node in &self.nodes {
             let m = node.m();
-            alpha = alpha.min(max_step(&node.s[..m], &node.ds[..m], tau));
-            alpha = alpha.min(max_step(&node.lam[..m], &node.dlam[..m], tau));
+            let (a, b) = max_steps(
+                (&node.s[..m], &node.ds[..m]),
+                (&node.lam[..m], &node.dlam[..m]),
+                tau,
+            );
+            alpha = alpha.min(a).min(b);
         }
         let (ap, ad) = (alpha, alpha);
         for k in 0..=n {
