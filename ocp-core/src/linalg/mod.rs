@@ -482,7 +482,19 @@ fn cholesky_solve_impl<M: MulAdd>(l: &DMatrix<f64>, b: &mut [f64]) {
     // The reciprocal pivots on the stack, in an array no larger than the factor needs (zeroing
     // 64 entries for a 4 x 4 factor cost more than its substitutions).
     if n <= 8 {
-        solve_small::<8, M>(l, b);
+        // Each order up to 8 its own copy (constant trip counts; the same operations): the
+        // solvers' input Hessians are this small.
+        match n {
+            1 => solve_order::<1, M>(l, b),
+            2 => solve_order::<2, M>(l, b),
+            3 => solve_order::<3, M>(l, b),
+            4 => solve_order::<4, M>(l, b),
+            5 => solve_order::<5, M>(l, b),
+            6 => solve_order::<6, M>(l, b),
+            7 => solve_order::<7, M>(l, b),
+            8 => solve_order::<8, M>(l, b),
+            _ => {}
+        }
     } else if n <= 16 {
         solve_small::<16, M>(l, b);
     } else if n <= MAX_SMALL {
@@ -508,6 +520,31 @@ fn cholesky_solve_impl<M: MulAdd>(l: &DMatrix<f64>, b: &mut [f64]) {
 
 /// Largest factor whose reciprocal diagonal is kept on the stack by the solves.
 const MAX_SMALL: usize = 64;
+
+/// [`solve_with_inverse_diagonal`] for a factor of order exactly `N` (`b.len() >= N`).
+#[inline(always)]
+fn solve_order<const N: usize, M: MulAdd>(l: &DMatrix<f64>, b: &mut [f64]) {
+    debug_assert_eq!(l.nrows(), N);
+    let v = &l.as_slice()[..N * N];
+    let b = &mut b[..N];
+    let mut inv = [0.0; N];
+    for (i, d) in inv.iter_mut().enumerate() {
+        *d = 1.0 / v[i * N + i];
+    }
+    for j in 0..N {
+        let yj = b[j] * inv[j];
+        b[j] = yj;
+        let col = &v[j * N + j + 1..(j + 1) * N];
+        for (bi, lij) in b[j + 1..].iter_mut().zip(col) {
+            *bi = M::madd(-lij, yj, *bi);
+        }
+    }
+    for i in (0..N).rev() {
+        let col = &v[i * N + i + 1..(i + 1) * N];
+        let s = b[i] - dot::<M>(col, &b[i + 1..]);
+        b[i] = s * inv[i];
+    }
+}
 
 /// [`solve_with_inverse_diagonal`] with the reciprocal pivots in an array of `N >= n` entries.
 #[inline(always)]
