@@ -192,24 +192,34 @@ pub fn active_kernels() -> Kernels {
     }
 }
 
-#[inline]
+/// The build in use: one load once chosen (inlined into every kernel's dispatch), the choice
+/// itself out of line.
+#[inline(always)]
 pub(super) fn active() -> u8 {
     match ACTIVE.load(Ordering::Relaxed) {
-        0 => {
-            // A `set_kernels` from another thread in the meantime wins.
-            let v = detect();
-            match ACTIVE.compare_exchange(0, v, Ordering::Relaxed, Ordering::Relaxed) {
-                Ok(_) => v,
-                Err(set) => set,
-            }
-        }
+        0 => choose_active(),
         v => v,
+    }
+}
+
+/// The first call's choice ([`active`]): `OCP_KERNELS` or the CPU's best build.
+#[cold]
+#[inline(never)]
+fn choose_active() -> u8 {
+    // A `set_kernels` from another thread in the meantime wins.
+    let v = detect();
+    match ACTIVE.compare_exchange(0, v, Ordering::Relaxed, Ordering::Relaxed) {
+        Ok(_) => v,
+        Err(set) => set,
     }
 }
 
 /// Defines a kernel from its generic body `$imp::<M>`: the function runs the chosen build,
 /// the wide and fused ones compiled with AVX2 (and FMA) enabled for everything
-/// `#[inline(always)]` inlined into them.
+/// `#[inline(always)]` inlined into them. Where the whole crate is built for AVX2 (the
+/// workspace's x86-64-v3 default) the wide body is inlined into the function itself: the
+/// same code, one call and its register saves fewer per kernel call (3-4 % of the
+/// interior-point and Riccati drivers' instructions, docs/performance.md, session 21).
 macro_rules! dispatch {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? => $imp:ident) => {
         $(#[$m])*
@@ -224,12 +234,20 @@ macro_rules! dispatch {
                 }
                 /// # Safety
                 /// The CPU supports AVX2.
+                #[cfg(not(target_feature = "avx2"))]
                 #[target_feature(enable = "avx2")]
                 unsafe fn wide($($arg: $ty),*) $(-> $ret)? {
                     $imp::<$crate::linalg::arith::Wide>($($arg),*)
                 }
                 match $crate::linalg::arith::active() {
+                    // Compiled for AVX2 anyway (the workspace's x86-64-v3 build): the wide
+                    // body inlined here, without the call through the wrapper.
+                    #[cfg(target_feature = "avx2")]
+                    $crate::linalg::arith::WIDE => {
+                        return $imp::<$crate::linalg::arith::Wide>($($arg),*);
+                    }
                     // SAFETY: detection found AVX2.
+                    #[cfg(not(target_feature = "avx2"))]
                     $crate::linalg::arith::WIDE => return unsafe { wide($($arg),*) },
                     // SAFETY: detection found AVX2 and FMA.
                     $crate::linalg::arith::FUSED => return unsafe { fused($($arg),*) },
