@@ -11,8 +11,8 @@
 //! folds into the diagonal of the stage Hessian, with no `C` and `D` products.
 
 use crate::ipm::{
-    BoxBounds, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities, IpmError,
-    IpmSettings, IpmSolver, IpmStatus,
+    BoxBounds, ColdStart, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities,
+    IpmError, IpmSettings, IpmSolver, IpmStatus,
 };
 use crate::report::Failure;
 use crate::riccati::{LqStage, LqTerminal};
@@ -337,14 +337,15 @@ impl HardConstraints {
         self.qp.terminal.lq.q.copy_from(&lq_terminal.q);
     }
 
-    /// Called at the start of every SQP solve, with the QP tolerance of the solve
-    /// (`SqpSettings::qp_tolerance`). With `keep_duals` (and a previous QP solved successfully)
+    /// Called at the start of every SQP solve, with the QP tolerance and cold start of the
+    /// solve (`SqpSettings::qp_tolerance`, `SqpSettings::qp_cold_start`). With `keep_duals` (and a previous QP solved successfully)
     /// the first QP starts from a zero step and the last QP's multipliers (an MPC tick: the
     /// problem moved a little); otherwise from a cold start.
-    pub fn start_solve(&mut self, keep_duals: bool, tolerance: f64) {
+    pub fn start_solve(&mut self, keep_duals: bool, tolerance: f64, cold_start: ColdStart) {
         let warm = keep_duals && self.last_qp_solved;
         let settings = self.ipm.settings_mut();
         settings.warm_start = warm;
+        settings.cold_start = cold_start;
         settings.tol_primal = tolerance;
         settings.tol_dual = tolerance;
         settings.tol_mu = tolerance;

@@ -508,6 +508,24 @@ pub struct IpmSettings {
     /// (docs/ipm.md, "Warm start"). A warm start that fails in another way (a numerical
     /// failure, an infeasibility certificate) is reported, not retried.
     pub warm_start_patience: usize,
+    /// Where a cold start puts the slacks and multipliers.
+    pub cold_start: ColdStart,
+}
+
+/// Where a cold start (no warm start, or a warm start out of patience) puts the slacks and
+/// multipliers; the primal iterate starts at zero either way.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ColdStart {
+    /// `s = max(g, 1)`, `lam = 1` (the default).
+    Unit,
+    /// `s = max(g, slack_floor)`, `lam = mu0 / s`: every side starts with the complementarity
+    /// product `mu0`.
+    Centred {
+        /// The starting complementarity product.
+        mu0: f64,
+        /// The smallest starting slack.
+        slack_floor: f64,
+    },
 }
 
 impl Default for IpmSettings {
@@ -522,6 +540,7 @@ impl Default for IpmSettings {
             warm_start: false,
             warm_start_margin: 1e-2,
             warm_start_patience: 10,
+            cold_start: ColdStart::Unit,
         }
     }
 }
@@ -541,6 +560,13 @@ impl IpmSettings {
         }
         if !pos(self.warm_start_margin) {
             return Err(IpmError::Settings("warm_start_margin must be positive"));
+        }
+        if let ColdStart::Centred { mu0, slack_floor } = self.cold_start {
+            if !(pos(mu0) && pos(slack_floor)) {
+                return Err(IpmError::Settings(
+                    "cold_start: mu0 and slack_floor must be finite and positive",
+                ));
+            }
         }
         Ok(())
     }
@@ -1696,6 +1722,7 @@ impl IpmSolver {
     fn initialize(&mut self, problem: &ConstrainedLq, x0: &[f64], warm: bool) {
         let n = problem.horizon();
         let margin = self.settings.warm_start_margin;
+        let cold = self.settings.cold_start;
         if !warm {
             for v in self.xs.iter_mut().chain(self.us.iter_mut()) {
                 v.as_mut_slice().fill(0.0);
@@ -1724,8 +1751,16 @@ impl IpmSolver {
                     node.s[i] = g.max(margin);
                     node.lam[i] = (c.sign * y).max(margin);
                 } else {
-                    node.s[i] = g.max(1.0);
-                    node.lam[i] = 1.0;
+                    match cold {
+                        ColdStart::Unit => {
+                            node.s[i] = g.max(1.0);
+                            node.lam[i] = 1.0;
+                        }
+                        ColdStart::Centred { mu0, slack_floor } => {
+                            node.s[i] = g.max(slack_floor);
+                            node.lam[i] = mu0 / node.s[i];
+                        }
+                    }
                 }
             }
         }

@@ -31,8 +31,8 @@ pub mod solver;
 mod workspace;
 
 pub use ipm::{
-    BoundSide, BoxBounds, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities,
-    IpmError, IpmReport, IpmSettings, IpmSolver, IpmStatus, RowKind, RowRef,
+    BoundSide, BoxBounds, ColdStart, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal,
+    Inequalities, IpmError, IpmReport, IpmSettings, IpmSolver, IpmStatus, RowKind, RowRef,
 };
 pub use mpc::{Mpc, MpcSettings, MpcTick, Plan};
 pub use report::{ConstraintReport, Failure, SqpReport, SqpStatus, SqpTimings};

@@ -1,5 +1,6 @@
 //! Solver settings with documented defaults.
 
+use crate::ipm::ColdStart;
 use thiserror::Error;
 
 /// How the Hessian of each stage's Lagrangian is formed.
@@ -145,6 +146,13 @@ pub struct SqpSettings {
     /// Relative tolerance (primal, dual, complementarity) of the interior-point solves of the
     /// hard-constraint QPs. Default 1e-8; [`crate::Mpc`] ticks use `MpcSettings::qp_tolerance`.
     pub qp_tolerance: f64,
+    /// Where the interior-point solver starts a hard-constraint QP that is not warm-started
+    /// (the first QP of a solve, unless [`crate::Mpc`] keeps the last tick's duals; later QPs
+    /// of a solve start from the previous one). Default
+    /// `ColdStart::Centred { mu0: 0.1, slack_floor: 0.1 }`: on B1 with hard input bounds a
+    /// cold QP takes 5 interior-point iterations instead of the unit start's 7, and the SQP
+    /// hard-constraint tests' solves 5.6 % fewer in all (docs/ipm.md, "Starting point").
+    pub qp_cold_start: ColdStart,
     /// Hessian approximation. Default [`HessianMode::GaussNewton`].
     pub hessian: HessianMode,
     /// In the exact-Hessian modes, the first this many iterations of every `solve` take the
@@ -200,6 +208,10 @@ impl Default for SqpSettings {
             tol_defect: 1e-8,
             tol_kkt: 1e-6,
             qp_tolerance: 1e-8,
+            qp_cold_start: ColdStart::Centred {
+                mu0: 0.1,
+                slack_floor: 0.1,
+            },
             hessian: HessianMode::GaussNewton,
             gauss_newton_warmup: 0,
             min_hessian_eigenvalue: 1e-6,
@@ -267,6 +279,10 @@ impl SqpSettings {
         positive("tol_defect", self.tol_defect)?;
         positive("tol_kkt", self.tol_kkt)?;
         positive("qp_tolerance", self.qp_tolerance)?;
+        if let ColdStart::Centred { mu0, slack_floor } = self.qp_cold_start {
+            positive("qp_cold_start.mu0", mu0)?;
+            positive("qp_cold_start.slack_floor", slack_floor)?;
+        }
         positive("min_hessian_eigenvalue", self.min_hessian_eigenvalue)?;
         positive("merit_penalty", self.merit_penalty)?;
         if !(self.armijo > 0.0 && self.armijo < 0.5) {

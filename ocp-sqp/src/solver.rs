@@ -474,7 +474,7 @@ impl SqpSolver {
         let mut mu = s.merit_penalty;
         self.filter.clear();
         if let Some(hard) = self.hard.as_mut() {
-            hard.start_solve(self.warm_start_duals, s.qp_tolerance);
+            hard.start_solve(self.warm_start_duals, s.qp_tolerance, s.qp_cold_start);
         }
         let mut current: Option<MeritPoint> = None;
         let mut values_current = false;

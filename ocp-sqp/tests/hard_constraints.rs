@@ -416,3 +416,62 @@ fn hard_box_bounds_and_the_same_general_rows_give_the_same_solution() {
         }
     }
 }
+
+/// The QPs' cold start (`SqpSettings::qp_cold_start`): the default centred start and the unit
+/// start reach the same hard-limited optimum of the unicycle; invalid values are refused.
+#[test]
+fn the_qp_cold_start_changes_the_path_not_the_optimum() {
+    let solve_with = |cold: ColdStart| {
+        let (mut problem, mut settings, x0) = base();
+        problem.add_hard_constraint("limits", limits()).unwrap();
+        settings.qp_cold_start = cold;
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        let report = solver.solve(0.0, &x0).unwrap().clone();
+        assert_eq!(report.status, SqpStatus::Converged, "{cold:?}: {report:?}");
+        assert!(
+            solver.inputs().iter().all(|u| within(u, 1e-6)),
+            "{cold:?}: a limit is violated"
+        );
+        (report, solver.inputs().to_vec())
+    };
+    let (centred, uc) = solve_with(SqpSettings::default().qp_cold_start);
+    let (unit, uu) = solve_with(ColdStart::Unit);
+    assert!(
+        (centred.objective - unit.objective).abs() <= 1e-6 * (1.0 + unit.objective.abs()),
+        "objective {} against the unit start's {}",
+        centred.objective,
+        unit.objective
+    );
+    for (a, b) in uc.iter().zip(&uu) {
+        assert!((a - b).amax() < 1e-3, "inputs {a} against {b}");
+    }
+    // The setting reaches the QPs: their iterations differ.
+    assert_ne!(
+        centred.qp_iterations, unit.qp_iterations,
+        "the same interior-point iterations: is the cold start ignored?"
+    );
+    assert!(matches!(
+        SqpSettings::default().qp_cold_start,
+        ColdStart::Centred { .. }
+    ));
+    for bad in [
+        ColdStart::Centred {
+            mu0: 0.0,
+            slack_floor: 0.1,
+        },
+        ColdStart::Centred {
+            mu0: 0.1,
+            slack_floor: f64::NAN,
+        },
+    ] {
+        let (problem, mut settings, _) = base();
+        settings.qp_cold_start = bad;
+        assert!(
+            matches!(
+                SqpSolver::new(problem, settings),
+                Err(SqpError::Settings(_))
+            ),
+            "{bad:?} accepted"
+        );
+    }
+}

@@ -834,3 +834,68 @@ fn an_unbounded_objective_is_reported_as_dual_infeasible() {
     assert_eq!(r.status, IpmStatus::DualInfeasible, "{r:?}");
     assert!(r.objective.is_finite() && r.dual_residual.is_finite());
 }
+
+/// The centred cold start (`ColdStart::Centred`, the SQP's default for its QPs) reaches the
+/// same optimum as the unit start on the random problems, and invalid values are refused.
+#[test]
+fn the_centred_cold_start_reaches_the_unit_start_optimum() {
+    let mut total_active = 0;
+    let mut iterations = (0, 0);
+    for seed in 0..12u64 {
+        let mut rng = StdRng::seed_from_u64(100 + seed);
+        let n = [3, 10, 25][seed as usize % 3];
+        let nx = 2 + seed as usize % 4;
+        let nu = 1 + seed as usize % 3;
+        let (p, x0) = random_problem(&mut rng, nx, &vec![nu; n], 3, seed % 2 == 0);
+        let unit = solve(&p, &x0);
+        let settings = IpmSettings {
+            cold_start: ColdStart::Centred {
+                mu0: 0.1,
+                slack_floor: 0.1,
+            },
+            ..IpmSettings::default()
+        };
+        let mut centred = IpmSolver::new(&p, settings).unwrap();
+        let r = centred.solve(&p, &x0).unwrap().clone();
+        assert_eq!(r.status, IpmStatus::Solved, "seed {seed}: {r:?}");
+        let k = kkt(&p, &centred, &x0);
+        assert!(k.stationarity < 1e-6, "seed {seed}: {:e}", k.stationarity);
+        assert!(k.primal < 1e-7, "seed {seed}: {:e}", k.primal);
+        assert!(
+            k.complementarity < 1e-6,
+            "seed {seed}: {:e}",
+            k.complementarity
+        );
+        let (a, b) = (unit.report().objective, r.objective);
+        assert!(
+            (a - b).abs() <= 1e-7 * (1.0 + a.abs()),
+            "seed {seed}: objective {b} against the unit start's {a}"
+        );
+        for (u, v) in unit.inputs().iter().zip(centred.inputs()) {
+            assert!((u - v).amax() < 1e-4, "seed {seed}: inputs {u} against {v}");
+        }
+        total_active += k.active;
+        iterations.0 += unit.report().iterations;
+        iterations.1 += r.iterations;
+    }
+    assert!(total_active > 20, "too few active rows ({total_active})");
+    // The setting reaches the solver: the iterations differ.
+    assert_ne!(iterations.0, iterations.1, "is the cold start ignored?");
+    let mut rng = StdRng::seed_from_u64(1);
+    let (p, _) = random_problem(&mut rng, 2, &[1; 3], 3, true);
+    for (mu0, slack_floor) in [
+        (0.0, 0.1),
+        (0.1, -1.0),
+        (f64::NAN, 0.1),
+        (0.1, f64::INFINITY),
+    ] {
+        let settings = IpmSettings {
+            cold_start: ColdStart::Centred { mu0, slack_floor },
+            ..IpmSettings::default()
+        };
+        assert!(
+            matches!(IpmSolver::new(&p, settings), Err(IpmError::Settings(_))),
+            "mu0 {mu0}, slack_floor {slack_floor} accepted"
+        );
+    }
+}
