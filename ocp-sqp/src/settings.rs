@@ -151,7 +151,7 @@ pub struct SqpSettings {
     /// of a solve start from the previous one). Default
     /// `ColdStart::Centred { mu0: 0.1, slack_floor: 0.1 }`: on B1 with hard input bounds a
     /// cold QP takes 5 interior-point iterations instead of the unit start's 7, and the SQP
-    /// hard-constraint tests' solves 5.6 % fewer in all (docs/ipm.md, "Starting point").
+    /// hard-constraint tests' solves 5.6 % fewer in all (docs/ipm.md, "Cold start").
     pub qp_cold_start: ColdStart,
     /// Hessian approximation. Default [`HessianMode::GaussNewton`].
     pub hessian: HessianMode,
