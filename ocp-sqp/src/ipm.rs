@@ -1038,29 +1038,14 @@ impl Node {
             ru.as_mut_slice(),
             nurow.as_mut_slice(),
         );
-        for (((c, s), l), r) in ineqs[gen.clone()]
-            .iter()
-            .zip(&mut s[gen.clone()])
-            .zip(&lam[gen.clone()])
-            .zip(&mut rp[gen])
-        {
-            nr[c.row] += side(c.sign * czv[c.row], c, s, *l, r);
+        for (c, s, l, r) in sides_of(gen, ineqs, s, lam, rp) {
+            nr[c.row] += side(c.sign * czv[c.row], c, s, l, r);
         }
-        for (((c, s), l), r) in ineqs[sb.clone()]
-            .iter()
-            .zip(&mut s[sb.clone()])
-            .zip(&lam[sb.clone()])
-            .zip(&mut rp[sb])
-        {
-            rxv[c.var] += side(c.sign * x[c.var], c, s, *l, r);
+        for (c, s, l, r) in sides_of(sb, ineqs, s, lam, rp) {
+            rxv[c.var] += side(c.sign * x[c.var], c, s, l, r);
         }
-        for (((c, s), l), r) in ineqs[ib.clone()]
-            .iter()
-            .zip(&mut s[ib.clone()])
-            .zip(&lam[ib.clone()])
-            .zip(&mut rp[ib])
-        {
-            ruv[c.var] += side(c.sign * u[c.var], c, s, *l, r);
+        for (c, s, l, r) in sides_of(ib, ineqs, s, lam, rp) {
+            ruv[c.var] += side(c.sign * u[c.var], c, s, l, r);
         }
         if !nurow.is_empty() {
             sc.gemv_t(rx.as_mut_slice(), 1.0, &ineq.C, nurow.as_slice());
@@ -1243,6 +1228,23 @@ fn push_sides(v: &mut Vec<Ineq>, kind: RowKind, row: usize, var: usize, lb: f64,
             beta: -ub,
         });
     }
+}
+
+/// The sides in `range` with their slacks, multipliers and `g - s` (zipped slices).
+#[inline(always)]
+fn sides_of<'a>(
+    range: std::ops::Range<usize>,
+    ineqs: &'a [Ineq],
+    s: &'a mut [f64],
+    lam: &'a [f64],
+    rp: &'a mut [f64],
+) -> impl Iterator<Item = (&'a Ineq, &'a mut f64, f64, &'a mut f64)> {
+    ineqs[range.clone()]
+        .iter()
+        .zip(&mut s[range.clone()])
+        .zip(&lam[range.clone()])
+        .zip(&mut rp[range])
+        .map(|(((c, s), l), r)| (c, s, *l, r))
 }
 
 /// `y += alpha x` on slices (nalgebra's element-wise operators cost several times more on

@@ -526,24 +526,11 @@ const MAX_SMALL: usize = 64;
 fn solve_order<const N: usize, M: MulAdd>(l: &DMatrix<f64>, b: &mut [f64]) {
     debug_assert_eq!(l.nrows(), N);
     let v = &l.as_slice()[..N * N];
-    let b = &mut b[..N];
     let mut inv = [0.0; N];
     for (i, d) in inv.iter_mut().enumerate() {
         *d = 1.0 / v[i * N + i];
     }
-    for j in 0..N {
-        let yj = b[j] * inv[j];
-        b[j] = yj;
-        let col = &v[j * N + j + 1..(j + 1) * N];
-        for (bi, lij) in b[j + 1..].iter_mut().zip(col) {
-            *bi = M::madd(-lij, yj, *bi);
-        }
-    }
-    for i in (0..N).rev() {
-        let col = &v[i * N + i + 1..(i + 1) * N];
-        let s = b[i] - dot::<M>(col, &b[i + 1..]);
-        b[i] = s * inv[i];
-    }
+    substitute::<M>(v, N, &inv, b);
 }
 
 /// [`solve_with_inverse_diagonal`] with the reciprocal pivots in an array of `N >= n` entries.
@@ -567,8 +554,13 @@ fn inverse_diagonal(l: &DMatrix<f64>, inv: &mut [f64]) {
 /// (a division costs several multiplications' time).
 #[inline(always)]
 fn solve_with_inverse_diagonal<M: MulAdd>(l: &DMatrix<f64>, inv: &[f64], b: &mut [f64]) {
-    let n = l.nrows();
-    let v = l.as_slice();
+    substitute::<M>(l.as_slice(), l.nrows(), inv, b);
+}
+
+/// [`solve_with_inverse_diagonal`] on the column-major `n x n` factor `v` (inlined, so a
+/// constant `n` gives constant trip counts).
+#[inline(always)]
+fn substitute<M: MulAdd>(v: &[f64], n: usize, inv: &[f64], b: &mut [f64]) {
     let b = &mut b[..n];
     // forward: L y = b, column-oriented (contiguous columns of L)
     for j in 0..n {
