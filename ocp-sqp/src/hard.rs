@@ -338,9 +338,10 @@ impl HardConstraints {
     }
 
     /// Called at the start of every SQP solve, with the QP tolerance and cold start of the
-    /// solve (`SqpSettings::qp_tolerance`, `SqpSettings::qp_cold_start`). With `keep_duals` (and a previous QP solved successfully)
-    /// the first QP starts from a zero step and the last QP's multipliers (an MPC tick: the
-    /// problem moved a little); otherwise from a cold start.
+    /// solve (`SqpSettings::qp_tolerance`, `SqpSettings::qp_cold_start`). With `keep_duals`
+    /// (and a previous QP solved successfully) the first QP starts from a zero step and the
+    /// last QP's multipliers (an MPC tick: the problem moved a little); otherwise from a cold
+    /// start.
     pub fn start_solve(&mut self, keep_duals: bool, tolerance: f64, cold_start: ColdStart) {
         let warm = keep_duals && self.last_qp_solved;
         let settings = self.ipm.settings_mut();
@@ -357,7 +358,8 @@ impl HardConstraints {
     /// Solves the QP subproblem (from `dx_0 = 0`), warm-started from the previous QP of the
     /// same SQP solve: measured on the unicycle and cart-pole hard-limit problems, 234 -> 150,
     /// 219 -> 217, 406 -> 387, 1278 -> 651, 254 -> 232 interior-point iterations per SQP
-    /// solve, never more, with the same SQP iterates. On failure, the node and what failed.
+    /// solve, never more, with the same SQP iterates (measured with the unit cold start, before
+    /// `SqpSettings::qp_cold_start`). On failure, the node and what failed.
     pub fn solve_qp(&mut self) -> Result<(), Failure> {
         let res = self
             .ipm

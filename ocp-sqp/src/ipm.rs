@@ -516,7 +516,8 @@ pub struct IpmSettings {
 /// multipliers; the primal iterate starts at zero either way.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ColdStart {
-    /// `s = max(g, 1)`, `lam = 1` (the default).
+    /// `s = max(g, 1)`, `lam = 1` (the interior-point solver's default; the SQP's QPs default
+    /// to `Centred`, `SqpSettings::qp_cold_start`).
     Unit,
     /// `s = max(g, slack_floor)`, `lam = mu0 / s`: every side starts with the complementarity
     /// product `mu0`.
@@ -858,6 +859,7 @@ impl Node {
             self.sr.refresh(&l.R);
             self.sc.refresh(&st.ineq.C);
             self.sd.refresh(&st.ineq.D);
+            // (A stage without inputs never qualifies: an empty `B` or `R` counts as sparse.)
             self.dense_stage = !(self.sa.sparse_axpy
                 || self.sb.sparse_axpy
                 || self.sq.sparse_axpy
@@ -2381,8 +2383,8 @@ impl IpmSolver {
             } else {
                 0.0
             };
-            // Corrector: rc = lam s + ds dlam - sigma mu (the predictor's ds, dlam), same factorisation. The
-            // centring target stays above a tenth of the complementarity tolerance: driving
+            // Corrector: rc = lam s + ds dlam - sigma mu (the predictor's ds, dlam), same
+            // factorisation. The centring target stays above a tenth of the complementarity tolerance: driving
             // s lam to round-off before the stationarity residual has converged makes lam / s
             // so large that the next steps lose the dual (measured: the residual rose from
             // 3e-9 to 1e-1 once s lam reached 1e-15).
@@ -2401,9 +2403,10 @@ impl IpmSolver {
             }
             self.solve_newton(problem, false)?;
         }
-        // A non-finite step is not taken: the iterate stays finite. (A sum is finite only if
-        // every term is: a NaN or an infinity anywhere makes it NaN or infinite; a sum that
-        // overflows from finite terms near 1e308 is refused as well.)
+        // A non-finite step is not taken: the iterate stays finite. Fast test first: a sum is
+        // finite when every term is (a NaN or an infinity makes it NaN or infinite). Only a
+        // sum that is not finite, which finite terms near 1e308 can also give by overflow, is
+        // followed by the test entry by entry.
         let sum = |v: &[DVector<f64>]| {
             v.iter()
                 .map(|x| x.as_slice().iter().sum::<f64>())
@@ -2415,7 +2418,15 @@ impl IpmSolver {
             total += node.ds[..m].iter().sum::<f64>() + node.dlam[..m].iter().sum::<f64>();
         }
         if !total.is_finite() {
-            return Err(None);
+            let finite = |v: &[DVector<f64>]| v.iter().all(|x| all_finite(x.as_slice()));
+            if !(finite(&self.xp) && finite(&self.up) && finite(&self.pip))
+                || self.nodes.iter().any(|node| {
+                    let m = node.m();
+                    !(all_finite(&node.ds[..m]) && all_finite(&node.dlam[..m]))
+                })
+            {
+                return Err(None);
+            }
         }
         // One step length for primal and dual (fraction to the boundary). Separate lengths
         // were measured: the stationarity residual then picks up (a_p - a_d) H dz and rose

@@ -881,6 +881,33 @@ fn the_centred_cold_start_reaches_the_unit_start_optimum() {
     assert!(total_active > 20, "too few active rows ({total_active})");
     // The setting reaches the solver: the iterations differ.
     assert_ne!(iterations.0, iterations.1, "is the cold start ignored?");
+    // Every side starts with the product mu0: the starting point's mean and largest
+    // complementarity (a solve of zero iterations reports them).
+    let mut rng = StdRng::seed_from_u64(5);
+    let (p, x0) = random_problem(&mut rng, 3, &[2; 8], 3, true);
+    for mu0 in [0.1, 0.02] {
+        let settings = IpmSettings {
+            cold_start: ColdStart::Centred {
+                mu0,
+                slack_floor: 0.1,
+            },
+            max_iterations: 0,
+            ..IpmSettings::default()
+        };
+        let mut s = IpmSolver::new(&p, settings).unwrap();
+        let r = s.solve(&p, &x0).unwrap();
+        assert_eq!(r.iterations, 0);
+        assert!(
+            (r.mu - mu0).abs() <= 1e-12 * mu0,
+            "mean {} against {mu0}",
+            r.mu
+        );
+        assert!(
+            (r.complementarity - mu0).abs() <= 1e-12 * mu0,
+            "largest {} against {mu0}",
+            r.complementarity
+        );
+    }
     let mut rng = StdRng::seed_from_u64(1);
     let (p, _) = random_problem(&mut rng, 2, &[1; 3], 3, true);
     for (mu0, slack_floor) in [
