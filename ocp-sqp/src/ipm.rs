@@ -948,15 +948,7 @@ impl Node {
 
     /// `az_i = sign_i a_i'z` at `(x, u)`.
     fn eval_az(&mut self, ineq: &Inequalities, x: &DVector<f64>, u: &DVector<f64>) {
-        if !self.cz.is_empty() {
-            self.cz.as_mut_slice().fill(0.0);
-            self.sc
-                .gemv_n(self.cz.as_mut_slice(), 1.0, &ineq.C, x.as_slice());
-            if self.nu > 0 {
-                self.sd
-                    .gemv_n(self.cz.as_mut_slice(), 1.0, &ineq.D, u.as_slice());
-            }
-        }
+        self.eval_cz(ineq, x.as_slice(), u.as_slice());
         // Slices, not nalgebra's generic indexing, in the per-row loops.
         let (cz, xv, uv) = (self.cz.as_slice(), x.as_slice(), u.as_slice());
         let [gen, sb, ib] = self.kind_ranges();
