@@ -122,18 +122,18 @@ impl OutputDir {
 }
 
 /// Runs a scenario and writes its files into `out/<name>/`; prints where and the outcome.
-fn run_and_write(scenario: &Scenario, out: &Path, progress: bool) -> Result<RunLog, CliError> {
+fn run_and_write(scenario: &Scenario, out: &Path, options: RunOptions) -> Result<RunLog, CliError> {
     let dir = out.join(&scenario.name);
     let prepared = OutputDir::prepare(&dir)?;
-    run_into(scenario, &dir, progress).inspect_err(|_| prepared.discard())
+    run_into(scenario, &dir, options).inspect_err(|_| prepared.discard())
 }
 
 /// [`run_and_write`] into a folder already prepared.
-fn run_into(scenario: &Scenario, dir: &Path, progress: bool) -> Result<RunLog, CliError> {
+fn run_into(scenario: &Scenario, dir: &Path, options: RunOptions) -> Result<RunLog, CliError> {
     for w in scenario.warnings() {
         eprintln!("warning: {}: {w}", scenario.file.display());
     }
-    let log = run_scenario(scenario, RunOptions { progress })?;
+    let log = run_scenario(scenario, options)?;
     write_run(dir, &log)?;
     print_outcome(&log.summary, dir);
     Ok(log)
@@ -185,23 +185,31 @@ fn fmt_list(v: &[f64]) -> String {
     format!("[{}]", parts.join(", "))
 }
 
+/// The planner's threads for a single run when `--threads` is not given: 2 on a machine with
+/// at least 2 cores, else 1. A second thread takes half of each horizon's stages (the plans
+/// are the same bits); more threads gain less on the paper's 50-node horizons and keep more
+/// cores busy (docs/performance.md, session 22).
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(2))
+}
+
 /// `loco-manip run FILE [--out DIR] [--set KEY=VALUE]...`.
 ///
 /// # Errors
 /// Bad input or a failed run.
-pub fn run(file: &Path, out: &Path, set: &[String], progress: bool) -> Result<(), CliError> {
+pub fn run(file: &Path, out: &Path, set: &[String], options: RunOptions) -> Result<(), CliError> {
     let overrides = parse_overrides(set)?;
     let scenario = load_scenario_with_overrides(file, &overrides)?;
-    run_and_write(&scenario, out, progress).map(|_| ())
+    run_and_write(&scenario, out, options).map(|_| ())
 }
 
 /// `loco-manip demo`: the embedded Fig. 5 adaptive scenario at `full` fidelity.
 ///
 /// # Errors
 /// A failed run.
-pub fn demo(out: &Path, progress: bool) -> Result<(), CliError> {
+pub fn demo(out: &Path, options: RunOptions) -> Result<(), CliError> {
     let scenario = demo_scenario()?;
-    run_and_write(&scenario, out, progress).map(|_| ())
+    run_and_write(&scenario, out, options).map(|_| ())
 }
 
 /// One line of `comparison.json`.
@@ -215,7 +223,7 @@ struct Comparison<'a> {
 ///
 /// # Errors
 /// Bad input or a failed run.
-pub fn compare(files: &[PathBuf], out: &Path, progress: bool) -> Result<(), CliError> {
+pub fn compare(files: &[PathBuf], out: &Path, options: RunOptions) -> Result<(), CliError> {
     let scenarios = files
         .iter()
         .map(load_scenario)
@@ -243,7 +251,7 @@ pub fn compare(files: &[PathBuf], out: &Path, progress: bool) -> Result<(), CliE
     }
     let mut logs = Vec::new();
     for s in &scenarios {
-        match run_into(s, &out.join(&s.name), progress) {
+        match run_into(s, &out.join(&s.name), options) {
             Ok(log) => logs.push(log),
             Err(e) => {
                 prepared.into_iter().for_each(OutputDir::discard);
@@ -519,7 +527,8 @@ pub fn sweep(
             .map(|p| {
                 let s =
                     load_scenario_with_overrides(file, &overrides(p)).map_err(|e| e.to_string())?;
-                run_scenario(&s, RunOptions { progress: false })
+                // The runs share the cores: each plans on one thread.
+                run_scenario(&s, RunOptions::default())
                     .map(|l| l.summary)
                     .map_err(|e| e.to_string())
             })

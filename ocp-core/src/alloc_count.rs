@@ -10,11 +10,12 @@
 //! assert_eq!(allocations, 0);
 //! ```
 //!
-//! Only the calling thread counts, so the test harness's other threads do not disturb it.
+//! Only the calling thread counts, so the test harness's other threads do not disturb it
+//! ([`count_allocations_all_threads`] counts every thread).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// The system allocator, counting allocations and reallocations made by a thread inside
 /// [`count_allocations`].
@@ -26,8 +27,11 @@ thread_local! {
     static COUNTING: Cell<bool> = const { Cell::new(false) };
 }
 
+/// Set by [`count_allocations_all_threads`]: every thread counts.
+static ALL_THREADS: AtomicBool = AtomicBool::new(false);
+
 fn counting() -> bool {
-    COUNTING.try_with(|c| c.get()).unwrap_or(false)
+    ALL_THREADS.load(Ordering::Relaxed) || COUNTING.try_with(|c| c.get()).unwrap_or(false)
 }
 
 // SAFETY: every call is forwarded unchanged to the system allocator; the counter is a side
@@ -62,5 +66,17 @@ pub fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, usize) {
     let r = f();
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     COUNTING.with(|c| c.set(false));
+    (r, after - before)
+}
+
+/// [`count_allocations`] counting the allocations of every thread of the process meanwhile
+/// (for code that hands work to other threads). Only meaningful while no unrelated thread
+/// allocates, e.g. in a test binary with a single test function.
+pub fn count_allocations_all_threads<R>(f: impl FnOnce() -> R) -> (R, usize) {
+    ALL_THREADS.store(true, Ordering::SeqCst);
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let r = f();
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    ALL_THREADS.store(false, Ordering::SeqCst);
     (r, after - before)
 }

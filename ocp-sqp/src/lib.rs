@@ -28,6 +28,7 @@ pub mod report;
 pub mod riccati;
 pub mod settings;
 pub mod solver;
+pub mod workers;
 mod workspace;
 
 pub use ipm::{

@@ -187,13 +187,15 @@ pub struct SqpSettings {
     /// Print one line per iteration to stderr (merit, slope, step length, step norm, KKT
     /// residual, defect). Default false.
     pub print_iterations: bool,
-    /// Worker threads for the stage-wise linearisation (structural). 1 runs serially (and
-    /// allocation-free). Default 1.
+    /// Threads for the stage-wise work of an iteration (structural): the linearisation, the
+    /// line search's trajectory evaluations and the Hessian projection, each split into
+    /// contiguous chunks of stages, one a thread ([`crate::workers`]). The results are the
+    /// same bits with any number; an iteration allocates nothing either way. 1 to 16;
+    /// default 1.
     pub threads: usize,
-    /// With `threads > 1`, stages are linearised in parallel only from this horizon length
-    /// on. Default 200: on the planner's problem on a 2-core machine two threads were slower
-    /// than one up to 150 nodes and 20 % faster at 200 (`docs/performance.md`, session 10).
-    /// Merit evaluations of the line search always run on the calling thread.
+    /// With `threads > 1`, the stages are split only from this horizon length on. Default 8:
+    /// on the planner's problem on this 2-core machine two threads took 45 -> 35 us an
+    /// iteration at 10 nodes and 183 -> 108 us at 50 (`docs/performance.md`, session 22).
     pub parallel_min_nodes: usize,
 }
 
@@ -224,7 +226,7 @@ impl Default for SqpSettings {
             merit_penalty: 1.0,
             print_iterations: false,
             threads: 1,
-            parallel_min_nodes: 200,
+            parallel_min_nodes: 8,
         }
     }
 }
@@ -318,10 +320,14 @@ impl SqpSettings {
             }
             in_open_unit_interval("step_damping.decrease", d.decrease)?;
         }
-        if self.threads == 0 {
+        if self.threads == 0 || self.threads > crate::workers::MAX_HELPERS + 1 {
             return Err(SettingsError {
                 name: "threads",
-                reason: "must be at least 1".into(),
+                reason: format!(
+                    "must be between 1 and {}, got {}",
+                    crate::workers::MAX_HELPERS + 1,
+                    self.threads
+                ),
             });
         }
         Ok(())

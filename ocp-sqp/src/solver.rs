@@ -9,11 +9,11 @@ use crate::linesearch::{armijo_accepts, updated_penalty, Filter, MeritPoint};
 use crate::report::{ConstraintReport, Failure, SqpReport, SqpStatus};
 use crate::riccati::{LqStage, LqTerminal, Riccati};
 use crate::settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings};
+use crate::workers::Workers;
 use crate::workspace::{NodeEval, NodeValues, Structure};
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{axpy_matrix, copy, gemv, zero, Op};
 use ocp_core::{OcpError, OcpProblem};
-use rayon::prelude::*;
 use std::time::Instant;
 use thiserror::Error;
 
@@ -101,7 +101,7 @@ pub struct SqpSolver {
     nodes: Vec<NodeEval>,
     terminal: NodeEval,
     riccati: Riccati,
-    pool: Option<rayon::ThreadPool>,
+    pool: Option<Workers>,
     report: SqpReport,
     filter: Filter,
     /// Current step damping `lambda` of [`SqpSettings::step_damping`] (0 until first used).
@@ -113,18 +113,12 @@ pub struct SqpSolver {
     warm_start_duals: bool,
 }
 
-fn run_stages<F>(pool: Option<&rayon::ThreadPool>, nodes: &mut [NodeEval], lq: &mut [LqStage], f: F)
+fn run_stages<F>(pool: Option<&Workers>, nodes: &mut [NodeEval], lq: &mut [LqStage], f: F)
 where
     F: Fn(usize, &mut NodeEval, &mut LqStage) + Send + Sync,
 {
     match pool {
-        Some(pool) => pool.install(|| {
-            nodes
-                .par_iter_mut()
-                .zip(lq.par_iter_mut())
-                .enumerate()
-                .for_each(|(k, (n, l))| f(k, n, l));
-        }),
+        Some(pool) => pool.for_each(nodes, lq, f),
         None => {
             for (k, (n, l)) in nodes.iter_mut().zip(lq.iter_mut()).enumerate() {
                 f(k, n, l);
@@ -213,12 +207,7 @@ impl SqpSolver {
         let vx = || vec![DVector::zeros(nx); n + 1];
         let vu = || vec![DVector::zeros(nu); n];
         let pool = if settings.threads > 1 {
-            Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(settings.threads)
-                    .build()
-                    .map_err(|e| SqpError::ThreadPool(e.to_string()))?,
-            )
+            Some(Workers::new(settings.threads).map_err(|e| SqpError::ThreadPool(e.to_string()))?)
         } else {
             None
         };
@@ -865,10 +854,8 @@ impl SqpSolver {
         self.evaluate_trajectory(false)
     }
 
-    /// Values (cost, penalties, defects) of the current or the candidate trajectory, always on
-    /// the calling thread: an evaluation is about a fifth of a linearisation, and waking the
-    /// pool's workers cost more than it saved at every horizon measured (up to 200 nodes, 2
-    /// cores: docs/performance.md, session 10).
+    /// Values (cost, penalties, defects) of the current or the candidate trajectory, split over
+    /// the worker threads as the linearisation is (`SqpSettings::parallel`).
     fn evaluate_trajectory(&mut self, candidate: bool) -> (MeritPoint, Option<Failure>) {
         let n = self.nodes.len();
         let Self {
@@ -881,9 +868,15 @@ impl SqpSolver {
             lq,
             nodes,
             terminal,
+            pool,
             t0,
             ..
         } = self;
+        let pool = if settings.parallel(n) {
+            pool.as_ref()
+        } else {
+            None
+        };
         let (xs, us) = if candidate {
             (&*cand_xs, &*cand_us)
         } else {
@@ -892,7 +885,7 @@ impl SqpSolver {
         let dt = settings.dt;
         let problem = &*problem;
         let t0 = *t0;
-        run_stages(None, nodes, lq, |k, node, _| {
+        run_stages(pool, nodes, lq, |k, node, _| {
             let input = NodeInput {
                 problem,
                 k,

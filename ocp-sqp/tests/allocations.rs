@@ -10,7 +10,7 @@ mod cartpole;
 #[allow(dead_code)]
 mod unicycle;
 
-use ocp_core::alloc_count::{count_allocations, CountingAllocator};
+use ocp_core::alloc_count::{count_allocations, count_allocations_all_threads, CountingAllocator};
 use ocp_sqp::*;
 
 #[global_allocator]
@@ -74,4 +74,22 @@ fn solves_and_ticks_allocate_nothing_after_set_up() {
         }
     });
     assert_eq!(n, 0, "{n} allocations in 20 MPC ticks");
+    // With worker threads (every horizon split): posting a region allocates nothing either.
+    // The counter sees every thread here; the second solve starts after the helper has
+    // parked, so waking it is covered too.
+    let (problem, mut settings, x0) = unicycle::build(HessianMode::Exact);
+    settings.threads = 2;
+    settings.parallel_min_nodes = 0;
+    let mut solver = SqpSolver::new(problem, settings).unwrap();
+    let (xs, us) = (solver.states().to_vec(), solver.inputs().to_vec());
+    for pause in [false, true] {
+        if pause {
+            std::thread::sleep(ocp_sqp::workers::SPIN * 3);
+        }
+        solver.set_initial_guess(&xs, &us).unwrap();
+        let (iterations, n) =
+            count_allocations_all_threads(|| solver.solve(0.0, &x0).map(|r| r.iterations).unwrap());
+        assert!(iterations > 10, "{iterations} iterations");
+        assert_eq!(n, 0, "unicycle on two threads: {n} allocations");
+    }
 }

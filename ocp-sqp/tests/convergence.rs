@@ -198,7 +198,13 @@ fn parallel_linearisation_reproduces_the_serial_solve_bitwise() {
         };
         let serial = run(1);
         assert_eq!(serial.0, SqpStatus::Converged, "{hessian:?}");
-        assert_eq!(serial, run(2), "{hessian:?}: the pooled solve differs");
+        for threads in [2, 3, 4] {
+            assert_eq!(
+                serial,
+                run(threads),
+                "{hessian:?}: the solve on {threads} threads differs"
+            );
+        }
     }
 }
 

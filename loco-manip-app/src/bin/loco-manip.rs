@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use loco_manip_app::cli;
+use loco_manip_app::closed_loop::RunOptions;
 
 #[derive(Parser)]
 #[command(
@@ -36,6 +37,10 @@ enum Command {
         /// Override a scenario key, e.g. --set object.mass_kg=9 (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Planner threads (default: 2 on a machine with at least 2 cores, else 1; the run is
+        /// the same bits with any number).
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=16))]
+        threads: Option<u16>,
     },
     /// Run several scenarios and overlay them (figures, comparison.json, a table).
     Compare {
@@ -48,6 +53,10 @@ enum Command {
         /// No progress bars.
         #[arg(long)]
         quiet: bool,
+        /// Planner threads (default: 2 on a machine with at least 2 cores, else 1; the run is
+        /// the same bits with any number).
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=16))]
+        threads: Option<u16>,
     },
     /// Grid (or random) sweep over scenario keys, in parallel; writes sweep.csv.
     Sweep {
@@ -87,11 +96,18 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Planner threads (default: 2 on a machine with at least 2 cores, else 1; the run is
+        /// the same bits with any number).
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=16))]
+        threads: Option<u16>,
     },
 }
 
-fn progress(quiet: bool) -> bool {
-    !quiet && std::io::stderr().is_terminal()
+fn options(quiet: bool, threads: Option<u16>) -> RunOptions {
+    RunOptions {
+        progress: !quiet && std::io::stderr().is_terminal(),
+        threads: threads.map_or_else(cli::default_threads, usize::from),
+    }
 }
 
 fn main() -> ExitCode {
@@ -102,8 +118,14 @@ fn main() -> ExitCode {
             out,
             quiet,
             set,
-        } => cli::run(&file, &out, &set, progress(quiet)),
-        Command::Compare { files, out, quiet } => cli::compare(&files, &out, progress(quiet)),
+            threads,
+        } => cli::run(&file, &out, &set, options(quiet, threads)),
+        Command::Compare {
+            files,
+            out,
+            quiet,
+            threads,
+        } => cli::compare(&files, &out, options(quiet, threads)),
         Command::Sweep {
             file,
             set,
@@ -113,7 +135,11 @@ fn main() -> ExitCode {
         } => cli::sweep(&file, &set, samples, jobs, &out),
         Command::Check { file } => cli::check(&file),
         Command::Push { file, out } => cli::push(&file, &out),
-        Command::Demo { out, quiet } => cli::demo(&out, progress(quiet)),
+        Command::Demo {
+            out,
+            quiet,
+            threads,
+        } => cli::demo(&out, options(quiet, threads)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

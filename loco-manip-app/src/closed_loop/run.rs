@@ -33,10 +33,22 @@ use crate::sim::{AppliedForce, BodySettings, ContactSettings, ObjectBody, Obstac
 pub const CONTROLLER_FRICTION: f64 = 0.6;
 
 /// How to run.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunOptions {
     /// Show a progress bar (on a terminal).
     pub progress: bool,
+    /// Threads for the planner's stage-wise work ([`PlannerSolverSettings::threads`]): the run
+    /// is the same bits with any number, only faster. Default 1.
+    pub threads: usize,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            progress: false,
+            threads: 1,
+        }
+    }
 }
 
 /// Why a run could not be done (bad set-up that passed validation, or a planner misuse).
@@ -177,7 +189,10 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         scenario.object.goal,
         [scenario.goal_tolerance_m, scenario.goal_tolerance_rad],
         half,
-        PlannerSolverSettings::default(),
+        PlannerSolverSettings {
+            threads: options.threads.max(1),
+            ..PlannerSolverSettings::default()
+        },
     )?;
     let settings = BodySettings {
         grid_cells: [scenario.sim.friction_grid; 2],

@@ -76,6 +76,10 @@ pub struct PlannerSolverSettings {
     /// Gauss-Newton iterations that open the first solve when `initial_hessian` is an exact
     /// mode ([`ocp_sqp::SqpSettings::gauss_newton_warmup`]). Default 8, as B1's cold solve.
     pub initial_gauss_newton_warmup: usize,
+    /// Threads that linearise and evaluate the horizon's stages
+    /// ([`ocp_sqp::SqpSettings::threads`]; the plans are the same bits with any number).
+    /// Default 1.
+    pub threads: usize,
 }
 
 impl Default for PlannerSolverSettings {
@@ -85,6 +89,7 @@ impl Default for PlannerSolverSettings {
             initial_iterations: 200,
             initial_hessian: HessianMode::GaussNewton,
             initial_gauss_newton_warmup: 8,
+            threads: 1,
         }
     }
 }
@@ -139,7 +144,8 @@ impl Planner {
         let nodes = config.horizon_nodes();
         let settings = SqpSettings::default()
             .with_horizon(nodes, config.dt_s)
-            .with_hessian(solver_settings.hessian);
+            .with_hessian(solver_settings.hessian)
+            .with_threads(solver_settings.threads);
         let solver = SqpSolver::new(problem, settings)?;
         let mpc = Mpc::new(
             solver,
