@@ -2,7 +2,8 @@
 //! `planner/b1_rti_iteration`, `planner/scaling/robots_{2,4,8}_obstacles_{2,8,20}` and
 //! `planner/horizon/{25,50,100,200}`; beyond BENCHMARKS.md, `planner/b1_rti_iteration/hard_bounds`
 //! (issue 5: B1 with its input bounds hard, so each iteration's QP goes to the interior-point
-//! solver).
+//! solver) and `planner/b1_rti_iteration/two_threads` (the same iteration with
+//! `SqpSettings::threads = 2`; BENCHMARKS.md's figures are for one core).
 //!
 //! Every instance is built lazily inside its benchmark's closure, so a filter that skips an id
 //! also skips its set-up (the cold solve of an RTI instance). Set-up results (status,
@@ -37,8 +38,22 @@ fn solver_with(
     dt: f64,
     hessian: HessianMode,
 ) -> SqpSolver {
+    solver_on_threads(config, layout, nodes, dt, hessian, 1)
+}
+
+/// [`solver_with`] on `threads` threads (`SqpSettings::threads`).
+fn solver_on_threads(
+    config: &PlannerConfig,
+    layout: &PlannerLayout,
+    nodes: usize,
+    dt: f64,
+    hessian: HessianMode,
+    threads: usize,
+) -> SqpSolver {
     let problem = b1_problem_with(config, layout, nodes, dt).expect("well formed");
-    let settings: SqpSettings = b1_settings(hessian).with_horizon(nodes, dt);
+    let settings: SqpSettings = b1_settings(hessian)
+        .with_horizon(nodes, dt)
+        .with_threads(threads);
     SqpSolver::new(problem, settings).expect("valid settings")
 }
 
@@ -71,8 +86,10 @@ impl Rti {
         layout: &PlannerLayout,
         nodes: usize,
         dt: f64,
+        threads: usize,
     ) -> Self {
-        let mut solver = solver_with(config, layout, nodes, dt, HessianMode::GaussNewton);
+        let mut solver =
+            solver_on_threads(config, layout, nodes, dt, HessianMode::GaussNewton, threads);
         let (xs, us) = cold_guess(layout, nodes);
         solver.set_initial_guess(&xs, &us).expect("sized guess");
         let mut status = cold_solve(id, &mut solver, xs[0].as_slice());
@@ -154,11 +171,22 @@ fn bench_rti(
     label: &str,
     make: impl Fn() -> (PlannerConfig, PlannerLayout, usize, f64),
 ) {
+    bench_rti_on(group, id, label, 1, make);
+}
+
+/// [`bench_rti`] with the solver on `threads` threads.
+fn bench_rti_on(
+    group: &mut BenchmarkGroup<'_, WallTime>,
+    id: &str,
+    label: &str,
+    threads: usize,
+    make: impl Fn() -> (PlannerConfig, PlannerLayout, usize, f64),
+) {
     let mut state: Option<Rti> = None;
     group.bench_function(id, |b| {
         let rti = state.get_or_insert_with(|| {
             let (config, layout, nodes, dt) = make();
-            Rti::new(label, &config, &layout, nodes, dt)
+            Rti::new(label, &config, &layout, nodes, dt, threads)
         });
         b.iter(|| black_box(rti.iterate()))
     });
@@ -244,6 +272,13 @@ fn rti_iteration(c: &mut Criterion) {
             config.hard = vec![ConstraintFamily::Bounds];
             (config, b1_layout(), 50, 0.1)
         },
+    );
+    bench_rti_on(
+        &mut group,
+        "b1_rti_iteration/two_threads",
+        "planner/b1_rti_iteration/two_threads",
+        2,
+        || (b1_config(), b1_layout(), 50, 0.1),
     );
     group.finish();
 }
