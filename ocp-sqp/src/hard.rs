@@ -418,7 +418,10 @@ impl HardConstraints {
 
     /// KKT residual with the hard-constraint multipliers of the last QP solve:
     /// `lambda_N = q_N - C_N'y_N`, `lambda_k = q_k - C_k'y_k + A_k'lambda_{k+1}`, residual
-    /// `max_k |r_k - D_k'y_k + B_k'lambda_{k+1}|_inf`.
+    /// `max_k |r_k - D_k'y_k + B_k'lambda_{k+1}|_inf`, and the complementarity of every row at
+    /// the current point (`|y| times` the slack of the side `y` belongs to). Without the
+    /// latter, multipliers of an earlier solve whose rows had since been loosened or switched
+    /// off passed the test at iteration 0 and returned the old solution as converged.
     pub fn kkt(
         &self,
         lq: &[LqStage],
@@ -468,6 +471,40 @@ impl HardConstraints {
                     }
                 }
                 kkt = kkt.max(g.abs());
+            }
+        }
+        // Complementarity at the current point (the QP's zero step): a row's net multiplier
+        // `y = lam_lower - lam_upper` times the slack of the side it belongs to, `-lb` for the
+        // lower side and `ub` for the upper one (infinite where that side does not exist, as
+        // for a row loosened or switched off since the multipliers were computed).
+        for k in 0..=n {
+            let ineq = if k < n {
+                &self.qp.stages[k].ineq
+            } else {
+                &self.qp.terminal.ineq
+            };
+            let comp = |y: f64, lb: f64, ub: f64| -> f64 {
+                if y > 0.0 {
+                    y * -lb
+                } else if y < 0.0 {
+                    -y * ub
+                } else {
+                    0.0
+                }
+            };
+            let y = self.ipm.general_multipliers(k);
+            for (i, &yi) in y.iter().enumerate() {
+                kkt = kkt.max(comp(yi, ineq.lb[i], ineq.ub[i]).abs());
+            }
+            let b = &ineq.state_bounds;
+            for (i, &yi) in self.ipm.state_bound_multipliers(k).iter().enumerate() {
+                kkt = kkt.max(comp(yi, b.lb[i], b.ub[i]).abs());
+            }
+            if k < n {
+                let b = &ineq.input_bounds;
+                for (i, &yi) in self.ipm.input_bound_multipliers(k).iter().enumerate() {
+                    kkt = kkt.max(comp(yi, b.lb[i], b.ub[i]).abs());
+                }
             }
         }
         kkt

@@ -475,3 +475,55 @@ fn the_qp_cold_start_changes_the_path_not_the_optimum() {
         );
     }
 }
+
+/// Switching a hard constraint off between solves takes effect: the next solve starts from the
+/// constrained solution, whose multipliers belong to rows that no longer exist, and must not
+/// take them for the optimum. (It did: the KKT test at iteration 0 used the last QP's
+/// multipliers without their complementarity, and reported the old solution converged.)
+#[test]
+fn a_hard_term_switched_off_between_solves_is_no_longer_enforced() {
+    for boxed in [true, false] {
+        let (problem, settings, x0) = base();
+        let free = {
+            let mut s = SqpSolver::new(problem, settings).unwrap();
+            assert_eq!(s.solve(0.0, &x0).unwrap().status, SqpStatus::Converged);
+            (s.report().objective, s.inputs().to_vec())
+        };
+        let (mut problem, settings, x0) = base();
+        if boxed {
+            problem.add_hard_constraint("cap", limits()).unwrap();
+        } else {
+            problem
+                .add_hard_constraint("cap", AutoDiff(LimitsAsRows))
+                .unwrap();
+        }
+        let mut s = SqpSolver::new(problem, settings).unwrap();
+        assert_eq!(s.solve(0.0, &x0).unwrap().status, SqpStatus::Converged);
+        let capped = s.report().objective;
+        assert!(
+            s.inputs().iter().any(|u| u[0] > V_MAX - 1e-4),
+            "the limit must be active for the test to mean anything"
+        );
+        assert!(capped > free.0 + 1e-3, "{capped} vs {}", free.0);
+        s.problem_mut()
+            .hard_constraints
+            .set_active("cap", false)
+            .unwrap();
+        let r = s.solve(0.0, &x0).unwrap().clone();
+        assert_eq!(r.status, SqpStatus::Converged, "boxed {boxed}");
+        assert!(r.iterations > 0, "boxed {boxed}: converged without a step");
+        assert!(
+            (r.objective - free.0).abs() <= 1e-6 * (1.0 + free.0.abs()),
+            "boxed {boxed}: {} against the unconstrained {}",
+            r.objective,
+            free.0
+        );
+        let worst = s
+            .inputs()
+            .iter()
+            .zip(&free.1)
+            .map(|(a, b)| (a - b).amax())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-3, "boxed {boxed}: inputs differ by {worst}");
+    }
+}
