@@ -1383,6 +1383,18 @@ impl IpmSolver {
         &self.us
     }
 
+    /// The feedback gain `K_k` (`u = K_k x + k_k` for the step; `nu_k x nx`) of the last
+    /// factorisation: the Riccati gain of the barrier-modified problem of the last iteration,
+    /// i.e. with the curvature `lam / s` of the rows near activity, into `out`.
+    pub fn feedback_gain_into(&self, k: usize, out: &mut DMatrix<f64>) {
+        let w = &self.nodes[k];
+        if w.stacked {
+            out.copy_from(&w.K);
+        } else {
+            out.tr_copy_from(&w.Kt);
+        }
+    }
+
     /// Multipliers of the dynamics (`pi_{k+1}` of `x_{k+1} = A x_k + B u_k + b`; the
     /// Lagrangian is `f - y'(g) + sum pi_{k+1}'(A x_k + B u_k + b_k - x_{k+1})`).
     pub fn costates(&self) -> &[DVector<f64>] {

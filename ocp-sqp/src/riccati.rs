@@ -136,6 +136,12 @@ impl Riccati {
         &self.work[k].K
     }
 
+    /// The gain storage of stage `k`, for a solver that computed the gains another way (the
+    /// SQP stores the interior-point solver's there).
+    pub(crate) fn gain_mut(&mut self, k: usize) -> &mut DMatrix<f64> {
+        &mut self.work[k].K
+    }
+
     /// Feed-forward term `k_k` of the last backward pass.
     pub fn feedforward(&self, k: usize) -> &DVector<f64> {
         &self.work[k].k

@@ -324,8 +324,10 @@ impl SqpSolver {
         &self.costates
     }
 
-    /// Riccati feedback gain `K_k` of the last LQ solve: `u = u_k + K_k (x - x_k)` is the
-    /// locally optimal policy around the plan.
+    /// Riccati feedback gain `K_k` of the last solve: `u = u_k + K_k (x - x_k)` is the
+    /// locally optimal policy around the plan. With hard constraints, the interior-point
+    /// solver's last gains; after a solve that converged without an LQ solve, those of one
+    /// backward pass at its solution.
     pub fn feedback_gain(&self, k: usize) -> &DMatrix<f64> {
         self.riccati.gain(k)
     }
@@ -466,6 +468,8 @@ impl SqpSolver {
             hard.start_solve(self.warm_start_duals, s.qp_tolerance, s.qp_cold_start);
         }
         let mut current: Option<MeritPoint> = None;
+        // Whether this solve's LQ subproblem was solved (and so the gains are this solve's).
+        let mut lq_solved = false;
         let mut values_current = false;
         let warmup = if s.hessian.uses_curvature() {
             s.gauss_newton_warmup
@@ -577,6 +581,10 @@ impl SqpSolver {
                 for (d, v) in self.costates.iter_mut().zip(hard.ipm.costates()) {
                     copy(d, v);
                 }
+                // The plan's feedback: the QP's last Riccati gains.
+                for k in 0..n {
+                    hard.ipm.feedback_gain_into(k, self.riccati.gain_mut(k));
+                }
             }
             let lq_ok = if self.hard.is_some() {
                 Ok(())
@@ -603,6 +611,7 @@ impl SqpSolver {
                 });
                 break;
             }
+            lq_solved = true;
             // x_0 is the measured state, so dx_0 = 0.
             zero(&mut self.dxs[0]);
             if self.hard.is_none() {
@@ -694,6 +703,13 @@ impl SqpSolver {
                 self.report.status = SqpStatus::Converged;
                 break;
             }
+        }
+        if !lq_solved && self.report.status == SqpStatus::Converged {
+            // Converged at the first KKT test: the gains are still those of an earlier solve
+            // (or zero). One backward pass on this solve's LQ data (the linearisation at the
+            // solution) gives the plan its feedback; with hard constraints it is the Riccati
+            // gain without their curvature. A pass that fails leaves the old gains.
+            let _ = self.riccati.backward(&self.lq, &self.lq_terminal);
         }
         if !values_current {
             let p = self.evaluate_current();
