@@ -1207,3 +1207,84 @@ fn demo_runs_without_a_file() {
     assert!(elapsed < Duration::from_secs(60), "demo took {elapsed:?}");
     eprintln!("demo took {elapsed:?}");
 }
+
+#[test]
+fn bad_nominal_inertia_below_the_parallel_axis_term() {
+    // 8 kg with its COM at (0.25, 0.25): m |c|^2 = 1 = the nominal I_p, so the model's inertia
+    // about its COM would be zero (the planner failed every tick, with exit 0).
+    assert_run_rejects(
+        "bad-nominal-inertia",
+        "nominal_mass_kg = 6.0\nnominal_inertia_kgm2 = 1.0\nnominal_com_offset_m = [0.0, 0.0]",
+        "nominal_mass_kg = 8.0\nnominal_inertia_kgm2 = 1.0\nnominal_com_offset_m = [0.25, 0.25]",
+        "planner.nominal_inertia_kgm2",
+        "about the COM",
+    );
+}
+
+#[test]
+fn bad_robots_overlapping_round_a_corner() {
+    // Both robots at the corner between -x and -y: their footprints overlap by 0.13 m.
+    let text = QUICK
+        .replacen(
+            "face = \"-x\"\noffset_m = 0.0\nd_range_m = [-0.2, 0.2]",
+            "face = \"-x\"\noffset_m = -0.25\nd_range_m = [0.0, 0.1]",
+            1,
+        )
+        .replacen(
+            "face = \"-y\"\noffset_m = 0.0\nd_range_m = [-0.2, 0.2]",
+            "face = \"-y\"\noffset_m = 0.25\nd_range_m = [-0.1, 0.0]",
+            1,
+        );
+    assert_ne!(text, QUICK);
+    let tmp = TempDir::new("bad-corner");
+    let file = tmp.write("bad-corner.toml", &text);
+    assert_bad_input(
+        &tmp,
+        &["run".as_ref(), file.as_os_str(), "--quiet".as_ref()],
+        &["bad-corner.toml", "robots[1].offset_m", "overlap"],
+    );
+}
+
+#[test]
+fn bad_duration_shorter_than_a_physics_step() {
+    // Nothing would be simulated, and the run reported no obstacle and clearances of 1e9.
+    let text =
+        quick_with("duration_s = 3.0", "duration_s = 0.004") + "\n[sim]\nphysics_dt_s = 0.01\n";
+    let tmp = TempDir::new("bad-short-duration");
+    let file = tmp.write("bad-short-duration.toml", &text);
+    assert_bad_input(
+        &tmp,
+        &["run".as_ref(), file.as_os_str(), "--quiet".as_ref()],
+        &["bad-short-duration.toml", "duration_s", "one physics step"],
+    );
+}
+
+#[test]
+fn a_run_whose_object_is_thrown_off_stops_as_diverged() {
+    // A 0.5 kg box under a planner whose nominal model is 6 kg: at ideal fidelity (perfect
+    // actuators, SPEC 5) its pushes threw the box hundreds of kilometres, with exit 0.
+    let text = quick_with("mass_kg = 8.0", "mass_kg = 0.5")
+        .replacen("duration_s = 3.0", "duration_s = 20.0", 1)
+        .replacen("goal = [5.0, 5.0, 0.0]", "goal = [5.0, 0.0, 0.0]", 1)
+        .replacen(
+            "position = [2.0, 2.2]\nradius_m = 0.3",
+            "position = [2.5, -0.85]\nradius_m = 0.2",
+            1,
+        );
+    let tmp = TempDir::new("diverged");
+    let file = tmp.write("light.toml", &text);
+    let out = tmp.path().join("out");
+    let o = loco(&[
+        "run".as_ref(),
+        file.as_os_str(),
+        "--quiet".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert_eq!(o.code, Some(1), "{o:#?}");
+    o.assert_no_panic();
+    assert!(
+        o.stderr.contains("light.toml") && o.stderr.contains("diverged"),
+        "{o:#?}"
+    );
+}

@@ -32,6 +32,12 @@ use crate::sim::{AppliedForce, BodySettings, ContactSettings, ObjectBody, Obstac
 /// The controller friction of SPEC 4 that bounds what a robot may be asked to push.
 pub const CONTROLLER_FRICTION: f64 = 0.6;
 
+/// A pushed object faster than this (m/s) has left physics: the run stops as diverged.
+pub const MAX_OBJECT_SPEED_MPS: f64 = 50.0;
+/// A pushed object spinning faster than this (rad/s) has left physics: the run stops as
+/// diverged.
+pub const MAX_OBJECT_SPIN_RADPS: f64 = 500.0;
+
 /// How to run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunOptions {
@@ -409,6 +415,18 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         }
         body.step(dt, &applied, [0.0; 3]);
         let q_new = body.q();
+        let v_new = body.qdot();
+        let speed = v_new[0].hypot(v_new[1]);
+        let finite = q_new.iter().chain(&v_new).all(|v| v.is_finite());
+        if !finite || speed > MAX_OBJECT_SPEED_MPS || v_new[2].abs() > MAX_OBJECT_SPIN_RADPS {
+            let push = u_plan[..nr].iter().fold(0.0f64, |m, f| m.max(*f));
+            return Err(RunError::Diverged(format!(
+                "{}: the object's simulated motion diverged at t = {:.3} s (speed {speed:.3e} m/s, spin {:.3e} rad/s; the plan pushes with up to {push:.3e} N): the planner's model does not fit this object (its nominal mass, inertia or friction?)",
+                scenario.file.display(),
+                t,
+                v_new[2].abs()
+            )));
+        }
         path_length += (q_new[0] - q[0]).hypot(q_new[1] - q[1]);
         step += 1;
 

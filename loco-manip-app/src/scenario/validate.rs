@@ -10,7 +10,7 @@ use super::{
     PushSpec, RobotSpec, Scenario, SimSettings,
 };
 use crate::robots::{Face, RobotKind};
-use crate::sim::geometry::rect_circle_signed_distance;
+use crate::sim::geometry::{rect_circle_signed_distance, rect_rect_signed_distance};
 
 /// Slack on geometric comparisons (m), so `offset + d = h` written in decimals passes.
 const GEOM_TOL: f64 = 1e-9;
@@ -431,6 +431,24 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
             format!("the COM {c:?} lies outside the footprint (|x| <= {hl}, |y| <= {hw})"),
         ));
     }
+    // I_p is about p: the inertia about the COM, I_p - m |c|^2, must stay positive (the model's
+    // mass matrix is singular at zero and indefinite below), with the object's margin.
+    let about_com = s.nominal_inertia_kgm2 - s.nominal_mass_kg * (c[0] * c[0] + c[1] * c[1]);
+    let least = limits::INERTIA_FRACTION_MIN
+        * ObjectSpec::uniform_box_inertia(s.nominal_mass_kg, obj.length(), obj.width());
+    if about_com < least {
+        return Err(issue(
+            "planner.nominal_inertia_kgm2",
+            format!(
+                "{} about p leaves {} about the COM (minus m |c|^2 = {} for nominal_mass_kg = {} and nominal_com_offset_m = {c:?}); it must be at least {}, a thousandth of the uniform box's, or the model's mass matrix is singular",
+                num(s.nominal_inertia_kgm2),
+                num(about_com),
+                num(s.nominal_mass_kg * (c[0] * c[0] + c[1] * c[1])),
+                num(s.nominal_mass_kg),
+                num(least)
+            ),
+        ));
+    }
     gain0("planner.safety_margin_m", s.safety_margin_m)?;
     gain("planner.horizon_s", s.horizon_s)?;
     gain("planner.dt_s", s.dt_s)?;
@@ -695,6 +713,26 @@ pub(crate) fn scenario(raw: RawScenario, file: &Path) -> Result<Scenario, Issue>
         .enumerate()
         .map(|(i, r)| robot(i, r, &obj))
         .collect::<Result<Vec<_>, _>>()?;
+    // Robots standing in each other at the start (on the same face or round a corner).
+    for k in 1..robots.len() {
+        let rk = robot_footprint(&robots[k], obj.length(), obj.width(), obj.start, 0.0);
+        for (i, ri) in robots[..k].iter().enumerate() {
+            let rect = robot_footprint(ri, obj.length(), obj.width(), obj.start, 0.0);
+            let sd = rect_rect_signed_distance(&rect, &rk);
+            if sd < -GEOM_TOL {
+                return Err(issue(
+                    format!("robots[{k}].offset_m"),
+                    format!(
+                        "the footprints of robots[{i}] ({:?} on face {}) and robots[{k}] ({:?} on face {}) overlap at the start (signed distance {sd:.3} m)",
+                        ri.model,
+                        ri.face.name(),
+                        robots[k].model,
+                        robots[k].face.name()
+                    ),
+                ));
+            }
+        }
+    }
     let obj_rect = obj.footprint_at(obj.start);
     for (j, o) in raw.obstacles.iter().enumerate() {
         obstacle(j, o)?;
@@ -723,6 +761,16 @@ pub(crate) fn scenario(raw: RawScenario, file: &Path) -> Result<Scenario, Issue>
         }
     }
     sim(&raw.sim)?;
+    if raw.duration_s < raw.sim.physics_dt_s * (1.0 - 1e-9) {
+        return Err(issue(
+            "duration_s",
+            format!(
+                "{} s is shorter than one physics step (sim.physics_dt_s = {} s): nothing would be simulated",
+                num(raw.duration_s),
+                num(raw.sim.physics_dt_s)
+            ),
+        ));
+    }
     Ok(Scenario {
         name: raw.name,
         duration_s: raw.duration_s,
