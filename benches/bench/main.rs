@@ -17,7 +17,7 @@ fn riccati(c: &mut Criterion) {
         group.bench_function(BenchmarkId::from_parameter(n), |b| {
             b.iter(|| {
                 ric.backward(black_box(&stages), &terminal).unwrap();
-                ric.forward(&stages, &mut dx, &mut du, &mut lam);
+                ric.forward(&stages, &mut dx, &mut du, &mut lam).unwrap();
                 black_box(&du);
             })
         });
@@ -74,7 +74,7 @@ fn constrained_lq(c: &mut Criterion) {
         group.bench_function(BenchmarkId::from_parameter(n), |b| {
             b.iter(|| {
                 ric.backward(black_box(&stages), &p.terminal.lq).unwrap();
-                ric.forward(&stages, &mut dx, &mut du, &mut lam);
+                ric.forward(&stages, &mut dx, &mut du, &mut lam).unwrap();
                 black_box(&du);
             })
         });

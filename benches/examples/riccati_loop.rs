@@ -14,7 +14,7 @@ fn main() {
     let t0 = std::time::Instant::now();
     for _ in 0..reps {
         ric.backward(black_box(&stages), &terminal).unwrap();
-        ric.forward(&stages, &mut dx, &mut du, &mut lam);
+        ric.forward(&stages, &mut dx, &mut du, &mut lam).unwrap();
         black_box(&du);
     }
     println!(

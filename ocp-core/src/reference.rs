@@ -125,7 +125,8 @@ impl ReferenceTrajectory {
         self.times.is_empty()
     }
 
-    /// Writes the reference at time `t` into `x` (and `u` unless it is empty).
+    /// Writes the reference at time `t` into `x` (and `u` unless it is empty). Before the first
+    /// sample (and for a `t` that is NaN) the first sample, after the last one the last.
     pub fn interpolate(&self, t: f64, x: &mut [f64], u: &mut [f64]) {
         let n = self.times.len();
         if n == 0 {
@@ -134,7 +135,9 @@ impl ReferenceTrajectory {
             return;
         }
         // segment i..i+1 and weight of the upper sample
-        let (i, w) = if t <= self.times[0] || n == 1 {
+        // `!(t > first)` also takes a NaN `t` (every comparison with it is false), which the
+        // search below would have turned into an index below zero.
+        let (i, w) = if !(t > self.times[0]) || n == 1 {
             (0, 0.0)
         } else if t >= self.times[n - 1] {
             (n - 1, 0.0)
@@ -158,5 +161,34 @@ impl ReferenceTrajectory {
         } else if !u.is_empty() {
             lerp(&self.inputs, self.nu, u);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolation_holds_the_ends_and_takes_a_nan_time_as_the_start() {
+        let r = ReferenceTrajectory::new(
+            1,
+            1,
+            vec![0.0, 1.0, 3.0],
+            vec![0.0, 2.0, 6.0],
+            vec![1.0, 3.0, 5.0],
+        )
+        .unwrap();
+        let at = |t: f64| {
+            let (mut x, mut u) = ([0.0], [0.0]);
+            r.interpolate(t, &mut x, &mut u);
+            (x[0], u[0])
+        };
+        assert_eq!(at(0.5), (1.0, 2.0));
+        assert_eq!(at(2.0), (4.0, 4.0));
+        assert_eq!(at(-1.0), (0.0, 1.0));
+        assert_eq!(at(7.0), (6.0, 5.0));
+        assert_eq!(at(f64::NAN), (0.0, 1.0));
+        assert_eq!(at(f64::INFINITY), (6.0, 5.0));
+        assert_eq!(at(f64::NEG_INFINITY), (0.0, 1.0));
     }
 }

@@ -251,7 +251,35 @@ impl HardConstraints {
                     }
                     _ => None,
                 };
-                if let Some(b) = boxed {
+                if !term.active {
+                    // Switched off: not evaluated (a term that fails where it is not enforced
+                    // must not fail the solve); its rows are unbounded and carry no data, and
+                    // its report reads "nowhere active" (+inf).
+                    hj.fill(f64::INFINITY);
+                    if linearize {
+                        if let Some(b) = boxed {
+                            for br in b.iter() {
+                                let bounds = if br.state {
+                                    &mut ineq.state_bounds
+                                } else {
+                                    &mut ineq.input_bounds
+                                };
+                                bounds.lb[br.slot] = f64::NEG_INFINITY;
+                                bounds.ub[br.slot] = f64::INFINITY;
+                            }
+                        } else {
+                            for i in 0..c.nh() {
+                                for m in 0..x.len() {
+                                    ineq.C[(row + i, m)] = 0.0;
+                                }
+                                for m in 0..u.len() {
+                                    ineq.D[(row + i, m)] = 0.0;
+                                }
+                                ineq.lb[row + i] = f64::NEG_INFINITY;
+                            }
+                        }
+                    }
+                } else if let Some(b) = boxed {
                     c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
                     if linearize {
                         for (br, &h) in b.iter().zip(hj.iter()) {
@@ -299,7 +327,7 @@ impl HardConstraints {
                 } else {
                     c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
                 }
-                if hj.iter().any(|h| !h.is_finite()) {
+                if term.active && hj.iter().any(|h| !h.is_finite()) {
                     return Err(Failure {
                         node: k,
                         what: "hard constraint",

@@ -74,14 +74,57 @@ impl LqTerminal {
     }
 }
 
-/// The input Hessian of a stage could not be made positive definite.
+/// Why a Riccati pass failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[error("Riccati recursion failed at stage {stage}: input Hessian not positive definite (pivot {pivot})")]
-pub struct RiccatiError {
-    /// The stage.
-    pub stage: usize,
-    /// The failing Cholesky pivot.
-    pub pivot: usize,
+pub enum RiccatiError {
+    /// The input Hessian of a stage could not be made positive definite.
+    #[error("Riccati recursion failed at stage {stage}: input Hessian not positive definite (pivot {pivot})")]
+    NotPositiveDefinite {
+        /// The stage.
+        stage: usize,
+        /// The failing Cholesky pivot.
+        pivot: usize,
+    },
+    /// The data do not fit the workspace ([`Riccati::new`]'s `nx`, `nu` and `N`).
+    #[error("Riccati recursion: {what} at stage {stage} has {found}, the workspace was made for {expected}")]
+    Dimensions {
+        /// The stage (`N` for the terminal data and for the number of stages or vectors).
+        stage: usize,
+        /// What does not fit (`"stages"`, `"A rows"`, ...).
+        what: &'static str,
+        /// The workspace's size.
+        expected: usize,
+        /// The data's.
+        found: usize,
+    },
+}
+
+impl RiccatiError {
+    /// The stage the failure is at.
+    pub fn stage(&self) -> usize {
+        match *self {
+            Self::NotPositiveDefinite { stage, .. } | Self::Dimensions { stage, .. } => stage,
+        }
+    }
+}
+
+/// `Err(Dimensions)` unless `found == expected`.
+fn fits(
+    stage: usize,
+    what: &'static str,
+    expected: usize,
+    found: usize,
+) -> Result<(), RiccatiError> {
+    if expected == found {
+        Ok(())
+    } else {
+        Err(RiccatiError::Dimensions {
+            stage,
+            what,
+            expected,
+            found,
+        })
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -167,13 +210,16 @@ impl Riccati {
     /// `mu I` (`mu` from `1e-9` times its scale, growing tenfold, at most 12 times).
     ///
     /// # Errors
-    /// [`RiccatiError`] when regularisation does not help (NaN in the data, for example).
+    /// [`RiccatiError::NotPositiveDefinite`] when regularisation does not help (NaN in the
+    /// data, for example); [`RiccatiError::Dimensions`] when the number of stages or the
+    /// terminal data do not fit the workspace (a stage matrix of the wrong size panics in the
+    /// step kernel, naming it).
     pub fn backward(
         &mut self,
         stages: &[LqStage],
         terminal: &LqTerminal,
     ) -> Result<(), RiccatiError> {
-        debug_assert_eq!(stages.len(), self.work.len());
+        self.check(stages, terminal)?;
         self.regularizations = 0;
         copy(&mut self.P_N, &terminal.Q);
         symmetrize(&mut self.P_N);
@@ -211,7 +257,7 @@ impl Riccati {
             match riccati_step(stage, P1, p1.as_slice(), reg, &mut self.scratch, policy) {
                 Ok(tries) => self.regularizations += tries as usize,
                 Err(e) => {
-                    return Err(RiccatiError {
+                    return Err(RiccatiError::NotPositiveDefinite {
                         stage: kk,
                         pivot: e.pivot,
                     })
@@ -221,18 +267,41 @@ impl Riccati {
         Ok(())
     }
 
+    /// The number of stages and the terminal data's sizes against the workspace (each stage's
+    /// shapes are checked by the step kernel, which panics naming the operand).
+    fn check(&self, stages: &[LqStage], terminal: &LqTerminal) -> Result<(), RiccatiError> {
+        let n = self.work.len();
+        let nx = self.P_N.nrows();
+        fits(n, "stages", n, stages.len())?;
+        fits(n, "terminal Q rows", nx, terminal.Q.nrows())?;
+        fits(n, "terminal Q columns", nx, terminal.Q.ncols())?;
+        fits(n, "terminal q", nx, terminal.q.len())
+    }
+
     /// Forward pass from `dx[0]` (set by the caller): the step `dx`, `du` and the costates
     /// `lambda`.
     ///
     /// `dx` and `lambda` have `N + 1` entries, `du` has `N`.
+    ///
+    /// # Errors
+    /// [`RiccatiError::Dimensions`] when the number of stages or of vectors does not fit the
+    /// workspace (a vector or stage matrix of the wrong size panics in the rollout kernel,
+    /// naming it).
     pub fn forward(
         &self,
         stages: &[LqStage],
         dx: &mut [DVector<f64>],
         du: &mut [DVector<f64>],
         lambda: &mut [DVector<f64>],
-    ) {
-        let n = stages.len();
+    ) -> Result<(), RiccatiError> {
+        let n = self.work.len();
+        let nx = self.P_N.nrows();
+        fits(n, "stages", n, stages.len())?;
+        fits(n, "dx entries", n + 1, dx.len())?;
+        fits(n, "du entries", n, du.len())?;
+        fits(n, "lambda entries", n + 1, lambda.len())?;
+        fits(n, "dx", nx, dx[n].len())?;
+        fits(n, "lambda", nx, lambda[n].len())?;
         for k in 0..n {
             let w = &self.work[k];
             let s = &stages[k];
@@ -260,5 +329,6 @@ impl Riccati {
             dx[n].as_slice(),
             1.0,
         );
+        Ok(())
     }
 }

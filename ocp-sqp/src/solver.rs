@@ -429,6 +429,10 @@ impl SqpSolver {
         if !self.structure.matches(&self.problem) {
             return Err(SqpError::StructureChanged("the problem's terms"));
         }
+        // Terms swapped through the public containers keep their count and `nh` but may not
+        // fit the dynamics (a cost of another `nx`, a reference of another size): checked
+        // here, allocation-free, instead of indexing out of bounds in the linearisation.
+        self.problem.validate()?;
         if (
             self.settings.horizon_nodes,
             self.settings.dt,
@@ -606,7 +610,7 @@ impl SqpSolver {
                 self.report.timings.lq_solve += tq.elapsed();
                 self.report.status = SqpStatus::NumericalFailure;
                 self.report.failure = Some(Failure {
-                    node: e.stage,
+                    node: e.stage(),
                     what: "riccati",
                 });
                 break;
@@ -616,7 +620,8 @@ impl SqpSolver {
             zero(&mut self.dxs[0]);
             if self.hard.is_none() {
                 self.riccati
-                    .forward(&self.lq, &mut self.dxs, &mut self.dus, &mut self.costates);
+                    .forward(&self.lq, &mut self.dxs, &mut self.dus, &mut self.costates)
+                    .expect("the solver's own buffers fit its workspace");
             }
             self.report.timings.lq_solve += tq.elapsed();
             let step_norm = inf_norm(&self.dxs).max(inf_norm(&self.dus));

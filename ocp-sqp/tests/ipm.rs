@@ -297,7 +297,7 @@ fn unconstrained_problem_matches_riccati() {
     let mut du = vec![DVector::zeros(2); 15];
     let mut lam = vec![DVector::zeros(4); 16];
     dx[0] = DVector::from_row_slice(&x0);
-    ric.forward(&stages, &mut dx, &mut du, &mut lam);
+    ric.forward(&stages, &mut dx, &mut du, &mut lam).unwrap();
     let mut worst: f64 = 0.0;
     for k in 0..15 {
         worst = worst.max((&du[k] - &s.inputs()[k]).amax());

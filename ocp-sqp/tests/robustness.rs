@@ -178,3 +178,132 @@ fn mpc_keeps_the_previous_plan_when_a_tick_fails() {
     assert!(!tick.kept_previous_plan);
     assert_eq!(mpc.plan().t0, 0.2);
 }
+
+/// Terms swapped through the public containers after set-up keep the solver's term counts but
+/// not the dynamics' sizes: the next solve is an error naming the term, not an index out of
+/// bounds (a cost with `nx = 2` on a 1-state problem panicked in `cost.rs`; a reference of
+/// another size was silently read with the wrong stride).
+#[test]
+fn terms_of_the_wrong_size_swapped_in_after_set_up_are_errors() {
+    let settings = SqpSettings::default().with_horizon(10, 0.1);
+    let mut solver = SqpSolver::new(fragile_problem(), settings).unwrap();
+    assert!(solver.solve(0.0, &[0.0]).is_ok());
+    let p = solver.problem_mut();
+    p.stage_costs.remove("track").unwrap();
+    p.stage_costs
+        .add(
+            "track",
+            Box::new(QuadraticTrackingCost::diagonal(&[1.0, 1.0], &[0.1, 0.1]).unwrap()),
+        )
+        .unwrap();
+    match solver.solve(0.0, &[0.0]) {
+        Err(SqpError::Problem(OcpError::DimensionMismatch { term, .. })) => {
+            assert_eq!(term, "track")
+        }
+        other => panic!("expected a dimension error naming the cost, got {other:?}"),
+    }
+    let mut solver = SqpSolver::new(fragile_problem(), settings).unwrap();
+    solver.problem_mut().reference =
+        ReferenceTrajectory::constant(&[1.0, 2.0, 3.0], &[0.0, 0.0]).unwrap();
+    match solver.solve(0.0, &[0.0]) {
+        Err(SqpError::Problem(OcpError::DimensionMismatch { term, .. })) => {
+            assert_eq!(term, "reference")
+        }
+        other => panic!("expected a dimension error naming the reference, got {other:?}"),
+    }
+}
+
+/// A Riccati workspace given fewer stages than it was made for used to read the uncomputed
+/// value function of the missing stage (zeros) and return a wrong gain; more stages panicked.
+#[test]
+fn a_riccati_pass_over_the_wrong_number_of_stages_is_an_error() {
+    let mut st = LqStage::zeros(1, 1);
+    st.A[(0, 0)] = 1.0;
+    st.B[(0, 0)] = 0.1;
+    st.Q[(0, 0)] = 1.0;
+    st.R[(0, 0)] = 0.1;
+    let mut terminal = LqTerminal::zeros(1);
+    terminal.Q[(0, 0)] = 1.0;
+    for (made_for, given) in [(3usize, 2usize), (1, 2)] {
+        let mut r = Riccati::new(1, 1, made_for);
+        match r.backward(&vec![st.clone(); given], &terminal) {
+            Err(RiccatiError::Dimensions {
+                what,
+                expected,
+                found,
+                ..
+            }) => {
+                assert_eq!((what, expected, found), ("stages", made_for, given))
+            }
+            other => panic!("{made_for} for {given}: {other:?}"),
+        }
+    }
+    // The right number works, and the forward pass checks its vectors' count.
+    let mut r = Riccati::new(1, 1, 3);
+    r.backward(&vec![st.clone(); 3], &terminal).unwrap();
+    let mut dx = vec![nalgebra::DVector::from_element(1, 1.0); 4];
+    let mut du = vec![nalgebra::DVector::zeros(1); 3];
+    let mut lam = vec![nalgebra::DVector::zeros(1); 4];
+    r.forward(&vec![st.clone(); 3], &mut dx, &mut du, &mut lam)
+        .unwrap();
+    assert!(du[0][0] < 0.0);
+    assert!(matches!(
+        r.forward(&vec![st; 3], &mut dx[..3], &mut du, &mut lam),
+        Err(RiccatiError::Dimensions {
+            what: "dx entries",
+            ..
+        })
+    ));
+}
+
+/// `sqrt(0.5 - x) >= 0`: NaN for `x > 0.5`.
+struct SqrtRow;
+impl ConstraintFn for SqrtRow {
+    fn nx(&self) -> usize {
+        1
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn nh(&self) -> usize {
+        1
+    }
+    fn constraint<D: Scalar>(&self, _: &StageContext, x: &[D], _u: &[D], h: &mut [D]) {
+        h[0] = (-x[0] + 0.5).sqrt();
+    }
+}
+
+/// A hard term that is switched off is not evaluated: where it returns NaN it used to fail
+/// the solve (a switched-off soft term was already ignored). Switched on, the same NaN is a
+/// numerical failure naming the hard constraints.
+#[test]
+fn a_switched_off_hard_term_cannot_fail_the_solve() {
+    for active in [false, true] {
+        let mut p = fragile_problem();
+        p.add_hard_constraint("sqrt", AutoDiff(SqrtRow)).unwrap();
+        p.hard_constraints.set_active("sqrt", active).unwrap();
+        let mut solver = SqpSolver::new(p, SqpSettings::default().with_horizon(10, 0.1)).unwrap();
+        let r = solver.solve(0.0, &[0.9]).unwrap().clone();
+        if active {
+            assert_eq!(r.status, SqpStatus::NumericalFailure, "{r:?}");
+            assert_eq!(r.failure.map(|f| f.what), Some("hard constraint"));
+        } else {
+            // The same solve as without the term (this problem's own dynamics end it).
+            let mut plain = SqpSolver::new(
+                fragile_problem(),
+                SqpSettings::default().with_horizon(10, 0.1),
+            )
+            .unwrap();
+            let q = plain.solve(0.0, &[0.9]).unwrap().clone();
+            assert_eq!(r.status, q.status, "{r:?}");
+            assert_ne!(r.status, SqpStatus::NumericalFailure);
+            assert_eq!(r.iterations, q.iterations);
+            // (The QP goes to the interior-point solver, rows or not: the last bits differ.)
+            assert!((r.objective - q.objective).abs() <= 1e-9 * q.objective.abs());
+            assert!(all_finite(&solver));
+            let rep = &solver.report().hard_constraints[0];
+            assert!(!rep.active);
+            assert_eq!(rep.min_value, f64::INFINITY);
+        }
+    }
+}
