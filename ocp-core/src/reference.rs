@@ -135,9 +135,9 @@ impl ReferenceTrajectory {
             return;
         }
         // segment i..i+1 and weight of the upper sample
-        // `!(t > first)` also takes a NaN `t` (every comparison with it is false), which the
-        // search below would have turned into an index below zero.
-        let (i, w) = if !(t > self.times[0]) || n == 1 {
+        // A NaN `t` takes the first sample too: the search below would have turned it into an
+        // index below zero.
+        let (i, w) = if t.is_nan() || t <= self.times[0] || n == 1 {
             (0, 0.0)
         } else if t >= self.times[n - 1] {
             (n - 1, 0.0)
