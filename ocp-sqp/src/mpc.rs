@@ -20,6 +20,23 @@ pub struct MpcSettings {
     pub qp_tolerance: f64,
 }
 
+impl MpcSettings {
+    /// Checks the values (named `MpcSettings::...` in the error, so that they are not taken for
+    /// the solver's own settings of the same name).
+    ///
+    /// # Errors
+    /// The first invalid field.
+    pub fn validate(&self) -> Result<(), crate::settings::SettingsError> {
+        if !(self.qp_tolerance > 0.0 && self.qp_tolerance.is_finite()) {
+            return Err(crate::settings::SettingsError {
+                name: "MpcSettings::qp_tolerance",
+                reason: format!("must be positive and finite, got {}", self.qp_tolerance),
+            });
+        }
+        Ok(())
+    }
+}
+
 impl Default for MpcSettings {
     fn default() -> Self {
         Self {
@@ -168,10 +185,11 @@ impl Mpc {
     /// One MPC tick at time `t` from the measured state `x`.
     ///
     /// # Errors
-    /// Misuse only (wrong state length, non-finite state, changed structure); the plan is
-    /// kept then as well.
+    /// Misuse only (wrong state length, non-finite state, changed structure, invalid
+    /// [`MpcSettings`]); the plan is kept then as well.
     pub fn tick(&mut self, t: f64, x: &[f64]) -> Result<MpcTick, SqpError> {
         let start = std::time::Instant::now();
+        self.settings.validate()?;
         if self.has_plan {
             let n = self.solver.horizon_nodes();
             let dt = self.plan.dt;

@@ -52,7 +52,8 @@ pub struct ConstraintReport {
     pub name: String,
     /// Whether it was active during the solve.
     pub active: bool,
-    /// Smallest constraint value (negative: violated).
+    /// Smallest constraint value (negative: violated). `f64::MIN` where the term's value was
+    /// not a number (the solve then reports the failure), `+inf` for a switched-off hard term.
     pub min_value: f64,
     /// Node where it occurred.
     pub node: usize,
@@ -67,7 +68,9 @@ pub struct SqpReport {
     pub status: SqpStatus,
     /// SQP iterations performed (steps computed).
     pub iterations: usize,
-    /// Objective `Phi` at the returned iterate (costs and penalties).
+    /// Objective `Phi` at the returned iterate (costs and penalties). This and the other
+    /// figures of the report are never NaN: a value that is not finite (a failure at the
+    /// first linearisation, or no solve yet) reads `f64::MAX`.
     pub objective: f64,
     /// Penalty share of the objective.
     pub penalty: f64,
@@ -126,7 +129,7 @@ impl SqpReport {
         Self {
             status: SqpStatus::MaxIterations,
             iterations: 0,
-            objective: f64::NAN,
+            objective: f64::MAX,
             penalty: 0.0,
             defect: 0.0,
             kkt_residual: f64::INFINITY,

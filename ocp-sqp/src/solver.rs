@@ -724,10 +724,11 @@ impl SqpSolver {
             }
         }
         if let Some(p) = current {
-            self.report.objective = p.objective;
-            self.report.penalty = p.penalty;
-            self.report.defect = p.defect_inf;
-            self.report.hard_violation = p.hard_inf;
+            let finite_or_max = |v: f64| if v.is_finite() { v } else { f64::MAX };
+            self.report.objective = finite_or_max(p.objective);
+            self.report.penalty = finite_or_max(p.penalty);
+            self.report.defect = finite_or_max(p.defect_inf);
+            self.report.hard_violation = finite_or_max(p.hard_inf);
         }
         self.collect_constraint_reports();
         self.report.timings.total = start.elapsed();
@@ -965,6 +966,8 @@ impl SqpSolver {
             }
         };
         let n = self.nodes.len();
+        // (A NaN value wins the minimum, so that its node is the one reported, and is then
+        // written as f64::MIN: the report holds no NaN.)
         fill(
             &mut self.report.constraints,
             &self.problem.stage_constraints,
@@ -1003,6 +1006,18 @@ impl SqpSolver {
                 &self.problem.terminal_hard_constraints,
                 n..n + 1,
             );
+        }
+        let r = &mut self.report;
+        for c in r
+            .constraints
+            .iter_mut()
+            .chain(r.terminal_constraints.iter_mut())
+            .chain(r.hard_constraints.iter_mut())
+            .chain(r.terminal_hard_constraints.iter_mut())
+        {
+            if c.min_value.is_nan() {
+                c.min_value = f64::MIN;
+            }
         }
     }
 }

@@ -307,3 +307,56 @@ fn a_switched_off_hard_term_cannot_fail_the_solve() {
         }
     }
 }
+
+/// A soft constraint that is NaN at the start: the solve fails at its first linearisation,
+/// and its report holds no NaN (the objective reads f64::MAX, the term's worst value
+/// f64::MIN at the node where it failed). Before any solve the objective reads f64::MAX too.
+#[test]
+fn a_failure_at_the_first_linearisation_reports_no_nan() {
+    let mut p = fragile_problem();
+    p.add_soft_constraint(
+        "sqrt",
+        AutoDiff(SqrtRow),
+        RelaxedBarrier::new(0.1, 0.01).unwrap(),
+    )
+    .unwrap();
+    let mut solver = SqpSolver::new(p, SqpSettings::default().with_horizon(10, 0.1)).unwrap();
+    assert_eq!(solver.report().objective, f64::MAX);
+    let r = solver.solve(0.0, &[0.7]).unwrap().clone();
+    assert_eq!(r.status, SqpStatus::NumericalFailure);
+    for v in [
+        r.objective,
+        r.penalty,
+        r.defect,
+        r.kkt_residual,
+        r.hard_violation,
+    ] {
+        assert!(!v.is_nan(), "{r:?}");
+    }
+    assert_eq!(r.objective, f64::MAX);
+    let c = &r.constraints[0];
+    assert_eq!(c.min_value, f64::MIN, "{c:?}");
+    assert_eq!(c.node, 0);
+}
+
+/// An invalid loop setting is named as the loop's (it was reported as the solver's valid
+/// `qp_tolerance`), and the plan is kept.
+#[test]
+fn an_invalid_mpc_setting_is_named_as_the_loops() {
+    let mut mpc = Mpc::new(
+        SqpSolver::new(
+            fragile_problem(),
+            SqpSettings::default().with_horizon(10, 0.1),
+        )
+        .unwrap(),
+        MpcSettings::default(),
+    );
+    mpc.tick(0.0, &[0.0]).unwrap();
+    let plan = mpc.plan().clone();
+    mpc.settings_mut().qp_tolerance = f64::NAN;
+    match mpc.tick(0.1, &[0.0]) {
+        Err(SqpError::Settings(e)) => assert_eq!(e.name, "MpcSettings::qp_tolerance"),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(mpc.plan(), &plan);
+}
