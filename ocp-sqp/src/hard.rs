@@ -12,9 +12,9 @@
 
 use crate::ipm::{
     BoxBounds, ColdStart, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal, Inequalities,
-    IpmError, IpmSettings, IpmSolver, IpmStatus,
+    IpmError, IpmSettings, IpmSolver, IpmStatus, RowKind, RowRef,
 };
-use crate::report::Failure;
+use crate::report::{ConstraintRef, Failure};
 use crate::riccati::{LqStage, LqTerminal};
 use crate::workspace::NodeEval;
 use nalgebra::{DMatrix, DVector};
@@ -306,10 +306,7 @@ impl HardConstraints {
                     hj.copy_from(&lin.h);
                     let finite = all_finite(lin.dhdx.as_slice()) && all_finite(lin.dhdu.as_slice());
                     if !finite {
-                        return Err(Failure {
-                            node: k,
-                            what: "hard constraint",
-                        });
+                        return Err(Failure::at(k, "hard constraint"));
                     }
                     for i in 0..c.nh() {
                         for m in 0..x.len() {
@@ -328,10 +325,7 @@ impl HardConstraints {
                     c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
                 }
                 if term.active && hj.iter().any(|h| !h.is_finite()) {
-                    return Err(Failure {
-                        node: k,
-                        what: "hard constraint",
-                    });
+                    return Err(Failure::at(k, "hard constraint"));
                 }
                 if term.active {
                     for &h in hj.iter() {
@@ -400,26 +394,76 @@ impl HardConstraints {
         self.last_qp_solved =
             matches!(res, Ok((IpmStatus::Solved | IpmStatus::AlmostSolved, _, _)));
         match res {
-            Err(_) => Err(Failure {
-                node: 0,
-                what: "hard-constraint QP data",
-            }),
+            Err(_) => Err(Failure::at(0, "hard-constraint QP data")),
             Ok((status, infeasible_row, failed_stage)) => match status {
                 IpmStatus::Solved | IpmStatus::AlmostSolved => Ok(()),
                 IpmStatus::PrimalInfeasible => Err(Failure {
                     node: infeasible_row.map(|row| row.stage).unwrap_or(0),
                     what: "hard constraints infeasible (QP)",
+                    constraint: infeasible_row.and_then(|row| self.locate(row)),
                 }),
-                IpmStatus::NumericalFailure => Err(Failure {
-                    node: failed_stage.unwrap_or(0),
-                    what: "interior point",
-                }),
-                IpmStatus::MaxIterations | IpmStatus::DualInfeasible => Err(Failure {
-                    node: 0,
-                    what: "interior point",
-                }),
+                IpmStatus::NumericalFailure => {
+                    Err(Failure::at(failed_stage.unwrap_or(0), "interior point"))
+                }
+                IpmStatus::MaxIterations => Err(Failure::at(0, "interior point: iteration limit")),
+                IpmStatus::DualInfeasible => Err(Failure::at(
+                    0,
+                    "interior point: unbounded QP (dual infeasible)",
+                )),
             },
         }
+    }
+
+    /// The hard term and its row behind the QP row `r` (`None` for a row no term owns).
+    fn locate(&self, r: RowRef) -> Option<ConstraintRef> {
+        let n = self.h.len() - 1;
+        if r.stage >= n {
+            // Terminal terms are general rows, in the set's order.
+            if r.kind != RowKind::General {
+                return None;
+            }
+            let mut start = 0;
+            for (j, hj) in self.h[n].iter().enumerate() {
+                if r.row < start + hj.len() {
+                    return Some(ConstraintRef {
+                        terminal: true,
+                        term: j,
+                        row: r.row - start,
+                    });
+                }
+                start += hj.len();
+            }
+            return None;
+        }
+        for (j, rows) in self.layout.iter().enumerate() {
+            match rows {
+                TermRows::General(start) if r.kind == RowKind::General => {
+                    let nh = self.h[r.stage][j].len();
+                    if r.row >= *start && r.row < start + nh {
+                        return Some(ConstraintRef {
+                            terminal: false,
+                            term: j,
+                            row: r.row - start,
+                        });
+                    }
+                }
+                TermRows::Boxed(b) if r.kind != RowKind::General => {
+                    let state = r.kind == RowKind::StateBound;
+                    if let Some(i) = b
+                        .iter()
+                        .position(|br| br.state == state && br.slot == r.row)
+                    {
+                        return Some(ConstraintRef {
+                            terminal: false,
+                            term: j,
+                            row: i,
+                        });
+                    }
+                }
+                _ => {}
+            }
+        }
+        None
     }
 
     /// Interior-point iterations of the last QP solve (0 if its data were rejected).

@@ -26,6 +26,33 @@ pub struct Failure {
     /// What failed ("dynamics", "cost", "soft constraint", "riccati", "hard constraint",
     /// "hard constraints infeasible (QP)", "interior point", ...).
     pub what: &'static str,
+    /// For an infeasible hard-constraint QP: the hard constraint whose row carries the
+    /// largest multiplier of the infeasibility certificate.
+    pub constraint: Option<ConstraintRef>,
+}
+
+impl Failure {
+    /// A failure at `node` of `what`, with no constraint named.
+    pub fn at(node: usize, what: &'static str) -> Self {
+        Self {
+            node,
+            what,
+            constraint: None,
+        }
+    }
+}
+
+/// A row of a named hard constraint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConstraintRef {
+    /// Whether the term is a terminal one (`OcpProblem::terminal_hard_constraints`) rather
+    /// than a stage one (`OcpProblem::hard_constraints`).
+    pub terminal: bool,
+    /// The term's index in its set (and in `SqpReport::hard_constraints` or
+    /// `terminal_hard_constraints`, which carry its name).
+    pub term: usize,
+    /// The row of the term (`h[row] >= 0`).
+    pub row: usize,
 }
 
 /// Time spent per phase, summed over the iterations of one solve.

@@ -146,16 +146,13 @@ fn sum_values(nodes: &[NodeEval], terminal: &NodeValues) -> (MeritPoint, Option<
         p.defect_inf = p.defect_inf.max(v.defect_inf);
         if failure.is_none() {
             if let Some(what) = v.failure {
-                failure = Some(Failure { node: k, what });
+                failure = Some(Failure::at(k, what));
             }
         }
     }
     if failure.is_none() {
         if let Some(what) = terminal.failure {
-            failure = Some(Failure {
-                node: nodes.len(),
-                what,
-            });
+            failure = Some(Failure::at(nodes.len(), what));
         }
     }
     (p, failure)
@@ -609,10 +606,7 @@ impl SqpSolver {
             if let Err(e) = lq_ok {
                 self.report.timings.lq_solve += tq.elapsed();
                 self.report.status = SqpStatus::NumericalFailure;
-                self.report.failure = Some(Failure {
-                    node: e.stage(),
-                    what: "riccati",
-                });
+                self.report.failure = Some(Failure::at(e.stage(), "riccati"));
                 break;
             }
             lq_solved = true;
@@ -627,10 +621,7 @@ impl SqpSolver {
             let step_norm = inf_norm(&self.dxs).max(inf_norm(&self.dus));
             if !step_norm.is_finite() {
                 self.report.status = SqpStatus::NumericalFailure;
-                self.report.failure = Some(Failure {
-                    node: 0,
-                    what: "riccati",
-                });
+                self.report.failure = Some(Failure::at(0, "riccati"));
                 break;
             }
             if !damped && step_norm <= s.tol_step && point.feasible(s.tol_defect) {

@@ -225,6 +225,20 @@ fn an_unreachable_hard_terminal_state_is_reported() {
     let f = r.failure.unwrap();
     assert_eq!(f.what, "hard constraints infeasible (QP)");
     assert!(r.objective.is_finite());
+    // The cause is named: the constraint whose row carries the largest multiplier of the
+    // infeasibility certificate, one of the two contradicting terms, with its name in the
+    // report.
+    let c = f.constraint.expect("the failure names a constraint");
+    let name = if c.terminal {
+        &r.terminal_hard_constraints[c.term].name
+    } else {
+        &r.hard_constraints[c.term].name
+    };
+    assert!(
+        (c.terminal && name == "up" && f.node == 50) || (!c.terminal && name == "force"),
+        "{f:?} names {name}"
+    );
+    assert_eq!(c.row, 0);
 }
 
 #[test]
