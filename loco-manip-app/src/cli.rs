@@ -506,8 +506,19 @@ pub fn sweep(
             .map(|(a, v)| (a.key.clone(), toml_number(*v)))
             .collect()
     };
-    if let Some(p) = points.first() {
-        load_scenario_with_overrides(file, &overrides(p))?;
+    // A key that does not exist (or a value no point can take) fails every point: then the
+    // first point's error is the answer, before any run. A grid whose first points are out
+    // of range but others load goes on, the rejected points recorded in their rows as any
+    // other (the first point used to decide alone).
+    if let Some(first) = points.first() {
+        if let Err(e) = load_scenario_with_overrides(file, &overrides(first)) {
+            let any_loads = points[1..]
+                .iter()
+                .any(|p| load_scenario_with_overrides(file, &overrides(p)).is_ok());
+            if !any_loads {
+                return Err(e.into());
+            }
+        }
     }
     let dir = out.join(&base.name);
     OutputDir::prepare(&dir)?;

@@ -881,10 +881,39 @@ fn bad_sweep_key_and_value() {
             "sweep".as_ref(),
             file.as_os_str(),
             "--set".as_ref(),
-            "object.mass_kg=-1:8:2".as_ref(),
+            "object.mass_kg=-2:-1:2".as_ref(),
         ],
         &["quick.toml", "object.mass_kg", "> 0"],
     );
+}
+
+/// A grid whose first point is out of range but whose others load runs them and records the
+/// rejected point in its row, as it does a rejected point anywhere else (the first point used
+/// to decide alone: `0:10:3` stopped with exit 2 while `5:20000:3` ran).
+#[test]
+fn sweep_records_a_rejected_first_point_in_its_row() {
+    let tmp = TempDir::new("sweep-first-rejected");
+    let file = tmp.write(
+        "quick.toml",
+        &quick_with("duration_s = 3.0", "duration_s = 0.2"),
+    );
+    let out = tmp.path().join("out");
+    let o = loco(&[
+        "sweep".as_ref(),
+        file.as_os_str(),
+        "--set".as_ref(),
+        "object.mass_kg=-1:8:2".as_ref(),
+        "--jobs".as_ref(),
+        "1".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    o.assert_success();
+    let (header, rows) = read_csv(&out.join("quick").join("sweep.csv"));
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    let error = column(&header, "error");
+    assert!(rows[0][error].contains("object.mass_kg"), "{:?}", rows[0]);
+    assert!(rows[1][error].is_empty(), "{:?}", rows[1]);
 }
 
 #[test]
