@@ -166,8 +166,22 @@ fn print_outcome(s: &Summary, dir: &Path) {
             fmt_list(&s.min_clearance_robots_m)
         )
     };
+    // Failed ticks (the previous plan kept) are said, not only written into summary.json.
+    let failures = if s.planner.failures > 0 {
+        format!(
+            ", {} of {} ticks failed (previous plan kept)",
+            s.planner.failures, s.planner.ticks
+        )
+    } else {
+        String::new()
+    };
+    let robot_failures = if s.robot_mpc.failures > 0 {
+        format!("; robot MPC failures {}", s.robot_mpc.failures)
+    } else {
+        String::new()
+    };
     println!(
-        "{}: {goal}; {clearances}; collisions object {} / robots {}{robots}; planner median {:.2} ms, p99 {:.2} ms; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
+        "{}: {goal}; {clearances}; collisions object {} / robots {}{robots}{robot_failures}; planner median {:.2} ms, p99 {:.2} ms{failures}; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
         s.scenario,
         s.collisions.object_obstacle,
         s.collisions.robot_obstacle,

@@ -749,6 +749,21 @@ fn bad_set_wrong_type_and_unknown_key() {
         ],
         &["quick.toml", "object.colour", "unknown key"],
     );
+    // An override that makes an unknown table is named as the cause, not the file's line.
+    assert_bad_input(
+        &tmp,
+        &[
+            "run".as_ref(),
+            file.as_os_str(),
+            "--set".as_ref(),
+            "object.foo.bar=1".as_ref(),
+        ],
+        &[
+            "object.foo",
+            "unknown key",
+            "set by override `object.foo.bar=1`",
+        ],
+    );
 }
 
 #[test]
@@ -927,6 +942,16 @@ fn bad_push_file() {
         &tmp,
         &["push".as_ref(), file.as_os_str()],
         &["bad-push.toml", "pushes[0].end_s", "after"],
+    );
+    // A push that starts after the run has ended would never act.
+    let late = tmp.write(
+        "late-push.toml",
+        &PUSH.replace("start_s = 0.0\nend_s = 1.0", "start_s = 5.0\nend_s = 6.0"),
+    );
+    assert_bad_input(
+        &tmp,
+        &["push".as_ref(), late.as_os_str()],
+        &["late-push.toml", "pushes[0].start_s", "never act"],
     );
     // A scenario is not a push file.
     let scenario = tmp.write("quick.toml", QUICK);

@@ -279,15 +279,31 @@ impl Prepared {
 
     /// An error at `key` with `reason`, the line (or the override) appended.
     pub(crate) fn error(&self, key: &str, reason: &str) -> ScenarioError {
-        let over = self.overridden.iter().rev().find(|(p, _)| {
-            key == p
-                || (key.starts_with(p.as_str())
-                    && matches!(key.as_bytes().get(p.len()), Some(b'.') | Some(b'[')))
-        });
-        let note = match over {
-            Some((_, kv)) => Some(format!("set by override `{kv}`")),
-            None => self.lines.describe(key),
+        // The override that made the key: the same path, or one above or below it (an
+        // override `object.foo.bar` creates the unknown table `object.foo`).
+        let nested = |outer: &str, inner: &str| {
+            inner.starts_with(outer)
+                && matches!(inner.as_bytes().get(outer.len()), Some(b'.') | Some(b'['))
         };
+        let find = |hit: &dyn Fn(&str) -> bool| {
+            self.overridden
+                .iter()
+                .rev()
+                .find(|(p, _)| hit(p))
+                .map(|(_, kv)| format!("set by override `{kv}`"))
+        };
+        // A key the file has is described by its line unless an override set it (or a
+        // table above it); a key only an override made, by that override.
+        let in_file = self.lines.lines.contains_key(key);
+        let note = find(&|p| key == p || nested(p, key))
+            .or_else(|| {
+                if in_file {
+                    None
+                } else {
+                    find(&|p| !key.is_empty() && nested(key, p))
+                }
+            })
+            .or_else(|| self.lines.describe(key));
         let reason = match note {
             Some(n) => format!("{reason} ({n})"),
             None => reason.to_string(),

@@ -817,6 +817,16 @@ pub(crate) fn push_file(raw: RawPushFile, file: &Path) -> Result<PushFile, Issue
                 format!("{} must be after start_s = {}", p.end_s, p.start_s),
             ));
         }
+        if p.start_s >= raw.duration_s {
+            return Err(issue(
+                key("start_s"),
+                format!(
+                    "{} s is not before the end of the run (duration_s = {} s): the push would never act",
+                    num(p.start_s),
+                    num(raw.duration_s)
+                ),
+            ));
+        }
     }
     sim(&raw.sim)?;
     Ok(PushFile {
