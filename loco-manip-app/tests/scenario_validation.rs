@@ -1179,8 +1179,21 @@ fn warns_goal_in_barrier_overlapping_barriers_and_more() {
         "{w:?}"
     );
 
-    // Two robots on one face at overlapping ranges is allowed, with a warning.
-    let crowded = replaced("face = \"-y\"", "face = \"-x\"");
+    // Two robots on one face at overlapping ranges is allowed, with a warning, when they
+    // start apart (a 1.2 m face, offsets -0.3 and 0.3)...
+    let crowded = BASE
+        .replacen("size_m = [0.5, 0.5, 0.4]", "size_m = [0.5, 1.2, 0.4]", 1)
+        .replacen(
+            "face = \"-x\"\nd_range_m = [-0.2, 0.2]",
+            "face = \"-x\"\noffset_m = -0.3\nd_range_m = [-0.2, 0.35]",
+            1,
+        )
+        .replacen(
+            "face = \"-y\"\noffset_m = 0.05\nd_range_m = [-0.2, 0.2]",
+            "face = \"-x\"\noffset_m = 0.3\nd_range_m = [-0.35, 0.2]",
+            1,
+        );
+    assert_eq!(crowded.matches("face = \"-x\"").count(), 2);
     let s = parse_scenario_str(&crowded, "w.toml").unwrap();
     assert!(
         s.warnings()
@@ -1189,6 +1202,12 @@ fn warns_goal_in_barrier_overlapping_barriers_and_more() {
         "{:?}",
         s.warnings()
     );
+    // ... but robots whose footprints overlap at the start are refused (on a 0.5 m face the
+    // two cannot stand side by side).
+    let stacked = replaced("face = \"-y\"", "face = \"-x\"");
+    let e = parse_scenario_str(&stacked, "w.toml").unwrap_err();
+    assert_eq!(e.key, "robots[1].offset_m");
+    assert!(e.reason.contains("overlap at the start"), "{e:?}");
 
     // Too heavy to break free.
     let heavy = replaced("mass_kg = 8.0", "mass_kg = 80.0");
