@@ -25,23 +25,8 @@ use ocp_sqp::{HessianMode, SqpSettings, SqpSolver, SqpStatus};
 /// States or inputs of every node.
 type Trajectory = Vec<DVector<f64>>;
 
-/// The planner's problem on `layout` with `nodes` intervals of `dt`, and its solver.
-fn solver(layout: &PlannerLayout, nodes: usize, dt: f64, hessian: HessianMode) -> SqpSolver {
-    solver_with(&b1_config(), layout, nodes, dt, hessian)
-}
-
-/// [`solver`] with the planner configuration `config`.
-fn solver_with(
-    config: &PlannerConfig,
-    layout: &PlannerLayout,
-    nodes: usize,
-    dt: f64,
-    hessian: HessianMode,
-) -> SqpSolver {
-    solver_on_threads(config, layout, nodes, dt, hessian, 1)
-}
-
-/// [`solver_with`] on `threads` threads (`SqpSettings::threads`).
+/// The planner's problem `config` on `layout` with `nodes` intervals of `dt`, and its solver
+/// on `threads` threads (`SqpSettings::threads`).
 fn solver_on_threads(
     config: &PlannerConfig,
     layout: &PlannerLayout,
@@ -193,7 +178,8 @@ fn bench_rti_on(
 }
 
 /// `planner/b1_solve_cold` (the objective's exact Hessian after B1's Gauss-Newton warm-up, the
-/// fastest configuration: 8 + 10 iterations), `planner/b1_solve_cold/exact_warmup` (the full
+/// fastest configuration: 8 + 10 iterations; `.../two_threads` the same with
+/// `SqpSettings::threads = 2`), `planner/b1_solve_cold/exact_warmup` (the full
 /// exact Hessian after the same warm-up) and `planner/b1_solve_cold/{gauss_newton,exact,
 /// exact_objective}` (each mode alone from the start: 248, 21 and 23 iterations); the cold
 /// guess is set inside the timed closure. In the exact modes the obstacle barriers take
@@ -207,26 +193,34 @@ fn solve_cold(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(4));
     let layout = b1_layout();
-    for (id, mode, warmup) in [
-        ("b1_solve_cold", HessianMode::ExactObjective, true),
-        ("b1_solve_cold/exact_warmup", HessianMode::Exact, true),
+    for (id, mode, warmup, threads) in [
+        ("b1_solve_cold", HessianMode::ExactObjective, true, 1),
+        (
+            "b1_solve_cold/two_threads",
+            HessianMode::ExactObjective,
+            true,
+            2,
+        ),
+        ("b1_solve_cold/exact_warmup", HessianMode::Exact, true, 1),
         (
             "b1_solve_cold/gauss_newton",
             HessianMode::GaussNewton,
             false,
+            1,
         ),
-        ("b1_solve_cold/exact", HessianMode::Exact, false),
+        ("b1_solve_cold/exact", HessianMode::Exact, false, 1),
         (
             "b1_solve_cold/exact_objective",
             HessianMode::ExactObjective,
             false,
+            1,
         ),
     ] {
         let mut state: Option<(SqpSolver, Trajectory, Trajectory)> = None;
         group.bench_function(id, |b| {
             let (solver, xs, us) = state.get_or_insert_with(|| {
                 let (xs, us) = cold_guess(&layout, 50);
-                let mut solver = solver(&layout, 50, 0.1, mode);
+                let mut solver = solver_on_threads(&b1_config(), &layout, 50, 0.1, mode, threads);
                 if warmup {
                     solver.settings_mut().gauss_newton_warmup =
                         b1_cold_settings(mode).gauss_newton_warmup;
