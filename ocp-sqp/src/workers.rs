@@ -370,14 +370,15 @@ mod tests {
 
     #[test]
     fn a_helper_takes_stages_when_awake() {
-        // Slow stages give an awake helper time to claim some.
+        // Slow stages (40 ms in all, the caller sleeping) give the helper, woken by the post,
+        // time to claim some even on a busy machine.
         let w = Workers::new(2).unwrap();
         let caller = std::thread::current().id();
         let mut a = vec![false; 40];
         let mut b = vec![0u8; 40];
         w.for_each(&mut a, &mut b, |_, on_caller, _| {
             *on_caller = std::thread::current().id() == caller;
-            std::thread::sleep(Duration::from_micros(200));
+            std::thread::sleep(Duration::from_millis(1));
         });
         let by_helper = a.iter().filter(|c| !**c).count();
         assert!(by_helper > 0, "the helper took no stage of 40");
