@@ -400,6 +400,7 @@ fn soft_constraint_gradient_and_exact_hessian_match_finite_differences() {
         params: &params,
         ..StageContext::at_time(0.0)
     };
+    let mut curved = 0;
     for make in &penalties {
         let cost = AsCost(make());
         for _ in 0..20 {
@@ -414,8 +415,42 @@ fn soft_constraint_gradient_and_exact_hessian_match_finite_differences() {
             }
             let c = check_cost(&cost, &ctx, &x, &u);
             assert!(c.passed(1e-5), "{c:?}");
+            // The Gauss-Newton Hessian `sum P''(h) g g'` is positive semi-definite (the
+            // penalties are convex: P'' >= 0).
+            let sc = make();
+            let mut buf = sc.buffers(3, 2);
+            let mut gn = CostApprox::zeros(3, 2);
+            sc.quadratic_approximation(
+                &ctx,
+                &x,
+                &u,
+                Curvature::GaussNewton,
+                &mut buf,
+                &mut gn,
+                &mut AdScratch::default(),
+            );
+            let mut h = DMatrix::zeros(5, 5);
+            h.view_mut((0, 0), (3, 3)).copy_from(&gn.dfdxx);
+            h.view_mut((3, 0), (2, 3)).copy_from(&gn.dfdux);
+            h.view_mut((0, 3), (3, 2)).copy_from(&gn.dfdux.transpose());
+            h.view_mut((3, 3), (2, 2)).copy_from(&gn.dfduu);
+            let scale = h.amax().max(1.0);
+            assert!(scale.is_finite(), "{h}");
+            if h.amax() > 0.0 {
+                curved += 1;
+            }
+            let least = h.symmetric_eigenvalues().min();
+            assert!(
+                least >= -1e-12 * scale,
+                "Gauss-Newton Hessian not PSD: {least}"
+            );
         }
     }
+    // (The hinge has no curvature where both rows hold; the check must have met curvature.)
+    assert!(
+        curved > 20,
+        "only {curved} samples with a Gauss-Newton curvature"
+    );
 }
 
 /// A constraint with only the required methods and second derivatives: no single-entry rows,

@@ -33,6 +33,13 @@ fn cartpole_swing_up_converges_to_a_kkt_point() {
             "{hessian:?}: defect {}",
             report.defect
         );
+        // A KKT point: the stationarity residual at the returned iterate (1.6e-6 measured for
+        // Gauss-Newton, which converges on the step).
+        assert!(
+            report.kkt_residual <= 1e-5,
+            "{hessian:?}: KKT residual {}",
+            report.kkt_residual
+        );
         let xn = &solver.states()[50];
         assert!(
             (xn[1] - PI).abs() < 0.02,
