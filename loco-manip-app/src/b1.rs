@@ -134,8 +134,8 @@ pub fn b1_obstacle(j: usize) -> [f64; 2] {
 /// B1's solver settings in the given Hessian mode: 50 nodes of 0.1 s, B1's convergence test,
 /// and the stage blocks projected only where the subproblem is indefinite in both exact modes
 /// ([`Convexify::WhenIndefinite`]: the planner's problem needs no projection near its
-/// optimum, and so converges in 21 objective-exact iterations against 34 with every block
-/// projected; docs/performance.md, session 13).
+/// optimum, and so converges in 23 objective-exact iterations against 34 with every block
+/// projected, re-measured in session 22; docs/performance.md, session 13).
 pub fn b1_settings(hessian: HessianMode) -> SqpSettings {
     SqpSettings {
         max_iterations: 300,

@@ -117,7 +117,7 @@ fn b1_with_hard_input_bounds() {
 
 /// B1 itself: every Hessian mode converges to the same optimum, the one docs/performance.md
 /// records (-4.211193), and the two with the constraints' curvature in far fewer iterations
-/// than Gauss-Newton (23 and 21 against 248 when this was written). Guards B1's definition
+/// than Gauss-Newton (21 exact and 23 objective-exact iterations against 248, session 22). Guards B1's definition
 /// against the closed-loop planner's defaults.
 #[test]
 fn b1_optimum_is_the_recorded_one_in_every_mode() {
