@@ -132,12 +132,22 @@ fn robot_cbf_matches_derivative_of_b_along_a_trajectory() {
     };
     for k in [40, 120, 250] {
         let t = k as f64 * h;
-        let b = |k: usize, i: usize| {
+        // B1's robots from BENCHMARKS.md, written out here (not the layout's code):
+        // `Rc_i = p + R(theta) (r_o + d_i t - 0.35 n)`; obstacle j at `o0 + (3 j, 0) + ov t`.
+        let b = |k: usize, i: usize, j: usize| {
             let t = k as f64 * h;
-            let rot = loco_manip_app::object::Rotation::new(xs[k][2]);
-            let (c, _) =
-                RobotCbf::robot_centre(&model.sites[i], &rot, &xs[k], xs[k][6 + i], U[2 + i]);
-            let o = [o0[0] + ov[0] * t, o0[1] + ov[1] * t];
+            let (n, tg, ro) = [
+                ([1.0, 0.0], [0.0, 1.0], [-0.25, 0.0]),
+                ([0.0, 1.0], [-1.0, 0.0], [0.0, -0.25]),
+            ][i];
+            let d = xs[k][6 + i];
+            let (bx, by) = (
+                ro[0] + d * tg[0] - 0.35 * n[0],
+                ro[1] + d * tg[1] - 0.35 * n[1],
+            );
+            let (sn, cs) = xs[k][2].sin_cos();
+            let c = [xs[k][0] + cs * bx - sn * by, xs[k][1] + sn * bx + cs * by];
+            let o = [o0[0] + 3.0 * j as f64 + ov[0] * t, o0[1] + ov[1] * t];
             (c[0] - o[0]).hypot(c[1] - o[1]) - 0.9
         };
         let r = xref(t);
@@ -152,14 +162,16 @@ fn robot_cbf_matches_derivative_of_b_along_a_trajectory() {
         let mut hv = [0.0; 4];
         cbf.constraint(&ctx, &xs[k], &U, &mut hv);
         for i in 0..2 {
-            let bdot = (b(k + 1, i) - b(k - 1, i)) / (2.0 * h);
-            let expected = bdot + alpha * b(k, i);
-            // Robot-major rows: robot i, obstacle 0.
-            assert!(
-                (hv[2 * i] - expected).abs() < 1e-5 * (1.0 + expected.abs()),
-                "robot {i}: {} vs {expected}",
-                hv[2 * i]
-            );
+            for j in 0..2 {
+                let bdot = (b(k + 1, i, j) - b(k - 1, i, j)) / (2.0 * h);
+                let expected = bdot + alpha * b(k, i, j);
+                // Robot-major rows: robot i, obstacle j.
+                assert!(
+                    (hv[2 * i + j] - expected).abs() < 1e-5 * (1.0 + expected.abs()),
+                    "robot {i}, obstacle {j}: {} vs {expected}",
+                    hv[2 * i + j]
+                );
+            }
         }
     }
 }
@@ -171,7 +183,13 @@ fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
     let layout = b1_layout();
     let mut model = layout.model.clone();
     model.nominal = loco_manip_app::object::InertialParams::from_physical(6.0, 0.6, [0.05, -0.08]);
-    let params = params_with_obstacle(&layout, [9.0, 9.0], [0.0, 0.0], [6.0, 3.0, 1.5]);
+    let mut params = params_with_obstacle(&layout, [9.0, 9.0], [0.0, 0.0], [6.0, 3.0, 1.5]);
+    // An adapted inertia off the nominal one (deviations of m, I_p, m r_Gx, m r_Gy): the
+    // CLF's `Hbar qddot_r + Cbar qdot_r + Y_I Psi_hat_I` is exercised, and `V` is built on the
+    // same adapted model as the prediction (a CLF on the nominal inertia fails this test).
+    params[ParamLayout::PSI_I..ParamLayout::PSI_I + 4].copy_from_slice(&[0.8, 0.1, 0.03, -0.02]);
+    let adapted = model.predicted_inertia(&params);
+    assert!((adapted.mass() - model.nominal.mass()).abs() > 0.5);
     let v = [0.2, -0.1, 0.3];
     let q0 = [0.1, 0.05, 0.2];
     let xref = move |t: f64| {
@@ -207,7 +225,7 @@ fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
         };
         let s = model.tracking(&ctx, &xs[k]).s;
         let hm = loco_manip_app::object::mass_matrix(
-            &model.nominal,
+            &adapted,
             &loco_manip_app::object::Rotation::new(xs[k][2]),
         );
         let mut value = 0.0;
