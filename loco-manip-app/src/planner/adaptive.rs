@@ -198,6 +198,74 @@ impl AdaptiveLaw {
 mod tests {
     use super::*;
 
+    /// The inertial half of the law (eq. 24 with `Gamma_I` on), one step against
+    /// `psi - dt (Gamma Y_I' s + sigma psi)`, with `Y_I` taken independently of the regressor
+    /// code, column by column, as `H(e_j) qddot_r + C(e_j) qdot_r` (the dynamics are linear
+    /// in `Psi_I`).
+    #[test]
+    fn the_inertial_update_is_the_step_of_eq_24() {
+        let gamma = [300.0, 200.0, 100.0, 100.0, 0.0, 0.0, 0.0];
+        let (sigma, lambda) = (0.05, 3.0);
+        let nominal = InertialParams::from_physical(6.0, 1.0, [0.03, -0.02]);
+        let mut law = AdaptiveLaw::new(gamma, sigma, lambda, nominal, [0.25, 0.25]);
+        let psi0 = [0.3, 0.05, 0.02, -0.01, 0.0, 0.0, 0.0];
+        law.psi_hat = psi0;
+        let dt = 0.01;
+        let (q, qdot) = ([0.1, -0.2, 0.3], [0.4, -0.1, 0.2]);
+        let (q_d, qdot_d, qddot_d) = ([0.12, -0.18, 0.25], [0.35, -0.05, 0.1], [0.1, 0.2, -0.3]);
+        law.update(dt, q, qdot, q_d, qdot_d, qddot_d, false);
+        let q_e: [f64; 3] = std::array::from_fn(|i| q[i] - q_d[i]);
+        let s: [f64; 3] = std::array::from_fn(|i| qdot[i] - qdot_d[i] + lambda * q_e[i]);
+        let qdot_r: [f64; 3] = std::array::from_fn(|i| qdot_d[i] - lambda * q_e[i]);
+        let qddot_r: [f64; 3] =
+            std::array::from_fn(|i| qddot_d[i] - lambda * (qdot[i] - qdot_d[i]));
+        let rot = Rotation::new(q[2]);
+        for j in 0..4 {
+            let mut e = [0.0; 4];
+            e[j] = 1.0;
+            let unit = InertialParams(e);
+            let h = crate::object::mass_matrix_times(&unit, &rot, qddot_r);
+            let c = crate::object::coriolis_times(&unit, &rot, qdot[2], qdot_r);
+            let yts: f64 = (0..3).map(|i| (h[i] + c[i]) * s[i]).sum();
+            let want = psi0[j] - dt * (gamma[j] * yts + sigma * psi0[j]);
+            let got = law.estimate()[j];
+            assert!(
+                (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                "Psi_I[{j}]: {got} vs {want}"
+            );
+            // The step is not the leakage alone: the regressor term moves it.
+            assert!((gamma[j] * yts).abs() > 1e-3, "column {j}: no signal");
+        }
+        // Friction entries with their gains off stay at zero.
+        assert_eq!(&law.estimate()[4..], &[0.0; 3]);
+    }
+
+    /// With no tracking error the law only leaks, `psi (1 - dt sigma)`, while the object
+    /// moves; with `leak_only_moving` it holds at rest; a frozen update changes nothing.
+    #[test]
+    fn leakage_and_freezing() {
+        let psi0 = [0.0, 0.0, 0.0, 0.0, 5.0, 4.0, 1.0];
+        let (dt, v) = (0.01, [0.2, 0.1, 0.05]);
+        let mut moving = law();
+        moving.psi_hat = psi0;
+        // q = q_d and qdot = qdot_d: s = 0.
+        moving.update(dt, [0.5; 3], v, [0.5; 3], v, [0.0; 3], false);
+        for j in 4..7 {
+            let want = psi0[j] - dt * (0.0 + 0.05 * psi0[j]);
+            assert_eq!(moving.estimate()[j], want, "entry {j}");
+        }
+        let mut resting = law();
+        resting.leak_only_moving = true;
+        resting.psi_hat = psi0;
+        resting.update(dt, [0.5; 3], [0.0; 3], [0.5; 3], [0.0; 3], [0.0; 3], false);
+        assert_eq!(resting.estimate(), &psi0);
+        let mut frozen = law();
+        frozen.psi_hat = psi0;
+        let err = frozen.update(dt, [0.0; 3], [0.0; 3], [0.3; 3], [0.5; 3], [0.0; 3], true);
+        assert!(err.s.iter().any(|v| v.abs() > 0.1), "{err:?}");
+        assert_eq!(frozen.estimate(), &psi0);
+    }
+
     fn law() -> AdaptiveLaw {
         let gamma = [0.0, 0.0, 0.0, 0.0, 200.0, 200.0, 20.0];
         AdaptiveLaw::new(
