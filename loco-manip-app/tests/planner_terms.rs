@@ -73,7 +73,11 @@ fn object_cbf_matches_derivatives_of_b_along_a_trajectory() {
     let layout = b1_layout();
     let model = layout.model.clone();
     let (o0, ov) = ([2.0, 1.5], [-0.3, 0.2]);
-    let params = params_with_obstacle(&layout, o0, ov, [5.0, 4.0, 1.0]);
+    let mut params = params_with_obstacle(&layout, o0, ov, [5.0, 4.0, 1.0]);
+    // The obstacle data refer to t0 = -0.8 s (a closed loop's tick time): the prediction is
+    // `o0 + ov (t - t0)`, which a prediction that ignored t0 would miss by 0.29 m.
+    let t0 = -0.8;
+    params[ParamLayout::T0] = t0;
     let xref = |t: f64| vec![0.1 * t, 0.1 * t, 0.0, 0.1, 0.1, 0.0, 0.0, 0.0];
     let h = 1e-3;
     let xs = simulate(&model, &params, &X0, &U, xref, h, 400);
@@ -86,7 +90,7 @@ fn object_cbf_matches_derivatives_of_b_along_a_trajectory() {
     };
     let b = |k: usize| {
         let t = k as f64 * h;
-        let o = [o0[0] + ov[0] * t, o0[1] + ov[1] * t];
+        let o = [o0[0] + ov[0] * (t - t0), o0[1] + ov[1] * (t - t0)];
         (xs[k][0] - o[0]).hypot(xs[k][1] - o[1]) - 1.0
     };
     for k in [50, 150, 300] {
