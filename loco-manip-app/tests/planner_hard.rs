@@ -53,19 +53,40 @@ fn hard_force_bounds_hold_with_a_halved_force_weight() {
     assert_bounds_hold_and_the_box_moves(&scenario);
 }
 
-/// Hard robot CBFs keep every robot barrier value non-negative along the run where the
-/// planner's solves succeed; failures are reported in the summary, never hidden.
+/// Fig. 7 at ideal fidelity: without robot CBFs robot 1 runs into the first obstacle (barrier
+/// -0.28 m, clearance -0.15 m, measured); with them enforced as hard constraints every robot
+/// barrier stays non-negative (+0.020 m, measured) and no robot touches an obstacle. (A review
+/// found the earlier test on Fig. 5, where no robot comes near an obstacle, could not fail.)
+/// Failed ticks are counted in the summary, never hidden.
 #[test]
-fn hard_robot_cbfs_run_and_report_their_failures() {
-    let scenario = fig5("[\"bounds\", \"robot_cbf\"]");
-    let log = run_scenario(&scenario, RunOptions::default()).expect("runs");
-    let s = &log.summary;
+fn hard_robot_cbfs_keep_the_robots_clear_where_they_would_collide() {
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper_fig7_robot_cbf.toml");
+    let run = |robot_cbf: bool, hard: &str| {
+        let overrides = vec![
+            ("planner.robot_cbf".to_string(), robot_cbf.to_string()),
+            ("planner.hard".to_string(), hard.to_string()),
+        ];
+        let mut s = load_scenario_with_overrides(&path, &overrides).expect("valid");
+        s.fidelity = Fidelity::Ideal;
+        run_scenario(&s, RunOptions::default()).expect("runs")
+    };
+    let without = run(false, "[]");
+    let least = |b: &[f64]| b.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        least(&without.summary.min_barrier_robots_m) < -0.1,
+        "without robot CBFs a robot must cross its barrier for the test to mean anything: {:?}",
+        without.summary.min_barrier_robots_m
+    );
+    let hard = run(true, "[\"robot_cbf\"]");
+    let s = &hard.summary;
     assert!(
         s.min_barrier_robots_m.iter().all(|b| *b >= 0.0),
         "{:?}",
         s.min_barrier_robots_m
     );
     assert_eq!(s.collisions.robot_obstacle, 0);
-    let failed = log.ticks.iter().filter(|t| t.failed).count();
+    assert!(s.reached_goal, "{s:?}");
+    let failed = hard.ticks.iter().filter(|t| t.failed).count();
     assert_eq!(failed, s.planner.failures, "every failed tick is counted");
 }
