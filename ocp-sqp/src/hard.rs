@@ -284,7 +284,7 @@ impl HardConstraints {
                     if linearize {
                         for (br, &h) in b.iter().zip(hj.iter()) {
                             let edge = -h / br.coefficient;
-                            let (lb, ub) = if !term.active || !edge.is_finite() {
+                            let (lb, ub) = if !edge.is_finite() {
                                 (f64::NEG_INFINITY, f64::INFINITY)
                             } else if br.coefficient > 0.0 {
                                 (edge, f64::INFINITY)
@@ -315,11 +315,7 @@ impl HardConstraints {
                         for m in 0..u.len() {
                             ineq.D[(row + i, m)] = lin.dhdu[(i, m)];
                         }
-                        ineq.lb[row + i] = if term.active {
-                            -lin.h[i]
-                        } else {
-                            f64::NEG_INFINITY
-                        };
+                        ineq.lb[row + i] = -lin.h[i];
                     }
                 } else {
                     c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);

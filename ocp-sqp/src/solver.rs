@@ -426,10 +426,6 @@ impl SqpSolver {
         if !self.structure.matches(&self.problem) {
             return Err(SqpError::StructureChanged("the problem's terms"));
         }
-        // Terms swapped through the public containers keep their count and `nh` but may not
-        // fit the dynamics (a cost of another `nx`, a reference of another size): checked
-        // here, allocation-free, instead of indexing out of bounds in the linearisation.
-        self.problem.validate()?;
         if (
             self.settings.horizon_nodes,
             self.settings.dt,
@@ -447,6 +443,10 @@ impl SqpSolver {
                 index: i,
             });
         }
+        // Terms swapped through the public containers keep their count and `nh` but may not
+        // fit the dynamics (a cost of another `nx`, a reference of another size): checked
+        // here, allocation-free, instead of indexing out of bounds in the linearisation.
+        self.problem.validate()?;
         self.t0 = t0;
         self.xs[0].as_mut_slice().copy_from_slice(x0);
         self.fill_references();
