@@ -136,6 +136,7 @@ fn quarter_circle(scenario: &str, duration: f64, dt: f64, scale: f64) -> RunLog 
                 iterations: 2,
                 failed: false,
                 step_length: 1.0,
+                adaptation_frozen: false,
                 psi_hat: [
                     2.0 * a,
                     0.1 * a,

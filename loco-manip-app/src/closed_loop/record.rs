@@ -46,6 +46,8 @@ pub struct TickRecord {
     pub failed: bool,
     /// Step length of the tick's last SQP iteration (1 = full step, 0 = step rejected).
     pub step_length: f64,
+    /// Whether the adaptive law was frozen at this tick because the plan was blocked (SPEC 3.5).
+    pub adaptation_frozen: bool,
     /// Adaptation estimate `[m, I_p, m r_Gx, m r_Gy, F_x, F_y, M_z]` (deviation from nominal
     /// for the inertial entries, magnitudes for the friction entries).
     pub psi_hat: [f64; 7],

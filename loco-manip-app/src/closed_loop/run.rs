@@ -612,6 +612,7 @@ fn record_tick(
         iterations: result.iterations,
         failed: result.failed,
         step_length: result.step_length,
+        adaptation_frozen: result.adaptation_frozen,
         psi_hat: *planner.estimate(),
         s: result.s,
         clearance_object_m: finite_or(clearance_object),

@@ -1,0 +1,123 @@
+//! The adaptive law is frozen while the plan is blocked (SPEC 3.5): the object held at an
+//! obstacle's barrier, the plan's velocity near zero over its first second, the goal not
+//! reached. Each of the three conditions is taken away in turn, on the planner alone (no
+//! simulation: the measured state is the test's).
+
+use loco_manip_app::closed_loop::planner_layout;
+use loco_manip_app::planner::runtime::{ObstacleObservation, Planner, PlannerSolverSettings};
+use loco_manip_app::scenario::{parse_scenario_str, Scenario};
+
+/// Two Aliengos behind a 0.5 m box, one obstacle at (2, 2) on the diagonal they push along.
+const SCENARIO: &str = r#"
+name = "freeze"
+duration_s = 10.0
+fidelity = "ideal"
+goal_tolerance_m = 0.1
+goal_tolerance_rad = 0.2
+
+[object]
+size_m = [0.5, 0.5, 0.5]
+mass_kg = 8.0
+ground_friction = 0.4
+start = [0.0, 0.0, 0.0]
+goal = [4.0, 4.0, 0.0]
+
+[planner]
+nominal_mass_kg = 6.0
+adaptive = true
+
+[[robots]]
+model = "aliengo"
+face = "-x"
+d_range_m = [-0.2, 0.2]
+
+[[robots]]
+model = "aliengo"
+face = "-y"
+d_range_m = [-0.2, 0.2]
+
+[[obstacles]]
+position = [2.0, 2.0]
+radius_m = 0.3
+motion = "static"
+"#;
+
+/// 100 ticks of a planner steering to `goal`, with the object measured at `q` creeping at
+/// `v` m/s along the diagonal and the obstacle observed at `obstacle`. Returns how many ticks
+/// were frozen, the largest tracking error `|s_x|` and the friction estimate at the end.
+fn ticks(
+    s: &Scenario,
+    goal: [f64; 3],
+    q: [f64; 3],
+    v: f64,
+    obstacle: [f64; 2],
+) -> (usize, f64, [f64; 3]) {
+    let mut p = Planner::new(
+        s.planner.clone(),
+        planner_layout(s),
+        goal,
+        [s.goal_tolerance_m, s.goal_tolerance_rad],
+        [0.25, 0.25],
+        PlannerSolverSettings::default(),
+    )
+    .expect("planner");
+    let obs = [ObstacleObservation {
+        position: obstacle,
+        velocity: [0.0; 2],
+    }];
+    let (mut frozen, mut s_max) = (0, 0.0f64);
+    for k in 0..100 {
+        let tick = p.tick(0.01 * k as f64, q, [v, v, 0.0], &obs).expect("tick");
+        frozen += usize::from(tick.adaptation_frozen);
+        s_max = s_max.max(tick.s[0].abs());
+    }
+    let e = p.estimate();
+    (frozen, s_max, [e[4], e[5], e[6]])
+}
+
+#[test]
+fn the_adaptation_freezes_only_while_the_plan_is_blocked() {
+    let s = parse_scenario_str(SCENARIO, "freeze").expect("valid scenario");
+    let r = planner_layout(&s).object_radii[0];
+    let diag = |dist: f64| [2.0 - dist / 2f64.sqrt(), 2.0 - dist / 2f64.sqrt(), 0.0];
+    // The object 2 cm outside its barrier circle; the goal 0.2 m inside it, 0.22 m away.
+    let q = diag(r + 0.02);
+    let unreachable = diag(r - 0.2);
+
+    // Blocked: the barrier holds the plan, and the estimate does not move although the object
+    // creeps (s != 0). The first tick has no plan yet to judge.
+    let (frozen, s_max, est) = ticks(&s, unreachable, q, 0.02, [2.0, 2.0]);
+    println!("blocked: {frozen} frozen, |s_x| <= {s_max:.2e}, estimate {est:?}");
+    assert_eq!(frozen, 99);
+    assert!(s_max > 1e-4, "the law sees a tracking error: {s_max:.2e}");
+    assert_eq!(est, [0.0; 3], "a frozen law leaves its estimate");
+
+    // The same state and goal with the obstacle far away: the plan moves to the goal, and the
+    // law adapts to the same creep.
+    let (frozen, s_max, est) = ticks(&s, unreachable, q, 0.02, [8.0, -6.0]);
+    println!("obstacle away: {frozen} frozen, |s_x| <= {s_max:.2e}, estimate {est:?}");
+    assert_eq!(frozen, 0);
+    assert!(est[0] > 0.1, "{est:?}");
+
+    // By the barrier with a goal along it: the plan moves the object, so it is not blocked.
+    let along = [q[0] + 0.6, q[1] - 0.6, 0.0];
+    let (frozen, _, _) = ticks(&s, along, q, 0.0, [2.0, 2.0]);
+    assert_eq!(frozen, 0, "a plan that moves the object is not blocked");
+
+    // A goal behind the team, far from the obstacle. The robots push only along +x and +y:
+    // with the input bounds hard (soft ones let the plan pull by a newton), the plan cannot
+    // move the object either, but no barrier holds it.
+    let hard = parse_scenario_str(
+        &SCENARIO.replace("adaptive = true", "adaptive = true\nhard = [\"bounds\"]"),
+        "freeze-hard",
+    )
+    .expect("valid scenario");
+    let behind = [q[0] - 1.0, q[1] - 1.0, 0.0];
+    let (frozen, _, _) = ticks(&hard, behind, q, 0.0, [8.0, -6.0]);
+    assert_eq!(frozen, 0, "away from every barrier the law is not frozen");
+
+    // At rest by the barrier with the goal reached: not blocked.
+    let at_goal = diag(r - 0.05);
+    let (frozen, _, _) = ticks(&s, at_goal, q, 0.0, [2.0, 2.0]);
+    assert_eq!(frozen, 0, "at the goal the law is not frozen");
+}
