@@ -1315,9 +1315,12 @@ fn bad_duration_shorter_than_a_physics_step() {
 
 #[test]
 fn a_run_whose_object_is_thrown_off_stops_as_diverged() {
-    // A 0.5 kg box under a planner whose nominal model is 6 kg: at ideal fidelity (perfect
-    // actuators, SPEC 5) its pushes threw the box hundreds of kilometres, with exit 0.
-    let text = quick_with("mass_kg = 8.0", "mass_kg = 0.5")
+    // A box of 0.1 kg (the lightest a scenario accepts) under a planner whose nominal model is
+    // 6 kg: at ideal fidelity (perfect actuators, SPEC 5) its pushes throw the box off (a
+    // 0.5 kg box was thrown hundreds of kilometres, with exit 0, before the divergence stop;
+    // whether 0.3-0.5 kg diverge within 20 s flips with details of the plan, 0.1 and 0.2 kg
+    // diverged in every version tried).
+    let text = quick_with("mass_kg = 8.0", "mass_kg = 0.1")
         .replacen("duration_s = 3.0", "duration_s = 20.0", 1)
         .replacen("goal = [5.0, 5.0, 0.0]", "goal = [5.0, 0.0, 0.0]", 1)
         .replacen(

@@ -338,7 +338,8 @@ fn clf_yields_to_the_barriers_node_by_node() {
     assert!((at(3.0) - 1.0).abs() < 1e-12, "far: {}", at(3.0));
     assert!((at(1.25) - 0.6).abs() < 1e-12, "halfway: {}", at(1.25));
     assert!((at(0.9) - 0.2).abs() < 1e-12, "inside: {}", at(0.9));
-    // And the constraint applies it: h scales by exactly that factor.
+    // And the constraint applies it as a frozen row scale: its own row is the plain CLF's,
+    // the penalised term's row is scaled by exactly that factor.
     let r = vec![1.25, 0.2, 0.0, 0.3, 0.1, 0.0, 0.0, 0.0];
     let ctx = StageContext {
         t: 0.0,
@@ -364,10 +365,21 @@ fn clf_yields_to_the_barriers_node_by_node() {
     plain.constraint(&ctx, &x, &u, &mut h0);
     yielding.constraint(&ctx, &x, &u, &mut h1);
     assert!(h0[0] != 0.0);
+    assert_eq!(h1, h0);
+    let mut s = [0.0];
+    assert!(!plain.frozen_row_scales(&ctx, &x, &u, &mut s));
+    assert!(yielding.frozen_row_scales(&ctx, &x, &u, &mut s));
+    assert!((s[0] - 0.6).abs() < 1e-12, "{s:?}");
+    let penalised = ocp_core::SoftConstraint::new(
+        AutoDiff(yielding),
+        ocp_core::RelaxedBarrier::new(1.0, 0.1).unwrap(),
+    );
+    let mut h = [0.0];
+    penalised.value(&ctx, &x, &u, &mut h, &mut ocp_core::AdScratch::default());
     assert!(
-        (h1[0] - 0.6 * h0[0]).abs() < 1e-12 * h0[0].abs().max(1.0),
+        (h[0] - 0.6 * h0[0]).abs() < 1e-12 * h0[0].abs().max(1.0),
         "{} vs {}",
-        h1[0],
+        h[0],
         h0[0]
     );
 }

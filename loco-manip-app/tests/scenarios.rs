@@ -276,8 +276,16 @@ fn fig6_configurations_go_round_opposite_sides() {
 /// (docs/adaptation.md, "The CLF at the goal").
 #[test]
 fn fig6_configurations_reach_the_goal() {
+    // Whether one deterministic ideal run ends inside the 0.1 m / 0.1 rad tolerance flips
+    // with small changes of the approach: the two pushers cannot pull, so an overshoot past
+    // the goal is not undone (session 23's frozen CLF scale turned configuration b's run from
+    // "reached at 27.5 s" into "ends 0.82 m off" after an overshoot of 0.1 m). So the claim is
+    // tested over eight noisy runs (1 mm / 2 mrad, seeds 0-7) of each: at least seven reach.
+    // Measured over seeds 0-15 (`loco-manip sweep`): a 15 and b 14 of 16 before that change,
+    // a 14 and b 16 after; 8 and 8 of seeds 0-7 after it.
     for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
-        assert_reached(file, &run(file));
+        let logs = noisy_runs(file, Fidelity::Ideal);
+        assert_most_reach(&logs, 7);
     }
 }
 

@@ -20,6 +20,19 @@ pub trait ConstraintFn: Send + Sync {
     fn nh(&self) -> usize;
     /// Writes `h(x, u, t)`.
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]);
+
+    /// Positive scales `s_i` of the rows, for a row weighted by the state it is evaluated at
+    /// but not to be optimised through that weight: see [`Constraint::frozen_row_scales`].
+    /// Returns `false` (the default) when the rows are not scaled.
+    fn frozen_row_scales(
+        &self,
+        _ctx: &StageContext,
+        _x: &[f64],
+        _u: &[f64],
+        _scales: &mut [f64],
+    ) -> bool {
+        false
+    }
 }
 
 /// Solver-facing vector constraint `h(x, u, t) >= 0`: object safe, `f64`.
@@ -78,6 +91,26 @@ pub trait Constraint: Send + Sync {
         _w: &[f64],
         _out: &mut HessianBlock,
         _scratch: &mut AdScratch,
+    ) -> bool {
+        false
+    }
+
+    /// Scales `s_i` of the rows at `(x, u)`: the term is `s_i h_i`, with `s_i` held constant
+    /// in every derivative (a weight that depends on where the row is evaluated, not a
+    /// function to optimise: the optimiser is not rewarded for moving the weight). Returns
+    /// `false` (the default) when the rows are not scaled, and then leaves `scales` alone.
+    ///
+    /// The SQP solver evaluates the scales at each linearisation point and keeps them for the
+    /// trial points of that iteration's line search, so that the objective the line search
+    /// compares is the one the derivatives describe (scales re-evaluated at every trial point
+    /// made the planner's first solves fail their line search: docs/safety.md). Hard
+    /// constraints take the scales at the point they are evaluated at.
+    fn frozen_row_scales(
+        &self,
+        _ctx: &StageContext,
+        _x: &[f64],
+        _u: &[f64],
+        _scales: &mut [f64],
     ) -> bool {
         false
     }
@@ -142,6 +175,15 @@ impl<T: ConstraintFn> Constraint for AutoDiff<T> {
         _scratch: &mut AdScratch,
     ) {
         self.0.constraint(ctx, x, u, h)
+    }
+    fn frozen_row_scales(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        scales: &mut [f64],
+    ) -> bool {
+        self.0.frozen_row_scales(ctx, x, u, scales)
     }
     fn linear_approximation(
         &self,

@@ -30,12 +30,14 @@ pub struct SoftConstraint {
 /// [`SoftConstraint::buffers`].
 #[derive(Debug, Clone)]
 pub struct SoftConstraintBuffers {
-    /// `h` from the last evaluation, and its Jacobians where the constraint gives no gradient
-    /// rows ([`Constraint::gradient_rows`]) and reads more than single entries.
+    /// `h` from the last evaluation (times the rows' frozen scales, where the constraint
+    /// scales them), and its unscaled Jacobians where the constraint gives no gradient rows
+    /// ([`Constraint::gradient_rows`]) and reads more than single entries.
     pub lin: ConstraintApprox,
     /// Second derivatives of `sum_i P'(h_i) h_i`.
     pub hess: HessianBlock,
-    /// `P'(h_i)`, the weights of that sum.
+    /// `P'(h_i)` (times the row's frozen scale, where the constraint scales its rows and the
+    /// exact curvature was formed), the weights of that sum.
     pub weights: DVector<f64>,
     /// The rows `[dh_i/dx, dh_i/du]`, contiguous (row-major), for the rank-one updates.
     rows: Vec<f64>,
@@ -44,6 +46,24 @@ pub struct SoftConstraintBuffers {
     /// Indices of that row's non-zero entries (the first `count` of them; fixed length, so a
     /// clone keeps its storage).
     nonzero: Vec<usize>,
+    /// The rows' scales at the last linearisation ([`Constraint::frozen_row_scales`]), kept
+    /// for [`SoftConstraint::value_at_frozen_scales`].
+    scales: Vec<f64>,
+    /// Whether the constraint scaled its rows at the last linearisation.
+    scaled: bool,
+    /// Whether linearisations keep the stored scales instead of evaluating new ones.
+    frozen: bool,
+}
+
+impl SoftConstraintBuffers {
+    /// Freezes the row scales ([`Constraint::frozen_row_scales`]) at those of the last
+    /// linearisation: later linearisations with these buffers use them instead of evaluating
+    /// the scales at their own point, until `freeze_row_scales(false)`. The SQP solver
+    /// freezes them after the first linearisation of each solve, so that one solve minimises
+    /// one objective (its filter compares values across iterations).
+    pub fn freeze_row_scales(&mut self, frozen: bool) {
+        self.frozen = frozen;
+    }
 }
 
 impl SoftConstraint {
@@ -109,10 +129,14 @@ impl SoftConstraint {
             ],
             rows: vec![0.0; nh * (nx + nu)],
             nonzero: vec![0; nx + nu],
+            scales: vec![1.0; nh],
+            scaled: false,
+            frozen: false,
         }
     }
 
-    /// Penalty total `sum_i P(h_i)`; `h` receives the constraint values.
+    /// Penalty total `sum_i P(s_i h_i)`; `h` receives the (scaled) constraint values, with
+    /// the row scales `s_i` of [`Constraint::frozen_row_scales`] evaluated at `(x, u)`.
     pub fn value(
         &self,
         ctx: &StageContext,
@@ -122,9 +146,65 @@ impl SoftConstraint {
         scratch: &mut AdScratch,
     ) -> f64 {
         self.constraint.value(ctx, x, u, h, scratch);
+        let s = scratch.reals(h.len());
+        if self.constraint.frozen_row_scales(ctx, x, u, s) {
+            for (h, s) in h.iter_mut().zip(s.iter()) {
+                *h *= s;
+            }
+        }
         let p = scratch.reals(h.len());
         self.penalty.values(h, p);
         p.iter().sum()
+    }
+
+    /// [`SoftConstraint::value`] with the row scales of the last linearisation in `buf`
+    /// instead of scales at `(x, u)`: what a line search compares with that linearisation's
+    /// point.
+    pub fn value_at_frozen_scales(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        h: &mut [f64],
+        buf: &SoftConstraintBuffers,
+        scratch: &mut AdScratch,
+    ) -> f64 {
+        self.constraint.value(ctx, x, u, h, scratch);
+        if buf.scaled {
+            for (h, s) in h.iter_mut().zip(&buf.scales) {
+                *h *= s;
+            }
+        }
+        let p = scratch.reals(h.len());
+        self.penalty.values(h, p);
+        p.iter().sum()
+    }
+
+    /// Evaluates the row scales at `(x, u)` into `buf` (unless they are frozen) and applies
+    /// them to the values in `buf.lin.h` and to the first `n` entries of each row of `rows`
+    /// (none for the single-entry path).
+    fn apply_row_scales(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        buf: &mut SoftConstraintBuffers,
+        n: usize,
+    ) {
+        if !buf.frozen {
+            buf.scaled = self
+                .constraint
+                .frozen_row_scales(ctx, x, u, &mut buf.scales);
+        }
+        if !buf.scaled {
+            return;
+        }
+        for (i, &s) in buf.scales.iter().enumerate() {
+            buf.lin.h[i] *= s;
+            for g in &mut buf.rows[i * n..(i + 1) * n] {
+                *g *= s;
+            }
+        }
     }
 
     /// Value, gradient and Hessian of the penalty total, overwriting `out`.
@@ -184,6 +264,7 @@ impl SoftConstraint {
                 }
             }
         }
+        self.apply_row_scales(ctx, x, u, buf, n);
         let mut any_curvature = false;
         // Gauss-Newton accumulation `P'' g g^T`, one rank-one update per row. A row with more
         // than half its entries non-zero updates whole rows of the blocks (contiguous,
@@ -246,6 +327,7 @@ impl SoftConstraint {
         let nu = u.len();
         self.constraint
             .value(ctx, x, u, buf.lin.h.as_mut_slice(), scratch);
+        self.apply_row_scales(ctx, x, u, buf, 0);
         let mut any_curvature = false;
         self.penalty
             .evaluate_rows(buf.lin.h.as_slice(), &mut buf.penalties);
@@ -253,7 +335,11 @@ impl SoftConstraint {
             let (d1, d2) =
                 Self::row_penalty(buf.penalties[i], scale, &mut out.value, &mut buf.weights[i]);
             any_curvature |= d1 != 0.0;
-            let c = row.coefficient;
+            let c = if buf.scaled {
+                row.coefficient * buf.scales[i]
+            } else {
+                row.coefficient
+            };
             match row.target {
                 BoundTarget::State(j) => {
                     out.dfdx[j] += d1 * c;
@@ -293,18 +379,23 @@ impl SoftConstraint {
         out: &mut CostApprox,
         scratch: &mut AdScratch,
     ) {
-        if curvature == Curvature::Exact
-            && self.exact_curvature
-            && any_curvature
-            && self.constraint.weighted_hessian(
-                ctx,
-                x,
-                u,
-                buf.weights.as_slice(),
-                &mut buf.hess,
-                scratch,
-            )
-        {
+        if !(curvature == Curvature::Exact && self.exact_curvature && any_curvature) {
+            return;
+        }
+        if buf.scaled {
+            // The rows are `s_i h_i` with `s_i` constant: `sum_i P'(s_i h_i) s_i grad^2 h_i`.
+            for (w, s) in buf.weights.iter_mut().zip(&buf.scales) {
+                *w *= s;
+            }
+        }
+        if self.constraint.weighted_hessian(
+            ctx,
+            x,
+            u,
+            buf.weights.as_slice(),
+            &mut buf.hess,
+            scratch,
+        ) {
             axpy_matrix(&mut out.dfdxx, 1.0, &buf.hess.dfdxx);
             axpy_matrix(&mut out.dfdux, 1.0, &buf.hess.dfdux);
             axpy_matrix(&mut out.dfduu, 1.0, &buf.hess.dfduu);

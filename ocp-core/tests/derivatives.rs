@@ -802,3 +802,136 @@ fn gradient_rows_are_the_jacobians_rows() {
     check::<9, 4>(&mut rng, &ctx);
     check::<12, 8>(&mut rng, &ctx);
 }
+
+/// [`Clearance`] with state-dependent row scales (`Constraint::frozen_row_scales`): weights
+/// that depend on where the rows are evaluated.
+struct ScaledClearance;
+impl ConstraintFn for ScaledClearance {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn nh(&self) -> usize {
+        2
+    }
+    fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        Clearance.constraint(ctx, x, u, h)
+    }
+    fn frozen_row_scales(&self, _: &StageContext, x: &[f64], u: &[f64], s: &mut [f64]) -> bool {
+        s[0] = 1.0 + 0.5 * x[0] * x[0];
+        s[1] = 2.0 + (x[1] + u[0]).sin();
+        true
+    }
+}
+
+#[test]
+fn frozen_row_scales_are_constants_of_the_linearisation() {
+    // Linearised at z0 = (x0, u0), a penalised constraint with row scales s(z) describes
+    // F(z) = sum_i P(s_i(z0) h_i(z)): its gradient and exact Hessian must be those of F (the
+    // scales held constant), `value_at_frozen_scales` must evaluate F, `value` the term with
+    // scales where it is evaluated, and frozen buffers must keep s(z0) at other points.
+    let params = [0.7, -0.4, 0.5];
+    let ctx = StageContext {
+        params: &params,
+        ..StageContext::at_time(0.0)
+    };
+    let sc = SoftConstraint::new(
+        AutoDiff(ScaledClearance),
+        RelaxedBarrier::new(0.8, 0.05).unwrap(),
+    );
+    let mut rng = StdRng::seed_from_u64(23);
+    let mut scratch = AdScratch::default();
+    for _ in 0..10 {
+        let z0 = random_vec(&mut rng, 5, 1.5);
+        let (x0, u0) = z0.split_at(3);
+        let mut buf = sc.buffers(3, 2);
+        let mut out = CostApprox::zeros(3, 2);
+        sc.quadratic_approximation(
+            &ctx,
+            x0,
+            u0,
+            Curvature::Exact,
+            &mut buf,
+            &mut out,
+            &mut scratch,
+        );
+        let mut s0 = [0.0; 2];
+        ScaledClearance.frozen_row_scales(&ctx, x0, u0, &mut s0);
+        // F by hand: the plain rows, scaled by s(z0), penalised.
+        let barrier = RelaxedBarrier::new(0.8, 0.05).unwrap();
+        let f = |z: &[f64]| {
+            let mut h = [0.0; 2];
+            AutoDiff(Clearance).value(&ctx, &z[..3], &z[3..], &mut h, &mut AdScratch::default());
+            let hs = [s0[0] * h[0], s0[1] * h[1]];
+            let mut p = [0.0; 2];
+            barrier.values(&hs, &mut p);
+            p[0] + p[1]
+        };
+        assert!((out.value - f(&z0)).abs() <= 1e-12 * f(&z0).abs().max(1.0));
+        // The gradient and the exact Hessian against central differences of F (the Hessian's
+        // from differences of the frozen linearisation's gradient).
+        let grad = |z: &[f64], b: &mut SoftConstraintBuffers| {
+            let mut o = CostApprox::zeros(3, 2);
+            b.freeze_row_scales(true);
+            sc.quadratic_approximation(
+                &ctx,
+                &z[..3],
+                &z[3..],
+                Curvature::Exact,
+                b,
+                &mut o,
+                &mut AdScratch::default(),
+            );
+            b.freeze_row_scales(false);
+            let mut g = o.dfdx.as_slice().to_vec();
+            g.extend_from_slice(o.dfdu.as_slice());
+            g
+        };
+        let g0: Vec<f64> = out.dfdx.iter().chain(out.dfdu.iter()).copied().collect();
+        let mut hess = DMatrix::zeros(5, 5);
+        hess.view_mut((0, 0), (3, 3)).copy_from(&out.dfdxx);
+        hess.view_mut((3, 0), (2, 3)).copy_from(&out.dfdux);
+        hess.view_mut((0, 3), (3, 2))
+            .copy_from(&out.dfdux.transpose());
+        hess.view_mut((3, 3), (2, 2)).copy_from(&out.dfduu);
+        for a in 0..5 {
+            let step = 1e-6 * (1.0 + z0[a].abs());
+            let (mut zp, mut zm) = (z0.clone(), z0.clone());
+            zp[a] += step;
+            zm[a] -= step;
+            let fd = (f(&zp) - f(&zm)) / (2.0 * step);
+            assert!(
+                (g0[a] - fd).abs() <= 1e-5 * (1.0 + fd.abs()),
+                "d/dz{a}: {} vs {fd}",
+                g0[a]
+            );
+            let (gp, gm) = (grad(&zp, &mut buf), grad(&zm, &mut buf));
+            for b in 0..5 {
+                let fd2 = (gp[b] - gm[b]) / (2.0 * step);
+                assert!(
+                    (hess[(b, a)] - fd2).abs() <= 1e-4 * (1.0 + fd2.abs()),
+                    "d2/dz{b}dz{a}: {} vs {fd2}",
+                    hess[(b, a)]
+                );
+            }
+        }
+        // Elsewhere: the frozen value is F, the plain value uses the scales found there.
+        let z1 = random_vec(&mut rng, 5, 1.5);
+        let mut h = [0.0; 2];
+        let frozen =
+            sc.value_at_frozen_scales(&ctx, &z1[..3], &z1[3..], &mut h, &buf, &mut scratch);
+        assert!((frozen - f(&z1)).abs() <= 1e-12 * f(&z1).abs().max(1.0));
+        let fresh = sc.value(&ctx, &z1[..3], &z1[3..], &mut h, &mut scratch);
+        let mut s1 = [0.0; 2];
+        ScaledClearance.frozen_row_scales(&ctx, &z1[..3], &z1[3..], &mut s1);
+        let mut plain = [0.0; 2];
+        AutoDiff(Clearance).value(&ctx, &z1[..3], &z1[3..], &mut plain, &mut scratch);
+        assert_eq!(h, [s1[0] * plain[0], s1[1] * plain[1]]);
+        assert!(
+            (fresh - frozen).abs() > 1e-6,
+            "the scales differ between z0 and z1"
+        );
+    }
+}

@@ -303,6 +303,19 @@ impl HardConstraints {
                 } else if linearize {
                     let lin = &mut lins[j];
                     c.linear_approximation(&ctx, x, u, lin, &mut node.buffers.scratch);
+                    let scales = node.buffers.scratch.reals(c.nh());
+                    if c.frozen_row_scales(&ctx, x, u, scales) {
+                        // Rows `s_i h_i`, the scales taken where the rows are evaluated.
+                        for (i, &s) in scales.iter().enumerate() {
+                            lin.h[i] *= s;
+                            for m in 0..x.len() {
+                                lin.dhdx[(i, m)] *= s;
+                            }
+                            for m in 0..u.len() {
+                                lin.dhdu[(i, m)] *= s;
+                            }
+                        }
+                    }
                     hj.copy_from(&lin.h);
                     let finite = all_finite(lin.dhdx.as_slice()) && all_finite(lin.dhdu.as_slice());
                     if !finite {
@@ -319,6 +332,12 @@ impl HardConstraints {
                     }
                 } else {
                     c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
+                    let scales = node.buffers.scratch.reals(c.nh());
+                    if c.frozen_row_scales(&ctx, x, u, scales) {
+                        for (h, &s) in hj.iter_mut().zip(scales.iter()) {
+                            *h *= s;
+                        }
+                    }
                 }
                 if term.active && hj.iter().any(|h| !h.is_finite()) {
                     return Err(Failure::at(k, "hard constraint"));

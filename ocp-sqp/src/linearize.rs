@@ -358,9 +358,16 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
     }
     for (j, term) in problem.stage_constraints.iter().enumerate() {
         let w = term.effective_weight();
-        let p = term
-            .term()
-            .value(&ctx, x, u, b.h[j].as_mut_slice(), &mut b.scratch);
+        // The row scales of this iteration's linearisation: the objective its step was made
+        // for.
+        let p = term.term().value_at_frozen_scales(
+            &ctx,
+            x,
+            u,
+            b.h[j].as_mut_slice(),
+            &b.soft[j],
+            &mut b.scratch,
+        );
         if w != 0.0 {
             values.penalty += w * dt * p;
         }
@@ -403,9 +410,14 @@ pub(crate) fn evaluate_terminal(input: &NodeInput, node: &mut NodeEval) -> NodeV
     }
     for (j, term) in problem.terminal_constraints.iter().enumerate() {
         let w = term.effective_weight();
-        let p = term
-            .term()
-            .value(&ctx, x, &[], b.h[j].as_mut_slice(), &mut b.scratch);
+        let p = term.term().value_at_frozen_scales(
+            &ctx,
+            x,
+            &[],
+            b.h[j].as_mut_slice(),
+            &b.soft[j],
+            &mut b.scratch,
+        );
         if w != 0.0 {
             values.penalty += w * p;
         }

@@ -465,6 +465,8 @@ impl SqpSolver {
         report.timings = Default::default();
         let mut mu = s.merit_penalty;
         self.filter.clear();
+        // Row scales are evaluated at the solve's first linearisation and frozen after it.
+        self.freeze_row_scales(false);
         if let Some(hard) = self.hard.as_mut() {
             hard.start_solve(self.warm_start_duals, s.qp_tolerance, s.qp_cold_start);
         }
@@ -492,6 +494,9 @@ impl SqpSolver {
             // 1. Linearise every node at the current iterate.
             let tl = Instant::now();
             let (point, failure, kkt) = self.linearize_all(mode, s.parallel(n));
+            if iter == 0 {
+                self.freeze_row_scales(true);
+            }
             // Convexification up front: always with hard constraints (the interior-point
             // solver needs a convex QP) or when asked; otherwise only if the Riccati recursion
             // finds the subproblem indefinite (below).
@@ -724,6 +729,23 @@ impl SqpSolver {
         self.collect_constraint_reports();
         self.report.timings.total = start.elapsed();
         Ok(&self.report)
+    }
+
+    /// Freezes (or thaws) every node's soft-constraint row scales
+    /// ([`ocp_core::Constraint::frozen_row_scales`]): one solve minimises one objective, so its
+    /// filter and its line search compare values of the same function. (Scales refreshed at
+    /// every linearisation moved the objective under the filter's stored points, which then
+    /// blocked every step: docs/safety.md.)
+    fn freeze_row_scales(&mut self, frozen: bool) {
+        for node in self
+            .nodes
+            .iter_mut()
+            .chain(std::iter::once(&mut self.terminal))
+        {
+            for b in &mut node.buffers.soft {
+                b.freeze_row_scales(frozen);
+            }
+        }
     }
 
     fn fill_references(&mut self) {

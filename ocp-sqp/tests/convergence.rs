@@ -357,3 +357,79 @@ fn step_damping_changes_the_path_not_the_solution() {
     settings.step_damping = None;
     assert!(SqpSolver::new(problem, settings).is_ok());
 }
+
+/// The unicycle's corridor `1 - y^2 >= 0`, its row scaled by `scale(px)`: by frozen row
+/// scales (`frozen = true`: `1.5 + px` where the row is evaluated) or by the constant 1.5.
+struct Corridor {
+    frozen: bool,
+}
+
+impl ocp_core::ConstraintFn for Corridor {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn nh(&self) -> usize {
+        1
+    }
+    fn constraint<D: ocp_core::Scalar>(
+        &self,
+        _: &ocp_core::StageContext,
+        x: &[D],
+        _: &[D],
+        h: &mut [D],
+    ) {
+        let row = -(x[1] * x[1]) + 1.0;
+        h[0] = if self.frozen { row } else { row * 1.5 };
+    }
+    fn frozen_row_scales(
+        &self,
+        _: &ocp_core::StageContext,
+        x: &[f64],
+        _: &[f64],
+        s: &mut [f64],
+    ) -> bool {
+        s[0] = 1.5 + x[0];
+        self.frozen
+    }
+}
+
+/// Row scales are frozen at a solve's first linearisation: from the initial guess `x_k = 0`
+/// the scaled corridor's solve is the one with the constant scale `1.5 + 0`, although `px`
+/// runs to 5 along the way (scales refreshed at the iterates, or at the line search's trial
+/// points, would make it another problem). The next solve takes the scales at its own first
+/// iterate, the previous solution.
+#[test]
+fn frozen_row_scales_hold_for_a_whole_solve() {
+    let solve = |frozen: bool| {
+        let (mut problem, settings, x0) = unicycle::build(HessianMode::GaussNewton);
+        problem
+            .add_soft_constraint(
+                "corridor",
+                ocp_core::AutoDiff(Corridor { frozen }),
+                ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
+            )
+            .unwrap();
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        let first = solver.solve(0.0, &x0).unwrap().clone();
+        let states = solver.states().to_vec();
+        let second = solver.solve(0.0, &x0).unwrap().clone();
+        (first, states, second)
+    };
+    let (scaled, scaled_states, scaled_again) = solve(true);
+    let (constant, constant_states, constant_again) = solve(false);
+    assert_eq!(scaled.status, SqpStatus::Converged, "{scaled:?}");
+    assert_eq!(scaled.iterations, constant.iterations);
+    assert_eq!(scaled.objective, constant.objective);
+    assert_eq!(scaled_states, constant_states);
+    assert!(scaled_states[60][0] > 4.9, "{:?}", scaled_states[60]);
+    // Warm from the solution, the scaled problem's scales are now 1.5 + px (up to 6.5).
+    assert!(
+        (scaled_again.objective - constant_again.objective).abs() > 1e-3,
+        "{} vs {}",
+        scaled_again.objective,
+        constant_again.objective
+    );
+}

@@ -303,10 +303,11 @@ pub struct ClfConstraint {
 }
 
 /// Where the CLF yields to the barriers: at a node whose object or robot barrier value `B`
-/// (evaluated on the node's state, held constant for the derivatives, like a weight) is below
-/// `distance_m`, `h_clf` is scaled by `weight + (1 - weight) B / distance_m` (clamped), so its
-/// penalty no longer pulls the plan back to the reference next to an obstacle. (Evaluated for
-/// states of up to 32 entries, i.e. up to 26 robots; larger teams keep the plain CLF.)
+/// is below `distance_m`, `h_clf` is scaled by `weight + (1 - weight) B / distance_m`
+/// (clamped), so its penalty no longer pulls the plan back to the reference next to an
+/// obstacle. The scale is a frozen row scale ([`ocp_core::ConstraintFn::frozen_row_scales`]):
+/// evaluated on the node's state, held constant in the derivatives like a weight, and kept
+/// from the linearisation point over each line search.
 #[derive(Debug, Clone)]
 pub struct ClfYield {
     /// Scale at the barrier (0..1).
@@ -371,17 +372,23 @@ impl ConstraintFn for ClfConstraint {
             let feed = yf[i] * pf[i] - tau[i] + h_a[i] + c_v[i];
             value += tr.s[i] * feed - tr.s[i] * tr.s[i] * (0.5 * self.k_d[i]);
         }
-        if let Some(y) = &self.yield_to_barriers {
-            let nx = m.nx();
-            let mut re = [0.0; 32];
-            if nx <= re.len() {
-                for (r, xi) in re.iter_mut().zip(x) {
-                    *r = xi.re();
-                }
-                value *= y.scale(m, ctx.params, ctx.t, &re[..nx]);
-            }
-        }
         h[0] = value;
+    }
+
+    fn frozen_row_scales(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        _u: &[f64],
+        scales: &mut [f64],
+    ) -> bool {
+        match &self.yield_to_barriers {
+            Some(y) => {
+                scales[0] = y.scale(&self.model, ctx.params, ctx.t, x);
+                true
+            }
+            None => false,
+        }
     }
 }
 

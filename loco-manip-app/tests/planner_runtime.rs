@@ -1,11 +1,14 @@
-//! The adaptive law is frozen while the plan is blocked (SPEC 3.5): the object held at an
-//! obstacle's barrier, the plan's velocity near zero over its first second, the goal not
-//! reached. Each of the three conditions is taken away in turn, on the planner alone (no
-//! simulation: the measured state is the test's).
+//! Decisions of the planner's tick, on the planner alone (no simulation: the measured state is
+//! the test's):
+//! - the adaptive law is frozen while the plan is blocked (SPEC 3.5): the object held at an
+//!   obstacle's barrier, the plan's velocity near zero over its first second, the goal not
+//!   reached; each of the three conditions is taken away in turn;
+//! - the first solve, from rest, ends without a line-search failure on every shipped scenario.
 
 use loco_manip_app::closed_loop::planner_layout;
 use loco_manip_app::planner::runtime::{ObstacleObservation, Planner, PlannerSolverSettings};
-use loco_manip_app::scenario::{parse_scenario_str, Scenario};
+use loco_manip_app::scenario::{load_scenario, parse_scenario_str, Scenario};
+use ocp_sqp::SqpStatus;
 
 /// Two Aliengos behind a 0.5 m box, one obstacle at (2, 2) on the diagonal they push along.
 const SCENARIO: &str = r#"
@@ -120,4 +123,48 @@ fn the_adaptation_freezes_only_while_the_plan_is_blocked() {
     let at_goal = diag(r - 0.05);
     let (frozen, _, _) = ticks(&s, at_goal, q, 0.0, [2.0, 2.0]);
     assert_eq!(frozen, 0, "at the goal the law is not frozen");
+}
+
+/// The CLF's node-wise yield scales its row by the barrier values where the row is evaluated,
+/// as a weight held constant in the derivatives. When the line search's trial points took the
+/// scale at their own states, the objective it compared was not the one the step was made
+/// for: the step's predicted slope was -0.17 where the objective rose at +1.2, and the first
+/// solves of Fig. 7 (both), the hardware scenario (both) ended in line-search failures. With
+/// the scale frozen for the solve (`ocp_core::Constraint::frozen_row_scales`) none does.
+#[test]
+fn no_first_solve_of_a_shipped_scenario_fails_its_line_search() {
+    let mut files: Vec<_> = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios"))
+        .expect("scenarios/")
+        .map(|e| e.expect("entry").path())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 10);
+    for f in &files {
+        let s = load_scenario(f).expect("valid scenario");
+        let mut p = Planner::new(
+            s.planner.clone(),
+            planner_layout(&s),
+            s.object.goal,
+            [s.goal_tolerance_m, s.goal_tolerance_rad],
+            [0.5 * s.object.length(), 0.5 * s.object.width()],
+            PlannerSolverSettings::default(),
+        )
+        .expect("planner");
+        let obs: Vec<ObstacleObservation> = s
+            .obstacles
+            .iter()
+            .map(|o| ObstacleObservation {
+                position: o.position_at(0.0),
+                velocity: o.velocity_at(0.0),
+            })
+            .collect();
+        let tick = p.tick(0.0, s.object.start, [0.0; 3], &obs).expect("tick");
+        let report = p.mpc().solver().report();
+        println!(
+            "{}: {:?} after {} iterations, objective {:.4}, KKT residual {:.1e}",
+            s.name, tick.status, tick.iterations, report.objective, report.kkt_residual
+        );
+        assert!(!tick.failed, "{}: {tick:?}", s.name);
+        assert_ne!(tick.status, SqpStatus::LineSearchFailed, "{}", s.name);
+    }
 }
