@@ -3,12 +3,15 @@
 //! - the adaptive law is frozen while the plan is blocked (SPEC 3.5): the object held at an
 //!   obstacle's barrier, the plan's velocity near zero over its first second, the goal not
 //!   reached; each of the three conditions is taken away in turn;
-//! - the first solve, from rest, ends without a line-search failure on every shipped scenario.
+//! - the first solve, from rest: no line-search failure with Gauss-Newton on any shipped
+//!   scenario, and the default (objective-exact) converges on nine of the ten.
 
 use loco_manip_app::closed_loop::planner_layout;
-use loco_manip_app::planner::runtime::{ObstacleObservation, Planner, PlannerSolverSettings};
+use loco_manip_app::planner::runtime::{
+    ObstacleObservation, Planner, PlannerSolverSettings, PlannerTick,
+};
 use loco_manip_app::scenario::{load_scenario, parse_scenario_str, Scenario};
-use ocp_sqp::SqpStatus;
+use ocp_sqp::{HessianMode, SqpStatus};
 
 /// Two Aliengos behind a 0.5 m box, one obstacle at (2, 2) on the diagonal they push along.
 const SCENARIO: &str = r#"
@@ -125,46 +128,77 @@ fn the_adaptation_freezes_only_while_the_plan_is_blocked() {
     assert_eq!(frozen, 0, "at the goal the law is not frozen");
 }
 
-/// The CLF's node-wise yield scales its row by the barrier values where the row is evaluated,
-/// as a weight held constant in the derivatives. When the line search's trial points took the
-/// scale at their own states, the objective it compared was not the one the step was made
-/// for: the step's predicted slope was -0.17 where the objective rose at +1.2, and the first
-/// solves of Fig. 7 (both), the hardware scenario (both) ended in line-search failures. With
-/// the scale frozen for the solve (`ocp_core::Constraint::frozen_row_scales`) none does.
-#[test]
-fn no_first_solve_of_a_shipped_scenario_fails_its_line_search() {
+/// The first tick of every shipped scenario, solved from rest with `settings`: the scenario's
+/// name, the tick and the solver's objective.
+fn first_solves(settings: PlannerSolverSettings) -> Vec<(String, PlannerTick, f64)> {
     let mut files: Vec<_> = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios"))
         .expect("scenarios/")
         .map(|e| e.expect("entry").path())
         .collect();
     files.sort();
     assert_eq!(files.len(), 10);
-    for f in &files {
-        let s = load_scenario(f).expect("valid scenario");
-        let mut p = Planner::new(
-            s.planner.clone(),
-            planner_layout(&s),
-            s.object.goal,
-            [s.goal_tolerance_m, s.goal_tolerance_rad],
-            [0.5 * s.object.length(), 0.5 * s.object.width()],
-            PlannerSolverSettings::default(),
-        )
-        .expect("planner");
-        let obs: Vec<ObstacleObservation> = s
-            .obstacles
-            .iter()
-            .map(|o| ObstacleObservation {
-                position: o.position_at(0.0),
-                velocity: o.velocity_at(0.0),
-            })
-            .collect();
-        let tick = p.tick(0.0, s.object.start, [0.0; 3], &obs).expect("tick");
-        let report = p.mpc().solver().report();
-        println!(
-            "{}: {:?} after {} iterations, objective {:.4}, KKT residual {:.1e}",
-            s.name, tick.status, tick.iterations, report.objective, report.kkt_residual
-        );
-        assert!(!tick.failed, "{}: {tick:?}", s.name);
-        assert_ne!(tick.status, SqpStatus::LineSearchFailed, "{}", s.name);
+    files
+        .iter()
+        .map(|f| {
+            let s = load_scenario(f).expect("valid scenario");
+            let mut p = Planner::new(
+                s.planner.clone(),
+                planner_layout(&s),
+                s.object.goal,
+                [s.goal_tolerance_m, s.goal_tolerance_rad],
+                [0.5 * s.object.length(), 0.5 * s.object.width()],
+                settings,
+            )
+            .expect("planner");
+            let obs: Vec<ObstacleObservation> = s
+                .obstacles
+                .iter()
+                .map(|o| ObstacleObservation {
+                    position: o.position_at(0.0),
+                    velocity: o.velocity_at(0.0),
+                })
+                .collect();
+            let tick = p.tick(0.0, s.object.start, [0.0; 3], &obs).expect("tick");
+            let report = p.mpc().solver().report();
+            println!(
+                "{}: {:?} after {} iterations, objective {:.4}, KKT residual {:.1e}",
+                s.name, tick.status, tick.iterations, report.objective, report.kkt_residual
+            );
+            (s.name.clone(), tick, report.objective)
+        })
+        .collect()
+}
+
+/// The CLF's node-wise yield scales its row by the barrier values where the row is evaluated,
+/// as a weight held constant in the derivatives. When the line search's trial points took the
+/// scale at their own states, the objective it compared was not the one the step was made
+/// for: the step's predicted slope was -0.17 where the objective rose at +1.2, and the
+/// Gauss-Newton first solves of Fig. 7 (both) and the hardware scenario (both) ended in
+/// line-search failures. With the scale frozen for the solve
+/// (`ocp_core::Constraint::frozen_row_scales`) none does.
+#[test]
+fn no_gauss_newton_first_solve_of_a_shipped_scenario_fails_its_line_search() {
+    let settings = PlannerSolverSettings {
+        initial_hessian: HessianMode::GaussNewton,
+        ..PlannerSolverSettings::default()
+    };
+    for (name, tick, _) in first_solves(settings) {
+        assert!(!tick.failed, "{name}: {tick:?}");
+        assert_ne!(tick.status, SqpStatus::LineSearchFailed, "{name}");
+    }
+}
+
+/// The default first solve (8 Gauss-Newton iterations, then the objective's exact Hessian)
+/// converges on every shipped scenario but the hardware one, whose plan runs a contact
+/// coordinate into the model's saturation (docs/performance.md, session 23), and never fails
+/// numerically; 200 Gauss-Newton iterations converge on Fig. 7 only.
+#[test]
+fn the_default_first_solve_converges_on_nine_shipped_scenarios_of_ten() {
+    let solves = first_solves(PlannerSolverSettings::default());
+    for (name, tick, _) in &solves {
+        assert!(!tick.failed, "{name}: {tick:?}");
+        if name != "paper-hardware" {
+            assert_eq!(tick.status, SqpStatus::Converged, "{name}");
+        }
     }
 }

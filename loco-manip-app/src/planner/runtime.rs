@@ -68,10 +68,9 @@ pub struct PlannerSolverSettings {
     /// Iteration limit of the first solve from rest (before the loop starts).
     pub initial_iterations: usize,
     /// Hessian approximation of the first solve (independent of `hessian`). Default
-    /// [`HessianMode::GaussNewton`]. The objective's exact Hessian after a Gauss-Newton warm-up
-    /// converges several times faster on most of the paper's scenarios, but on the hardware
-    /// scenario and the team of four its line search stops at a clearly worse objective than
-    /// Gauss-Newton's (docs/performance.md, session 16), so it is not the default.
+    /// [`HessianMode::ExactObjective`] after a Gauss-Newton warm-up: on nine of the ten
+    /// shipped scenarios it converges (in 16-31 iterations on seven of them, 8-22 ms), where
+    /// 200 Gauss-Newton iterations converge on one (docs/performance.md, session 23).
     pub initial_hessian: HessianMode,
     /// Gauss-Newton iterations that open the first solve when `initial_hessian` is an exact
     /// mode ([`ocp_sqp::SqpSettings::gauss_newton_warmup`]). Default 8, as B1's cold solve.
@@ -87,7 +86,7 @@ impl Default for PlannerSolverSettings {
         Self {
             hessian: HessianMode::GaussNewton,
             initial_iterations: 200,
-            initial_hessian: HessianMode::GaussNewton,
+            initial_hessian: HessianMode::ExactObjective,
             initial_gauss_newton_warmup: 8,
             threads: 1,
         }
