@@ -99,9 +99,8 @@ pub(crate) fn linearize_stage(
         let w = term.effective_weight();
         let soft = term.term();
         if w == 0.0 {
-            // Still report its values.
-            soft.constraint()
-                .value(&ctx, x, u, b.h[j].as_mut_slice(), &mut b.scratch);
+            // Still report its values (scaled where it was evaluated: it has no frozen scales).
+            soft.value(&ctx, x, u, b.h[j].as_mut_slice(), &mut b.scratch);
             continue;
         }
         soft.add_quadratic_approximation(
@@ -278,8 +277,7 @@ pub(crate) fn linearize_terminal(
         let w = term.effective_weight();
         let soft = term.term();
         if w == 0.0 {
-            soft.constraint()
-                .value(&ctx, x, &[], b.h[j].as_mut_slice(), &mut b.scratch);
+            soft.value(&ctx, x, &[], b.h[j].as_mut_slice(), &mut b.scratch);
             continue;
         }
         soft.add_quadratic_approximation(
@@ -360,16 +358,16 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
         let w = term.effective_weight();
         // The row scales of this iteration's linearisation: the objective its step was made
         // for.
-        let p = term.term().value_at_frozen_scales(
-            &ctx,
-            x,
-            u,
-            b.h[j].as_mut_slice(),
-            &b.soft[j],
-            &mut b.scratch,
-        );
-        if w != 0.0 {
-            values.penalty += w * dt * p;
+        let h = b.h[j].as_mut_slice();
+        if w == 0.0 {
+            // Switched off: reported only, with no frozen scales of its own.
+            term.term().value(&ctx, x, u, h, &mut b.scratch);
+        } else {
+            values.penalty += w
+                * dt
+                * term
+                    .term()
+                    .value_at_frozen_scales(&ctx, x, u, h, &b.soft[j], &mut b.scratch);
         }
     }
     if !(values.cost + values.penalty).is_finite() && values.failure.is_none() {
@@ -410,16 +408,14 @@ pub(crate) fn evaluate_terminal(input: &NodeInput, node: &mut NodeEval) -> NodeV
     }
     for (j, term) in problem.terminal_constraints.iter().enumerate() {
         let w = term.effective_weight();
-        let p = term.term().value_at_frozen_scales(
-            &ctx,
-            x,
-            &[],
-            b.h[j].as_mut_slice(),
-            &b.soft[j],
-            &mut b.scratch,
-        );
-        if w != 0.0 {
-            values.penalty += w * p;
+        let h = b.h[j].as_mut_slice();
+        if w == 0.0 {
+            term.term().value(&ctx, x, &[], h, &mut b.scratch);
+        } else {
+            values.penalty +=
+                w * term
+                    .term()
+                    .value_at_frozen_scales(&ctx, x, &[], h, &b.soft[j], &mut b.scratch);
         }
     }
     if !(values.cost + values.penalty).is_finite() {
