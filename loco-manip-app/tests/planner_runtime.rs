@@ -175,7 +175,10 @@ fn first_solves(settings: PlannerSolverSettings) -> Vec<(String, PlannerTick, f6
 /// for: the step's predicted slope was -0.17 where the objective rose at +1.2, and the
 /// Gauss-Newton first solves of Fig. 7 (both) and the hardware scenario (both) ended in
 /// line-search failures. With the scale frozen for the solve
-/// (`ocp_core::Constraint::frozen_row_scales`) none does.
+/// (`ocp_core::Constraint::frozen_row_scales`) none does. (The solves start at rest far from
+/// every barrier, so their frozen scale is 1 at every node: this guards against scales taken
+/// at the trial points again; that the CLF hands its scale to the solver is
+/// `planner_terms.rs::clf_yields_to_the_barriers_node_by_node`.)
 #[test]
 fn no_gauss_newton_first_solve_of_a_shipped_scenario_fails_its_line_search() {
     let settings = PlannerSolverSettings {

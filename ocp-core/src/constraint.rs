@@ -100,11 +100,13 @@ pub trait Constraint: Send + Sync {
     /// function to optimise: the optimiser is not rewarded for moving the weight). Returns
     /// `false` (the default) when the rows are not scaled, and then leaves `scales` alone.
     ///
-    /// The SQP solver evaluates the scales at each linearisation point and keeps them for the
-    /// trial points of that iteration's line search, so that the objective the line search
-    /// compares is the one the derivatives describe (scales re-evaluated at every trial point
-    /// made the planner's first solves fail their line search: docs/safety.md). Hard
-    /// constraints take the scales at the point they are evaluated at.
+    /// The SQP solver evaluates the scales at each solve's first iterate and keeps them for
+    /// the whole solve, line-search trial points included, so that the objective its line
+    /// search and filter compare is the one the derivatives describe (scales re-evaluated at
+    /// every trial point made the planner's first solves fail their line search, and scales
+    /// re-evaluated at every linearisation blocked the filter: docs/safety.md). An MPC
+    /// re-evaluates them at every tick. Hard constraints take the scales at the point they are
+    /// evaluated at.
     fn frozen_row_scales(
         &self,
         _ctx: &StageContext,

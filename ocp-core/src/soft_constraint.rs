@@ -57,10 +57,11 @@ pub struct SoftConstraintBuffers {
 
 impl SoftConstraintBuffers {
     /// Freezes the row scales ([`Constraint::frozen_row_scales`]) at those of the last
-    /// linearisation: later linearisations with these buffers use them instead of evaluating
-    /// the scales at their own point, until `freeze_row_scales(false)`. The SQP solver
-    /// freezes them after the first linearisation of each solve, so that one solve minimises
-    /// one objective (its filter compares values across iterations).
+    /// linearisation or [`SoftConstraint::refresh_row_scales`]: later linearisations with these
+    /// buffers use them instead of evaluating the scales at their own point, until
+    /// `freeze_row_scales(false)`. The SQP solver refreshes and freezes them at the first
+    /// iterate of each solve, so that one solve minimises one objective (its filter compares
+    /// values across iterations).
     pub fn freeze_row_scales(&mut self, frozen: bool) {
         self.frozen = frozen;
     }
@@ -178,6 +179,22 @@ impl SoftConstraint {
         let p = scratch.reals(h.len());
         self.penalty.values(h, p);
         p.iter().sum()
+    }
+
+    /// Evaluates the row scales ([`Constraint::frozen_row_scales`]) at `(x, u)` into `buf`
+    /// and freezes them there ([`SoftConstraintBuffers::freeze_row_scales`]): later
+    /// linearisations and [`SoftConstraint::value_at_frozen_scales`] with `buf` use them.
+    pub fn refresh_row_scales(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        buf: &mut SoftConstraintBuffers,
+    ) {
+        buf.scaled = self
+            .constraint
+            .frozen_row_scales(ctx, x, u, &mut buf.scales);
+        buf.frozen = true;
     }
 
     /// Evaluates the row scales at `(x, u)` into `buf` (unless they are frozen) and applies

@@ -935,3 +935,168 @@ fn frozen_row_scales_are_constants_of_the_linearisation() {
         );
     }
 }
+
+/// A constraint passed through with row scales `1.5 + 0.3 i + x0^2`: without gradient rows
+/// (its penalty gathers its Jacobians' rows) and, unless `general`, with the wrapped box's
+/// single-entry rows.
+struct WithScales<C> {
+    inner: C,
+    general: bool,
+}
+impl<C: Constraint> Constraint for WithScales<C> {
+    fn nx(&self) -> usize {
+        self.inner.nx()
+    }
+    fn nu(&self) -> usize {
+        self.inner.nu()
+    }
+    fn nh(&self) -> usize {
+        self.inner.nh()
+    }
+    fn value(&self, c: &StageContext, x: &[f64], u: &[f64], h: &mut [f64], s: &mut AdScratch) {
+        self.inner.value(c, x, u, h, s)
+    }
+    fn linear_approximation(
+        &self,
+        c: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        o: &mut ConstraintApprox,
+        s: &mut AdScratch,
+    ) {
+        self.inner.linear_approximation(c, x, u, o, s)
+    }
+    fn weighted_hessian(
+        &self,
+        c: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        w: &[f64],
+        o: &mut HessianBlock,
+        s: &mut AdScratch,
+    ) -> bool {
+        self.inner.weighted_hessian(c, x, u, w, o, s)
+    }
+    fn single_entry_rows(&self) -> Option<&[SingleEntryRow]> {
+        if self.general {
+            None
+        } else {
+            self.inner.single_entry_rows()
+        }
+    }
+    fn frozen_row_scales(&self, _: &StageContext, x: &[f64], _: &[f64], s: &mut [f64]) -> bool {
+        for (i, si) in s.iter_mut().enumerate() {
+            *si = 1.5 + 0.3 * i as f64 + x[0] * x[0];
+        }
+        true
+    }
+}
+
+/// The box `-0.5 <= z <= 0.6` on `z = x2` or `z = u1` with the constant row scales `s` built
+/// into the function, for automatic derivatives.
+struct ScaledBoxRows {
+    s: [f64; 2],
+    input: bool,
+}
+impl ConstraintFn for ScaledBoxRows {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn nh(&self) -> usize {
+        2
+    }
+    fn constraint<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        if self.input && u.is_empty() {
+            // No input at the terminal node: the box has no rows there.
+            h[0] = D::from(0.0);
+            h[1] = D::from(0.0);
+            return;
+        }
+        let z = if self.input { u[1] } else { x[2] };
+        h[0] = (z + 0.5) * self.s[0];
+        h[1] = (-z + 0.6) * self.s[1];
+    }
+}
+
+#[test]
+fn row_scales_apply_alike_on_every_penalty_path() {
+    // The single-entry path (a box) and the path that gathers Jacobian rows (no gradient rows),
+    // at a stage and at the terminal node, against automatic derivatives of the rows with the
+    // scales built in as constants: the same value, gradient and Hessian in both curvature
+    // modes.
+    let x = [0.7, -0.2, 0.9];
+    let s = [1.5 + 0.49, 1.8 + 0.49];
+    for input in [false, true] {
+        let target = if input {
+            BoundTarget::Input(1)
+        } else {
+            BoundTarget::State(2)
+        };
+        let boxed = || BoxConstraint::new(3, 2, &[(target, -0.5, 0.6)]).unwrap();
+        let terms = [
+            (
+                "single-entry",
+                WithScales {
+                    inner: boxed(),
+                    general: false,
+                },
+            ),
+            (
+                "gathered",
+                WithScales {
+                    inner: boxed(),
+                    general: true,
+                },
+            ),
+        ];
+        for (path, term) in terms {
+            let scaled = SoftConstraint::new(term, SquaredHinge::new(2.0).unwrap());
+            let reference = SoftConstraint::new(
+                AutoDiff(ScaledBoxRows { s, input }),
+                SquaredHinge::new(2.0).unwrap(),
+            );
+            for u in [&[0.1, 0.9][..], &[][..]] {
+                for curvature in [Curvature::GaussNewton, Curvature::Exact] {
+                    let approx = |sc: &SoftConstraint| {
+                        let mut buf = sc.buffers(3, u.len());
+                        let mut out = CostApprox::zeros(3, u.len());
+                        let ctx = StageContext::at_time(0.0);
+                        sc.quadratic_approximation(
+                            &ctx,
+                            &x,
+                            u,
+                            curvature,
+                            &mut buf,
+                            &mut out,
+                            &mut AdScratch::default(),
+                        );
+                        out
+                    };
+                    let (a, r) = (approx(&scaled), approx(&reference));
+                    let what = format!("{path}, input {input}, nu {}, {curvature:?}", u.len());
+                    if !(input && u.is_empty()) {
+                        assert!(r.value > 0.0, "{what}: a row must be violated");
+                    }
+                    for (p, q) in [
+                        (&[a.value][..], &[r.value][..]),
+                        (a.dfdx.as_slice(), r.dfdx.as_slice()),
+                        (a.dfdu.as_slice(), r.dfdu.as_slice()),
+                        (a.dfdxx.as_slice(), r.dfdxx.as_slice()),
+                        (a.dfdux.as_slice(), r.dfdux.as_slice()),
+                        (a.dfduu.as_slice(), r.dfduu.as_slice()),
+                    ] {
+                        for (v, w) in p.iter().zip(q) {
+                            assert!(
+                                (v - w).abs() <= 1e-12 * (1.0 + w.abs()),
+                                "{what}: {v} vs {w}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

@@ -300,6 +300,10 @@ impl HardConstraints {
                             bounds.ub[br.slot] = ub;
                         }
                     }
+                    // The bounds above are those of the scaled rows as well (`-s h / (s c)` is
+                    // `-h / c`); the values, which the merit, the filter and the report read,
+                    // are scaled as the general rows' are.
+                    scale_values(c, &ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
                 } else if linearize {
                     let lin = &mut lins[j];
                     c.linear_approximation(&ctx, x, u, lin, &mut node.buffers.scratch);
@@ -332,12 +336,7 @@ impl HardConstraints {
                     }
                 } else {
                     c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
-                    let scales = node.buffers.scratch.reals(c.nh());
-                    if c.frozen_row_scales(&ctx, x, u, scales) {
-                        for (h, &s) in hj.iter_mut().zip(scales.iter()) {
-                            *h *= s;
-                        }
-                    }
+                    scale_values(c, &ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
                 }
                 if term.active && hj.iter().any(|h| !h.is_finite()) {
                     return Err(Failure::at(k, "hard constraint"));
@@ -595,5 +594,23 @@ impl HardConstraints {
             }
         }
         kkt
+    }
+}
+
+/// Multiplies a hard constraint's values `h` at `(x, u)` by its row scales there, if it has
+/// any ([`ocp_core::Constraint::frozen_row_scales`]).
+fn scale_values(
+    c: &dyn ocp_core::Constraint,
+    ctx: &ocp_core::StageContext,
+    x: &[f64],
+    u: &[f64],
+    h: &mut [f64],
+    scratch: &mut ocp_core::AdScratch,
+) {
+    let scales = scratch.reals(h.len());
+    if c.frozen_row_scales(ctx, x, u, scales) {
+        for (h, &s) in h.iter_mut().zip(scales.iter()) {
+            *h *= s;
+        }
     }
 }

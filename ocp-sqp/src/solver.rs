@@ -465,8 +465,8 @@ impl SqpSolver {
         report.timings = Default::default();
         let mut mu = s.merit_penalty;
         self.filter.clear();
-        // Row scales are evaluated at the solve's first linearisation and frozen after it.
-        self.freeze_row_scales(false);
+        // Row scales: evaluated at the solve's first iterate, frozen for the whole solve.
+        self.refresh_row_scales();
         if let Some(hard) = self.hard.as_mut() {
             hard.start_solve(self.warm_start_duals, s.qp_tolerance, s.qp_cold_start);
         }
@@ -494,9 +494,6 @@ impl SqpSolver {
             // 1. Linearise every node at the current iterate.
             let tl = Instant::now();
             let (point, failure, kkt) = self.linearize_all(mode, s.parallel(n));
-            if iter == 0 {
-                self.freeze_row_scales(true);
-            }
             // Convexification up front: always with hard constraints (the interior-point
             // solver needs a convex QP) or when asked; otherwise only if the Riccati recursion
             // finds the subproblem indefinite (below).
@@ -731,19 +728,42 @@ impl SqpSolver {
         Ok(&self.report)
     }
 
-    /// Freezes (or thaws) every node's soft-constraint row scales
-    /// ([`ocp_core::Constraint::frozen_row_scales`]): one solve minimises one objective, so its
-    /// filter and its line search compare values of the same function. (Scales refreshed at
-    /// every linearisation moved the objective under the filter's stored points, which then
-    /// blocked every step: docs/safety.md.)
-    fn freeze_row_scales(&mut self, frozen: bool) {
-        for node in self
-            .nodes
-            .iter_mut()
-            .chain(std::iter::once(&mut self.terminal))
-        {
-            for b in &mut node.buffers.soft {
-                b.freeze_row_scales(frozen);
+    /// Evaluates every node's soft-constraint row scales
+    /// ([`ocp_core::Constraint::frozen_row_scales`]) at the current iterate and freezes them:
+    /// one solve minimises one objective, so its filter and its line search compare values of
+    /// the same function, and a report made without a linearisation (no iteration, or a node
+    /// whose dynamics failed first) uses this solve's scales too. (Scales refreshed at every
+    /// linearisation moved the objective under the filter's stored points, which then blocked
+    /// every step: docs/safety.md.)
+    fn refresh_row_scales(&mut self) {
+        let n = self.nodes.len();
+        let dt = self.settings.dt;
+        let problem = &self.problem;
+        for k in 0..=n {
+            let (node, set, u) = if k < n {
+                (
+                    &mut self.nodes[k],
+                    &problem.stage_constraints,
+                    self.us[k].as_slice(),
+                )
+            } else {
+                (&mut self.terminal, &problem.terminal_constraints, &[][..])
+            };
+            let ctx = ocp_core::StageContext {
+                t: self.t0 + k as f64 * dt,
+                k,
+                dt,
+                params: &problem.parameters,
+                x_ref: node.reference.x_ref.as_slice(),
+                u_ref: if k < n {
+                    node.reference.u_ref.as_slice()
+                } else {
+                    &[]
+                },
+            };
+            let x = self.xs[k].as_slice();
+            for (term, buf) in set.iter().zip(node.buffers.soft.iter_mut()) {
+                term.term().refresh_row_scales(&ctx, x, u, buf);
             }
         }
     }

@@ -396,11 +396,11 @@ impl ocp_core::ConstraintFn for Corridor {
     }
 }
 
-/// Row scales are frozen at a solve's first linearisation: from the initial guess `x_k = 0`
-/// the scaled corridor's solve is the one with the constant scale `1.5 + 0`, although `px`
-/// runs to 5 along the way (scales refreshed at the iterates, or at the line search's trial
-/// points, would make it another problem). The next solve takes the scales at its own first
-/// iterate, the previous solution.
+/// Row scales are frozen at a solve's first iterate: from the initial guess `x_k = 0` the
+/// scaled corridor's solve (stage and terminal rows) is the one with the constant scale
+/// `1.5 + 0`, although `px` runs to 5 along the way (scales refreshed at the iterates, or at
+/// the line search's trial points, would make it another problem). The next solve takes the
+/// scales at its own first iterate, the previous solution.
 #[test]
 fn frozen_row_scales_hold_for_a_whole_solve() {
     let solve = |frozen: bool| {
@@ -408,6 +408,12 @@ fn frozen_row_scales_hold_for_a_whole_solve() {
         problem
             .add_soft_constraint(
                 "corridor",
+                ocp_core::AutoDiff(Corridor { frozen }),
+                ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
+            )
+            .unwrap()
+            .add_terminal_soft_constraint(
+                "corridor_end",
                 ocp_core::AutoDiff(Corridor { frozen }),
                 ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
             )
@@ -431,5 +437,130 @@ fn frozen_row_scales_hold_for_a_whole_solve() {
         "{} vs {}",
         scaled_again.objective,
         constant_again.objective
+    );
+}
+
+/// A solve of no iteration reports the objective at the initial guess with the scales found
+/// there: the same as the constant-scale twin's, on a fresh solver and on one whose earlier
+/// solve froze other scales.
+#[test]
+fn a_solve_without_iterations_reports_with_the_scales_of_its_iterate() {
+    let objective_at_guess = |frozen: bool, solve_first: bool| {
+        let (mut problem, mut settings, x0) = unicycle::build(HessianMode::GaussNewton);
+        problem
+            .add_soft_constraint(
+                "corridor",
+                ocp_core::AutoDiff(Corridor { frozen }),
+                ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
+            )
+            .unwrap()
+            .add_terminal_soft_constraint(
+                "corridor_end",
+                ocp_core::AutoDiff(Corridor { frozen }),
+                ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
+            )
+            .unwrap();
+        settings.max_iterations = 0;
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        if solve_first {
+            solver.settings_mut().max_iterations = 200;
+            solver.solve(0.0, &x0).unwrap();
+            solver.settings_mut().max_iterations = 0;
+            let n = solver.states().len();
+            let states = vec![nalgebra::DVector::zeros(3); n];
+            let inputs = vec![nalgebra::DVector::zeros(2); n - 1];
+            solver.set_initial_guess(&states, &inputs).unwrap();
+        }
+        let report = solver.solve(0.0, &x0).unwrap();
+        assert_eq!(report.iterations, 0);
+        (report.objective, report.penalty)
+    };
+    let constant = objective_at_guess(false, false);
+    assert_eq!(objective_at_guess(true, false), constant);
+    assert_eq!(objective_at_guess(true, true), constant);
+}
+
+/// A hard box row with the constant scale 2 ([`ocp_core::Constraint::frozen_row_scales`]).
+struct ScaledHardBox(ocp_core::BoxConstraint);
+
+impl ocp_core::Constraint for ScaledHardBox {
+    fn nx(&self) -> usize {
+        self.0.nx()
+    }
+    fn nu(&self) -> usize {
+        self.0.nu()
+    }
+    fn nh(&self) -> usize {
+        self.0.nh()
+    }
+    fn value(
+        &self,
+        c: &ocp_core::StageContext,
+        x: &[f64],
+        u: &[f64],
+        h: &mut [f64],
+        s: &mut ocp_core::AdScratch,
+    ) {
+        self.0.value(c, x, u, h, s)
+    }
+    fn linear_approximation(
+        &self,
+        c: &ocp_core::StageContext,
+        x: &[f64],
+        u: &[f64],
+        o: &mut ocp_core::ConstraintApprox,
+        s: &mut ocp_core::AdScratch,
+    ) {
+        self.0.linear_approximation(c, x, u, o, s)
+    }
+    fn single_entry_rows(&self) -> Option<&[ocp_core::SingleEntryRow]> {
+        self.0.single_entry_rows()
+    }
+    fn frozen_row_scales(
+        &self,
+        _: &ocp_core::StageContext,
+        _: &[f64],
+        _: &[f64],
+        s: &mut [f64],
+    ) -> bool {
+        s.fill(2.0);
+        true
+    }
+}
+
+/// Hard rows take their scales where they are evaluated, the same at the stages (box rows)
+/// and at the terminal node (general rows): the report reads `2 (y + 10)`.
+#[test]
+fn hard_rows_are_reported_with_their_scales_at_every_node() {
+    let (mut problem, settings, x0) = unicycle::build(HessianMode::GaussNewton);
+    let floor = || {
+        ScaledHardBox(
+            ocp_core::BoxConstraint::new(
+                3,
+                2,
+                &[(ocp_core::BoundTarget::State(1), -10.0, f64::INFINITY)],
+            )
+            .unwrap(),
+        )
+    };
+    problem
+        .add_hard_constraint("floor", floor())
+        .unwrap()
+        .add_terminal_hard_constraint("floor_end", floor())
+        .unwrap();
+    let mut solver = SqpSolver::new(problem, settings).unwrap();
+    let report = solver.solve(0.0, &x0).unwrap().clone();
+    assert_eq!(report.status, SqpStatus::Converged, "{report:?}");
+    let stage = &report.hard_constraints[0];
+    let end = &report.terminal_hard_constraints[0];
+    let ys = solver.states();
+    let least_y = ys[..60].iter().map(|x| x[1]).fold(f64::INFINITY, f64::min);
+    assert!(
+        (stage.min_value - 2.0 * (least_y + 10.0)).abs() < 1e-9,
+        "{stage:?}"
+    );
+    assert!(
+        (end.min_value - 2.0 * (ys[60][1] + 10.0)).abs() < 1e-9,
+        "{end:?}"
     );
 }

@@ -306,8 +306,8 @@ pub struct ClfConstraint {
 /// is below `distance_m`, `h_clf` is scaled by `weight + (1 - weight) B / distance_m`
 /// (clamped), so its penalty no longer pulls the plan back to the reference next to an
 /// obstacle. The scale is a frozen row scale ([`ocp_core::ConstraintFn::frozen_row_scales`]):
-/// evaluated on the node's state, held constant in the derivatives like a weight, and kept
-/// from the linearisation point over each line search.
+/// evaluated on the node's state at each solve's first iterate (every tick: the shifted plan),
+/// held constant in the derivatives like a weight, and kept for the whole solve.
 #[derive(Debug, Clone)]
 pub struct ClfYield {
     /// Scale at the barrier (0..1).
