@@ -98,7 +98,8 @@ pub trait Constraint: Send + Sync {
     /// Scales `s_i` of the rows at `(x, u)`: the term is `s_i h_i`, with `s_i` held constant
     /// in every derivative (a weight that depends on where the row is evaluated, not a
     /// function to optimise: the optimiser is not rewarded for moving the weight). Returns
-    /// `false` (the default) when the rows are not scaled, and then leaves `scales` alone.
+    /// `false` (the default) when the rows are not scaled, and then leaves `scales` alone;
+    /// the answer must be the same at every point (solvers may ask once a solve).
     ///
     /// The SQP solver evaluates the scales at each solve's first iterate and keeps them for
     /// the whole solve, line-search trial points included, so that the objective its line

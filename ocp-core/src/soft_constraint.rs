@@ -65,6 +65,19 @@ impl SoftConstraintBuffers {
     pub fn freeze_row_scales(&mut self, frozen: bool) {
         self.frozen = frozen;
     }
+
+    /// Marks the rows unscaled and frozen, as [`SoftConstraint::refresh_row_scales`] would for
+    /// a constraint without row scales (whether a constraint scales its rows does not depend
+    /// on the point: [`Constraint::frozen_row_scales`]).
+    pub fn freeze_unscaled(&mut self) {
+        self.scaled = false;
+        self.frozen = true;
+    }
+
+    /// Whether the last linearisation or refresh scaled the rows.
+    pub fn scaled(&self) -> bool {
+        self.scaled
+    }
 }
 
 impl SoftConstraint {
@@ -184,6 +197,7 @@ impl SoftConstraint {
     /// Evaluates the row scales ([`Constraint::frozen_row_scales`]) at `(x, u)` into `buf`
     /// and freezes them there ([`SoftConstraintBuffers::freeze_row_scales`]): later
     /// linearisations and [`SoftConstraint::value_at_frozen_scales`] with `buf` use them.
+    #[inline]
     pub fn refresh_row_scales(
         &self,
         ctx: &StageContext,
@@ -200,6 +214,7 @@ impl SoftConstraint {
     /// Evaluates the row scales at `(x, u)` into `buf` (unless they are frozen) and applies
     /// them to the values in `buf.lin.h` and to the first `n` entries of each row of `rows`
     /// (none for the single-entry path).
+    #[inline(always)]
     fn apply_row_scales(
         &self,
         ctx: &StageContext,
@@ -385,6 +400,7 @@ impl SoftConstraint {
     /// In the exact mode, adds the constraint's own curvature `sum_i P'(h_i) grad^2 h_i` (the
     /// weights `P'(h_i)` already in `buf.weights`).
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn add_exact_curvature(
         &self,
         ctx: &StageContext,

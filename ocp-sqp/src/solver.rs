@@ -739,32 +739,44 @@ impl SqpSolver {
         let n = self.nodes.len();
         let dt = self.settings.dt;
         let problem = &self.problem;
-        for k in 0..=n {
-            let (node, set, u) = if k < n {
-                (
-                    &mut self.nodes[k],
-                    &problem.stage_constraints,
-                    self.us[k].as_slice(),
-                )
-            } else {
-                (&mut self.terminal, &problem.terminal_constraints, &[][..])
-            };
-            let ctx = ocp_core::StageContext {
-                t: self.t0 + k as f64 * dt,
-                k,
-                dt,
-                params: &problem.parameters,
-                x_ref: node.reference.x_ref.as_slice(),
-                u_ref: if k < n {
-                    node.reference.u_ref.as_slice()
-                } else {
-                    &[]
-                },
-            };
-            let x = self.xs[k].as_slice();
-            for (term, buf) in set.iter().zip(node.buffers.soft.iter_mut()) {
-                term.term().refresh_row_scales(&ctx, x, u, buf);
+        // Whether a term scales its rows does not depend on the point: asked at node 0, the
+        // other nodes only for the terms that do (most have no scales).
+        for (j, term) in problem.stage_constraints.iter().enumerate() {
+            let soft = term.term();
+            for k in 0..n {
+                if k > 0 && !self.nodes[0].buffers.soft[j].scaled() {
+                    self.nodes[k].buffers.soft[j].freeze_unscaled();
+                    continue;
+                }
+                let node = &mut self.nodes[k];
+                let ctx = ocp_core::StageContext {
+                    t: self.t0 + k as f64 * dt,
+                    k,
+                    dt,
+                    params: &problem.parameters,
+                    x_ref: node.reference.x_ref.as_slice(),
+                    u_ref: node.reference.u_ref.as_slice(),
+                };
+                let (x, u) = (self.xs[k].as_slice(), self.us[k].as_slice());
+                soft.refresh_row_scales(&ctx, x, u, &mut node.buffers.soft[j]);
             }
+        }
+        let node = &mut self.terminal;
+        let ctx = ocp_core::StageContext {
+            t: self.t0 + n as f64 * dt,
+            k: n,
+            dt,
+            params: &problem.parameters,
+            x_ref: node.reference.x_ref.as_slice(),
+            u_ref: &[],
+        };
+        let x = self.xs[n].as_slice();
+        for (term, buf) in problem
+            .terminal_constraints
+            .iter()
+            .zip(node.buffers.soft.iter_mut())
+        {
+            term.term().refresh_row_scales(&ctx, x, &[], buf);
         }
     }
 
