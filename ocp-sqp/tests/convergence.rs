@@ -396,6 +396,25 @@ impl ocp_core::ConstraintFn for Corridor {
     }
 }
 
+/// The unicycle (Gauss-Newton) with the corridor at every stage and at the terminal node.
+fn unicycle_with_corridor(frozen: bool) -> (ocp_core::OcpProblem, SqpSettings, Vec<f64>) {
+    let (mut problem, settings, x0) = unicycle::build(HessianMode::GaussNewton);
+    problem
+        .add_soft_constraint(
+            "corridor",
+            ocp_core::AutoDiff(Corridor { frozen }),
+            ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
+        )
+        .unwrap()
+        .add_terminal_soft_constraint(
+            "corridor_end",
+            ocp_core::AutoDiff(Corridor { frozen }),
+            ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
+        )
+        .unwrap();
+    (problem, settings, x0)
+}
+
 /// Row scales are frozen at a solve's first iterate: from the initial guess `x_k = 0` the
 /// scaled corridor's solve (stage and terminal rows) is the one with the constant scale
 /// `1.5 + 0`, although `px` runs to 5 along the way (scales refreshed at the iterates, or at
@@ -404,20 +423,7 @@ impl ocp_core::ConstraintFn for Corridor {
 #[test]
 fn frozen_row_scales_hold_for_a_whole_solve() {
     let solve = |frozen: bool| {
-        let (mut problem, settings, x0) = unicycle::build(HessianMode::GaussNewton);
-        problem
-            .add_soft_constraint(
-                "corridor",
-                ocp_core::AutoDiff(Corridor { frozen }),
-                ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
-            )
-            .unwrap()
-            .add_terminal_soft_constraint(
-                "corridor_end",
-                ocp_core::AutoDiff(Corridor { frozen }),
-                ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
-            )
-            .unwrap();
+        let (problem, settings, x0) = unicycle_with_corridor(frozen);
         let mut solver = SqpSolver::new(problem, settings).unwrap();
         let first = solver.solve(0.0, &x0).unwrap().clone();
         let states = solver.states().to_vec();
@@ -446,20 +452,7 @@ fn frozen_row_scales_hold_for_a_whole_solve() {
 #[test]
 fn a_solve_without_iterations_reports_with_the_scales_of_its_iterate() {
     let objective_at_guess = |frozen: bool, solve_first: bool| {
-        let (mut problem, mut settings, x0) = unicycle::build(HessianMode::GaussNewton);
-        problem
-            .add_soft_constraint(
-                "corridor",
-                ocp_core::AutoDiff(Corridor { frozen }),
-                ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
-            )
-            .unwrap()
-            .add_terminal_soft_constraint(
-                "corridor_end",
-                ocp_core::AutoDiff(Corridor { frozen }),
-                ocp_core::RelaxedBarrier::new(0.05, 0.02).unwrap(),
-            )
-            .unwrap();
+        let (problem, mut settings, x0) = unicycle_with_corridor(frozen);
         settings.max_iterations = 0;
         let mut solver = SqpSolver::new(problem, settings).unwrap();
         if solve_first {
