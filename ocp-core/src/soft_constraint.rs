@@ -46,26 +46,19 @@ pub struct SoftConstraintBuffers {
     /// Indices of that row's non-zero entries (the first `count` of them; fixed length, so a
     /// clone keeps its storage).
     nonzero: Vec<usize>,
-    /// The rows' scales at the last linearisation ([`Constraint::frozen_row_scales`]), kept
-    /// for [`SoftConstraint::value_at_frozen_scales`].
+    /// The rows' scales ([`Constraint::frozen_row_scales`]) of the last refresh, or of the
+    /// last linearisation while none was made, kept for
+    /// [`SoftConstraint::value_at_frozen_scales`].
     scales: Vec<f64>,
-    /// Whether the constraint scaled its rows at the last linearisation.
+    /// Whether the constraint scaled its rows there.
     scaled: bool,
-    /// Whether linearisations keep the stored scales instead of evaluating new ones.
+    /// Whether the scales are frozen by a refresh: later linearisations use them instead of
+    /// evaluating new ones. Fresh buffers are not frozen, so a standalone linearisation takes
+    /// the scales at its own point.
     frozen: bool,
 }
 
 impl SoftConstraintBuffers {
-    /// Freezes the row scales ([`Constraint::frozen_row_scales`]) at those of the last
-    /// linearisation or [`SoftConstraint::refresh_row_scales`]: later linearisations with these
-    /// buffers use them instead of evaluating the scales at their own point, until
-    /// `freeze_row_scales(false)`. The SQP solver refreshes and freezes them at the first
-    /// iterate of each solve, so that one solve minimises one objective (its filter compares
-    /// values across iterations).
-    pub fn freeze_row_scales(&mut self, frozen: bool) {
-        self.frozen = frozen;
-    }
-
     /// Marks the rows unscaled and frozen, as [`SoftConstraint::refresh_row_scales`] would for
     /// a constraint without row scales (whether a constraint scales its rows does not depend
     /// on the point: [`Constraint::frozen_row_scales`]).
@@ -166,9 +159,7 @@ impl SoftConstraint {
                 *h *= s;
             }
         }
-        let p = scratch.reals(h.len());
-        self.penalty.values(h, p);
-        p.iter().sum()
+        self.penalty_total(h, scratch)
     }
 
     /// [`SoftConstraint::value`] with the row scales of the last linearisation in `buf`
@@ -189,14 +180,22 @@ impl SoftConstraint {
                 *h *= s;
             }
         }
+        self.penalty_total(h, scratch)
+    }
+
+    /// `sum_i P(h_i)` of the values `h`.
+    #[inline]
+    fn penalty_total(&self, h: &[f64], scratch: &mut AdScratch) -> f64 {
         let p = scratch.reals(h.len());
         self.penalty.values(h, p);
         p.iter().sum()
     }
 
     /// Evaluates the row scales ([`Constraint::frozen_row_scales`]) at `(x, u)` into `buf`
-    /// and freezes them there ([`SoftConstraintBuffers::freeze_row_scales`]): later
-    /// linearisations and [`SoftConstraint::value_at_frozen_scales`] with `buf` use them.
+    /// and freezes them there: later linearisations and
+    /// [`SoftConstraint::value_at_frozen_scales`] with `buf` use them. The SQP solver refreshes
+    /// every node's scales at the first iterate of each solve, so that one solve minimises one
+    /// objective (its filter compares values across iterations).
     #[inline]
     pub fn refresh_row_scales(
         &self,

@@ -874,7 +874,6 @@ fn frozen_row_scales_are_constants_of_the_linearisation() {
         // from differences of the frozen linearisation's gradient).
         let grad = |z: &[f64], b: &mut SoftConstraintBuffers| {
             let mut o = CostApprox::zeros(3, 2);
-            b.freeze_row_scales(true);
             sc.quadratic_approximation(
                 &ctx,
                 &z[..3],
@@ -884,11 +883,12 @@ fn frozen_row_scales_are_constants_of_the_linearisation() {
                 &mut o,
                 &mut AdScratch::default(),
             );
-            b.freeze_row_scales(false);
             let mut g = o.dfdx.as_slice().to_vec();
             g.extend_from_slice(o.dfdu.as_slice());
             g
         };
+        // From here on the buffers keep s(z0) wherever they are used.
+        sc.refresh_row_scales(&ctx, x0, u0, &mut buf);
         let g0: Vec<f64> = out.dfdx.iter().chain(out.dfdu.iter()).copied().collect();
         let mut hess = DMatrix::zeros(5, 5);
         hess.view_mut((0, 0), (3, 3)).copy_from(&out.dfdxx);

@@ -356,8 +356,7 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
     }
     for (j, term) in problem.stage_constraints.iter().enumerate() {
         let w = term.effective_weight();
-        // The row scales of this iteration's linearisation: the objective its step was made
-        // for.
+        // The row scales frozen for this solve: the objective its steps are made for.
         let h = b.h[j].as_mut_slice();
         if w == 0.0 {
             // Switched off: reported only, with no frozen scales of its own.
