@@ -1109,6 +1109,69 @@ fn push_matches_the_sliding_box() {
     }
 }
 
+/// The shipped example push file (`scenarios/push/push_through_com.toml`) does what its
+/// comments say: 40 N through the centre of mass of an 8 kg box on friction 0.4 for 2 s,
+/// then sliding to rest at `x = 2.7421 m` from `t = 2.5484 s`, straight and without turning.
+#[test]
+fn the_shipped_push_file_ends_where_its_comments_say() {
+    let tmp = TempDir::new("push-shipped");
+    let file =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/push/push_through_com.toml");
+    let out = tmp.path().join("out");
+    let o = loco(&[
+        "push".as_ref(),
+        file.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    o.assert_success();
+    let path = out.join("push-through-com").join("trajectory.csv");
+    let (header, rows) = read_csv(&path);
+    let data = numeric_rows(&path, &header, &rows);
+    let (f, m, mu, g): (f64, f64, f64, f64) = (40.0, 8.0, 0.4, 9.81);
+    let a = f / m - mu * g;
+    let v2 = 2.0 * a;
+    let t_stop = 2.0 + v2 / (mu * g);
+    let x_stop = 0.5 * a * 4.0 + v2 * v2 / (2.0 * mu * g);
+    assert!((t_stop - 2.5484).abs() < 1e-4 && (x_stop - 2.7421).abs() < 1e-4);
+    let at2 = data
+        .iter()
+        .find(|r| (r[0] - 2.0).abs() < 1e-6)
+        .expect("a row at 2 s");
+    assert!(
+        (at2[4] - v2).abs() < 1e-3,
+        "vx(2 s) = {}, analytic {v2}",
+        at2[4]
+    );
+    assert!(
+        (at2[1] - 2.0 * a).abs() < 2e-3,
+        "x(2 s) = {}, analytic {}",
+        at2[1],
+        2.0 * a
+    );
+    for r in data.iter().filter(|r| r[0] > t_stop + 0.01) {
+        assert!(
+            r[4].abs() < 1e-9,
+            "still moving at t = {}: vx {}",
+            r[0],
+            r[4]
+        );
+        assert!(
+            (r[1] - x_stop).abs() < 2e-3,
+            "x = {} at t = {}, analytic {x_stop}",
+            r[1],
+            r[0]
+        );
+    }
+    for r in &data {
+        assert!(
+            r[2].abs() < 1e-9 && r[3].abs() < 1e-9,
+            "sideways or turned at t = {}",
+            r[0]
+        );
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // sweep, compare, demo
 
