@@ -134,6 +134,7 @@ fn first_solves(settings: PlannerSolverSettings) -> Vec<(String, PlannerTick, f6
     let mut files: Vec<_> = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios"))
         .expect("scenarios/")
         .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
     files.sort();
     assert_eq!(files.len(), 10);
