@@ -436,6 +436,83 @@ fn run_writes_summary_trajectory_and_figures() {
     for f in FIGURES {
         assert_svg(&dir.join(f));
     }
+    assert_animation(&dir.join("animation.html"), &header, &data, 2);
+}
+
+/// `animation.html` is one self-contained page whose embedded data are the run's, sampled at
+/// 25 Hz: the object's and robots' columns agree with `trajectory.csv` at every frame's time
+/// (to the page's rounding), and the last tick is its last frame.
+fn assert_animation(path: &Path, header: &[String], data: &[Vec<f64>], robots: usize) {
+    let html = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(html.starts_with("<!DOCTYPE html>") && html.trim_end().ends_with("</html>"));
+    assert!(
+        !html.contains("{{"),
+        "a template placeholder is left in the page"
+    );
+    assert!(
+        !html.contains("src=\"http") && !html.contains("href=\"http"),
+        "the page loads nothing"
+    );
+    let begin = loco_manip_app::output::animation::DATA_BEGIN;
+    let json = html
+        .split(begin)
+        .nth(1)
+        .and_then(|rest| rest.split("</script>").next())
+        .expect("the embedded run data");
+    let v: Value = serde_json::from_str(json).expect("the run data are JSON");
+    let frames = field(&v, "frames");
+    let col = |name: &str| -> Vec<f64> {
+        field(frames, name)
+            .as_array()
+            .unwrap_or_else(|| panic!("frames.{name} is no array"))
+            .iter()
+            .map(|x| {
+                x.as_f64()
+                    .unwrap_or_else(|| panic!("frames.{name}: {x} is no number"))
+            })
+            .collect()
+    };
+    let t = col("t");
+    let stride = 4; // 100 Hz ticks, 25 Hz frames
+    assert_eq!(
+        t.len(),
+        (data.len() - 1) / stride + 1 + usize::from((data.len() - 1) % stride != 0)
+    );
+    let c = |name: &str| column(header, name);
+    for (k, &tk) in t.iter().enumerate() {
+        let row = data
+            .iter()
+            .find(|r| (r[0] - tk).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("frame {k} at t = {tk} is no tick"));
+        for name in ["x", "y", "yaw"] {
+            let got = col(name)[k];
+            assert!(
+                (got - row[c(name)]).abs() <= 1e-4,
+                "frame {k}: {name} {got} vs {}",
+                row[c(name)]
+            );
+        }
+        let rf = field(frames, "robots").as_array().expect("robots");
+        assert_eq!(rf.len(), robots);
+        for (i, r) in rf.iter().enumerate() {
+            let f = r["force_n"][k].as_f64().expect("a force");
+            let want = row[c(&format!("robot{i}_force_meas_n"))];
+            assert!(
+                (f - want).abs() <= 0.01,
+                "frame {k}: robot {i} push {f} vs {want}"
+            );
+            let cx = r["cx"][k].as_f64().expect("a contact point");
+            let want = row[c(&format!("robot{i}_contact_x"))];
+            assert!(
+                (cx - want).abs() <= 1e-4,
+                "frame {k}: robot {i} contact x {cx} vs {want}"
+            );
+        }
+    }
+    assert!(
+        (t[t.len() - 1] - data[data.len() - 1][0]).abs() < 1e-6,
+        "the last tick is a frame"
+    );
 }
 
 #[test]

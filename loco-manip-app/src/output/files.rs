@@ -161,8 +161,8 @@ pub fn write_push_trajectory(path: &Path, samples: &[PushSample]) -> Result<(), 
     w.flush().map_err(|e| err(path, e))
 }
 
-/// Writes `summary.json`, `trajectory.csv` and the figures of a run into `dir`; returns the
-/// files written.
+/// Writes `summary.json`, `trajectory.csv`, the figures and `animation.html` of a run into
+/// `dir`; returns the files written.
 ///
 /// # Errors
 /// When a file cannot be written.
@@ -174,6 +174,9 @@ pub fn write_run(dir: &Path, log: &RunLog) -> Result<Vec<PathBuf>, WriteError> {
     write_trajectory(&traj, log)?;
     let mut files = vec![summary, traj];
     files.extend(super::figures::write_figures(log, dir).map_err(|e| err(dir, e))?);
+    let animation = dir.join("animation.html");
+    super::animation::write_animation(&animation, log)?;
+    files.push(animation);
     Ok(files)
 }
 
