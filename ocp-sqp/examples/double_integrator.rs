@@ -21,8 +21,14 @@ impl DynamicsFn for DoubleIntegrator {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut problem = OcpProblem::new(AutoDiff(DoubleIntegrator));
     problem.parameters = vec![2.0];
-    problem.add_stage_cost("effort", QuadraticTrackingCost::diagonal(&[1.0, 0.1], &[0.01])?)?;
-    problem.add_terminal_cost("park", QuadraticTrackingCost::diagonal(&[100.0, 100.0], &[])?)?;
+    problem.add_stage_cost(
+        "effort",
+        QuadraticTrackingCost::diagonal(&[1.0, 0.1], &[0.01])?,
+    )?;
+    problem.add_terminal_cost(
+        "park",
+        QuadraticTrackingCost::diagonal(&[100.0, 100.0], &[])?,
+    )?;
     problem.add_soft_constraint(
         "force",
         BoxConstraint::new(2, 1, &[(BoundTarget::Input(0), -1.0, 1.0)])?,
