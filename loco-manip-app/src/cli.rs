@@ -685,6 +685,37 @@ pub fn check(file: &Path) -> Result<(), CliError> {
     Ok(())
 }
 
+/// `loco-manip check FILE...`: [`check`] on each file in turn. With one file its error is the
+/// result; with several, each invalid file's error is printed (`loco-manip: ...` on standard
+/// error) as it is found, the others are still checked, and the result says how many failed.
+///
+/// # Errors
+/// Bad input in any of the files (exit status 2), or an internal failure (1).
+pub fn check_all(files: &[PathBuf]) -> Result<(), CliError> {
+    if let [file] = files {
+        return check(file);
+    }
+    let mut failed = 0;
+    let mut internal = None;
+    for file in files {
+        if let Err(e) = check(file) {
+            eprintln!("loco-manip: {e}");
+            failed += 1;
+            if let CliError::Internal(reason) = e {
+                internal.get_or_insert(reason);
+            }
+        }
+    }
+    match (failed, internal) {
+        (0, _) => Ok(()),
+        (_, Some(reason)) => Err(CliError::Internal(reason)),
+        _ => Err(CliError::Input(format!(
+            "{failed} of {} files are invalid (each is named above)",
+            files.len()
+        ))),
+    }
+}
+
 /// `loco-manip push FILE [--out DIR]`: open-loop pushes, `DIR/<name>/trajectory.csv`.
 ///
 /// # Errors

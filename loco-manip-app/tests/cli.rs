@@ -1053,6 +1053,48 @@ fn shipped_scenarios() -> Vec<PathBuf> {
     files
 }
 
+/// `check` takes several files, as a shell glob gives them: each is checked and printed; an
+/// invalid one is named on standard error, the others are still checked, and the exit status
+/// is 2.
+#[test]
+fn check_takes_several_files_and_fails_if_any_is_invalid() {
+    let files = shipped_scenarios();
+    let args: Vec<&OsStr> = std::iter::once("check".as_ref())
+        .chain(files.iter().map(|f| f.as_os_str()))
+        .collect();
+    let o = loco(&args);
+    o.assert_success();
+    assert_eq!(
+        o.stdout.matches(": valid; it would run:").count(),
+        files.len(),
+        "{o:#?}"
+    );
+
+    let tmp = TempDir::new("check-several");
+    let bad = tmp.write(
+        "bad.toml",
+        &QUICK.replace("mass_kg = 8.0", "mass_kg = -1.0"),
+    );
+    let o = loco(&[
+        "check".as_ref(),
+        files[0].as_os_str(),
+        bad.as_os_str(),
+        files[1].as_os_str(),
+    ]);
+    o.assert_no_panic();
+    assert_eq!(o.code, Some(2), "{o:#?}");
+    assert_eq!(
+        o.stdout.matches(": valid; it would run:").count(),
+        2,
+        "{o:#?}"
+    );
+    assert!(
+        o.stderr.contains("bad.toml") && o.stderr.contains("object.mass_kg"),
+        "the invalid file and key are named: {o:#?}"
+    );
+    assert!(o.stderr.contains("1 of 3 files are invalid"), "{o:#?}");
+}
+
 #[test]
 fn check_accepts_every_shipped_scenario() {
     let files = shipped_scenarios();

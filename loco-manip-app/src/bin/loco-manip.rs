@@ -75,10 +75,11 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
-    /// Validate a scenario and print what it would run, with warnings.
+    /// Validate scenarios and print what each would run, with warnings.
     Check {
-        /// Scenario file (TOML).
-        file: PathBuf,
+        /// Scenario files (TOML); each is checked, and the exit status is 2 if any is invalid.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
     },
     /// Open-loop pushes on the object alone; writes DIR/<name>/trajectory.csv at 100 Hz.
     Push {
@@ -133,7 +134,7 @@ fn main() -> ExitCode {
             jobs,
             out,
         } => cli::sweep(&file, &set, samples, jobs, &out),
-        Command::Check { file } => cli::check(&file),
+        Command::Check { files } => cli::check_all(&files),
         Command::Push { file, out } => cli::push(&file, &out),
         Command::Demo {
             out,
