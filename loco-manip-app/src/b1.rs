@@ -16,8 +16,8 @@ pub const B1_SPEED: f64 = std::f64::consts::SQRT_2 / 4.0;
 pub const B1_OBSTACLES: [[f64; 2]; 2] = [[2.0, 2.3], [3.5, 1.5]];
 
 /// B1's planner settings: SPEC 3.9 with Table 1's CBF `eps = 0.5`, and none of the closed-loop
-/// planner's additions that change the OCP (the CLF does not yield to the barriers: B1 is
-/// defined, and measured by the peers, without it).
+/// planner's additions that change the OCP (the CLF does not yield to the barriers and the robot
+/// barriers are not saturated: B1 is defined, and measured by the peers, without them).
 pub fn b1_config() -> PlannerConfig {
     PlannerConfig {
         cbf_eps: 0.5,
@@ -25,6 +25,8 @@ pub fn b1_config() -> PlannerConfig {
         terminal_clearance: false,
         // BENCHMARKS.md's weights: `r` on every input.
         r_force: None,
+        // BENCHMARKS.md's robot CBF rows `Bdot + alpha B`, not saturated.
+        robot_cbf_saturation: 0.0,
         ..PlannerConfig::default()
     }
 }

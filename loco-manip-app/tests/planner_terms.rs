@@ -133,6 +133,7 @@ fn robot_cbf_matches_derivative_of_b_along_a_trajectory() {
         model: model.clone(),
         radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],
         alpha,
+        saturation: 0.0,
     };
     for k in [40, 120, 250] {
         let t = k as f64 * h;
@@ -294,6 +295,8 @@ fn automatic_derivatives_of_every_term_match_finite_differences() {
         model: model.clone(),
         radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],
         alpha: 4.0,
+        // Saturated, so that the derivatives of `c tanh(h / c)` are checked as well.
+        saturation: 0.5,
     });
     let dynamics = AutoDiff(PlannerDynamics(model.clone()));
     for (name, check) in [
@@ -382,4 +385,55 @@ fn clf_yields_to_the_barriers_node_by_node() {
         h[0],
         h0[0]
     );
+}
+
+/// A saturated robot barrier row is `c tanh(h / c)` of the plain row `h`: the same sign (so the
+/// same safe set), within `c`, and `h` to first order near zero; its derivatives match finite
+/// differences where the saturation is active (rows between -2c and 2c here).
+#[test]
+fn robot_barriers_saturate_without_changing_their_sign() {
+    let layout = b1_layout();
+    let model = layout.model.clone();
+    let c = 0.5;
+    let cbf = |saturation: f64| RobotCbf {
+        model: model.clone(),
+        radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],
+        alpha: 4.0,
+        saturation,
+    };
+    let (plain, saturated) = (cbf(0.0), cbf(c));
+    let mut active = 0;
+    // Obstacles placed round the robots, so that the rows range over both signs.
+    for (ox, oy) in [(-0.2, -0.9), (-1.0, 0.4), (0.1, -1.1), (-0.5, -0.5)] {
+        let params = params_with_obstacle(&layout, [ox, oy], [0.2, -0.1], [5.0, 4.0, 1.0]);
+        let ctx = StageContext {
+            t: 0.7,
+            k: 3,
+            dt: 0.1,
+            params: &params,
+            x_ref: &[],
+            u_ref: &[],
+        };
+        let (mut h, mut hs) = ([0.0; 4], [0.0; 4]);
+        plain.constraint(&ctx, &X0, &U, &mut h);
+        saturated.constraint(&ctx, &X0, &U, &mut hs);
+        for (a, b) in h.iter().zip(&hs) {
+            assert!(
+                (b - c * (a / c).tanh()).abs() < 1e-12,
+                "{b} vs c tanh({a} / c)"
+            );
+            assert!(
+                b.abs() <= c && (a.signum() == b.signum() || *a == 0.0),
+                "{a} -> {b}"
+            );
+            if a.abs() < 2.0 * c {
+                active += 1;
+            }
+        }
+        let check = check_constraint(&AutoDiff(cbf(c)), &ctx, &X0, &U, &[0.5, 1.0, 1.5, 2.0]);
+        assert!(check.passed(1e-5), "({ox}, {oy}): {check:?}");
+    }
+    assert!(active >= 4, "only {active} rows where the saturation bends");
+    let small: f64 = 1e-4;
+    assert!((saturated.saturate(small) - small).abs() < 1e-11);
 }

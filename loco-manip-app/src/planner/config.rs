@@ -185,6 +185,13 @@ pub struct PlannerConfig {
     /// tenth of a radian the CLF had turned them (docs/adaptation.md, session 9, has the
     /// studies of 1, 0.2 and 0). 1 (no change) in the paper preset, which never holds.
     pub goal_hold_clf_weight: f64,
+    /// Saturation `c` of the robot CBF rows (0: none, the paper's): each row `h = Bdot + alpha
+    /// B` enters its relaxed barrier as `c tanh(h / c)`. The safe set is the same and rows near
+    /// zero are unchanged; far from the obstacles the rows flatten, so the barrier's log no
+    /// longer pushes robots that are nowhere near an obstacle (at the hardware scenario's goal,
+    /// 1.1 m from it, that push was what took the end-game apart: docs/safety.md, "Saturated
+    /// robot barriers").
+    pub robot_cbf_saturation: f64,
     /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to
     /// more than [`PUSH_GATE_N`]) or the object moves. At rest without a push the tracking
     /// error carries no information about friction, but the prediction's friction (read on the
@@ -290,6 +297,7 @@ impl Default for PlannerConfig {
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
             goal_hold_clf_weight: 0.2,
+            robot_cbf_saturation: 0.0,
             adapt_only_pushing: true,
             isotropic_friction: true,
             robot_spacing: true,
@@ -321,6 +329,7 @@ impl PlannerConfig {
             friction_on_motion: false,
             goal_hold_fraction: 0.0,
             goal_hold_clf_weight: 1.0,
+            robot_cbf_saturation: 0.0,
             adapt_only_pushing: false,
             isotropic_friction: false,
             robot_spacing: false,

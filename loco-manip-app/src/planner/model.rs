@@ -458,9 +458,25 @@ pub struct RobotCbf {
     pub radii: Vec<Vec<f64>>,
     /// `alpha`.
     pub alpha: f64,
+    /// Saturation `c` of the rows (0: none): each row is `c tanh(h / c)` instead of `h`. The
+    /// rows keep their sign, so the barrier's safe set is the same, and near `h = 0` they are
+    /// `h`; far from the obstacle they flatten at `c`, where the relaxed barrier's gradient
+    /// `-rho h' / h` would otherwise keep pushing the robots away from an obstacle they are
+    /// nowhere near (`PlannerConfig::robot_cbf_saturation`).
+    pub saturation: f64,
 }
 
 impl RobotCbf {
+    /// A row's value from `h = Bdot + alpha B`: `h`, or `c tanh(h / c)` with a saturation `c`.
+    #[inline]
+    pub fn saturate<D: Scalar>(&self, h: D) -> D {
+        if self.saturation > 0.0 {
+            (h * self.saturation.recip()).tanh() * self.saturation
+        } else {
+            h
+        }
+    }
+
     /// Robot `i`'s centre `Rc_i` and its velocity.
     pub fn robot_centre<D: Scalar>(
         site: &ContactSite,
@@ -508,7 +524,7 @@ impl ConstraintFn for RobotCbf {
                 let dist = (e[0] * e[0] + e[1] * e[1]).sqrt();
                 let b = dist - radius;
                 let bdot = (e[0] * edot[0] + e[1] * edot[1]) / dist;
-                h[row] = bdot + b * self.alpha;
+                h[row] = self.saturate(bdot + b * self.alpha);
                 row += 1;
             }
         }

@@ -194,6 +194,7 @@ pub fn build_problem(
             model: model.clone(),
             radii: layout.robot_radii.clone(),
             alpha: config.cbf_alpha,
+            saturation: config.robot_cbf_saturation,
         });
         let cbf_penalty = RelaxedBarrier::new(config.cbf_rho, config.cbf_eps)?;
         if hard(ConstraintFamily::ObjectCbf) {

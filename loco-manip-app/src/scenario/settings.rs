@@ -110,6 +110,8 @@ pub struct PlannerSection {
     pub goal_hold_fraction: Option<f64>,
     /// The CLF's weight while the position holds; see `PlannerConfig::goal_hold_clf_weight`.
     pub goal_hold_clf_weight: Option<f64>,
+    /// Saturation of the robot CBF rows; see `PlannerConfig::robot_cbf_saturation`.
+    pub robot_cbf_saturation: Option<f64>,
     /// Adaptation only while the plan pushes or the object moves; see
     /// `PlannerConfig::adapt_only_pushing`.
     pub adapt_only_pushing: Option<bool>,
@@ -197,6 +199,7 @@ impl PlannerSection {
             friction_damping_scale,
             goal_hold_fraction,
             goal_hold_clf_weight,
+            robot_cbf_saturation,
             adapt_only_pushing,
             isotropic_friction,
             robot_spacing,

@@ -534,6 +534,7 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     gain0("planner.goal_hold_fraction", s.goal_hold_fraction)?;
     gain0("planner.goal_hold_clf_weight", s.goal_hold_clf_weight)?;
     at_most("planner.goal_hold_clf_weight", s.goal_hold_clf_weight, 1.0)?;
+    gain0("planner.robot_cbf_saturation", s.robot_cbf_saturation)?;
     at_most("planner.goal_hold_fraction", s.goal_hold_fraction, 1.0)?;
     Ok(())
 }
