@@ -1145,10 +1145,13 @@ fn check_warns_on_frictionless_two_adjacent_faces() {
 // ---------------------------------------------------------------------------------------------
 // push
 
-#[test]
-fn push_matches_the_sliding_box() {
-    let tmp = TempDir::new("push");
-    let file = tmp.write("push.toml", PUSH);
+/// Runs `loco-manip push FILE` into `tmp` and returns the trajectory's header, its rows as text
+/// and as numbers.
+fn run_push(
+    tmp: &TempDir,
+    file: &Path,
+    name: &str,
+) -> (Vec<String>, Vec<Vec<String>>, Vec<Vec<f64>>) {
     let out = tmp.path().join("out");
     let o = loco(&[
         "push".as_ref(),
@@ -1157,15 +1160,23 @@ fn push_matches_the_sliding_box() {
         out.as_os_str(),
     ]);
     o.assert_success();
-    let path = out.join("push-50n").join("trajectory.csv");
+    let path = out.join(name).join("trajectory.csv");
     let (header, rows) = read_csv(&path);
+    let data = numeric_rows(&path, &header, &rows);
+    (header, rows, data)
+}
+
+#[test]
+fn push_matches_the_sliding_box() {
+    let tmp = TempDir::new("push");
+    let file = tmp.write("push.toml", PUSH);
+    let (header, rows, data) = run_push(&tmp, &file, "push-50n");
     assert_eq!(
         header,
         ["t", "x", "y", "yaw", "vx", "vy", "omega", "com_x", "com_y"],
         "push trajectory columns"
     );
     assert_eq!(rows.len(), 201, "2 s at 100 Hz, both ends");
-    let data = numeric_rows(&path, &header, &rows);
     for (i, r) in data.iter().enumerate() {
         assert!(
             (r[0] - 0.01 * i as f64).abs() < 1e-6,
@@ -1236,17 +1247,7 @@ fn the_shipped_push_file_ends_where_its_comments_say() {
     let tmp = TempDir::new("push-shipped");
     let file =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/push/push_through_com.toml");
-    let out = tmp.path().join("out");
-    let o = loco(&[
-        "push".as_ref(),
-        file.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-    ]);
-    o.assert_success();
-    let path = out.join("push-through-com").join("trajectory.csv");
-    let (header, rows) = read_csv(&path);
-    let data = numeric_rows(&path, &header, &rows);
+    let (_, _, data) = run_push(&tmp, &file, "push-through-com");
     let (f, m, mu, g): (f64, f64, f64, f64) = (40.0, 8.0, 0.4, 9.81);
     let a = f / m - mu * g;
     let v2 = 2.0 * a;
