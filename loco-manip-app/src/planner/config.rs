@@ -189,8 +189,8 @@ pub struct PlannerConfig {
     /// B` enters its relaxed barrier as `c tanh(h / c)`. The safe set is the same and rows near
     /// zero are unchanged; far from the obstacles the rows flatten, so the barrier's log no
     /// longer pushes robots that are nowhere near an obstacle (at the hardware scenario's goal,
-    /// 1.1 m from it, that push was what took the end-game apart: docs/safety.md, "Saturated
-    /// robot barriers").
+    /// 1.1 m from it, that push was what took the end-game apart: docs/safety.md, "Session 24:
+    /// saturated robot barriers"). Off by default: it costs the full-fidelity runs time.
     pub robot_cbf_saturation: f64,
     /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to
     /// more than [`PUSH_GATE_N`]) or the object moves. At rest without a push the tracking

@@ -461,7 +461,7 @@ pub struct RobotCbf {
     /// Saturation `c` of the rows (0: none): each row is `c tanh(h / c)` instead of `h`. The
     /// rows keep their sign, so the barrier's safe set is the same, and near `h = 0` they are
     /// `h`; far from the obstacle they flatten at `c`, where the relaxed barrier's gradient
-    /// `-rho h' / h` would otherwise keep pushing the robots away from an obstacle they are
+    /// `-rho / h` would otherwise keep pushing the robots away from an obstacle they are
     /// nowhere near (`PlannerConfig::robot_cbf_saturation`).
     pub saturation: f64,
 }
