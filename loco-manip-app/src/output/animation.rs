@@ -30,7 +30,7 @@ pub struct AnimationData {
     pub outcome: String,
     /// Object footprint `[length, width]` (m).
     pub object_size_m: [f64; 2],
-    /// Goal pose and position tolerance (m).
+    /// Goal pose.
     pub goal: [f64; 3],
     /// Goal position tolerance (m).
     pub goal_tolerance_m: f64,
