@@ -34,8 +34,6 @@ pub struct AnimationData {
     pub goal: [f64; 3],
     /// Goal position tolerance (m).
     pub goal_tolerance_m: f64,
-    /// Start pose.
-    pub start: [f64; 3],
     /// Robot model names and footprints `[length, width]` (m).
     pub robots: Vec<RobotInfo>,
     /// Obstacle radii and object barrier radii (m).
@@ -171,7 +169,6 @@ pub fn animation_data(log: &RunLog) -> AnimationData {
         object_size_m: log.object_size_m,
         goal: log.goal,
         goal_tolerance_m: log.goal_tolerance_m,
-        start: log.start,
         robots: log
             .robot_names
             .iter()
