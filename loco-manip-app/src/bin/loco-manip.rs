@@ -22,6 +22,8 @@ struct Args {
     command: Command,
 }
 
+// The doc comments are the commands' `--help` text, where `DIR/<name>/` reads as meant.
+#[allow(rustdoc::invalid_html_tags)]
 #[derive(Subcommand)]
 enum Command {
     /// Run one scenario; writes summary.json, trajectory.csv and figures into DIR/<name>/.
