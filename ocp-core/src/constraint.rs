@@ -20,6 +20,12 @@ pub trait ConstraintFn: Send + Sync {
     fn nh(&self) -> usize;
     /// Writes `h(x, u, t)`.
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]);
+    /// How many leading entries of `ctx.params` (the problem's parameters) this term reads;
+    /// 0, the default, for a term that reads none. The solver refuses to run a problem whose
+    /// parameters are shorter, naming the term, instead of letting the term index past them.
+    fn n_params(&self) -> usize {
+        0
+    }
 
     /// Positive scales `s_i` of the rows, for a row weighted by the state it is evaluated at
     /// but not to be optimised through that weight: see [`Constraint::frozen_row_scales`].
@@ -43,6 +49,12 @@ pub trait Constraint: Send + Sync {
     fn nu(&self) -> usize;
     /// Number of constraint values.
     fn nh(&self) -> usize;
+    /// How many leading entries of `ctx.params` (the problem's parameters) this term reads;
+    /// 0, the default, for a term that reads none. The solver refuses to run a problem whose
+    /// parameters are shorter, naming the term, instead of letting the term index past them.
+    fn n_params(&self) -> usize {
+        0
+    }
     /// Writes `h(x, u, t)`.
     fn value(
         &self,
@@ -162,6 +174,9 @@ impl<T: ConstraintFn> VectorFn for ConstraintAsVectorFn<'_, T> {
 impl<T: ConstraintFn> Constraint for AutoDiff<T> {
     fn nx(&self) -> usize {
         self.0.nx()
+    }
+    fn n_params(&self) -> usize {
+        self.0.n_params()
     }
     fn nu(&self) -> usize {
         self.0.nu()

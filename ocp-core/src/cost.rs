@@ -18,6 +18,12 @@ pub trait CostFn: Send + Sync {
     fn nu(&self) -> usize;
     /// The cost's value.
     fn cost<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D]) -> D;
+    /// How many leading entries of `ctx.params` (the problem's parameters) this term reads;
+    /// 0, the default, for a term that reads none. The solver refuses to run a problem whose
+    /// parameters are shorter, naming the term, instead of letting the term index past them.
+    fn n_params(&self) -> usize {
+        0
+    }
 }
 
 /// Solver-facing cost term: object safe, `f64`, derivatives into caller-owned storage.
@@ -29,6 +35,12 @@ pub trait Cost: Send + Sync {
     fn nx(&self) -> usize;
     /// Number of inputs (ignored for terminal costs).
     fn nu(&self) -> usize;
+    /// How many leading entries of `ctx.params` (the problem's parameters) this term reads;
+    /// 0, the default, for a term that reads none. The solver refuses to run a problem whose
+    /// parameters are shorter, naming the term, instead of letting the term index past them.
+    fn n_params(&self) -> usize {
+        0
+    }
     /// The cost's value.
     fn value(&self, ctx: &StageContext, x: &[f64], u: &[f64], scratch: &mut AdScratch) -> f64;
     /// Value, gradient and Hessian at `(x, u)`, overwriting `out`.
@@ -235,6 +247,9 @@ impl<T: CostFn> VectorFn for CostAsVectorFn<'_, T> {
 impl<T: CostFn> Cost for AutoDiff<T> {
     fn nx(&self) -> usize {
         self.0.nx()
+    }
+    fn n_params(&self) -> usize {
+        self.0.n_params()
     }
     fn nu(&self) -> usize {
         self.0.nu()

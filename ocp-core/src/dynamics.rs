@@ -35,6 +35,12 @@ pub trait DynamicsFn: Send + Sync {
     fn nu(&self) -> usize;
     /// Writes `xdot = f(x, u, t)`; `ctx` carries time, parameters and reference.
     fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]);
+    /// How many leading entries of `ctx.params` (the problem's parameters) this term reads;
+    /// 0, the default, for a term that reads none. The solver refuses to run a problem whose
+    /// parameters are shorter, naming the term, instead of letting the term index past them.
+    fn n_params(&self) -> usize {
+        0
+    }
 }
 
 /// Solver-facing dynamics: object safe, `f64` only, derivatives into caller-owned storage.
@@ -48,6 +54,12 @@ pub trait Dynamics: Send + Sync {
     fn nu(&self) -> usize;
     /// Writes `xdot = f(x, u, t)`.
     fn flow(&self, ctx: &StageContext, x: &[f64], u: &[f64], xdot: &mut [f64]);
+    /// How many leading entries of `ctx.params` (the problem's parameters) this term reads;
+    /// 0, the default, for a term that reads none. The solver refuses to run a problem whose
+    /// parameters are shorter, naming the term, instead of letting the term index past them.
+    fn n_params(&self) -> usize {
+        0
+    }
     /// Writes `f` and its Jacobians `df/dx`, `df/du` at `(x, u, t)`.
     fn flow_jacobian(
         &self,
@@ -152,6 +164,9 @@ impl<T: DynamicsFn> VectorFn for StepAsVectorFn<'_, T> {
 impl<T: DynamicsFn> Dynamics for AutoDiff<T> {
     fn nx(&self) -> usize {
         self.0.nx()
+    }
+    fn n_params(&self) -> usize {
+        self.0.n_params()
     }
     fn nu(&self) -> usize {
         self.0.nu()

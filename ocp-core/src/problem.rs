@@ -41,8 +41,10 @@ pub struct OcpProblem {
     pub terminal_hard_constraints: TermSet<dyn Constraint>,
     /// Reference seen by every term through [`crate::StageContext`].
     pub reference: ReferenceTrajectory,
-    /// Parameters seen by every term through [`crate::StageContext::params`]; change them
-    /// between solves freely, but keep their number (it is checked at solver set-up).
+    /// Parameters seen by every term through [`crate::StageContext::params`]; change their
+    /// values between solves freely. Each term declares how many it reads (`n_params`, 0 by
+    /// default); every solve checks that this vector is at least that long, and that the
+    /// number has not changed since the solver's set-up.
     pub parameters: Vec<f64>,
 }
 
@@ -234,11 +236,58 @@ impl OcpProblem {
                 found: self.reference.nu(),
             });
         }
+        self.check_parameter_count()?;
         if let Some(i) = self.parameters.iter().position(|p| !p.is_finite()) {
             return Err(OcpError::invalid(
                 format!("parameters[{i}]"),
                 "is not finite",
             ));
+        }
+        Ok(())
+    }
+
+    /// Checks that [`OcpProblem::parameters`] holds at least as many entries as every term
+    /// reads (`n_params` of the dynamics and of each term, switched on or off).
+    ///
+    /// # Errors
+    /// The first term that reads more parameters than the problem has, by name.
+    pub fn check_parameter_count(&self) -> Result<(), OcpError> {
+        let have = self.parameters.len();
+        let too_few = |name: &str, need: usize| {
+            Err(OcpError::invalid(
+                "parameters",
+                format!(
+                    "term '{name}' reads {need} parameter(s) but the problem has {have}; \
+                     set `OcpProblem::parameters` before solving"
+                ),
+            ))
+        };
+        if self.dynamics.n_params() > have {
+            return too_few("dynamics", self.dynamics.n_params());
+        }
+        for t in self.stage_costs.iter().chain(&self.terminal_costs) {
+            if t.term().n_params() > have {
+                return too_few(t.name(), t.term().n_params());
+            }
+        }
+        for t in self
+            .stage_constraints
+            .iter()
+            .chain(&self.terminal_constraints)
+        {
+            let need = t.term().constraint().n_params();
+            if need > have {
+                return too_few(t.name(), need);
+            }
+        }
+        for t in self
+            .hard_constraints
+            .iter()
+            .chain(&self.terminal_hard_constraints)
+        {
+            if t.term().n_params() > have {
+                return too_few(t.name(), t.term().n_params());
+            }
         }
         Ok(())
     }

@@ -31,6 +31,9 @@ impl DynamicsFn for Unicycle {
     fn nu(&self) -> usize {
         2
     }
+    fn n_params(&self) -> usize {
+        DRIFT + 2
+    }
     fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
         let drift = &ctx.params[DRIFT..DRIFT + 2];
         xdot[0] = u[0] * x[2].cos() + drift[0];
@@ -64,6 +67,11 @@ impl ConstraintFn for Clearance {
     }
     fn nh(&self) -> usize {
         self.obstacles
+    }
+    // Declared, so that a problem whose parameters were not set is refused with this term's
+    // name instead of indexing past them.
+    fn n_params(&self) -> usize {
+        OBSTACLES_AT + PER_OBSTACLE * self.obstacles
     }
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], _u: &[D], h: &mut [D]) {
         let tau = ctx.t - ctx.params[0];
@@ -125,7 +133,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut mpc = Mpc::new(
         solver,
         MpcSettings {
-            iterations_per_tick: 100,
+            iterations_per_tick: 1,
+            first_tick_iterations: 100,
             ..Default::default()
         },
     );
@@ -167,9 +176,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             failures += 1;
         }
         tick_ms.push(tick.solve_time.as_secs_f64() * 1e3);
-        if tick_ms.len() == 1 {
-            mpc.settings_mut().iterations_per_tick = 1;
-        }
         let mut at_next = [0.0; 3];
         mpc.plan().state_at(t + tick_dt, &mut at_next);
         predicted = Some([at_next[0], at_next[1]]);

@@ -15,6 +15,9 @@ use crate::ipm::{
     IpmError, IpmSettings, IpmSolver, IpmStatus, RowKind, RowRef,
 };
 use crate::report::{ConstraintRef, Failure};
+
+/// [`Failure::what`] of a hard-constraint QP without a feasible point.
+pub(crate) const INFEASIBLE_QP: &str = "hard constraints infeasible (QP)";
 use crate::riccati::{LqStage, LqTerminal};
 use crate::workspace::NodeEval;
 use nalgebra::{DMatrix, DVector};
@@ -323,7 +326,11 @@ impl HardConstraints {
                     hj.copy_from(&lin.h);
                     let finite = all_finite(lin.dhdx.as_slice()) && all_finite(lin.dhdu.as_slice());
                     if !finite {
-                        return Err(Failure::at(k, "hard constraint"));
+                        return Err(Failure {
+                            term: Some(term.name().to_owned()),
+                            derivative: all_finite(lin.h.as_slice()),
+                            ..Failure::at(k, "hard constraint")
+                        });
                     }
                     for i in 0..c.nh() {
                         for m in 0..x.len() {
@@ -339,7 +346,10 @@ impl HardConstraints {
                     scale_values(c, &ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
                 }
                 if term.active && hj.iter().any(|h| !h.is_finite()) {
-                    return Err(Failure::at(k, "hard constraint"));
+                    return Err(Failure {
+                        term: Some(term.name().to_owned()),
+                        ..Failure::at(k, "hard constraint")
+                    });
                 }
                 if term.active {
                     for &h in hj.iter() {
@@ -412,9 +422,11 @@ impl HardConstraints {
             Ok((status, infeasible_row, failed_stage)) => match status {
                 IpmStatus::Solved | IpmStatus::AlmostSolved => Ok(()),
                 IpmStatus::PrimalInfeasible => Err(Failure {
-                    node: infeasible_row.map(|row| row.stage).unwrap_or(0),
-                    what: "hard constraints infeasible (QP)",
                     constraint: infeasible_row.and_then(|row| self.locate(row)),
+                    ..Failure::at(
+                        infeasible_row.map(|row| row.stage).unwrap_or(0),
+                        INFEASIBLE_QP,
+                    )
                 }),
                 IpmStatus::NumericalFailure => {
                     Err(Failure::at(failed_stage.unwrap_or(0), "interior point"))

@@ -36,7 +36,9 @@ pub use ipm::{
     Inequalities, IpmError, IpmReport, IpmSettings, IpmSolver, IpmStatus, RowKind, RowRef,
 };
 pub use mpc::{Mpc, MpcSettings, MpcTick, Plan};
-pub use report::{ConstraintRef, ConstraintReport, Failure, SqpReport, SqpStatus, SqpTimings};
+pub use report::{
+    ConstraintRef, ConstraintReport, ConvergenceTest, Failure, SqpReport, SqpStatus, SqpTimings,
+};
 pub use riccati::{LqStage, LqTerminal, Riccati, RiccatiError};
 pub use settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings, StepDamping};
 pub use solver::{SqpError, SqpSolver};

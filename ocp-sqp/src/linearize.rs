@@ -422,3 +422,136 @@ pub(crate) fn evaluate_terminal(input: &NodeInput, node: &mut NodeEval) -> NodeV
     }
     values
 }
+
+/// The first term of a node whose value or derivative is not finite, and which: the slow path
+/// taken once a node has failed, so that the report can name the culprit.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Culprit {
+    /// "dynamics", "cost", "soft constraint", "terminal cost", "terminal soft constraint".
+    pub what: &'static str,
+    /// The term's name ("dynamics" for the dynamics).
+    pub name: String,
+    /// The value was finite, a derivative was not.
+    pub derivative: bool,
+}
+
+/// Evaluates the node's terms one by one (dynamics, costs, soft constraints, each value first
+/// and then its derivatives) and returns the first that is not finite. `input.u` is empty at
+/// the terminal node. Active terms only; `None` if every term is finite here (the failure
+/// came from their sum or from elsewhere).
+pub(crate) fn find_culprit(
+    input: &NodeInput,
+    terminal: bool,
+    node: &mut NodeEval,
+) -> Option<Culprit> {
+    let NodeInput {
+        problem,
+        k,
+        t,
+        dt,
+        x,
+        u,
+        ..
+    } = *input;
+    let NodeEval {
+        reference,
+        buffers: b,
+        ..
+    } = node;
+    let ctx = StageContext {
+        t,
+        k,
+        dt,
+        params: &problem.parameters,
+        x_ref: reference.x_ref.as_slice(),
+        u_ref: if terminal {
+            &[]
+        } else {
+            reference.u_ref.as_slice()
+        },
+    };
+    let culprit = |what: &'static str, name: &str, derivative: bool| {
+        Some(Culprit {
+            what,
+            name: name.to_owned(),
+            derivative,
+        })
+    };
+    if !terminal {
+        let dynamics = problem.dynamics();
+        discrete_step(
+            dynamics,
+            problem.integrator,
+            &ctx,
+            dt,
+            x,
+            u,
+            b.f_value.as_mut_slice(),
+            &mut b.disc,
+        );
+        if !all_finite(b.f_value.as_slice()) {
+            return culprit("dynamics", "dynamics", false);
+        }
+        discrete_jacobian(
+            dynamics,
+            problem.integrator,
+            &ctx,
+            dt,
+            x,
+            u,
+            &mut b.step,
+            &mut b.disc,
+            &mut b.scratch,
+        );
+        if !all_finite(b.step.dfdx.as_slice()) || !all_finite(b.step.dfdu.as_slice()) {
+            return culprit("dynamics", "dynamics", true);
+        }
+    }
+    let (costs, constraints, cost_what, constraint_what) = if terminal {
+        (
+            &problem.terminal_costs,
+            &problem.terminal_constraints,
+            "terminal cost",
+            "terminal soft constraint",
+        )
+    } else {
+        (
+            &problem.stage_costs,
+            &problem.stage_constraints,
+            "cost",
+            "soft constraint",
+        )
+    };
+    for term in costs.iter().filter(|t| t.effective_weight() != 0.0) {
+        let c = term.term();
+        if !c.value(&ctx, x, u, &mut b.scratch).is_finite() {
+            return culprit(cost_what, term.name(), false);
+        }
+        c.quadratic_approximation(&ctx, x, u, &mut b.term, &mut b.scratch);
+        let a = &b.term;
+        if ![&a.dfdx, &a.dfdu].iter().all(|v| all_finite(v.as_slice()))
+            || ![&a.dfdxx, &a.dfdux, &a.dfduu]
+                .iter()
+                .all(|m| all_finite(m.as_slice()))
+        {
+            return culprit(cost_what, term.name(), true);
+        }
+    }
+    for (j, term) in constraints.iter().enumerate() {
+        if term.effective_weight() == 0.0 {
+            continue;
+        }
+        let soft = term.term();
+        let lin = &mut b.soft[j].lin;
+        soft.value(&ctx, x, u, lin.h.as_mut_slice(), &mut b.scratch);
+        if !all_finite(lin.h.as_slice()) {
+            return culprit(constraint_what, term.name(), false);
+        }
+        soft.constraint()
+            .linear_approximation(&ctx, x, u, lin, &mut b.scratch);
+        if !all_finite(lin.dhdx.as_slice()) || !all_finite(lin.dhdu.as_slice()) {
+            return culprit(constraint_what, term.name(), true);
+        }
+    }
+    None
+}

@@ -8,8 +8,15 @@ use std::time::Duration;
 /// Settings of the MPC loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MpcSettings {
-    /// SQP iterations per tick (1 is the real-time iteration scheme). Default 1.
+    /// SQP iterations per tick (1 is the real-time iteration scheme). Default 1. A tick that
+    /// uses them all reports [`SqpStatus::MaxIterations`]: for a real-time iteration that is
+    /// the normal outcome, not a failure.
     pub iterations_per_tick: usize,
+    /// SQP iterations of the first tick, which has no previous plan to start from (the
+    /// solver's current iterate is the warm start): enough to converge there, so that the
+    /// real-time iterations start from a solution. Default 100; the solve stops earlier
+    /// when it converges.
+    pub first_tick_iterations: usize,
     /// The first hard-constraint QP of a tick starts from the last tick's multipliers (and a
     /// zero step) instead of a cold start. Default true; no effect without hard constraints.
     pub warm_start_duals: bool,
@@ -41,6 +48,7 @@ impl Default for MpcSettings {
     fn default() -> Self {
         Self {
             iterations_per_tick: 1,
+            first_tick_iterations: 100,
             warm_start_duals: true,
             qp_tolerance: 1e-6,
         }
@@ -119,7 +127,8 @@ pub struct MpcTick {
     pub status: SqpStatus,
     /// Iterations performed.
     pub iterations: usize,
-    /// Whether the solve failed numerically and the previous plan was kept.
+    /// Whether the solve failed (numerically, or an infeasible hard-constraint QP) and the
+    /// previous plan was kept.
     pub kept_previous_plan: bool,
     /// Wall time of the tick.
     pub solve_time: Duration,
@@ -167,6 +176,11 @@ impl Mpc {
         &mut self.solver
     }
 
+    /// The loop settings.
+    pub fn settings(&self) -> &MpcSettings {
+        &self.settings
+    }
+
     /// The loop settings, mutably.
     pub fn settings_mut(&mut self) -> &mut MpcSettings {
         &mut self.settings
@@ -203,7 +217,12 @@ impl Mpc {
         }
         let max_iter = self.solver.settings().max_iterations;
         let qp_tol = self.solver.settings().qp_tolerance;
-        self.solver.settings_mut().max_iterations = self.settings.iterations_per_tick.max(1);
+        let iterations = if self.has_plan {
+            self.settings.iterations_per_tick
+        } else {
+            self.settings.first_tick_iterations
+        };
+        self.solver.settings_mut().max_iterations = iterations.max(1);
         self.solver.settings_mut().qp_tolerance = self.settings.qp_tolerance;
         self.solver
             .set_dual_warm_start(self.settings.warm_start_duals && self.has_plan);
@@ -213,7 +232,7 @@ impl Mpc {
         // A solve outside a tick starts cold again.
         self.solver.set_dual_warm_start(false);
         let (status, iterations) = result?;
-        let failed = status == SqpStatus::NumericalFailure;
+        let failed = matches!(status, SqpStatus::NumericalFailure | SqpStatus::Infeasible);
         if !failed {
             self.plan.t0 = t;
             for (p, s) in self.plan.states.iter_mut().zip(self.solver.states()) {

@@ -16,10 +16,28 @@ pub enum SqpStatus {
     /// A non-finite value appeared (user function, factorisation); the iterate is the last
     /// finite one. See [`SqpReport::failure`].
     NumericalFailure,
+    /// The QP subproblem of the hard constraints has no feasible point (constraints that
+    /// contradict each other or the linearised dynamics); the iterate is the last accepted
+    /// one. [`SqpReport::failure`] names the stage and the constraint.
+    Infeasible,
 }
 
-/// Where a numerical failure was detected.
+/// Which of the convergence tests of [`crate::SqpSettings`] ended a converged solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConvergenceTest {
+    /// The first-order optimality residual fell below `tol_kkt`.
+    Kkt,
+    /// The step's infinity norm fell below `tol_step`.
+    Step,
+    /// The objective's relative change fell below `tol_cost`.
+    Cost,
+}
+
+/// Where a numerical failure (or an infeasible hard-constraint QP) was detected.
+///
+/// Its `Display` reads as one sentence, e.g. `node 20: soft constraint 'obstacle': a
+/// derivative is not finite`.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Failure {
     /// Node index (`N` for the terminal node).
     pub node: usize,
@@ -29,6 +47,28 @@ pub struct Failure {
     /// For an infeasible hard-constraint QP: the hard constraint whose row carries the
     /// largest multiplier of the infeasibility certificate.
     pub constraint: Option<ConstraintRef>,
+    /// Name of the term at fault, where the solver could tell: the first cost, soft or hard
+    /// constraint of the node whose value or derivative is not finite ("dynamics" for the
+    /// dynamics), or the hard constraint of an infeasible QP.
+    pub term: Option<String>,
+    /// Whether the term's value was finite and one of its derivatives was not (a `sqrt` or
+    /// `atan2` at the origin, for instance).
+    pub derivative: bool,
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "node {}: {}", self.node, self.what)?;
+        if let Some(term) = &self.term {
+            write!(f, " '{term}'")?;
+        }
+        if self.derivative {
+            write!(f, ": a derivative is not finite")?;
+        } else if self.term.is_some() && self.constraint.is_none() {
+            write!(f, ": its value is not finite")?;
+        }
+        Ok(())
+    }
 }
 
 impl Failure {
@@ -38,6 +78,8 @@ impl Failure {
             node,
             what,
             constraint: None,
+            term: None,
+            derivative: false,
         }
     }
 }
@@ -117,8 +159,17 @@ pub struct SqpReport {
     /// Interior-point iterations spent on the QP subproblems of this solve (0 without hard
     /// constraints: the Riccati recursion solves the subproblem directly).
     pub qp_iterations: usize,
-    /// Where a numerical failure happened, if one did.
+    /// Where a numerical failure happened, if one did; for [`SqpStatus::Infeasible`], the
+    /// stage and constraint of the infeasibility; for [`SqpStatus::LineSearchFailed`], where
+    /// the last trial point that was not finite failed, if any was (see
+    /// [`SqpReport::nonfinite_trials`]).
     pub failure: Option<Failure>,
+    /// Which test ended a converged solve (`None` unless [`SqpStatus::Converged`]).
+    pub converged_by: Option<ConvergenceTest>,
+    /// Line-search trial points rejected because a value there was not finite (NaN or an
+    /// infinity from a user function), over the whole solve. Such trials only shorten the step;
+    /// a count that grows tick after tick points at a model that is not defined everywhere.
+    pub nonfinite_trials: usize,
     /// Time per phase.
     pub timings: SqpTimings,
     /// Worst value of every stage soft constraint (in the problem's order).
@@ -166,6 +217,8 @@ impl SqpReport {
             projected_eigenvalues: 0,
             qp_iterations: 0,
             failure: None,
+            converged_by: None,
+            nonfinite_trials: 0,
             timings: SqpTimings::default(),
             constraints: make(stage_names),
             terminal_constraints: make(terminal_names),

@@ -1,12 +1,12 @@
 //! The multiple-shooting SQP solver.
 
-use crate::hard::HardConstraints;
+use crate::hard::{HardConstraints, INFEASIBLE_QP};
 use crate::linearize::{
-    add_dynamics_curvature, evaluate_stage, evaluate_terminal, linearize_stage, linearize_terminal,
-    project_stage, project_terminal, NodeInput,
+    add_dynamics_curvature, evaluate_stage, evaluate_terminal, find_culprit, linearize_stage,
+    linearize_terminal, project_stage, project_terminal, NodeInput,
 };
 use crate::linesearch::{armijo_accepts, updated_penalty, Filter, MeritPoint};
-use crate::report::{ConstraintReport, Failure, SqpReport, SqpStatus};
+use crate::report::{ConstraintReport, ConvergenceTest, Failure, SqpReport, SqpStatus};
 use crate::riccati::{LqStage, LqTerminal, Riccati};
 use crate::settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings};
 use crate::workers::Workers;
@@ -426,6 +426,11 @@ impl SqpSolver {
         if !self.structure.matches(&self.problem) {
             return Err(SqpError::StructureChanged("the problem's terms"));
         }
+        if self.problem.parameters.len() != self.structure.n_params {
+            return Err(SqpError::StructureChanged(
+                "the number of problem parameters",
+            ));
+        }
         if (
             self.settings.horizon_nodes,
             self.settings.dt,
@@ -456,6 +461,8 @@ impl SqpSolver {
         report.status = SqpStatus::MaxIterations;
         report.iterations = 0;
         report.failure = None;
+        report.converged_by = None;
+        report.nonfinite_trials = 0;
         report.regularizations = 0;
         report.projected_eigenvalues = 0;
         report.qp_iterations = 0;
@@ -507,7 +514,8 @@ impl SqpSolver {
                 projected = self.project_all(s.min_hessian_eigenvalue, s.parallel(n));
             }
             self.report.timings.linearization += tl.elapsed();
-            if let Some(f) = failure {
+            if let Some(mut f) = failure {
+                self.name_failure(&mut f, false);
                 self.report.status = SqpStatus::NumericalFailure;
                 self.report.failure = Some(f);
                 values_current = false;
@@ -545,6 +553,7 @@ impl SqpSolver {
             self.report.projected_eigenvalues = projected;
             if kkt <= s.tol_kkt && point.feasible(s.tol_defect) {
                 self.report.status = SqpStatus::Converged;
+                self.report.converged_by = Some(ConvergenceTest::Kkt);
                 break;
             }
             // Step damping: `lambda I` on the state and input blocks of the LQ subproblem
@@ -569,9 +578,21 @@ impl SqpSolver {
                 hard.load_lq(&self.lq, &self.lq_terminal);
                 let qp = hard.solve_qp();
                 self.report.qp_iterations += hard.last_qp_iterations();
-                if let Err(f) = qp {
+                if let Err(mut f) = qp {
                     self.report.timings.lq_solve += tq.elapsed();
-                    self.report.status = SqpStatus::NumericalFailure;
+                    self.report.status = if f.what == INFEASIBLE_QP {
+                        SqpStatus::Infeasible
+                    } else {
+                        SqpStatus::NumericalFailure
+                    };
+                    if let Some(c) = f.constraint {
+                        let names = if c.terminal {
+                            &self.report.terminal_hard_constraints
+                        } else {
+                            &self.report.hard_constraints
+                        };
+                        f.term = names.get(c.term).map(|r| r.name.clone());
+                    }
                     self.report.failure = Some(f);
                     break;
                 }
@@ -629,6 +650,7 @@ impl SqpSolver {
             if !damped && step_norm <= s.tol_step && point.feasible(s.tol_defect) {
                 self.report.step_norm = step_norm;
                 self.report.status = SqpStatus::Converged;
+                self.report.converged_by = Some(ConvergenceTest::Step);
                 break;
             }
             // 3. Line search (filter or merit function), backtracking from the full step.
@@ -650,9 +672,15 @@ impl SqpSolver {
             }
             let mut alpha = 1.0;
             let mut accepted: Option<MeritPoint> = None;
+            // The last trial step length whose point was not finite.
+            let mut nonfinite_alpha = None;
             while alpha >= s.min_step_length {
                 let trial = self.evaluate_candidate(alpha);
                 values_current = false;
+                if trial.is_none() {
+                    self.report.nonfinite_trials += 1;
+                    nonfinite_alpha = Some(alpha);
+                }
                 if let Some(t) = trial {
                     let ok = match s.line_search {
                         LineSearch::Merit => {
@@ -680,6 +708,13 @@ impl SqpSolver {
             let Some(new_point) = accepted else {
                 self.report.status = SqpStatus::LineSearchFailed;
                 self.report.step_length = 0.0;
+                if let Some(a) = nonfinite_alpha {
+                    // Name where that trial failed (its point again, then term by term).
+                    if let Err(mut f) = self.evaluate_candidate_failure(a) {
+                        self.name_failure(&mut f, true);
+                        self.report.failure = Some(f);
+                    }
+                }
                 break;
             };
             if s.print_iterations {
@@ -699,6 +734,11 @@ impl SqpSolver {
                 && (alpha * step_norm <= s.tol_step || rel_change <= s.tol_cost)
             {
                 self.report.status = SqpStatus::Converged;
+                self.report.converged_by = Some(if alpha * step_norm <= s.tol_step {
+                    ConvergenceTest::Step
+                } else {
+                    ConvergenceTest::Cost
+                });
                 break;
             }
         }
@@ -900,6 +940,67 @@ impl SqpSolver {
     }
 
     /// Evaluates `x + alpha dx`, `u + alpha du` into the candidate trajectories.
+    /// As [`SqpSolver::evaluate_candidate`], with the failure where the point is not finite.
+    fn evaluate_candidate_failure(&mut self, alpha: f64) -> Result<MeritPoint, Failure> {
+        match self.evaluate_candidate(alpha) {
+            Some(p) => Ok(p),
+            None => {
+                let (_, failure) = self.evaluate_trajectory(true);
+                Err(failure.unwrap_or_else(|| Failure::at(0, "line search")))
+            }
+        }
+    }
+
+    /// Names the term behind a node's failure of `f` (dynamics, costs, soft constraints) by
+    /// evaluating the node's terms one by one at the current iterate, or at the candidate
+    /// when `candidate`: the slow path, after a failure only.
+    fn name_failure(&mut self, f: &mut Failure, candidate: bool) {
+        if !matches!(
+            f.what,
+            "dynamics" | "cost or soft constraint" | "terminal cost or soft constraint"
+        ) {
+            return;
+        }
+        let n = self.nodes.len();
+        let k = f.node;
+        if k > n {
+            return;
+        }
+        let Self {
+            problem,
+            settings,
+            xs,
+            us,
+            cand_xs,
+            cand_us,
+            nodes,
+            terminal,
+            t0,
+            ..
+        } = self;
+        let (xs, us) = if candidate {
+            (&*cand_xs, &*cand_us)
+        } else {
+            (&*xs, &*us)
+        };
+        let at_end = k == n;
+        let input = NodeInput {
+            problem,
+            k,
+            t: *t0 + k as f64 * settings.dt,
+            dt: settings.dt,
+            x: xs[k].as_slice(),
+            u: if at_end { &[] } else { us[k].as_slice() },
+            x_next: if at_end { &[] } else { xs[k + 1].as_slice() },
+        };
+        let node = if at_end { terminal } else { &mut nodes[k] };
+        if let Some(c) = find_culprit(&input, at_end, node) {
+            f.what = c.what;
+            f.term = Some(c.name);
+            f.derivative = c.derivative;
+        }
+    }
+
     fn evaluate_candidate(&mut self, alpha: f64) -> Option<MeritPoint> {
         for k in 0..self.xs.len() {
             copy(&mut self.cand_xs[k], &self.xs[k]);

@@ -102,6 +102,8 @@ pub(crate) struct Structure {
     pub terminal_nh: Vec<usize>,
     pub hard_nh: Vec<usize>,
     pub terminal_hard_nh: Vec<usize>,
+    /// Length of the problem's parameter vector.
+    pub n_params: usize,
 }
 
 impl Structure {
@@ -131,6 +133,7 @@ impl Structure {
                 .iter()
                 .map(|t| t.term().nh())
                 .collect(),
+            n_params: problem.parameters.len(),
         }
     }
 

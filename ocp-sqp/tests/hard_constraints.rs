@@ -221,8 +221,8 @@ fn an_unreachable_hard_terminal_state_is_reported() {
     let settings = SqpSettings::default().with_horizon(50, 0.05);
     let mut solver = SqpSolver::new(problem, settings).unwrap();
     let r = solver.solve(0.0, &[0.0; 4]).unwrap().clone();
-    assert_eq!(r.status, SqpStatus::NumericalFailure, "{r:?}");
-    let f = r.failure.unwrap();
+    assert_eq!(r.status, SqpStatus::Infeasible, "{r:?}");
+    let f = r.failure.clone().unwrap();
     assert_eq!(f.what, "hard constraints infeasible (QP)");
     assert!(r.objective.is_finite());
     // The cause is named: the constraint whose row carries the largest multiplier of the
@@ -239,6 +239,9 @@ fn an_unreachable_hard_terminal_state_is_reported() {
         "{f:?} names {name}"
     );
     assert_eq!(c.row, 0);
+    // The failure carries the name itself, and reads as a sentence.
+    assert_eq!(f.term.as_deref(), Some(name.as_str()));
+    assert!(f.to_string().contains(&format!("'{name}'")), "{f}");
 }
 
 #[test]

@@ -25,8 +25,15 @@ fn upright_cartpole() -> SqpSolver {
 #[test]
 fn rti_stabilises_the_upright_cartpole_in_closed_loop() {
     // Closed loop: one SQP iteration per 50 ms tick, the plant integrated with RK4 at 1 ms
-    // under the plan's feedback policy between ticks, from a 0.3 rad tilt.
-    let mut mpc = Mpc::new(upright_cartpole(), MpcSettings::default());
+    // under the plan's feedback policy between ticks, from a 0.3 rad tilt; the first tick too
+    // takes a single iteration (real-time iterations from a cold start).
+    let mut mpc = Mpc::new(
+        upright_cartpole(),
+        MpcSettings {
+            first_tick_iterations: 1,
+            ..Default::default()
+        },
+    );
     let plant = AutoDiff(CartPole::default());
     let mut x = vec![0.0, PI - 0.3, 0.0, 0.0];
     let mut buf = DiscretizationBuffers::new(4, 1);

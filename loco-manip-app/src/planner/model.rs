@@ -272,6 +272,10 @@ impl DynamicsFn for PlannerDynamics {
     fn nu(&self) -> usize {
         self.0.nu()
     }
+    fn n_params(&self) -> usize {
+        // The adapted inertia and friction.
+        ParamLayout::T0
+    }
     fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
         let n = self.0.robots();
         let a = self.0.acceleration(ctx, &Rotation::new(x[2]), x, u);
@@ -351,6 +355,15 @@ impl ConstraintFn for ClfConstraint {
     }
     fn nu(&self) -> usize {
         self.model.nu()
+    }
+    fn n_params(&self) -> usize {
+        match &self.yield_to_barriers {
+            Some(y) => ParamLayout {
+                obstacles: y.object_radii.len(),
+            }
+            .len(),
+            None => ParamLayout::T0,
+        }
     }
     fn nh(&self) -> usize {
         1
@@ -433,6 +446,12 @@ impl ConstraintFn for ObjectCbf {
     fn nu(&self) -> usize {
         self.model.nu()
     }
+    fn n_params(&self) -> usize {
+        ParamLayout {
+            obstacles: self.radii.len(),
+        }
+        .len()
+    }
     fn nh(&self) -> usize {
         self.radii.len()
     }
@@ -508,6 +527,12 @@ impl ConstraintFn for RobotCbf {
     fn nu(&self) -> usize {
         self.model.nu()
     }
+    fn n_params(&self) -> usize {
+        ParamLayout {
+            obstacles: self.radii.iter().map(Vec::len).max().unwrap_or(0),
+        }
+        .len()
+    }
     fn nh(&self) -> usize {
         self.radii.iter().map(Vec::len).sum()
     }
@@ -551,6 +576,12 @@ impl ConstraintFn for TerminalClearance {
     }
     fn nu(&self) -> usize {
         self.model.nu()
+    }
+    fn n_params(&self) -> usize {
+        ParamLayout {
+            obstacles: self.object_radii.len(),
+        }
+        .len()
     }
     fn nh(&self) -> usize {
         self.object_radii.len() + self.robot_radii.iter().map(Vec::len).sum::<usize>()

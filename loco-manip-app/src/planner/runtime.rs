@@ -423,8 +423,7 @@ impl Planner {
             let states = vec![DVector::from_column_slice(&self.x0); self.nodes + 1];
             let inputs = vec![DVector::zeros(2 * nr); self.nodes];
             solver.set_initial_guess(&states, &inputs)?;
-            let per_tick = self.config.sqp_iterations_per_tick;
-            self.mpc.settings_mut().iterations_per_tick = self.initial_iterations;
+            self.mpc.settings_mut().first_tick_iterations = self.initial_iterations;
             let tick_settings = *self.mpc.solver().settings();
             {
                 let s = self.mpc.solver_mut().settings_mut();
@@ -450,7 +449,6 @@ impl Planner {
                 tick = self.mpc.tick(t, &self.x0);
             }
             *self.mpc.solver_mut().settings_mut() = tick_settings;
-            self.mpc.settings_mut().iterations_per_tick = per_tick;
             if self.config.rti_full_step {
                 self.mpc.solver_mut().settings_mut().line_search = ocp_sqp::LineSearch::FullStep;
             }

@@ -1,0 +1,197 @@
+//! What the report tells a user when a problem goes wrong: the term at fault by name, whether
+//! its value or its derivative was not finite, line-search trials that met NaN, the parameter
+//! count a term needs, an infeasible hard-constraint QP as its own status, and which test
+//! ended a converged solve.
+
+use nalgebra::DVector;
+use ocp_core::*;
+use ocp_sqp::*;
+
+/// A planar point mass `x = [px, py, vx, vy]`, `u = [ax, ay]`.
+struct PointMass2;
+impl DynamicsFn for PointMass2 {
+    fn nx(&self) -> usize {
+        4
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn flow<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
+        xdot[0] = x[2];
+        xdot[1] = x[3];
+        xdot[2] = u[0];
+        xdot[3] = u[1];
+    }
+}
+
+/// Distance to an obstacle read from the parameters `[ox, oy, r]`: `sqrt` of a distance, whose
+/// derivative is not finite at the obstacle's centre.
+struct Clearance;
+impl ConstraintFn for Clearance {
+    fn nx(&self) -> usize {
+        4
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn nh(&self) -> usize {
+        1
+    }
+    fn n_params(&self) -> usize {
+        3
+    }
+    fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], _u: &[D], h: &mut [D]) {
+        let p = ctx.params;
+        let (dx, dy) = (x[0] - p[0], x[1] - p[1]);
+        h[0] = (dx * dx + dy * dy).sqrt() - p[2];
+    }
+}
+
+/// From the origin to (4, 0) past an obstacle at (2, 0), radius 0.5.
+fn around_an_obstacle(nodes: usize) -> (OcpProblem, SqpSettings) {
+    let mut p = OcpProblem::new(AutoDiff(PointMass2));
+    p.parameters = vec![2.0, 0.0, 0.5];
+    p.reference = ReferenceTrajectory::constant(&[4.0, 0.0, 0.0, 0.0], &[0.0, 0.0]).unwrap();
+    p.add_stage_cost(
+        "track",
+        QuadraticTrackingCost::diagonal(&[1.0, 1.0, 0.1, 0.1], &[0.01, 0.01]).unwrap(),
+    )
+    .unwrap();
+    p.add_soft_constraint(
+        "obstacle",
+        AutoDiff(Clearance),
+        RelaxedBarrier::new(0.1, 0.01).unwrap(),
+    )
+    .unwrap();
+    (p, SqpSettings::default().with_horizon(nodes, 0.1))
+}
+
+#[test]
+fn a_term_reading_parameters_the_problem_lacks_is_refused_by_name() {
+    let (mut p, settings) = around_an_obstacle(20);
+    p.parameters.clear();
+    let err = SqpSolver::new(p, settings)
+        .err()
+        .expect("refused at set-up");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("'obstacle'") && msg.contains("reads 3"),
+        "{msg}"
+    );
+
+    // Set up with them, then shrunk or grown: refused at the solve, no panic in the term.
+    let (p, settings) = around_an_obstacle(20);
+    let mut solver = SqpSolver::new(p, settings).unwrap();
+    solver.problem_mut().parameters.pop();
+    let err = solver.solve(0.0, &[0.0; 4]).unwrap_err();
+    assert!(matches!(err, SqpError::StructureChanged(_)), "{err}");
+    solver.problem_mut().parameters.extend([0.5, 7.0]);
+    let err = solver.solve(0.0, &[0.0; 4]).unwrap_err();
+    assert!(matches!(err, SqpError::StructureChanged(_)), "{err}");
+    solver.problem_mut().parameters.pop();
+    assert!(solver.solve(0.0, &[0.0; 4]).is_ok());
+}
+
+#[test]
+fn a_derivative_that_is_not_finite_is_named_with_its_term() {
+    // A straight-line guess whose node 10 sits exactly on the obstacle's centre: the
+    // clearance's value there is finite (-0.5), its derivative is 0/0.
+    let (p, settings) = around_an_obstacle(20);
+    let mut solver = SqpSolver::new(p, settings).unwrap();
+    let xs: Vec<_> = (0..=20)
+        .map(|k| DVector::from_vec(vec![0.2 * k as f64, 0.0, 2.0, 0.0]))
+        .collect();
+    let us = vec![DVector::zeros(2); 20];
+    solver.set_initial_guess(&xs, &us).unwrap();
+    let r = solver.solve(0.0, &[0.0; 4]).unwrap().clone();
+    assert_eq!(r.status, SqpStatus::NumericalFailure);
+    let f = r.failure.expect("a failure is reported");
+    assert_eq!(f.node, 10);
+    assert_eq!(f.what, "soft constraint");
+    assert_eq!(f.term.as_deref(), Some("obstacle"));
+    assert!(f.derivative, "{f:?}");
+    assert_eq!(
+        f.to_string(),
+        "node 10: soft constraint 'obstacle': a derivative is not finite"
+    );
+    assert!(r.objective.is_finite());
+
+    // Moved off the centre by a millimetre, the same guess solves.
+    let xs: Vec<_> = (0..=20)
+        .map(|k| DVector::from_vec(vec![0.2 * k as f64, 1e-3, 2.0, 0.0]))
+        .collect();
+    solver.set_initial_guess(&xs, &us).unwrap();
+    let r = solver.solve(0.0, &[0.0; 4]).unwrap();
+    assert_eq!(r.status, SqpStatus::Converged, "{r:?}");
+    assert!(r.worst_constraint().unwrap().min_value > 0.0);
+}
+
+/// `xdot = u`, with a model that is NaN for `u > 1` (a user bug: a square root of `1 - u`).
+struct NanAboveOne;
+impl DynamicsFn for NanAboveOne {
+    fn nx(&self) -> usize {
+        1
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn flow<D: Scalar>(&self, _: &StageContext, _x: &[D], u: &[D], xdot: &mut [D]) {
+        xdot[0] = u[0] + (-u[0] + 1.0).sqrt() * 0.0;
+    }
+}
+
+#[test]
+fn line_search_trials_that_meet_nan_are_counted_and_located() {
+    // The target needs u = 5 over the whole horizon; every full step lands in the NaN region.
+    let mut p = OcpProblem::new(AutoDiff(NanAboveOne));
+    p.reference = ReferenceTrajectory::constant(&[5.0], &[0.0]).unwrap();
+    p.add_stage_cost(
+        "track",
+        QuadraticTrackingCost::diagonal(&[1.0], &[1e-3]).unwrap(),
+    )
+    .unwrap();
+    let mut solver = SqpSolver::new(p, SqpSettings::default().with_horizon(10, 0.1)).unwrap();
+    let r = solver.solve(0.0, &[0.0]).unwrap().clone();
+    assert!(r.nonfinite_trials > 0, "{r:?}");
+    assert!(solver
+        .states()
+        .iter()
+        .chain(solver.inputs())
+        .all(|v| v.iter().all(|x| x.is_finite())));
+    // The steps shrink until the line search gives up, short of the NaN boundary: the status
+    // says so, and the failure says where the last rejected trial went wrong.
+    assert_eq!(r.status, SqpStatus::LineSearchFailed, "{r:?}");
+    let f = r.failure.expect("the trial's failure is located");
+    assert_eq!(f.what, "dynamics");
+    assert_eq!(f.term.as_deref(), Some("dynamics"));
+    assert!(!f.derivative);
+}
+
+#[test]
+fn which_test_ended_a_converged_solve_is_reported() {
+    let (p, settings) = around_an_obstacle(20);
+    let mut solver = SqpSolver::new(p, settings).unwrap();
+    let xs: Vec<_> = (0..=20)
+        .map(|k| DVector::from_vec(vec![0.2 * k as f64, 0.3, 2.0, 0.0]))
+        .collect();
+    solver
+        .set_initial_guess(&xs, &vec![DVector::zeros(2); 20])
+        .unwrap();
+    let r = solver.solve(0.0, &[0.0; 4]).unwrap().clone();
+    assert_eq!(r.status, SqpStatus::Converged);
+    let by = r.converged_by.expect("a converged solve names its test");
+    match by {
+        ConvergenceTest::Kkt => assert!(r.kkt_residual <= settings.tol_kkt),
+        ConvergenceTest::Step => assert!(r.step_norm <= settings.tol_step),
+        ConvergenceTest::Cost => {}
+    }
+    // One iteration from a fresh guess: not converged, no test named.
+    let mut solver =
+        SqpSolver::new(around_an_obstacle(20).0, settings.with_max_iterations(1)).unwrap();
+    solver
+        .set_initial_guess(&xs, &vec![DVector::zeros(2); 20])
+        .unwrap();
+    let r = solver.solve(0.0, &[0.0; 4]).unwrap();
+    assert_eq!(r.status, SqpStatus::MaxIterations);
+    assert_eq!(r.converged_by, None);
+}
