@@ -45,6 +45,16 @@ pub trait Penalty: Send + Sync {
 ///
 /// `P(h) = rho/2 (((h - 2 eps) / eps)^2 - 1) - rho ln eps` for `h < eps`.
 ///
+/// Two properties to keep in mind when choosing the units of `h` and `rho`:
+/// - `P` is negative for `h > 1` and keeps decreasing as `h` grows (its slope is `-rho / h`
+///   everywhere above `eps`): a barrier on a distance in metres keeps rewarding clearance far
+///   beyond the obstacle, and the objective can be negative. The pull is weak far away, but
+///   it is not zero: scale `h` so that `h = 1` is "comfortably clear", or keep `rho` small
+///   against the costs, or saturate `h` (for example `c tanh(h / c)`) in the constraint.
+/// - It allows `h < 0` at a finite price: a relaxed barrier is a penalty, not a constraint.
+///   The solver's report gives each term's least value (`SqpReport::constraints`); a bound
+///   that must hold goes in as a hard constraint (`OcpProblem::add_hard_constraint`).
+///
 /// # Examples
 /// ```
 /// use ocp_core::{Penalty, RelaxedBarrier};

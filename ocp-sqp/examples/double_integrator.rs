@@ -12,6 +12,9 @@ impl DynamicsFn for DoubleIntegrator {
     fn nu(&self) -> usize {
         1
     }
+    fn n_params(&self) -> usize {
+        1
+    }
     fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
         xdot[0] = x[1];
         xdot[1] = u[0] / ctx.params[0]; // mass from the parameters

@@ -10,8 +10,14 @@
 //! by sequential quadratic programming: each iteration linearises every stage (dynamics
 //! sensitivities, cost and penalty gradients, a Gauss-Newton or exact Lagrangian Hessian),
 //! solves the equality-constrained LQ subproblem by a backward Riccati recursion and a forward
-//! rollout ([`riccati`]), then takes a step by a backtracking line search on an exact-penalty
-//! merit function ([`linesearch`]). [`Mpc`] runs it as real-time model predictive control.
+//! rollout ([`riccati`]), then takes a step by a backtracking line search: a filter on the
+//! objective and the dynamics defect with memory over the solve by default, an exact-penalty
+//! merit function with Armijo's rule as the alternative ([`linesearch`], [`LineSearch`]). With
+//! hard constraints the subproblem is a QP solved by the Riccati interior-point method
+//! ([`ipm`]). [`Mpc`] runs the solver as real-time model predictive control.
+//!
+//! docs/framework.md in the repository is the user guide: a problem from scratch, the report,
+//! real-time MPC, hard constraints, and what to do when a solve fails.
 //!
 //! After [`SqpSolver::new`], iterations allocate nothing on the heap (with one thread).
 #![warn(missing_docs)]

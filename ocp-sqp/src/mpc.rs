@@ -200,10 +200,22 @@ impl Mpc {
     ///
     /// # Errors
     /// Misuse only (wrong state length, non-finite state, changed structure, invalid
-    /// [`MpcSettings`]); the plan is kept then as well.
+    /// [`MpcSettings`], a time earlier than the last plan's); the plan is kept then as well.
     pub fn tick(&mut self, t: f64, x: &[f64]) -> Result<MpcTick, SqpError> {
         let start = std::time::Instant::now();
         self.settings.validate()?;
+        if !t.is_finite() {
+            return Err(SqpError::NonFinite {
+                what: "tick time",
+                index: 0,
+            });
+        }
+        if self.has_plan && t < self.plan.t0 {
+            return Err(SqpError::TimeWentBackwards {
+                previous: self.plan.t0,
+                t,
+            });
+        }
         if self.has_plan {
             let n = self.solver.horizon_nodes();
             let dt = self.plan.dt;

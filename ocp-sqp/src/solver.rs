@@ -36,6 +36,24 @@ pub enum SqpError {
         /// Given length.
         found: usize,
     },
+    /// A node index past the end of a trajectory.
+    #[error("{what} {index} is out of range: the trajectory has {len} nodes (0..{len})")]
+    IndexOutOfRange {
+        /// Which index.
+        what: &'static str,
+        /// The index given.
+        index: usize,
+        /// The trajectory's number of nodes.
+        len: usize,
+    },
+    /// An MPC tick's time is earlier than the previous tick's.
+    #[error("tick time {t} is earlier than the previous tick's {previous}")]
+    TimeWentBackwards {
+        /// The previous tick's time.
+        previous: f64,
+        /// The time given.
+        t: f64,
+    },
     /// An argument holds NaN or an infinity.
     #[error("{what} has a non-finite entry at index {index}")]
     NonFinite {
@@ -62,8 +80,9 @@ fn check_finite(what: &'static str, v: &[f64]) -> Result<(), SqpError> {
 /// A multiple-shooting SQP solver for an [`OcpProblem`] over a fixed horizon.
 ///
 /// Each iteration linearises every stage, solves the LQ subproblem by a Riccati recursion,
-/// and takes a step along it by a backtracking line search on an exact-penalty merit function
-/// (see [`crate::linesearch`] for why). All storage is made in [`SqpSolver::new`]: with one
+/// and takes a step along it by a backtracking line search ([`crate::LineSearch`]: a filter
+/// with memory by default, or an exact-penalty merit function; [`crate::linesearch`] says
+/// why). All storage is made in [`SqpSolver::new`]: with one
 /// thread, an iteration allocates nothing.
 ///
 /// # Examples
@@ -166,10 +185,10 @@ fn set_node_guess(
     what: (&'static str, &'static str),
 ) -> Result<(), SqpError> {
     let len = trajectory.len();
-    let node = trajectory.get_mut(k).ok_or(SqpError::DimensionMismatch {
+    let node = trajectory.get_mut(k).ok_or(SqpError::IndexOutOfRange {
         what: what.0,
-        expected: len,
-        found: k,
+        index: k,
+        len,
     })?;
     if value.len() != node.len() {
         return Err(SqpError::DimensionMismatch {

@@ -177,6 +177,49 @@ fn mpc_keeps_the_previous_plan_when_a_tick_fails() {
     let tick = mpc.tick(0.2, &[0.2]).unwrap();
     assert!(!tick.kept_previous_plan);
     assert_eq!(mpc.plan().t0, 0.2);
+    // A tick earlier than the plan, or at no time at all, is misuse: an error, the plan kept.
+    let plan = mpc.plan().clone();
+    let err = mpc.tick(0.1, &[0.2]).unwrap_err();
+    assert!(
+        matches!(err, SqpError::TimeWentBackwards { previous, t } if previous == 0.2 && t == 0.1),
+        "{err}"
+    );
+    assert!(matches!(
+        mpc.tick(f64::NAN, &[0.2]),
+        Err(SqpError::NonFinite { .. })
+    ));
+    assert_eq!(mpc.plan(), &plan);
+    // The same time again is a re-solve, not an error.
+    assert!(mpc.tick(0.2, &[0.2]).is_ok());
+}
+
+#[test]
+fn a_guess_for_a_node_past_the_horizon_names_the_index_and_the_length() {
+    let mut solver = SqpSolver::new(
+        fragile_problem(),
+        SqpSettings::default().with_horizon(10, 0.1),
+    )
+    .unwrap();
+    let err = solver.set_input_guess(10, &[0.0]).unwrap_err();
+    assert_eq!(
+        err,
+        SqpError::IndexOutOfRange {
+            what: "input node index",
+            index: 10,
+            len: 10
+        }
+    );
+    assert!(err.to_string().contains("0..10"), "{err}");
+    assert!(solver.set_input_guess(9, &[0.0]).is_ok());
+    assert!(solver.set_state_guess(10, &[0.0]).is_ok());
+    assert!(matches!(
+        solver.set_state_guess(11, &[0.0]),
+        Err(SqpError::IndexOutOfRange {
+            index: 11,
+            len: 11,
+            ..
+        })
+    ));
 }
 
 /// Terms swapped through the public containers after set-up keep the solver's term counts but

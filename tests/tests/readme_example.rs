@@ -14,6 +14,9 @@ impl DynamicsFn for DoubleIntegrator {
     fn nu(&self) -> usize {
         1
     }
+    fn n_params(&self) -> usize {
+        1
+    }
     fn flow<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], xdot: &mut [D]) {
         xdot[0] = x[1];
         xdot[1] = u[0] / ctx.params[0];
@@ -50,4 +53,15 @@ fn readme_example_parks_the_double_integrator() {
     assert!(force.min_value > 0.0, "force limit respected: {force:?}");
     let xn = &solver.states()[40];
     assert!(xn[0].abs() < 0.05 && xn[1].abs() < 0.05, "parked: {xn:?}");
+}
+
+#[test]
+fn readme_example_without_its_parameter_is_refused_by_name() {
+    // The dynamics declare the one parameter they read; forgetting to set it is an error at
+    // set-up that names the term, not an index out of bounds inside the model.
+    let problem = OcpProblem::new(AutoDiff(DoubleIntegrator));
+    let err = SqpSolver::new(problem, SqpSettings::default().with_horizon(40, 0.1))
+        .err()
+        .expect("refused");
+    assert!(err.to_string().contains("'dynamics' reads 1"), "{err}");
 }
