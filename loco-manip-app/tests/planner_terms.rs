@@ -436,4 +436,25 @@ fn robot_barriers_saturate_without_changing_their_sign() {
     assert!(active >= 4, "only {active} rows where the saturation bends");
     let small: f64 = 1e-4;
     assert!((saturated.saturate(small) - small).abs() < 1e-11);
+
+    // A tick may suspend the saturation through its parameters (away from the goal,
+    // `PlannerConfig::robot_cbf_saturation_radius_m`): the rows are then the plain ones.
+    let mut params = params_with_obstacle(&layout, [-1.0, 0.4], [0.2, -0.1], [5.0, 4.0, 1.0]);
+    params[ParamLayout::SATURATION_OFF] = 1.0;
+    let ctx = StageContext {
+        t: 0.7,
+        k: 3,
+        dt: 0.1,
+        params: &params,
+        x_ref: &[],
+        u_ref: &[],
+    };
+    let (mut h, mut hs) = ([0.0; 4], [0.0; 4]);
+    plain.constraint(&ctx, &X0, &U, &mut h);
+    saturated.constraint(&ctx, &X0, &U, &mut hs);
+    assert_eq!(h, hs);
+    assert!(
+        h.iter().any(|v| v.abs() > c),
+        "{h:?}: no row the saturation would bend"
+    );
 }

@@ -137,15 +137,17 @@ pub struct SqpReport {
     pub status: SqpStatus,
     /// SQP iterations performed (steps computed).
     pub iterations: usize,
-    /// Objective `Phi` at the returned iterate (costs and penalties). This and the other
-    /// figures of the report are never NaN: a value that is not finite (a failure at the
-    /// first linearisation, or no solve yet) reads `f64::MAX`.
+    /// Objective `Phi` at the returned iterate (costs and penalties). This, `penalty`,
+    /// `defect` and `hard_violation` are never NaN: a value that is not finite, or one of an
+    /// iterate that cannot be evaluated (a failure at the first linearisation, or no solve
+    /// yet), reads `f64::MAX`.
     pub objective: f64,
     /// Penalty share of the objective.
     pub penalty: f64,
     /// Largest dynamics defect `|F(x_k, u_k) - x_{k+1}|_inf`.
     pub defect: f64,
-    /// First-order optimality residual at the last linearisation.
+    /// First-order optimality residual at the last linearisation; `+inf` when no
+    /// linearisation of this solve succeeded.
     pub kkt_residual: f64,
     /// Infinity norm of the last step taken (after the step length).
     pub step_norm: f64,

@@ -46,10 +46,11 @@ pub enum SqpError {
         /// The trajectory's number of nodes.
         len: usize,
     },
-    /// An MPC tick's time is earlier than the previous tick's.
-    #[error("tick time {t} is earlier than the previous tick's {previous}")]
+    /// An MPC tick's time is earlier than the start of the current plan (the last tick that
+    /// produced one).
+    #[error("tick time {t} is earlier than the current plan's start {previous}")]
     TimeWentBackwards {
-        /// The previous tick's time.
+        /// The current plan's start time.
         previous: f64,
         /// The time given.
         t: f64,
@@ -768,15 +769,25 @@ impl SqpSolver {
             // gain without their curvature. A pass that fails leaves the old gains.
             let _ = self.riccati.backward(&self.lq, &self.lq_terminal);
         }
+        // Whether the returned iterate itself cannot be evaluated (a failure at its first
+        // linearisation): its sums would leave the failing node out.
+        let mut unevaluable = false;
         if !values_current {
             let p = self.evaluate_current();
             current = Some(p.0);
+            unevaluable = p.1.is_some();
             if self.report.failure.is_none() {
                 self.report.failure = p.1;
             }
         }
         if let Some(p) = current {
-            let finite_or_max = |v: f64| if v.is_finite() { v } else { f64::MAX };
+            let finite_or_max = |v: f64| {
+                if v.is_finite() && !unevaluable {
+                    v
+                } else {
+                    f64::MAX
+                }
+            };
             self.report.objective = finite_or_max(p.objective);
             self.report.penalty = finite_or_max(p.penalty);
             self.report.defect = finite_or_max(p.defect_inf);

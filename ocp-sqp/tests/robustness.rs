@@ -377,6 +377,9 @@ fn a_failure_at_the_first_linearisation_reports_no_nan() {
         assert!(!v.is_nan(), "{r:?}");
     }
     assert_eq!(r.objective, f64::MAX);
+    // The iterate cannot be evaluated: no partial sum passes for its defect.
+    assert_eq!(r.defect, f64::MAX);
+    assert_eq!(r.kkt_residual, f64::INFINITY);
     let c = &r.constraints[0];
     assert_eq!(c.min_value, f64::MIN, "{c:?}");
     assert_eq!(c.node, 0);

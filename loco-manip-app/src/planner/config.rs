@@ -192,6 +192,10 @@ pub struct PlannerConfig {
     /// 1.1 m from it, that push was what took the end-game apart: docs/safety.md, "Session 24:
     /// saturated robot barriers"). Off by default: it costs the full-fidelity runs time.
     pub robot_cbf_saturation: f64,
+    /// Where [`Self::robot_cbf_saturation`] acts: only in ticks whose object is within this
+    /// distance (m) of the goal; further away the rows are plain. Infinite (the default): in
+    /// every tick.
+    pub robot_cbf_saturation_radius_m: f64,
     /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to
     /// more than [`PUSH_GATE_N`]) or the object moves. At rest without a push the tracking
     /// error carries no information about friction, but the prediction's friction (read on the
@@ -298,6 +302,7 @@ impl Default for PlannerConfig {
             goal_hold_fraction: 0.8,
             goal_hold_clf_weight: 0.2,
             robot_cbf_saturation: 0.0,
+            robot_cbf_saturation_radius_m: f64::INFINITY,
             adapt_only_pushing: true,
             isotropic_friction: true,
             robot_spacing: true,
@@ -330,6 +335,7 @@ impl PlannerConfig {
             goal_hold_fraction: 0.0,
             goal_hold_clf_weight: 1.0,
             robot_cbf_saturation: 0.0,
+            robot_cbf_saturation_radius_m: f64::INFINITY,
             adapt_only_pushing: false,
             isotropic_friction: false,
             robot_spacing: false,

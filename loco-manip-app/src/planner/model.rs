@@ -15,9 +15,10 @@ use crate::robots::ContactSite;
 
 /// Where each value sits in the problem's parameter vector (updated every tick, no rebuild).
 ///
-/// `[Psi_hat_I (4), Psi_hat_f (3), t0, then per obstacle (O_x, O_y, V_x, V_y) at t0]`: the
-/// adapted inertial deviation and friction, and each obstacle's position and velocity at `t0`,
-/// from which the model predicts it at constant velocity.
+/// `[Psi_hat_I (4), Psi_hat_f (3), t0, saturation off, then per obstacle (O_x, O_y, V_x, V_y) at
+/// t0]`: the adapted inertial deviation and friction, whether this tick suspends the robot
+/// barriers' saturation (1) or not (0), and each obstacle's position and velocity at `t0`, from
+/// which the model predicts it at constant velocity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ParamLayout {
     /// Number of obstacles.
@@ -31,8 +32,11 @@ impl ParamLayout {
     pub const PSI_F: usize = 4;
     /// Offset of `t0`, the time the obstacle data refer to.
     pub const T0: usize = 7;
+    /// Offset of the switch that suspends the robot barriers' saturation for this tick (a
+    /// value > 0 suspends it: `PlannerConfig::robot_cbf_saturation_radius_m`).
+    pub const SATURATION_OFF: usize = 8;
     /// Offset of the first obstacle's data.
-    pub const OBSTACLES: usize = 8;
+    pub const OBSTACLES: usize = 9;
 
     /// Length of the parameter vector.
     pub fn len(&self) -> usize {
@@ -489,10 +493,27 @@ impl RobotCbf {
     /// A row's value from `h = Bdot + alpha B`: `h`, or `c tanh(h / c)` with a saturation `c`.
     #[inline]
     pub fn saturate<D: Scalar>(&self, h: D) -> D {
-        if self.saturation > 0.0 {
-            (h * self.saturation.recip()).tanh() * self.saturation
+        Self::saturate_with(self.saturation, h)
+    }
+
+    /// `c tanh(h / c)`, or `h` for `c = 0`.
+    #[inline]
+    fn saturate_with<D: Scalar>(c: f64, h: D) -> D {
+        if c > 0.0 {
+            (h * c.recip()).tanh() * c
         } else {
             h
+        }
+    }
+
+    /// The saturation in effect at a stage: [`RobotCbf::saturation`], unless the tick's
+    /// parameters suspend it ([`ParamLayout::SATURATION_OFF`]).
+    #[inline]
+    pub fn saturation_at(&self, params: &[f64]) -> f64 {
+        if params[ParamLayout::SATURATION_OFF] > 0.0 {
+            0.0
+        } else {
+            self.saturation
         }
     }
 
@@ -540,6 +561,7 @@ impl ConstraintFn for RobotCbf {
         let n = self.model.robots();
         let mut row = 0;
         let rot = Rotation::new(x[2]);
+        let c = self.saturation_at(ctx.params);
         for (i, site) in self.model.sites.iter().enumerate() {
             let (pos, vel) = Self::robot_centre(site, &rot, x, self.model.contact(x, i), u[n + i]);
             for (j, &radius) in self.radii[i].iter().enumerate() {
@@ -549,7 +571,7 @@ impl ConstraintFn for RobotCbf {
                 let dist = (e[0] * e[0] + e[1] * e[1]).sqrt();
                 let b = dist - radius;
                 let bdot = (e[0] * edot[0] + e[1] * edot[1]) / dist;
-                h[row] = self.saturate(bdot + b * self.alpha);
+                h[row] = Self::saturate_with(c, bdot + b * self.alpha);
                 row += 1;
             }
         }

@@ -410,6 +410,13 @@ impl Planner {
         let params = &mut problem.parameters;
         params[..7].copy_from_slice(self.adaptive.estimate());
         params[ParamLayout::T0] = t;
+        let from_goal = (q[0] - self.goal[0]).hypot(q[1] - self.goal[1]);
+        params[ParamLayout::SATURATION_OFF] =
+            if from_goal <= self.config.robot_cbf_saturation_radius_m {
+                0.0
+            } else {
+                1.0
+            };
         for (j, o) in obstacles.iter().enumerate() {
             ParamLayout::set_obstacle(params, j, o.position, o.velocity);
         }

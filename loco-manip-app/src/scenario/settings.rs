@@ -112,6 +112,8 @@ pub struct PlannerSection {
     pub goal_hold_clf_weight: Option<f64>,
     /// Saturation of the robot CBF rows; see `PlannerConfig::robot_cbf_saturation`.
     pub robot_cbf_saturation: Option<f64>,
+    /// Where the saturation acts; see `PlannerConfig::robot_cbf_saturation_radius_m`.
+    pub robot_cbf_saturation_radius_m: Option<f64>,
     /// Adaptation only while the plan pushes or the object moves; see
     /// `PlannerConfig::adapt_only_pushing`.
     pub adapt_only_pushing: Option<bool>,
@@ -200,6 +202,7 @@ impl PlannerSection {
             goal_hold_fraction,
             goal_hold_clf_weight,
             robot_cbf_saturation,
+            robot_cbf_saturation_radius_m,
             adapt_only_pushing,
             isotropic_friction,
             robot_spacing,
