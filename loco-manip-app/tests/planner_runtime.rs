@@ -206,3 +206,57 @@ fn the_default_first_solve_converges_on_nine_shipped_scenarios_of_ten() {
         }
     }
 }
+
+/// The robot barriers' saturation acts only in ticks whose object is within
+/// `robot_cbf_saturation_radius_m` of the goal (docs/safety.md, session 25): the tick writes
+/// the switch into the problem's parameters, and a saturated plan differs from a plain one
+/// only there.
+#[test]
+fn the_robot_barriers_saturate_only_near_the_goal() {
+    use loco_manip_app::planner::ParamLayout;
+    let s = parse_scenario_str(SCENARIO, "saturation").expect("valid scenario");
+    assert_eq!(s.planner.robot_cbf_saturation, 1.0);
+    assert_eq!(s.planner.robot_cbf_saturation_radius_m, 1.0);
+    let obs = [ObstacleObservation {
+        position: [2.0, 2.0],
+        velocity: [0.0; 2],
+    }];
+    let planner = |saturation: f64| {
+        let mut config = s.planner.clone();
+        config.robot_cbf_saturation = saturation;
+        Planner::new(
+            config,
+            planner_layout(&s),
+            [4.0, 4.0, 0.0],
+            [s.goal_tolerance_m, s.goal_tolerance_rad],
+            [0.25, 0.25],
+            PlannerSolverSettings::default(),
+        )
+        .expect("planner")
+    };
+    // (object position, whether the saturation acts there): 5.1 m, 1.1 m, 0.9 m and 0.3 m
+    // from the goal at (4, 4).
+    let at = |d: f64| {
+        let a = 4.0 - d / 2f64.sqrt();
+        [a, a, 0.0]
+    };
+    for (q, near) in [
+        (at(5.1), false),
+        (at(1.1), false),
+        (at(0.9), true),
+        (at(0.3), true),
+    ] {
+        let (mut saturated, mut plain) = (planner(1.0), planner(0.0));
+        saturated.tick(0.0, q, [0.0; 3], &obs).expect("tick");
+        plain.tick(0.0, q, [0.0; 3], &obs).expect("tick");
+        let off = saturated.mpc().solver().problem().parameters[ParamLayout::SATURATION_OFF];
+        assert_eq!(off, if near { 0.0 } else { 1.0 }, "at {q:?}");
+        let same = saturated.plan().inputs == plain.plan().inputs;
+        assert_eq!(
+            same,
+            !near,
+            "at {q:?}: the plans {}",
+            if same { "agree" } else { "differ" }
+        );
+    }
+}

@@ -190,11 +190,15 @@ pub struct PlannerConfig {
     /// zero are unchanged; far from the obstacles the rows flatten, so the barrier's log no
     /// longer pushes robots that are nowhere near an obstacle (at the hardware scenario's goal,
     /// 1.1 m from it, that push was what took the end-game apart: docs/safety.md, "Session 24:
-    /// saturated robot barriers"). Off by default: it costs the full-fidelity runs time.
+    /// saturated robot barriers"). 1 by default, within [`Self::robot_cbf_saturation_radius_m`]
+    /// of the goal; 0 (off) in the paper preset.
     pub robot_cbf_saturation: f64,
     /// Where [`Self::robot_cbf_saturation`] acts: only in ticks whose object is within this
-    /// distance (m) of the goal; further away the rows are plain. Infinite (the default): in
-    /// every tick.
+    /// distance (m) of the goal; further away the rows are plain. 1 m by default: saturated
+    /// in every tick, the rows cost the full-fidelity runs 1-2.4 s on five scenarios (the
+    /// plain rows' far field changes how the plans start); near the goal only, they keep the
+    /// end-game's gain and not that cost (docs/safety.md, "Session 25"). Infinite: in every
+    /// tick.
     pub robot_cbf_saturation_radius_m: f64,
     /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to
     /// more than [`PUSH_GATE_N`]) or the object moves. At rest without a push the tracking
@@ -301,8 +305,8 @@ impl Default for PlannerConfig {
             friction_damping_scale: [0.5, 1.5],
             goal_hold_fraction: 0.8,
             goal_hold_clf_weight: 0.2,
-            robot_cbf_saturation: 0.0,
-            robot_cbf_saturation_radius_m: f64::INFINITY,
+            robot_cbf_saturation: 1.0,
+            robot_cbf_saturation_radius_m: 1.0,
             adapt_only_pushing: true,
             isotropic_friction: true,
             robot_spacing: true,
