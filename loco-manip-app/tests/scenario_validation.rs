@@ -721,6 +721,18 @@ fn rejects_bad_planner_and_sim() {
     assert_err(&planner("rate_hz = 0"), "planner.rate_hz", "> 0");
     assert_err(&planner("rate_hz = -100"), "planner.rate_hz", "> 0");
     assert_err(
+        &planner("robot_cbf_saturation_radius_m = 0.0"),
+        "planner.robot_cbf_saturation_radius_m",
+        "> 0",
+    );
+    assert_err(
+        &planner("robot_cbf_saturation_radius_m = nan"),
+        "planner.robot_cbf_saturation_radius_m",
+        "not a finite number",
+    );
+    // "Everywhere" is a radius larger than the course.
+    assert!(parse_scenario_str(&planner("robot_cbf_saturation_radius_m = 1000.0"), "far").is_ok());
+    assert_err(
         &planner("goal_hold_clf_weight = -0.1"),
         "planner.goal_hold_clf_weight",
         ">= 0",

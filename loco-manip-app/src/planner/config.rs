@@ -197,7 +197,8 @@ pub struct PlannerConfig {
     /// distance (m) of the goal; further away the rows are plain. 1 m by default: saturated
     /// in every tick, the rows cost the full-fidelity runs 1-2.4 s on five scenarios (the
     /// plain rows' far field changes how the plans start); near the goal only, they keep the
-    /// end-game's gain and not that cost (docs/safety.md, "Session 25"). Infinite: in every
+    /// end-game's gain and not that cost (docs/safety.md, "Session 25"). Infinite (in code; a
+    /// scenario file takes any radius larger than the course): in every
     /// tick.
     pub robot_cbf_saturation_radius_m: f64,
     /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to

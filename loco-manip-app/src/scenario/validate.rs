@@ -535,13 +535,11 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     gain0("planner.goal_hold_clf_weight", s.goal_hold_clf_weight)?;
     at_most("planner.goal_hold_clf_weight", s.goal_hold_clf_weight, 1.0)?;
     gain0("planner.robot_cbf_saturation", s.robot_cbf_saturation)?;
-    if !(s.robot_cbf_saturation_radius_m > 0.0) {
+    let radius = s.robot_cbf_saturation_radius_m;
+    if radius.is_nan() || radius <= 0.0 {
         return Err(issue(
             "planner.robot_cbf_saturation_radius_m",
-            format!(
-                "must be > 0 (inf: everywhere), got {}",
-                s.robot_cbf_saturation_radius_m
-            ),
+            format!("must be > 0 (a radius larger than the course: everywhere), got {radius}"),
         ));
     }
     at_most("planner.goal_hold_fraction", s.goal_hold_fraction, 1.0)?;
