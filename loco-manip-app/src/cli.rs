@@ -667,7 +667,8 @@ pub fn sweep(
     Ok(())
 }
 
-/// `loco-manip check FILE`: validates and prints the resolved scenario and its warnings.
+/// `loco-manip check FILE`: validates and prints the resolved scenario and its warnings (as
+/// comments: the output reads back as a scenario).
 ///
 /// # Errors
 /// Bad input.
@@ -679,8 +680,9 @@ pub fn check(file: &Path) -> Result<(), CliError> {
     if warnings.is_empty() {
         println!("# no warnings");
     }
+    // As TOML comments, so that what `check` prints is itself a scenario file.
     for w in warnings {
-        println!("warning: {w}");
+        println!("# warning: {w}");
     }
     Ok(())
 }

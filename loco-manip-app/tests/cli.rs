@@ -1117,6 +1117,43 @@ fn check_accepts_every_shipped_scenario() {
     }
 }
 
+/// What `check` prints is a scenario itself: read back, it is valid and resolves to the same
+/// text, for every shipped file and for each file under the paper preset (whose infinite
+/// saturation radius once printed as `inf`, which no scenario file may hold).
+#[test]
+fn checks_resolved_scenario_reads_back_the_same() {
+    let tmp = TempDir::new("roundtrip");
+    let body = |text: &str| -> String {
+        text.lines()
+            .filter(|l| !l.starts_with('#'))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let mut paper_variants = 0;
+    for f in shipped_scenarios() {
+        let text = std::fs::read_to_string(&f).expect("read scenario");
+        let paper = if text.contains("preset = \"default\"") {
+            text.replace("preset = \"default\"", "preset = \"paper\"")
+        } else {
+            text.replacen("[planner]\n", "[planner]\npreset = \"paper\"\n", 1)
+        };
+        paper_variants += usize::from(paper != text);
+        for (tag, variant) in [("as-shipped", text.clone()), ("paper", paper)] {
+            let name = format!("{tag}-{}", f.file_name().unwrap().to_string_lossy());
+            let first = loco(&["check".as_ref(), tmp.write(&name, &variant).as_os_str()]);
+            first.assert_success();
+            let again = tmp.write(&format!("resolved-{name}"), &first.stdout);
+            let second = loco(&["check".as_ref(), again.as_os_str()]);
+            second.assert_success();
+            assert_eq!(body(&first.stdout), body(&second.stdout), "{name}");
+        }
+    }
+    assert!(
+        paper_variants >= 9,
+        "only {paper_variants} files switched to the paper preset"
+    );
+}
+
 /// The brake warning of a frictionless set-up, if `check` prints one.
 fn brake_warning(tmp: &TempDir, name: &str, text: &str) -> Option<String> {
     let file = tmp.write(name, text);

@@ -340,7 +340,9 @@ impl PlannerConfig {
             goal_hold_fraction: 0.0,
             goal_hold_clf_weight: 1.0,
             robot_cbf_saturation: 0.0,
-            robot_cbf_saturation_radius_m: f64::INFINITY,
+            // Unused without a saturation; finite, so that `check`'s resolved scenario reads
+            // back (a scenario file takes no infinity).
+            robot_cbf_saturation_radius_m: 1.0,
             adapt_only_pushing: false,
             isotropic_friction: false,
             robot_spacing: false,
