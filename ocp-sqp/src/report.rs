@@ -243,4 +243,14 @@ impl SqpReport {
             .filter(|c| c.active)
             .min_by(|a, b| a.min_value.total_cmp(&b.min_value))
     }
+
+    /// The worst (smallest) value over every active hard constraint, stage and terminal, with
+    /// its report (`None` without any).
+    pub fn worst_hard_constraint(&self) -> Option<&ConstraintReport> {
+        self.hard_constraints
+            .iter()
+            .chain(&self.terminal_hard_constraints)
+            .filter(|c| c.active)
+            .min_by(|a, b| a.min_value.total_cmp(&b.min_value))
+    }
 }

@@ -241,6 +241,11 @@ fn an_unreachable_hard_terminal_state_is_reported() {
     assert_eq!(c.row, 0);
     // The failure carries the name itself, and reads as a sentence.
     assert_eq!(f.term.as_deref(), Some(name.as_str()));
+    // The worst hard value is the terminal bound's, violated by the iterate: theta_N < 3.
+    let worst = r.worst_hard_constraint().expect("hard terms");
+    assert_eq!(worst.name, "up");
+    assert!(worst.min_value < 0.0, "{worst:?}");
+    assert!(r.worst_constraint().is_none(), "no soft terms");
     assert!(f.to_string().contains(&format!("'{name}'")), "{f}");
 }
 
