@@ -64,9 +64,19 @@ fn main() {
     println!("first solve: best of {times} {best:.2} ms");
     let report = planner.mpc().solver().report().clone();
     println!(
-        "{:?} after {} iterations, objective {:.4}",
-        report.status, tick.iterations, report.objective
+        "{:?} after {} iterations, objective {:.4}{}; {} line-search trial(s) not finite",
+        report.status,
+        tick.iterations,
+        report.objective,
+        report
+            .converged_by
+            .map(|c| format!(" ({c:?} test)"))
+            .unwrap_or_default(),
+        report.nonfinite_trials,
     );
+    if let Some(f) = &report.failure {
+        println!("  failure: {f}");
+    }
     for c in &report.constraints {
         println!("  {}: min h {:.3} at node {}", c.name, c.min_value, c.node);
     }
