@@ -692,29 +692,31 @@ impl SqpSolver {
             }
             let mut alpha = 1.0;
             let mut accepted: Option<MeritPoint> = None;
-            // The last trial step length whose point was not finite.
-            let mut nonfinite_alpha = None;
+            // The last trial whose point was not finite: its step length and failure.
+            let mut nonfinite = None;
             while alpha >= s.min_step_length {
                 let trial = self.evaluate_candidate(alpha);
                 values_current = false;
-                if trial.is_none() {
-                    self.report.nonfinite_trials += 1;
-                    nonfinite_alpha = Some(alpha);
-                }
-                if let Some(t) = trial {
-                    let ok = match s.line_search {
-                        LineSearch::Merit => {
-                            armijo_accepts(m0, t.merit(mu), alpha, directional, s.armijo)
+                match trial {
+                    Err(f) => {
+                        self.report.nonfinite_trials += 1;
+                        nonfinite = Some((alpha, f));
+                    }
+                    Ok(t) => {
+                        let ok = match s.line_search {
+                            LineSearch::Merit => {
+                                armijo_accepts(m0, t.merit(mu), alpha, directional, s.armijo)
+                            }
+                            LineSearch::Filter => {
+                                self.filter
+                                    .accepts(&point, &t, alpha, objective_slope, s.armijo)
+                            }
+                            LineSearch::FullStep => true,
+                        };
+                        if ok {
+                            accepted = Some(t);
+                            break;
                         }
-                        LineSearch::Filter => {
-                            self.filter
-                                .accepts(&point, &t, alpha, objective_slope, s.armijo)
-                        }
-                        LineSearch::FullStep => true,
-                    };
-                    if ok {
-                        accepted = Some(t);
-                        break;
                     }
                 }
                 alpha *= s.backtracking;
@@ -728,12 +730,11 @@ impl SqpSolver {
             let Some(new_point) = accepted else {
                 self.report.status = SqpStatus::LineSearchFailed;
                 self.report.step_length = 0.0;
-                if let Some(a) = nonfinite_alpha {
-                    // Name where that trial failed (its point again, then term by term).
-                    if let Err(mut f) = self.evaluate_candidate_failure(a) {
-                        self.name_failure(&mut f, true);
-                        self.report.failure = Some(f);
-                    }
+                if let Some((a, mut f)) = nonfinite {
+                    // Name the term where that trial failed, at its point.
+                    self.set_candidate(a);
+                    self.name_failure(&mut f, true);
+                    self.report.failure = Some(f);
                 }
                 break;
             };
@@ -969,33 +970,13 @@ impl SqpSolver {
             + project_terminal(min_eig, &mut self.terminal, &mut self.lq_terminal)
     }
 
-    /// Evaluates `x + alpha dx`, `u + alpha du` into the candidate trajectories.
-    /// As [`SqpSolver::evaluate_candidate`], with the failure where the point is not finite.
-    fn evaluate_candidate_failure(&mut self, alpha: f64) -> Result<MeritPoint, Failure> {
-        match self.evaluate_candidate(alpha) {
-            Some(p) => Ok(p),
-            None => {
-                let (_, failure) = self.evaluate_trajectory(true);
-                Err(failure.unwrap_or_else(|| Failure::at(0, "line search")))
-            }
-        }
-    }
-
-    /// Names the term behind a node's failure of `f` (dynamics, costs, soft constraints) by
-    /// evaluating the node's terms one by one at the current iterate, or at the candidate
-    /// when `candidate`: the slow path, after a failure only.
+    /// Names the term behind `f`, a failure of a node's evaluation (dynamics, costs, soft
+    /// constraints: [`sum_values`]), by evaluating that node's terms one by one at the current
+    /// iterate, or at the candidate when `candidate`: the slow path, after a failure only. `f`
+    /// is left as it is when every term is finite there.
     fn name_failure(&mut self, f: &mut Failure, candidate: bool) {
-        if !matches!(
-            f.what,
-            "dynamics" | "cost or soft constraint" | "terminal cost or soft constraint"
-        ) {
-            return;
-        }
         let n = self.nodes.len();
         let k = f.node;
-        if k > n {
-            return;
-        }
         let Self {
             problem,
             settings,
@@ -1031,7 +1012,8 @@ impl SqpSolver {
         }
     }
 
-    fn evaluate_candidate(&mut self, alpha: f64) -> Option<MeritPoint> {
+    /// Writes `x + alpha dx`, `u + alpha du` into the candidate trajectories.
+    fn set_candidate(&mut self, alpha: f64) {
         for k in 0..self.xs.len() {
             copy(&mut self.cand_xs[k], &self.xs[k]);
             axpy_matrix(&mut self.cand_xs[k], alpha, &self.dxs[k]);
@@ -1040,11 +1022,15 @@ impl SqpSolver {
             copy(&mut self.cand_us[k], &self.us[k]);
             axpy_matrix(&mut self.cand_us[k], alpha, &self.dus[k]);
         }
-        let (p, failure) = self.evaluate_trajectory(true);
-        if failure.is_some() {
-            None
-        } else {
-            Some(p)
+    }
+
+    /// Evaluates the candidate `x + alpha dx`, `u + alpha du`: its merit point, or where a
+    /// value there is not finite.
+    fn evaluate_candidate(&mut self, alpha: f64) -> Result<MeritPoint, Failure> {
+        self.set_candidate(alpha);
+        match self.evaluate_trajectory(true) {
+            (p, None) => Ok(p),
+            (_, Some(f)) => Err(f),
         }
     }
 
