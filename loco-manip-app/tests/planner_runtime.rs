@@ -14,39 +14,7 @@ use loco_manip_app::scenario::{load_scenario, parse_scenario_str, Scenario};
 use ocp_sqp::{HessianMode, SqpStatus};
 
 /// Two Aliengos behind a 0.5 m box, one obstacle at (2, 2) on the diagonal they push along.
-const SCENARIO: &str = r#"
-name = "freeze"
-duration_s = 10.0
-fidelity = "ideal"
-goal_tolerance_m = 0.1
-goal_tolerance_rad = 0.2
-
-[object]
-size_m = [0.5, 0.5, 0.5]
-mass_kg = 8.0
-ground_friction = 0.4
-start = [0.0, 0.0, 0.0]
-goal = [4.0, 4.0, 0.0]
-
-[planner]
-nominal_mass_kg = 6.0
-adaptive = true
-
-[[robots]]
-model = "aliengo"
-face = "-x"
-d_range_m = [-0.2, 0.2]
-
-[[robots]]
-model = "aliengo"
-face = "-y"
-d_range_m = [-0.2, 0.2]
-
-[[obstacles]]
-position = [2.0, 2.0]
-radius_m = 0.3
-motion = "static"
-"#;
+const SCENARIO: &str = include_str!("data/two_pushers_one_obstacle.toml");
 
 /// 100 ticks of a planner steering to `goal`, with the object measured at `q` creeping at
 /// `v` m/s along the diagonal and the obstacle observed at `obstacle`. Returns how many ticks

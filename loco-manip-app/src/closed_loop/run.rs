@@ -93,6 +93,7 @@ pub fn planner_layout(scenario: &Scenario) -> PlannerLayout {
                 cfg.friction_on_motion,
                 cfg.friction_damping_scale,
             ),
+            contact_lag_s: (cfg.contact_lag_s > 0.0).then_some(cfg.contact_lag_s),
         },
         object_radii: (0..n_obs)
             .map(|j| scenario.barrier_radius_object(j) + cfg.cbf_tightening_m)
@@ -247,7 +248,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         obstacles.len()
     ];
     let mut applied: Vec<AppliedForce> = Vec::with_capacity(nr + obstacles.len());
-    let mut x_plan = vec![0.0; 6 + nr];
+    let mut x_plan = vec![0.0; layout.model.nx()];
     let mut u_plan = vec![0.0; 2 * nr];
     // The robots' measured pushes summed over the physics steps since the last tick (full).
     let mut push_sum = vec![0.0; nr];

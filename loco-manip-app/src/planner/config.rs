@@ -201,6 +201,12 @@ pub struct PlannerConfig {
     /// scenario file takes any radius larger than the course): in every
     /// tick.
     pub robot_cbf_saturation_radius_m: f64,
+    /// The robots' lag (s) on the sliding of their contact points along their faces, as the
+    /// planner's model has it (`ObjectModel::contact_lag_s`): the plan's sliding speeds follow
+    /// the commanded ones through a first-order lag of this time constant, and the state holds
+    /// them. 0, the default, for none: the plan sets the sliding speeds directly (SPEC 3.4).
+    /// docs/controller.md, "The object's yaw wobble".
+    pub contact_lag_s: f64,
     /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to
     /// more than [`PUSH_GATE_N`]) or the object moves. At rest without a push the tracking
     /// error carries no information about friction, but the prediction's friction (read on the
@@ -308,6 +314,7 @@ impl Default for PlannerConfig {
             goal_hold_clf_weight: 0.2,
             robot_cbf_saturation: 1.0,
             robot_cbf_saturation_radius_m: 1.0,
+            contact_lag_s: 0.0,
             adapt_only_pushing: true,
             isotropic_friction: true,
             robot_spacing: true,

@@ -2,8 +2,11 @@
 //! over [`Scalar`] so that `ocp-core` derives them exactly.
 //!
 //! State `x = [x, y, theta, vx, vy, omega, d_1..d_Nr]`, input `u = [f_1..f_Nr, ddot_1..ddot_Nr]`.
-//! The reference state of each stage (`ctx.x_ref`) is `[q_ref, qdot_ref, d_prev*]`; the
-//! parameter vector (`ctx.params`) follows [`ParamLayout`].
+//! With a contact lag ([`ObjectModel::contact_lag_s`]) the state also holds the contact
+//! points' sliding speeds, `x = [..., d_1..d_Nr, v_1..v_Nr]`, and `ddot_i` is the speed
+//! commanded to robot `i`, which `v_i` follows through a first-order lag.
+//! The reference state of each stage (`ctx.x_ref`) is `[q_ref, qdot_ref, d_prev*]` (and zeros
+//! for the speeds); the parameter vector (`ctx.params`) follows [`ParamLayout`].
 
 use ocp_core::{ConstraintFn, DynamicsFn, Scalar, StageContext};
 
@@ -80,6 +83,11 @@ pub struct ObjectModel {
     pub contact_range: Option<Vec<[f64; 2]>>,
     /// How the prediction evaluates the adapted friction (docs/adaptation.md).
     pub friction: FrictionPrediction,
+    /// The robots' lag `tau` (s) on the sliding of their contact points: when set, each contact
+    /// point slides at a state `v_i` that follows the commanded speed `ddot_i` as
+    /// `v_i' = (ddot_i - v_i) / tau`, and `d_i' = v_i` (a walking robot side-steps with a lag;
+    /// docs/controller.md, "The object's yaw wobble"). `None`: `d_i' = ddot_i` (SPEC 3.4, B1).
+    pub contact_lag_s: Option<f64>,
 }
 
 /// How the prediction model turns the adapted friction `Psi_hat_f` into a force and moment.
@@ -151,9 +159,26 @@ impl ObjectModel {
         self.sites.len()
     }
 
-    /// State dimension `6 + N_r`.
+    /// State dimension: `6 + N_r`, or `6 + 2 N_r` with a contact lag.
     pub fn nx(&self) -> usize {
-        6 + self.sites.len()
+        let n = self.sites.len();
+        if self.contact_lag_s.is_some() {
+            6 + 2 * n
+        } else {
+            6 + n
+        }
+    }
+
+    /// Robot `i`'s contact point's sliding speed `d_i'`: the lagged state `v_i` with a contact
+    /// lag, else the commanded `ddot_i`.
+    #[inline]
+    pub fn contact_rate<D: Scalar>(&self, x: &[D], u: &[D], i: usize) -> D {
+        let n = self.sites.len();
+        if self.contact_lag_s.is_some() {
+            x[6 + n + i]
+        } else {
+            u[n + i]
+        }
     }
 
     /// Input dimension `2 N_r`.
@@ -291,8 +316,21 @@ impl DynamicsFn for PlannerDynamics {
             xd[i] = x[3 + i];
             xd[3 + i] = a[i];
         }
-        for (d, &v) in rest[..n].iter_mut().zip(&u[n..2 * n]) {
-            *d = v;
+        match self.0.contact_lag_s {
+            None => {
+                for (d, &v) in rest[..n].iter_mut().zip(&u[n..2 * n]) {
+                    *d = v;
+                }
+            }
+            Some(tau) => {
+                let rate = tau.recip();
+                let (dd, vd) = rest.split_at_mut(n);
+                for i in 0..n {
+                    let v = x[6 + n + i];
+                    dd[i] = v;
+                    vd[i] = (u[n + i] - v) * rate;
+                }
+            }
         }
     }
 }
@@ -558,12 +596,17 @@ impl ConstraintFn for RobotCbf {
         self.radii.iter().map(Vec::len).sum()
     }
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
-        let n = self.model.robots();
         let mut row = 0;
         let rot = Rotation::new(x[2]);
         let c = self.saturation_at(ctx.params);
         for (i, site) in self.model.sites.iter().enumerate() {
-            let (pos, vel) = Self::robot_centre(site, &rot, x, self.model.contact(x, i), u[n + i]);
+            let (pos, vel) = Self::robot_centre(
+                site,
+                &rot,
+                x,
+                self.model.contact(x, i),
+                self.model.contact_rate(x, u, i),
+            );
             for (j, &radius) in self.radii[i].iter().enumerate() {
                 let (o, v) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
                 let e = [pos[0] - o[0], pos[1] - o[1]];

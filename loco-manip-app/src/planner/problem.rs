@@ -86,6 +86,8 @@ pub fn build_problem(
 
     let mut qd = config.q.to_vec();
     qd.extend(std::iter::repeat_n(config.qd, nr));
+    // The lagged sliding speeds, when the model has them, are not tracked.
+    qd.resize(nx, 0.0);
     problem.add_stage_cost(
         TermNames::TRACKING,
         QuadraticTrackingCost::diagonal(
@@ -99,7 +101,7 @@ pub fn build_problem(
         )?,
     )?;
     let mut qf = config.qf.to_vec();
-    qf.extend(std::iter::repeat_n(0.0, nr));
+    qf.resize(nx, 0.0);
     problem.add_terminal_cost(
         TermNames::TERMINAL,
         QuadraticTrackingCost::terminal(DMatrix::from_diagonal(&nalgebra::DVector::from_vec(qf)))?,

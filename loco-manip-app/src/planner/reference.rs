@@ -50,6 +50,9 @@ pub struct ReferenceGenerator {
     /// A waypoint the position reference passes through on its way to the goal (set per tick
     /// by the router, `None` for the paper's straight line).
     pub via: Option<[f64; 2]>,
+    /// Whether the planner's state holds the contact points' sliding speeds after the contact
+    /// coordinates (a contact lag, `ObjectModel::contact_lag_s`): their reference is zero.
+    pub contact_speeds: bool,
     times: Vec<f64>,
     states: Vec<f64>,
 }
@@ -63,6 +66,7 @@ impl ReferenceGenerator {
             approach_speed,
             approach_deceleration: 0.0,
             via: None,
+            contact_speeds: false,
             times: Vec::new(),
             states: Vec::new(),
         }
@@ -212,7 +216,8 @@ impl ReferenceGenerator {
         }
     }
 
-    /// Fills the samples at `t0 + k dt`, `k = 0..=n`: state `[q_ref, qdot_ref, d_ref]` with
+    /// Fills the samples at `t0 + k dt`, `k = 0..=n`: state `[q_ref, qdot_ref, d_ref]` (and
+    /// zero sliding speeds with [`ReferenceGenerator::contact_speeds`]) with
     /// `d_ref` given per node by `d_prev` (`n + 1` rows of `n_r` values). `outside` says, per
     /// position and yaw, whether the object is still outside the goal tolerance (the
     /// approach-speed floor applies then). Returns `(times, states)` for
@@ -228,7 +233,11 @@ impl ReferenceGenerator {
         outside: [bool; 2],
     ) -> (&[f64], &[f64]) {
         let nr = d_prev.len() / (n + 1);
-        let nx = 6 + nr;
+        let nx = if self.contact_speeds {
+            6 + 2 * nr
+        } else {
+            6 + nr
+        };
         self.times.resize(n + 1, 0.0);
         self.states.resize((n + 1) * nx, 0.0);
         let t_avg = match self.via {
@@ -248,7 +257,8 @@ impl ReferenceGenerator {
             let row = &mut self.states[k * nx..(k + 1) * nx];
             row[..3].copy_from_slice(&q);
             row[3..6].copy_from_slice(&v);
-            row[6..].copy_from_slice(&d_prev[k * nr..(k + 1) * nr]);
+            row[6..6 + nr].copy_from_slice(&d_prev[k * nr..(k + 1) * nr]);
+            row[6 + nr..].fill(0.0);
         }
         (&self.times, &self.states)
     }

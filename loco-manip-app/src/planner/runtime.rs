@@ -169,6 +169,7 @@ impl Planner {
         let mut reference =
             ReferenceGenerator::new(config.v_avg, config.omega_avg, config.approach_speed);
         reference.approach_deceleration = config.approach_deceleration;
+        reference.contact_speeds = layout.model.contact_lag_s.is_some();
         Ok(Self {
             reference,
             adaptive,
@@ -278,6 +279,10 @@ impl Planner {
             // The desired motion: the previous tick's plan at this time.
             let plan = self.mpc.plan();
             plan.state_at(t, &mut self.scratch);
+            // With a contact lag, the contact points' sliding speeds start where the previous
+            // plan has them now (the model's own state: the robots' side-stepping speed is not
+            // measured).
+            self.x0[6 + nr..nx].copy_from_slice(&self.scratch[6 + nr..nx]);
             let q_d = [self.scratch[0], self.scratch[1], self.scratch[2]];
             let qdot_d = [self.scratch[3], self.scratch[4], self.scratch[5]];
             let (k, _) = node_of(plan, t);

@@ -114,6 +114,8 @@ pub struct PlannerSection {
     pub robot_cbf_saturation: Option<f64>,
     /// Where the saturation acts; see `PlannerConfig::robot_cbf_saturation_radius_m`.
     pub robot_cbf_saturation_radius_m: Option<f64>,
+    /// The robots' lag on their contact points' sliding; see `PlannerConfig::contact_lag_s`.
+    pub contact_lag_s: Option<f64>,
     /// Adaptation only while the plan pushes or the object moves; see
     /// `PlannerConfig::adapt_only_pushing`.
     pub adapt_only_pushing: Option<bool>,
@@ -203,6 +205,7 @@ impl PlannerSection {
             goal_hold_clf_weight,
             robot_cbf_saturation,
             robot_cbf_saturation_radius_m,
+            contact_lag_s,
             adapt_only_pushing,
             isotropic_friction,
             robot_spacing,

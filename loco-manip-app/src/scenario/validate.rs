@@ -543,6 +543,18 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
         ));
     }
     at_most("planner.goal_hold_fraction", s.goal_hold_fraction, 1.0)?;
+    let lag = s.contact_lag_s;
+    // RK4 on `v' = (u - v) / tau` is stable for `dt / tau` below 2.78.
+    let least_lag = s.dt_s / 2.5;
+    if lag.is_nan() || lag < 0.0 || (lag > 0.0 && lag < least_lag) || lag > 5.0 {
+        return Err(issue(
+            "planner.contact_lag_s",
+            format!(
+                "must be 0 (no lag) or between dt_s / 2.5 = {least_lag} s (the prediction's \
+                 integrator is unstable for a shorter one) and 5 s, got {lag}"
+            ),
+        ));
+    }
     Ok(())
 }
 
