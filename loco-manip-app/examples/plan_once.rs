@@ -90,8 +90,11 @@ fn main() {
             x[2],
             x[3],
             x[4],
-            &x.as_slice()[6..]
+            &x.as_slice()[6..6 + layout.model.robots()]
         );
+        if layout.model.contact_lag_s.is_some() {
+            line += &format!(" sliding {:?}", &x.as_slice()[6 + layout.model.robots()..]);
+        }
         for (i, site) in layout.model.sites.iter().enumerate() {
             let (c, _) = RobotCbf::robot_centre(site, &rot, x.as_slice(), x[6 + i], 0.0);
             for (j, o) in obs.iter().enumerate() {

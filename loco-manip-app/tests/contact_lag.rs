@@ -3,12 +3,13 @@
 //! follow the commanded ones through a first-order lag.
 //! - the lag states against the closed-form response of a first-order lag to a constant command;
 //! - the robot barriers read the lagged speed, not the command;
-//! - every term's automatic derivatives against finite differences on the larger state;
-//! - the planner's tick starts the speeds from the previous plan, and the scenario key is
-//!   validated.
+//! - the automatic derivatives of the dynamics, the CLF and the object and robot barriers
+//!   against finite differences on the larger state;
+//! - the planner's tick starts the speeds from the previous plan, the cost leaves them free,
+//!   a closed loop runs with the lag, and the scenario key is validated.
 
 use loco_manip_app::b1::b1_layout;
-use loco_manip_app::closed_loop::planner_layout;
+use loco_manip_app::closed_loop::{planner_layout, run_scenario, RunOptions};
 use loco_manip_app::planner::runtime::{ObstacleObservation, Planner, PlannerSolverSettings};
 use loco_manip_app::planner::*;
 use loco_manip_app::scenario::parse_scenario_str;
@@ -232,17 +233,55 @@ fn the_planner_starts_the_sliding_speeds_from_the_previous_plan() {
         .expect("second tick");
     let second = planner.plan();
     assert_eq!(second.states[0].as_slice()[8..], expected[8..]);
-    // Some sliding is planned (the speeds are not stuck at zero).
-    let most = second
-        .states
-        .iter()
-        .flat_map(|x| [x[8].abs(), x[9].abs()])
-        .fold(0.0, f64::max);
-    assert!(most > 1e-4, "largest planned sliding speed {most}");
-    let reference = &planner.mpc().solver().problem().reference;
+    // The tracking cost leaves the speeds free (weight 0), whatever their reference.
+    let problem = planner.mpc().solver().problem();
     let mut r = vec![1.0; 10];
-    reference.interpolate(t + 0.5, &mut r, &mut []);
+    problem.reference.interpolate(t + 0.5, &mut r, &mut []);
     assert_eq!(r[8..], [0.0, 0.0]);
+    let ctx = StageContext {
+        t: t + 0.5,
+        k: 5,
+        dt: 0.1,
+        params: &problem.parameters,
+        x_ref: &r,
+        u_ref: &[],
+    };
+    let mut scratch = problem.make_scratch();
+    let tracking = problem
+        .stage_costs
+        .get("tracking")
+        .expect("tracking cost")
+        .term();
+    let at = |v: [f64; 2], scratch: &mut _| {
+        let mut x = X0;
+        x[8..].copy_from_slice(&v);
+        tracking.value(&ctx, &x, &U, scratch)
+    };
+    let still = at([0.0, 0.0], &mut scratch);
+    assert_eq!(still, at([0.7, -0.4], &mut scratch));
+    // While the contact coordinates are tracked (the cost sees them).
+    let mut x = X0;
+    x[6] += 0.1;
+    assert_ne!(
+        tracking.value(&ctx, &x, &U, &mut scratch),
+        tracking.value(&ctx, &X0, &U, &mut scratch)
+    );
+}
+
+/// A closed loop with the lag: 8 s of the scenario at ideal fidelity run, every tick solves, and
+/// the box moves once the friction estimate has grown (after about 6 s, as without the lag;
+/// measured: 0.33 m by 8 s, 0.33 m without the lag).
+#[test]
+fn a_closed_loop_runs_with_the_lag() {
+    let mut s = parse_scenario_str(&scenario_text(), "lag").expect("valid scenario");
+    s.duration_s = 8.0;
+    let log = run_scenario(&s, RunOptions::default()).expect("runs");
+    assert_eq!(log.summary.planner.failures, 0);
+    assert!(
+        log.summary.path_length_m > 0.3,
+        "moved {} m",
+        log.summary.path_length_m
+    );
 }
 
 #[test]
@@ -251,7 +290,17 @@ fn the_lag_key_is_validated() {
         |v: &str| scenario_text().replace("contact_lag_s = 0.2", &format!("contact_lag_s = {v}"));
     assert!(parse_scenario_str(&with("0.0"), "none").is_ok());
     assert!(parse_scenario_str(&with("0.5"), "half").is_ok());
-    for bad in ["-0.1", "0.01", "6.0"] {
+    // The shortest lag RK4 keeps stable at the default dt_s = 0.1: 0.04 s.
+    assert!(parse_scenario_str(&with("0.04"), "shortest").is_ok());
+    let hard = with("0.2").replace("adaptive = true", "adaptive = true\nhard = [\"robot_cbf\"]");
+    let err = parse_scenario_str(&hard, "hard")
+        .expect_err("hard robot CBF")
+        .to_string();
+    assert!(
+        err.contains("planner.contact_lag_s") && err.contains("hard"),
+        "{err}"
+    );
+    for bad in ["-0.1", "0.01", "0.0399", "6.0", "inf"] {
         let err = parse_scenario_str(&with(bad), "bad")
             .expect_err(bad)
             .to_string();

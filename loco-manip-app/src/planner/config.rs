@@ -205,7 +205,9 @@ pub struct PlannerConfig {
     /// planner's model has it (`ObjectModel::contact_lag_s`): the plan's sliding speeds follow
     /// the commanded ones through a first-order lag of this time constant, and the state holds
     /// them. 0, the default, for none: the plan sets the sliding speeds directly (SPEC 3.4).
-    /// docs/controller.md, "The object's yaw wobble".
+    /// docs/controller.md, "The robots' lag in the planner's model". Not with a hard robot CBF:
+    /// with the lag its rows read the state alone, so a tick starting inside a barrier would
+    /// have no feasible QP (refused by the scenario's validation).
     pub contact_lag_s: f64,
     /// Integrate the adaptive law only while the previous plan pushes (its forces now sum to
     /// more than [`PUSH_GATE_N`]) or the object moves. At rest without a push the tracking

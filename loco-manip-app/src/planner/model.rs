@@ -86,7 +86,8 @@ pub struct ObjectModel {
     /// The robots' lag `tau` (s) on the sliding of their contact points: when set, each contact
     /// point slides at a state `v_i` that follows the commanded speed `ddot_i` as
     /// `v_i' = (ddot_i - v_i) / tau`, and `d_i' = v_i` (a walking robot side-steps with a lag;
-    /// docs/controller.md, "The object's yaw wobble"). `None`: `d_i' = ddot_i` (SPEC 3.4, B1).
+    /// docs/controller.md, "The robots' lag in the planner's model"). `None`: `d_i' = ddot_i`
+    /// (SPEC 3.4, B1). A lag must be positive (the scenario key is validated).
     pub contact_lag_s: Option<f64>,
 }
 
@@ -290,7 +291,8 @@ impl ObjectModel {
     }
 }
 
-/// The planner's dynamics `xdot = [qdot, qddot(x, u), ddot]`.
+/// The planner's dynamics `xdot = [qdot, qddot(x, u), ddot]`, or with a contact lag
+/// (`ObjectModel::contact_lag_s = Some(tau)`) `xdot = [qdot, qddot(x, u), v, (ddot - v) / tau]`.
 #[derive(Debug, Clone)]
 pub struct PlannerDynamics(pub ObjectModel);
 
@@ -323,6 +325,7 @@ impl DynamicsFn for PlannerDynamics {
                 }
             }
             Some(tau) => {
+                debug_assert!(tau > 0.0, "contact lag {tau} s: must be > 0");
                 let rate = tau.recip();
                 let (dd, vd) = rest.split_at_mut(n);
                 for i in 0..n {

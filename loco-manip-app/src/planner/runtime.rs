@@ -29,11 +29,14 @@ pub struct RobotCommand {
     pub force_n: f64,
     /// Contact coordinate `d_i` along the face (m).
     pub d: f64,
-    /// Rate of `d_i` (m/s).
+    /// Rate of `d_i` (m/s) commanded to the robot: the plan's input. With a contact lag
+    /// (`planner.contact_lag_s`) the plan's model expects the robot to reach it through the
+    /// lag, so this is the command the lag acts on, not the plan's lagged rate.
     pub d_rate: f64,
     /// Contact point in the world (m).
     pub contact_world: [f64; 2],
-    /// Contact point's world velocity (m/s), the object's motion included.
+    /// Contact point's world velocity (m/s), the object's motion included, with `d_rate` as the
+    /// sliding speed.
     pub contact_velocity_world: [f64; 2],
     /// The robot's desired centre `Rc_i` in the world (m).
     pub robot_centre_world: [f64; 2],

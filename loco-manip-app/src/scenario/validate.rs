@@ -9,6 +9,7 @@ use super::{
     robot_footprint, Fidelity, ObjectSpec, ObstacleMotion, ObstacleSpec, Pressure, PushFile,
     PushSpec, RobotSpec, Scenario, SimSettings,
 };
+use crate::planner::config::ConstraintFamily;
 use crate::robots::{Face, RobotKind};
 use crate::sim::geometry::{rect_circle_signed_distance, rect_rect_signed_distance};
 
@@ -544,15 +545,27 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
     }
     at_most("planner.goal_hold_fraction", s.goal_hold_fraction, 1.0)?;
     let lag = s.contact_lag_s;
-    // RK4 on `v' = (u - v) / tau` is stable for `dt / tau` below 2.78.
+    // RK4 on `v' = (u - v) / tau` is stable for `dt / tau` below 2.785; 2.5 keeps a margin.
     let least_lag = s.dt_s / 2.5;
     if lag.is_nan() || lag < 0.0 || (lag > 0.0 && lag < least_lag) || lag > 5.0 {
         return Err(issue(
             "planner.contact_lag_s",
             format!(
-                "must be 0 (no lag) or between dt_s / 2.5 = {least_lag} s (the prediction's \
-                 integrator is unstable for a shorter one) and 5 s, got {lag}"
+                "must be 0 (no lag) or between dt_s / 2.5 = {} s and 5 s (RK4 on the lag is \
+                 unstable below dt_s / 2.78, with dt_s = {} s), got {}",
+                num(least_lag),
+                num(s.dt_s),
+                num(lag)
             ),
+        ));
+    }
+    if lag > 0.0 && s.is_hard(ConstraintFamily::RobotCbf) {
+        return Err(issue(
+            "planner.contact_lag_s",
+            "cannot be combined with a hard robot CBF (planner.hard): with the lag the robot \
+             barriers' rows read the state alone, so a tick starting inside a barrier would \
+             have no feasible QP"
+                .to_string(),
         ));
     }
     Ok(())
