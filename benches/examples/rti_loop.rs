@@ -5,7 +5,8 @@
 //! (defaults 2000, 1, 50; the horizon is 5 s whatever the number of nodes, and with
 //! `THREADS > 1` every horizon is linearised in parallel). `RTI_HARD_BOUNDS=1` makes the input
 //! bounds hard (`planner/b1_rti_iteration/hard_bounds`); `RTI_EXACT=1` repeats exact-Hessian
-//! iterations instead of Gauss-Newton ones (the `b1` example's exact RTI iteration).
+//! iterations instead of Gauss-Newton ones (the `b1` example's exact RTI iteration);
+//! `RTI_PROFILE=1` times each term (`SqpSettings::profile_terms`) and prints their shares.
 use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings};
 use nalgebra::DVector;
 use ocp_sqp::{HessianMode, SqpSolver, SqpStatus};
@@ -55,16 +56,40 @@ fn main() {
         Err(_) => {}
     }
     solver.settings_mut().qp_tolerance = ocp_sqp::MpcSettings::default().qp_tolerance;
+    let profile = std::env::var_os("RTI_PROFILE").is_some();
+    solver.settings_mut().profile_terms = profile;
+    let mut term_times: Vec<(String, f64, f64)> = Vec::new();
     let t0 = std::time::Instant::now();
     let mut qp_iterations = 0;
     let split = split_times(reps, || {
         solver.set_initial_guess(&sx, &su).unwrap();
         let report = solver.solve(0.0, black_box(&x1)).unwrap();
         qp_iterations = report.qp_iterations;
+        if profile {
+            if term_times.is_empty() {
+                term_times = report
+                    .term_times
+                    .iter()
+                    .map(|t| (t.name.clone(), 0.0, 0.0))
+                    .collect();
+            }
+            for (acc, t) in term_times.iter_mut().zip(&report.term_times) {
+                acc.1 += t.derivatives.as_secs_f64();
+                acc.2 += t.values.as_secs_f64();
+            }
+        }
         report.timings
     });
     let wall = t0.elapsed().as_secs_f64() * 1e6 / reps as f64;
     println!(
         "nx {nx}, nu {nu}, {nodes} nodes, {threads} threads; per iteration: wall {wall:.1} us, {split}; {qp_iterations} interior-point iterations"
     );
+    for (name, derivatives, values) in &term_times {
+        let us = |s: f64| s * 1e6 / reps as f64;
+        println!(
+            "  {name:16} linearisation {:6.1} us, line search {:6.1} us",
+            us(*derivatives),
+            us(*values)
+        );
+    }
 }

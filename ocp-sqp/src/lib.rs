@@ -44,6 +44,7 @@ pub use ipm::{
 pub use mpc::{Mpc, MpcSettings, MpcTick, Plan};
 pub use report::{
     ConstraintRef, ConstraintReport, ConvergenceTest, Failure, SqpReport, SqpStatus, SqpTimings,
+    TermKind, TermTime,
 };
 pub use riccati::{LqStage, LqTerminal, Riccati, RiccatiError};
 pub use settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings, StepDamping};

@@ -2,10 +2,11 @@
 
 use crate::riccati::{LqStage, LqTerminal};
 use crate::settings::HessianMode;
-use crate::workspace::{NodeEval, NodeValues};
+use crate::workspace::{NodeEval, NodeValues, TermClock};
 use nalgebra::DVector;
 use ocp_core::linalg::{all_finite, axpy_matrix, copy, project_to_min_eigenvalue};
 use ocp_core::{discrete_jacobian, discrete_step, Curvature, OcpProblem, StageContext};
+use std::time::{Duration, Instant};
 
 /// What a node evaluation needs besides the node's own storage.
 pub(crate) struct NodeInput<'a> {
@@ -19,6 +20,32 @@ pub(crate) struct NodeInput<'a> {
     pub x_next: &'a [f64],
 }
 
+/// A clock started when the evaluation is profiled (`P`, [`crate::SqpSettings::profile_terms`]),
+/// else nothing: the unprofiled build of each evaluation has no clock code at all.
+#[inline(always)]
+fn clock<const P: bool>() -> Option<Instant> {
+    if P {
+        Some(Instant::now())
+    } else {
+        None
+    }
+}
+
+/// Adds the time since `start` to clock `i` of `clocks`, its values' or its derivatives' share
+/// (nothing without a clock: the index is not even checked then).
+#[inline(always)]
+fn lap(start: Option<Instant>, clocks: &mut [TermClock], i: usize, values: bool) {
+    if let Some(s) = start {
+        let c = &mut clocks[i];
+        let elapsed: Duration = s.elapsed();
+        if values {
+            c.values += elapsed;
+        } else {
+            c.derivatives += elapsed;
+        }
+    }
+}
+
 fn curvature(mode: HessianMode) -> Curvature {
     match mode {
         HessianMode::GaussNewton => Curvature::GaussNewton,
@@ -28,7 +55,7 @@ fn curvature(mode: HessianMode) -> Curvature {
 
 /// Linearises stage `k`: dynamics sensitivities, defect, cost and penalty gradients and
 /// Hessians, written into `lq` (scaled by `dt`). Returns the node's values.
-pub(crate) fn linearize_stage(
+pub(crate) fn linearize_stage<const P: bool>(
     input: &NodeInput,
     mode: HessianMode,
     node: &mut NodeEval,
@@ -46,6 +73,7 @@ pub(crate) fn linearize_stage(
     let NodeEval {
         reference,
         buffers: b,
+        times,
         ..
     } = node;
     let ctx = StageContext {
@@ -57,6 +85,7 @@ pub(crate) fn linearize_stage(
         u_ref: reference.u_ref.as_slice(),
     };
     let mut values = NodeValues::default();
+    let start = clock::<P>();
     discrete_jacobian(
         problem.dynamics(),
         problem.integrator,
@@ -68,6 +97,7 @@ pub(crate) fn linearize_stage(
         &mut b.disc,
         &mut b.scratch,
     );
+    lap(start, times, 0, false);
     if !all_finite(b.step.f.as_slice())
         || !all_finite(b.step.dfdx.as_slice())
         || !all_finite(b.step.dfdu.as_slice())
@@ -84,23 +114,28 @@ pub(crate) fn linearize_stage(
         values.defect_l1 += d.abs();
     }
     b.total.set_zero();
-    for term in problem.stage_costs.iter() {
+    let n_costs = problem.stage_costs.len();
+    for (i, term) in problem.stage_costs.iter().enumerate() {
         let w = term.effective_weight();
         if w == 0.0 {
             continue;
         }
+        let start = clock::<P>();
         term.term()
             .quadratic_approximation(&ctx, x, u, &mut b.term, &mut b.scratch);
         b.total.add_scaled(w * dt, &b.term);
+        lap(start, times, 1 + i, false);
     }
     values.cost = b.total.value;
     let curv = curvature(mode);
     for (j, term) in problem.stage_constraints.iter().enumerate() {
         let w = term.effective_weight();
         let soft = term.term();
+        let start = clock::<P>();
         if w == 0.0 {
             // Still report its values (scaled where it was evaluated: it has no frozen scales).
             soft.value(&ctx, x, u, b.h[j].as_mut_slice(), &mut b.scratch);
+            lap(start, times, 1 + n_costs + j, false);
             continue;
         }
         soft.add_quadratic_approximation(
@@ -114,6 +149,7 @@ pub(crate) fn linearize_stage(
             &mut b.scratch,
         );
         copy(&mut b.h[j], &b.soft[j].lin.h);
+        lap(start, times, 1 + n_costs + j, false);
     }
     values.penalty = b.total.value - values.cost;
     let t = &b.total;
@@ -137,7 +173,7 @@ pub(crate) fn linearize_stage(
 
 /// Exact-Hessian mode, second pass of stage `k`: adds `lambda' grad^2 F` with the adjoint
 /// `lambda = lambda_{k+1}`.
-pub(crate) fn add_dynamics_curvature(
+pub(crate) fn add_dynamics_curvature<const P: bool>(
     input: &NodeInput,
     lambda: &DVector<f64>,
     node: &mut NodeEval,
@@ -155,6 +191,7 @@ pub(crate) fn add_dynamics_curvature(
     let NodeEval {
         reference,
         buffers: b,
+        times,
         ..
     } = node;
     let ctx = StageContext {
@@ -165,7 +202,8 @@ pub(crate) fn add_dynamics_curvature(
         x_ref: reference.x_ref.as_slice(),
         u_ref: reference.u_ref.as_slice(),
     };
-    if problem.dynamics().discrete_weighted_hessian(
+    let start = clock::<P>();
+    let provided = problem.dynamics().discrete_weighted_hessian(
         &ctx,
         problem.integrator,
         dt,
@@ -174,7 +212,10 @@ pub(crate) fn add_dynamics_curvature(
         lambda.as_slice(),
         &mut b.dyn_hess,
         &mut b.scratch,
-    ) && all_finite(b.dyn_hess.dfdxx.as_slice())
+    );
+    lap(start, times, 0, false);
+    if provided
+        && all_finite(b.dyn_hess.dfdxx.as_slice())
         && all_finite(b.dyn_hess.dfdux.as_slice())
         && all_finite(b.dyn_hess.dfduu.as_slice())
     {
@@ -233,7 +274,7 @@ pub(crate) fn project_terminal(
 }
 
 /// Linearises the terminal node into `lq`.
-pub(crate) fn linearize_terminal(
+pub(crate) fn linearize_terminal<const P: bool>(
     input: &NodeInput,
     mode: HessianMode,
     node: &mut NodeEval,
@@ -250,6 +291,7 @@ pub(crate) fn linearize_terminal(
     let NodeEval {
         reference,
         buffers: b,
+        times,
         ..
     } = node;
     let ctx = StageContext {
@@ -262,22 +304,27 @@ pub(crate) fn linearize_terminal(
     };
     let mut values = NodeValues::default();
     b.total.set_zero();
-    for term in problem.terminal_costs.iter() {
+    let n_costs = problem.terminal_costs.len();
+    for (i, term) in problem.terminal_costs.iter().enumerate() {
         let w = term.effective_weight();
         if w == 0.0 {
             continue;
         }
+        let start = clock::<P>();
         term.term()
             .quadratic_approximation(&ctx, x, &[], &mut b.term, &mut b.scratch);
         b.total.add_scaled(w, &b.term);
+        lap(start, times, i, false);
     }
     values.cost = b.total.value;
     let curv = curvature(mode);
     for (j, term) in problem.terminal_constraints.iter().enumerate() {
         let w = term.effective_weight();
         let soft = term.term();
+        let start = clock::<P>();
         if w == 0.0 {
             soft.value(&ctx, x, &[], b.h[j].as_mut_slice(), &mut b.scratch);
+            lap(start, times, n_costs + j, false);
             continue;
         }
         soft.add_quadratic_approximation(
@@ -291,6 +338,7 @@ pub(crate) fn linearize_terminal(
             &mut b.scratch,
         );
         copy(&mut b.h[j], &b.soft[j].lin.h);
+        lap(start, times, n_costs + j, false);
     }
     values.penalty = b.total.value - values.cost;
     if !b.total.value.is_finite()
@@ -306,7 +354,7 @@ pub(crate) fn linearize_terminal(
 }
 
 /// Values only (no derivatives) of stage `k`: the line search's merit evaluation.
-pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValues {
+pub(crate) fn evaluate_stage<const P: bool>(input: &NodeInput, node: &mut NodeEval) -> NodeValues {
     let NodeInput {
         problem,
         k,
@@ -319,6 +367,7 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
     let NodeEval {
         reference,
         buffers: b,
+        times,
         ..
     } = node;
     let ctx = StageContext {
@@ -330,6 +379,7 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
         u_ref: reference.u_ref.as_slice(),
     };
     let mut values = NodeValues::default();
+    let start = clock::<P>();
     discrete_step(
         problem.dynamics(),
         problem.integrator,
@@ -340,6 +390,7 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
         b.f_value.as_mut_slice(),
         &mut b.disc,
     );
+    lap(start, times, 0, true);
     for i in 0..x.len() {
         let d = b.f_value[i] - x_next[i];
         values.defect_inf = values.defect_inf.max(d.abs());
@@ -348,16 +399,20 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
     if !values.defect_l1.is_finite() {
         values.failure = Some("dynamics");
     }
-    for term in problem.stage_costs.iter() {
+    let n_costs = problem.stage_costs.len();
+    for (i, term) in problem.stage_costs.iter().enumerate() {
         let w = term.effective_weight();
         if w != 0.0 {
+            let start = clock::<P>();
             values.cost += w * dt * term.term().value(&ctx, x, u, &mut b.scratch);
+            lap(start, times, 1 + i, true);
         }
     }
     for (j, term) in problem.stage_constraints.iter().enumerate() {
         let w = term.effective_weight();
         // The row scales frozen for this solve: the objective its steps are made for.
         let h = b.h[j].as_mut_slice();
+        let start = clock::<P>();
         if w == 0.0 {
             // Switched off: reported only, with no frozen scales of its own.
             term.term().value(&ctx, x, u, h, &mut b.scratch);
@@ -368,6 +423,7 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
                     .term()
                     .value_at_frozen_scales(&ctx, x, u, h, &b.soft[j], &mut b.scratch);
         }
+        lap(start, times, 1 + n_costs + j, true);
     }
     if !(values.cost + values.penalty).is_finite() && values.failure.is_none() {
         values.failure = Some("cost or soft constraint");
@@ -376,7 +432,10 @@ pub(crate) fn evaluate_stage(input: &NodeInput, node: &mut NodeEval) -> NodeValu
 }
 
 /// Values only of the terminal node.
-pub(crate) fn evaluate_terminal(input: &NodeInput, node: &mut NodeEval) -> NodeValues {
+pub(crate) fn evaluate_terminal<const P: bool>(
+    input: &NodeInput,
+    node: &mut NodeEval,
+) -> NodeValues {
     let NodeInput {
         problem,
         k,
@@ -388,6 +447,7 @@ pub(crate) fn evaluate_terminal(input: &NodeInput, node: &mut NodeEval) -> NodeV
     let NodeEval {
         reference,
         buffers: b,
+        times,
         ..
     } = node;
     let ctx = StageContext {
@@ -399,15 +459,19 @@ pub(crate) fn evaluate_terminal(input: &NodeInput, node: &mut NodeEval) -> NodeV
         u_ref: &[],
     };
     let mut values = NodeValues::default();
-    for term in problem.terminal_costs.iter() {
+    let n_costs = problem.terminal_costs.len();
+    for (i, term) in problem.terminal_costs.iter().enumerate() {
         let w = term.effective_weight();
         if w != 0.0 {
+            let start = clock::<P>();
             values.cost += w * term.term().value(&ctx, x, &[], &mut b.scratch);
+            lap(start, times, i, true);
         }
     }
     for (j, term) in problem.terminal_constraints.iter().enumerate() {
         let w = term.effective_weight();
         let h = b.h[j].as_mut_slice();
+        let start = clock::<P>();
         if w == 0.0 {
             term.term().value(&ctx, x, &[], h, &mut b.scratch);
         } else {
@@ -416,6 +480,7 @@ pub(crate) fn evaluate_terminal(input: &NodeInput, node: &mut NodeEval) -> NodeV
                     .term()
                     .value_at_frozen_scales(&ctx, x, &[], h, &b.soft[j], &mut b.scratch);
         }
+        lap(start, times, n_costs + j, true);
     }
     if !(values.cost + values.penalty).is_finite() {
         values.failure = Some("terminal cost or soft constraint");

@@ -112,6 +112,36 @@ pub struct SqpTimings {
     pub total: Duration,
 }
 
+/// Which kind of term a [`TermTime`] is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TermKind {
+    /// The dynamics (their discretised step and its sensitivities).
+    Dynamics,
+    /// A stage cost.
+    StageCost,
+    /// A soft stage constraint with its penalty.
+    StageConstraint,
+    /// A terminal cost.
+    TerminalCost,
+    /// A soft terminal constraint with its penalty.
+    TerminalConstraint,
+}
+
+/// Time one term took in one solve, summed over its nodes and iterations
+/// ([`crate::SqpSettings::profile_terms`]): where a problem's evaluation time goes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TermTime {
+    /// The term's name in the problem (`"dynamics"` for the dynamics).
+    pub name: String,
+    /// Its kind.
+    pub kind: TermKind,
+    /// In the linearisations: the values with their derivatives (Jacobians, Gauss-Newton or exact
+    /// Hessians, the dynamics' curvature in the exact mode).
+    pub derivatives: Duration,
+    /// In the line search's trial points: the values alone.
+    pub values: Duration,
+}
+
 /// The worst value of one named soft constraint over the horizon: `min_i min_k h_i(x_k, u_k)`.
 ///
 /// Relaxed barriers allow `h < 0` at a finite cost; this makes such violations visible.
@@ -185,6 +215,11 @@ pub struct SqpReport {
     /// Largest hard-constraint violation `max(0, -h)` over the active hard terms (0 without
     /// any).
     pub hard_violation: f64,
+    /// Each term's share of the evaluation time, in the order dynamics, stage costs, stage
+    /// constraints, terminal costs, terminal constraints; empty unless
+    /// [`crate::SqpSettings::profile_terms`] is set. Hard constraints are not timed here (their
+    /// linearisation is part of [`SqpTimings::linearization`]).
+    pub term_times: Vec<TermTime>,
 }
 
 impl SqpReport {
@@ -227,6 +262,7 @@ impl SqpReport {
             hard_constraints: make(hard_names),
             terminal_hard_constraints: make(terminal_hard_names),
             hard_violation: 0.0,
+            term_times: Vec::new(),
         }
     }
 

@@ -187,6 +187,10 @@ pub struct SqpSettings {
     /// Print one line per iteration to stderr (merit, slope, step length, step norm, KKT
     /// residual, defect). Default false.
     pub print_iterations: bool,
+    /// Time each term (dynamics, costs, soft constraints) at every node and report the sums in
+    /// [`crate::SqpReport::term_times`]: where a problem's evaluation time goes. Two clock
+    /// reads per term and node; default false.
+    pub profile_terms: bool,
     /// Threads for the stage-wise work of an iteration (structural): the linearisation, the
     /// line search's trajectory evaluations and the Hessian projection, each split into
     /// contiguous chunks of stages, one a thread ([`crate::workers`]). The results are the
@@ -225,6 +229,7 @@ impl Default for SqpSettings {
             step_damping: None,
             merit_penalty: 1.0,
             print_iterations: false,
+            profile_terms: false,
             threads: 1,
             parallel_min_nodes: 8,
         }

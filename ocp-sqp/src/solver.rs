@@ -6,11 +6,13 @@ use crate::linearize::{
     linearize_terminal, project_stage, project_terminal, NodeInput,
 };
 use crate::linesearch::{armijo_accepts, updated_penalty, Filter, MeritPoint};
-use crate::report::{ConstraintReport, ConvergenceTest, Failure, SqpReport, SqpStatus};
+use crate::report::{
+    ConstraintReport, ConvergenceTest, Failure, SqpReport, SqpStatus, TermKind, TermTime,
+};
 use crate::riccati::{LqStage, LqTerminal, Riccati};
 use crate::settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings};
 use crate::workers::Workers;
-use crate::workspace::{NodeEval, NodeValues, Structure};
+use crate::workspace::{NodeEval, NodeValues, Structure, TermClock};
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{axpy_matrix, copy, gemv, zero, Op};
 use ocp_core::{OcpError, OcpProblem};
@@ -490,6 +492,15 @@ impl SqpSolver {
         report.step_length = 0.0;
         report.kkt_residual = f64::INFINITY;
         report.timings = Default::default();
+        if s.profile_terms {
+            for node in self
+                .nodes
+                .iter_mut()
+                .chain(std::iter::once(&mut self.terminal))
+            {
+                node.times.fill(TermClock::default());
+            }
+        }
         let mut mu = s.merit_penalty;
         self.filter.clear();
         // Row scales: evaluated at the solve's first iterate, frozen for the whole solve.
@@ -795,6 +806,7 @@ impl SqpSolver {
             self.report.hard_violation = finite_or_max(p.hard_inf);
         }
         self.collect_constraint_reports();
+        self.collect_term_times();
         self.report.timings.total = start.elapsed();
         Ok(&self.report)
     }
@@ -891,6 +903,7 @@ impl SqpSolver {
             ..
         } = self;
         let dt = settings.dt;
+        let profile = settings.profile_terms;
         let pool = if parallel { pool.as_ref() } else { None };
         let problem = &*problem;
         let (xs_r, us_r) = (&*xs, &*us);
@@ -905,7 +918,11 @@ impl SqpSolver {
                 u: us_r[k].as_slice(),
                 x_next: xs_r[k + 1].as_slice(),
             };
-            node.values = linearize_stage(&input, mode, node, lq);
+            node.values = if profile {
+                linearize_stage::<true>(&input, mode, node, lq)
+            } else {
+                linearize_stage::<false>(&input, mode, node, lq)
+            };
         });
         let input = NodeInput {
             problem,
@@ -916,7 +933,11 @@ impl SqpSolver {
             u: &[],
             x_next: &[],
         };
-        terminal.values = linearize_terminal(&input, mode, terminal, lq_terminal);
+        terminal.values = if profile {
+            linearize_terminal::<true>(&input, mode, terminal, lq_terminal)
+        } else {
+            linearize_terminal::<false>(&input, mode, terminal, lq_terminal)
+        };
         let (point, failure) = sum_values(nodes, &terminal.values);
         if failure.is_some() {
             return (point, failure, f64::INFINITY);
@@ -953,7 +974,11 @@ impl SqpSolver {
                     u: us_r[k].as_slice(),
                     x_next: xs_r[k + 1].as_slice(),
                 };
-                add_dynamics_curvature(&input, &adj[k + 1], node, lq);
+                if profile {
+                    add_dynamics_curvature::<true>(&input, &adj[k + 1], node, lq);
+                } else {
+                    add_dynamics_curvature::<false>(&input, &adj[k + 1], node, lq);
+                }
             });
         }
         (point, None, kkt)
@@ -1067,6 +1092,7 @@ impl SqpSolver {
             (&*xs, &*us)
         };
         let dt = settings.dt;
+        let profile = settings.profile_terms;
         let problem = &*problem;
         let t0 = *t0;
         run_stages(pool, nodes, lq, |k, node, _| {
@@ -1079,7 +1105,11 @@ impl SqpSolver {
                 u: us[k].as_slice(),
                 x_next: xs[k + 1].as_slice(),
             };
-            node.values = evaluate_stage(&input, node);
+            node.values = if profile {
+                evaluate_stage::<true>(&input, node)
+            } else {
+                evaluate_stage::<false>(&input, node)
+            };
         });
         let input = NodeInput {
             problem,
@@ -1090,7 +1120,11 @@ impl SqpSolver {
             u: &[],
             x_next: &[],
         };
-        terminal.values = evaluate_terminal(&input, terminal);
+        terminal.values = if profile {
+            evaluate_terminal::<true>(&input, terminal)
+        } else {
+            evaluate_terminal::<false>(&input, terminal)
+        };
         let (mut p, failure) = sum_values(nodes, &terminal.values);
         if failure.is_some() {
             return (p, failure);
@@ -1105,6 +1139,64 @@ impl SqpSolver {
             }
         }
         (p, None)
+    }
+
+    /// Sums the nodes' term clocks into [`SqpReport::term_times`] (cleared when not profiling).
+    /// The list is made at the first profiled solve; later ones only overwrite its durations.
+    fn collect_term_times(&mut self) {
+        let times = &mut self.report.term_times;
+        if !self.settings.profile_terms {
+            times.clear();
+            return;
+        }
+        let p = &self.problem;
+        let (nc, ns) = (p.stage_costs.len(), p.stage_constraints.len());
+        let (tc, ts) = (p.terminal_costs.len(), p.terminal_constraints.len());
+        if times.len() != 1 + nc + ns + tc + ts {
+            times.clear();
+            let entry = |name: &str, kind| TermTime {
+                name: name.to_string(),
+                kind,
+                derivatives: Default::default(),
+                values: Default::default(),
+            };
+            times.push(entry("dynamics", TermKind::Dynamics));
+            times.extend(
+                p.stage_costs
+                    .iter()
+                    .map(|t| entry(t.name(), TermKind::StageCost)),
+            );
+            times.extend(
+                p.stage_constraints
+                    .iter()
+                    .map(|t| entry(t.name(), TermKind::StageConstraint)),
+            );
+            times.extend(
+                p.terminal_costs
+                    .iter()
+                    .map(|t| entry(t.name(), TermKind::TerminalCost)),
+            );
+            times.extend(
+                p.terminal_constraints
+                    .iter()
+                    .map(|t| entry(t.name(), TermKind::TerminalConstraint)),
+            );
+        }
+        for t in times.iter_mut() {
+            t.derivatives = Default::default();
+            t.values = Default::default();
+        }
+        // Stage nodes: [dynamics, costs, constraints]; the terminal node: [costs, constraints].
+        for node in &self.nodes {
+            for (t, c) in times[..1 + nc + ns].iter_mut().zip(&node.times) {
+                t.derivatives += c.derivatives;
+                t.values += c.values;
+            }
+        }
+        for (t, c) in times[1 + nc + ns..].iter_mut().zip(&self.terminal.times) {
+            t.derivatives += c.derivatives;
+            t.values += c.values;
+        }
     }
 
     fn collect_constraint_reports(&mut self) {

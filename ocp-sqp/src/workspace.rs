@@ -32,6 +32,15 @@ pub(crate) struct NodeBuffers {
     pub f_value: DVector<f64>,
 }
 
+/// Time the terms of one node took in one solve ([`crate::SqpSettings::profile_terms`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct TermClock {
+    /// In linearisations.
+    pub derivatives: std::time::Duration,
+    /// In trial-point evaluations.
+    pub values: std::time::Duration,
+}
+
 /// Results of the last evaluation of one node.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct NodeValues {
@@ -54,6 +63,9 @@ pub(crate) struct NodeEval {
     pub reference: NodeReference,
     pub buffers: NodeBuffers,
     pub values: NodeValues,
+    /// Each term's time in this solve when profiling: a stage node's dynamics, costs and soft
+    /// constraints, a terminal node's costs and soft constraints, in the problem's order.
+    pub times: Vec<TermClock>,
 }
 
 impl NodeEval {
@@ -66,6 +78,12 @@ impl NodeEval {
             &problem.stage_constraints
         };
         let soft = set.iter().map(|t| t.term().buffers(nx, nu)).collect();
+        let costs = if terminal {
+            problem.terminal_costs.len()
+        } else {
+            problem.stage_costs.len()
+        };
+        let clocks = usize::from(!terminal) + costs + set.len();
         let h = set.iter().map(|t| DVector::zeros(t.term().nh())).collect();
         let n = nx + nu;
         Self {
@@ -87,6 +105,7 @@ impl NodeEval {
                 f_value: DVector::zeros(nx),
             },
             values: NodeValues::default(),
+            times: vec![TermClock::default(); clocks],
         }
     }
 }

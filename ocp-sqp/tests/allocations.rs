@@ -62,6 +62,15 @@ fn solves_and_ticks_allocate_nothing_after_set_up() {
             );
         }
     }
+    // Profiling the terms: the first profiled solve makes the report's list, later ones only
+    // overwrite its durations.
+    let (problem, mut settings, x0) = unicycle::build(HessianMode::GaussNewton);
+    settings.profile_terms = true;
+    let mut solver = SqpSolver::new(problem, settings).unwrap();
+    solver.solve(0.0, &x0).unwrap();
+    let (entries, n) = count_allocations(|| solver.solve(0.0, &x0).unwrap().term_times.len());
+    assert!(entries > 1, "{entries} profiled terms");
+    assert_eq!(n, 0, "{n} allocations in a profiled solve");
     // MPC ticks: shift, one iteration, plan copy.
     let (problem, settings, x0) = unicycle::build(HessianMode::GaussNewton);
     let mut mpc = Mpc::new(

@@ -195,3 +195,87 @@ fn which_test_ended_a_converged_solve_is_reported() {
     assert_eq!(r.status, SqpStatus::MaxIterations);
     assert_eq!(r.converged_by, None);
 }
+
+/// A deliberately slow soft constraint (`h = 1` after 400 chained `sin` in the term's scalar
+/// type): the profile must put it first.
+struct SlowConstant;
+impl ConstraintFn for SlowConstant {
+    fn nx(&self) -> usize {
+        4
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn nh(&self) -> usize {
+        1
+    }
+    fn constraint<D: Scalar>(&self, _: &StageContext, x: &[D], _u: &[D], h: &mut [D]) {
+        let mut acc = x[0];
+        for _ in 0..400 {
+            acc = acc.sin() + x[1];
+        }
+        // `acc * 0` is not folded away (it is NaN for an infinite `acc`): the work is done.
+        h[0] = acc * 0.0 + 1.0;
+    }
+}
+
+/// `SqpSettings::profile_terms`: one entry per term in the problem's order, each term's time
+/// where it was spent (the slow term first, in the linearisations and in the line search), the
+/// sum within the solve's linearisation time; nothing without the setting.
+#[test]
+fn the_profile_attributes_the_time_to_each_term() {
+    let (mut p, mut settings) = around_an_obstacle(20);
+    p.add_soft_constraint(
+        "slow",
+        AutoDiff(SlowConstant),
+        QuadraticPenalty::new(1.0).unwrap(),
+    )
+    .unwrap();
+    p.add_terminal_cost(
+        "arrive",
+        QuadraticTrackingCost::terminal(nalgebra::DMatrix::identity(4, 4)).unwrap(),
+    )
+    .unwrap();
+    settings.max_iterations = 5;
+    let mut plain = SqpSolver::new(p, settings).unwrap();
+    let x0 = [0.0, 0.1, 0.0, 0.0];
+    let report = plain.solve(0.0, &x0).unwrap();
+    assert!(report.term_times.is_empty(), "not profiled by default");
+    plain.settings_mut().profile_terms = true;
+    let report = plain.solve(0.0, &x0).unwrap().clone();
+    assert!(report.iterations > 0, "{report:?}");
+    let names: Vec<(&str, TermKind)> = report
+        .term_times
+        .iter()
+        .map(|t| (t.name.as_str(), t.kind))
+        .collect();
+    assert_eq!(
+        names,
+        [
+            ("dynamics", TermKind::Dynamics),
+            ("track", TermKind::StageCost),
+            ("obstacle", TermKind::StageConstraint),
+            ("slow", TermKind::StageConstraint),
+            ("arrive", TermKind::TerminalCost),
+        ]
+    );
+    let slow = &report.term_times[3];
+    for other in report.term_times.iter().filter(|t| t.name != "slow") {
+        assert!(
+            slow.derivatives > other.derivatives && slow.values > other.values,
+            "slow {slow:?} against {other:?}"
+        );
+    }
+    let linearisation: std::time::Duration = report.term_times.iter().map(|t| t.derivatives).sum();
+    assert!(linearisation <= report.timings.linearization, "{report:?}");
+    // Each solve starts its clocks from zero: a one-iteration solve takes less than the
+    // five-iteration one.
+    plain.settings_mut().max_iterations = 1;
+    let again = plain.solve(0.0, &x0).unwrap();
+    assert!(
+        again.term_times[3].derivatives < slow.derivatives,
+        "{again:?}"
+    );
+    plain.settings_mut().profile_terms = false;
+    assert!(plain.solve(0.0, &x0).unwrap().term_times.is_empty());
+}
