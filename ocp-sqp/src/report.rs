@@ -138,7 +138,8 @@ pub struct TermTime {
     /// In the linearisations: the values with their derivatives (Jacobians, Gauss-Newton or exact
     /// Hessians, the dynamics' curvature in the exact mode).
     pub derivatives: Duration,
-    /// In the line search's trial points: the values alone.
+    /// In the line search's trial points (and the final evaluation of the returned iterate, when
+    /// one is needed): the values alone.
     pub values: Duration,
 }
 
@@ -217,8 +218,9 @@ pub struct SqpReport {
     pub hard_violation: f64,
     /// Each term's share of the evaluation time, in the order dynamics, stage costs, stage
     /// constraints, terminal costs, terminal constraints; empty unless
-    /// [`crate::SqpSettings::profile_terms`] is set. Hard constraints are not timed here (their
-    /// linearisation is part of [`SqpTimings::linearization`]).
+    /// [`crate::SqpSettings::profile_terms`] is set. Hard constraints are not timed per term
+    /// (only in [`SqpTimings::total`]). With several threads the sums add up each thread's time,
+    /// so they can exceed the wall-clock [`SqpTimings`].
     pub term_times: Vec<TermTime>,
 }
 

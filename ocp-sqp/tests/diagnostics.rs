@@ -221,7 +221,10 @@ impl ConstraintFn for SlowConstant {
 
 /// `SqpSettings::profile_terms`: one entry per term in the problem's order, each term's time
 /// where it was spent (the slow term first, in the linearisations and in the line search), the
-/// sum within the solve's linearisation time; nothing without the setting.
+/// sum within the solve's linearisation time, fresh clocks at each solve; nothing without the
+/// setting. Every solve starts from the same guess and runs a fixed number of iterations
+/// (unreachable tolerances), and the comparisons take each term's least time over three solves,
+/// so a preempted thread on a loaded machine does not decide them.
 #[test]
 fn the_profile_attributes_the_time_to_each_term() {
     let (mut p, mut settings) = around_an_obstacle(20);
@@ -236,14 +239,27 @@ fn the_profile_attributes_the_time_to_each_term() {
         QuadraticTrackingCost::terminal(nalgebra::DMatrix::identity(4, 4)).unwrap(),
     )
     .unwrap();
-    settings.max_iterations = 5;
-    let mut plain = SqpSolver::new(p, settings).unwrap();
+    // Tolerances no solve meets (they must be positive).
+    settings.tol_kkt = 1e-300;
+    settings.tol_step = 1e-300;
+    settings.tol_cost = 1e-300;
+    let mut solver = SqpSolver::new(p, settings).unwrap();
     let x0 = [0.0, 0.1, 0.0, 0.0];
-    let report = plain.solve(0.0, &x0).unwrap();
-    assert!(report.term_times.is_empty(), "not profiled by default");
-    plain.settings_mut().profile_terms = true;
-    let report = plain.solve(0.0, &x0).unwrap().clone();
-    assert!(report.iterations > 0, "{report:?}");
+    let xs = vec![DVector::from_column_slice(&x0); 21];
+    let us = vec![DVector::zeros(2); 20];
+    let solve = |solver: &mut SqpSolver, iterations: usize| {
+        solver.settings_mut().max_iterations = iterations;
+        solver.set_initial_guess(&xs, &us).unwrap();
+        solver.solve(0.0, &x0).unwrap().clone()
+    };
+    assert!(
+        solve(&mut solver, 5).term_times.is_empty(),
+        "not profiled by default"
+    );
+    solver.settings_mut().profile_terms = true;
+    let reports: Vec<SqpReport> = (0..3).map(|_| solve(&mut solver, 5)).collect();
+    let report = &reports[0];
+    assert_eq!(report.iterations, 5, "{report:?}");
     let names: Vec<(&str, TermKind)> = report
         .term_times
         .iter()
@@ -259,23 +275,42 @@ fn the_profile_attributes_the_time_to_each_term() {
             ("arrive", TermKind::TerminalCost),
         ]
     );
-    let slow = &report.term_times[3];
-    for other in report.term_times.iter().filter(|t| t.name != "slow") {
+    // Each term's least time over the three solves.
+    let least = |i: usize| {
+        let d = reports
+            .iter()
+            .map(|r| r.term_times[i].derivatives)
+            .min()
+            .unwrap();
+        let v = reports
+            .iter()
+            .map(|r| r.term_times[i].values)
+            .min()
+            .unwrap();
+        (d, v)
+    };
+    let slow = least(3);
+    for i in [0, 1, 2, 4] {
+        let other = least(i);
         assert!(
-            slow.derivatives > other.derivatives && slow.values > other.values,
-            "slow {slow:?} against {other:?}"
+            slow.0 > other.0 && slow.1 > other.1,
+            "slow {slow:?} against {:?} {other:?}",
+            names[i].0
         );
     }
-    let linearisation: std::time::Duration = report.term_times.iter().map(|t| t.derivatives).sum();
-    assert!(linearisation <= report.timings.linearization, "{report:?}");
-    // Each solve starts its clocks from zero: a one-iteration solve takes less than the
-    // five-iteration one.
-    plain.settings_mut().max_iterations = 1;
-    let again = plain.solve(0.0, &x0).unwrap();
-    assert!(
-        again.term_times[3].derivatives < slow.derivatives,
-        "{again:?}"
-    );
-    plain.settings_mut().profile_terms = false;
-    assert!(plain.solve(0.0, &x0).unwrap().term_times.is_empty());
+    for r in &reports {
+        for t in &r.term_times {
+            // Every term was timed where it was evaluated (five linearisations, line searches).
+            assert!(t.derivatives > std::time::Duration::ZERO, "{t:?}");
+            assert!(t.values > std::time::Duration::ZERO, "{t:?}");
+        }
+        let linearisation: std::time::Duration = r.term_times.iter().map(|t| t.derivatives).sum();
+        assert!(linearisation <= r.timings.linearization, "{r:?}");
+    }
+    // Each solve starts its clocks from zero: one linearisation takes less than five.
+    let once = solve(&mut solver, 1);
+    assert_eq!(once.iterations, 1);
+    assert!(once.term_times[3].derivatives < slow.0, "{once:?}");
+    solver.settings_mut().profile_terms = false;
+    assert!(solve(&mut solver, 1).term_times.is_empty());
 }
