@@ -3,8 +3,7 @@
 //! follow the commanded ones through a first-order lag.
 //! - the lag states against the closed-form response of a first-order lag to a constant command;
 //! - the robot barriers read the lagged speed, not the command;
-//! - the automatic derivatives of the dynamics, the CLF and the object and robot barriers
-//!   against finite differences on the larger state;
+//! - (the automatic derivatives on the larger state: tests/planner_terms.rs);
 //! - the planner's tick starts the speeds from the previous plan, the cost leaves them free,
 //!   a closed loop runs with the lag, and the scenario key is validated.
 
@@ -13,7 +12,6 @@ use loco_manip_app::closed_loop::{planner_layout, run_scenario, RunOptions};
 use loco_manip_app::planner::runtime::{ObstacleObservation, Planner, PlannerSolverSettings};
 use loco_manip_app::planner::*;
 use loco_manip_app::scenario::parse_scenario_str;
-use ocp_core::testing::check_constraint;
 use ocp_core::{discrete_step, AutoDiff, ConstraintFn, DiscretizationBuffers, Integrator};
 use ocp_core::{DynamicsFn, StageContext};
 
@@ -135,56 +133,6 @@ fn the_robot_barriers_read_the_lagged_speed() {
     let mut other = [0.0; 4];
     cbf(lagged_model()).constraint(&ctx, &X0, &[U[0], U[1], 0.9, 0.9], &mut other);
     assert_eq!(lagged, other);
-}
-
-#[test]
-fn automatic_derivatives_with_the_lag_match_finite_differences() {
-    let model = lagged_model();
-    let p = params(2);
-    let r = vec![0.2, 0.1, 0.05, 0.3, 0.3, 0.0, 0.02, -0.01, 0.0, 0.0];
-    let ctx = StageContext {
-        t: 0.7,
-        k: 3,
-        dt: 0.1,
-        params: &p,
-        x_ref: &r,
-        u_ref: &[],
-    };
-    let clf = AutoDiff(ClfConstraint {
-        model: model.clone(),
-        k_d: [3.0; 3],
-        yield_to_barriers: None,
-    });
-    let ocbf = AutoDiff(ObjectCbf {
-        model: model.clone(),
-        radii: vec![1.0, 1.0],
-        alpha: 4.0,
-        beta: 4.0,
-    });
-    let rcbf = AutoDiff(RobotCbf {
-        model: model.clone(),
-        radii: vec![vec![0.9, 0.9], vec![0.9, 0.9]],
-        alpha: 4.0,
-        saturation: 0.5,
-    });
-    let dynamics = AutoDiff(PlannerDynamics(model));
-    for (name, check) in [
-        ("clf", check_constraint(&clf, &ctx, &X0, &U, &[1.0])),
-        (
-            "object_cbf",
-            check_constraint(&ocbf, &ctx, &X0, &U, &[0.7, 1.3]),
-        ),
-        (
-            "robot_cbf",
-            check_constraint(&rcbf, &ctx, &X0, &U, &[0.5, 1.0, 1.5, 2.0]),
-        ),
-        (
-            "dynamics",
-            ocp_core::testing::check_flow_jacobian(&dynamics, &ctx, &X0, &U),
-        ),
-    ] {
-        assert!(check.passed(1e-5), "{name}: {check:?}");
-    }
 }
 
 /// The planner tests' two pushers and one obstacle, with a contact lag of 0.2 s.

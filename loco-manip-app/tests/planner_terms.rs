@@ -266,18 +266,17 @@ fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
     }
 }
 
-#[test]
-fn automatic_derivatives_of_every_term_match_finite_differences() {
+/// The automatic derivatives of the dynamics, the CLF and the object and robot barriers of
+/// `model` against central finite differences at `(x, u)`, with the stage reference `r`.
+fn check_every_term(model: &ObjectModel, x: &[f64], u: &[f64], r: &[f64]) {
     let layout = b1_layout();
-    let model = layout.model.clone();
     let params = params_with_obstacle(&layout, [2.0, 1.5], [-0.3, 0.2], [5.0, 4.0, 1.0]);
-    let r = vec![0.2, 0.1, 0.05, 0.3, 0.3, 0.0, 0.02, -0.01];
     let ctx = StageContext {
         t: 0.7,
         k: 3,
         dt: 0.1,
         params: &params,
-        x_ref: &r,
+        x_ref: r,
         u_ref: &[],
     };
     let clf = AutoDiff(ClfConstraint {
@@ -300,22 +299,41 @@ fn automatic_derivatives_of_every_term_match_finite_differences() {
     });
     let dynamics = AutoDiff(PlannerDynamics(model.clone()));
     for (name, check) in [
-        ("clf", check_constraint(&clf, &ctx, &X0, &U, &[1.0])),
+        ("clf", check_constraint(&clf, &ctx, x, u, &[1.0])),
         (
             "object_cbf",
-            check_constraint(&ocbf, &ctx, &X0, &U, &[0.7, 1.3]),
+            check_constraint(&ocbf, &ctx, x, u, &[0.7, 1.3]),
         ),
         (
             "robot_cbf",
-            check_constraint(&rcbf, &ctx, &X0, &U, &[0.5, 1.0, 1.5, 2.0]),
+            check_constraint(&rcbf, &ctx, x, u, &[0.5, 1.0, 1.5, 2.0]),
         ),
         (
             "dynamics",
-            ocp_core::testing::check_flow_jacobian(&dynamics, &ctx, &X0, &U),
+            ocp_core::testing::check_flow_jacobian(&dynamics, &ctx, x, u),
         ),
     ] {
         assert!(check.passed(1e-5), "{name}: {check:?}");
     }
+}
+
+#[test]
+fn automatic_derivatives_of_every_term_match_finite_differences() {
+    let r = [0.2, 0.1, 0.05, 0.3, 0.3, 0.0, 0.02, -0.01];
+    check_every_term(&b1_layout().model, &X0, &U, &r);
+}
+
+/// The same with the robots' lag in the model (`planner.contact_lag_s`): 10 states, the
+/// sliding speeds after the contact coordinates (tests/contact_lag.rs tests the lag itself).
+#[test]
+fn automatic_derivatives_with_a_contact_lag_match_finite_differences() {
+    let mut model = b1_layout().model;
+    model.contact_lag_s = Some(0.25);
+    let mut x = X0.to_vec();
+    x.extend([0.12, -0.3]);
+    let mut r = vec![0.2, 0.1, 0.05, 0.3, 0.3, 0.0, 0.02, -0.01];
+    r.extend([0.0, 0.0]);
+    check_every_term(&model, &x, &[30.0, 20.0, 0.2, -0.4], &r);
 }
 
 #[test]
