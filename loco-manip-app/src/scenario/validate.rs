@@ -564,8 +564,7 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
             "planner.contact_lag_s",
             "cannot be combined with a hard robot CBF (planner.hard): with the lag the robot \
              barriers' rows read the state alone, so a tick starting inside a barrier would \
-             have no feasible QP"
-                .to_string(),
+             have no feasible QP",
         ));
     }
     Ok(())
