@@ -3,7 +3,10 @@
 //! `planner/horizon/{25,50,100,200}`; beyond BENCHMARKS.md, `planner/b1_rti_iteration/hard_bounds`
 //! (issue 5: B1 with its input bounds hard, so each iteration's QP goes to the interior-point
 //! solver) and `planner/b1_rti_iteration/two_threads` (the same iteration with
-//! `SqpSettings::threads = 2`; BENCHMARKS.md's figures are for one core).
+//! `SqpSettings::threads = 2`; BENCHMARKS.md's figures are for one core), and
+//! `planner/b1_rti_split/{preparation,feedback}` (the same iteration in two phases,
+//! `SqpSolver::prepare` and `SqpSolver::feedback`: the second is the latency from a measured
+//! state to the new plan).
 //!
 //! Every instance is built lazily inside its benchmark's closure, so a filter that skips an id
 //! also skips its set-up (the cold solve of an RTI instance). Set-up results (status,
@@ -128,6 +131,22 @@ impl Rti {
             .expect("sized guess");
         let r = self.solver.solve(0.0, &self.x1).expect("RTI step");
         (r.iterations, r.status)
+    }
+
+    /// The preparation phase of the same iteration from the shifted guess (predicted state
+    /// `x_1*`); its status (`MaxIterations` when ready).
+    fn prepare(&mut self) -> SqpStatus {
+        self.solver
+            .set_initial_guess(&self.shifted_x, &self.shifted_u)
+            .expect("sized guess");
+        self.solver.prepare(0.0).expect("prepares").status
+    }
+
+    /// The feedback phase from `measured` after [`Rti::prepare`]; the step's norm.
+    fn feedback(&mut self, measured: &[f64]) -> f64 {
+        let r = self.solver.feedback(measured).expect("prepared");
+        assert_eq!(r.iterations, 1, "the feedback takes its step");
+        r.step_norm
     }
 }
 
@@ -277,6 +296,45 @@ fn rti_iteration(c: &mut Criterion) {
     group.finish();
 }
 
+/// `planner/b1_rti_split/preparation` (the guess reset and [`SqpSolver::prepare`]) and
+/// `planner/b1_rti_split/feedback` ([`SqpSolver::feedback`] from a measured state 1 cm and
+/// 0.01 rad off the prediction; each preparation it needs is made outside the timer).
+fn rti_split(c: &mut Criterion) {
+    let mut group = rti_group(c, "planner");
+    let mut state: Option<Rti> = None;
+    let mut setup = || {
+        Rti::new(
+            "planner/b1_rti_split",
+            &b1_config(),
+            &b1_layout(),
+            50,
+            0.1,
+            1,
+        )
+    };
+    group.bench_function("b1_rti_split/preparation", |b| {
+        let rti = state.get_or_insert_with(&mut setup);
+        b.iter(|| black_box(rti.prepare()))
+    });
+    group.bench_function("b1_rti_split/feedback", |b| {
+        let rti = state.get_or_insert_with(&mut setup);
+        let mut measured = rti.x1.clone();
+        measured[0] += 0.01;
+        measured[2] += 0.01;
+        b.iter_custom(|iters| {
+            let mut spent = Duration::ZERO;
+            for _ in 0..iters {
+                assert_eq!(rti.prepare(), SqpStatus::MaxIterations, "prepared");
+                let start = Instant::now();
+                black_box(rti.feedback(black_box(&measured)));
+                spent += start.elapsed();
+            }
+            spent
+        })
+    });
+    group.finish();
+}
+
 /// `planner/scaling/robots_{2,4,8}_obstacles_{2,8,20}`: one RTI iteration on
 /// [`scaling_layout`], 50 nodes of 0.1 s.
 fn scaling(c: &mut Criterion) {
@@ -307,4 +365,11 @@ fn horizon(c: &mut Criterion) {
     group.finish();
 }
 
-criterion::criterion_group!(benches, solve_cold, rti_iteration, scaling, horizon);
+criterion::criterion_group!(
+    benches,
+    solve_cold,
+    rti_iteration,
+    rti_split,
+    scaling,
+    horizon
+);

@@ -6,7 +6,10 @@
 //! `THREADS > 1` every horizon is linearised in parallel). `RTI_HARD_BOUNDS=1` makes the input
 //! bounds hard (`planner/b1_rti_iteration/hard_bounds`); `RTI_EXACT=1` repeats exact-Hessian
 //! iterations instead of Gauss-Newton ones (the `b1` example's exact RTI iteration);
-//! `RTI_PROFILE=1` times each term (`SqpSettings::profile_terms`) and prints their shares.
+//! `RTI_PROFILE=1` times each term (`SqpSettings::profile_terms`) and prints their shares;
+//! `RTI_SPLIT=1` runs each iteration in two phases (`SqpSolver::prepare`, then
+//! `SqpSolver::feedback` from a state 1 cm and 0.01 rad off the prediction;
+//! `planner/b1_rti_split/...`) and prints the feedback phase's own time too.
 use loco_manip_app::b1::{b1_config, b1_layout, b1_problem_with, b1_settings};
 use nalgebra::DVector;
 use ocp_sqp::{HessianMode, SqpSolver, SqpStatus};
@@ -61,9 +64,25 @@ fn main() {
     let mut term_times: Vec<(String, f64, f64)> = Vec::new();
     let t0 = std::time::Instant::now();
     let mut qp_iterations = 0;
+    let two_phase = std::env::var_os("RTI_SPLIT").is_some();
+    if two_phase && !config.hard.is_empty() {
+        eprintln!("RTI_SPLIT: the two-phase iteration refuses hard constraints (use solve)");
+        std::process::exit(2);
+    }
+    let mut measured = x1.clone();
+    measured[0] += 0.01;
+    measured[2] += 0.01;
+    let mut feedback = std::time::Duration::ZERO;
     let split = split_times(reps, || {
         solver.set_initial_guess(&sx, &su).unwrap();
-        let report = solver.solve(0.0, black_box(&x1)).unwrap();
+        let report = if two_phase {
+            solver.prepare(0.0).unwrap();
+            let report = solver.feedback(black_box(&measured)).unwrap();
+            feedback += report.timings.feedback;
+            report
+        } else {
+            solver.solve(0.0, black_box(&x1)).unwrap()
+        };
         qp_iterations = report.qp_iterations;
         if profile {
             if term_times.is_empty() {
@@ -84,6 +103,10 @@ fn main() {
     println!(
         "nx {nx}, nu {nu}, {nodes} nodes, {threads} threads; per iteration: wall {wall:.1} us, {split}; {qp_iterations} interior-point iterations"
     );
+    if two_phase {
+        let us = feedback.as_secs_f64() * 1e6 / reps as f64;
+        println!("  two phases: feedback {us:.2} us of the total");
+    }
     for (name, derivatives, values) in &term_times {
         let us = |s: f64| s * 1e6 / reps as f64;
         println!(

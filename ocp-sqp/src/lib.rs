@@ -41,7 +41,7 @@ pub use ipm::{
     BoundSide, BoxBounds, ColdStart, ConstrainedLq, ConstrainedLqStage, ConstrainedLqTerminal,
     Inequalities, IpmError, IpmReport, IpmSettings, IpmSolver, IpmStatus, RowKind, RowRef,
 };
-pub use mpc::{Mpc, MpcSettings, MpcTick, Plan};
+pub use mpc::{Mpc, MpcPreparation, MpcSettings, MpcTick, Plan};
 pub use report::{
     ConstraintRef, ConstraintReport, ConvergenceTest, Failure, SqpReport, SqpStatus, SqpTimings,
     TermKind, TermTime,

@@ -203,30 +203,8 @@ impl Mpc {
     /// [`MpcSettings`], a time earlier than the last plan's); the plan is kept then as well.
     pub fn tick(&mut self, t: f64, x: &[f64]) -> Result<MpcTick, SqpError> {
         let start = std::time::Instant::now();
-        self.settings.validate()?;
-        if !t.is_finite() {
-            return Err(SqpError::NonFinite {
-                what: "tick time",
-                index: 0,
-            });
-        }
-        if self.has_plan && t < self.plan.t0 {
-            return Err(SqpError::TimeWentBackwards {
-                previous: self.plan.t0,
-                t,
-            });
-        }
-        if self.has_plan {
-            let n = self.solver.horizon_nodes();
-            let dt = self.plan.dt;
-            let (xs, us) = self.solver.trajectories_mut();
-            for k in 0..=n {
-                self.plan.state_at(t + k as f64 * dt, xs[k].as_mut_slice());
-            }
-            for (k, u) in us.iter_mut().enumerate() {
-                self.plan.input_at(t + k as f64 * dt, u.as_mut_slice());
-            }
-        }
+        self.check_time(t)?;
+        self.shift_to(t);
         let max_iter = self.solver.settings().max_iterations;
         let qp_tol = self.solver.settings().qp_tolerance;
         let iterations = if self.has_plan {
@@ -244,6 +222,95 @@ impl Mpc {
         // A solve outside a tick starts cold again.
         self.solver.set_dual_warm_start(false);
         let (status, iterations) = result?;
+        let failed = self.keep_solution(t, status);
+        Ok(MpcTick {
+            status,
+            iterations,
+            kept_previous_plan: failed,
+            solve_time: start.elapsed(),
+        })
+    }
+
+    /// The preparation phase of a tick in two phases (real-time iteration with the
+    /// preparation ahead of the measurement): shifts the plan to `t` as [`Mpc::tick`] does and
+    /// runs [`SqpSolver::prepare`], so that the [`Mpc::feedback`] that follows, once the
+    /// state at `t` is measured, costs one forward Riccati pass. Set the problem's parameters
+    /// and reference for the tick before this call: the preparation linearises with them.
+    ///
+    /// The first tick has no plan to shift and should be an [`Mpc::tick`], which converges;
+    /// without one the preparation starts from the solver's current iterate.
+    ///
+    /// # Errors
+    /// As [`Mpc::tick`], and [`SqpError::Unsupported`] for a problem with hard constraints.
+    pub fn prepare(&mut self, t: f64) -> Result<MpcPreparation, SqpError> {
+        let start = std::time::Instant::now();
+        self.check_time(t)?;
+        self.shift_to(t);
+        let status = self.solver.prepare(t)?.status;
+        Ok(MpcPreparation {
+            status,
+            time: start.elapsed(),
+        })
+    }
+
+    /// The feedback phase of a tick in two phases: [`SqpSolver::feedback`] from the state `x`
+    /// measured at the prepared time, one full step. The result becomes the plan; a failed
+    /// preparation or step keeps the previous plan (`kept_previous_plan`). `solve_time` is this
+    /// phase's time alone: the latency from the measurement to the new plan.
+    ///
+    /// # Errors
+    /// [`SqpError::NotPrepared`] without an [`Mpc::prepare`] since the last feedback or tick; a
+    /// wrong length or non-finite entries in `x`.
+    pub fn feedback(&mut self, x: &[f64]) -> Result<MpcTick, SqpError> {
+        let start = std::time::Instant::now();
+        let report = self.solver.feedback(x)?;
+        let (status, iterations) = (report.status, report.iterations);
+        let t = self.solver.start_time();
+        let failed = self.keep_solution(t, status);
+        Ok(MpcTick {
+            status,
+            iterations,
+            kept_previous_plan: failed,
+            solve_time: start.elapsed(),
+        })
+    }
+
+    /// The settings are valid and `t` is finite and not before the current plan's start.
+    fn check_time(&self, t: f64) -> Result<(), SqpError> {
+        self.settings.validate()?;
+        if !t.is_finite() {
+            return Err(SqpError::NonFinite {
+                what: "tick time",
+                index: 0,
+            });
+        }
+        if self.has_plan && t < self.plan.t0 {
+            return Err(SqpError::TimeWentBackwards {
+                previous: self.plan.t0,
+                t,
+            });
+        }
+        Ok(())
+    }
+
+    /// The warm start at `t`: the plan evaluated on the new grid (when there is a plan).
+    fn shift_to(&mut self, t: f64) {
+        if self.has_plan {
+            let n = self.solver.horizon_nodes();
+            let dt = self.plan.dt;
+            let (xs, us) = self.solver.trajectories_mut();
+            for k in 0..=n {
+                self.plan.state_at(t + k as f64 * dt, xs[k].as_mut_slice());
+            }
+            for (k, u) in us.iter_mut().enumerate() {
+                self.plan.input_at(t + k as f64 * dt, u.as_mut_slice());
+            }
+        }
+    }
+
+    /// Makes the solver's iterate the plan from `t` unless `status` is a failure; whether it
+    /// was one.
+    fn keep_solution(&mut self, t: f64, status: SqpStatus) -> bool {
         let failed = matches!(status, SqpStatus::NumericalFailure | SqpStatus::Infeasible);
         if !failed {
             self.plan.t0 = t;
@@ -258,11 +325,16 @@ impl Mpc {
             }
             self.has_plan = true;
         }
-        Ok(MpcTick {
-            status,
-            iterations,
-            kept_previous_plan: failed,
-            solve_time: start.elapsed(),
-        })
+        failed
     }
+}
+
+/// What the preparation phase of a two-phase tick did ([`Mpc::prepare`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MpcPreparation {
+    /// `MaxIterations` when the feedback may take its step, `NumericalFailure` when the
+    /// linearisation or the factorisation failed (the solver's report says where).
+    pub status: SqpStatus,
+    /// Wall time of the preparation (the plan's shift included).
+    pub time: std::time::Duration,
 }

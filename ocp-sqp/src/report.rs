@@ -108,6 +108,10 @@ pub struct SqpTimings {
     pub lq_solve: Duration,
     /// Merit evaluations of the line search.
     pub line_search: Duration,
+    /// The feedback phase of a two-phase real-time iteration ([`crate::SqpSolver::feedback`]):
+    /// the time from the measured state to the new iterate. Zero after a
+    /// [`crate::SqpSolver::solve`].
+    pub feedback: Duration,
     /// The whole solve.
     pub total: Duration,
 }

@@ -9,7 +9,7 @@ use crate::linesearch::{armijo_accepts, updated_penalty, Filter, MeritPoint};
 use crate::report::{
     ConstraintReport, ConvergenceTest, Failure, SqpReport, SqpStatus, TermKind, TermTime,
 };
-use crate::riccati::{LqStage, LqTerminal, Riccati};
+use crate::riccati::{LqStage, LqTerminal, Riccati, RiccatiError};
 use crate::settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings};
 use crate::workers::Workers;
 use crate::workspace::{NodeEval, NodeValues, Structure, TermClock};
@@ -68,6 +68,13 @@ pub enum SqpError {
     /// The problem's terms or a structural setting changed since set-up.
     #[error("{0} changed since the solver was set up; build a new solver")]
     StructureChanged(&'static str),
+    /// [`SqpSolver::feedback`] without a [`SqpSolver::prepare`] since the last feedback or
+    /// solve.
+    #[error("feedback without a preparation: call prepare first (once per feedback)")]
+    NotPrepared,
+    /// The call does not support this problem.
+    #[error("not supported: {0}")]
+    Unsupported(&'static str),
     /// The worker thread pool could not be built.
     #[error("thread pool: {0}")]
     ThreadPool(String),
@@ -133,6 +140,20 @@ pub struct SqpSolver {
     hard: Option<HardConstraints>,
     /// The next solve's first hard-constraint QP starts from the last QP's multipliers.
     warm_start_duals: bool,
+    /// Where the two-phase real-time iteration stands ([`SqpSolver::prepare`]).
+    prepared: Preparation,
+}
+
+/// The state of the two-phase real-time iteration between [`SqpSolver::prepare`] and
+/// [`SqpSolver::feedback`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Preparation {
+    /// No preparation since the last feedback or solve.
+    None,
+    /// Linearised and factored: the feedback may take its step.
+    Ready,
+    /// The preparation failed (its report says how); the feedback keeps the iterate.
+    Failed,
 }
 
 fn run_stages<F>(pool: Option<&Workers>, nodes: &mut [NodeEval], lq: &mut [LqStage], f: F)
@@ -270,6 +291,7 @@ impl SqpSolver {
             t0: 0.0,
             hard,
             warm_start_duals: false,
+            prepared: Preparation::None,
         })
     }
 
@@ -436,71 +458,16 @@ impl SqpSolver {
     /// a structural setting changed since set-up, or invalid settings.
     pub fn solve(&mut self, t0: f64, x0: &[f64]) -> Result<&SqpReport, SqpError> {
         let start = Instant::now();
-        if x0.len() != self.structure.nx {
-            return Err(SqpError::DimensionMismatch {
-                what: "x0",
-                expected: self.structure.nx,
-                found: x0.len(),
-            });
-        }
-        check_finite("x0", x0)?;
+        self.check_state("x0", x0)?;
         check_finite("t0", &[t0])?;
-        if !self.structure.matches(&self.problem) {
-            return Err(SqpError::StructureChanged("the problem's terms"));
-        }
-        if self.problem.parameters.len() != self.structure.n_params {
-            return Err(SqpError::StructureChanged(
-                "the number of problem parameters",
-            ));
-        }
-        if (
-            self.settings.horizon_nodes,
-            self.settings.dt,
-            self.settings.threads,
-        ) != self.structural
-        {
-            return Err(SqpError::StructureChanged(
-                "a structural setting (horizon_nodes, dt, threads)",
-            ));
-        }
-        self.settings.validate()?;
-        if let Some(i) = self.problem.parameters.iter().position(|p| !p.is_finite()) {
-            return Err(SqpError::NonFinite {
-                what: "problem parameters",
-                index: i,
-            });
-        }
-        // Terms swapped through the public containers keep their count and `nh` but may not
-        // fit the dynamics (a cost of another `nx`, a reference of another size): checked
-        // here, allocation-free, instead of indexing out of bounds in the linearisation.
-        self.problem.validate()?;
+        self.check_ready()?;
+        self.prepared = Preparation::None;
         self.t0 = t0;
         self.xs[0].as_mut_slice().copy_from_slice(x0);
         self.fill_references();
         let s = self.settings;
         let n = self.horizon_nodes();
-        let report = &mut self.report;
-        report.status = SqpStatus::MaxIterations;
-        report.iterations = 0;
-        report.failure = None;
-        report.converged_by = None;
-        report.nonfinite_trials = 0;
-        report.regularizations = 0;
-        report.projected_eigenvalues = 0;
-        report.qp_iterations = 0;
-        report.step_norm = 0.0;
-        report.step_length = 0.0;
-        report.kkt_residual = f64::INFINITY;
-        report.timings = Default::default();
-        if s.profile_terms {
-            for node in self
-                .nodes
-                .iter_mut()
-                .chain(std::iter::once(&mut self.terminal))
-            {
-                node.times.fill(TermClock::default());
-            }
-        }
+        self.reset_report();
         let mut mu = s.merit_penalty;
         self.filter.clear();
         // Row scales: evaluated at the solve's first iterate, frozen for the whole solve.
@@ -589,19 +556,7 @@ impl SqpSolver {
             }
             // Step damping: `lambda I` on the state and input blocks of the LQ subproblem
             // only (the values, the KKT residual and the merit above are the problem's own).
-            let damped = match s.step_damping {
-                Some(d) => {
-                    self.damping = self.damping.clamp(d.min, d.max);
-                    let lambda = self.damping;
-                    for st in self.lq.iter_mut() {
-                        add_to_diagonal(&mut st.Q, lambda);
-                        add_to_diagonal(&mut st.R, lambda);
-                    }
-                    add_to_diagonal(&mut self.lq_terminal.Q, lambda);
-                    true
-                }
-                None => false,
-            };
+            let damped = self.add_step_damping();
             // 2. LQ subproblem (a QP with the interior-point solver when there are hard
             // constraints).
             let tq = Instant::now();
@@ -644,16 +599,8 @@ impl SqpSolver {
             let lq_ok = if self.hard.is_some() {
                 Ok(())
             } else {
-                let mut ok = self.riccati.backward(&self.lq, &self.lq_terminal);
-                if curved
-                    && convexify == Convexify::WhenIndefinite
-                    && (ok.is_err() || self.riccati.regularizations() > 0)
-                {
-                    // Not convex on the linearised dynamics: project the blocks and redo.
-                    projected = self.project_all(s.min_hessian_eigenvalue, s.parallel(n));
-                    ok = self.riccati.backward(&self.lq, &self.lq_terminal);
-                }
-                ok
+                let retry = curved && convexify == Convexify::WhenIndefinite;
+                self.factor_lq(retry, s.parallel(n), &mut projected)
             };
             self.report.projected_eigenvalues = projected;
             self.report.regularizations += self.riccati.regularizations();
@@ -793,22 +740,259 @@ impl SqpSolver {
             }
         }
         if let Some(p) = current {
-            let finite_or_max = |v: f64| {
-                if v.is_finite() && !unevaluable {
-                    v
-                } else {
-                    f64::MAX
-                }
-            };
-            self.report.objective = finite_or_max(p.objective);
-            self.report.penalty = finite_or_max(p.penalty);
-            self.report.defect = finite_or_max(p.defect_inf);
-            self.report.hard_violation = finite_or_max(p.hard_inf);
+            self.set_report_values(p, unevaluable);
         }
         self.collect_constraint_reports();
         self.collect_term_times();
         self.report.timings.total = start.elapsed();
         Ok(&self.report)
+    }
+
+    /// The preparation phase of a real-time iteration in two phases (Diehl's scheme, as in
+    /// acados' SQP-RTI): everything that does not need the measured state, done before it
+    /// arrives. Linearises every stage at the current iterate (node 0 at its predicted state
+    /// `x_0`), with the references and parameters as they are now, and factors the LQ
+    /// subproblem (the backward Riccati pass). [`SqpSolver::feedback`] then takes the step from
+    /// the measured state at the cost of one forward pass.
+    ///
+    /// The report says how the preparation went: `MaxIterations` when it is ready, or
+    /// `NumericalFailure` with the failure (the feedback then keeps the iterate). Its objective,
+    /// penalty, defect, KKT residual and constraint reports are those of the prepared iterate.
+    ///
+    /// # Errors
+    /// As [`SqpSolver::solve`] (without `x0`), and [`SqpError::Unsupported`] for a problem with
+    /// hard constraints: their QP's active set depends on the measured state, so it cannot be
+    /// factored ahead of it (use [`SqpSolver::solve`]).
+    pub fn prepare(&mut self, t0: f64) -> Result<&SqpReport, SqpError> {
+        let start = Instant::now();
+        self.prepared = Preparation::None;
+        check_finite("t0", &[t0])?;
+        self.check_ready()?;
+        if self.hard.is_some() {
+            return Err(SqpError::Unsupported(
+                "the two-phase real-time iteration (prepare, feedback) of a problem with hard \
+                 constraints: their QP depends on the measured state; use solve",
+            ));
+        }
+        self.prepared = Preparation::Failed;
+        self.t0 = t0;
+        self.fill_references();
+        let s = self.settings;
+        let n = self.horizon_nodes();
+        self.reset_report();
+        self.refresh_row_scales();
+        // The first iteration of a solve: Gauss-Newton when a warm-up is asked for.
+        let mode = if s.hessian.uses_curvature() && s.gauss_newton_warmup > 0 {
+            HessianMode::GaussNewton
+        } else {
+            s.hessian
+        };
+        let tl = Instant::now();
+        let (point, failure, kkt) = self.linearize_all(mode, s.parallel(n));
+        let curved = mode.uses_curvature();
+        let convexify = s.convexify.resolved(mode);
+        let mut projected = 0;
+        if failure.is_none() && curved && convexify == Convexify::Always {
+            projected = self.project_all(s.min_hessian_eigenvalue, s.parallel(n));
+        }
+        self.report.timings.linearization += tl.elapsed();
+        let current = if let Some(mut f) = failure {
+            self.name_failure(&mut f, false);
+            self.report.status = SqpStatus::NumericalFailure;
+            self.report.failure = Some(f);
+            let (p, unevaluable) = self.evaluate_current();
+            (p, unevaluable.is_some())
+        } else {
+            self.report.kkt_residual = kkt;
+            self.add_step_damping();
+            let tq = Instant::now();
+            let retry = curved && convexify == Convexify::WhenIndefinite;
+            let ok = self.factor_lq(retry, s.parallel(n), &mut projected);
+            self.report.projected_eigenvalues = projected;
+            self.report.regularizations += self.riccati.regularizations();
+            self.report.timings.lq_solve += tq.elapsed();
+            match ok {
+                Ok(()) => self.prepared = Preparation::Ready,
+                Err(e) => {
+                    self.report.status = SqpStatus::NumericalFailure;
+                    self.report.failure = Some(Failure::at(e.stage(), "riccati"));
+                }
+            }
+            (point, false)
+        };
+        self.set_report_values(current.0, current.1);
+        self.collect_constraint_reports();
+        self.collect_term_times();
+        self.report.timings.total = start.elapsed();
+        Ok(&self.report)
+    }
+
+    /// The feedback phase of a real-time iteration in two phases: the step of the LQ subproblem
+    /// that [`SqpSolver::prepare`] factored, from the measured state `x0` (one forward Riccati
+    /// pass with `dx_0 = x0 - x_0`), taken in full. There is no line search: like any
+    /// real-time iteration without globalisation, it relies on the iterate staying close to
+    /// the solution from tick to tick, and the next preparation evaluates the new iterate. The
+    /// new iterate starts at `x0` exactly.
+    ///
+    /// The report is the preparation's, with the step added: `iterations` 1, `step_length` 1,
+    /// `step_norm`, the forward pass in `timings.lq_solve`, `timings.feedback` for this phase
+    /// alone and `timings.total` for both. `NumericalFailure` (a failed preparation, or a step
+    /// that is not finite) leaves the iterate as it was.
+    ///
+    /// # Errors
+    /// [`SqpError::NotPrepared`] without a preparation since the last feedback or solve; a
+    /// wrong length or non-finite entries in `x0`.
+    pub fn feedback(&mut self, x0: &[f64]) -> Result<&SqpReport, SqpError> {
+        let start = Instant::now();
+        self.check_state("x0", x0)?;
+        match self.prepared {
+            Preparation::None => return Err(SqpError::NotPrepared),
+            Preparation::Failed => {
+                self.prepared = Preparation::None;
+                self.report.timings.feedback = start.elapsed();
+                self.report.timings.total += self.report.timings.feedback;
+                return Ok(&self.report);
+            }
+            Preparation::Ready => self.prepared = Preparation::None,
+        }
+        for ((d, &x), &xp) in self.dxs[0].iter_mut().zip(x0).zip(self.xs[0].iter()) {
+            *d = x - xp;
+        }
+        self.riccati
+            .forward(&self.lq, &mut self.dxs, &mut self.dus, &mut self.costates)
+            .expect("the solver's own buffers fit its workspace");
+        let step_norm = inf_norm(&self.dxs).max(inf_norm(&self.dus));
+        if step_norm.is_finite() {
+            for (x, dx) in self.xs.iter_mut().zip(&self.dxs) {
+                axpy_matrix(x, 1.0, dx);
+            }
+            for (u, du) in self.us.iter_mut().zip(&self.dus) {
+                axpy_matrix(u, 1.0, du);
+            }
+            self.xs[0].as_mut_slice().copy_from_slice(x0);
+            if let Some(d) = self.settings.step_damping {
+                // A full step, as the line search's acceptance of one.
+                self.damping = (self.damping * d.decrease).clamp(d.min, d.max);
+            }
+            self.report.iterations = 1;
+            self.report.step_length = 1.0;
+            self.report.step_norm = step_norm;
+        } else {
+            self.report.status = SqpStatus::NumericalFailure;
+            self.report.failure = Some(Failure::at(0, "riccati"));
+        }
+        self.report.timings.feedback = start.elapsed();
+        self.report.timings.lq_solve += self.report.timings.feedback;
+        self.report.timings.total += self.report.timings.feedback;
+        Ok(&self.report)
+    }
+
+    /// Adds the step damping's `lambda I` ([`SqpSettings::step_damping`]) to the state and
+    /// input blocks of the LQ subproblem; whether it did.
+    fn add_step_damping(&mut self) -> bool {
+        match self.settings.step_damping {
+            Some(d) => {
+                self.damping = self.damping.clamp(d.min, d.max);
+                let lambda = self.damping;
+                for st in self.lq.iter_mut() {
+                    add_to_diagonal(&mut st.Q, lambda);
+                    add_to_diagonal(&mut st.R, lambda);
+                }
+                add_to_diagonal(&mut self.lq_terminal.Q, lambda);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The report's objective, penalty, defect and hard violation from `p` (`f64::MAX` for a
+    /// value that is not finite, or for all of them when the iterate cannot be evaluated).
+    fn set_report_values(&mut self, p: MeritPoint, unevaluable: bool) {
+        let finite_or_max = |v: f64| {
+            if v.is_finite() && !unevaluable {
+                v
+            } else {
+                f64::MAX
+            }
+        };
+        self.report.objective = finite_or_max(p.objective);
+        self.report.penalty = finite_or_max(p.penalty);
+        self.report.defect = finite_or_max(p.defect_inf);
+        self.report.hard_violation = finite_or_max(p.hard_inf);
+    }
+
+    /// `x` has the problem's state size and finite entries.
+    fn check_state(&self, what: &'static str, x: &[f64]) -> Result<(), SqpError> {
+        if x.len() != self.structure.nx {
+            return Err(SqpError::DimensionMismatch {
+                what,
+                expected: self.structure.nx,
+                found: x.len(),
+            });
+        }
+        check_finite(what, x)
+    }
+
+    /// The checks of every solve before it touches the iterate: the structure, the parameters
+    /// and the settings.
+    fn check_ready(&self) -> Result<(), SqpError> {
+        if !self.structure.matches(&self.problem) {
+            return Err(SqpError::StructureChanged("the problem's terms"));
+        }
+        if self.problem.parameters.len() != self.structure.n_params {
+            return Err(SqpError::StructureChanged(
+                "the number of problem parameters",
+            ));
+        }
+        if (
+            self.settings.horizon_nodes,
+            self.settings.dt,
+            self.settings.threads,
+        ) != self.structural
+        {
+            return Err(SqpError::StructureChanged(
+                "a structural setting (horizon_nodes, dt, threads)",
+            ));
+        }
+        self.settings.validate()?;
+        if let Some(i) = self.problem.parameters.iter().position(|p| !p.is_finite()) {
+            return Err(SqpError::NonFinite {
+                what: "problem parameters",
+                index: i,
+            });
+        }
+        // Terms swapped through the public containers keep their count and `nh` but may not
+        // fit the dynamics (a cost of another `nx`, a reference of another size): checked
+        // here, allocation-free, instead of indexing out of bounds in the linearisation.
+        self.problem.validate()?;
+        Ok(())
+    }
+
+    /// Clears the report's per-solve fields.
+    fn reset_report(&mut self) {
+        let s = &self.settings;
+        let report = &mut self.report;
+        report.status = SqpStatus::MaxIterations;
+        report.iterations = 0;
+        report.failure = None;
+        report.converged_by = None;
+        report.nonfinite_trials = 0;
+        report.regularizations = 0;
+        report.projected_eigenvalues = 0;
+        report.qp_iterations = 0;
+        report.step_norm = 0.0;
+        report.step_length = 0.0;
+        report.kkt_residual = f64::INFINITY;
+        report.timings = Default::default();
+        if s.profile_terms {
+            for node in self
+                .nodes
+                .iter_mut()
+                .chain(std::iter::once(&mut self.terminal))
+            {
+                node.times.fill(TermClock::default());
+            }
+        }
     }
 
     /// Evaluates every node's soft-constraint row scales
@@ -982,6 +1166,23 @@ impl SqpSolver {
             });
         }
         (point, None, kkt)
+    }
+
+    /// The backward Riccati pass on the LQ subproblem. With `retry_projected`, a pass that
+    /// fails or needs regularisation (not convex on the linearised dynamics) is redone after
+    /// projecting every block; `projected` then holds how many eigenvalues were raised.
+    fn factor_lq(
+        &mut self,
+        retry_projected: bool,
+        parallel: bool,
+        projected: &mut usize,
+    ) -> Result<(), RiccatiError> {
+        let ok = self.riccati.backward(&self.lq, &self.lq_terminal);
+        if retry_projected && (ok.is_err() || self.riccati.regularizations() > 0) {
+            *projected = self.project_all(self.settings.min_hessian_eigenvalue, parallel);
+            return self.riccati.backward(&self.lq, &self.lq_terminal);
+        }
+        ok
     }
 
     /// Projects every stage block and the terminal Hessian onto the positive-definite cone;

@@ -83,6 +83,14 @@ fn solves_and_ticks_allocate_nothing_after_set_up() {
         }
     });
     assert_eq!(n, 0, "{n} allocations in 20 MPC ticks");
+    // Ticks in two phases: a preparation, then the feedback from the measured state.
+    let (_, n) = count_allocations(|| {
+        for i in 20..40 {
+            mpc.prepare(0.1 * i as f64).unwrap();
+            mpc.feedback(&x0).unwrap();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 20 two-phase MPC ticks");
     // With worker threads (every horizon split): posting a region allocates nothing either.
     // The counter sees every thread here; the second solve starts after the helper has
     // parked, so waking it is covered too.

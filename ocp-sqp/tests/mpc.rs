@@ -6,22 +6,6 @@ use ocp_core::*;
 use ocp_sqp::*;
 use std::f64::consts::PI;
 
-fn upright_cartpole() -> SqpSolver {
-    let mut p = OcpProblem::new(AutoDiff(CartPole::default()));
-    p.reference = ReferenceTrajectory::constant(&[0.0, PI, 0.0, 0.0], &[0.0]).unwrap();
-    p.add_stage_cost(
-        "track",
-        QuadraticTrackingCost::diagonal(&[1.0, 5.0, 0.1, 0.1], &[0.01]).unwrap(),
-    )
-    .unwrap();
-    p.add_terminal_cost(
-        "final",
-        QuadraticTrackingCost::terminal(nalgebra::DMatrix::identity(4, 4) * 20.0).unwrap(),
-    )
-    .unwrap();
-    SqpSolver::new(p, SqpSettings::default().with_horizon(40, 0.05)).unwrap()
-}
-
 #[test]
 fn rti_stabilises_the_upright_cartpole_in_closed_loop() {
     // Closed loop: one SQP iteration per 50 ms tick, the plant integrated with RK4 at 1 ms
@@ -34,31 +18,13 @@ fn rti_stabilises_the_upright_cartpole_in_closed_loop() {
             ..Default::default()
         },
     );
-    let plant = AutoDiff(CartPole::default());
     let mut x = vec![0.0, PI - 0.3, 0.0, 0.0];
-    let mut buf = DiscretizationBuffers::new(4, 1);
-    let mut u = [0.0];
-    let mut next = [0.0; 4];
     for tick in 0..80 {
         let t = tick as f64 * 0.05;
         let r = mpc.tick(t, &x).unwrap();
         assert!(!r.kept_previous_plan);
         assert_eq!(r.iterations, 1);
-        for step in 0..50 {
-            let ts = t + step as f64 * 1e-3;
-            mpc.plan().policy(ts, &x, &mut u);
-            discrete_step(
-                &plant,
-                Integrator::Rk4,
-                &StageContext::at_time(ts),
-                1e-3,
-                &x,
-                &u,
-                &mut next,
-                &mut buf,
-            );
-            x.copy_from_slice(&next);
-        }
+        follow_plan(mpc.plan(), t, 50, &mut x);
     }
     assert!(
         (x[1] - PI).abs() < 0.01 && x[0].abs() < 0.05,

@@ -56,3 +56,44 @@ pub fn seeded(seed: u64) -> StdRng {
 pub fn dvec(v: &[f64]) -> DVector<f64> {
     DVector::from_row_slice(v)
 }
+
+/// The cart-pole held upright: tracking `[0, pi, 0, 0]`, 40 nodes of 50 ms.
+pub fn upright_cartpole() -> ocp_sqp::SqpSolver {
+    let mut p = OcpProblem::new(AutoDiff(CartPole::default()));
+    p.reference =
+        ReferenceTrajectory::constant(&[0.0, std::f64::consts::PI, 0.0, 0.0], &[0.0]).unwrap();
+    p.add_stage_cost(
+        "track",
+        QuadraticTrackingCost::diagonal(&[1.0, 5.0, 0.1, 0.1], &[0.01]).unwrap(),
+    )
+    .unwrap();
+    p.add_terminal_cost(
+        "final",
+        QuadraticTrackingCost::terminal(DMatrix::identity(4, 4) * 20.0).unwrap(),
+    )
+    .unwrap();
+    ocp_sqp::SqpSolver::new(p, ocp_sqp::SqpSettings::default().with_horizon(40, 0.05)).unwrap()
+}
+
+/// The cart-pole plant from `t` for `steps` RK4 steps of 1 ms under `plan`'s feedback policy;
+/// `x` is the state, advanced in place.
+pub fn follow_plan(plan: &ocp_sqp::Plan, t: f64, steps: usize, x: &mut [f64]) {
+    let plant = AutoDiff(CartPole::default());
+    let mut buf = DiscretizationBuffers::new(4, 1);
+    let (mut u, mut next) = ([0.0], [0.0; 4]);
+    for step in 0..steps {
+        let ts = t + step as f64 * 1e-3;
+        plan.policy(ts, x, &mut u);
+        discrete_step(
+            &plant,
+            Integrator::Rk4,
+            &StageContext::at_time(ts),
+            1e-3,
+            x,
+            &u,
+            &mut next,
+            &mut buf,
+        );
+        x.copy_from_slice(&next);
+    }
+}
