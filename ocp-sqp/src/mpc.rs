@@ -245,6 +245,8 @@ impl Mpc {
     pub fn prepare(&mut self, t: f64) -> Result<MpcPreparation, SqpError> {
         let start = std::time::Instant::now();
         self.check_time(t)?;
+        // Refused before the shift, so that an error leaves the iterate as it was.
+        self.solver.check_preparable()?;
         self.shift_to(t);
         let status = self.solver.prepare(t)?.status;
         Ok(MpcPreparation {
@@ -259,13 +261,23 @@ impl Mpc {
     /// phase's time alone: the latency from the measurement to the new plan.
     ///
     /// # Errors
-    /// [`SqpError::NotPrepared`] without an [`Mpc::prepare`] since the last feedback or tick; a
-    /// wrong length or non-finite entries in `x`.
+    /// [`SqpError::NotPrepared`] without an [`Mpc::prepare`] since the last feedback or tick
+    /// (or after a change to the solver's problem, settings or iterate through
+    /// [`Mpc::solver_mut`]); a wrong length or non-finite entries in `x` (the preparation
+    /// stays); [`SqpError::TimeWentBackwards`] for a preparation made, through
+    /// [`Mpc::solver_mut`], before the plan's start.
     pub fn feedback(&mut self, x: &[f64]) -> Result<MpcTick, SqpError> {
         let start = std::time::Instant::now();
+        // The prepared time (a preparation through `solver_mut` may have bypassed the check).
+        let t = self.solver.start_time();
+        if self.has_plan && t < self.plan.t0 {
+            return Err(SqpError::TimeWentBackwards {
+                previous: self.plan.t0,
+                t,
+            });
+        }
         let report = self.solver.feedback(x)?;
         let (status, iterations) = (report.status, report.iterations);
-        let t = self.solver.start_time();
         let failed = self.keep_solution(t, status);
         Ok(MpcTick {
             status,
@@ -333,7 +345,10 @@ impl Mpc {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MpcPreparation {
     /// `MaxIterations` when the feedback may take its step, `NumericalFailure` when the
-    /// linearisation or the factorisation failed (the solver's report says where).
+    /// linearisation or the factorisation failed (the solver's report says where). The
+    /// feedback phase does not evaluate its new iterate, so after a two-phase tick a failed
+    /// linearisation may come from the kept plan itself: a tick that fails at its first
+    /// linearisation too means the plan needs a new guess (`Mpc::solver_mut`).
     pub status: SqpStatus,
     /// Wall time of the preparation (the plan's shift included).
     pub time: std::time::Duration,

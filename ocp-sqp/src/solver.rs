@@ -69,8 +69,11 @@ pub enum SqpError {
     #[error("{0} changed since the solver was set up; build a new solver")]
     StructureChanged(&'static str),
     /// [`SqpSolver::feedback`] without a [`SqpSolver::prepare`] since the last feedback or
-    /// solve.
-    #[error("feedback without a preparation: call prepare first (once per feedback)")]
+    /// solve, or after a change to the problem, the settings or the iterate.
+    #[error(
+        "feedback without a valid preparation: call prepare first (once per feedback, after \
+         any change to the problem, the settings or the guess)"
+    )]
     NotPrepared,
     /// The call does not support this problem.
     #[error("not supported: {0}")]
@@ -302,8 +305,10 @@ impl SqpSolver {
 
     /// The problem, mutably: change parameters, the reference, term weights and active flags
     /// between solves. Adding or removing terms makes the next solve return
-    /// [`SqpError::StructureChanged`]; build a new solver for that.
+    /// [`SqpError::StructureChanged`]; build a new solver for that. Discards a preparation
+    /// ([`SqpSolver::prepare`]): it was made with the problem as it was.
     pub fn problem_mut(&mut self) -> &mut OcpProblem {
+        self.prepared = Preparation::None;
         &mut self.problem
     }
 
@@ -318,8 +323,10 @@ impl SqpSolver {
     }
 
     /// The settings, mutably (tolerances, iteration limit, Hessian mode, line search; the
-    /// structural fields `horizon_nodes`, `dt`, `threads` must stay as they were).
+    /// structural fields `horizon_nodes`, `dt`, `threads` must stay as they were). Discards a
+    /// preparation ([`SqpSolver::prepare`]): it was made with the settings as they were.
     pub fn settings_mut(&mut self) -> &mut SqpSettings {
+        self.prepared = Preparation::None;
         &mut self.settings
     }
 
@@ -356,7 +363,9 @@ impl SqpSolver {
         &self.us
     }
 
+    /// The iterate, mutably (discards a preparation).
     pub(crate) fn trajectories_mut(&mut self) -> (&mut [DVector<f64>], &mut [DVector<f64>]) {
+        self.prepared = Preparation::None;
         (&mut self.xs, &mut self.us)
     }
 
@@ -378,10 +387,11 @@ impl SqpSolver {
         &self.report
     }
 
-    /// Sets the whole initial guess (`N + 1` states, `N` inputs).
+    /// Sets the whole initial guess (`N + 1` states, `N` inputs). Discards a preparation
+    /// ([`SqpSolver::prepare`]): it linearised the old iterate.
     ///
     /// # Errors
-    /// Wrong lengths or non-finite entries; the guess is unchanged then.
+    /// Wrong lengths or non-finite entries; the guess (and a preparation) is unchanged then.
     pub fn set_initial_guess(
         &mut self,
         states: &[DVector<f64>],
@@ -428,23 +438,30 @@ impl SqpSolver {
         for (d, s) in self.us.iter_mut().zip(inputs) {
             copy(d, s);
         }
+        self.prepared = Preparation::None;
         Ok(())
     }
 
-    /// Sets the guess of one node's state.
+    /// Sets the guess of one node's state (discards a preparation, as
+    /// [`SqpSolver::set_initial_guess`]).
     ///
     /// # Errors
     /// Index out of range, wrong length or non-finite entries.
     pub fn set_state_guess(&mut self, k: usize, x: &[f64]) -> Result<(), SqpError> {
-        set_node_guess(&mut self.xs, k, x, ("state node index", "state guess"))
+        set_node_guess(&mut self.xs, k, x, ("state node index", "state guess"))?;
+        self.prepared = Preparation::None;
+        Ok(())
     }
 
-    /// Sets the guess of one node's input.
+    /// Sets the guess of one node's input (discards a preparation, as
+    /// [`SqpSolver::set_initial_guess`]).
     ///
     /// # Errors
     /// Index out of range, wrong length or non-finite entries.
     pub fn set_input_guess(&mut self, k: usize, u: &[f64]) -> Result<(), SqpError> {
-        set_node_guess(&mut self.us, k, u, ("input node index", "input guess"))
+        set_node_guess(&mut self.us, k, u, ("input node index", "input guess"))?;
+        self.prepared = Preparation::None;
+        Ok(())
     }
 
     /// Solves from state `x0` at time `t0`, starting at the current iterate (the initial
@@ -767,13 +784,7 @@ impl SqpSolver {
         let start = Instant::now();
         self.prepared = Preparation::None;
         check_finite("t0", &[t0])?;
-        self.check_ready()?;
-        if self.hard.is_some() {
-            return Err(SqpError::Unsupported(
-                "the two-phase real-time iteration (prepare, feedback) of a problem with hard \
-                 constraints: their QP depends on the measured state; use solve",
-            ));
-        }
+        self.check_preparable()?;
         self.prepared = Preparation::Failed;
         self.t0 = t0;
         self.fill_references();
@@ -836,12 +847,18 @@ impl SqpSolver {
     ///
     /// The report is the preparation's, with the step added: `iterations` 1, `step_length` 1,
     /// `step_norm`, the forward pass in `timings.lq_solve`, `timings.feedback` for this phase
-    /// alone and `timings.total` for both. `NumericalFailure` (a failed preparation, or a step
-    /// that is not finite) leaves the iterate as it was.
+    /// alone and `timings.total` for both. Its objective, penalty, defect, KKT residual and
+    /// constraint reports stay those of the prepared iterate, before the step: the new
+    /// iterate is not evaluated (the next preparation does that). `NumericalFailure` (a failed
+    /// preparation, or a step that is not finite) leaves the iterate as it was. A finite step
+    /// into a region where the problem's functions give NaN is not detected here; the next
+    /// preparation reports it.
     ///
     /// # Errors
-    /// [`SqpError::NotPrepared`] without a preparation since the last feedback or solve; a
-    /// wrong length or non-finite entries in `x0`.
+    /// [`SqpError::NotPrepared`] without a preparation since the last feedback or solve, or
+    /// after anything that changed the problem, the settings or the iterate
+    /// ([`SqpSolver::problem_mut`], [`SqpSolver::settings_mut`], the guess setters); a wrong
+    /// length or non-finite entries in `x0` (the preparation stays).
     pub fn feedback(&mut self, x0: &[f64]) -> Result<&SqpReport, SqpError> {
         let start = Instant::now();
         self.check_state("x0", x0)?;
@@ -858,9 +875,11 @@ impl SqpSolver {
         for ((d, &x), &xp) in self.dxs[0].iter_mut().zip(x0).zip(self.xs[0].iter()) {
             *d = x - xp;
         }
+        let tq = Instant::now();
         self.riccati
             .forward(&self.lq, &mut self.dxs, &mut self.dus, &mut self.costates)
             .expect("the solver's own buffers fit its workspace");
+        self.report.timings.lq_solve += tq.elapsed();
         let step_norm = inf_norm(&self.dxs).max(inf_norm(&self.dus));
         if step_norm.is_finite() {
             for (x, dx) in self.xs.iter_mut().zip(&self.dxs) {
@@ -882,7 +901,6 @@ impl SqpSolver {
             self.report.failure = Some(Failure::at(0, "riccati"));
         }
         self.report.timings.feedback = start.elapsed();
-        self.report.timings.lq_solve += self.report.timings.feedback;
         self.report.timings.total += self.report.timings.feedback;
         Ok(&self.report)
     }
@@ -931,6 +949,19 @@ impl SqpSolver {
             });
         }
         check_finite(what, x)
+    }
+
+    /// The checks of [`SqpSolver::prepare`] before it touches the iterate: those of a solve,
+    /// and no hard constraints.
+    pub(crate) fn check_preparable(&self) -> Result<(), SqpError> {
+        self.check_ready()?;
+        if self.hard.is_some() {
+            return Err(SqpError::Unsupported(
+                "the two-phase real-time iteration (prepare, feedback) of a problem with hard \
+                 constraints: their QP depends on the measured state; use solve",
+            ));
+        }
+        Ok(())
     }
 
     /// The checks of every solve before it touches the iterate: the structure, the parameters

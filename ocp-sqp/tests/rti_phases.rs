@@ -3,7 +3,7 @@
 
 mod common;
 use common::*;
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use ocp_core::*;
 use ocp_sqp::*;
 use std::f64::consts::PI;
@@ -101,31 +101,68 @@ fn shifted_cartpole_guess() -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
     (xs, us)
 }
 
+/// What one iteration leaves: the iterate (states then inputs), the costates, the feedback
+/// gains, and the report's KKT residual, regularisations and projected eigenvalues.
+#[derive(Debug, PartialEq)]
+struct AfterIteration {
+    iterate: Vec<DVector<f64>>,
+    costates: Vec<DVector<f64>>,
+    gains: Vec<DMatrix<f64>>,
+    kkt_regularizations_projected: (f64, usize, usize),
+}
+
+impl AfterIteration {
+    fn of(s: &SqpSolver) -> Self {
+        let mut iterate = s.states().to_vec();
+        iterate.extend(s.inputs().iter().cloned());
+        let r = s.report();
+        Self {
+            iterate,
+            costates: s.costates().to_vec(),
+            gains: (0..s.horizon_nodes())
+                .map(|k| s.feedback_gain(k).clone())
+                .collect(),
+            kkt_regularizations_projected: (
+                r.kkt_residual,
+                r.regularizations,
+                r.projected_eigenvalues,
+            ),
+        }
+    }
+}
+
 /// One full-step SQP iteration by `solve` and by the two phases, from the same guess, with the
-/// measured state `x0`: the two new iterates.
+/// measured state `x0` and the settings `configure` makes: what each leaves.
 fn one_iteration_both_ways(
     xs: &[DVector<f64>],
     us: &[DVector<f64>],
     x0: &[f64],
-    hessian: HessianMode,
-) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+    configure: impl Fn(&mut SqpSettings),
+) -> (AfterIteration, AfterIteration) {
     let mut whole = upright_cartpole();
-    whole.settings_mut().hessian = hessian;
+    configure(whole.settings_mut());
     whole.settings_mut().max_iterations = 1;
     whole.settings_mut().line_search = LineSearch::FullStep;
     whole.set_initial_guess(xs, us).unwrap();
     let r = whole.solve(0.1, x0).unwrap();
     assert_eq!((r.iterations, r.step_length), (1, 1.0), "{r:?}");
     let mut split = upright_cartpole();
-    split.settings_mut().hessian = hessian;
+    configure(split.settings_mut());
     split.set_initial_guess(xs, us).unwrap();
     split.prepare(0.1).unwrap();
     split.feedback(x0).unwrap();
-    let mut a = whole.states().to_vec();
-    a.extend(whole.inputs().iter().cloned());
-    let mut b = split.states().to_vec();
-    b.extend(split.inputs().iter().cloned());
-    (a, b)
+    (AfterIteration::of(&whole), AfterIteration::of(&split))
+}
+
+/// [`one_iteration_both_ways`] in `hessian` mode, otherwise default settings: the two iterates.
+fn iterates_both_ways(
+    xs: &[DVector<f64>],
+    us: &[DVector<f64>],
+    x0: &[f64],
+    hessian: HessianMode,
+) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+    let (whole, split) = one_iteration_both_ways(xs, us, x0, |s| s.hessian = hessian);
+    (whole.iterate, split.iterate)
 }
 
 #[test]
@@ -137,8 +174,21 @@ fn measured_where_predicted_the_two_phases_are_bitwise_one_full_step_iteration()
         HessianMode::Exact,
         HessianMode::ExactObjective,
     ] {
-        let (whole, split) = one_iteration_both_ways(&xs, &us, &x0, hessian);
-        assert_eq!(whole, split, "{hessian:?}");
+        for (damping, warmup) in [(None, 0), (Some(StepDamping::default()), 0), (None, 3)] {
+            let (whole, split) = one_iteration_both_ways(&xs, &us, &x0, |s| {
+                s.hessian = hessian;
+                s.step_damping = damping;
+                s.gauss_newton_warmup = warmup;
+            });
+            assert!(
+                whole.gains.iter().any(|k| k.amax() > 1e-3),
+                "the gains must show"
+            );
+            assert_eq!(
+                whole, split,
+                "{hessian:?}, damping {damping:?}, warm-up {warmup}"
+            );
+        }
     }
 }
 
@@ -148,14 +198,14 @@ fn measured_off_the_prediction_the_two_phases_are_a_second_order_predictor() {
     // exact-Hessian mode: the preparation linearises node 0 at the predicted state, `solve` at
     // the measured one. The step is O(offset) and the two linearisations differ by O(offset),
     // so the new iterates differ by O(offset^2), and both are within O(offset^2) of the optimum
-    // for the measured state. (With the Gauss-Newton Hessian the dynamics' curvature is left
-    // out of the step, and both errors are first order; from a guess that is not converged the
+    // for the measured state. (The Gauss-Newton Hessian leaves out the curvature of the
+    // dynamics and of the penalised constraints, and both errors are first order; from a guess that is not converged the
     // step's own part makes the difference first order.)
     let (xs, us) = converged_cartpole();
     let direction = [0.3, 1.0, -0.5, 0.8];
     let errors = |scale: f64| {
         let x0: Vec<f64> = (0..4).map(|i| xs[0][i] + scale * direction[i]).collect();
-        let (whole, split) = one_iteration_both_ways(&xs, &us, &x0, HessianMode::Exact);
+        let (whole, split) = iterates_both_ways(&xs, &us, &x0, HessianMode::Exact);
         let mut exact = upright_cartpole();
         let settings = exact.settings_mut();
         (settings.tol_kkt, settings.tol_step, settings.tol_cost) = (1e-11, 1e-13, 1e-300);
@@ -259,6 +309,46 @@ fn misuse_of_the_two_phases_is_an_error_and_keeps_the_preparation_where_it_can()
         s.feedback(xs[0].as_slice()),
         Err(SqpError::NotPrepared)
     ));
+    // So does anything that changes the guess, the settings or the problem after the
+    // preparation; a guess refused for bad input changes nothing and keeps it.
+    type Change = fn(&mut SqpSolver, &[DVector<f64>], &[DVector<f64>]);
+    let changes: [(&str, Change); 5] = [
+        ("set_initial_guess", |s, xs, us| {
+            s.set_initial_guess(xs, us).unwrap()
+        }),
+        ("set_state_guess", |s, xs, _| {
+            s.set_state_guess(3, xs[4].as_slice()).unwrap()
+        }),
+        ("set_input_guess", |s, _, us| {
+            s.set_input_guess(3, us[4].as_slice()).unwrap()
+        }),
+        ("settings_mut", |s, _, _| {
+            s.settings_mut().hessian = HessianMode::Exact
+        }),
+        ("problem_mut", |s, _, _| {
+            s.problem_mut()
+                .stage_costs
+                .set_weight("track", 2.0)
+                .unwrap()
+        }),
+    ];
+    for (what, change) in changes {
+        s.prepare(0.0).unwrap();
+        assert!(s.set_initial_guess(&xs[1..], &us).is_err());
+        assert!(s.set_state_guess(99, xs[0].as_slice()).is_err());
+        change(&mut s, &xs, &us);
+        assert!(
+            matches!(s.feedback(xs[0].as_slice()), Err(SqpError::NotPrepared)),
+            "{what}"
+        );
+    }
+    let mut s = upright_cartpole();
+    s.set_initial_guess(&xs, &us).unwrap();
+    s.prepare(0.0).unwrap();
+    assert!(s.set_initial_guess(&xs[1..], &us).is_err());
+    assert!(s.set_input_guess(0, &[f64::NAN]).is_err());
+    s.feedback(xs[0].as_slice())
+        .expect("a refused guess keeps the preparation");
     // So does a preparation refused for bad input.
     s.prepare(0.0).unwrap();
     assert!(matches!(
@@ -281,6 +371,12 @@ fn misuse_of_the_two_phases_is_an_error_and_keeps_the_preparation_where_it_can()
         mpc.prepare(-1.0),
         Err(SqpError::TimeWentBackwards { .. })
     ));
+    // A preparation through the solver that bypassed the check is caught at the feedback.
+    mpc.solver_mut().prepare(-1.0).unwrap();
+    assert!(matches!(
+        mpc.feedback(xs[0].as_slice()),
+        Err(SqpError::TimeWentBackwards { .. })
+    ));
     assert_eq!(mpc.plan(), &plan);
 }
 
@@ -301,6 +397,12 @@ fn hard_constraints_are_refused_by_name() {
     let err = s.prepare(0.0).unwrap_err();
     assert!(matches!(err, SqpError::Unsupported(_)), "{err}");
     assert!(err.to_string().contains("hard constraints"), "{err}");
+    // Through `Mpc`, refused before the plan is shifted onto the iterate.
+    let mut mpc = Mpc::new(s, MpcSettings::default());
+    mpc.tick(0.0, &[0.0, 0.5, 0.0, 0.0]).unwrap();
+    let iterate = mpc.solver().states().to_vec();
+    assert!(matches!(mpc.prepare(0.05), Err(SqpError::Unsupported(_))));
+    assert_eq!(mpc.solver().states(), &iterate[..]);
 }
 
 /// Dynamics that are NaN when the parameter says so.
@@ -352,10 +454,16 @@ fn a_failed_preparation_is_reported_and_its_feedback_keeps_the_plan() {
     assert_eq!(tick.status, SqpStatus::NumericalFailure);
     assert!(tick.kept_previous_plan);
     assert_eq!(mpc.plan(), &plan);
+    // The failing iterate cannot be evaluated: its sums stand at the largest finite value, as
+    // after a solve that fails at its first linearisation, and it has no KKT residual.
     let r = mpc.solver().report();
-    for v in [r.objective, r.penalty, r.defect, r.kkt_residual] {
-        assert!(!v.is_nan(), "{r:?}");
-    }
+    assert_eq!(
+        (r.objective, r.penalty, r.defect, r.kkt_residual),
+        (f64::MAX, f64::MAX, f64::MAX, f64::INFINITY),
+        "{r:?}"
+    );
+    assert_eq!(r.iterations, 0);
+    assert!(r.timings.feedback > std::time::Duration::ZERO);
     // Recovery.
     mpc.solver_mut().problem_mut().parameters[0] = 0.0;
     assert_eq!(mpc.prepare(0.2).unwrap().status, SqpStatus::MaxIterations);
