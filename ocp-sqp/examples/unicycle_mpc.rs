@@ -12,8 +12,14 @@
 //! wind takes a steady -0.05 m/s, and the relaxed barrier of the speed's lower bound (-0.2 m/s)
 //! pulls that input toward the middle of its range.
 //!
-//! Run: `cargo run --release -p ocp-sqp --example unicycle_mpc` (prints the outcome and the
-//! tick times; writes `unicycle_mpc.svg`).
+//! With `--two-phase`, every tick after the first runs in two phases (`Mpc::prepare` right
+//! after the previous tick, with the parameters known then; `Mpc::feedback` when the state is
+//! measured): the time from the measurement to the plan is then one forward Riccati pass. The
+//! drift estimate, which needs the measurement, enters one tick later than in the one-call
+//! loop.
+//!
+//! Run: `cargo run --release -p ocp-sqp --example unicycle_mpc [-- --two-phase]` (prints the
+//! outcome and the tick times; writes `unicycle_mpc.svg`, or `unicycle_mpc_two_phase.svg`).
 
 #[path = "support/svg.rs"]
 mod svg;
@@ -93,7 +99,27 @@ fn obstacles_at(t: f64) -> [[f64; 5]; 2] {
     ]
 }
 
+/// Hands the problem this tick's parameters: the drift estimate and the obstacles as observed at
+/// `t`.
+fn set_parameters(mpc: &mut Mpc, t: f64, drift: &[f64; 2]) {
+    let params = &mut mpc.solver_mut().problem_mut().parameters;
+    params[0] = t;
+    params[DRIFT..DRIFT + 2].copy_from_slice(drift);
+    for (j, o) in obstacles_at(t).iter().enumerate() {
+        params[OBSTACLES_AT + PER_OBSTACLE * j..OBSTACLES_AT + PER_OBSTACLE * (j + 1)]
+            .copy_from_slice(o);
+    }
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let two_phase = match std::env::args().nth(1).as_deref() {
+        None => false,
+        Some("--two-phase") => true,
+        Some(other) => {
+            eprintln!("unicycle_mpc: unknown argument {other:?} (the only option is --two-phase)");
+            std::process::exit(2);
+        }
+    };
     let goal = [6.0, 0.0, 0.0];
     let mut problem = OcpProblem::new(AutoDiff(Unicycle));
     problem.parameters = vec![0.0; OBSTACLES_AT + PER_OBSTACLE * 2];
@@ -149,6 +175,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut u, mut next) = ([0.0; 2], [0.0; 3]);
     let mut path = vec![(x[0], x[1])];
     let mut tick_ms = Vec::new();
+    let mut preparation_ms = Vec::new();
     let (mut min_clearance, mut failures) = (f64::INFINITY, 0);
     // When the unicycle came closest to the moving obstacle, and where both were then.
     let mut closest = (f64::INFINITY, 0.0, [0.0; 2]);
@@ -162,16 +189,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 drift[a] += 0.5 * (x[a] - p[a]) / tick_dt;
             }
         }
-        // Observe the obstacles and hand them, with the drift, to the problem as this tick's
-        // parameters.
-        let params = &mut mpc.solver_mut().problem_mut().parameters;
-        params[0] = t;
-        params[DRIFT..DRIFT + 2].copy_from_slice(&drift);
-        for (j, o) in obstacles_at(t).iter().enumerate() {
-            params[OBSTACLES_AT + PER_OBSTACLE * j..OBSTACLES_AT + PER_OBSTACLE * (j + 1)]
-                .copy_from_slice(o);
-        }
-        let tick = mpc.tick(t, &x)?;
+        let tick = if two_phase && mpc.has_plan() {
+            // Prepared at the end of the last tick: only the forward pass is left.
+            mpc.feedback(&x)?
+        } else {
+            // Observe the obstacles and hand them, with the drift, to the problem as this
+            // tick's parameters.
+            set_parameters(&mut mpc, t, &drift);
+            mpc.tick(t, &x)?
+        };
         if tick.kept_previous_plan {
             failures += 1;
         }
@@ -179,6 +205,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut at_next = [0.0; 3];
         mpc.plan().state_at(t + tick_dt, &mut at_next);
         predicted = Some([at_next[0], at_next[1]]);
+        if two_phase {
+            // The next tick's preparation, while the plant runs: with the obstacles as observed
+            // now (the constraint predicts them forward) and the drift as estimated now.
+            set_parameters(&mut mpc, t, &drift);
+            let prepared = mpc.prepare(t + tick_dt)?;
+            preparation_ms.push(prepared.time.as_secs_f64() * 1e3);
+        }
         // The plant until the next tick: the plan's feedback policy, and a tail wind the
         // model does not know.
         for _ in 0..(tick_dt / plant_dt).round() as usize {
@@ -232,12 +265,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "drift estimated at the end: ({:.3}, {:.3}) m/s",
         drift[0], drift[1]
     );
-    println!(
-        "first solve {first:.2} ms; real-time ticks median {:.3} ms, p99 {:.3} ms, max {:.3} ms (one SQP iteration each)",
-        pick(0.5),
-        pick(0.99),
-        rest[rest.len() - 1]
-    );
+    if two_phase {
+        preparation_ms.sort_by(f64::total_cmp);
+        let prep =
+            |q: f64| preparation_ms[((preparation_ms.len() - 1) as f64 * q).round() as usize];
+        println!(
+            "first solve {first:.2} ms; two-phase ticks: feedback (measurement to plan) median {:.4} ms, p99 {:.4} ms, max {:.4} ms; preparation median {:.3} ms, p99 {:.3} ms",
+            pick(0.5),
+            pick(0.99),
+            rest[rest.len() - 1],
+            prep(0.5),
+            prep(0.99)
+        );
+    } else {
+        println!(
+            "first solve {first:.2} ms; real-time ticks median {:.3} ms, p99 {:.3} ms, max {:.3} ms (one SQP iteration each)",
+            pick(0.5),
+            pick(0.99),
+            rest[rest.len() - 1]
+        );
+    }
     let track: Vec<(f64, f64)> = (0..=80)
         .map(|i| {
             let o = obstacles_at(0.25 * i as f64)[1];
@@ -274,8 +321,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             label: "moving obstacle's track",
         },
     ];
+    let figure = if two_phase {
+        "unicycle_mpc_two_phase.svg"
+    } else {
+        "unicycle_mpc.svg"
+    };
     std::fs::write(
-        "unicycle_mpc.svg",
+        figure,
         svg::plot(
             "Unicycle MPC past a crossing obstacle (x, y in m)",
             &series,
@@ -283,6 +335,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             true,
         ),
     )?;
-    println!("wrote unicycle_mpc.svg");
+    println!("wrote {figure}");
     Ok(())
 }
