@@ -52,6 +52,9 @@ impl ConstraintFn for Clearances {
     fn nh(&self) -> usize {
         8
     }
+    fn n_params(&self) -> usize {
+        8
+    }
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], _u: &[D], h: &mut [D]) {
         let (s, c) = (x[2].sin(), x[2].cos());
         // pusher centres, 0.35 m behind their contact points

@@ -172,7 +172,7 @@ fn the_planner_starts_the_sliding_speeds_from_the_previous_plan() {
     assert_eq!((first.states[0][8], first.states[0][9]), (0.0, 0.0));
     let t = 0.01;
     let mut expected = vec![0.0; 10];
-    first.state_at(t, &mut expected);
+    first.state_at(t, &mut expected).unwrap();
     // The first plan's speeds have left zero by then, so the check below can tell a copy
     // from a restart at rest.
     assert!(expected[8].abs() + expected[9].abs() > 1e-6, "{expected:?}");

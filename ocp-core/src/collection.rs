@@ -5,10 +5,8 @@ use crate::error::OcpError;
 /// One named term of a [`TermSet`].
 pub struct Term<T: ?Sized> {
     name: String,
-    /// Multiplies the term's contribution (value and derivatives). Default `1`.
-    pub weight: f64,
-    /// Whether the term contributes at all. Default `true`.
-    pub active: bool,
+    weight: f64,
+    active: bool,
     term: Box<T>,
 }
 
@@ -24,6 +22,15 @@ impl<T: ?Sized> Term<T> {
     /// The term itself, mutably (to change its own parameters between solves).
     pub fn term_mut(&mut self) -> &mut T {
         &mut self.term
+    }
+    /// Multiplies the term's contribution (value and derivatives): finite and non-negative,
+    /// 1 by default. Set it through [`TermSet::set_weight`], which checks it.
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
+    /// Whether the term contributes at all (default `true`); see [`TermSet::set_active`].
+    pub fn active(&self) -> bool {
+        self.active
     }
     /// `weight` when active, else `0`.
     pub fn effective_weight(&self) -> f64 {

@@ -90,8 +90,20 @@ fn check_weight(name: &str, m: &DMatrix<f64>) -> Result<(), OcpError> {
     if m.iter().any(|v| !v.is_finite()) {
         return Err(OcpError::invalid(name, "has a non-finite entry"));
     }
-    if (m - m.transpose()).abs().max() > 1e-12 * (1.0 + m.abs().max()) {
+    let scale = 1.0 + m.abs().max();
+    if (m - m.transpose()).abs().max() > 1e-12 * scale {
         return Err(OcpError::invalid(name, "must be symmetric"));
+    }
+    if m.nrows() > 0 {
+        // A weight with a negative eigenvalue makes the objective unbounded below along it:
+        // the solver could only fail (or report a meaningless optimum), so refuse it here.
+        let least = m.clone().symmetric_eigenvalues().min();
+        if least < -1e-12 * scale {
+            return Err(OcpError::invalid(
+                name,
+                format!("must be positive semidefinite, has the eigenvalue {least:e}"),
+            ));
+        }
     }
     Ok(())
 }
@@ -100,7 +112,8 @@ impl QuadraticTrackingCost {
     /// A stage cost with state weight `q` (`nx x nx`) and input weight `r` (`nu x nu`).
     ///
     /// # Errors
-    /// When a weight is not square, not symmetric or not finite.
+    /// When a weight is not square, not symmetric, not finite or not positive semidefinite
+    /// (a negative weight makes the objective unbounded below).
     pub fn new(q: DMatrix<f64>, r: DMatrix<f64>) -> Result<Self, OcpError> {
         check_weight("QuadraticTrackingCost::q", &q)?;
         check_weight("QuadraticTrackingCost::r", &r)?;

@@ -79,22 +79,29 @@ impl ReferenceTrajectory {
                 format!("need 0 or {} values, got {}", n * self.nu, inputs.len()),
             ));
         }
-        if times
-            .windows(2)
-            .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
-        {
+        // Non-finite values first: a NaN time would otherwise read as times out of order.
+        for (what, values) in [
+            ("reference times", times),
+            ("reference states", states),
+            ("reference inputs", inputs),
+        ] {
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(OcpError::invalid(
+                    what,
+                    format!("has a non-finite value at index {i}: {}", values[i]),
+                ));
+            }
+        }
+        if let Some(i) = times.windows(2).position(|w| w[1] <= w[0]) {
             return Err(OcpError::invalid(
                 "reference times",
-                "must increase strictly",
+                format!(
+                    "must increase strictly: sample {} at {} follows {}",
+                    i + 1,
+                    times[i + 1],
+                    times[i]
+                ),
             ));
-        }
-        if times
-            .iter()
-            .chain(states)
-            .chain(inputs)
-            .any(|v| !v.is_finite())
-        {
-            return Err(OcpError::invalid("reference", "has a non-finite value"));
         }
         self.times.clear();
         self.times.extend_from_slice(times);

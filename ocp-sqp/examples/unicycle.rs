@@ -42,6 +42,10 @@ impl ConstraintFn for Clearance {
     fn nh(&self) -> usize {
         self.obstacles
     }
+    /// Reads `[ox, oy, r]` for each obstacle: the solver checks the parameters are that long.
+    fn n_params(&self) -> usize {
+        3 * self.obstacles
+    }
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], _u: &[D], h: &mut [D]) {
         for (j, hj) in h.iter_mut().enumerate() {
             let o = &ctx.params[3 * j..3 * j + 3];

@@ -203,7 +203,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         tick_ms.push(tick.solve_time.as_secs_f64() * 1e3);
         let mut at_next = [0.0; 3];
-        mpc.plan().state_at(t + tick_dt, &mut at_next);
+        mpc.plan().state_at(t + tick_dt, &mut at_next)?;
         predicted = Some([at_next[0], at_next[1]]);
         if two_phase {
             // The next tick's preparation, while the plant runs: with the obstacles as observed
@@ -215,7 +215,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // The plant until the next tick: the plan's feedback policy, and a tail wind the
         // model does not know.
         for _ in 0..(tick_dt / plant_dt).round() as usize {
-            mpc.plan().policy(t, &x, &mut u);
+            mpc.plan().policy(t, &x, &mut u)?;
             let ctx = StageContext {
                 params: &plant_params,
                 ..StageContext::at_time(t)

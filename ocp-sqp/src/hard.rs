@@ -254,7 +254,7 @@ impl HardConstraints {
                     }
                     _ => None,
                 };
-                if !term.active {
+                if !term.active() {
                     // Switched off: not evaluated (a term that fails where it is not enforced
                     // must not fail the solve); its rows are unbounded and carry no data, and
                     // its report reads "nowhere active" (+inf).
@@ -345,13 +345,13 @@ impl HardConstraints {
                     c.value(&ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
                     scale_values(c, &ctx, x, u, hj.as_mut_slice(), &mut node.buffers.scratch);
                 }
-                if term.active && hj.iter().any(|h| !h.is_finite()) {
+                if term.active() && hj.iter().any(|h| !h.is_finite()) {
                     return Err(Failure {
                         term: Some(term.name().to_owned()),
                         ..Failure::at(k, "hard constraint")
                     });
                 }
-                if term.active {
+                if term.active() {
                     for &h in hj.iter() {
                         let viol = (-h).max(0.0);
                         v.l1 += viol;

@@ -34,6 +34,20 @@ impl MpcSettings {
     /// # Errors
     /// The first invalid field.
     pub fn validate(&self) -> Result<(), crate::settings::SettingsError> {
+        for (name, n) in [
+            ("MpcSettings::iterations_per_tick", self.iterations_per_tick),
+            (
+                "MpcSettings::first_tick_iterations",
+                self.first_tick_iterations,
+            ),
+        ] {
+            if n == 0 {
+                return Err(crate::settings::SettingsError {
+                    name,
+                    reason: "must be at least 1 (a tick takes at least one iteration)".into(),
+                });
+            }
+        }
         if !(self.qp_tolerance > 0.0 && self.qp_tolerance.is_finite()) {
             return Err(crate::settings::SettingsError {
                 name: "MpcSettings::qp_tolerance",
@@ -83,8 +97,57 @@ impl Plan {
         }
     }
 
-    /// The planned state at time `t` (linear between nodes, held outside the horizon).
-    pub fn state_at(&self, t: f64, out: &mut [f64]) {
+    /// `Ok` when the plan has at least one interval and `out` (and `x`) have the plan's
+    /// lengths.
+    fn check(
+        &self,
+        what: &'static str,
+        out: &[f64],
+        expected: usize,
+        x: Option<&[f64]>,
+    ) -> Result<(), SqpError> {
+        if self.inputs.is_empty() || self.states.len() != self.inputs.len() + 1 {
+            return Err(SqpError::DimensionMismatch {
+                what: "Plan::states (one more than Plan::inputs, which must not be empty)",
+                expected: self.inputs.len() + 1,
+                found: self.states.len(),
+            });
+        }
+        if out.len() != expected {
+            return Err(SqpError::DimensionMismatch {
+                what,
+                expected,
+                found: out.len(),
+            });
+        }
+        if let Some(x) = x {
+            let nx = self.states[0].len();
+            if x.len() != nx {
+                return Err(SqpError::DimensionMismatch {
+                    what: "Plan::policy's state",
+                    expected: nx,
+                    found: x.len(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The planned state at time `t` (linear between nodes, held outside the horizon) into
+    /// `out`.
+    ///
+    /// # Errors
+    /// [`SqpError::DimensionMismatch`] when `out`'s length is not the state's (or the plan's
+    /// own trajectories are inconsistent).
+    pub fn state_at(&self, t: f64, out: &mut [f64]) -> Result<(), SqpError> {
+        let nx = self.states.first().map_or(0, |x| x.len());
+        self.check("Plan::state_at's output", out, nx, None)?;
+        self.state_into(t, out);
+        Ok(())
+    }
+
+    /// [`Plan::state_at`] on a plan and buffer known to fit (the solver's own).
+    fn state_into(&self, t: f64, out: &mut [f64]) {
         let (i, w) = self.interval(t);
         let a = &self.states[i];
         if i + 1 < self.states.len() && w > 0.0 {
@@ -97,19 +160,51 @@ impl Plan {
         }
     }
 
-    /// The planned input at time `t` (held over each interval, the last one beyond the end).
-    pub fn input_at(&self, t: f64, out: &mut [f64]) {
+    /// The planned input at time `t` (held over each interval, the last one beyond the end)
+    /// into `out`.
+    ///
+    /// # Errors
+    /// [`SqpError::DimensionMismatch`] when `out`'s length is not the input's.
+    pub fn input_at(&self, t: f64, out: &mut [f64]) -> Result<(), SqpError> {
+        let nu = self.inputs.first().map_or(0, |u| u.len());
+        self.check("Plan::input_at's output", out, nu, None)?;
+        self.input_into(t, out);
+        Ok(())
+    }
+
+    /// [`Plan::input_at`] on a plan and buffer known to fit.
+    fn input_into(&self, t: f64, out: &mut [f64]) {
         let (i, _) = self.interval(t);
         out.copy_from_slice(self.inputs[i.min(self.inputs.len() - 1)].as_slice());
     }
 
     /// The locally optimal feedback policy `u = u_k + K_k (x - x_k)` of the interval holding
-    /// `t`, with `x_k` the node state of that interval.
-    pub fn policy(&self, t: f64, x: &[f64], out: &mut [f64]) {
+    /// `t`, with `x_k` the node state of that interval, into `out`.
+    ///
+    /// # Errors
+    /// [`SqpError::DimensionMismatch`] when `x` is not a state or `out` not an input (or the
+    /// gains do not match them).
+    pub fn policy(&self, t: f64, x: &[f64], out: &mut [f64]) -> Result<(), SqpError> {
+        let nu = self.inputs.first().map_or(0, |u| u.len());
+        self.check("Plan::policy's output", out, nu, Some(x))?;
         let (i, _) = self.interval(t);
         let i = i.min(self.inputs.len() - 1);
-        out.copy_from_slice(self.inputs[i].as_slice());
+        if self.gains.len() != self.inputs.len() {
+            return Err(SqpError::DimensionMismatch {
+                what: "Plan::gains (one matrix an interval)",
+                expected: self.inputs.len(),
+                found: self.gains.len(),
+            });
+        }
         let k = &self.gains[i];
+        if k.shape() != (nu, x.len()) {
+            return Err(SqpError::DimensionMismatch {
+                what: "Plan::gains' entries (nu x nx)",
+                expected: nu * x.len(),
+                found: k.len(),
+            });
+        }
+        out.copy_from_slice(self.inputs[i].as_slice());
         let xi = &self.states[i];
         for c in 0..k.ncols() {
             let e = x[c] - xi[c];
@@ -117,6 +212,7 @@ impl Plan {
                 *o += k[(r, c)] * e;
             }
         }
+        Ok(())
     }
 }
 
@@ -186,12 +282,17 @@ impl Mpc {
         &mut self.settings
     }
 
-    /// The current plan (the last successful one).
+    /// The current plan: the last tick's unless it failed (`NumericalFailure`, `Infeasible`),
+    /// in which case the one before. Before any tick has produced one ([`Mpc::has_plan`]
+    /// false) it holds the solver's iterate at construction with zero gains: read it only
+    /// once there is a plan.
     pub fn plan(&self) -> &Plan {
         &self.plan
     }
 
-    /// Whether a tick has produced a plan yet.
+    /// Whether a tick has produced a plan yet: any tick that did not fail numerically or
+    /// with an infeasible QP does (a `LineSearchFailed` tick's plan is its iterate, evaluated
+    /// and finite, where the line search stopped).
     pub fn has_plan(&self) -> bool {
         self.has_plan
     }
@@ -312,10 +413,11 @@ impl Mpc {
             let dt = self.plan.dt;
             let (xs, us) = self.solver.trajectories_mut();
             for k in 0..=n {
-                self.plan.state_at(t + k as f64 * dt, xs[k].as_mut_slice());
+                self.plan
+                    .state_into(t + k as f64 * dt, xs[k].as_mut_slice());
             }
             for (k, u) in us.iter_mut().enumerate() {
-                self.plan.input_at(t + k as f64 * dt, u.as_mut_slice());
+                self.plan.input_into(t + k as f64 * dt, u.as_mut_slice());
             }
         }
     }

@@ -157,9 +157,11 @@ pub struct ConstraintReport {
     /// Whether it was active during the solve.
     pub active: bool,
     /// Smallest constraint value (negative: violated). `f64::MIN` where the term's value was
-    /// not a number (the solve then reports the failure), `+inf` for a switched-off hard term.
+    /// not a number (the solve then reports the failure, unless the term is switched off and
+    /// so does not count), `+inf` for a switched-off hard term.
     pub min_value: f64,
-    /// Node where it occurred.
+    /// Node where it occurred: `0..N-1` for a stage term, `N` for a terminal one (so a
+    /// report from [`SqpReport::worst_constraint`] tells which it is).
     pub node: usize,
     /// Component of `h` where it occurred.
     pub index: usize,

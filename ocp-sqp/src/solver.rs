@@ -1436,7 +1436,7 @@ impl SqpSolver {
                     set: &ocp_core::TermSet<ocp_core::SoftConstraint>,
                     nodes: &mut dyn Iterator<Item = (usize, &NodeEval)>| {
             for (r, t) in reports.iter_mut().zip(set.iter()) {
-                r.active = t.active && t.weight > 0.0;
+                r.active = t.active() && t.weight() > 0.0;
                 r.min_value = f64::INFINITY;
             }
             for (k, node) in nodes {
@@ -1469,7 +1469,7 @@ impl SqpSolver {
                              set: &ocp_core::TermSet<dyn ocp_core::Constraint>,
                              nodes: std::ops::Range<usize>| {
                 for (j, (r, t)) in reports.iter_mut().zip(set.iter()).enumerate() {
-                    r.active = t.active;
+                    r.active = t.active();
                     r.min_value = f64::INFINITY;
                     for k in nodes.clone() {
                         for (i, &h) in hard.h[k][j].iter().enumerate() {

@@ -40,6 +40,16 @@ fn fragile_problem() -> OcpProblem {
     p
 }
 
+/// The fragile problem's MPC over 10 nodes of 0.1 s.
+fn fragile_mpc(settings: MpcSettings) -> Mpc {
+    let solver = SqpSolver::new(
+        fragile_problem(),
+        SqpSettings::default().with_horizon(10, 0.1),
+    )
+    .unwrap();
+    Mpc::new(solver, settings)
+}
+
 fn all_finite(solver: &SqpSolver) -> bool {
     solver
         .states()
@@ -389,14 +399,7 @@ fn a_failure_at_the_first_linearisation_reports_no_nan() {
 /// `qp_tolerance`), and the plan is kept.
 #[test]
 fn an_invalid_mpc_setting_is_named_as_the_loops() {
-    let mut mpc = Mpc::new(
-        SqpSolver::new(
-            fragile_problem(),
-            SqpSettings::default().with_horizon(10, 0.1),
-        )
-        .unwrap(),
-        MpcSettings::default(),
-    );
+    let mut mpc = fragile_mpc(MpcSettings::default());
     mpc.tick(0.0, &[0.0]).unwrap();
     let plan = mpc.plan().clone();
     mpc.settings_mut().qp_tolerance = f64::NAN;
@@ -405,4 +408,99 @@ fn an_invalid_mpc_setting_is_named_as_the_loops() {
         other => panic!("{other:?}"),
     }
     assert_eq!(mpc.plan(), &plan);
+}
+
+#[test]
+fn a_tick_of_zero_iterations_is_refused_by_name() {
+    for (first, name) in [
+        (false, "MpcSettings::iterations_per_tick"),
+        (true, "MpcSettings::first_tick_iterations"),
+    ] {
+        let mut settings = MpcSettings::default();
+        if first {
+            settings.first_tick_iterations = 0;
+        } else {
+            settings.iterations_per_tick = 0;
+        }
+        let mut mpc = fragile_mpc(settings);
+        match mpc.tick(0.0, &[0.0]) {
+            Err(SqpError::Settings(e)) => assert_eq!(e.name, name),
+            other => panic!("{other:?}"),
+        }
+        assert!(!mpc.has_plan());
+    }
+}
+
+#[test]
+fn the_plans_accessors_refuse_buffers_of_the_wrong_length() {
+    let mut mpc = fragile_mpc(MpcSettings::default());
+    mpc.tick(0.0, &[0.5]).unwrap();
+    let plan = mpc.plan().clone();
+    let mismatch = |r: Result<(), SqpError>, expected: usize, found: usize| match r {
+        Err(SqpError::DimensionMismatch {
+            expected: e,
+            found: f,
+            ..
+        }) => assert_eq!((e, f), (expected, found)),
+        other => panic!("{other:?}"),
+    };
+    mismatch(plan.state_at(0.05, &mut [0.0; 2]), 1, 2);
+    mismatch(plan.state_at(0.05, &mut []), 1, 0);
+    mismatch(plan.input_at(0.05, &mut [0.0; 3]), 1, 3);
+    mismatch(plan.policy(0.05, &[0.0; 2], &mut [0.0]), 1, 2);
+    mismatch(plan.policy(0.05, &[0.0], &mut [0.0; 2]), 1, 2);
+    // The right lengths give the plan's values, inside and beyond the horizon.
+    let (mut x, mut u) = ([f64::NAN], [f64::NAN]);
+    plan.state_at(0.05, &mut x).unwrap();
+    assert_eq!(x[0], 0.5 * (plan.states[0][0] + plan.states[1][0]));
+    plan.input_at(5.0, &mut u).unwrap();
+    assert_eq!(u[0], plan.inputs[9][0]);
+    plan.policy(0.0, &[plan.states[0][0]], &mut u).unwrap();
+    assert_eq!(u[0], plan.inputs[0][0]);
+    // A plan edited into an inconsistent one is an error too, not an index panic.
+    let mut empty = plan.clone();
+    empty.inputs.clear();
+    assert!(empty.input_at(0.0, &mut [0.0]).is_err());
+    assert!(empty.state_at(0.0, &mut [0.0]).is_err());
+    let mut no_gains = plan.clone();
+    no_gains.gains.pop();
+    mismatch(no_gains.policy(0.0, &[0.0], &mut [0.0]), 10, 9);
+    let mut wide = plan;
+    wide.gains[0] = nalgebra::DMatrix::zeros(1, 2);
+    mismatch(wide.policy(0.0, &[0.0], &mut [0.0]), 1, 2);
+}
+
+#[test]
+fn a_weight_that_is_not_positive_semidefinite_is_refused() {
+    let e = QuadraticTrackingCost::diagonal(&[1.0, -1e-3], &[0.1]).unwrap_err();
+    assert!(e.to_string().contains("positive semidefinite"), "{e}");
+    // Symmetric, positive diagonal, and still indefinite.
+    let q = nalgebra::DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+    let e = QuadraticTrackingCost::new(q, nalgebra::DMatrix::identity(1, 1)).unwrap_err();
+    assert!(e.to_string().contains("QuadraticTrackingCost::q"), "{e}");
+    let e = QuadraticTrackingCost::diagonal(&[1.0], &[-0.1]).unwrap_err();
+    assert!(e.to_string().contains("QuadraticTrackingCost::r"), "{e}");
+    // Semidefinite is fine: a state left untracked.
+    assert!(QuadraticTrackingCost::diagonal(&[1.0, 0.0], &[0.0]).is_ok());
+    let q = nalgebra::DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+    assert!(QuadraticTrackingCost::terminal(q).is_ok());
+}
+
+#[test]
+fn a_reference_with_a_non_finite_time_says_so() {
+    let e =
+        ReferenceTrajectory::new(1, 0, vec![0.0, f64::NAN], vec![0.0, 1.0], vec![]).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("reference times") && msg.contains("non-finite"),
+        "{msg}"
+    );
+    let e = ReferenceTrajectory::new(1, 0, vec![0.0, 1.0, 1.0], vec![0.0; 3], vec![]).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("increase strictly") && msg.contains("sample 2"),
+        "{msg}"
+    );
+    let e = ReferenceTrajectory::new(1, 0, vec![0.0], vec![f64::INFINITY], vec![]).unwrap_err();
+    assert!(e.to_string().contains("reference states"), "{e}");
 }

@@ -357,8 +357,8 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         // Physics step: the robots' contact forces (full) or the plan's forces at the plan's
         // contact points (ideal).
         let plan = planner.plan();
-        plan.state_at(t, &mut x_plan);
-        plan.input_at(t, &mut u_plan);
+        plan.state_at(t, &mut x_plan)?;
+        plan.input_at(t, &mut u_plan)?;
         let q = body.q();
         // A robot cannot push beyond its face: the planned contact coordinate is clamped to the
         // allowed range (the planner's bound is soft and may be exceeded a little).

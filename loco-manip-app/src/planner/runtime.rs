@@ -281,7 +281,7 @@ impl Planner {
         if has_plan {
             // The desired motion: the previous tick's plan at this time.
             let plan = self.mpc.plan();
-            plan.state_at(t, &mut self.scratch);
+            plan.state_at(t, &mut self.scratch)?;
             // With a contact lag, the contact points' sliding speeds start where the previous
             // plan has them now (the model's own state: the robots' side-stepping speed is not
             // measured).
@@ -328,7 +328,7 @@ impl Planner {
                 self.config.goal_hold_fraction,
             );
             self.adaptive.hold_translation = self.holding;
-            plan.input_at(t, &mut self.input_buf);
+            plan.input_at(t, &mut self.input_buf)?;
             let push: f64 = self.input_buf[..nr].iter().map(|f| f.max(0.0)).sum();
             self.adaptive.pushing = push > super::config::PUSH_GATE_N;
             let dt = 1.0 / self.config.rate_hz;
@@ -339,7 +339,7 @@ impl Planner {
             let plan = self.mpc.plan();
             // d and its reference from the previous plan.
             for k in 0..=self.nodes {
-                plan.state_at(t + k as f64 * self.config.dt_s, &mut self.scratch);
+                plan.state_at(t + k as f64 * self.config.dt_s, &mut self.scratch)?;
                 self.d_prev[k * nr..(k + 1) * nr].copy_from_slice(&self.scratch[6..6 + nr]);
             }
         }
@@ -470,7 +470,7 @@ impl Planner {
             let tick = tick?;
             (tick.status, tick.iterations, tick.kept_previous_plan)
         };
-        self.update_commands(t, nx);
+        self.update_commands(t, nx)?;
         Ok(PlannerTick {
             status,
             iterations,
@@ -500,16 +500,17 @@ impl Planner {
         speed < 0.05 && near_barrier && !at_goal
     }
 
-    fn update_commands(&mut self, t: f64, nx: usize) {
+    fn update_commands(&mut self, t: f64, nx: usize) -> Result<(), SqpError> {
         let nr = self.layout.model.robots();
         let plan = self.mpc.plan();
         let x = &mut self.scratch[..nx];
-        plan.state_at(t, x);
-        plan.input_at(t, &mut self.input_buf);
+        plan.state_at(t, x)?;
+        plan.input_at(t, &mut self.input_buf)?;
         for (i, site) in self.layout.model.sites.iter().enumerate() {
             self.commands[i] = command_for(site, x, i, self.input_buf[i], self.input_buf[nr + i]);
             self.commanded_push[i] = self.commands[i].force_n.min(self.layout.f_max[i]);
         }
+        Ok(())
     }
 }
 

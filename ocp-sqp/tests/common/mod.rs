@@ -83,7 +83,7 @@ pub fn follow_plan(plan: &ocp_sqp::Plan, t: f64, steps: usize, x: &mut [f64]) {
     let (mut u, mut next) = ([0.0], [0.0; 4]);
     for step in 0..steps {
         let ts = t + step as f64 * 1e-3;
-        plan.policy(ts, x, &mut u);
+        plan.policy(ts, x, &mut u).unwrap();
         discrete_step(
             &plant,
             Integrator::Rk4,
