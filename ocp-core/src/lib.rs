@@ -79,7 +79,9 @@ pub use cost::{Cost, CostFn, QuadraticTrackingCost};
 pub use discretization::{discrete_jacobian, discrete_step, DiscretizationBuffers, Integrator};
 pub use dynamics::{Dynamics, DynamicsFn};
 pub use error::OcpError;
-pub use penalty::{Penalty, PenaltyValue, QuadraticPenalty, RelaxedBarrier, SquaredHinge};
+pub use penalty::{
+    Penalty, PenaltyValue, QuadraticPenalty, RelaxedBarrier, Saturated, SquaredHinge,
+};
 pub use problem::OcpProblem;
 pub use reference::ReferenceTrajectory;
 pub use soft_constraint::{Curvature, SoftConstraint, SoftConstraintBuffers};

@@ -50,7 +50,7 @@ pub trait Penalty: Send + Sync {
 ///   everywhere above `eps`): a barrier on a distance in metres keeps rewarding clearance far
 ///   beyond the obstacle, and the objective can be negative. The pull is weak far away, but
 ///   it is not zero: scale `h` so that `h = 1` is "comfortably clear", or keep `rho` small
-///   against the costs, or saturate `h` (for example `c tanh(h / c)`) in the constraint.
+///   against the costs, or saturate the penalty ([`Saturated`]).
 /// - It allows `h < 0` at a finite price: a relaxed barrier is a penalty, not a constraint.
 ///   The solver's report gives each term's least value (`SqpReport::constraints`); a bound
 ///   that must hold goes in as a hard constraint (`OcpProblem::add_hard_constraint`).
@@ -274,6 +274,68 @@ mod tests {
     }
 
     #[test]
+    fn the_saturated_barrier_has_the_composite_derivatives_and_no_far_field() {
+        for &(rho, eps, c) in &[(0.8, 0.05, 0.3), (0.1, 0.01, 1.0), (0.05, 0.02, 0.05)] {
+            let plain = RelaxedBarrier::new(rho, eps).unwrap();
+            let p = Saturated::new(plain, c).unwrap();
+            // The value is the barrier at `c tanh(h / c)` above zero and the barrier below.
+            for &h in &[0.3 * eps, eps, 2.0 * c, 10.0] {
+                let s = c * (h / c).tanh();
+                assert_eq!(p.value(h), plain.value(s), "value at {h}");
+            }
+            for &h in &[-2.0, -1e-3, 0.0] {
+                assert_eq!(p.evaluate(h), plain.evaluate(h), "violated side at {h}");
+            }
+            // Central differences of the value and of the slope, on both sides of 0 and eps.
+            for &h in &[
+                -0.4,
+                -0.5 * eps,
+                1e-4 * eps,
+                0.5 * eps,
+                1.5 * eps,
+                0.5 * c,
+                3.0 * c,
+            ] {
+                let d = 1e-6 * eps.min(c);
+                let fd1 = (p.value(h + d) - p.value(h - d)) / (2.0 * d);
+                let fd2 = (p.evaluate(h + d).d1 - p.evaluate(h - d).d1) / (2.0 * d);
+                let e = p.evaluate(h);
+                assert!(
+                    (fd1 - e.d1).abs() < 1e-5 * (1.0 + e.d1.abs()),
+                    "d1 at {h}: {fd1} vs {e:?}"
+                );
+                assert!(
+                    (fd2 - e.d2).abs() < 1e-5 * (1.0 + e.d2.abs()),
+                    "d2 at {h}: {fd2} vs {e:?}"
+                );
+                assert!(e.d2 >= 0.0);
+            }
+            // C^2 at zero: the two sides meet in value, slope and curvature.
+            let (l, r) = (p.evaluate(-1e-12), p.evaluate(1e-12));
+            assert!((l.value - r.value).abs() < 1e-9);
+            assert!((l.d1 - r.d1).abs() < 1e-7 * l.d1.abs());
+            assert!((l.d2 - r.d2).abs() < 1e-6 * l.d2);
+            // Far from the boundary the push is gone: the slope at `s` times `sech^2(h / c)`,
+            // within 1 % of `4 e^{-2h/c}` times the barrier's slope at `c`.
+            let h = 5.0 * c.max(eps);
+            let far = p.evaluate(h).d1;
+            let bound = 1.01 * 4.0 * (-2.0 * h / c).exp() * plain.evaluate(c).d1;
+            assert!(far < 0.0 && far > bound, "{far} against {bound}");
+            assert!(far.abs() < 1e-3 * plain.evaluate(h).d1.abs());
+        }
+        // A penalty that grows with h gets its concave part floored.
+        let q = Saturated::new(QuadraticPenalty::new(1.0).unwrap(), 1.0).unwrap();
+        assert_eq!(q.evaluate(2.0).d2, 0.0);
+        assert!(Saturated::new(QuadraticPenalty::new(1.0).unwrap(), 0.0).is_err());
+        assert!(Saturated::new(SquaredHinge::new(1.0).unwrap(), f64::NAN).is_err());
+        assert!(Saturated::new(SquaredHinge::new(1.0).unwrap(), 1.0)
+            .unwrap()
+            .evaluate(f64::NAN)
+            .value
+            .is_nan());
+    }
+
+    #[test]
     fn penalties_reject_bad_parameters() {
         assert!(RelaxedBarrier::new(0.0, 0.1).is_err());
         assert!(RelaxedBarrier::new(1.0, f64::NAN).is_err());
@@ -302,5 +364,83 @@ mod tests {
         );
         let q = QuadraticPenalty::new(2.0).unwrap();
         assert_eq!(q.evaluate(-0.5).value, 0.25);
+    }
+}
+
+/// A penalty whose far field is cut off: `P(s(h))` with `s(h) = c tanh(h / c)` for `h >= 0`
+/// and `s(h) = h` below.
+///
+/// A relaxed barrier's slope `-rho / h` never reaches zero, so in closed loop it keeps pushing
+/// the system away from a constraint it is nowhere near, and the MPC settles off its set-point
+/// where that push balances the tracking cost (`ocp-sqp/examples/quadrotor_mpc.rs` measures
+/// it). Through `s` the slope becomes `P'(s(h)) sech^2(h / c)`: unchanged near the boundary,
+/// and beyond a few `c` about `4 e^{-2 h / c} P'(c)`, exponentially small. The violated side is left as it is, so a deep
+/// violation is still penalised in full, and `s` is `C^2` at 0 (`s'(0) = 1`, `s''(0) = 0`
+/// from both sides), so a `C^2` penalty stays `C^2`.
+///
+/// The curvature is the composite's exact `P''(s) s'^2 + P'(s) s''`, floored at zero so that
+/// the Gauss-Newton Hessian stays positive semi-definite: for a penalty that falls with `h`
+/// (the relaxed barrier) the floor never acts, since `P' <= 0` and `s'' <= 0` there; for one
+/// that grows with `h` (`QuadraticPenalty`) it can.
+///
+/// # Examples
+/// ```
+/// use ocp_core::{Penalty, RelaxedBarrier, Saturated};
+/// let plain = RelaxedBarrier::new(0.1, 0.01).unwrap();
+/// let cut = Saturated::new(plain, 0.2).unwrap();
+/// // Near the boundary the two agree; a metre away the saturated one no longer pushes.
+/// assert!((cut.evaluate(1e-3).d1 - plain.evaluate(1e-3).d1).abs() < 1e-3 * plain.evaluate(1e-3).d1.abs());
+/// assert!(cut.evaluate(1.0).d1.abs() < 1e-3 * plain.evaluate(1.0).d1.abs());
+/// // Violations cost the same.
+/// assert_eq!(cut.evaluate(-0.5), plain.evaluate(-0.5));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Saturated<P> {
+    inner: P,
+    scale: f64,
+}
+
+impl<P: Penalty> Saturated<P> {
+    /// `inner` applied to `c tanh(h / c)` where `h >= 0`, with `c = scale`.
+    ///
+    /// # Errors
+    /// When `scale` is not positive and finite.
+    pub fn new(inner: P, scale: f64) -> Result<Self, OcpError> {
+        if !(scale > 0.0 && scale.is_finite()) {
+            return Err(OcpError::invalid(
+                "Saturated::scale",
+                format!("must be positive and finite, got {scale}"),
+            ));
+        }
+        Ok(Self { inner, scale })
+    }
+
+    /// The saturation scale `c`.
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// The penalty applied to the saturated value.
+    pub fn inner(&self) -> &P {
+        &self.inner
+    }
+}
+
+impl<P: Penalty> Penalty for Saturated<P> {
+    fn evaluate(&self, h: f64) -> PenaltyValue {
+        if h <= 0.0 || h.is_nan() {
+            // Zero, the violated side, and NaN (passed on for the solver to report).
+            return self.inner.evaluate(h);
+        }
+        let c = self.scale;
+        let t = (h / c).tanh();
+        let ds = 1.0 - t * t;
+        let d2s = -2.0 * t * ds / c;
+        let p = self.inner.evaluate(c * t);
+        PenaltyValue {
+            value: p.value,
+            d1: p.d1 * ds,
+            d2: (p.d2 * ds * ds + p.d1 * d2s).max(0.0),
+        }
     }
 }

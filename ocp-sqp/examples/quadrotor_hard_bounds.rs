@@ -13,17 +13,17 @@
 use ocp_core::*;
 use ocp_sqp::*;
 
-const MASS: f64 = 1.0;
-const ARM: f64 = 0.2;
-const INERTIA: f64 = 0.02;
-const G: f64 = 9.81;
-const T_MAX: f64 = 0.6 * MASS * G;
-const HOVER: f64 = 0.5 * MASS * G;
+pub const MASS: f64 = 1.0;
+pub const ARM: f64 = 0.2;
+pub const INERTIA: f64 = 0.02;
+pub const G: f64 = 9.81;
+pub const T_MAX: f64 = 0.6 * MASS * G;
+pub const HOVER: f64 = 0.5 * MASS * G;
 /// Obstacle centre and radius (m).
-const OBSTACLE: [f64; 3] = [2.0, 1.0, 0.5];
+pub const OBSTACLE: [f64; 3] = [2.0, 1.0, 0.5];
 
 /// `x = [px, pz, theta, vx, vz, omega]`, `u = [left thrust, right thrust]` (N).
-struct PlanarQuadrotor;
+pub struct PlanarQuadrotor;
 
 impl DynamicsFn for PlanarQuadrotor {
     fn nx(&self) -> usize {
@@ -44,7 +44,7 @@ impl DynamicsFn for PlanarQuadrotor {
 }
 
 /// Clearance `|p - o| - r - 0.05 m` to the obstacle.
-struct Clearance;
+pub struct Clearance;
 
 impl ConstraintFn for Clearance {
     fn nx(&self) -> usize {
