@@ -953,6 +953,14 @@ fn compare_refuses_shared_names_and_leaves_nothing() {
     );
 }
 
+/// `compare` needs two scenarios to compare: one is a usage error, before anything runs.
+#[test]
+fn compare_of_one_file_is_a_usage_error() {
+    let tmp = TempDir::new("compare-one");
+    let a = tmp.write("a.toml", QUICK);
+    assert_bad_input(&tmp, &["compare".as_ref(), a.as_os_str()], &["compare"]);
+}
+
 #[test]
 fn bad_sweep_key_and_value() {
     let tmp = TempDir::new("bad-sweep-key");
@@ -1029,6 +1037,19 @@ fn bad_push_file() {
         &tmp,
         &["push".as_ref(), late.as_os_str()],
         &["late-push.toml", "pushes[0].start_s", "never act"],
+    );
+    // Valid keys, but pushes no simulation resolves: 100 kN on 0.1 kg stops as diverged
+    // instead of writing a box flung thousands of kilometres.
+    let runaway = tmp.write(
+        "runaway-push.toml",
+        &PUSH
+            .replace("mass_kg = 8.0", "mass_kg = 0.1")
+            .replace("force_n = 50.0", "force_n = 100000.0"),
+    );
+    assert_bad_input(
+        &tmp,
+        &["push".as_ref(), runaway.as_os_str()],
+        &["runaway-push.toml", "diverged", "pushes.force_n"],
     );
     // A scenario is not a push file.
     let scenario = tmp.write("quick.toml", QUICK);

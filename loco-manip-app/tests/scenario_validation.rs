@@ -1342,3 +1342,82 @@ fn resolved_scenario_serialises_to_an_equivalent_file() {
         assert_eq!(back, s, "{text}");
     }
 }
+
+/// A section written with the wrong brackets, or a value that is a date-time, is named with
+/// what it is and how to write it, not with the type the deserialiser met inside it.
+#[test]
+fn rejects_sections_of_the_wrong_shape_by_name() {
+    let planner = format!("{BASE}\n[[planner]]\nrate_hz = 50.0\n");
+    let e = assert_err(&planner, "planner", "an array of tables, expected a table");
+    assert!(e.reason.contains("`[planner]`"), "{e}");
+    assert_err(
+        &replaced("[object]", "[[object]]"),
+        "object",
+        "expected a table",
+    );
+    assert_err(
+        &format!("{BASE}\n[[sim]]\nphysics_dt_s = 0.001\n"),
+        "sim",
+        "expected a table",
+    );
+    assert_err(
+        &replaced("[[obstacles]]", "[obstacles]"),
+        "obstacles",
+        "a table, expected an array of tables",
+    );
+    assert_err(
+        &format!("planner = \"paper\"\n{BASE}"),
+        "planner",
+        "a string, expected a table",
+    );
+    assert_err(
+        &replaced("duration_s = 20.0", "duration_s = 1979-05-27T07:32:00Z"),
+        "duration_s",
+        "a date-time",
+    );
+    assert_err(
+        &replaced("radius_m = 0.3", "radius_m = 0.3\nappears_at = 1979-05-27"),
+        "obstacles[0].appears_at",
+        "a date-time",
+    );
+    // Push files too.
+    let push = "name = \"p\"\nduration_s = 1.0\n[object]\nsize_m = [0.5, 0.5, 0.4]\nmass_kg = 8.0\nground_friction = 0.4\nstart = [0.0, 0.0, 0.0]\n[pushes]\nface = \"-x\"\n";
+    let e = parse_push_str(push, "p.toml").unwrap_err();
+    assert_eq!(e.key, "pushes", "{e}");
+    assert!(e.reason.contains("`[[pushes]]`"), "{e}");
+}
+
+#[test]
+fn rejects_a_tick_longer_than_the_horizon_and_a_family_listed_twice() {
+    assert_err(
+        &format!("{BASE}\n[planner]\nrate_hz = 0.1\n"),
+        "planner.rate_hz",
+        "longer than horizon_s",
+    );
+    // A tick as long as the horizon is the slowest accepted.
+    let ok = format!("{BASE}\n[planner]\nrate_hz = 0.2\n");
+    assert!(parse_scenario_str(&ok, "test.toml").is_ok());
+    assert_err(
+        &format!("{BASE}\n[planner]\nhard = [\"bounds\", \"clf\", \"bounds\"]\n"),
+        "planner.hard[2]",
+        "\"bounds\" is listed twice",
+    );
+}
+
+#[test]
+fn warns_of_a_simulator_far_slower_than_real_time() {
+    let text = format!("{BASE}\n[sim]\nphysics_dt_s = 1e-5\nfriction_grid = 200\n");
+    let s = parse_scenario_str(&text, "w.toml").unwrap();
+    assert!(
+        s.warnings()
+            .iter()
+            .any(|m| m.starts_with("sim:") && m.contains("10000 times")),
+        "{:?}",
+        s.warnings()
+    );
+    // Either alone is about half a second a simulated second: no warning.
+    for one in ["physics_dt_s = 1e-5", "friction_grid = 200"] {
+        let s = parse_scenario_str(&format!("{BASE}\n[sim]\n{one}\n"), "w.toml").unwrap();
+        assert!(!s.warnings().iter().any(|m| m.starts_with("sim:")), "{one}");
+    }
+}

@@ -32,11 +32,7 @@ use crate::sim::{AppliedForce, BodySettings, ContactSettings, ObjectBody, Obstac
 /// The controller friction of SPEC 4 that bounds what a robot may be asked to push.
 pub const CONTROLLER_FRICTION: f64 = 0.6;
 
-/// A pushed object faster than this (m/s) has left physics: the run stops as diverged.
-pub const MAX_OBJECT_SPEED_MPS: f64 = 50.0;
-/// A pushed object spinning faster than this (rad/s) has left physics: the run stops as
-/// diverged.
-pub const MAX_OBJECT_SPIN_RADPS: f64 = 500.0;
+use crate::sim::{MAX_OBJECT_SPEED_MPS, MAX_OBJECT_SPIN_RADPS};
 
 /// How to run.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -28,6 +28,18 @@ pub enum ConstraintFamily {
     RobotCbf,
 }
 
+impl ConstraintFamily {
+    /// The family's name in a scenario file (`planner.hard`).
+    pub fn key(self) -> &'static str {
+        match self {
+            ConstraintFamily::Bounds => "bounds",
+            ConstraintFamily::Clf => "clf",
+            ConstraintFamily::ObjectCbf => "object_cbf",
+            ConstraintFamily::RobotCbf => "robot_cbf",
+        }
+    }
+}
+
 /// Every number and switch the planner uses, resolved from a [`crate::scenario::PlannerSection`] and its preset.
 /// Field names are the `[planner]` keys of a scenario file (`crate::scenario`).
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -498,6 +498,14 @@ pub fn parse_scenario_str_with_overrides(
 ) -> Result<Scenario, ScenarioError> {
     let file = file_label.as_ref();
     let prep = toml_doc::Prepared::new(text, file, overrides)?;
+    use toml_doc::Shape::{ArrayOfTables, Table};
+    prep.check_shapes(&[
+        ("object", Table),
+        ("planner", Table),
+        ("sim", Table),
+        ("robots", ArrayOfTables),
+        ("obstacles", ArrayOfTables),
+    ])?;
     let raw: validate::RawScenario = prep.deserialize()?;
     validate::scenario(raw, file).map_err(|i| prep.error(&i.key, &i.reason))
 }
@@ -513,6 +521,8 @@ pub fn load_push_file(path: impl AsRef<Path>) -> Result<PushFile, ScenarioError>
 pub fn parse_push_str(text: &str, file_label: impl AsRef<Path>) -> Result<PushFile, ScenarioError> {
     let file = file_label.as_ref();
     let prep = toml_doc::Prepared::new(text, file, &[])?;
+    use toml_doc::Shape::{ArrayOfTables, Table};
+    prep.check_shapes(&[("object", Table), ("sim", Table), ("pushes", ArrayOfTables)])?;
     let raw: validate::RawPushFile = prep.deserialize().map_err(|mut e| {
         // A scenario handed to `push`: say so instead of naming its first scenario-only key.
         let scenario_only = ["fidelity", "robots", "planner", "obstacles", "seed"];

@@ -319,13 +319,51 @@ impl Prepared {
         }
     }
 
+    /// Checks that each of `sections` present in the document has its shape, and that no
+    /// value anywhere is a date-time, so that these mistakes get their own message rather
+    /// than the deserialiser's account of the type it met deeper down.
+    pub(crate) fn check_shapes(&self, sections: &[(&str, Shape)]) -> Result<(), ScenarioError> {
+        let table: toml::Table = toml::from_str(&self.work_text)
+            .map_err(|e| self.error("", &format!("invalid TOML: {}", e.message())))?;
+        for (key, shape) in sections {
+            let Some(v) = table.get(*key) else { continue };
+            let fits = match shape {
+                Shape::Table => v.is_table(),
+                Shape::ArrayOfTables => v
+                    .as_array()
+                    .is_some_and(|a| a.iter().all(toml::Value::is_table)),
+            };
+            if !fits {
+                let (want, how) = match shape {
+                    Shape::Table => ("a table", format!("write it as `[{key}]`")),
+                    Shape::ArrayOfTables => (
+                        "an array of tables",
+                        format!("write each entry as `[[{key}]]`"),
+                    ),
+                };
+                return Err(self.error(
+                    key,
+                    &format!("wrong type: {}, expected {want} ({how})", describe(v)),
+                ));
+            }
+        }
+        let mut path = Vec::new();
+        find_in_table(&table, &mut path, &|v| v.is_datetime()).map_err(|p| {
+            self.error(
+                &fmt_path(&p),
+                "wrong type: a date-time, expected a number, a string, a boolean or an array",
+            )
+        })
+    }
+
     /// Deserialise the document into `T`, then reject any non-finite number.
     pub(crate) fn deserialize<T: DeserializeOwned>(&self) -> Result<T, ScenarioError> {
         let value: T = toml::from_str(&self.work_text).map_err(|e| self.map_de_error(&e))?;
         let table: toml::Table = toml::from_str(&self.work_text)
             .map_err(|e| self.error("", &format!("invalid TOML: {}", e.message())))?;
         let mut path = Vec::new();
-        check_finite_table(&table, &mut path).map_err(|p| {
+        let non_finite = |v: &toml::Value| v.as_float().is_some_and(|f| !f.is_finite());
+        find_in_table(&table, &mut path, &non_finite).map_err(|p| {
             self.error(
                 &fmt_path(&p),
                 "not a finite number (nan and inf are not allowed)",
@@ -389,23 +427,59 @@ impl Prepared {
     }
 }
 
-fn check_finite_table(t: &toml::Table, path: &mut Vec<Seg>) -> Result<(), Vec<Seg>> {
+/// The shape a top-level section must have ([`Prepared::check_shapes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Shape {
+    /// `[name]`.
+    Table,
+    /// `[[name]]`, any number of times.
+    ArrayOfTables,
+}
+
+/// What kind of TOML value `v` is, for a message.
+fn describe(v: &toml::Value) -> &'static str {
+    match v {
+        toml::Value::String(_) => "a string",
+        toml::Value::Integer(_) | toml::Value::Float(_) => "a number",
+        toml::Value::Boolean(_) => "a boolean",
+        toml::Value::Datetime(_) => "a date-time",
+        toml::Value::Array(a) if a.iter().all(toml::Value::is_table) && !a.is_empty() => {
+            "an array of tables"
+        }
+        toml::Value::Array(_) => "an array",
+        toml::Value::Table(_) => "a table",
+    }
+}
+
+/// The path of the first value in `t` (depth first, in the table's order) for which `bad`
+/// holds.
+fn find_in_table(
+    t: &toml::Table,
+    path: &mut Vec<Seg>,
+    bad: &dyn Fn(&toml::Value) -> bool,
+) -> Result<(), Vec<Seg>> {
     for (k, v) in t {
         path.push(Seg::Key(k.clone()));
-        check_finite(v, path)?;
+        find_in_value(v, path, bad)?;
         path.pop();
     }
     Ok(())
 }
 
-fn check_finite(v: &toml::Value, path: &mut Vec<Seg>) -> Result<(), Vec<Seg>> {
+fn find_in_value(
+    v: &toml::Value,
+    path: &mut Vec<Seg>,
+    bad: &dyn Fn(&toml::Value) -> bool,
+) -> Result<(), Vec<Seg>> {
+    if bad(v) {
+        return Err(path.clone());
+    }
     match v {
-        toml::Value::Float(f) if !f.is_finite() => Err(path.clone()),
-        toml::Value::Table(t) => check_finite_table(t, path),
+        toml::Value::Table(t) => find_in_table(t, path, bad),
         toml::Value::Array(a) => {
             for (i, e) in a.iter().enumerate() {
                 path.push(Seg::Index(i));
-                check_finite(e, path)?;
+                find_in_value(e, path, bad)?;
                 path.pop();
             }
             Ok(())

@@ -482,6 +482,28 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
             format!("{} Hz: at most 10000", s.rate_hz),
         ));
     }
+    if 1.0 / s.rate_hz > s.horizon_s {
+        return Err(issue(
+            "planner.rate_hz",
+            format!(
+                "{} Hz ticks every {} s, longer than horizon_s = {} s: each plan would run out before the next tick",
+                s.rate_hz,
+                1.0 / s.rate_hz,
+                s.horizon_s
+            ),
+        ));
+    }
+    if let Some((i, f)) = s
+        .hard
+        .iter()
+        .enumerate()
+        .find(|(i, f)| s.hard[..*i].contains(f))
+    {
+        return Err(issue(
+            format!("planner.hard[{i}]"),
+            format!("\"{}\" is listed twice", f.key()),
+        ));
+    }
     if s.sqp_iterations_per_tick == 0 || s.sqp_iterations_per_tick > 1000 {
         return Err(issue(
             "planner.sqp_iterations_per_tick",

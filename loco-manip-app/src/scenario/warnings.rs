@@ -204,6 +204,20 @@ pub(crate) fn scenario_warnings(s: &Scenario) -> Vec<String> {
         }
     }
 
+    // Simulator work: the object's friction is summed over the grid's cells at every physics
+    // step. The default (1 ms steps, 20 x 20 cells) takes about 4 ms a simulated second;
+    // measured, 100 times the steps or 100 times the cells about 0.45 s, both together 40 s.
+    {
+        let work = (1e-3 / s.sim.physics_dt_s) * (s.sim.friction_grid as f64 / 20.0).powi(2);
+        let seconds = work * 0.004;
+        if seconds > 1.0 {
+            w.push(format!(
+                "sim: physics_dt_s = {} s with a {}-cell friction_grid is about {work:.0} times the default's work: expect roughly {seconds:.0} s of simulation a simulated second",
+                s.sim.physics_dt_s, s.sim.friction_grid
+            ));
+        }
+    }
+
     // Timing.
     let t_ref = s.reference_time_s();
     if t_ref > s.duration_s {

@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use super::body::{AppliedForce, BodySettings, ObjectBody, ObjectProperties};
-use super::SimError;
+use super::{SimError, MAX_OBJECT_SPEED_MPS, MAX_OBJECT_SPIN_RADPS};
 use crate::robots::Face;
 
 /// Output sampling rate of [`simulate_pushes`] (Hz).
@@ -185,6 +185,15 @@ pub fn simulate_pushes_with(
             }));
             body.step(h, &applied, [0.0; 3]);
             t += h;
+            let v = body.qdot();
+            let speed = v[0].hypot(v[1]);
+            if !(speed <= MAX_OBJECT_SPEED_MPS && v[2].abs() <= MAX_OBJECT_SPIN_RADPS) {
+                return Err(SimError::Diverged {
+                    t,
+                    speed,
+                    spin: v[2].abs(),
+                });
+            }
         }
         t = t_k;
         out.push(sample(t_k, &body));
