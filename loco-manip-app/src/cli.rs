@@ -393,8 +393,17 @@ pub const MAX_SWEEP_JOBS: usize = 256;
 /// allocated.
 ///
 /// # Errors
-/// `--samples 0`, or more runs than [`MAX_SWEEP_RUNS`].
+/// `--samples 0`, more runs than [`MAX_SWEEP_RUNS`], or a grid axis of one point whose
+/// range is not a single value (`5:9:1`, whose 9 would be left out).
 pub fn sweep_size(axes: &[SweepAxis], samples: Option<usize>) -> Result<usize, CliError> {
+    if samples.is_none() {
+        if let Some(a) = axes.iter().find(|a| a.n == 1 && a.hi > a.lo) {
+            return Err(CliError::Input(format!(
+                "--set {}={}:{}:1: a grid of one point takes LO only and would leave HI out; write {}:{}:1 for one value, N >= 2 for a range, or --samples for random points",
+                a.key, a.lo, a.hi, a.lo, a.lo
+            )));
+        }
+    }
     let runs = match samples {
         Some(0) => {
             return Err(CliError::Input(

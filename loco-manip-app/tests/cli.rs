@@ -879,6 +879,8 @@ fn bad_sweep_options() {
             &["--set", "object.mass_kg=6:10:2", "--samples", "0"][..],
             "--samples",
         ),
+        // One grid point of a range would run LO and silently leave HI out.
+        (&["--set", "object.mass_kg=5:9:1"][..], "would leave HI out"),
         (
             &["--set", "object.mass_kg=6:10:1000000000000"][..],
             "more than",

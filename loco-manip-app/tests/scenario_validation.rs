@@ -1421,3 +1421,25 @@ fn warns_of_a_simulator_far_slower_than_real_time() {
         assert!(!s.warnings().iter().any(|m| m.starts_with("sim:")), "{one}");
     }
 }
+
+#[test]
+fn warns_of_a_goal_the_start_already_reaches() {
+    let text = format!("goal_tolerance_m = 1e300\n{BASE}");
+    let s = parse_scenario_str(&text, "w.toml").unwrap();
+    assert!(
+        s.warnings()
+            .iter()
+            .any(|m| m.contains("already within goal_tolerance_m")),
+        "{:?}",
+        s.warnings()
+    );
+    // The position alone is not enough: the yaw must be within its tolerance too.
+    let text = format!(
+        "goal_tolerance_m = 1e300\n{}",
+        BASE.replace("goal = [3.0, 0.0, 0.0]", "goal = [3.0, 0.0, 1.0]")
+    );
+    let s = parse_scenario_str(&text, "w.toml").unwrap();
+    assert!(!s.warnings().iter().any(|m| m.contains("already within")));
+    let s = parse_scenario_str(BASE, "w.toml").unwrap();
+    assert!(!s.warnings().iter().any(|m| m.contains("already within")));
+}

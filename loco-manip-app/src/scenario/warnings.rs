@@ -41,6 +41,13 @@ pub(crate) fn scenario_warnings(s: &Scenario) -> Vec<String> {
     let (sx, sy, syaw) = (obj.start[0], obj.start[1], obj.start[2]);
     let (dx, dy) = (obj.goal[0] - sx, obj.goal[1] - sy);
     let dist = dx.hypot(dy);
+    let yaw_off = crate::planner::reference::wrap_angle(obj.goal[2] - syaw).abs();
+    if dist <= s.goal_tolerance_m && yaw_off <= s.goal_tolerance_rad {
+        w.push(format!(
+            "the start is already within goal_tolerance_m = {} m and goal_tolerance_rad = {} rad of the goal ({dist:.3} m, {yaw_off:.3} rad off): the run counts as reached once it has stayed there 1 s",
+            s.goal_tolerance_m, s.goal_tolerance_rad
+        ));
+    }
     if dist > s.goal_tolerance_m {
         let (sn, cs) = syaw.sin_cos();
         let u = [(cs * dx + sn * dy) / dist, (-sn * dx + cs * dy) / dist];
