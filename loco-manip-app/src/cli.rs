@@ -238,6 +238,12 @@ struct Comparison<'a> {
 /// # Errors
 /// Bad input or a failed run.
 pub fn compare(files: &[PathBuf], out: &Path, options: RunOptions) -> Result<(), CliError> {
+    if files.len() < 2 {
+        return Err(CliError::Input(format!(
+            "compare: needs at least two scenario files to compare, got {} (use `loco-manip run` for one)",
+            files.len()
+        )));
+    }
     let scenarios = files
         .iter()
         .map(load_scenario)

@@ -955,12 +955,30 @@ fn compare_refuses_shared_names_and_leaves_nothing() {
     );
 }
 
-/// `compare` needs two scenarios to compare: one is a usage error, before anything runs.
+/// `compare` needs two scenarios to compare: one is an input error, before anything runs.
+/// Options may stand between the files.
 #[test]
-fn compare_of_one_file_is_a_usage_error() {
+fn compare_of_one_file_is_refused_and_options_may_split_the_files() {
     let tmp = TempDir::new("compare-one");
     let a = tmp.write("a.toml", QUICK);
-    assert_bad_input(&tmp, &["compare".as_ref(), a.as_os_str()], &["compare"]);
+    assert_bad_input(
+        &tmp,
+        &["compare".as_ref(), a.as_os_str(), "--quiet".as_ref()],
+        &["at least two scenario files", "got 1"],
+    );
+    // Two files with `--quiet` between them parse as two: the shared name is then what is
+    // refused (before running anything).
+    let b = tmp.write("b.toml", QUICK);
+    assert_bad_input(
+        &tmp,
+        &[
+            "compare".as_ref(),
+            a.as_os_str(),
+            "--quiet".as_ref(),
+            b.as_os_str(),
+        ],
+        &["b.toml", "overwrite"],
+    );
 }
 
 #[test]
@@ -1040,12 +1058,14 @@ fn bad_push_file() {
         &["push".as_ref(), late.as_os_str()],
         &["late-push.toml", "pushes[0].start_s", "never act"],
     );
-    // Valid keys, but pushes no simulation resolves: 100 kN on 0.1 kg stops as diverged
-    // instead of writing a box flung thousands of kilometres.
+    // Valid keys, but pushes no simulation resolves: 100 kN off the centre of 0.1 kg spins the
+    // box faster than a physics step can follow, and stops as diverged instead of writing
+    // millions of radians.
     let runaway = tmp.write(
         "runaway-push.toml",
         &PUSH
             .replace("mass_kg = 8.0", "mass_kg = 0.1")
+            .replace("offset_m = 0.0", "offset_m = 0.2")
             .replace("force_n = 50.0", "force_n = 100000.0"),
     );
     assert_bad_input(

@@ -1397,6 +1397,14 @@ fn rejects_a_tick_longer_than_the_horizon_and_a_family_listed_twice() {
     // A tick as long as the horizon is the slowest accepted.
     let ok = format!("{BASE}\n[planner]\nrate_hz = 0.2\n");
     assert!(parse_scenario_str(&ok, "test.toml").is_ok());
+    // The tick the run makes is a whole number of physics steps: 1 / 10 Hz is 16.7 steps of
+    // 6 ms, so it ticks every 17 (0.102 s), beyond a 0.1 s horizon.
+    let rounded = format!(
+        "{BASE}\n[planner]\nrate_hz = 10.0\nhorizon_s = 0.1\ndt_s = 0.05\n[sim]\nphysics_dt_s = 0.006\n"
+    );
+    assert_err(&rounded, "planner.rate_hz", "17 physics steps");
+    let fits = rounded.replace("physics_dt_s = 0.006", "physics_dt_s = 0.005");
+    assert!(parse_scenario_str(&fits, "test.toml").is_ok());
     assert_err(
         &format!("{BASE}\n[planner]\nhard = [\"bounds\", \"clf\", \"bounds\"]\n"),
         "planner.hard[2]",

@@ -406,6 +406,48 @@ fn simulate_pushes_samples_at_100_hz_and_matches_the_analytic_motion() {
     assert!((s.com_y - (s.y + 0.1 * s.yaw.sin())).abs() < 1e-12);
 }
 
+/// A long push on frictionless ground is plain `v = F t / m` however fast it gets; a push that
+/// spins the object faster than one physics step can follow stops as diverged.
+#[test]
+fn fast_sliding_is_simulated_and_unresolved_spin_is_refused() {
+    let props = ObjectProperties::uniform_box([0.5, 0.5, 0.4], MASS, 0.0);
+    let pushes = [Push {
+        face: Face::MinusX,
+        offset_m: 0.0,
+        force_n: 50.0,
+        start_s: 0.0,
+        end_s: 10.0,
+    }];
+    let samples = simulate_pushes(&props, [0.0, 0.0, 0.0], &pushes, 10.0, DT).unwrap();
+    let last = samples.last().unwrap();
+    let v = 50.0 * 10.0 / MASS;
+    assert!(v > 50.0, "beyond the closed loop's divergence speed");
+    assert!((last.vx - v).abs() < 1e-9 * v, "{} vs {v}", last.vx);
+    // (the position to the step's order: 1e-4 of it at 1 ms steps over 10 s)
+    assert!(
+        (last.x - 0.5 * v * 10.0).abs() < 2e-4 * last.x,
+        "{}",
+        last.x
+    );
+    // 100 kN off the centre of a 0.1 kg box: thousands of radians a second within a step.
+    let light = ObjectProperties::uniform_box([0.5, 0.5, 0.4], 0.1, MU);
+    let flung = [Push {
+        offset_m: 0.2,
+        force_n: 1e5,
+        ..pushes[0]
+    }];
+    match simulate_pushes(&light, [0.0; 3], &flung, 1.0, DT) {
+        Err(e @ loco_manip_app::sim::SimError::Diverged { .. }) => {
+            let msg = e.to_string();
+            assert!(
+                msg.contains("pushes.force_n") && msg.contains("rad/s"),
+                "{msg}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
 #[test]
 fn bad_input_is_an_error_not_a_panic() {
     let mut p = box_props(PressureModel::Balanced);

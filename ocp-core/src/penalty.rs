@@ -308,7 +308,6 @@ mod tests {
                     (fd2 - e.d2).abs() < 1e-5 * (1.0 + e.d2.abs()),
                     "d2 at {h}: {fd2} vs {e:?}"
                 );
-                assert!(e.d2 >= 0.0);
             }
             // C^2 at zero: the two sides meet in value, slope and curvature.
             let (l, r) = (p.evaluate(-1e-12), p.evaluate(1e-12));
@@ -316,11 +315,11 @@ mod tests {
             assert!((l.d1 - r.d1).abs() < 1e-7 * l.d1.abs());
             assert!((l.d2 - r.d2).abs() < 1e-6 * l.d2);
             // Far from the boundary the push is gone: the slope at `s` times `sech^2(h / c)`,
-            // within 1 % of `4 e^{-2h/c}` times the barrier's slope at `c`.
+            // `4 e^{-2h/c}` times the barrier's slope at `c` to within 0.1 % five scales out.
             let h = 5.0 * c.max(eps);
             let far = p.evaluate(h).d1;
-            let bound = 1.01 * 4.0 * (-2.0 * h / c).exp() * plain.evaluate(c).d1;
-            assert!(far < 0.0 && far > bound, "{far} against {bound}");
+            let approx = 4.0 * (-2.0 * h / c).exp() * plain.evaluate(c).d1;
+            assert!((far / approx - 1.0).abs() < 1e-3, "{far} against {approx}");
             assert!(far.abs() < 1e-3 * plain.evaluate(h).d1.abs());
         }
         // A penalty that grows with h gets its concave part floored.

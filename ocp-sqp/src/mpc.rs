@@ -97,15 +97,8 @@ impl Plan {
         }
     }
 
-    /// `Ok` when the plan has at least one interval and `out` (and `x`) have the plan's
-    /// lengths.
-    fn check(
-        &self,
-        what: &'static str,
-        out: &[f64],
-        expected: usize,
-        x: Option<&[f64]>,
-    ) -> Result<(), SqpError> {
+    /// `Ok` when the plan has at least one interval and one state more than intervals.
+    fn check_shape(&self) -> Result<(), SqpError> {
         if self.inputs.is_empty() || self.states.len() != self.inputs.len() + 1 {
             return Err(SqpError::DimensionMismatch {
                 what: "Plan::states (one more than Plan::inputs, which must not be empty)",
@@ -113,35 +106,35 @@ impl Plan {
                 found: self.states.len(),
             });
         }
-        if out.len() != expected {
-            return Err(SqpError::DimensionMismatch {
+        Ok(())
+    }
+
+    /// `Ok` when `found` is `expected` long.
+    fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), SqpError> {
+        if expected == found {
+            Ok(())
+        } else {
+            Err(SqpError::DimensionMismatch {
                 what,
                 expected,
-                found: out.len(),
-            });
+                found,
+            })
         }
-        if let Some(x) = x {
-            let nx = self.states[0].len();
-            if x.len() != nx {
-                return Err(SqpError::DimensionMismatch {
-                    what: "Plan::policy's state",
-                    expected: nx,
-                    found: x.len(),
-                });
-            }
-        }
-        Ok(())
     }
 
     /// The planned state at time `t` (linear between nodes, held outside the horizon) into
     /// `out`.
     ///
     /// # Errors
-    /// [`SqpError::DimensionMismatch`] when `out`'s length is not the state's (or the plan's
-    /// own trajectories are inconsistent).
+    /// [`SqpError::DimensionMismatch`] when `out`'s length is not that of the plan's states
+    /// it reads (or the plan has no interval, or not one state more than inputs).
     pub fn state_at(&self, t: f64, out: &mut [f64]) -> Result<(), SqpError> {
-        let nx = self.states.first().map_or(0, |x| x.len());
-        self.check("Plan::state_at's output", out, nx, None)?;
+        self.check_shape()?;
+        let (i, w) = self.interval(t);
+        Self::check_len("Plan::state_at's output", self.states[i].len(), out.len())?;
+        if i + 1 < self.states.len() && w > 0.0 {
+            Self::check_len("Plan::states' entries", out.len(), self.states[i + 1].len())?;
+        }
         self.state_into(t, out);
         Ok(())
     }
@@ -160,47 +153,51 @@ impl Plan {
         }
     }
 
+    /// The index of the input held at `t`.
+    fn input_index(&self, t: f64) -> usize {
+        self.interval(t).0.min(self.inputs.len() - 1)
+    }
+
     /// The planned input at time `t` (held over each interval, the last one beyond the end)
     /// into `out`.
     ///
     /// # Errors
-    /// [`SqpError::DimensionMismatch`] when `out`'s length is not the input's.
+    /// [`SqpError::DimensionMismatch`] when `out`'s length is not the input's (or the plan
+    /// has no interval).
     pub fn input_at(&self, t: f64, out: &mut [f64]) -> Result<(), SqpError> {
-        let nu = self.inputs.first().map_or(0, |u| u.len());
-        self.check("Plan::input_at's output", out, nu, None)?;
-        self.input_into(t, out);
+        self.check_shape()?;
+        let i = self.input_index(t);
+        Self::check_len("Plan::input_at's output", self.inputs[i].len(), out.len())?;
+        out.copy_from_slice(self.inputs[i].as_slice());
         Ok(())
     }
 
     /// [`Plan::input_at`] on a plan and buffer known to fit.
     fn input_into(&self, t: f64, out: &mut [f64]) {
-        let (i, _) = self.interval(t);
-        out.copy_from_slice(self.inputs[i.min(self.inputs.len() - 1)].as_slice());
+        out.copy_from_slice(self.inputs[self.input_index(t)].as_slice());
     }
 
     /// The locally optimal feedback policy `u = u_k + K_k (x - x_k)` of the interval holding
     /// `t`, with `x_k` the node state of that interval, into `out`.
     ///
     /// # Errors
-    /// [`SqpError::DimensionMismatch`] when `x` is not a state or `out` not an input (or the
-    /// gains do not match them).
+    /// [`SqpError::DimensionMismatch`] when `x` is not a state or `out` not an input of that
+    /// interval, or its gain is not `nu x nx` (or the plan has no interval).
     pub fn policy(&self, t: f64, x: &[f64], out: &mut [f64]) -> Result<(), SqpError> {
-        let nu = self.inputs.first().map_or(0, |u| u.len());
-        self.check("Plan::policy's output", out, nu, Some(x))?;
-        let (i, _) = self.interval(t);
-        let i = i.min(self.inputs.len() - 1);
-        if self.gains.len() != self.inputs.len() {
-            return Err(SqpError::DimensionMismatch {
-                what: "Plan::gains (one matrix an interval)",
-                expected: self.inputs.len(),
-                found: self.gains.len(),
-            });
-        }
+        self.check_shape()?;
+        let i = self.input_index(t);
+        Self::check_len("Plan::policy's output", self.inputs[i].len(), out.len())?;
+        Self::check_len("Plan::policy's state", self.states[i].len(), x.len())?;
+        Self::check_len(
+            "Plan::gains (one matrix an interval)",
+            self.inputs.len(),
+            self.gains.len(),
+        )?;
         let k = &self.gains[i];
-        if k.shape() != (nu, x.len()) {
+        if k.shape() != (out.len(), x.len()) {
             return Err(SqpError::DimensionMismatch {
                 what: "Plan::gains' entries (nu x nx)",
-                expected: nu * x.len(),
+                expected: out.len() * x.len(),
                 found: k.len(),
             });
         }

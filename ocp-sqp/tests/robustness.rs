@@ -465,9 +465,17 @@ fn the_plans_accessors_refuse_buffers_of_the_wrong_length() {
     let mut no_gains = plan.clone();
     no_gains.gains.pop();
     mismatch(no_gains.policy(0.0, &[0.0], &mut [0.0]), 10, 9);
-    let mut wide = plan;
+    let mut wide = plan.clone();
     wide.gains[0] = nalgebra::DMatrix::zeros(1, 2);
     mismatch(wide.policy(0.0, &[0.0], &mut [0.0]), 1, 2);
+    // Entries of uneven length, where they are read.
+    let mut uneven = plan;
+    uneven.states[1] = nalgebra::DVector::zeros(2);
+    mismatch(uneven.state_at(0.05, &mut [0.0]), 1, 2);
+    uneven.inputs[1] = nalgebra::DVector::zeros(3);
+    mismatch(uneven.input_at(0.15, &mut [0.0]), 3, 1);
+    mismatch(uneven.policy(0.15, &[0.0], &mut [0.0]), 3, 1);
+    assert!(uneven.state_at(0.0, &mut [0.0]).is_ok());
 }
 
 #[test]

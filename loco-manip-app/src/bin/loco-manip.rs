@@ -47,7 +47,7 @@ enum Command {
     /// Run several scenarios and overlay them (figures, comparison.json, a table).
     Compare {
         /// Scenario files (TOML), at least two.
-        #[arg(required = true, num_args = 2..)]
+        #[arg(required = true, num_args = 1..)]
         files: Vec<PathBuf>,
         /// Output directory.
         #[arg(long, default_value = "out")]

@@ -482,17 +482,6 @@ fn planner(s: &PlannerConfig, obj: &ObjectSpec) -> Check {
             format!("{} Hz: at most 10000", s.rate_hz),
         ));
     }
-    if 1.0 / s.rate_hz > s.horizon_s {
-        return Err(issue(
-            "planner.rate_hz",
-            format!(
-                "{} Hz ticks every {} s, longer than horizon_s = {} s: each plan would run out before the next tick",
-                s.rate_hz,
-                1.0 / s.rate_hz,
-                s.horizon_s
-            ),
-        ));
-    }
     if let Some((i, f)) = s
         .hard
         .iter()
@@ -815,6 +804,23 @@ pub(crate) fn scenario(raw: RawScenario, file: &Path) -> Result<Scenario, Issue>
         }
     }
     sim(&raw.sim)?;
+    // The planner ticks every whole number of physics steps nearest to 1 / rate_hz
+    // (`closed_loop::run`): that period must not outlast a plan.
+    let dt = raw.sim.physics_dt_s;
+    let period = ((1.0 / settings.rate_hz / dt).round()).max(1.0) * dt;
+    if period > settings.horizon_s * (1.0 + 1e-9) {
+        return Err(issue(
+            "planner.rate_hz",
+            format!(
+                "{} Hz ticks every {} s ({} physics steps of {} s), longer than horizon_s = {} s: each plan would run out before the next tick",
+                num(settings.rate_hz),
+                num(period),
+                num((period / dt).round()),
+                num(dt),
+                num(settings.horizon_s)
+            ),
+        ));
+    }
     if raw.duration_s < raw.sim.physics_dt_s * (1.0 - 1e-9) {
         return Err(issue(
             "duration_s",

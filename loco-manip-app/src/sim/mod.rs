@@ -20,10 +20,13 @@ pub use obstacles::{Obstacle, ObstacleMotion};
 pub use push::{simulate_pushes, simulate_pushes_with, Push, PushSample};
 
 /// A pushed object faster than this (m/s) has left physics: a closed-loop run stops as
-/// diverged, and so does an open-loop push.
+/// diverged.
 pub const MAX_OBJECT_SPEED_MPS: f64 = 50.0;
 /// A pushed object spinning faster than this (rad/s) has left physics, as above.
 pub const MAX_OBJECT_SPIN_RADPS: f64 = 500.0;
+/// Most an open-loop push may turn the object in one physics step (rad): beyond it the
+/// pushes' body-fixed directions are not resolved ([`SimError::Diverged`]).
+pub const MAX_TURN_PER_STEP_RAD: f64 = 0.1;
 
 /// Invalid simulator input (found at construction), or a simulation that left the range the
 /// simulator resolves.
@@ -37,19 +40,18 @@ pub enum SimError {
         /// Why it was rejected.
         reason: String,
     },
-    /// The object's motion left what the simulator resolves (faster than
-    /// [`MAX_OBJECT_SPEED_MPS`] or spinning faster than
-    /// [`MAX_OBJECT_SPIN_RADPS`], or not finite): the simulation stops
-    /// there instead of writing a trajectory that means nothing.
-    #[error(
-        "the object's motion diverged at t = {t:.3} s (speed {speed:.3e} m/s, spin {spin:.3e} rad/s): the pushes are far too strong for this object (pushes.force_n against object.mass_kg)"
-    )]
+    /// The object's motion left what the simulator resolves: its state is no longer finite, or
+    /// it spins so fast that one physics step turns it by more than
+    /// [`MAX_TURN_PER_STEP_RAD`] (the pushes' directions, fixed in the body, can no longer
+    /// follow it). The simulation stops there instead of writing a trajectory that means
+    /// nothing. (A closed-loop run stops earlier, at [`MAX_OBJECT_SPEED_MPS`] and
+    /// [`MAX_OBJECT_SPIN_RADPS`]: with the robots' bounded pushes such speeds mean the loop
+    /// has diverged.)
+    #[error("the object's motion diverged at t = {t:.3} s: {reason}")]
     Diverged {
         /// Simulated time (s).
         t: f64,
-        /// Speed of the object's centre then (m/s).
-        speed: f64,
-        /// Yaw rate then (rad/s).
-        spin: f64,
+        /// What left the simulator's range.
+        reason: String,
     },
 }

@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use super::body::{AppliedForce, BodySettings, ObjectBody, ObjectProperties};
-use super::{SimError, MAX_OBJECT_SPEED_MPS, MAX_OBJECT_SPIN_RADPS};
+use super::{SimError, MAX_TURN_PER_STEP_RAD};
 use crate::robots::Face;
 
 /// Output sampling rate of [`simulate_pushes`] (Hz).
@@ -121,7 +121,8 @@ fn sample(t: f64, body: &ObjectBody) -> PushSample {
 /// through `duration_s`. A push is on during a step when it is on at the step's start.
 ///
 /// # Errors
-/// [`SimError::Invalid`] for invalid properties, pushes, duration or step.
+/// [`SimError::Invalid`] for invalid properties, pushes, duration or step;
+/// [`SimError::Diverged`] when the motion leaves what the simulator resolves.
 pub fn simulate_pushes(
     props: &ObjectProperties,
     start_pose: [f64; 3],
@@ -142,7 +143,8 @@ pub fn simulate_pushes(
 /// [`simulate_pushes`] with explicit simulation settings (friction grid, solver).
 ///
 /// # Errors
-/// [`SimError::Invalid`] for invalid properties, settings, pushes, duration or step.
+/// [`SimError::Invalid`] for invalid properties, settings, pushes, duration or step;
+/// [`SimError::Diverged`] when the motion leaves what the simulator resolves.
 pub fn simulate_pushes_with(
     props: &ObjectProperties,
     start_pose: [f64; 3],
@@ -185,13 +187,21 @@ pub fn simulate_pushes_with(
             }));
             body.step(h, &applied, [0.0; 3]);
             t += h;
-            let v = body.qdot();
-            let speed = v[0].hypot(v[1]);
-            if !(speed <= MAX_OBJECT_SPEED_MPS && v[2].abs() <= MAX_OBJECT_SPIN_RADPS) {
+            let (q, v) = (body.q(), body.qdot());
+            if !q.iter().chain(&v).all(|x| x.is_finite()) {
                 return Err(SimError::Diverged {
                     t,
-                    speed,
-                    spin: v[2].abs(),
+                    reason: "its state is no longer finite".into(),
+                });
+            }
+            if v[2].abs() * h > MAX_TURN_PER_STEP_RAD {
+                return Err(SimError::Diverged {
+                    t,
+                    reason: format!(
+                        "it spins at {:.3e} rad/s, so one physics step of {h} s turns it {:.3} rad, more than the {MAX_TURN_PER_STEP_RAD} rad the pushes' directions can follow: the pushes are far too strong for this object (pushes.force_n against object.mass_kg), or sim.physics_dt_s too long",
+                        v[2].abs(),
+                        v[2].abs() * h
+                    ),
                 });
             }
         }
