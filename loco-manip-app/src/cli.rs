@@ -608,7 +608,8 @@ pub fn sweep(
     let mut reached = 0;
     let mut ok_runs = 0;
     for (p, r) in points.iter().zip(&results) {
-        let mut row: Vec<String> = p.iter().map(|v| format!("{v}")).collect();
+        // The swept values as the runs' files read them (1e300, not 301 digits).
+        let mut row: Vec<String> = p.iter().map(|&v| toml_number(v)).collect();
         match r {
             Ok(s) => {
                 ok_runs += 1;

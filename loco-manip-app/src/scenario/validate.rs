@@ -326,7 +326,8 @@ fn object(raw: &RawObject, require_goal: bool) -> Result<ObjectSpec, Issue> {
                 return Err(issue(
                     "object.inertia_kgm2",
                     format!(
-                        "{i} exceeds m d_max^2 = {bound:.4} (d_max the farthest footprint corner from the COM): no mass distribution inside the footprint has that inertia"
+                        "{} exceeds m d_max^2 = {bound:.4} (d_max the farthest footprint corner from the COM): no mass distribution inside the footprint has that inertia",
+                        num(i)
                     ),
                 ));
             }
