@@ -1451,3 +1451,28 @@ fn warns_of_a_goal_the_start_already_reaches() {
     let s = parse_scenario_str(BASE, "w.toml").unwrap();
     assert!(!s.warnings().iter().any(|m| m.contains("already within")));
 }
+
+/// `--set planner.qf[2]=30` on a file that leaves `qf` at its default starts from the default
+/// array (what `check` prints), so one entry of a default array can be set or swept.
+#[test]
+fn an_override_can_index_an_array_left_at_its_default() {
+    let set = |k: &str, v: &str| vec![(k.to_string(), v.to_string())];
+    let s =
+        parse_scenario_str_with_overrides(BASE, "test.toml", &set("planner.qf[2]", "30")).unwrap();
+    let mut want = PlannerConfig::default().qf;
+    want[2] = 30.0;
+    assert_eq!(s.planner.qf, want);
+    // The same with the table written but the key not.
+    let text = format!("{BASE}\n[planner]\nadaptive = true\n");
+    let s = parse_scenario_str_with_overrides(&text, "test.toml", &set("planner.gamma_f.2", "60"))
+        .unwrap();
+    assert_eq!(s.planner.gamma_f, [200.0, 200.0, 60.0]);
+    // An index past the default array is still an error naming the override.
+    let e = parse_scenario_str_with_overrides(BASE, "test.toml", &set("planner.qf[6]", "1"))
+        .unwrap_err();
+    assert!(e.reason.contains("out of range"), "{e}");
+    // A key with no default array is not invented.
+    let e = parse_scenario_str_with_overrides(BASE, "test.toml", &set("planner.nosuch[0]", "1"))
+        .unwrap_err();
+    assert!(e.reason.contains("no array"), "{e}");
+}

@@ -497,7 +497,13 @@ pub fn parse_scenario_str_with_overrides(
     overrides: &[(String, String)],
 ) -> Result<Scenario, ScenarioError> {
     let file = file_label.as_ref();
-    let prep = toml_doc::Prepared::new(text, file, overrides)?;
+    // An override into an array the file leaves at its default starts from the resolved
+    // scenario's (what `check` prints).
+    let defaults = || -> Option<toml::Table> {
+        let resolved = parse_scenario_str(text, file).ok()?;
+        toml::Table::try_from(&resolved).ok()
+    };
+    let prep = toml_doc::Prepared::new(text, file, overrides, Some(&defaults))?;
     use toml_doc::Shape::{ArrayOfTables, Table};
     prep.check_shapes(&[
         ("object", Table),
@@ -520,7 +526,7 @@ pub fn load_push_file(path: impl AsRef<Path>) -> Result<PushFile, ScenarioError>
 /// Validate a push file given as text; `file_label` names it in errors.
 pub fn parse_push_str(text: &str, file_label: impl AsRef<Path>) -> Result<PushFile, ScenarioError> {
     let file = file_label.as_ref();
-    let prep = toml_doc::Prepared::new(text, file, &[])?;
+    let prep = toml_doc::Prepared::new(text, file, &[], None)?;
     use toml_doc::Shape::{ArrayOfTables, Table};
     prep.check_shapes(&[("object", Table), ("sim", Table), ("pushes", ArrayOfTables)])?;
     let raw: validate::RawPushFile = prep.deserialize().map_err(|mut e| {

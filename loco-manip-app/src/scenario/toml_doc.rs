@@ -210,10 +210,15 @@ pub(crate) struct Prepared {
 
 impl Prepared {
     /// Parse `text`, apply `overrides` (`dotted.key`, `toml value`).
+    ///
+    /// `defaults`, when given, returns the document with every default filled in: an override
+    /// that indexes an array the file leaves at its default (`planner.qf[2]`) then starts from
+    /// that default.
     pub(crate) fn new(
         text: &str,
         file: &Path,
         overrides: &[(String, String)],
+        defaults: Option<&dyn Fn() -> Option<toml::Table>>,
     ) -> Result<Prepared, ScenarioError> {
         let err = |key: String, reason: String| ScenarioError {
             file: file.to_path_buf(),
@@ -257,7 +262,13 @@ impl Prepared {
                     format!("invalid TOML: {}", e.message()),
                 )
             })?;
+            let mut resolved: Option<Option<toml::Table>> = None;
             for (k, v) in overrides {
+                if let (Some(defaults), true) = (defaults, indexes_absent_array(&table, k)) {
+                    if let Some(full) = resolved.get_or_insert_with(defaults) {
+                        copy_default_arrays(&mut table, full, k);
+                    }
+                }
                 let path = apply_override(&mut table, k, v)
                     .map_err(|reason| err(k.clone(), format!("override `{k}={v}`: {reason}")))?;
                 overridden.push((fmt_path(&path), format!("{k}={v}")));
@@ -546,6 +557,64 @@ fn parse_override_value(value: &str) -> toml::Value {
 
 /// Set `key` to `value` in `root`, creating missing intermediate tables; returns the resolved
 /// path (numeric names read as indices into arrays).
+/// Whether segment `seg` reads as an array index (`[2]`, or `.2` in the dotted form).
+fn is_index(seg: Option<&Seg>) -> bool {
+    match seg {
+        Some(Seg::Index(_)) => true,
+        Some(Seg::Key(k)) => k.parse::<usize>().is_ok(),
+        None => false,
+    }
+}
+
+/// Whether `key` indexes into a key that `table` does not have.
+fn indexes_absent_array(table: &toml::Table, key: &str) -> bool {
+    let Ok(segs) = parse_key(key) else {
+        return false;
+    };
+    let mut node = table;
+    for (i, seg) in segs.iter().enumerate() {
+        let Seg::Key(k) = seg else { return false };
+        match node.get(k) {
+            None => return segs[i + 1..].iter().any(|s| is_index(Some(s))),
+            Some(toml::Value::Table(child)) => node = child,
+            Some(_) => return false,
+        }
+    }
+    false
+}
+
+/// Copies into `table`, along `key`'s path, the array that `table` lacks and `defaults` has
+/// where the path indexes it (making the tables above it, as the defaults have them).
+fn copy_default_arrays(table: &mut toml::Table, defaults: &toml::Table, key: &str) {
+    let Ok(segs) = parse_key(key) else {
+        return;
+    };
+    let (mut node, mut def) = (table, defaults);
+    for (i, seg) in segs.iter().enumerate() {
+        let Seg::Key(k) = seg else { return };
+        let indexed = is_index(segs.get(i + 1));
+        if !node.contains_key(k) {
+            match def.get(k) {
+                Some(v @ toml::Value::Array(_)) if indexed => {
+                    node.insert(k.clone(), v.clone());
+                    return;
+                }
+                Some(toml::Value::Table(_)) if !indexed => {
+                    node.insert(k.clone(), toml::Value::Table(toml::Table::new()));
+                }
+                _ => return,
+            }
+        }
+        match (node.get_mut(k), def.get(k)) {
+            (Some(toml::Value::Table(n)), Some(toml::Value::Table(d))) => {
+                node = n;
+                def = d;
+            }
+            _ => return,
+        }
+    }
+}
+
 pub(crate) fn apply_override(
     root: &mut toml::Table,
     key: &str,
