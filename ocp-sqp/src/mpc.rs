@@ -310,7 +310,8 @@ impl Mpc {
         } else {
             self.settings.first_tick_iterations
         };
-        self.solver.settings_mut().max_iterations = iterations.max(1);
+        // (At least one: `check_time` validated the settings.)
+        self.solver.settings_mut().max_iterations = iterations;
         self.solver.settings_mut().qp_tolerance = self.settings.qp_tolerance;
         self.solver
             .set_dual_warm_start(self.settings.warm_start_duals && self.has_plan);
@@ -320,13 +321,7 @@ impl Mpc {
         // A solve outside a tick starts cold again.
         self.solver.set_dual_warm_start(false);
         let (status, iterations) = result?;
-        let failed = self.keep_solution(t, status);
-        Ok(MpcTick {
-            status,
-            iterations,
-            kept_previous_plan: failed,
-            solve_time: start.elapsed(),
-        })
+        Ok(self.finish_tick(t, status, iterations, start))
     }
 
     /// The preparation phase of a tick in two phases (real-time iteration with the
@@ -368,21 +363,39 @@ impl Mpc {
         let start = std::time::Instant::now();
         // The prepared time (a preparation through `solver_mut` may have bypassed the check).
         let t = self.solver.start_time();
+        self.check_not_before_plan(t)?;
+        let report = self.solver.feedback(x)?;
+        let (status, iterations) = (report.status, report.iterations);
+        Ok(self.finish_tick(t, status, iterations, start))
+    }
+
+    /// Keeps the solver's iterate as the plan from `t` unless `status` is a failure, and
+    /// reports the tick that began at `start`.
+    fn finish_tick(
+        &mut self,
+        t: f64,
+        status: SqpStatus,
+        iterations: usize,
+        start: std::time::Instant,
+    ) -> MpcTick {
+        let failed = self.keep_solution(t, status);
+        MpcTick {
+            status,
+            iterations,
+            kept_previous_plan: failed,
+            solve_time: start.elapsed(),
+        }
+    }
+
+    /// `t` is not before the current plan's start.
+    fn check_not_before_plan(&self, t: f64) -> Result<(), SqpError> {
         if self.has_plan && t < self.plan.t0 {
             return Err(SqpError::TimeWentBackwards {
                 previous: self.plan.t0,
                 t,
             });
         }
-        let report = self.solver.feedback(x)?;
-        let (status, iterations) = (report.status, report.iterations);
-        let failed = self.keep_solution(t, status);
-        Ok(MpcTick {
-            status,
-            iterations,
-            kept_previous_plan: failed,
-            solve_time: start.elapsed(),
-        })
+        Ok(())
     }
 
     /// The settings are valid and `t` is finite and not before the current plan's start.
@@ -394,13 +407,7 @@ impl Mpc {
                 index: 0,
             });
         }
-        if self.has_plan && t < self.plan.t0 {
-            return Err(SqpError::TimeWentBackwards {
-                previous: self.plan.t0,
-                t,
-            });
-        }
-        Ok(())
+        self.check_not_before_plan(t)
     }
 
     /// The warm start at `t`: the plan evaluated on the new grid (when there is a plan).

@@ -11,14 +11,7 @@ fn rti_stabilises_the_upright_cartpole_in_closed_loop() {
     // Closed loop: one SQP iteration per 50 ms tick, the plant integrated with RK4 at 1 ms
     // under the plan's feedback policy between ticks, from a 0.3 rad tilt; the first tick too
     // takes a single iteration (real-time iterations from a cold start).
-    let mut mpc = Mpc::new(
-        upright_cartpole(),
-        MpcSettings {
-            first_tick_iterations: 1,
-            ..Default::default()
-        },
-    );
-    let mut x = vec![0.0, PI - 0.3, 0.0, 0.0];
+    let (mut mpc, mut x) = upright_rti();
     for tick in 0..80 {
         let t = tick as f64 * 0.05;
         let r = mpc.tick(t, &x).unwrap();
@@ -26,10 +19,7 @@ fn rti_stabilises_the_upright_cartpole_in_closed_loop() {
         assert_eq!(r.iterations, 1);
         follow_plan(mpc.plan(), t, 50, &mut x);
     }
-    assert!(
-        (x[1] - PI).abs() < 0.01 && x[0].abs() < 0.05,
-        "not stabilised: {x:?}"
-    );
+    assert_upright(&x);
 }
 
 #[test]

@@ -243,14 +243,7 @@ fn two_phase_ticks_stabilise_the_upright_cartpole_in_closed_loop() {
     // plan's feedback policy, from a 0.3 rad tilt. After the first tick each tick's
     // preparation runs right after the previous feedback, ahead of the measurement, as on a
     // robot.
-    let mut mpc = Mpc::new(
-        upright_cartpole(),
-        MpcSettings {
-            first_tick_iterations: 1,
-            ..Default::default()
-        },
-    );
-    let mut x = vec![0.0, PI - 0.3, 0.0, 0.0];
+    let (mut mpc, mut x) = upright_rti();
     let tick_dt = 0.05;
     for tick in 0..80 {
         let t = tick as f64 * tick_dt;
@@ -267,10 +260,7 @@ fn two_phase_ticks_stabilise_the_upright_cartpole_in_closed_loop() {
         assert_eq!(prepared.status, SqpStatus::MaxIterations);
         follow_plan(mpc.plan(), t, 50, &mut x);
     }
-    assert!(
-        (x[1] - PI).abs() < 0.01 && x[0].abs() < 0.05,
-        "not stabilised: {x:?}"
-    );
+    assert_upright(&x);
 }
 
 #[test]

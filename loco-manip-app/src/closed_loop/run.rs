@@ -27,12 +27,13 @@ use crate::robots::ContactSite;
 use crate::scenario::{Fidelity, Scenario};
 use crate::sim::contact::object_obstacle_push_back;
 use crate::sim::geometry::{rect_circle_signed_distance, Rect};
-use crate::sim::{AppliedForce, BodySettings, ContactSettings, ObjectBody, Obstacle};
+use crate::sim::{
+    AppliedForce, BodySettings, ContactSettings, ObjectBody, Obstacle, MAX_OBJECT_SPEED_MPS,
+    MAX_OBJECT_SPIN_RADPS,
+};
 
 /// The controller friction of SPEC 4 that bounds what a robot may be asked to push.
 pub const CONTROLLER_FRICTION: f64 = 0.6;
-
-use crate::sim::{MAX_OBJECT_SPEED_MPS, MAX_OBJECT_SPIN_RADPS};
 
 /// How to run.
 #[derive(Debug, Clone, Copy, PartialEq)]

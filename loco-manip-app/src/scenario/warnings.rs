@@ -180,11 +180,12 @@ pub(crate) fn scenario_warnings(s: &Scenario) -> Vec<String> {
     {
         use crate::planner::config::ConstraintFamily as F;
         let p = &s.planner;
-        for (family, on, key) in [
-            (F::Clf, p.clf, "clf"),
-            (F::ObjectCbf, p.object_cbf, "object_cbf"),
-            (F::RobotCbf, p.robot_cbf, "robot_cbf"),
+        for (family, on) in [
+            (F::Clf, p.clf),
+            (F::ObjectCbf, p.object_cbf),
+            (F::RobotCbf, p.robot_cbf),
         ] {
+            let key = family.key();
             if !on && p.hard.contains(&family) {
                 w.push(format!(
                     "planner.hard lists \"{key}\" but planner.{key} = false: the family is off, so nothing is enforced"

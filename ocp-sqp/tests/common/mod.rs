@@ -75,6 +75,28 @@ pub fn upright_cartpole() -> ocp_sqp::SqpSolver {
     ocp_sqp::SqpSolver::new(p, ocp_sqp::SqpSettings::default().with_horizon(40, 0.05)).unwrap()
 }
 
+/// The upright cart-pole's MPC with one SQP iteration in every tick, the first included (real-
+/// time iterations from a cold start), and the closed loops' start 0.3 rad off upright.
+pub fn upright_rti() -> (ocp_sqp::Mpc, Vec<f64>) {
+    let mpc = ocp_sqp::Mpc::new(
+        upright_cartpole(),
+        ocp_sqp::MpcSettings {
+            first_tick_iterations: 1,
+            ..Default::default()
+        },
+    );
+    (mpc, vec![0.0, std::f64::consts::PI - 0.3, 0.0, 0.0])
+}
+
+/// Panics unless `x` is the cart-pole upright at the origin (1 cm, 5 cm).
+#[track_caller]
+pub fn assert_upright(x: &[f64]) {
+    assert!(
+        (x[1] - std::f64::consts::PI).abs() < 0.01 && x[0].abs() < 0.05,
+        "not stabilised: {x:?}"
+    );
+}
+
 /// The cart-pole plant from `t` for `steps` RK4 steps of 1 ms under `plan`'s feedback policy;
 /// `x` is the state, advanced in place.
 pub fn follow_plan(plan: &ocp_sqp::Plan, t: f64, steps: usize, x: &mut [f64]) {
