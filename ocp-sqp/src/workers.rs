@@ -408,12 +408,48 @@ mod tests {
 
     #[test]
     fn a_parked_helper_wakes_for_the_next_region() {
+        // A post that no helper picks up is withdrawn and the caller runs every stage, so the
+        // results alone would not show that the parked helper woke: the test checks that it
+        // took stages. Before each region it waits until the helper has gone to sleep (its
+        // `sleeping` flag, set on the way into `park`), and the region's stages are slow (40
+        // of 2 ms, the caller sleeping through them) so that a woken helper has 80 ms to be
+        // scheduled and claim one. On a loaded 2-core machine a wake can still come late, so
+        // up to five parked regions are tried (400 ms in all); a helper that is never woken
+        // by a post takes no stage in any of them and fails the test.
         let w = Workers::new(2).unwrap();
-        let mut a = vec![0u32; 4];
-        let mut b = vec![0u32; 4];
-        w.for_each(&mut a, &mut b, |_, x, _| *x += 1);
-        std::thread::sleep(SPIN * 5);
-        w.for_each(&mut a, &mut b, |_, x, _| *x += 1);
-        assert_eq!(a, vec![2; 4]);
+        let slot = &*w.helpers[0].slot;
+        let caller = std::thread::current().id();
+        let mut count = vec![0u32; 40];
+        let mut on_caller = vec![true; 40];
+        // A first region, after which the helper spins for `SPIN` and parks.
+        w.for_each(&mut count, &mut on_caller, |_, c, _| *c += 1);
+        let mut regions = 1;
+        let mut by_helper = 0;
+        for _ in 0..5 {
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while !slot.sleeping.load(Ordering::SeqCst) {
+                assert!(Instant::now() < deadline, "the helper never went to sleep");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            // Past the flag and into `park` (nothing is posted, so it stays there).
+            std::thread::sleep(SPIN * 100);
+            w.for_each(&mut count, &mut on_caller, |_, c, here| {
+                *here = std::thread::current().id() == caller;
+                *c += 1;
+                std::thread::sleep(Duration::from_millis(2));
+            });
+            regions += 1;
+            // Every stage ran once in every region, on whichever thread.
+            assert_eq!(count, vec![regions; 40]);
+            by_helper = on_caller.iter().filter(|c| !**c).count();
+            if by_helper > 0 {
+                break;
+            }
+        }
+        assert!(
+            by_helper > 0,
+            "the parked helper took no stage of 40 in {} regions",
+            regions - 1
+        );
     }
 }

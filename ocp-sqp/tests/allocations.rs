@@ -51,16 +51,40 @@ fn solves_and_ticks_allocate_nothing_after_set_up() {
                 "unicycle {hessian:?} {line_search:?}: {n} allocations in {} iterations",
                 status.1
             );
-
-            let (problem, settings, x0) = cartpole::build(hessian);
-            let mut solver = SqpSolver::new(problem, settings).unwrap();
-            let (_, n) =
-                count_allocations(|| solver.solve(0.0, &x0).map(|r| r.iterations).unwrap());
-            assert_eq!(
-                n, 0,
-                "cartpole {hessian:?} {line_search:?}: {n} allocations"
-            );
         }
+    }
+    // The cart-pole with its own (filter) line search: the merit search does not converge on
+    // it (measured: 200 iterations for Gauss-Newton, a failed line search for Exact). A solve
+    // that stopped at its first iteration would allocate nothing too, so it must converge,
+    // and iterate (measured: 51, 60 and 51 iterations).
+    for hessian in [
+        HessianMode::GaussNewton,
+        HessianMode::Exact,
+        HessianMode::ExactObjective,
+    ] {
+        let (problem, settings, x0) = cartpole::build(hessian);
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        let (status, n) = count_allocations(|| {
+            solver
+                .solve(0.0, &x0)
+                .map(|r| (r.status, r.iterations))
+                .unwrap()
+        });
+        assert_eq!(
+            status.0,
+            SqpStatus::Converged,
+            "cartpole {hessian:?} {status:?}"
+        );
+        assert!(
+            status.1 > 10,
+            "cartpole {hessian:?}: {} iterations, too few for the test to mean anything",
+            status.1
+        );
+        assert_eq!(
+            n, 0,
+            "cartpole {hessian:?}: {n} allocations in {} iterations",
+            status.1
+        );
     }
     // Profiling the terms: the first profiled solve makes the report's list, later ones only
     // overwrite its durations.

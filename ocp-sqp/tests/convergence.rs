@@ -34,7 +34,7 @@ fn cartpole_swing_up_converges_to_a_kkt_point() {
             report.defect
         );
         // A KKT point: the stationarity residual at the returned iterate (1.6e-6 measured for
-        // Gauss-Newton, which converges on the step).
+        // Gauss-Newton and ExactObjective, which end on the cost test; 1.9e-9 for Exact).
         assert!(
             report.kkt_residual <= 1e-5,
             "{hessian:?}: KKT residual {}",
@@ -50,10 +50,35 @@ fn cartpole_swing_up_converges_to_a_kkt_point() {
             xn[0].abs() < 0.05 && xn[2].abs() < 0.1 && xn[3].abs() < 0.1,
             "{hessian:?}: final state {xn:?}"
         );
-        // The force and rail limits are penalised, not hard: the report shows how far they
-        // are violated; with these barrier settings no more than a few percent of the bound.
+        // The force and rail limits are penalised, not hard: the relaxed barriers let them be
+        // violated a little. Each is checked against its own bound (the box's rows are
+        // `u + 15, 15 - u, p + 1, 1 - p` at the stage nodes 0..49), to 3 % of the bound:
+        // measured, the worst rail excursion is 1.0204 m (2.0 % past the rail, Gauss-Newton
+        // and ExactObjective; 0.9963 m for Exact) and the largest force 14.964 N (inside).
+        let (force_bound, rail_bound, margin) = (15.0, 1.0, 0.03);
+        let force = solver.inputs()[..50]
+            .iter()
+            .map(|u| u[0].abs())
+            .fold(0.0, f64::max);
+        let rail = solver.states()[..50]
+            .iter()
+            .map(|x| x[0].abs())
+            .fold(0.0, f64::max);
+        assert!(
+            force <= force_bound * (1.0 + margin),
+            "{hessian:?}: force reaches {force} N"
+        );
+        assert!(
+            rail <= rail_bound * (1.0 + margin),
+            "{hessian:?}: cart reaches {rail} m"
+        );
+        // The report's worst row is that of the trajectory.
         let limits = &report.constraints[0];
-        assert!(limits.min_value > -0.5, "{hessian:?}: {limits:?}");
+        let worst = (force_bound - force).min(rail_bound - rail);
+        assert!(
+            (limits.min_value - worst).abs() <= 1e-12,
+            "{hessian:?}: {limits:?}, worst row of the trajectory {worst}"
+        );
     }
 }
 
@@ -73,9 +98,12 @@ fn unicycle_goes_round_the_obstacles_in_both_hessian_modes() {
             SqpStatus::Converged,
             "{hessian:?}: {report:?}"
         );
+        // A KKT point whichever test ended the solve: measured 3.7e-6 (Gauss-Newton, ended
+        // on the cost test), 3.5e-6 (ExactObjective, cost test), 2.0e-8 (Exact, KKT test).
         assert!(
-            report.kkt_residual <= 1e-5 || report.step_norm <= 1e-6,
-            "{report:?}"
+            report.kkt_residual <= 1e-5,
+            "{hessian:?}: KKT residual {}: {report:?}",
+            report.kkt_residual
         );
         let clearance = &report.constraints[0];
         assert_eq!(clearance.name, "clearance");
@@ -141,14 +169,42 @@ fn exact_mode_projects_only_where_the_subproblem_is_indefinite() {
     );
 }
 
+/// The merit line search reaches the filter's local optimum (Gauss-Newton, default
+/// tolerances): the same objective and trajectory, to what the convergence tests leave open.
 #[test]
 fn merit_line_search_also_converges_on_the_unicycle() {
-    let (problem, mut settings, x0) = unicycle::build(HessianMode::GaussNewton);
-    settings.line_search = LineSearch::Merit;
-    let mut solver = SqpSolver::new(problem, settings).unwrap();
-    let report = solver.solve(0.0, &x0).unwrap();
-    assert_eq!(report.status, SqpStatus::Converged, "{report:?}");
-    assert!(report.constraints[0].min_value > 0.0);
+    let solve = |line_search| {
+        let (problem, mut settings, x0) = unicycle::build(HessianMode::GaussNewton);
+        settings.line_search = line_search;
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        let report = solver.solve(0.0, &x0).unwrap().clone();
+        (report, solver.states().to_vec())
+    };
+    let (filter, xs_filter) = solve(LineSearch::Filter);
+    let (merit, xs_merit) = solve(LineSearch::Merit);
+    assert_eq!(filter.status, SqpStatus::Converged, "{filter:?}");
+    assert_eq!(merit.status, SqpStatus::Converged, "{merit:?}");
+    assert!(merit.constraints[0].min_value > 0.0, "{merit:?}");
+    // Both Gauss-Newton solves stop on the cost test (relative change below tol_cost = 1e-9)
+    // short of the optimum: measured against a solve to a KKT residual of 1e-13 (exact
+    // mode), the filter's objective is 8e-9 (relative) above it and its states up to 2.7e-4
+    // away, along the slow direction of the linear Gauss-Newton convergence. Two such solves
+    // may differ by up to twice that; the tolerances below are about six and two times that.
+    // (Measured here, the two line searches take the same steps: no difference at all.) The
+    // merit solve cut off after 60 of its 92 iterations is outside them (objective 6e-6,
+    // states 7e-3 off); after 80, 9e-8 and 6.5e-4, it is not.
+    assert!(
+        (merit.objective - filter.objective).abs() <= 1e-7 * filter.objective.abs(),
+        "merit {} against filter {}",
+        merit.objective,
+        filter.objective
+    );
+    let dx = xs_merit
+        .iter()
+        .zip(&xs_filter)
+        .map(|(a, b)| (a - b).amax())
+        .fold(0.0, f64::max);
+    assert!(dx <= 1e-3, "states differ by {dx}");
 }
 
 #[test]

@@ -167,31 +167,81 @@ fn line_search_trials_that_meet_nan_are_counted_and_located() {
     assert!(!f.derivative);
 }
 
+/// Which test ended a converged solve, and that its criterion holds. With default tolerances
+/// this solve ends on the cost test (measured: 30 iterations, relative change 5.2e-10 against
+/// `tol_cost = 1e-9`); with the other two tolerances out of reach, each test ends a solve by
+/// itself (measured: the KKT test after 33 iterations at 8.8e-7, the step test after 46 at a
+/// step of 9.996e-7, the cost test after 30).
 #[test]
 fn which_test_ended_a_converged_solve_is_reported() {
-    let (p, settings) = around_an_obstacle(20);
-    let mut solver = SqpSolver::new(p, settings).unwrap();
     let xs: Vec<_> = (0..=20)
         .map(|k| DVector::from_vec(vec![0.2 * k as f64, 0.3, 2.0, 0.0]))
         .collect();
-    solver
-        .set_initial_guess(&xs, &vec![DVector::zeros(2); 20])
-        .unwrap();
-    let r = solver.solve(0.0, &[0.0; 4]).unwrap().clone();
-    assert_eq!(r.status, SqpStatus::Converged);
-    let by = r.converged_by.expect("a converged solve names its test");
-    match by {
-        ConvergenceTest::Kkt => assert!(r.kkt_residual <= settings.tol_kkt),
-        ConvergenceTest::Step => assert!(r.step_norm <= settings.tol_step),
-        ConvergenceTest::Cost => {}
+    let solve = |settings: SqpSettings| {
+        let mut solver = SqpSolver::new(around_an_obstacle(20).0, settings).unwrap();
+        solver
+            .set_initial_guess(&xs, &vec![DVector::zeros(2); 20])
+            .unwrap();
+        solver.solve(0.0, &[0.0; 4]).unwrap().clone()
+    };
+    // The cost test compares the objective with the previous iterate's: the same solve cut
+    // off one iteration earlier (the solver is deterministic) reports that one.
+    let relative_cost_change = |settings: SqpSettings, r: &SqpReport| {
+        assert!(r.iterations > 0, "{r:?}");
+        let before = solve(settings.with_max_iterations(r.iterations - 1));
+        assert_eq!(before.status, SqpStatus::MaxIterations, "{before:?}");
+        (r.objective - before.objective).abs() / before.objective.abs().max(1.0)
+    };
+    let check = |settings: SqpSettings, r: &SqpReport| {
+        assert_eq!(r.status, SqpStatus::Converged, "{r:?}");
+        let by = r.converged_by.expect("a converged solve names its test");
+        match by {
+            ConvergenceTest::Kkt => assert!(r.kkt_residual <= settings.tol_kkt, "{r:?}"),
+            ConvergenceTest::Step => assert!(r.step_norm <= settings.tol_step, "{r:?}"),
+            ConvergenceTest::Cost => {
+                let change = relative_cost_change(settings, r);
+                assert!(
+                    change <= settings.tol_cost,
+                    "relative change {change}: {r:?}"
+                );
+            }
+        }
+        by
+    };
+    let settings = around_an_obstacle(20).1;
+    check(settings, &solve(settings));
+    // Each test alone: the others' tolerances are positive but no solve meets them.
+    let out_of_reach = 1e-300;
+    for (test, settings) in [
+        (
+            ConvergenceTest::Kkt,
+            SqpSettings {
+                tol_step: out_of_reach,
+                tol_cost: out_of_reach,
+                ..settings
+            },
+        ),
+        (
+            ConvergenceTest::Step,
+            SqpSettings {
+                tol_kkt: out_of_reach,
+                tol_cost: out_of_reach,
+                ..settings
+            },
+        ),
+        (
+            ConvergenceTest::Cost,
+            SqpSettings {
+                tol_kkt: out_of_reach,
+                tol_step: out_of_reach,
+                ..settings
+            },
+        ),
+    ] {
+        assert_eq!(check(settings, &solve(settings)), test);
     }
     // One iteration from a fresh guess: not converged, no test named.
-    let mut solver =
-        SqpSolver::new(around_an_obstacle(20).0, settings.with_max_iterations(1)).unwrap();
-    solver
-        .set_initial_guess(&xs, &vec![DVector::zeros(2); 20])
-        .unwrap();
-    let r = solver.solve(0.0, &[0.0; 4]).unwrap();
+    let r = solve(settings.with_max_iterations(1));
     assert_eq!(r.status, SqpStatus::MaxIterations);
     assert_eq!(r.converged_by, None);
 }

@@ -83,9 +83,55 @@ fn nan_met_along_the_way_is_survived() {
     )
     .unwrap();
     let report = solver.solve(0.0, &[0.0]).unwrap().clone();
-    assert_ne!(report.status, SqpStatus::Converged);
+    // The steps towards x = 5 shrink at the boundary until no step length is left: measured,
+    // 8 accepted iterations, then a line search whose trials all failed (70 trials that met
+    // NaN over the solve, the last at node 8).
+    assert_eq!(report.status, SqpStatus::LineSearchFailed, "{report:?}");
+    assert!(report.iterations > 0, "{report:?}");
+    assert!(report.nonfinite_trials > 0, "{report:?}");
+    let f = report
+        .failure
+        .as_ref()
+        .expect("the trial's failure is located");
+    assert_eq!(f.what, "dynamics", "{f:?}");
     assert!(all_finite(&solver), "{report:?}");
     assert!(report.objective.is_finite());
+    // The kept iterate is inside the region where the dynamics are defined: every node within
+    // |x| < 2 (measured, the largest is 1.99981), and the discretised step (RK4, whose
+    // intermediate points must stay inside too) finite from every stage node.
+    let dt = solver.settings().dt;
+    let problem = solver.problem();
+    let step_is_finite = |k: usize, x: f64, u: f64| {
+        let ctx = StageContext {
+            t: k as f64 * dt,
+            k,
+            dt,
+            params: &problem.parameters,
+            x_ref: &[],
+            u_ref: &[],
+        };
+        let mut next = [0.0];
+        let mut buffers = DiscretizationBuffers::new(1, 1);
+        discrete_step(
+            problem.dynamics(),
+            problem.integrator,
+            &ctx,
+            dt,
+            &[x],
+            &[u],
+            &mut next,
+            &mut buffers,
+        );
+        next[0].is_finite()
+    };
+    for (k, x) in solver.states().iter().enumerate() {
+        assert!(x[0].abs() < 2.0, "node {k} at {}", x[0]);
+    }
+    for (k, (x, u)) in solver.states().iter().zip(solver.inputs()).enumerate() {
+        assert!(step_is_finite(k, x[0], u[0]), "node {k}: {x} {u}");
+    }
+    // (The check itself tells: from past the boundary the step is NaN.)
+    assert!(!step_is_finite(0, 2.5, 0.0));
 }
 
 #[test]
