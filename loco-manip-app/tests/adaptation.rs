@@ -52,7 +52,14 @@ fn rms_s(log: &RunLog, t0: f64, t1: f64) -> f64 {
         .filter(|r| r.t >= t0 && r.t < t1)
         .map(|r| r.s[0] * r.s[0] + r.s[1] * r.s[1])
         .collect();
-    (v.iter().sum::<f64>() / v.len().max(1) as f64).sqrt()
+    // An empty window (a run that stopped before it) would read as no error at all.
+    assert!(
+        v.len() >= 10,
+        "only {} ticks in [{t0}, {t1}) s: the run ended at {:?} s",
+        v.len(),
+        log.ticks.last().map(|r| r.t)
+    );
+    (v.iter().sum::<f64>() / v.len() as f64).sqrt()
 }
 
 #[test]

@@ -1282,27 +1282,26 @@ fn push_matches_the_sliding_box() {
             .unwrap_or_else(|| panic!("no row at t = {t}"))
     };
     let vx1 = at(1.0)[4];
+    // Measured errors: 6e-10 m/s in the speeds, 3.6e-7 m in the resting position, and the
+    // box at rest exactly (the stick test holds it).
     assert!(
-        (vx1 - v1).abs() <= 0.02 * v1,
+        (vx1 - v1).abs() <= 1e-6,
         "vx(1 s) = {vx1}, analytic F/m - mu g = {v1}"
     );
     let vx_half = at(0.5)[4];
-    assert!(
-        (vx_half - 0.5 * v1).abs() <= 0.02 * v1,
-        "vx(0.5 s) = {vx_half}"
-    );
+    assert!((vx_half - 0.5 * v1).abs() <= 1e-6, "vx(0.5 s) = {vx_half}");
     // After the push it decelerates at mu g and stops at 1 + v1 / (mu g) = 1.59 s.
     let t_stop = 1.0 + v1 / (mu * g);
     let x_stop = 0.5 * a + v1 * v1 / (2.0 * mu * g);
     for r in data.iter().filter(|r| r[0] > t_stop + 0.05) {
         assert!(
-            r[4].abs() < 1e-3,
+            r[4].abs() < 1e-9,
             "still moving at t = {}: vx {}",
             r[0],
             r[4]
         );
         assert!(
-            (r[1] - x_stop).abs() <= 0.02 * x_stop,
+            (r[1] - x_stop).abs() <= 1e-5,
             "stopped at x = {} at t = {}, analytic {x_stop}",
             r[1],
             r[0]
@@ -1311,7 +1310,7 @@ fn push_matches_the_sliding_box() {
     for r in data.iter().filter(|r| r[0] > 1.0 && r[0] < t_stop - 0.05) {
         let v = v1 - mu * g * (r[0] - 1.0);
         assert!(
-            (r[4] - v).abs() <= 0.02 * v1,
+            (r[4] - v).abs() <= 1e-6,
             "vx {} at t = {} while sliding, analytic {v}",
             r[4],
             r[0]

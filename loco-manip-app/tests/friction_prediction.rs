@@ -95,7 +95,8 @@ fn at_a_resting_reference_the_prediction_damps_the_velocity() {
 }
 
 /// While the reference moves at cruise speed the two readings agree to within the damping's
-/// weight `1 - w` (0.5 % at 0.5 m/s): the adaptive law and the prediction keep the same friction.
+/// weight `1 - w` (0.5 % at 0.5 m/s; measured 0.46 % along x, 0.08 % along y): the adaptive law
+/// and the prediction keep the same friction.
 #[test]
 fn at_cruise_speed_both_readings_agree() {
     let r = [1.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0];
@@ -106,7 +107,7 @@ fn at_cruise_speed_both_readings_agree() {
     assert!(paper[0] < -4.0, "{paper:?}");
     for i in 0..2 {
         assert!(
-            (paper[i] - damped[i]).abs() < 0.02 * paper[0].abs(),
+            (paper[i] - damped[i]).abs() < 0.005 * paper[0].abs(),
             "{i}: {paper:?} vs {damped:?}"
         );
     }

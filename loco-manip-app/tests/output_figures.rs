@@ -106,6 +106,7 @@ fn quarter_circle(scenario: &str, duration: f64, dt: f64, scale: f64) -> RunLog 
                     let f = 20.0 + 10.0 * (t + i as f64).sin();
                     RobotRecord {
                         force_cmd_n: f,
+                        force_plan_n: f,
                         force_meas_n: f + 1.5 * (7.0 * t).sin(),
                         d_m: 0.0,
                         contact_world: c,
@@ -181,6 +182,12 @@ fn quarter_circle(scenario: &str, duration: f64, dt: f64, scale: f64) -> RunLog 
 
 /// Checks that each figure exists, looks like SVG, names `name` and draws a line.
 fn check_svgs(paths: &[PathBuf], dir: &Path, name: &str) {
+    check_svg_files(paths, dir, name, true);
+}
+
+/// The figure files are all there, returned, well-formed, name the run and print no NaN;
+/// with `drawn`, each draws a line too.
+fn check_svg_files(paths: &[PathBuf], dir: &Path, name: &str, drawn: bool) {
     assert_eq!(paths.len(), FILES.len());
     for file in FILES {
         let path = dir.join(file);
@@ -194,7 +201,7 @@ fn check_svgs(paths: &[PathBuf], dir: &Path, name: &str) {
         assert!(svg.trim_end().ends_with("</svg>"), "{file} has no </svg>");
         assert!(svg.contains(name), "{file} does not name {name}");
         assert!(
-            svg.contains("<polyline") || svg.contains("<path"),
+            !drawn || svg.contains("<polyline") || svg.contains("<path"),
             "{file} draws no line"
         );
         assert!(!svg.contains("NaN"), "{file} prints a NaN");
@@ -291,7 +298,8 @@ fn odd_runs_still_give_files() {
         // write_figures must work whether or not the directory exists.
         assert!(!dir.join(file).exists());
     }
-    write_figures(&bare, &dir).unwrap();
+    let paths = write_figures(&bare, &dir).unwrap();
+    check_svg_files(&paths, &dir, "bare-run", false);
 
     // A single tick (zero time span) and mismatched lengths.
     let mut one = quarter_circle("one-tick", 1.0, 1.0, 1.0);
@@ -299,16 +307,21 @@ fn odd_runs_still_give_files() {
     one.ticks[0].barrier_robots_m.pop();
     one.obstacle_radii_m.pop();
     let dir = out_dir("one");
-    write_figures(&one, &dir).unwrap();
+    let paths = write_figures(&one, &dir).unwrap();
+    check_svg_files(&paths, &dir, "one-tick", false);
 
     // Comparisons of nothing, and of an empty run with a full one.
     let full = quarter_circle("full", 5.0, 0.1, 1.0);
-    write_comparison_figures(&[], &out_dir("compare-none")).unwrap();
-    write_comparison_figures(
-        &[("empty", &empty), ("full", &full)],
-        &out_dir("compare-odd"),
-    )
-    .unwrap();
+    let dir = out_dir("compare-none");
+    let paths = write_comparison_figures(&[], &dir).unwrap();
+    check_svg_files(&paths, &dir, "", false);
+    let dir = out_dir("compare-odd");
+    let paths = write_comparison_figures(&[("empty", &empty), ("full", &full)], &dir).unwrap();
+    check_svgs(&paths, &dir, "full");
+    for file in FILES {
+        let svg = std::fs::read_to_string(dir.join(file)).unwrap();
+        assert!(svg.contains("empty"), "{file} does not name the empty run");
+    }
 }
 
 #[test]

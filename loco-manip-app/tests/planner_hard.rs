@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use loco_manip_app::closed_loop::{planner_layout, run_scenario, RunOptions};
+use loco_manip_app::closed_loop::{planner_layout, run_scenario, RunLog, RunOptions};
 use loco_manip_app::scenario::{load_scenario_with_overrides, Fidelity};
 
 fn fig5(hard: &str) -> loco_manip_app::scenario::Scenario {
@@ -18,27 +18,46 @@ fn fig5(hard: &str) -> loco_manip_app::scenario::Scenario {
     s
 }
 
-/// Runs `scenario` and asserts that no commanded force left `[0, F_max]` at any tick, that the
-/// box moved more than 1 m and that fewer than a tenth of the ticks failed.
+/// The largest amount by which the plan's force at any tick left `[0, F_max]` (N), from the
+/// plan's own input: the command clamps it at zero, so the commanded force cannot show a
+/// negative plan.
+fn worst_force_bound_violation(log: &RunLog, f_max: &[f64]) -> f64 {
+    let mut worst = f64::NEG_INFINITY;
+    for t in &log.ticks {
+        for (i, r) in t.robots.iter().enumerate() {
+            worst = worst.max(-r.force_plan_n).max(r.force_plan_n - f_max[i]);
+        }
+    }
+    worst
+}
+
+/// Runs `scenario` and asserts that the plan's force stayed within `[0, F_max]` at every tick
+/// (to the interior-point QP's tolerance), that the box moved more than 1 m and that fewer
+/// than a tenth of the ticks failed.
 fn assert_bounds_hold_and_the_box_moves(scenario: &loco_manip_app::scenario::Scenario) {
     let f_max = planner_layout(scenario).f_max;
     let log = run_scenario(scenario, RunOptions::default()).expect("runs");
-    let mut worst: f64 = 0.0;
-    for t in &log.ticks {
-        for (i, r) in t.robots.iter().enumerate() {
-            worst = worst.max(-r.force_cmd_n).max(r.force_cmd_n - f_max[i]);
-        }
-    }
+    let worst = worst_force_bound_violation(&log, &f_max);
     assert!(worst <= 1e-6, "a force bound was violated by {worst} N");
     let moved = log.summary.path_length_m;
     assert!(moved > 1.0, "the box moved only {moved:.2} m in 12 s");
     assert!(log.summary.planner.failures < log.summary.planner.ticks / 10);
 }
 
-/// With hard input bounds no commanded force leaves `[0, F_max]` at any tick, and the run
-/// moves the box as the soft one does.
+/// With hard input bounds the plan's force never leaves `[0, F_max]` at any tick, and the run
+/// moves the box as the soft one does; with the soft bounds (the default) the same run's
+/// plans leave them, so the check can fail (measured: the soft plans' worst 4.8 N outside,
+/// the hard ones' 1.8e-4 N inside).
 #[test]
 fn hard_force_bounds_are_never_violated() {
+    let soft = fig5("[]");
+    let f_max = planner_layout(&soft).f_max;
+    let log = run_scenario(&soft, RunOptions::default()).expect("runs");
+    let soft_worst = worst_force_bound_violation(&log, &f_max);
+    assert!(
+        soft_worst > 1.0,
+        "the soft run must leave a force bound for the test to mean anything: {soft_worst} N"
+    );
     assert_bounds_hold_and_the_box_moves(&fig5("[\"bounds\"]"));
 }
 

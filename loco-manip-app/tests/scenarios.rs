@@ -157,6 +157,62 @@ fn assert_reached(file: &str, log: &RunLog) {
     );
 }
 
+/// How many of `n` noisy runs must reach the goal when each reaches it with probability `rate`:
+/// the largest `k` with P(fewer than `k` of `n` reach) <= 2 % under the binomial law.
+///
+/// The runs are deterministic per seed on one build, but whether an end-game stops just inside
+/// or just outside the 0.1 m / 0.1 rad tolerance flips with the round-off of unrelated changes
+/// (docs/scenarios.md), so a seed's outcome behaves like a draw at the scenario's rate. Each
+/// test states the rate measured in the 16-seed noisy studies of docs/scenarios.md (pooled
+/// over the studies it names); an unrelated change then fails it at most once in fifty, and a
+/// fall of the rate to 75 % is caught with probability 63 % (8 runs at 0.98), 32 % (8 at 0.94)
+/// or 60 % (16 at 0.94).
+fn least_reached(n: usize, rate: f64) -> usize {
+    assert!(rate > 0.0 && rate < 1.0, "a rate in (0, 1), got {rate}");
+    // P(X = i) for i = 0..=n, from P(X = 0) = (1 - rate)^n upwards.
+    let mut pmf = vec![(1.0 - rate).powi(n as i32); n + 1];
+    for i in 1..=n {
+        pmf[i] = pmf[i - 1] * (n - i + 1) as f64 / i as f64 * rate / (1.0 - rate);
+    }
+    let mut below = 0.0; // P(X < k)
+    let mut k = 0;
+    for (i, p) in pmf.iter().enumerate() {
+        if below <= 0.02 {
+            k = i;
+        }
+        below += p;
+    }
+    k
+}
+
+/// The thresholds against values computed by hand (`sum_{i<k} C(n,i) p^i (1-p)^(n-i)`).
+#[test]
+fn reach_thresholds_follow_the_binomial_law() {
+    // 8 at 0.99: P(< 7) = 0.0027, P(< 8) = 0.077.
+    assert_eq!(least_reached(8, 0.99), 7);
+    assert_eq!(least_reached(8, 0.98), 7);
+    // 8 at 0.94: P(< 6) = 0.0096, P(< 7) = 0.079.
+    assert_eq!(least_reached(8, 0.94), 6);
+    // 8 at 0.875: P(< 5) = 0.011, P(< 6) = 0.067.
+    assert_eq!(least_reached(8, 0.875), 5);
+    // 16 at 0.94: P(< 13) = 0.013, P(< 14) = 0.067.
+    assert_eq!(least_reached(16, 0.94), 13);
+}
+
+/// The ideal-fidelity rate of the scenarios without a measured rate of their own: pooled over
+/// the seven scenarios of the session-10 study, seeds 0-31 (docs/scenarios.md): 220 of 224.
+const IDEAL_RATE: f64 = 220.0 / 224.0;
+
+/// The full-fidelity rate of the scenarios without a measured rate of their own: the studies of
+/// sessions 10 (seeds 0-31), 26 and 29 (seeds 0-15; docs/scenarios.md): 445 of 448.
+const FULL_RATE: f64 = 445.0 / 448.0;
+
+/// The noisy runs `logs` of a scenario whose runs reach the goal at `rate` (measured):
+/// at least [`least_reached`] of them did.
+fn assert_reach_rate(logs: &[RunLog], rate: f64) {
+    assert_most_reach(logs, least_reached(logs.len(), rate));
+}
+
 /// At least `at_least` of the noisy runs `logs` reached the goal; prints the count and every
 /// run's final position and yaw errors.
 fn assert_most_reach(logs: &[RunLog], at_least: usize) {
@@ -203,9 +259,9 @@ fn path_sides(log: &RunLog) -> (f64, f64) {
 
 /// Whether one deterministic run ends inside the 0.1 rad yaw tolerance flips with round-off
 /// (the noise-free run reached at 21.3 s with one build and ended 0.01 m off but outside the
-/// yaw tolerance with the next), so the claim is tested over eight noisy runs: measured 8 of 8
-/// reach (6 of 8 before the rest damping and position hold of session 5). The object's barrier
-/// holds in every run.
+/// yaw tolerance with the next), so the claim is tested over eight noisy runs at the pooled
+/// ideal rate ([`IDEAL_RATE`], at least seven): measured 8 of 8 reach (6 of 8 before the rest
+/// damping and position hold of session 5). The object's barrier holds in every run.
 #[test]
 fn fig5_adaptive_reaches_the_goal() {
     let logs = noisy_runs("paper_fig5_adaptive.toml", Fidelity::Ideal);
@@ -218,9 +274,10 @@ fn fig5_adaptive_reaches_the_goal() {
         "Fig. 5 ideal, 8 noisy runs: {} reached; final errors {errors:.3?}",
         reached.len()
     );
+    let at_least = least_reached(logs.len(), IDEAL_RATE);
     assert!(
-        reached.len() >= 6,
-        "{} of 8 reached; final errors {errors:.3?}",
+        reached.len() >= at_least,
+        "{} of 8 reached (at least {at_least} expected); final errors {errors:.3?}",
         reached.len()
     );
     for l in &logs {
@@ -280,12 +337,12 @@ fn fig6_configurations_reach_the_goal() {
     // with small changes of the approach: the two pushers cannot pull, so an overshoot past
     // the goal is not undone (session 23's frozen CLF scale turned configuration b's run from
     // "reached at 27.5 s" into "ends 0.82 m off" after an overshoot of 0.1 m). So the claim is
-    // tested over eight noisy runs (1 mm / 2 mrad, seeds 0-7) of each: at least seven reach.
-    // Measured over seeds 0-15 (`loco-manip sweep`): a 15 and b 14 of 16 before that change,
-    // a 14 and b 16 after; 8 and 8 of seeds 0-7 after it.
+    // tested over eight noisy runs (1 mm / 2 mrad, seeds 0-7) of each, at the rate measured
+    // over seeds 0-15 (`loco-manip sweep`): a 15 and b 14 of 16 before that change, a 14 and
+    // b 16 after (59 of 64: at least six of eight); 8 and 8 of seeds 0-7 after it.
     for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
         let logs = noisy_runs(file, Fidelity::Ideal);
-        assert_most_reach(&logs, 7);
+        assert_reach_rate(&logs, 59.0 / 64.0);
     }
 }
 
@@ -309,7 +366,8 @@ fn fig7_with_robot_cbfs_reaches_the_goal() {
 
 /// With SPEC 3.5's per-axis friction estimates (the session-6 default) and the force weight
 /// halved (`planner.r_force = 0.005`, the contact speeds keeping `r`) the Fig. 7 object reaches
-/// the goal in most noisy ideal runs: measured 7 of 8 (14 of 16 over seeds 0-15), against 0 of 8
+/// the goal in most noisy ideal runs, tested at the rate 14 of 16 measured over seeds 0-15
+/// (at least five of eight; 7 of 8 on seeds 0-7), against 0 of 8
 /// with the full weight (docs/adaptation.md, "Stopping short"). Today's default, one friction
 /// magnitude, reaches without the halved weight (`fig7_with_robot_cbfs_reaches_the_goal`).
 #[test]
@@ -318,14 +376,15 @@ fn fig7_reaches_the_goal_with_a_halved_force_weight() {
         s.planner.isotropic_friction = false;
         s.planner.r_force = Some(0.005)
     });
-    assert_most_reach(&logs, 5);
+    assert_reach_rate(&logs, 14.0 / 16.0);
 }
 
 /// With one sliding-friction magnitude for both axes (`planner.isotropic_friction`, the
 /// default since session 7) the Fig. 6 configurations and Fig. 7 reach the goal at ideal
 /// fidelity, where SPEC 3.5's per-axis estimates stalled at a barrier or stopped short:
 /// measured 8 of 8 noisy runs each (3, 1 and 0 of 8 per axis), no obstacle contact in any, the
-/// object's barrier at least 0.05 m (docs/adaptation.md, "One friction magnitude").
+/// object's barrier at least 0.05 m (docs/adaptation.md, "One friction magnitude"; least over
+/// the 24 runs 0.139 m in session 30).
 #[test]
 fn ideal_runs_reach_the_goal_safely_with_one_friction_magnitude() {
     for file in [
@@ -337,13 +396,24 @@ fn ideal_runs_reach_the_goal_safely_with_one_friction_magnitude() {
             s.planner.isotropic_friction = true
         });
         eprint!("{file}: ");
-        assert_most_reach(&logs, 6);
+        // Configurations a and b at the rate of `fig6_configurations_reach_the_goal`.
+        let rate = if file.starts_with("paper_fig6") {
+            59.0 / 64.0
+        } else {
+            IDEAL_RATE
+        };
+        assert_reach_rate(&logs, rate);
+        let least = logs
+            .iter()
+            .map(|l| l.summary.min_barrier_object_m)
+            .fold(f64::INFINITY, f64::min);
+        eprintln!("{file}: least object barrier {least:.3} m");
         for l in &logs {
             let s = &l.summary;
             assert_eq!(s.collisions.object_obstacle, 0, "{file}: object contacts");
             assert_eq!(s.collisions.robot_obstacle, 0, "{file}: robot contacts");
             assert!(
-                s.min_barrier_object_m >= 0.0,
+                s.min_barrier_object_m >= 0.05,
                 "{file}: object barrier {:.3} m",
                 s.min_barrier_object_m
             );
@@ -366,7 +436,9 @@ fn fig7_without_robot_cbfs_a_robot_hits_while_the_object_stays_clear() {
 
 /// Among the walking people every clearance stays positive, and the goal is reached. Whether a
 /// single run ends inside the yaw tolerance flips with the noise, so both are tested over eight
-/// noisy runs: measured, all eight keep every clearance positive and six reach the goal.
+/// noisy runs: all eight must keep every clearance positive, and the goal is tested at the
+/// pooled ideal rate ([`IDEAL_RATE`], at least seven; measured 8 of 8 since session 29, six with
+/// earlier builds).
 #[test]
 fn fig10_every_clearance_stays_positive_among_walking_people() {
     let logs = noisy_runs("paper_fig10_dynamic.toml", Fidelity::Ideal);
@@ -383,11 +455,12 @@ fn fig10_every_clearance_stays_positive_among_walking_people() {
             s.min_clearance_robots_m
         );
     }
-    assert_most_reach(&logs, 4);
+    assert_reach_rate(&logs, IDEAL_RATE);
 }
 
 /// The hardware experiment (Sec. 7.2) succeeds: tested over eight noisy runs at ideal fidelity
-/// (at least 6 reach: measured 8 of 8 with the session-9 build, 15 of 16 over seeds 0-15;
+/// (tested at the rate 15 of 16 measured over seeds 0-15, at least six of eight: 8 of 8 with
+/// the session-9 build;
 /// 5 of 8 with session 5's, 10 of 16 before the CLF weighed less at the goal); the object
 /// never touches the obstacle. The robots' barriers are `hardware_is_safe`'s business.
 #[test]
@@ -399,7 +472,7 @@ fn hardware_experiment_succeeds() {
             "seed {seed}: object contact"
         );
     }
-    assert_most_reach(&logs, 6);
+    assert_reach_rate(&logs, 15.0 / 16.0);
 }
 
 #[test]
@@ -413,13 +486,13 @@ fn hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
     assert!(s.min_clearance_object_m > 0.0);
 }
 
-/// The team of four reaches the goal: over eight noisy runs at ideal fidelity (measured with
-/// the session-5 build: 8 of 8; the deterministic run, without noise, stalls between two
-/// barrier circles 4.9 m from the goal).
+/// The team of four reaches the goal: over eight noisy runs at ideal fidelity, at the pooled
+/// ideal rate ([`IDEAL_RATE`], at least seven; measured 8 of 8 with the session-5 build; the
+/// deterministic run, without noise, stalls between two barrier circles 4.9 m from the goal).
 #[test]
 fn team_of_four_reaches_the_goal() {
     let logs = noisy_runs("team_of_four.toml", Fidelity::Ideal);
-    assert_most_reach(&logs, 6);
+    assert_reach_rate(&logs, IDEAL_RATE);
 }
 
 // Safety of every run with its CBFs on.
@@ -488,13 +561,14 @@ fn team_of_four_is_safe() {
 
 /// Fig. 5 at full fidelity, with adaptation: whether one deterministic run ends inside the
 /// 0.1 m / 0.1 rad tolerance flips with round-off-level changes (it ends 0.03-0.15 m from the
-/// goal), so the claim is tested over eight noisy runs (1 mm / 2 mrad, seeds 0-7): at least
-/// six reach the goal (measured 4 of 8 with the 15-state IPM build, 6 of 8 at the end of
-/// session 4, 8 of 8 with session 5's end-game remedies), with no obstacle contact in any.
+/// goal), so the claim is tested over eight noisy runs (1 mm / 2 mrad, seeds 0-7) at the
+/// pooled full-fidelity rate ([`FULL_RATE`], at least seven; measured 4 of 8 with the
+/// 15-state IPM build, 6 of 8 at the end of session 4, 8 of 8 since session 5's end-game
+/// remedies), with no obstacle contact in any.
 #[test]
 fn full_fig5_adaptive_reaches_the_goal_in_noisy_runs() {
     let logs = noisy_runs("paper_fig5_adaptive.toml", Fidelity::Full);
-    assert_most_reach(&logs, 6);
+    assert_reach_rate(&logs, FULL_RATE);
     for s in logs.iter().map(|l| &l.summary) {
         assert_eq!(
             s.collisions.object_obstacle + s.collisions.robot_obstacle,
@@ -544,14 +618,15 @@ fn full_fig6_configurations_go_round_opposite_sides() {
     let b = run_full("paper_fig6_config_b.toml");
     let (la, ra) = path_sides(&a);
     let (lb, rb) = path_sides(&b);
-    // One goes left of the straight line, the other right, each by more than half a metre.
-    let a_left = la > 0.5 && ra > -0.2;
-    let b_left = lb > 0.5 && rb > -0.2;
-    let a_right = ra < -0.5 && la < 0.2;
-    let b_right = rb < -0.5 && lb < 0.2;
+    // As at ideal fidelity: configuration a left of the straight line, b right of it, each
+    // by more than half a metre (swapped sides would be a changed outcome, not the same one).
     assert!(
-        (a_left && b_right) || (a_right && b_left),
-        "a: left {la:.2} right {ra:.2}; b: left {lb:.2} right {rb:.2}"
+        la > 0.5 && ra > -0.2,
+        "config a: left {la:.2} m, right {ra:.2} m"
+    );
+    assert!(
+        rb < -0.5 && lb < 0.2,
+        "config b: left {lb:.2} m, right {rb:.2} m"
     );
 }
 
@@ -622,7 +697,7 @@ fn full_hardware_reaches_the_goal_safely_in_noisy_runs() {
     for l in &logs {
         assert_physically_safe(file, l);
     }
-    assert_most_reach(&logs, 13);
+    assert_reach_rate(&logs, 46.0 / 48.0);
 }
 
 #[test]
@@ -639,8 +714,9 @@ fn full_hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
 }
 
 /// The team of four at full fidelity, over eight noisy runs: every run physically safe (no
-/// contact, positive clearances), and most reach the goal (measured with the session-5 build:
-/// 7 of 8, with the session-8 build 8 of 8; the deterministic run reaches too).
+/// contact, positive clearances), and most reach the goal, at the pooled full-fidelity rate
+/// ([`FULL_RATE`], at least seven; measured with the session-5 build: 7 of 8, since the
+/// session-8 build 8 of 8; the deterministic run reaches too).
 #[test]
 fn full_team_of_four_reaches_the_goal_safely_in_noisy_runs() {
     let file = "team_of_four.toml";
@@ -648,5 +724,5 @@ fn full_team_of_four_reaches_the_goal_safely_in_noisy_runs() {
     for l in &logs {
         assert_physically_safe(file, l);
     }
-    assert_most_reach(&logs, 5);
+    assert_reach_rate(&logs, FULL_RATE);
 }

@@ -12,6 +12,9 @@ static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn object_step_does_not_allocate() {
+    // The counter counts on this thread (else every check below would pass vacuously).
+    let (_, seen) = count_allocations(|| std::hint::black_box(vec![1u8; 4]));
+    assert!(seen >= 1, "the allocation counter saw nothing");
     for pressure in [
         PressureModel::Balanced,
         PressureModel::Uniform,
@@ -27,6 +30,7 @@ fn object_step_does_not_allocate() {
         let settings = ContactSettings::default();
         // Stick (small push), break away, slide and turn (large off-centre push), hit the
         // obstacle, coast to rest: every branch of the friction solve.
+        let mut contact_steps = 0;
         let (_, n) = count_allocations(|| {
             for k in 0..3000 {
                 let f = if k < 500 {
@@ -45,6 +49,7 @@ fn object_step_does_not_allocate() {
                 let n = match contact {
                     Some(c) => {
                         applied[1] = c.applied_on(body.q());
+                        contact_steps += 1;
                         2
                     }
                     None => 1,
@@ -53,5 +58,14 @@ fn object_step_does_not_allocate() {
             }
         });
         assert_eq!(n, 0, "{pressure:?}: {n} allocations in 3000 steps");
+        assert!(
+            contact_steps > 0,
+            "{pressure:?}: the box never reached the obstacle"
+        );
+        assert_eq!(
+            body.qdot(),
+            [0.0; 3],
+            "{pressure:?}: the box did not come to rest"
+        );
     }
 }

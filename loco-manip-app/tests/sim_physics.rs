@@ -63,13 +63,17 @@ fn push_above_breakaway_through_com_accelerates_at_f_over_m_minus_mu_g() {
             "{model:?}: v(1 s) = {:.6} m/s, expected {expected:.6}, rel {rel:.2e}",
             v[0]
         );
-        assert!(rel.abs() < 0.01, "{model:?}: v = {v:?}");
+        // Sliding friction is constant once the box moves: the step's velocity is exact up to
+        // the friction's smoothing at breakaway (measured 2.6e-10 relative).
+        assert!(rel.abs() < 1e-6, "{model:?}: v = {v:?}");
         assert!(v[1].abs() < 1e-9 && v[2].abs() < 1e-9, "{model:?}: {v:?}");
-        // Distance a t^2 / 2 (semi-implicit Euler adds a t dt / 2).
+        // Semi-implicit Euler: v_k = k a dt, so x(N dt) = a dt^2 N (N + 1) / 2
+        // = a t^2 / 2 + a t dt / 2.
         let x = b.q()[0];
+        let x_expected = 0.5 * expected + 0.5 * expected * DT;
         assert!(
-            (x - 0.5 * expected).abs() < 0.01 * 0.5 * expected,
-            "x = {x}"
+            (x - x_expected).abs() < 1e-6,
+            "{model:?}: x = {x}, expected {x_expected}"
         );
     }
 }

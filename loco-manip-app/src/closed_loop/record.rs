@@ -8,6 +8,9 @@ use serde::Serialize;
 pub struct RobotRecord {
     /// Force the planner commanded (N).
     pub force_cmd_n: f64,
+    /// The plan's force before the command's clamp at zero (N; not written to
+    /// `trajectory.csv`): what a hard force bound keeps in `[0, F_max]`.
+    pub force_plan_n: f64,
     /// Contact force measured at the object (N): equal to the command at `ideal` fidelity.
     pub force_meas_n: f64,
     /// Commanded contact coordinate `d_i` along the face (m).

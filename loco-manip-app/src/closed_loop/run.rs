@@ -589,6 +589,7 @@ fn record_tick(
             let r = sites[i].point(d);
             RobotRecord {
                 force_cmd_n: cmd.force_n,
+                force_plan_n: cmd.planned_force_n,
                 force_meas_n: team.map_or(cmd.force_n, |t| t.measured_force(i)),
                 grf_n: team.map_or([0.0; 3], |t| t.ground_force(i)),
                 trunk_height_tilt: team

@@ -27,6 +27,9 @@ pub struct ObstacleObservation {
 pub struct RobotCommand {
     /// Pushing force `f_i >= 0` (N) along the face's inward normal.
     pub force_n: f64,
+    /// The plan's force before the clamp at zero that gives `force_n` (N): negative where a
+    /// soft force bound let the plan pull; a hard bound keeps it in `[0, F_max]`.
+    pub planned_force_n: f64,
     /// Contact coordinate `d_i` along the face (m).
     pub d: f64,
     /// Rate of `d_i` (m/s) commanded to the robot: the plan's input. With a contact lag
@@ -538,6 +541,7 @@ pub fn command_for(
     ];
     RobotCommand {
         force_n: force.max(0.0),
+        planned_force_n: force,
         d,
         d_rate,
         contact_world: [x[0] + rw[0], x[1] + rw[1]],

@@ -171,6 +171,20 @@ mod tests {
         );
     }
 
+    /// One step of free flight: every foot in the air, no external force.
+    fn free_step(b: &mut TrunkBody, dt: f64) {
+        b.step(
+            dt,
+            &[[0.0, 0.0, 1.0]; FEET],
+            [false; FEET],
+            &[[0.0; 3]; FEET],
+            &[[0.0; 3]; FEET],
+            0.5,
+            1.0,
+            &[],
+        );
+    }
+
     /// Free flight: the centre of mass falls as a parabola and a spinning body keeps its
     /// angular momentum.
     #[test]
@@ -184,16 +198,7 @@ mod tests {
         };
         let dt = 1e-4;
         for _ in 0..10_000 {
-            b.step(
-                dt,
-                &[[0.0, 0.0, 1.0]; FEET],
-                [false; FEET],
-                &[[0.0; 3]; FEET],
-                &[[0.0; 3]; FEET],
-                0.5,
-                1.0,
-                &[],
-            );
+            free_step(&mut b, dt);
         }
         let s = b.state();
         assert!((s.position[0] - 1.0).abs() < 1e-9);
@@ -204,5 +209,43 @@ mod tests {
         // Spin about a principal axis: yaw advances by 2 rad.
         let dyaw = crate::planner::reference::wrap_angle(s.rpy[2] - 0.3 - 2.0);
         assert!(dyaw.abs() < 1e-6);
+    }
+
+    /// World angular momentum and rotational energy after `t_end` s of free flight from a spin
+    /// `omega0` (world), relative to their starting values.
+    fn free_spin_drift(omega0: [f64; 3], dt: f64, t_end: f64) -> (f64, f64) {
+        let mut b = TrunkBody::new(10.0, [0.1, 0.5, 0.6], [0.0, 0.0, 1.0], 0.3);
+        b.omega = Vector3::from(omega0);
+        let momentum = |b: &TrunkBody| {
+            let r = b.rotation.to_rotation_matrix();
+            let i_w = r.matrix() * b.inertia_body * r.matrix().transpose();
+            (i_w * b.omega, 0.5 * b.omega.dot(&(i_w * b.omega)))
+        };
+        let (l0, e0) = momentum(&b);
+        for _ in 0..(t_end / dt).round() as usize {
+            free_step(&mut b, dt);
+        }
+        let (l1, e1) = momentum(&b);
+        ((l1 - l0).norm() / l0.norm(), (e1 - e0).abs() / e0)
+    }
+
+    /// A spin off the principal axes: the gyroscopic term `omega x I omega` turns the body
+    /// frame's spin, and the world's angular momentum and the rotational energy stay constant
+    /// up to the explicit step's first-order drift (halving the step halves it). A missing or
+    /// sign-flipped gyroscopic term changes the momentum by order one (measured drift at
+    /// 1e-4 s: 9.8e-5 of the momentum, 4.4e-5 of the energy).
+    #[test]
+    fn tumbling_body_conserves_angular_momentum_to_first_order() {
+        let omega0 = [1.0, 0.5, 2.0];
+        let (l_coarse, e_coarse) = free_spin_drift(omega0, 2e-4, 1.0);
+        let (l_fine, e_fine) = free_spin_drift(omega0, 1e-4, 1.0);
+        assert!(l_fine < 1e-3 && e_fine < 1e-3, "{l_fine} {e_fine}");
+        for (coarse, fine) in [(l_coarse, l_fine), (e_coarse, e_fine)] {
+            let ratio = fine / coarse;
+            assert!(
+                (0.4..0.6).contains(&ratio),
+                "not first order: {coarse} -> {fine}"
+            );
+        }
     }
 }
