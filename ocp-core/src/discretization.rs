@@ -112,6 +112,11 @@ impl DiscretizationBuffers {
 }
 
 /// `out = F(x, u)`: one step of `integrator` over `dt` from time `ctx.t`.
+///
+/// # Panics
+/// When `x`, `u`, `out` or `buffers` are not sized for the dynamics (`nx`, `nu`; the
+/// buffers from [`DiscretizationBuffers::new`] with the same sizes). The solvers size them
+/// themselves; this is for calling the discretisation directly.
 pub fn discrete_step(
     dynamics: &dyn Dynamics,
     integrator: Integrator,
@@ -131,6 +136,9 @@ pub fn discrete_step(
 /// `F(x, u)` and its exact sensitivities `dF/dx`, `dF/du` (stored in `out.f`, `out.dfdx`,
 /// `out.dfdu`): from [`Dynamics::discrete_step_jacobian`] when the dynamics provide it,
 /// otherwise by the chain rule through the integrator's stages from the continuous Jacobians.
+///
+/// # Panics
+/// As [`discrete_step`], when the arguments are not sized for the dynamics.
 #[allow(clippy::too_many_arguments)]
 pub fn discrete_jacobian(
     dynamics: &dyn Dynamics,

@@ -64,10 +64,8 @@ pub trait Penalty: Send + Sync {
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RelaxedBarrier {
-    /// Scale `rho > 0`.
-    pub rho: f64,
-    /// Relaxation threshold `eps > 0`.
-    pub eps: f64,
+    rho: f64,
+    eps: f64,
 }
 
 impl RelaxedBarrier {
@@ -89,6 +87,16 @@ impl RelaxedBarrier {
             ));
         }
         Ok(Self { rho, eps })
+    }
+
+    /// Scale `rho > 0`.
+    pub fn rho(&self) -> f64 {
+        self.rho
+    }
+
+    /// Relaxation threshold `eps > 0`.
+    pub fn eps(&self) -> f64 {
+        self.eps
     }
 }
 
@@ -168,8 +176,7 @@ impl Penalty for RelaxedBarrier {
 /// `P(h) = w/2 h^2`: pulls `h` to zero from both sides (a soft equality `h = 0`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QuadraticPenalty {
-    /// Weight `w > 0`.
-    pub weight: f64,
+    weight: f64,
 }
 
 impl QuadraticPenalty {
@@ -186,6 +193,11 @@ impl QuadraticPenalty {
         }
         Ok(Self { weight })
     }
+
+    /// Weight `w > 0`.
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
 }
 
 impl Penalty for QuadraticPenalty {
@@ -201,8 +213,7 @@ impl Penalty for QuadraticPenalty {
 /// `P(h) = w/2 min(h, 0)^2`: zero where the constraint holds, quadratic where it is violated.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SquaredHinge {
-    /// Weight `w > 0`.
-    pub weight: f64,
+    weight: f64,
 }
 
 impl SquaredHinge {
@@ -218,6 +229,11 @@ impl SquaredHinge {
             ));
         }
         Ok(Self { weight })
+    }
+
+    /// Weight `w > 0`.
+    pub fn weight(&self) -> f64 {
+        self.weight
     }
 }
 

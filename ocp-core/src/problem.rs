@@ -210,15 +210,20 @@ impl OcpProblem {
         for t in &self.stage_constraints {
             let c = t.term().constraint();
             check_dims(t.name(), nx, nu, c.nx(), Some(c.nu()))?;
+            check_single_entry_rows(t.name(), c, nx, nu)?;
         }
         for t in &self.terminal_constraints {
-            check_dims(t.name(), nx, nu, t.term().constraint().nx(), None)?;
+            let c = t.term().constraint();
+            check_dims(t.name(), nx, nu, c.nx(), None)?;
+            check_single_entry_rows(t.name(), c, nx, 0)?;
         }
         for t in &self.hard_constraints {
             check_dims(t.name(), nx, nu, t.term().nx(), Some(t.term().nu()))?;
+            check_single_entry_rows(t.name(), t.term(), nx, nu)?;
         }
         for t in &self.terminal_hard_constraints {
             check_dims(t.name(), nx, nu, t.term().nx(), None)?;
+            check_single_entry_rows(t.name(), t.term(), nx, 0)?;
         }
         if self.reference.nx() != nx {
             return Err(OcpError::DimensionMismatch {
@@ -313,6 +318,46 @@ impl OcpProblem {
         let (nx, nu) = (self.nx(), self.nu());
         AdScratch::for_sizes(nx + nu, nx.max(self.max_nh()).max(1), 5 * nx)
     }
+}
+
+/// A constraint's [`Constraint::single_entry_rows`], when it declares them, must list one row
+/// per `h` entry, each on an entry that exists (`nu = 0` at the terminal node, where there is
+/// no input): the solvers index by them.
+fn check_single_entry_rows(
+    name: &str,
+    c: &dyn Constraint,
+    nx: usize,
+    nu: usize,
+) -> Result<(), OcpError> {
+    let Some(rows) = c.single_entry_rows() else {
+        return Ok(());
+    };
+    if rows.len() != c.nh() {
+        return Err(OcpError::invalid(
+            name,
+            format!(
+                "single_entry_rows lists {} row(s) but the constraint has nh = {}",
+                rows.len(),
+                c.nh()
+            ),
+        ));
+    }
+    for (i, r) in rows.iter().enumerate() {
+        let fits = match r.target {
+            crate::BoundTarget::State(j) => j < nx,
+            crate::BoundTarget::Input(j) => j < nu,
+        };
+        if !fits || !r.coefficient.is_finite() {
+            return Err(OcpError::invalid(
+                name,
+                format!(
+                    "single_entry_rows[{i}] reads {:?} with coefficient {} (nx = {nx}, nu = {nu})",
+                    r.target, r.coefficient
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn check_dims(

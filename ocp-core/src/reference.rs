@@ -61,22 +61,29 @@ impl ReferenceTrajectory {
     /// As [`ReferenceTrajectory::new`]; the reference is unchanged on error.
     pub fn set(&mut self, times: &[f64], states: &[f64], inputs: &[f64]) -> Result<(), OcpError> {
         let n = times.len();
-        if states.len() != n * self.nx {
+        // Sizes that overflow cannot match any slice's length.
+        let need_states = n.checked_mul(self.nx);
+        if need_states != Some(states.len()) {
             return Err(OcpError::invalid(
                 "reference states",
                 format!(
-                    "need {} values ({} samples x {}), got {}",
-                    n * self.nx,
+                    "need {} samples x {} values, got {}",
                     n,
                     self.nx,
                     states.len()
                 ),
             ));
         }
-        if !(inputs.is_empty() || inputs.len() == n * self.nu) {
+        let need_inputs = n.checked_mul(self.nu);
+        if !(inputs.is_empty() || need_inputs == Some(inputs.len())) {
             return Err(OcpError::invalid(
                 "reference inputs",
-                format!("need 0 or {} values, got {}", n * self.nu, inputs.len()),
+                format!(
+                    "need 0 or {} samples x {} values, got {}",
+                    n,
+                    self.nu,
+                    inputs.len()
+                ),
             ));
         }
         // Non-finite values first: a NaN time would otherwise read as times out of order.

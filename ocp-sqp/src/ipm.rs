@@ -326,6 +326,10 @@ impl ConstrainedLq {
     }
 
     /// Objective of a trajectory (`xs` has `N + 1` entries, `us` has `N`).
+    ///
+    /// # Panics
+    /// When the trajectory has fewer entries than that, or entries of other sizes than the
+    /// stages'.
     pub fn objective(&self, xs: &[DVector<f64>], us: &[DVector<f64>]) -> f64 {
         self.objective_with(xs, us, |_, _, m, a, b| quad(m, a, b))
     }
@@ -1386,6 +1390,9 @@ impl IpmSolver {
     /// The feedback gain `K_k` (`u = K_k x + k_k` for the step; `nu_k x nx`) of the last
     /// factorisation: the Riccati gain of the barrier-modified problem of the last iteration,
     /// i.e. with the curvature `lam / s` of the rows near activity, into `out`.
+    ///
+    /// # Panics
+    /// When `k >= N` or `out` is not `nu_k x nx`.
     pub fn feedback_gain_into(&self, k: usize, out: &mut DMatrix<f64>) {
         let w = &self.nodes[k];
         if w.stacked {

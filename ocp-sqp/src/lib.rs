@@ -47,5 +47,7 @@ pub use report::{
     TermKind, TermTime,
 };
 pub use riccati::{LqStage, LqTerminal, Riccati, RiccatiError};
-pub use settings::{Convexify, HessianMode, LineSearch, SettingsError, SqpSettings, StepDamping};
+pub use settings::{
+    Convexify, HessianMode, LineSearch, SettingsError, SqpSettings, StepDamping, MAX_HORIZON_NODES,
+};
 pub use solver::{SqpError, SqpSolver};

@@ -109,6 +109,15 @@ impl Plan {
         Ok(())
     }
 
+    /// `Ok` when `t` is a number (a NaN time would read node 0 silently; an infinite one is
+    /// beyond either end of the plan, and reads that end).
+    fn check_time(what: &'static str, t: f64) -> Result<(), SqpError> {
+        if t.is_nan() {
+            return Err(SqpError::NonFinite { what, index: 0 });
+        }
+        Ok(())
+    }
+
     /// `Ok` when `found` is `expected` long.
     fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), SqpError> {
         if expected == found {
@@ -127,9 +136,11 @@ impl Plan {
     ///
     /// # Errors
     /// [`SqpError::DimensionMismatch`] when `out`'s length is not that of the plan's states
-    /// it reads (or the plan has no interval, or not one state more than inputs).
+    /// it reads (or the plan has no interval, or not one state more than inputs);
+    /// [`SqpError::NonFinite`] when `t` is NaN.
     pub fn state_at(&self, t: f64, out: &mut [f64]) -> Result<(), SqpError> {
         self.check_shape()?;
+        Self::check_time("Plan::state_at's time", t)?;
         let (i, w) = self.interval(t);
         Self::check_len("Plan::state_at's output", self.states[i].len(), out.len())?;
         if i + 1 < self.states.len() && w > 0.0 {
@@ -163,9 +174,10 @@ impl Plan {
     ///
     /// # Errors
     /// [`SqpError::DimensionMismatch`] when `out`'s length is not the input's (or the plan
-    /// has no interval).
+    /// has no interval); [`SqpError::NonFinite`] when `t` is NaN.
     pub fn input_at(&self, t: f64, out: &mut [f64]) -> Result<(), SqpError> {
         self.check_shape()?;
+        Self::check_time("Plan::input_at's time", t)?;
         let i = self.input_index(t);
         Self::check_len("Plan::input_at's output", self.inputs[i].len(), out.len())?;
         out.copy_from_slice(self.inputs[i].as_slice());
@@ -182,9 +194,18 @@ impl Plan {
     ///
     /// # Errors
     /// [`SqpError::DimensionMismatch`] when `x` is not a state or `out` not an input of that
-    /// interval, or its gain is not `nu x nx` (or the plan has no interval).
+    /// interval, or its gain is not `nu x nx` (or the plan has no interval);
+    /// [`SqpError::NonFinite`] when `t` is NaN or `x` not finite (a measurement gone bad must
+    /// not reach the actuators as a NaN command).
     pub fn policy(&self, t: f64, x: &[f64], out: &mut [f64]) -> Result<(), SqpError> {
         self.check_shape()?;
+        Self::check_time("Plan::policy's time", t)?;
+        if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+            return Err(SqpError::NonFinite {
+                what: "Plan::policy's state",
+                index,
+            });
+        }
         let i = self.input_index(t);
         Self::check_len("Plan::policy's output", self.inputs[i].len(), out.len())?;
         Self::check_len("Plan::policy's state", self.states[i].len(), x.len())?;

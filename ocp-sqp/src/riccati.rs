@@ -14,8 +14,8 @@
 
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{
-    copy, gemv, riccati_rollout_step, riccati_step, symmetrize, Op, Regularization, RiccatiPolicy,
-    RiccatiScratch, RiccatiStage,
+    all_finite, copy, gemv, riccati_rollout_step, riccati_step, symmetrize, Op, Regularization,
+    RiccatiPolicy, RiccatiScratch, RiccatiStage,
 };
 
 /// One stage of an LQ problem.
@@ -85,6 +85,14 @@ pub enum RiccatiError {
         /// The failing Cholesky pivot.
         pivot: usize,
     },
+    /// A stage's value gradient or feed-forward term came out NaN or infinite: a non-finite
+    /// gradient `q`, `r` or defect `b` in the data (at this stage, or the terminal `q` for
+    /// stage `N - 1`), which the factorisation's pivots do not see.
+    #[error("Riccati recursion failed at stage {stage}: its affine terms are not finite (a NaN or infinite q, r or b)")]
+    NonFinite {
+        /// The stage.
+        stage: usize,
+    },
     /// The data do not fit the workspace ([`Riccati::new`]'s `nx`, `nu` and `N`).
     #[error("Riccati recursion: {what} at stage {stage} has {found}, the workspace was made for {expected}")]
     Dimensions {
@@ -103,7 +111,9 @@ impl RiccatiError {
     /// The stage the failure is at.
     pub fn stage(&self) -> usize {
         match *self {
-            Self::NotPositiveDefinite { stage, .. } | Self::Dimensions { stage, .. } => stage,
+            Self::NotPositiveDefinite { stage, .. }
+            | Self::NonFinite { stage }
+            | Self::Dimensions { stage, .. } => stage,
         }
     }
 }
@@ -175,6 +185,9 @@ impl Riccati {
     }
 
     /// Feedback gain `K_k` of the last backward pass.
+    ///
+    /// # Panics
+    /// When `k` is not a stage (`k >= N`), as slice indexing does.
     pub fn gain(&self, k: usize) -> &DMatrix<f64> {
         &self.work[k].K
     }
@@ -186,11 +199,17 @@ impl Riccati {
     }
 
     /// Feed-forward term `k_k` of the last backward pass.
+    ///
+    /// # Panics
+    /// When `k >= N`.
     pub fn feedforward(&self, k: usize) -> &DVector<f64> {
         &self.work[k].k
     }
 
     /// Value-function Hessian `P_k` (`k = N` for the terminal one).
+    ///
+    /// # Panics
+    /// When `k > N`.
     pub fn value_hessian(&self, k: usize) -> &DMatrix<f64> {
         if k == self.work.len() {
             &self.P_N
@@ -211,7 +230,8 @@ impl Riccati {
     ///
     /// # Errors
     /// [`RiccatiError::NotPositiveDefinite`] when regularisation does not help (NaN in the
-    /// data, for example); [`RiccatiError::Dimensions`] when the number of stages or the
+    /// matrices, for example); [`RiccatiError::NonFinite`] when a stage's affine terms are not
+    /// finite (NaN in a gradient or defect); [`RiccatiError::Dimensions`] when the number of stages or the
     /// terminal data do not fit the workspace (a stage matrix of the wrong size panics in the
     /// step kernel, naming it).
     pub fn backward(
@@ -262,6 +282,11 @@ impl Riccati {
                         pivot: e.pivot,
                     })
                 }
+            }
+            // A NaN gradient or defect passes the pivots' checks; it shows here first (the
+            // affine terms carry every later stage's into this one).
+            if !(all_finite(w.p.as_slice()) && all_finite(w.k.as_slice())) {
+                return Err(RiccatiError::NonFinite { stage: kk });
             }
         }
         Ok(())

@@ -119,6 +119,11 @@ impl Default for StepDamping {
     }
 }
 
+/// The longest horizon [`SqpSettings::validate`] accepts: a million nodes, gigabytes of
+/// workspace for a dozen states (a larger one would overflow or abort in allocation instead of
+/// failing with a message).
+pub const MAX_HORIZON_NODES: usize = 1_000_000;
+
 /// Settings of [`crate::SqpSolver`].
 ///
 /// `horizon_nodes`, `dt` and `threads` are structural: they size the workspace and are fixed
@@ -274,10 +279,13 @@ impl SqpSettings {
     /// # Errors
     /// The first field out of range.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        if self.horizon_nodes == 0 {
+        if self.horizon_nodes == 0 || self.horizon_nodes > MAX_HORIZON_NODES {
             return Err(SettingsError {
                 name: "horizon_nodes",
-                reason: "must be at least 1".into(),
+                reason: format!(
+                    "must be in 1..={MAX_HORIZON_NODES}, got {}",
+                    self.horizon_nodes
+                ),
             });
         }
         positive("dt", self.dt)?;

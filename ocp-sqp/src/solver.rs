@@ -287,7 +287,9 @@ impl SqpSolver {
             riccati: Riccati::new(nx, nu, n),
             pool,
             report,
-            filter: Filter::with_capacity(settings.max_iterations.max(64)),
+            // At most 4096 entries (the oldest is dropped when full), so a huge
+            // `max_iterations` does not allocate for it.
+            filter: Filter::with_capacity(settings.max_iterations.clamp(64, 4096)),
             damping: 0.0,
             settings,
             problem,
@@ -378,6 +380,9 @@ impl SqpSolver {
     /// locally optimal policy around the plan. With hard constraints, the interior-point
     /// solver's last gains; after a solve that converged without an LQ solve, those of one
     /// backward pass at its solution.
+    ///
+    /// # Panics
+    /// When `k` is not a stage (`k >= horizon_nodes`), as slice indexing does.
     pub fn feedback_gain(&self, k: usize) -> &DMatrix<f64> {
         self.riccati.gain(k)
     }

@@ -4,7 +4,7 @@ use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::EigenWork;
 use ocp_core::{
     AdScratch, CostApprox, DiscretizationBuffers, FlowJacobian, HessianBlock, OcpProblem,
-    SoftConstraintBuffers,
+    SingleEntryRow, SoftConstraintBuffers,
 };
 
 /// Reference samples of one node (read by its terms through the stage context).
@@ -120,6 +120,10 @@ pub(crate) struct Structure {
     pub stage_nh: Vec<usize>,
     pub terminal_nh: Vec<usize>,
     pub hard_nh: Vec<usize>,
+    /// Each stage hard term's single-entry rows at set-up: which of its rows are box bounds,
+    /// and on which entries, is fixed then ([`crate::hard`]), so a term swapped for one with
+    /// other rows must be refused, not solved with the old layout.
+    pub hard_rows: Vec<Option<Vec<SingleEntryRow>>>,
     pub terminal_hard_nh: Vec<usize>,
     /// Length of the problem's parameter vector.
     pub n_params: usize,
@@ -146,6 +150,11 @@ impl Structure {
                 .hard_constraints
                 .iter()
                 .map(|t| t.term().nh())
+                .collect(),
+            hard_rows: problem
+                .hard_constraints
+                .iter()
+                .map(|t| t.term().single_entry_rows().map(<[SingleEntryRow]>::to_vec))
                 .collect(),
             terminal_hard_nh: problem
                 .terminal_hard_constraints
@@ -181,6 +190,11 @@ impl Structure {
                 .iter()
                 .zip(problem.hard_constraints.iter())
                 .all(|(n, t)| *n == t.term().nh())
+            && self
+                .hard_rows
+                .iter()
+                .zip(problem.hard_constraints.iter())
+                .all(|(rows, t)| rows.as_deref() == t.term().single_entry_rows())
             && self
                 .terminal_hard_nh
                 .iter()
