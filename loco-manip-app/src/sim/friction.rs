@@ -1138,6 +1138,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         #[cfg(target_arch = "x86_64")]
         if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("skipped: no AVX2 here, so no wide evaluation to compare");
             return;
         }
         let mut rng = rand::rngs::StdRng::seed_from_u64(11);
