@@ -164,9 +164,10 @@ fn assert_reached(file: &str, log: &RunLog) {
 /// or just outside the 0.1 m / 0.1 rad tolerance flips with the round-off of unrelated changes
 /// (docs/scenarios.md), so a seed's outcome behaves like a draw at the scenario's rate. Each
 /// test states the rate measured in the 16-seed noisy studies of docs/scenarios.md (pooled
-/// over the studies it names); an unrelated change then fails it at most once in fifty, and a
-/// fall of the rate to 75 % is caught with probability 63 % (8 runs at 0.98), 32 % (8 at 0.94)
-/// or 60 % (16 at 0.94).
+/// over the studies it names); an unrelated change then fails it at most once in fifty (the
+/// suite's fourteen reach assertions together about once in seven), and a fall of the rate to
+/// 75 % is caught with probability 63 % (8 runs, at least 7), 32 % (at least 6), 11 % (at
+/// least 5) or 60 % (16 runs, at least 13).
 fn least_reached(n: usize, rate: f64) -> usize {
     assert!(rate > 0.0 && rate < 1.0, "a rate in (0, 1), got {rate}");
     // P(X = i) for i = 0..=n, from P(X = 0) = (1 - rate)^n upwards.
@@ -199,9 +200,15 @@ fn reach_thresholds_follow_the_binomial_law() {
     assert_eq!(least_reached(16, 0.94), 13);
 }
 
-/// The ideal-fidelity rate of the scenarios without a measured rate of their own: pooled over
-/// the seven scenarios of the session-10 study, seeds 0-31 (docs/scenarios.md): 220 of 224.
-const IDEAL_RATE: f64 = 220.0 / 224.0;
+/// The ideal-fidelity rate of Fig. 5, Fig. 7, Fig. 10 and the team of four: each reached the
+/// goal in all 48 runs of session 23's three ideal sweeps (docs/scenarios.md, session 23; the
+/// misses were all Fig. 6 and hardware end-games), taken as 48 of 49 (one miss assumed where
+/// none was seen).
+const IDEAL_RATE: f64 = 48.0 / 49.0;
+
+/// The ideal-fidelity rate of the Fig. 6 configurations: session 23's three sweeps, a 15, 14,
+/// 14 and b 14, 16, 15 of 16: 88 of 96.
+const IDEAL_FIG6_RATE: f64 = 88.0 / 96.0;
 
 /// The full-fidelity rate of the scenarios without a measured rate of their own: the studies of
 /// sessions 10 (seeds 0-31), 26 and 29 (seeds 0-15; docs/scenarios.md): 445 of 448.
@@ -259,7 +266,7 @@ fn path_sides(log: &RunLog) -> (f64, f64) {
 
 /// Whether one deterministic run ends inside the 0.1 rad yaw tolerance flips with round-off
 /// (the noise-free run reached at 21.3 s with one build and ended 0.01 m off but outside the
-/// yaw tolerance with the next), so the claim is tested over eight noisy runs at the pooled
+/// yaw tolerance with the next), so the claim is tested over eight noisy runs at the
 /// ideal rate ([`IDEAL_RATE`], at least seven): measured 8 of 8 reach (6 of 8 before the rest
 /// damping and position hold of session 5). The object's barrier holds in every run.
 #[test]
@@ -337,12 +344,12 @@ fn fig6_configurations_reach_the_goal() {
     // with small changes of the approach: the two pushers cannot pull, so an overshoot past
     // the goal is not undone (session 23's frozen CLF scale turned configuration b's run from
     // "reached at 27.5 s" into "ends 0.82 m off" after an overshoot of 0.1 m). So the claim is
-    // tested over eight noisy runs (1 mm / 2 mrad, seeds 0-7) of each, at the rate measured
-    // over seeds 0-15 (`loco-manip sweep`): a 15 and b 14 of 16 before that change, a 14 and
-    // b 16 after (59 of 64: at least six of eight); 8 and 8 of seeds 0-7 after it.
+    // tested over eight noisy runs (1 mm / 2 mrad, seeds 0-7) of each, at the rate of
+    // session 23's sweeps of seeds 0-15 ([`IDEAL_FIG6_RATE`], 88 of 96: at least five of
+    // eight); 8 and 8 of seeds 0-7 in session 30.
     for file in ["paper_fig6_config_a.toml", "paper_fig6_config_b.toml"] {
         let logs = noisy_runs(file, Fidelity::Ideal);
-        assert_reach_rate(&logs, 59.0 / 64.0);
+        assert_reach_rate(&logs, IDEAL_FIG6_RATE);
     }
 }
 
@@ -398,7 +405,7 @@ fn ideal_runs_reach_the_goal_safely_with_one_friction_magnitude() {
         eprint!("{file}: ");
         // Configurations a and b at the rate of `fig6_configurations_reach_the_goal`.
         let rate = if file.starts_with("paper_fig6") {
-            59.0 / 64.0
+            IDEAL_FIG6_RATE
         } else {
             IDEAL_RATE
         };
@@ -437,7 +444,7 @@ fn fig7_without_robot_cbfs_a_robot_hits_while_the_object_stays_clear() {
 /// Among the walking people every clearance stays positive, and the goal is reached. Whether a
 /// single run ends inside the yaw tolerance flips with the noise, so both are tested over eight
 /// noisy runs: all eight must keep every clearance positive, and the goal is tested at the
-/// pooled ideal rate ([`IDEAL_RATE`], at least seven; measured 8 of 8 since session 29, six with
+/// ideal rate ([`IDEAL_RATE`], at least seven; measured 8 of 8 in session 30, six with
 /// earlier builds).
 #[test]
 fn fig10_every_clearance_stays_positive_among_walking_people() {
@@ -459,9 +466,9 @@ fn fig10_every_clearance_stays_positive_among_walking_people() {
 }
 
 /// The hardware experiment (Sec. 7.2) succeeds: tested over eight noisy runs at ideal fidelity
-/// (tested at the rate 15 of 16 measured over seeds 0-15, at least six of eight: 8 of 8 with
-/// the session-9 build;
-/// 5 of 8 with session 5's, 10 of 16 before the CLF weighed less at the goal); the object
+/// (tested at the rate of session 23's three sweeps of seeds 0-15, 15, 14 and 15 of 16: 44 of
+/// 48, at least five of eight; 8 of 8 in session 30 and with the session-9 build, 5 of 8 with
+/// session 5's, 10 of 16 before the CLF weighed less at the goal); the object
 /// never touches the obstacle. The robots' barriers are `hardware_is_safe`'s business.
 #[test]
 fn hardware_experiment_succeeds() {
@@ -472,7 +479,7 @@ fn hardware_experiment_succeeds() {
             "seed {seed}: object contact"
         );
     }
-    assert_reach_rate(&logs, 15.0 / 16.0);
+    assert_reach_rate(&logs, 44.0 / 48.0);
 }
 
 #[test]
@@ -486,7 +493,7 @@ fn hardware_without_robot_cbfs_the_aliengo_hits_the_obstacle() {
     assert!(s.min_clearance_object_m > 0.0);
 }
 
-/// The team of four reaches the goal: over eight noisy runs at ideal fidelity, at the pooled
+/// The team of four reaches the goal: over eight noisy runs at ideal fidelity, at the
 /// ideal rate ([`IDEAL_RATE`], at least seven; measured 8 of 8 with the session-5 build; the
 /// deterministic run, without noise, stalls between two barrier circles 4.9 m from the goal).
 #[test]

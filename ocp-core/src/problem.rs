@@ -215,7 +215,9 @@ impl OcpProblem {
         for t in &self.terminal_constraints {
             let c = t.term().constraint();
             check_dims(t.name(), nx, nu, c.nx(), None)?;
-            check_single_entry_rows(t.name(), c, nx, 0)?;
+            // A soft terminal term may keep a stage box's input rows: with no input at the
+            // terminal node they read the bound itself and are inert.
+            check_single_entry_rows(t.name(), c, nx, nu)?;
         }
         for t in &self.hard_constraints {
             check_dims(t.name(), nx, nu, t.term().nx(), Some(t.term().nu()))?;
@@ -321,8 +323,8 @@ impl OcpProblem {
 }
 
 /// A constraint's [`Constraint::single_entry_rows`], when it declares them, must list one row
-/// per `h` entry, each on an entry that exists (`nu = 0` at the terminal node, where there is
-/// no input): the solvers index by them.
+/// per `h` entry, each on an entry that exists (`nu = 0` for a hard terminal term: there is no
+/// input at the terminal node to bound): the solvers index by them.
 fn check_single_entry_rows(
     name: &str,
     c: &dyn Constraint,

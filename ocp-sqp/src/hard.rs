@@ -22,7 +22,9 @@ use crate::riccati::{LqStage, LqTerminal};
 use crate::workspace::NodeEval;
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::{all_finite, gemv, Op};
-use ocp_core::{BoundTarget, Constraint, ConstraintApprox, OcpProblem, StageContext};
+use ocp_core::{
+    BoundTarget, Constraint, ConstraintApprox, OcpProblem, SingleEntryRow, StageContext,
+};
 
 /// Where a stage term's rows sit in the QP's inequalities.
 #[derive(Debug, Clone)]
@@ -41,15 +43,9 @@ struct BoxRow {
     coefficient: f64,
 }
 
-/// The rows of `c` as box bounds, when each reads one entry with a non-zero coefficient;
-/// pushes their targets onto `state_idx` and `input_idx`.
-fn box_rows(
-    c: &dyn Constraint,
-    nx: usize,
-    nu: usize,
-    state_idx: &mut Vec<usize>,
-    input_idx: &mut Vec<usize>,
-) -> Option<Vec<BoxRow>> {
+/// The single-entry rows of `c` when the QP takes them as box bounds: one a row of `h`, each
+/// on an existing entry with a non-zero coefficient (`None` lays the term out as general rows).
+pub(crate) fn boxed_rows(c: &dyn Constraint, nx: usize, nu: usize) -> Option<&[SingleEntryRow]> {
     let rows = c.single_entry_rows()?;
     let fits = |t: BoundTarget| match t {
         BoundTarget::State(j) => j < nx,
@@ -58,6 +54,19 @@ fn box_rows(
     if rows.len() != c.nh() || rows.iter().any(|r| r.coefficient == 0.0 || !fits(r.target)) {
         return None;
     }
+    Some(rows)
+}
+
+/// The rows of `c` as box bounds ([`boxed_rows`]); pushes their targets onto `state_idx` and
+/// `input_idx`.
+fn box_rows(
+    c: &dyn Constraint,
+    nx: usize,
+    nu: usize,
+    state_idx: &mut Vec<usize>,
+    input_idx: &mut Vec<usize>,
+) -> Option<Vec<BoxRow>> {
+    let rows = boxed_rows(c, nx, nu)?;
     Some(
         rows.iter()
             .map(|r| match r.target {

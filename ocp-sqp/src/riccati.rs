@@ -74,8 +74,9 @@ impl LqTerminal {
     }
 }
 
-/// Why a Riccati pass failed.
+/// Why a Riccati pass failed (more reasons may be added: match with a wildcard arm).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum RiccatiError {
     /// The input Hessian of a stage could not be made positive definite.
     #[error("Riccati recursion failed at stage {stage}: input Hessian not positive definite (pivot {pivot})")]
@@ -85,10 +86,10 @@ pub enum RiccatiError {
         /// The failing Cholesky pivot.
         pivot: usize,
     },
-    /// A stage's value gradient or feed-forward term came out NaN or infinite: a non-finite
-    /// gradient `q`, `r` or defect `b` in the data (at this stage, or the terminal `q` for
-    /// stage `N - 1`), which the factorisation's pivots do not see.
-    #[error("Riccati recursion failed at stage {stage}: its affine terms are not finite (a NaN or infinite q, r or b)")]
+    /// A stage's value gradient or feed-forward term came out NaN or infinite: a value in the
+    /// data that the factorisation's pivots did not see, most often a gradient `q`, `r` or a
+    /// defect `b` (at this stage, or the terminal `q` for stage `N - 1`), or an overflow.
+    #[error("Riccati recursion failed at stage {stage}: its affine terms are not finite (a NaN or infinite value in the data, most often q, r or b)")]
     NonFinite {
         /// The stage.
         stage: usize,
@@ -230,8 +231,8 @@ impl Riccati {
     ///
     /// # Errors
     /// [`RiccatiError::NotPositiveDefinite`] when regularisation does not help (NaN in the
-    /// matrices, for example); [`RiccatiError::NonFinite`] when a stage's affine terms are not
-    /// finite (NaN in a gradient or defect); [`RiccatiError::Dimensions`] when the number of stages or the
+    /// Hessians, for example); [`RiccatiError::NonFinite`] when a stage's affine terms are not
+    /// finite (NaN in a gradient or defect, or a NaN elsewhere that the pivots did not see); [`RiccatiError::Dimensions`] when the number of stages or the
     /// terminal data do not fit the workspace (a stage matrix of the wrong size panics in the
     /// step kernel, naming it).
     pub fn backward(

@@ -73,7 +73,7 @@ pub enum Convexify {
 /// How a step length is accepted (see [`crate::linesearch`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LineSearch {
-    /// Filter on objective and defect with memory over the solve.
+    /// Filter on objective and defect with memory over the solve (up to 4096 entries).
     #[default]
     Filter,
     /// Armijo backtracking on the exact-penalty merit `Phi + mu |defects|_1`.

@@ -1214,7 +1214,10 @@ impl SqpSolver {
         projected: &mut usize,
     ) -> Result<(), RiccatiError> {
         let ok = self.riccati.backward(&self.lq, &self.lq_terminal);
-        if retry_projected && (ok.is_err() || self.riccati.regularizations() > 0) {
+        // Projection makes an indefinite subproblem convex; it cannot mend a NaN.
+        let indefinite = matches!(ok, Err(RiccatiError::NotPositiveDefinite { .. }))
+            || (ok.is_ok() && self.riccati.regularizations() > 0);
+        if retry_projected && indefinite {
             *projected = self.project_all(self.settings.min_hessian_eigenvalue, parallel);
             return self.riccati.backward(&self.lq, &self.lq_terminal);
         }

@@ -120,9 +120,10 @@ pub(crate) struct Structure {
     pub stage_nh: Vec<usize>,
     pub terminal_nh: Vec<usize>,
     pub hard_nh: Vec<usize>,
-    /// Each stage hard term's single-entry rows at set-up: which of its rows are box bounds,
-    /// and on which entries, is fixed then ([`crate::hard`]), so a term swapped for one with
-    /// other rows must be refused, not solved with the old layout.
+    /// Each stage hard term's box rows at set-up (`None`: laid out as general rows): which rows
+    /// are box bounds, and on which entries, is fixed then ([`crate::hard`]), so a boxed term
+    /// swapped for one with other rows must be refused, not solved with the old layout. A term
+    /// laid out as general rows is solved right whatever it declares later.
     pub hard_rows: Vec<Option<Vec<SingleEntryRow>>>,
     pub terminal_hard_nh: Vec<usize>,
     /// Length of the problem's parameter vector.
@@ -154,7 +155,10 @@ impl Structure {
             hard_rows: problem
                 .hard_constraints
                 .iter()
-                .map(|t| t.term().single_entry_rows().map(<[SingleEntryRow]>::to_vec))
+                .map(|t| {
+                    crate::hard::boxed_rows(t.term(), problem.nx(), problem.nu())
+                        .map(<[SingleEntryRow]>::to_vec)
+                })
                 .collect(),
             terminal_hard_nh: problem
                 .terminal_hard_constraints
@@ -194,7 +198,10 @@ impl Structure {
                 .hard_rows
                 .iter()
                 .zip(problem.hard_constraints.iter())
-                .all(|(rows, t)| rows.as_deref() == t.term().single_entry_rows())
+                .all(|(rows, t)| match rows {
+                    Some(rows) => t.term().single_entry_rows() == Some(rows.as_slice()),
+                    None => true,
+                })
             && self
                 .terminal_hard_nh
                 .iter()

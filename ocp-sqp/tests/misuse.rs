@@ -162,8 +162,8 @@ impl Constraint for DeclaredRows {
 }
 
 /// A constraint whose declared single-entry rows do not fit it (more rows than `nh`, an entry
-/// the problem does not have) is refused with its name, soft or hard, before any solve
-/// (the soft path indexed by them and panicked).
+/// the problem does not have) is refused with its name, soft or hard, before any solve (the
+/// soft path panicked on too many rows or a missing state, and skipped a missing input's row).
 #[test]
 fn single_entry_rows_that_do_not_fit_are_refused_by_name() {
     let row = |target| SingleEntryRow {
@@ -243,4 +243,65 @@ fn a_reference_of_impossible_size_is_an_error() {
     assert!(
         ReferenceTrajectory::new(1, usize::MAX, vec![0.0, 1.0], vec![0.0; 2], vec![0.0]).is_err()
     );
+}
+
+/// What the checks above must still accept: a stage box with input rows reused as a soft
+/// terminal penalty (its input rows are inert there), and a hard term laid out as general rows
+/// (it declared none) swapped for one that declares box rows (the general rows solve it right).
+#[test]
+fn legitimate_uses_next_to_the_refused_ones_are_accepted() {
+    let mixed = || {
+        BoxConstraint::new(
+            1,
+            1,
+            &[
+                (BoundTarget::State(0), -2.0, 2.0),
+                (BoundTarget::Input(0), -1.0, 1.0),
+            ],
+        )
+        .unwrap()
+    };
+    let mut p = problem();
+    p.add_terminal_soft_constraint("terminal box", mixed(), SquaredHinge::new(10.0).unwrap())
+        .unwrap();
+    let mut solver = SqpSolver::new(p, settings(5)).unwrap();
+    assert_eq!(
+        solver.solve(0.0, &[1.0]).unwrap().status,
+        SqpStatus::Converged
+    );
+
+    let mut p = problem();
+    // The same four rows as the box, written as a plain function (no declared rows).
+    p.add_hard_constraint("band", AutoDiff(Band)).unwrap();
+    let mut solver = SqpSolver::new(p, settings(5)).unwrap();
+    solver.solve(0.0, &[1.0]).unwrap();
+    let terms = &mut solver.problem_mut().hard_constraints;
+    terms.remove("band").unwrap();
+    terms.add("band", Box::new(mixed())).unwrap();
+    assert_eq!(
+        solver.solve(0.0, &[1.0]).unwrap().status,
+        SqpStatus::Converged
+    );
+}
+
+/// `-2 <= x_0 <= 2`, `-1 <= u_0 <= 1` as a plain function of four rows (no declared
+/// single-entry rows).
+struct Band;
+
+impl ConstraintFn for Band {
+    fn nx(&self) -> usize {
+        1
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn nh(&self) -> usize {
+        4
+    }
+    fn constraint<D: Scalar>(&self, _: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
+        h[0] = x[0] + 2.0;
+        h[1] = -x[0] + 2.0;
+        h[2] = u[0] + 1.0;
+        h[3] = -u[0] + 1.0;
+    }
 }
