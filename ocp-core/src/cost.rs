@@ -29,7 +29,9 @@ pub trait CostFn: Send + Sync {
 /// Solver-facing cost term: object safe, `f64`, derivatives into caller-owned storage.
 ///
 /// The solver multiplies stage costs by the interval length `dt`; terminal costs are used as
-/// they are.
+/// they are. The solver calls its methods with `x` of `nx` entries and `u` of `nu` (none at
+/// the terminal node); an implementation may index them freely, and may panic when called
+/// directly with shorter slices.
 pub trait Cost: Send + Sync {
     /// Number of states.
     fn nx(&self) -> usize;

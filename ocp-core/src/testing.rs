@@ -2,6 +2,9 @@
 //!
 //! The step for variable `z_i` is `cbrt(eps) * max(1, |z_i|)`; an entry's error is
 //! `|analytic - fd| / max(1, |fd|)`. Use these checks in the tests of your own terms.
+//!
+//! These are test helpers: they panic, as the term itself would, when `x`, `u` (or the
+//! weights `w`) are not sized for the term.
 
 use crate::approx::{ConstraintApprox, CostApprox, FlowJacobian, HessianBlock};
 use crate::autodiff::AdScratch;
