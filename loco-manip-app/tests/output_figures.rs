@@ -180,6 +180,14 @@ fn quarter_circle(scenario: &str, duration: f64, dt: f64, scale: f64) -> RunLog 
     }
 }
 
+/// Each figure in `dir` names the run `name` (a comparison's other runs).
+fn assert_each_names(dir: &Path, name: &str) {
+    for file in FILES {
+        let svg = std::fs::read_to_string(dir.join(file)).unwrap();
+        assert!(svg.contains(name), "{file} does not name {name}");
+    }
+}
+
 /// Checks that each figure exists, looks like SVG, names `name` and draws a line.
 fn check_svgs(paths: &[PathBuf], dir: &Path, name: &str) {
     check_svg_files(paths, dir, name, true);
@@ -261,10 +269,7 @@ fn comparison_overlays_runs() {
     let dir = out_dir("compare");
     let paths = write_comparison_figures(&[("adaptive", &a), ("wide", &b)], &dir).unwrap();
     check_svgs(&paths, &dir, "adaptive");
-    for file in FILES {
-        let svg = std::fs::read_to_string(dir.join(file)).unwrap();
-        assert!(svg.contains("wide"), "{file} does not name the second run");
-    }
+    assert_each_names(&dir, "wide");
 }
 
 #[test]
@@ -318,10 +323,7 @@ fn odd_runs_still_give_files() {
     let dir = out_dir("compare-odd");
     let paths = write_comparison_figures(&[("empty", &empty), ("full", &full)], &dir).unwrap();
     check_svgs(&paths, &dir, "full");
-    for file in FILES {
-        let svg = std::fs::read_to_string(dir.join(file)).unwrap();
-        assert!(svg.contains("empty"), "{file} does not name the empty run");
-    }
+    assert_each_names(&dir, "empty");
 }
 
 #[test]

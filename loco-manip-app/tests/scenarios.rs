@@ -272,21 +272,8 @@ fn path_sides(log: &RunLog) -> (f64, f64) {
 #[test]
 fn fig5_adaptive_reaches_the_goal() {
     let logs = noisy_runs("paper_fig5_adaptive.toml", Fidelity::Ideal);
+    assert_reach_rate(&logs, IDEAL_RATE);
     let reached: Vec<&RunLog> = logs.iter().filter(|l| l.summary.reached_goal).collect();
-    let errors: Vec<f64> = logs
-        .iter()
-        .map(|l| l.summary.final_position_error_m)
-        .collect();
-    eprintln!(
-        "Fig. 5 ideal, 8 noisy runs: {} reached; final errors {errors:.3?}",
-        reached.len()
-    );
-    let at_least = least_reached(logs.len(), IDEAL_RATE);
-    assert!(
-        reached.len() >= at_least,
-        "{} of 8 reached (at least {at_least} expected); final errors {errors:.3?}",
-        reached.len()
-    );
     for l in &logs {
         assert_eq!(l.summary.collisions.object_obstacle, 0);
         assert!(l.summary.min_barrier_object_m >= 0.0);

@@ -286,6 +286,16 @@ pub enum BoundTarget {
     Input(usize),
 }
 
+impl BoundTarget {
+    /// Whether the entry exists among `nx` states and `nu` inputs.
+    pub fn fits(self, nx: usize, nu: usize) -> bool {
+        match self {
+            BoundTarget::State(i) => i < nx,
+            BoundTarget::Input(i) => i < nu,
+        }
+    }
+}
+
 /// Double-sided box bounds `lo <= z_i <= hi` on chosen state and input entries, as
 /// constraints `h = [z_i - lo, hi - z_i, ...] >= 0` (an infinite side is left out).
 ///
@@ -318,11 +328,7 @@ impl BoxConstraint {
     pub fn new(nx: usize, nu: usize, bounds: &[(BoundTarget, f64, f64)]) -> Result<Self, OcpError> {
         let mut rows = Vec::new();
         for (n, &(target, lo, hi)) in bounds.iter().enumerate() {
-            let ok = match target {
-                BoundTarget::State(i) => i < nx,
-                BoundTarget::Input(i) => i < nu,
-            };
-            if !ok {
+            if !target.fits(nx, nu) {
                 return Err(OcpError::invalid(
                     format!("BoxConstraint bound {n}"),
                     format!("{target:?} is out of range"),

@@ -345,11 +345,7 @@ fn check_single_entry_rows(
         ));
     }
     for (i, r) in rows.iter().enumerate() {
-        let fits = match r.target {
-            crate::BoundTarget::State(j) => j < nx,
-            crate::BoundTarget::Input(j) => j < nu,
-        };
-        if !fits || !r.coefficient.is_finite() {
+        if !r.target.fits(nx, nu) || !r.coefficient.is_finite() {
             return Err(OcpError::invalid(
                 name,
                 format!(

@@ -47,11 +47,11 @@ struct BoxRow {
 /// on an existing entry with a non-zero coefficient (`None` lays the term out as general rows).
 pub(crate) fn boxed_rows(c: &dyn Constraint, nx: usize, nu: usize) -> Option<&[SingleEntryRow]> {
     let rows = c.single_entry_rows()?;
-    let fits = |t: BoundTarget| match t {
-        BoundTarget::State(j) => j < nx,
-        BoundTarget::Input(j) => j < nu,
-    };
-    if rows.len() != c.nh() || rows.iter().any(|r| r.coefficient == 0.0 || !fits(r.target)) {
+    if rows.len() != c.nh()
+        || rows
+            .iter()
+            .any(|r| r.coefficient == 0.0 || !r.target.fits(nx, nu))
+    {
         return None;
     }
     Some(rows)

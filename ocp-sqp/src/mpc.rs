@@ -200,12 +200,7 @@ impl Plan {
     pub fn policy(&self, t: f64, x: &[f64], out: &mut [f64]) -> Result<(), SqpError> {
         self.check_shape()?;
         Self::check_time("Plan::policy's time", t)?;
-        if let Some(index) = x.iter().position(|v| !v.is_finite()) {
-            return Err(SqpError::NonFinite {
-                what: "Plan::policy's state",
-                index,
-            });
-        }
+        crate::solver::check_finite("Plan::policy's state", x)?;
         let i = self.input_index(t);
         Self::check_len("Plan::policy's output", self.inputs[i].len(), out.len())?;
         Self::check_len("Plan::policy's state", self.states[i].len(), x.len())?;

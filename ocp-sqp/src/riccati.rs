@@ -232,9 +232,9 @@ impl Riccati {
     /// # Errors
     /// [`RiccatiError::NotPositiveDefinite`] when regularisation does not help (NaN in the
     /// Hessians, for example); [`RiccatiError::NonFinite`] when a stage's affine terms are not
-    /// finite (NaN in a gradient or defect, or a NaN elsewhere that the pivots did not see); [`RiccatiError::Dimensions`] when the number of stages or the
-    /// terminal data do not fit the workspace (a stage matrix of the wrong size panics in the
-    /// step kernel, naming it).
+    /// finite (NaN in a gradient or defect, or a NaN elsewhere that the pivots did not see);
+    /// [`RiccatiError::Dimensions`] when the number of stages or the terminal data do not fit
+    /// the workspace (a stage matrix of the wrong size panics in the step kernel, naming it).
     pub fn backward(
         &mut self,
         stages: &[LqStage],

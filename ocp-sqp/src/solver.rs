@@ -83,7 +83,8 @@ pub enum SqpError {
     ThreadPool(String),
 }
 
-fn check_finite(what: &'static str, v: &[f64]) -> Result<(), SqpError> {
+/// `Err(NonFinite)` naming `what` and the first entry of `v` that is not finite.
+pub(crate) fn check_finite(what: &'static str, v: &[f64]) -> Result<(), SqpError> {
     match v.iter().position(|x| !x.is_finite()) {
         Some(index) => Err(SqpError::NonFinite { what, index }),
         None => Ok(()),

@@ -11,10 +11,35 @@ mod cartpole;
 mod unicycle;
 
 use ocp_core::alloc_count::{count_allocations, count_allocations_all_threads, CountingAllocator};
+use ocp_core::OcpProblem;
 use ocp_sqp::*;
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
+
+/// Solves `problem` from `x0` after set-up and asserts that the solve converged after more than
+/// ten iterations (a solve that stopped at its first would allocate nothing too; measured 51-92)
+/// and allocated nothing.
+fn assert_converged_without_allocating(
+    what: &str,
+    problem: OcpProblem,
+    settings: SqpSettings,
+    x0: &[f64],
+) {
+    let mut solver = SqpSolver::new(problem, settings).unwrap();
+    let ((status, iterations), n) = count_allocations(|| {
+        solver
+            .solve(0.0, x0)
+            .map(|r| (r.status, r.iterations))
+            .unwrap()
+    });
+    assert_eq!(status, SqpStatus::Converged, "{what}: {status:?}");
+    assert!(
+        iterations > 10,
+        "{what}: {iterations} iterations, too few for the test to mean anything"
+    );
+    assert_eq!(n, 0, "{what}: {n} allocations in {iterations} iterations");
+}
 
 // One test function: the counter is global, and the harness runs tests in parallel threads.
 #[test]
@@ -30,60 +55,27 @@ fn solves_and_ticks_allocate_nothing_after_set_up() {
         ] {
             let (problem, mut settings, x0) = unicycle::build(hessian);
             settings.line_search = line_search;
-            let mut solver = SqpSolver::new(problem, settings).unwrap();
-            let (status, n) = count_allocations(|| {
-                solver
-                    .solve(0.0, &x0)
-                    .map(|r| (r.status, r.iterations))
-                    .unwrap()
-            });
-            assert_eq!(
-                status.0,
-                SqpStatus::Converged,
-                "{hessian:?} {line_search:?} {status:?}"
-            );
-            assert!(
-                status.1 > 10,
-                "the solve must iterate for the test to mean anything"
-            );
-            assert_eq!(
-                n, 0,
-                "unicycle {hessian:?} {line_search:?}: {n} allocations in {} iterations",
-                status.1
+            assert_converged_without_allocating(
+                &format!("unicycle {hessian:?} {line_search:?}"),
+                problem,
+                settings,
+                &x0,
             );
         }
     }
     // The cart-pole with its own (filter) line search: the merit search does not converge on
-    // it (measured: 200 iterations for Gauss-Newton, a failed line search for Exact). A solve
-    // that stopped at its first iteration would allocate nothing too, so it must converge,
-    // and iterate (measured: 51, 60 and 51 iterations).
+    // it (measured: 200 iterations for Gauss-Newton, a failed line search for Exact).
     for hessian in [
         HessianMode::GaussNewton,
         HessianMode::Exact,
         HessianMode::ExactObjective,
     ] {
         let (problem, settings, x0) = cartpole::build(hessian);
-        let mut solver = SqpSolver::new(problem, settings).unwrap();
-        let (status, n) = count_allocations(|| {
-            solver
-                .solve(0.0, &x0)
-                .map(|r| (r.status, r.iterations))
-                .unwrap()
-        });
-        assert_eq!(
-            status.0,
-            SqpStatus::Converged,
-            "cartpole {hessian:?} {status:?}"
-        );
-        assert!(
-            status.1 > 10,
-            "cartpole {hessian:?}: {} iterations, too few for the test to mean anything",
-            status.1
-        );
-        assert_eq!(
-            n, 0,
-            "cartpole {hessian:?}: {n} allocations in {} iterations",
-            status.1
+        assert_converged_without_allocating(
+            &format!("cartpole {hessian:?}"),
+            problem,
+            settings,
+            &x0,
         );
     }
     // Profiling the terms: the first profiled solve makes the report's list, later ones only

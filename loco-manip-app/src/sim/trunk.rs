@@ -185,6 +185,13 @@ mod tests {
         );
     }
 
+    /// The world angular momentum `I_w omega` and the rotational energy.
+    fn momentum_and_energy(b: &TrunkBody) -> (Vector3<f64>, f64) {
+        let r = b.rotation.to_rotation_matrix();
+        let i_w = r.matrix() * b.inertia_body * r.matrix().transpose();
+        (i_w * b.omega, 0.5 * b.omega.dot(&(i_w * b.omega)))
+    }
+
     /// Free flight: the centre of mass falls as a parabola and a spinning body keeps its
     /// angular momentum.
     #[test]
@@ -192,10 +199,7 @@ mod tests {
         let mut b = TrunkBody::new(10.0, [0.1, 0.5, 0.6], [0.0, 0.0, 1.0], 0.3);
         b.velocity = Vector3::new(1.0, 0.0, 0.0);
         b.omega = Vector3::new(0.0, 0.0, 2.0);
-        let l0 = {
-            let r = b.rotation.to_rotation_matrix();
-            r.matrix() * b.inertia_body * r.matrix().transpose() * b.omega
-        };
+        let (l0, _) = momentum_and_energy(&b);
         let dt = 1e-4;
         for _ in 0..10_000 {
             free_step(&mut b, dt);
@@ -203,8 +207,7 @@ mod tests {
         let s = b.state();
         assert!((s.position[0] - 1.0).abs() < 1e-9);
         assert!((s.position[2] - (1.0 - 0.5 * 9.81)).abs() < 1e-3);
-        let r = b.rotation.to_rotation_matrix();
-        let l1 = r.matrix() * b.inertia_body * r.matrix().transpose() * b.omega;
+        let (l1, _) = momentum_and_energy(&b);
         assert!((l1 - l0).norm() < 1e-6 * l0.norm(), "{l0} -> {l1}");
         // Spin about a principal axis: yaw advances by 2 rad.
         let dyaw = crate::planner::reference::wrap_angle(s.rpy[2] - 0.3 - 2.0);
@@ -216,16 +219,11 @@ mod tests {
     fn free_spin_drift(omega0: [f64; 3], dt: f64, t_end: f64) -> (f64, f64) {
         let mut b = TrunkBody::new(10.0, [0.1, 0.5, 0.6], [0.0, 0.0, 1.0], 0.3);
         b.omega = Vector3::from(omega0);
-        let momentum = |b: &TrunkBody| {
-            let r = b.rotation.to_rotation_matrix();
-            let i_w = r.matrix() * b.inertia_body * r.matrix().transpose();
-            (i_w * b.omega, 0.5 * b.omega.dot(&(i_w * b.omega)))
-        };
-        let (l0, e0) = momentum(&b);
+        let (l0, e0) = momentum_and_energy(&b);
         for _ in 0..(t_end / dt).round() as usize {
             free_step(&mut b, dt);
         }
-        let (l1, e1) = momentum(&b);
+        let (l1, e1) = momentum_and_energy(&b);
         ((l1 - l0).norm() / l0.norm(), (e1 - e0).abs() / e0)
     }
 
