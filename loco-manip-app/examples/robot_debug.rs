@@ -9,24 +9,64 @@ use loco_manip_app::controller::robot::{ControllerSettings, TrunkCommand};
 use loco_manip_app::robots::{RobotKind, RobotModel};
 use loco_manip_app::sim::quadruped::Quadruped;
 
+/// Exits with status 2 and `message` (a bad argument or environment value).
+fn refuse(message: String) -> ! {
+    eprintln!("robot_debug: {message}");
+    eprintln!(
+        "usage: robot_debug [a1|aliengo|go1] [stand|trot|walk] [speed m/s] [seconds] [push N]"
+    );
+    std::process::exit(2)
+}
+
+/// Argument `i` as a finite number, `default` when it is absent.
+fn number_arg(args: &[String], i: usize, what: &str, default: f64) -> f64 {
+    match args.get(i) {
+        None => default,
+        Some(s) => match s.parse::<f64>() {
+            Ok(v) if v.is_finite() => v,
+            _ => refuse(format!("{what} `{s}`: expected a finite number")),
+        },
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let kind = match args.get(1).map(|s| s.as_str()) {
+        None | Some("a1") => RobotKind::A1,
         Some("aliengo") => RobotKind::Aliengo,
         Some("go1") => RobotKind::Go1,
-        _ => RobotKind::A1,
+        Some(other) => refuse(format!("model `{other}`: expected a1, aliengo or go1")),
     };
     let gait = match args.get(2).map(|s| s.as_str()) {
+        None | Some("stand") => GaitKind::Stand,
         Some("trot") => GaitKind::Trot,
         Some("walk") => GaitKind::Walk,
-        _ => GaitKind::Stand,
+        Some(other) => refuse(format!("gait `{other}`: expected stand, trot or walk")),
     };
-    let v: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0.0);
+    let v = number_arg(&args, 3, "speed", 0.0);
+    let secs = number_arg(&args, 4, "seconds", 10.0);
+    if !(0.0..=3600.0).contains(&secs) {
+        refuse(format!("seconds {secs}: expected 0 to 3600"));
+    }
+    let push = number_arg(&args, 5, "push", 0.0);
+    if args.len() > 6 {
+        refuse(format!("unexpected argument `{}`", args[6]));
+    }
     let dt = 0.001;
     let mut settings = ControllerSettings::for_robot(kind);
     settings = settings.with_gait(gait);
     if let Ok(w) = std::env::var("WEIGHTS") {
-        let v: Vec<f64> = w.split(',').map(|x| x.parse().unwrap()).collect();
+        let v: Vec<f64> = w
+            .split(',')
+            .map(|x| match x.trim().parse::<f64>() {
+                Ok(v) if v.is_finite() => v,
+                _ => refuse(format!("WEIGHTS entry `{x}`: expected a finite number")),
+            })
+            .collect();
+        let n = settings.mpc.weights.len();
+        if v.len() != n {
+            refuse(format!("WEIGHTS has {} entries, expected {n}", v.len()));
+        }
         settings.mpc.weights.copy_from_slice(&v);
     }
     if let Some(a) = std::env::var("ALPHA").ok().and_then(|s| s.parse().ok()) {
@@ -37,7 +77,6 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(1000);
-    let secs: f64 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(10.0);
     let x_wall = q.front()[0];
     if std::env::var_os("KICK").is_some() {
         q.kick([0.0, 0.2, 0.0], [0.5, 0.0, 0.3]);
@@ -46,7 +85,6 @@ fn main() {
     for i in 0..(secs / dt) as usize {
         let t = i as f64 * dt;
         let s = q.state();
-        let push: f64 = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(0.0);
         let cmd = TrunkCommand {
             position: [v * t, 0.0],
             velocity: [v, 0.0],

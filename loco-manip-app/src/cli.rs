@@ -17,12 +17,17 @@ use crate::scenario::{
 };
 use crate::sim::{simulate_pushes_with, BodySettings};
 
-/// A command's failure: bad input (exit 2) or an internal failure (exit 1).
+/// A command's failure: bad input (exit 2), a run that stopped because what it simulates
+/// cannot go on (exit 1), or an internal failure (exit 1).
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
     /// The input is wrong: a message naming the file, the key and the reason.
     #[error("{0}")]
     Input(String),
+    /// The run stopped part-way: its simulation diverged (the planner's model does not fit
+    /// the object, for example).
+    #[error("run stopped: {0}")]
+    Stopped(String),
     /// Something failed that is not the input's fault.
     #[error("internal failure: {0}")]
     Internal(String),
@@ -33,7 +38,7 @@ impl CliError {
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::Input(_) => 2,
-            CliError::Internal(_) => 1,
+            CliError::Stopped(_) | CliError::Internal(_) => 1,
         }
     }
 }
@@ -54,6 +59,7 @@ impl From<RunError> for CliError {
     fn from(e: RunError) -> Self {
         match e {
             RunError::Unsupported(m) => CliError::Input(m),
+            RunError::Diverged(m) => CliError::Stopped(m),
             other => CliError::Internal(other.to_string()),
         }
     }
@@ -150,8 +156,10 @@ fn print_outcome(s: &Summary, dir: &Path) {
     let robots = if s.fidelity == "full" {
         let mpc = s.robot_mpc.solve_ms.map_or(0.0, |t| t.median);
         format!(
-            "; robots touched each other {} times, ran into the object {} times, {} fell; robot MPC median {mpc:.2} ms",
-            s.collisions.robot_robot, s.collisions.robot_object, s.robot_mpc.robots_fallen
+            "; robots touched each other {}, ran into the object {}, {} fell; robot MPC median {mpc:.2} ms",
+            times(s.collisions.robot_robot),
+            times(s.collisions.robot_object),
+            s.robot_mpc.robots_fallen
         )
     } else {
         String::new()
@@ -181,7 +189,7 @@ fn print_outcome(s: &Summary, dir: &Path) {
         String::new()
     };
     println!(
-        "{}: {goal}; {clearances}; collisions object {} / robots {}{robots}{robot_failures}; planner median {:.2} ms, p99 {:.2} ms{failures}; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
+        "{}: {goal}; {clearances}; obstacle contacts: object {}, robots {}{robots}{robot_failures}; planner median {:.2} ms, p99 {:.2} ms{failures}; {:.1} s simulated in {:.1} s ({:.0}x real time) -> {}",
         s.scenario,
         s.collisions.object_obstacle,
         s.collisions.robot_obstacle,
@@ -192,6 +200,15 @@ fn print_outcome(s: &Summary, dir: &Path) {
         s.real_time_factor,
         dir.display()
     );
+}
+
+/// `n` times, in words (`once`, `twice`, `3 times`).
+fn times(n: usize) -> String {
+    match n {
+        1 => "once".to_string(),
+        2 => "twice".to_string(),
+        n => format!("{n} times"),
+    }
 }
 
 fn fmt_list(v: &[f64]) -> String {
@@ -444,19 +461,36 @@ fn toml_number(v: f64) -> String {
     }
 }
 
-/// The points of a sweep: the grid over every axis, or `samples` uniform random points.
-pub fn sweep_points(axes: &[SweepAxis], samples: Option<usize>, seed: u64) -> Vec<Vec<f64>> {
+/// The points of a sweep: the grid over every axis, or `samples` uniform random points. An
+/// axis marked in `whole` (a key that takes whole numbers, such as `seed`) samples the whole
+/// numbers in `[ceil(LO), floor(HI)]`, each equally likely; `whole` may be shorter than `axes`
+/// (the rest are real-valued).
+pub fn sweep_points(
+    axes: &[SweepAxis],
+    samples: Option<usize>,
+    seed: u64,
+    whole: &[bool],
+) -> Vec<Vec<f64>> {
     match samples {
         Some(n) => {
             let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
             (0..n)
                 .map(|_| {
                     axes.iter()
-                        .map(|a| {
-                            if a.hi > a.lo {
-                                rng.random_range(a.lo..=a.hi)
+                        .enumerate()
+                        .map(|(i, a)| {
+                            let (lo, hi) = if whole.get(i) == Some(&true) {
+                                (a.lo.ceil(), a.hi.floor())
                             } else {
-                                a.lo
+                                (a.lo, a.hi)
+                            };
+                            if hi <= lo {
+                                lo
+                            } else if whole.get(i) == Some(&true) {
+                                // Whole numbers of a sweep are far below 2^53: exact in f64.
+                                rng.random_range(lo as i64..=hi as i64) as f64
+                            } else {
+                                rng.random_range(lo..=hi)
                             }
                         })
                         .collect()
@@ -526,7 +560,22 @@ pub fn sweep(
         return Err(CliError::Input("--jobs 0: at least one job".to_string()));
     }
     let base = load_scenario(file)?;
-    let points = sweep_points(&axes, samples, base.seed);
+    // Random samples of a key that takes only whole numbers (`seed`, a grid size) are whole:
+    // such a key refuses a value between two whole numbers in its range and takes one of them.
+    let whole: Vec<bool> = match samples {
+        None => Vec::new(),
+        Some(_) => axes
+            .iter()
+            .map(|a| {
+                let (lo, hi) = (a.lo.ceil(), a.hi.floor());
+                let loads = |v: f64| {
+                    load_scenario_with_overrides(file, &[(a.key.clone(), toml_number(v))]).is_ok()
+                };
+                a.hi > a.lo && hi >= lo && !loads(0.5 * (lo + hi) + 0.25) && loads(lo)
+            })
+            .collect(),
+    };
+    let points = sweep_points(&axes, samples, base.seed, &whole);
     debug_assert_eq!(points.len(), runs);
     // Reject an unknown key before any run: the first point must load.
     let overrides = |p: &[f64]| -> Vec<(String, String)> {

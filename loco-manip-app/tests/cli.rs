@@ -1078,8 +1078,22 @@ fn bad_push_file() {
     assert_bad_input(
         &tmp,
         &["push".as_ref(), scenario.as_os_str()],
-        &["quick.toml", "unknown key"],
+        &["quick.toml", "unknown key", "loco-manip run"],
     );
+    // Nor is a push file a scenario: `check` and `run` say which command takes it.
+    let push = tmp.write("push.toml", PUSH);
+    let needles = ["push.toml", "pushes", "loco-manip push"];
+    assert_bad_input(&tmp, &["run".as_ref(), push.as_os_str()], &needles);
+    let o = loco(&["check".as_ref(), push.as_os_str()]);
+    assert_eq!(o.code, Some(2), "check of a push file: {o:#?}");
+    o.assert_no_panic();
+    for n in needles {
+        assert!(
+            o.stderr.contains(n),
+            "check's stderr lacks {n:?}: {:?}",
+            o.stderr
+        );
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1427,12 +1441,19 @@ fn sweep_grid_writes_one_row_a_run() {
 #[test]
 fn sweep_samples_gives_that_many_rows() {
     let tmp = TempDir::new("sweep-samples");
-    let (header, rows) = sweep_rows(&tmp, "out", &["--samples", "3"]);
+    // `seed` takes whole numbers only: its samples are whole, in range, and every run loads.
+    let (header, rows) = sweep_rows(&tmp, "out", &["--samples", "3", "--set", "seed=0:15:16"]);
     let mass = column(&header, "object.mass_kg");
+    let seed = column(&header, "seed");
+    let error = column(&header, "error");
     assert_eq!(rows.len(), 3, "--samples 3: {rows:?}");
     for r in &rows {
         let m: f64 = r[mass].parse().expect("mass");
         assert!((6.0..=8.0).contains(&m), "sample {m} outside 6..8");
+        assert!(m.fract() != 0.0, "a real-valued key sampled whole: {m}");
+        let s: u64 = r[seed].parse().expect("a whole seed");
+        assert!(s <= 15, "seed {s} outside 0..15");
+        assert_eq!(r[error], "", "a run failed: {r:?}");
     }
 }
 
@@ -1606,4 +1627,7 @@ fn a_run_whose_object_is_thrown_off_stops_as_diverged() {
         o.stderr.contains("light.toml") && o.stderr.contains("diverged"),
         "{o:#?}"
     );
+    // Said as a run that stopped, not as the program's own failure.
+    assert!(o.stderr.contains("run stopped:"), "{o:#?}");
+    assert!(!o.stderr.contains("internal failure"), "{o:#?}");
 }

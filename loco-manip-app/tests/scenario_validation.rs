@@ -1365,6 +1365,18 @@ fn rejects_sections_of_the_wrong_shape_by_name() {
         "obstacles",
         "a table, expected an array of tables",
     );
+    // One entry of several written with single brackets is a TOML error of its own (the next
+    // `[[robots]]` repeats the key): named as the table, with the same advice.
+    let first_single = BASE.replacen("[[robots]]", "[robots]", 1);
+    assert!(first_single.contains("[[robots]]"));
+    let e = assert_err(&first_single, "robots", "duplicate key");
+    assert!(e.reason.contains("write each entry as `[[robots]]`"), "{e}");
+    let e = assert_err(
+        &format!("{BASE}\n[sim]\nseed = 2\n[sim]\n"),
+        "sim",
+        "duplicate key",
+    );
+    assert!(!e.reason.contains("array of tables"), "{e}");
     assert_err(
         &format!("planner = \"paper\"\n{BASE}"),
         "planner",
@@ -1475,4 +1487,19 @@ fn an_override_can_index_an_array_left_at_its_default() {
     let e = parse_scenario_str_with_overrides(BASE, "test.toml", &set("planner.nosuch[0]", "1"))
         .unwrap_err();
     assert!(e.reason.contains("no array"), "{e}");
+    // Inside an entry of an array of tables: a robot's `d_range_m` left at its default (the
+    // whole face, `[-0.25, 0.25]` for this centred 0.5 m face), in both spellings.
+    let text = BASE.replace("d_range_m = [-0.2, 0.2]\n", "");
+    assert!(!text.contains("d_range_m"));
+    let plain = parse_scenario_str(&text, "test.toml").unwrap();
+    assert_eq!(plain.robots[0].d_range_m, [-0.25, 0.25]);
+    for key in ["robots[0].d_range_m[0]", "robots.0.d_range_m.0"] {
+        let s = parse_scenario_str_with_overrides(&text, "test.toml", &set(key, "-0.1")).unwrap();
+        assert_eq!(s.robots[0].d_range_m, [-0.1, 0.25], "{key}");
+        assert_eq!(s.robots[1].d_range_m, plain.robots[1].d_range_m, "{key}");
+    }
+    let e =
+        parse_scenario_str_with_overrides(&text, "test.toml", &set("robots[2].d_range_m[0]", "0"))
+            .unwrap_err();
+    assert!(e.reason.contains("out of range"), "{e}");
 }

@@ -1,7 +1,8 @@
 //! The `loco-manip` command line (SCENARIOS.md): run, compare, sweep, check, push, demo.
 //!
 //! Exit status: 0 when the command completed (whether or not a goal was reached), 2 on bad
-//! input (with a message naming the file, the key and the reason), 1 on an internal failure.
+//! input (with a message naming the file, the key and the reason), 1 on a run whose simulation
+//! diverged or on an internal failure.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;

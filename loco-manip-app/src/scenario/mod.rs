@@ -512,7 +512,16 @@ pub fn parse_scenario_str_with_overrides(
         ("robots", ArrayOfTables),
         ("obstacles", ArrayOfTables),
     ])?;
-    let raw: validate::RawScenario = prep.deserialize()?;
+    let raw: validate::RawScenario = prep.deserialize().map_err(|mut e| {
+        // A push file handed to `run` or `check`: say so instead of naming its `pushes`.
+        if e.reason.contains("unknown key") && e.key.starts_with("pushes") {
+            e.reason = format!(
+                "{}; this looks like a push file, which `loco-manip push` takes",
+                e.reason
+            );
+        }
+        e
+    })?;
     validate::scenario(raw, file).map_err(|i| prep.error(&i.key, &i.reason))
 }
 

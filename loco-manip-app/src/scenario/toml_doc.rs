@@ -118,6 +118,34 @@ impl LineIndex {
     }
 }
 
+/// The name of the table header (`[name]` or `[[name]]`) on the line holding byte `at`, when
+/// that line is one.
+fn header_at(text: &str, at: usize) -> Option<String> {
+    let start = text.get(..at)?.rfind('\n').map_or(0, |i| i + 1);
+    let end = text.get(at..)?.find('\n').map_or(text.len(), |i| at + i);
+    let line = text.get(start..end)?.trim();
+    let inner = line
+        .strip_prefix("[[")
+        .and_then(|r| r.split("]]").next())
+        .or_else(|| line.strip_prefix('[').and_then(|r| r.split(']').next()))?;
+    let name = inner.trim();
+    (!name.is_empty()).then(|| name.to_string())
+}
+
+/// Whether `text` has both a `[name]` and a `[[name]]` header line.
+fn mixes_header_forms(text: &str, name: &str) -> bool {
+    let (mut single, mut double) = (false, false);
+    for line in text.lines() {
+        let l = line.trim();
+        if let Some(inner) = l.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
+            double |= inner.trim() == name;
+        } else if let Some(inner) = l.strip_prefix('[').and_then(|r| r.split(']').next()) {
+            single |= inner.trim() == name;
+        }
+    }
+    single && double
+}
+
 /// Best-effort key path of a bare key at `span` that the parser refused (a duplicate key, say):
 /// the key text under the last table header before it.
 fn key_at(text: &str, span: &Range<usize>) -> Option<String> {
@@ -229,10 +257,23 @@ impl Prepared {
             Ok(d) => d,
             Err(e) => {
                 let (recovered, _) = DeTable::parse_recoverable(text);
+                let mut hint = String::new();
                 let (key, at) = match e.span() {
                     Some(s) => {
                         let (l, c) = line_col(text, s.start);
-                        let mut key = fmt_path(&locate(recovered.get_ref(), &s));
+                        let mut key = match header_at(text, s.start) {
+                            // A refused table header: name the table, and say when it is
+                            // written both ways (`[robots]` and `[[robots]]`).
+                            Some(name) => {
+                                if mixes_header_forms(text, &name) {
+                                    hint = format!(
+                                        "; `{name}` is written both as a table `[{name}]` and as an array of tables `[[{name}]]`: write each entry as `[[{name}]]`"
+                                    );
+                                }
+                                name
+                            }
+                            None => fmt_path(&locate(recovered.get_ref(), &s)),
+                        };
                         if key.is_empty() {
                             key = key_at(text, &s).unwrap_or_default();
                         }
@@ -247,7 +288,7 @@ impl Prepared {
                 };
                 return Err(err(
                     key,
-                    format!("invalid TOML: {}{at}", e.message().trim()),
+                    format!("invalid TOML: {}{at}{hint}", e.message().trim()),
                 ));
             }
         };
@@ -434,8 +475,37 @@ impl Prepared {
         } else {
             reason = msg.clone();
         }
-        self.error(&fmt_path(&path), &reason)
+        self.error(&fmt_path(&path), &plain_type_names(&reason))
     }
+}
+
+/// `reason` with the deserialiser's Rust type names said in words (`expected u64` ->
+/// `expected a whole number`).
+fn plain_type_names(reason: &str) -> String {
+    let mut out = reason.to_string();
+    for (rust, words) in [
+        ("expected f64", "expected a number"),
+        ("expected f32", "expected a number"),
+        ("expected u64", "expected a whole number (0 or more)"),
+        ("expected u32", "expected a whole number (0 or more)"),
+        ("expected usize", "expected a whole number (0 or more)"),
+        ("expected i64", "expected a whole number"),
+        ("expected a boolean", "expected true or false"),
+    ] {
+        // Whole words only: `expected f64` but not `expected f64x`.
+        let mut from = 0;
+        while let Some(at) = out[from..].find(rust).map(|i| i + from) {
+            let end = at + rust.len();
+            let next = out[end..].chars().next();
+            if next.is_some_and(|c| c.is_alphanumeric() || c == '_') {
+                from = end;
+                continue;
+            }
+            out.replace_range(at..end, words);
+            from = at + words.len();
+        }
+    }
+    out
 }
 
 /// The shape a top-level section must have ([`Prepared::check_shapes`]).
@@ -566,32 +636,59 @@ fn is_index(seg: Option<&Seg>) -> bool {
     }
 }
 
-/// Whether `key` indexes into a key that `table` does not have.
+/// The array index that segment `seg` names (`[2]`, or `.2` in the dotted form).
+fn index_of(seg: &Seg) -> Option<usize> {
+    match seg {
+        Seg::Index(i) => Some(*i),
+        Seg::Key(k) => k.parse().ok(),
+    }
+}
+
+/// Whether `key` indexes into a key that `table` does not have (through tables and entries of
+/// arrays of tables: `planner.qf[2]`, `robots[0].d_range_m[1]`).
 fn indexes_absent_array(table: &toml::Table, key: &str) -> bool {
     let Ok(segs) = parse_key(key) else {
         return false;
     };
     let mut node = table;
-    for (i, seg) in segs.iter().enumerate() {
-        let Seg::Key(k) = seg else { return false };
+    let mut i = 0;
+    while i < segs.len() {
+        let Seg::Key(k) = &segs[i] else { return false };
         match node.get(k) {
             None => return segs[i + 1..].iter().any(|s| is_index(Some(s))),
             Some(toml::Value::Table(child)) => node = child,
+            Some(toml::Value::Array(entries)) => {
+                // An entry of an array of tables: go on inside it.
+                let entry = segs
+                    .get(i + 1)
+                    .and_then(index_of)
+                    .and_then(|j| entries.get(j));
+                match entry {
+                    Some(toml::Value::Table(child)) => {
+                        node = child;
+                        i += 1;
+                    }
+                    _ => return false,
+                }
+            }
             Some(_) => return false,
         }
+        i += 1;
     }
     false
 }
 
 /// Copies into `table`, along `key`'s path, the array that `table` lacks and `defaults` has
-/// where the path indexes it (making the tables above it, as the defaults have them).
+/// where the path indexes it (making the tables above it, as the defaults have them; entries
+/// of arrays of tables are matched by index).
 fn copy_default_arrays(table: &mut toml::Table, defaults: &toml::Table, key: &str) {
     let Ok(segs) = parse_key(key) else {
         return;
     };
     let (mut node, mut def) = (table, defaults);
-    for (i, seg) in segs.iter().enumerate() {
-        let Seg::Key(k) = seg else { return };
+    let mut i = 0;
+    while i < segs.len() {
+        let Seg::Key(k) = &segs[i] else { return };
         let indexed = is_index(segs.get(i + 1));
         if !node.contains_key(k) {
             match def.get(k) {
@@ -610,8 +707,22 @@ fn copy_default_arrays(table: &mut toml::Table, defaults: &toml::Table, key: &st
                 node = n;
                 def = d;
             }
+            (Some(toml::Value::Array(n)), Some(toml::Value::Array(d))) if indexed => {
+                let Some(j) = segs.get(i + 1).and_then(index_of) else {
+                    return;
+                };
+                match (n.get_mut(j), d.get(j)) {
+                    (Some(toml::Value::Table(n)), Some(toml::Value::Table(d))) => {
+                        node = n;
+                        def = d;
+                        i += 1;
+                    }
+                    _ => return,
+                }
+            }
             _ => return,
         }
+        i += 1;
     }
 }
 

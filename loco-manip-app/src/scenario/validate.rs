@@ -76,14 +76,14 @@ fn within(key: &str, v: f64, lo: f64, hi: f64, why: &str) -> Check {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
+        let range = if hi == f64::INFINITY {
+            format!("at least {}", num(lo))
+        } else {
+            format!("between {} and {}", num(lo), num(hi))
+        };
         Err(issue(
             key,
-            format!(
-                "must be between {} and {} ({why}), got {}",
-                num(lo),
-                num(hi),
-                num(v)
-            ),
+            format!("must be {range} ({why}), got {}", num(v)),
         ))
     }
 }

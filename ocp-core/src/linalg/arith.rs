@@ -166,12 +166,23 @@ fn available(kernels: Kernels) -> u8 {
     }
 }
 
-/// The build `OCP_KERNELS` asks for (`portable`, `wide` or `fused`), else the default.
+/// The build `OCP_KERNELS` asks for (`portable`, `wide` or `fused`), else the default. Any
+/// other value is named on standard error, once (the choice is made once a process), and the
+/// default taken.
 fn detect() -> u8 {
-    let wanted = match std::env::var("OCP_KERNELS").map(|v| v.to_ascii_lowercase()) {
-        Ok(v) if v == "portable" => Kernels::Portable,
-        Ok(v) if v == "fused" => Kernels::Fused,
-        _ => Kernels::Wide,
+    let wanted = match std::env::var("OCP_KERNELS") {
+        Err(_) => Kernels::Wide,
+        Ok(v) => match v.trim().to_ascii_lowercase().as_str() {
+            "portable" => Kernels::Portable,
+            "fused" => Kernels::Fused,
+            "wide" | "" => Kernels::Wide,
+            _ => {
+                eprintln!(
+                    "warning: OCP_KERNELS={v:?} is not one of portable, wide, fused: using the default (wide where the CPU has AVX2, else portable)"
+                );
+                Kernels::Wide
+            }
+        },
     };
     available(wanted)
 }
