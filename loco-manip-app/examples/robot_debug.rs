@@ -69,14 +69,22 @@ fn main() {
         }
         settings.mpc.weights.copy_from_slice(&v);
     }
-    if let Some(a) = std::env::var("ALPHA").ok().and_then(|s| s.parse().ok()) {
-        settings.mpc.alpha = a;
+    if let Ok(a) = std::env::var("ALPHA") {
+        settings.mpc.alpha = match a.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() && v >= 0.0 => v,
+            _ => refuse(format!("ALPHA `{a}`: expected a finite number >= 0")),
+        };
     }
     let mut q = Quadruped::new(RobotModel::of(kind), settings, [0.0; 3], 0.8, dt, None);
-    let every: usize = std::env::var("EVERY")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1000);
+    let every: usize = match std::env::var("EVERY") {
+        Err(_) => 1000,
+        Ok(e) => match e.trim().parse::<usize>() {
+            Ok(v) if v >= 1 => v,
+            _ => refuse(format!(
+                "EVERY `{e}`: expected a whole number of milliseconds >= 1"
+            )),
+        },
+    };
     let x_wall = q.front()[0];
     if std::env::var_os("KICK").is_some() {
         q.kick([0.0, 0.2, 0.0], [0.5, 0.0, 0.3]);

@@ -461,6 +461,27 @@ fn toml_number(v: f64) -> String {
     }
 }
 
+/// Whether the sweep axis `a` is a key that takes only whole numbers: a fractional value inside
+/// `[LO, HI]` is refused for its type ("expected a whole number"), and the range holds a whole
+/// number below 2^53 (where every one is exact in `f64`).
+fn takes_whole_numbers(file: &Path, a: &SweepAxis) -> bool {
+    let (lo, hi) = (a.lo.ceil(), a.hi.floor());
+    if !(a.hi > a.lo && hi >= lo && lo.abs().max(hi.abs()) < 9_007_199_254_740_992.0) {
+        return false;
+    }
+    // Fractional and strictly inside the axis.
+    let mid = 0.5 * (a.lo + a.hi);
+    let probe = if mid.fract() == 0.0 {
+        mid + 0.25 * (a.hi - a.lo).min(1.0)
+    } else {
+        mid
+    };
+    match load_scenario_with_overrides(file, &[(a.key.clone(), toml_number(probe))]) {
+        Err(e) => e.reason.contains("expected a whole number"),
+        Ok(_) => false,
+    }
+}
+
 /// The points of a sweep: the grid over every axis, or `samples` uniform random points. An
 /// axis marked in `whole` (a key that takes whole numbers, such as `seed`) samples the whole
 /// numbers in `[ceil(LO), floor(HI)]`, each equally likely; `whole` may be shorter than `axes`
@@ -487,7 +508,7 @@ pub fn sweep_points(
                             if hi <= lo {
                                 lo
                             } else if whole.get(i) == Some(&true) {
-                                // Whole numbers of a sweep are far below 2^53: exact in f64.
+                                // `takes_whole_numbers` keeps the range below 2^53: exact.
                                 rng.random_range(lo as i64..=hi as i64) as f64
                             } else {
                                 rng.random_range(lo..=hi)
@@ -561,19 +582,11 @@ pub fn sweep(
     }
     let base = load_scenario(file)?;
     // Random samples of a key that takes only whole numbers (`seed`, a grid size) are whole:
-    // such a key refuses a value between two whole numbers in its range and takes one of them.
+    // such a key refuses a value between two whole numbers inside the axis for its type (a
+    // value out of the key's range, or refused by a check across keys, does not count).
     let whole: Vec<bool> = match samples {
         None => Vec::new(),
-        Some(_) => axes
-            .iter()
-            .map(|a| {
-                let (lo, hi) = (a.lo.ceil(), a.hi.floor());
-                let loads = |v: f64| {
-                    load_scenario_with_overrides(file, &[(a.key.clone(), toml_number(v))]).is_ok()
-                };
-                a.hi > a.lo && hi >= lo && !loads(0.5 * (lo + hi) + 0.25) && loads(lo)
-            })
-            .collect(),
+        Some(_) => axes.iter().map(|a| takes_whole_numbers(file, a)).collect(),
     };
     let points = sweep_points(&axes, samples, base.seed, &whole);
     debug_assert_eq!(points.len(), runs);

@@ -1455,6 +1455,18 @@ fn sweep_samples_gives_that_many_rows() {
         assert!(s <= 15, "seed {s} outside 0..15");
         assert_eq!(r[error], "", "a run failed: {r:?}");
     }
+    // A real-valued key on a narrow axis about 0 stays real, although values outside the axis
+    // (0.25 with this robot's contact range) leave its face.
+    let (header, rows) = sweep_rows(
+        &tmp,
+        "out-offset",
+        &["--samples", "3", "--set", "robots[0].offset_m=-0.04:0.04:2"],
+    );
+    let offset = column(&header, "robots[0].offset_m");
+    for r in &rows {
+        let o: f64 = r[offset].parse().expect("offset");
+        assert!(o.abs() <= 0.04 && o != 0.0, "offset sample {o}: {rows:?}");
+    }
 }
 
 #[test]

@@ -411,6 +411,18 @@ fn rejects_wrong_types() {
         "unknown value",
     );
     assert_err(&format!("seed = -1\n{BASE}"), "seed", "invalid value");
+    // The deserialiser's type names in words.
+    assert_err(
+        &format!("seed = 1.5\n{BASE}"),
+        "seed",
+        "floating point `1.5`, expected a whole number",
+    );
+    let e = assert_err(
+        &replaced("mass_kg = 8.0", "mass_kg = \"8\""),
+        "object.mass_kg",
+        "expected a number",
+    );
+    assert!(!e.reason.contains("f64"), "{e}");
     assert_err(
         &replaced("radius_m = 0.3", "radius_m = 0.3\nmotion = \"stati\""),
         "obstacles[0].motion",
@@ -637,6 +649,16 @@ fn rejects_bad_robots() {
         "robots[0].mpc_rate_hz",
         "faster than the physics",
     );
+    // An open range says "at least", not "between 1 and inf".
+    let e = assert_err(
+        &replaced(
+            "d_range_m = [-0.2, 0.2]\n\n[[robots]]",
+            "d_range_m = [-0.2, 0.2]\nmpc_rate_hz = 0.5\n\n[[robots]]",
+        ),
+        "robots[0].mpc_rate_hz",
+        "must be at least 1 ",
+    );
+    assert!(!e.reason.contains("inf"), "{e}");
     assert_err(
         &replaced(
             "d_range_m = [-0.2, 0.2]\n\n[[robots]]",
@@ -1377,6 +1399,21 @@ fn rejects_sections_of_the_wrong_shape_by_name() {
         "duplicate key",
     );
     assert!(!e.reason.contains("array of tables"), "{e}");
+    // A table section written both ways gets the table's form as advice; a quoted header and
+    // a trailing comment are the same header.
+    let e = assert_err(
+        &format!("{BASE}\n[\"planner\"] # tuned\nrate_hz = 50.0\n[[planner]]\n"),
+        "planner",
+        "duplicate key",
+    );
+    assert!(e.reason.contains("write it once as `[planner]`"), "{e}");
+    // A nested array's continuation line is not a header: an error there is not blamed on a
+    // table named after its numbers.
+    let e = err(&replaced(
+        "radius_m = 0.3",
+        "radius_m = 0.3\nmotion = \"waypoints\"\npoints = [\n  [3.0, x],\n]",
+    ));
+    assert!(!e.key.contains("3.0"), "{e}");
     assert_err(
         &format!("planner = \"paper\"\n{BASE}"),
         "planner",

@@ -118,32 +118,56 @@ impl LineIndex {
     }
 }
 
-/// The name of the table header (`[name]` or `[[name]]`) on the line holding byte `at`, when
-/// that line is one.
+/// A whole table-header line, `[name]` or `[[name]]` (a trailing `# comment` allowed): the
+/// name, without quotes around its parts, and whether the brackets are double. `None` for any
+/// other line (a nested array's continuation such as `[3.0, 1.0],`, an unclosed `[[robots]`).
+fn header_line(line: &str) -> Option<(String, bool)> {
+    let line = match line.find('#') {
+        Some(i) => &line[..i],
+        None => line,
+    }
+    .trim();
+    let (inner, double) = if let Some(r) = line.strip_prefix("[[") {
+        (r.strip_suffix("]]")?, true)
+    } else {
+        (line.strip_prefix('[')?.strip_suffix(']')?, false)
+    };
+    let name: String = inner
+        .trim()
+        .chars()
+        .filter(|&c| c != '"' && c != '\'')
+        .collect();
+    let bare = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ');
+    (!name.is_empty() && name.chars().all(bare)).then(|| (name.replace(' ', ""), double))
+}
+
+/// The name of the table header on the line holding byte `at`, when that line is one.
 fn header_at(text: &str, at: usize) -> Option<String> {
     let start = text.get(..at)?.rfind('\n').map_or(0, |i| i + 1);
     let end = text.get(at..)?.find('\n').map_or(text.len(), |i| at + i);
-    let line = text.get(start..end)?.trim();
-    let inner = line
-        .strip_prefix("[[")
-        .and_then(|r| r.split("]]").next())
-        .or_else(|| line.strip_prefix('[').and_then(|r| r.split(']').next()))?;
-    let name = inner.trim();
-    (!name.is_empty()).then(|| name.to_string())
+    header_line(text.get(start..end)?).map(|(name, _)| name)
 }
 
 /// Whether `text` has both a `[name]` and a `[[name]]` header line.
 fn mixes_header_forms(text: &str, name: &str) -> bool {
     let (mut single, mut double) = (false, false);
-    for line in text.lines() {
-        let l = line.trim();
-        if let Some(inner) = l.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
-            double |= inner.trim() == name;
-        } else if let Some(inner) = l.strip_prefix('[').and_then(|r| r.split(']').next()) {
-            single |= inner.trim() == name;
+    for (n, d) in text.lines().filter_map(header_line) {
+        if n == name {
+            single |= !d;
+            double |= d;
         }
     }
     single && double
+}
+
+/// The advice for a section written both as `[name]` and as `[[name]]`: the form its schema
+/// takes (the scenario's and push file's arrays of tables, else a table).
+fn header_advice(name: &str) -> String {
+    if matches!(name, "robots" | "obstacles" | "pushes") {
+        format!("write each entry as `[[{name}]]`")
+    } else {
+        format!("write it once as `[{name}]`")
+    }
 }
 
 /// Best-effort key path of a bare key at `span` that the parser refused (a duplicate key, say):
@@ -267,7 +291,8 @@ impl Prepared {
                             Some(name) => {
                                 if mixes_header_forms(text, &name) {
                                     hint = format!(
-                                        "; `{name}` is written both as a table `[{name}]` and as an array of tables `[[{name}]]`: write each entry as `[[{name}]]`"
+                                        "; `{name}` is written both as a table `[{name}]` and as an array of tables `[[{name}]]`: {}",
+                                        header_advice(&name)
                                     );
                                 }
                                 name

@@ -167,19 +167,32 @@ fn available(kernels: Kernels) -> u8 {
 }
 
 /// The build `OCP_KERNELS` asks for (`portable`, `wide` or `fused`), else the default. Any
-/// other value is named on standard error, once (the choice is made once a process), and the
-/// default taken.
+/// other value is named on standard error, once a process, and the default taken (a value that
+/// is not Unicode as well).
 fn detect() -> u8 {
     let wanted = match std::env::var("OCP_KERNELS") {
-        Err(_) => Kernels::Wide,
+        Err(std::env::VarError::NotPresent) => Kernels::Wide,
+        Err(std::env::VarError::NotUnicode(v)) => {
+            static WARNED: std::sync::Once = std::sync::Once::new();
+            WARNED.call_once(|| {
+                eprintln!(
+                    "warning: OCP_KERNELS={v:?} is not one of portable, wide, fused: using the default"
+                )
+            });
+            Kernels::Wide
+        }
         Ok(v) => match v.trim().to_ascii_lowercase().as_str() {
             "portable" => Kernels::Portable,
             "fused" => Kernels::Fused,
             "wide" | "" => Kernels::Wide,
             _ => {
-                eprintln!(
-                    "warning: OCP_KERNELS={v:?} is not one of portable, wide, fused: using the default (wide where the CPU has AVX2, else portable)"
-                );
+                // Threads that race into the first choice each detect: warn once.
+                static WARNED: std::sync::Once = std::sync::Once::new();
+                WARNED.call_once(|| {
+                    eprintln!(
+                        "warning: OCP_KERNELS={v:?} is not one of portable, wide, fused: using the default (wide where the CPU has AVX2, else portable)"
+                    )
+                });
                 Kernels::Wide
             }
         },
