@@ -59,7 +59,7 @@ impl From<RunError> for CliError {
     fn from(e: RunError) -> Self {
         match e {
             RunError::Unsupported(m) => CliError::Input(m),
-            RunError::Diverged(m) => CliError::Stopped(m),
+            RunError::Diverged { message, .. } => CliError::Stopped(message),
             other => CliError::Internal(other.to_string()),
         }
     }
@@ -139,7 +139,18 @@ fn run_into(scenario: &Scenario, dir: &Path, options: RunOptions) -> Result<RunL
     for w in scenario.warnings() {
         eprintln!("warning: {}: {w}", scenario.file.display());
     }
-    let log = run_scenario(scenario, options)?;
+    let log = match run_scenario(scenario, options) {
+        Ok(log) => log,
+        Err(RunError::Diverged { message, log }) => {
+            // The run up to the divergence, for a look at what went wrong.
+            write_run(dir, &log)?;
+            return Err(CliError::Stopped(format!(
+                "{message}; the run up to then is in {}",
+                dir.display()
+            )));
+        }
+        Err(e) => return Err(e.into()),
+    };
     write_run(dir, &log)?;
     print_outcome(&log.summary, dir);
     Ok(log)

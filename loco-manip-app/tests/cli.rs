@@ -1642,4 +1642,23 @@ fn a_run_whose_object_is_thrown_off_stops_as_diverged() {
     // Said as a run that stopped, not as the program's own failure.
     assert!(o.stderr.contains("run stopped:"), "{o:#?}");
     assert!(!o.stderr.contains("internal failure"), "{o:#?}");
+    // The run up to the divergence is written, its summary saying why it stopped, every
+    // number in it finite.
+    let dir = out.join("quick");
+    assert!(o.stderr.contains(&dir.display().to_string()), "{o:#?}");
+    let summary = read_json(&dir.join("summary.json"));
+    let why = field(&summary, "stopped")
+        .as_str()
+        .expect("stopped is a string");
+    assert!(why.contains("diverged at t = "), "{why}");
+    assert_eq!(field(&summary, "reached_goal"), &Value::Bool(false));
+    let simulated = finite(&summary, "simulated_s");
+    assert!(simulated > 0.0 && simulated < 20.0, "simulated {simulated}");
+    finite(&summary, "final_position_error_m");
+    let (header, rows) = read_csv(&dir.join("trajectory.csv"));
+    let data = numeric_rows(&dir.join("trajectory.csv"), &header, &rows);
+    assert!(!data.is_empty());
+    let t = column(&header, "t");
+    assert!(data.last().unwrap()[t] <= simulated + 1e-9);
+    assert_svg(&dir.join("paths.svg"));
 }

@@ -55,6 +55,7 @@ fn summary(scenario: &str, ticks: usize, duration: f64) -> Summary {
         simulated_s: duration,
         wall_s: 1.0,
         real_time_factor: duration,
+        stopped: None,
     }
 }
 

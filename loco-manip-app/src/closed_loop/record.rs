@@ -169,6 +169,9 @@ pub struct Summary {
     pub wall_s: f64,
     /// `simulated_s / wall_s`.
     pub real_time_factor: f64,
+    /// Why the run stopped before its end (its simulation diverged), written only then.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<String>,
 }
 
 /// A finished run: its records and summary, with the geometry a figure needs.

@@ -63,9 +63,16 @@ pub enum RunError {
     /// The planner could not be built or ticked.
     #[error("planner: {0}")]
     Planner(#[from] ocp_sqp::SqpError),
-    /// The simulation diverged (a state became non-finite): reported, never continued.
-    #[error("{0}")]
-    Diverged(String),
+    /// The simulation diverged (a state became non-finite, or the object faster than the
+    /// simulator resolves): reported, never continued. `log` holds the run up to then (its
+    /// summary's `stopped` says why).
+    #[error("{message}")]
+    Diverged {
+        /// What diverged, when.
+        message: String,
+        /// The records and summary up to the divergence.
+        log: Box<RunLog>,
+    },
     /// The scenario asks for something this build cannot run.
     #[error("{0}")]
     Unsupported(String),
@@ -271,6 +278,11 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
             && wrap_angle(q[2] - goal[2]).abs() <= scenario.goal_tolerance_rad
     };
 
+    // Why the run stopped before its end, when its simulation diverged: the records up to
+    // then are still returned (RunError::Diverged), for a look at what went wrong.
+    let mut stopped: Option<String> = None;
+    // The object's pose after the last step that stayed finite and resolvable.
+    let mut last_pose = body.q();
     let mut step = 0usize;
     while step <= total_steps {
         let t = step as f64 * dt;
@@ -382,10 +394,11 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
             }
             push_steps += 1;
             if let Some((i, at)) = team.diverged {
-                return Err(RunError::Diverged(format!(
+                stopped = Some(format!(
                     "{}: robot {i}'s simulated state became non-finite at t = {at:.3} s",
                     scenario.file.display()
-                )));
+                ));
+                break;
             }
         } else {
             let (s, c) = q[2].sin_cos();
@@ -418,13 +431,15 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         let finite = q_new.iter().chain(&v_new).all(|v| v.is_finite());
         if !finite || speed > MAX_OBJECT_SPEED_MPS || v_new[2].abs() > MAX_OBJECT_SPIN_RADPS {
             let push = u_plan[..nr].iter().fold(0.0f64, |m, f| m.max(*f));
-            return Err(RunError::Diverged(format!(
+            stopped = Some(format!(
                 "{}: the object's simulated motion diverged at t = {:.3} s (speed {speed:.3e} m/s, spin {:.3e} rad/s; the plan pushes with up to {push:.3e} N): the planner's model does not fit this object (its nominal mass, inertia or friction?)",
                 scenario.file.display(),
                 t,
                 v_new[2].abs()
-            )));
+            ));
+            break;
         }
+        last_pose = q_new;
         path_length += (q_new[0] - q[0]).hypot(q_new[1] - q[1]);
         step += 1;
 
@@ -460,7 +475,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     }
 
     let simulated = step as f64 * dt;
-    let q = body.q();
+    let q = last_pose;
     let wall_s = wall.elapsed().as_secs_f64();
     let psi = *planner.estimate();
     let robot_mpc = match team.as_ref() {
@@ -510,8 +525,9 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         } else {
             0.0
         },
+        stopped: stopped.clone(),
     };
-    Ok(RunLog {
+    let log = RunLog {
         ticks,
         summary,
         object_size_m: [scenario.object.length(), scenario.object.width()],
@@ -527,7 +543,14 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
         goal,
         goal_tolerance_m: scenario.goal_tolerance_m,
         footholds: team.map(|t| t.footholds).unwrap_or_default(),
-    })
+    };
+    match stopped {
+        None => Ok(log),
+        Some(message) => Err(RunError::Diverged {
+            message,
+            log: Box::new(log),
+        }),
+    }
 }
 
 /// No obstacles: clearances are infinite; JSON has no infinity, so report a large number.

@@ -1253,6 +1253,9 @@ fn paths_figure(root: &Area<'_>, runs: &[Run], mode: Mode, name: &str) -> DrawRe
             s.min_clearance_object_m
         ));
         notes.push(format!("simulated {:.1} s", s.simulated_s));
+        if s.stopped.is_some() {
+            notes.push(format!("run stopped: diverged at {:.1} s", s.simulated_s));
+        }
     }
     draw_legend(&legend, &entries, &notes)
 }
