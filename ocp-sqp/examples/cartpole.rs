@@ -147,7 +147,7 @@ fn main() {
                     label: "force / 10 (N)",
                 },
             ];
-            std::fs::write(
+            svg::save(
                 "cartpole.svg",
                 svg::plot(
                     "Cart-pole swing-up (exact-Hessian SQP)",
@@ -155,9 +155,7 @@ fn main() {
                     &[],
                     false,
                 ),
-            )
-            .expect("write cartpole.svg");
-            println!("wrote cartpole.svg");
+            );
         }
     }
 }

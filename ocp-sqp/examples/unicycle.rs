@@ -165,7 +165,7 @@ fn main() {
             radius: o[2],
         })
         .collect();
-    std::fs::write(
+    svg::save(
         "unicycle.svg",
         svg::plot(
             "Unicycle around obstacles (x, y in m)",
@@ -173,7 +173,5 @@ fn main() {
             &circles,
             true,
         ),
-    )
-    .expect("write unicycle.svg");
-    println!("wrote unicycle.svg");
+    );
 }

@@ -326,7 +326,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         "unicycle_mpc.svg"
     };
-    std::fs::write(
+    svg::save(
         figure,
         svg::plot(
             "Unicycle MPC past a crossing obstacle (x, y in m)",
@@ -334,7 +334,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &circles,
             true,
         ),
-    )?;
-    println!("wrote {figure}");
+    );
     Ok(())
 }

@@ -16,6 +16,15 @@ pub struct Circle {
     pub radius: f64,
 }
 
+/// Writes `svg` to `path` and says so; a folder that cannot be written is reported on standard
+/// error (the solve's results are printed either way), not a panic.
+pub fn save(path: &str, svg: String) {
+    match std::fs::write(path, svg) {
+        Ok(()) => println!("wrote {path}"),
+        Err(e) => eprintln!("could not write {path} into the current folder: {e}"),
+    }
+}
+
 /// Writes a plot with equal or free axis scaling to an SVG string.
 pub fn plot(title: &str, series: &[Series], circles: &[Circle], equal_axes: bool) -> String {
     let (w, h, m) = (640.0, 420.0, 50.0);
