@@ -143,11 +143,15 @@ fn run_into(scenario: &Scenario, dir: &Path, options: RunOptions) -> Result<RunL
         Ok(log) => log,
         Err(RunError::Diverged { message, log }) => {
             // The run up to the divergence, for a look at what went wrong.
-            write_run(dir, &log)?;
-            return Err(CliError::Stopped(format!(
-                "{message}; the run up to then is in {}",
-                dir.display()
-            )));
+            return Err(match write_run(dir, &log) {
+                Ok(_) => CliError::Stopped(format!(
+                    "{message}; the run up to then is in {}",
+                    dir.display()
+                )),
+                Err(e) => CliError::Stopped(format!(
+                    "{message}; the run up to then could not be written: {e}"
+                )),
+            });
         }
         Err(e) => return Err(e.into()),
     };

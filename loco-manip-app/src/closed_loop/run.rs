@@ -55,7 +55,7 @@ impl Default for RunOptions {
 }
 
 /// Why a run could not be done (bad set-up that passed validation, or a planner misuse).
-#[derive(Debug, thiserror::Error)]
+#[derive(thiserror::Error)]
 pub enum RunError {
     /// The simulator rejected the set-up.
     #[error("simulator: {0}")]
@@ -76,6 +76,24 @@ pub enum RunError {
     /// The scenario asks for something this build cannot run.
     #[error("{0}")]
     Unsupported(String),
+}
+
+/// Written by hand so that a diverged run's error shows its message and summary, not every
+/// tick of its log (an `expect` on a run would print thousands of records).
+impl std::fmt::Debug for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Sim(e) => f.debug_tuple("Sim").field(e).finish(),
+            Self::Planner(e) => f.debug_tuple("Planner").field(e).finish(),
+            Self::Diverged { message, log } => f
+                .debug_struct("Diverged")
+                .field("message", message)
+                .field("summary", &log.summary)
+                .field("ticks", &log.ticks.len())
+                .finish_non_exhaustive(),
+            Self::Unsupported(m) => f.debug_tuple("Unsupported").field(m).finish(),
+        }
+    }
 }
 
 /// The planner's view of a scenario's team and obstacles.
