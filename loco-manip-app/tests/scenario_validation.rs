@@ -1414,6 +1414,11 @@ fn rejects_sections_of_the_wrong_shape_by_name() {
         "radius_m = 0.3\nmotion = \"waypoints\"\npoints = [\n  [3.0, x],\n]",
     ));
     assert!(!e.key.contains("3.0"), "{e}");
+    let e = err(&replaced(
+        "radius_m = 0.3",
+        "radius_m = 0.3\nmotion = \"waypoints\"\npoints = [\n  [1.0, 2.0]\n  [3.0]\n]",
+    ));
+    assert!(!e.key.contains("3.0"), "{e}");
     assert_err(
         &format!("planner = \"paper\"\n{BASE}"),
         "planner",

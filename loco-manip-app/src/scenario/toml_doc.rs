@@ -138,7 +138,10 @@ fn header_line(line: &str) -> Option<(String, bool)> {
         .filter(|&c| c != '"' && c != '\'')
         .collect();
     let bare = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ');
-    (!name.is_empty() && name.chars().all(bare)).then(|| (name.replace(' ', ""), double))
+    // A name starts with a letter (every section here does): `[3.0]`, the last row of a
+    // nested array, is not a header.
+    let starts_as_name = name.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_');
+    (starts_as_name && name.chars().all(bare)).then(|| (name.replace(' ', ""), double))
 }
 
 /// The name of the table header on the line holding byte `at`, when that line is one.
