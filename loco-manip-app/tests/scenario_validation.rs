@@ -1544,4 +1544,19 @@ fn an_override_can_index_an_array_left_at_its_default() {
         parse_scenario_str_with_overrides(&text, "test.toml", &set("robots[2].d_range_m[0]", "0"))
             .unwrap_err();
     assert!(e.reason.contains("out of range"), "{e}");
+    // The default it starts from is the one of the file with the overrides before it: a
+    // contact origin moved by 0.05 m first moves the default range to [-0.3, 0.2].
+    let two = vec![
+        ("robots[0].offset_m".to_string(), "0.05".to_string()),
+        ("robots[0].d_range_m[0]".to_string(), "-0.1".to_string()),
+    ];
+    let s = parse_scenario_str_with_overrides(&text, "test.toml", &two).unwrap();
+    assert_eq!(s.robots[0].d_range_m, [-0.1, 0.2]);
+    // An earlier override that does not validate is named as itself.
+    let bad_first = vec![
+        ("object.mass_kg".to_string(), "-1".to_string()),
+        ("robots[0].d_range_m[0]".to_string(), "-0.1".to_string()),
+    ];
+    let e = parse_scenario_str_with_overrides(&text, "test.toml", &bad_first).unwrap_err();
+    assert_eq!(e.key, "object.mass_kg", "{e}");
 }

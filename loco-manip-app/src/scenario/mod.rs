@@ -499,8 +499,16 @@ pub fn parse_scenario_str_with_overrides(
     let file = file_label.as_ref();
     // An override into an array the file leaves at its default starts from the resolved
     // scenario's (what `check` prints).
-    let defaults = || -> Option<toml::Table> {
-        let resolved = parse_scenario_str(text, file).ok()?;
+    // The document with the overrides so far, resolved; the file alone when those do not
+    // resolve (the override at fault is then named by the validation, not as a missing array).
+    let defaults = |current: &toml::Table| -> Option<toml::Table> {
+        let with_overrides = toml::to_string(current)
+            .ok()
+            .and_then(|t| parse_scenario_str(&t, file).ok());
+        let resolved = match with_overrides {
+            Some(r) => r,
+            None => parse_scenario_str(text, file).ok()?,
+        };
         toml::Table::try_from(&resolved).ok()
     };
     let prep = toml_doc::Prepared::new(text, file, overrides, Some(&defaults))?;

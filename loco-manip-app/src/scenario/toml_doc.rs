@@ -254,6 +254,9 @@ fn locate(doc: &DeTable<'_>, span: &Range<usize>) -> Vec<Seg> {
     best.path
 }
 
+/// Resolves a document, every default filled in (`None` when it does not validate).
+pub(crate) type Resolver<'a> = dyn Fn(&toml::Table) -> Option<toml::Table> + 'a;
+
 /// A document ready for typed deserialisation: the text to deserialise (the file's own text, or
 /// the file re-serialised after overrides), the file's line index and the overrides applied.
 pub(crate) struct Prepared {
@@ -266,14 +269,16 @@ pub(crate) struct Prepared {
 impl Prepared {
     /// Parse `text`, apply `overrides` (`dotted.key`, `toml value`).
     ///
-    /// `defaults`, when given, returns the document with every default filled in: an override
-    /// that indexes an array the file leaves at its default (`planner.qf[2]`) then starts from
-    /// that default.
+    /// `defaults`, when given, returns the given document with every default filled in (or
+    /// `None` when it does not resolve): an override that indexes an array the file leaves at
+    /// its default (`planner.qf[2]`) then starts from that default, as the file with the
+    /// overrides before it resolves it (`robots[0].offset_m` set first moves the default
+    /// `robots[0].d_range_m`).
     pub(crate) fn new(
         text: &str,
         file: &Path,
         overrides: &[(String, String)],
-        defaults: Option<&dyn Fn() -> Option<toml::Table>>,
+        defaults: Option<&Resolver<'_>>,
     ) -> Result<Prepared, ScenarioError> {
         let err = |key: String, reason: String| ScenarioError {
             file: file.to_path_buf(),
@@ -331,11 +336,11 @@ impl Prepared {
                     format!("invalid TOML: {}", e.message()),
                 )
             })?;
-            let mut resolved: Option<Option<toml::Table>> = None;
             for (k, v) in overrides {
                 if let (Some(defaults), true) = (defaults, indexes_absent_array(&table, k)) {
-                    if let Some(full) = resolved.get_or_insert_with(defaults) {
-                        copy_default_arrays(&mut table, full, k);
+                    // Resolved with the overrides so far (a few such keys a command line).
+                    if let Some(full) = defaults(&table) {
+                        copy_default_arrays(&mut table, &full, k);
                     }
                 }
                 let path = apply_override(&mut table, k, v)
