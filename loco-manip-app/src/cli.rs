@@ -515,14 +515,15 @@ pub fn sweep_points(
                     axes.iter()
                         .enumerate()
                         .map(|(i, a)| {
-                            let (lo, hi) = if whole.get(i) == Some(&true) {
+                            let is_whole = whole.get(i) == Some(&true);
+                            let (lo, hi) = if is_whole {
                                 (a.lo.ceil(), a.hi.floor())
                             } else {
                                 (a.lo, a.hi)
                             };
                             if hi <= lo {
                                 lo
-                            } else if whole.get(i) == Some(&true) {
+                            } else if is_whole {
                                 // `takes_whole_numbers` keeps the range below 2^53: exact.
                                 rng.random_range(lo as i64..=hi as i64) as f64
                             } else {

@@ -498,9 +498,9 @@ pub fn parse_scenario_str_with_overrides(
 ) -> Result<Scenario, ScenarioError> {
     let file = file_label.as_ref();
     // An override into an array the file leaves at its default starts from the resolved
-    // scenario's (what `check` prints).
-    // The document with the overrides so far, resolved; the file alone when those do not
-    // resolve (the override at fault is then named by the validation, not as a missing array).
+    // scenario's (what `check` prints): the document with the overrides so far, resolved, or
+    // the file alone when those do not resolve (the override at fault is then named by the
+    // validation, not as a missing array).
     let defaults = |current: &toml::Table| -> Option<toml::Table> {
         let with_overrides = toml::to_string(current)
             .ok()
@@ -520,15 +520,9 @@ pub fn parse_scenario_str_with_overrides(
         ("robots", ArrayOfTables),
         ("obstacles", ArrayOfTables),
     ])?;
-    let raw: validate::RawScenario = prep.deserialize().map_err(|mut e| {
-        // A push file handed to `run` or `check`: say so instead of naming its `pushes`.
-        if e.reason.contains("unknown key") && e.key.starts_with("pushes") {
-            e.reason = format!(
-                "{}; this looks like a push file, which `loco-manip push` takes",
-                e.reason
-            );
-        }
-        e
+    // A push file handed to `run` or `check`: say so instead of naming its `pushes`.
+    let raw: validate::RawScenario = prep.deserialize().map_err(|e| {
+        hint_other_file(e, &["pushes"], "a push file, which `loco-manip push` takes")
     })?;
     validate::scenario(raw, file).map_err(|i| prep.error(&i.key, &i.reason))
 }
@@ -546,18 +540,25 @@ pub fn parse_push_str(text: &str, file_label: impl AsRef<Path>) -> Result<PushFi
     let prep = toml_doc::Prepared::new(text, file, &[], None)?;
     use toml_doc::Shape::{ArrayOfTables, Table};
     prep.check_shapes(&[("object", Table), ("sim", Table), ("pushes", ArrayOfTables)])?;
-    let raw: validate::RawPushFile = prep.deserialize().map_err(|mut e| {
-        // A scenario handed to `push`: say so instead of naming its first scenario-only key.
-        let scenario_only = ["fidelity", "robots", "planner", "obstacles", "seed"];
-        if e.reason.contains("unknown key") && scenario_only.iter().any(|k| e.key == *k) {
-            e.reason = format!(
-                "{}; this looks like a scenario file, which `loco-manip run` takes",
-                e.reason
-            );
-        }
-        e
+    // A scenario handed to `push`: say so instead of naming its first scenario-only key.
+    let raw: validate::RawPushFile = prep.deserialize().map_err(|e| {
+        hint_other_file(
+            e,
+            &["fidelity", "robots", "planner", "obstacles", "seed"],
+            "a scenario file, which `loco-manip run` takes",
+        )
     })?;
     validate::push_file(raw, file).map_err(|i| prep.error(&i.key, &i.reason))
+}
+
+/// `e` with "this looks like {other}" added when it is an unknown key that only the other kind
+/// of file has: one of `keys`, or inside one (`pushes[0]`).
+fn hint_other_file(mut e: ScenarioError, keys: &[&str], other: &str) -> ScenarioError {
+    let top = e.key.split(['.', '[']).next().unwrap_or("");
+    if e.reason.contains("unknown key") && keys.contains(&top) {
+        e.reason = format!("{}; this looks like {other}", e.reason);
+    }
+    e
 }
 
 /// The embedded demo scenario, parsed (`loco-manip demo`).

@@ -187,15 +187,13 @@ fn key_at(text: &str, span: &Range<usize>) -> Option<String> {
     let before = text.get(..span.start)?;
     let mut header: Option<String> = None;
     let mut counts: HashMap<String, usize> = HashMap::new();
-    for line in before.lines() {
-        let l = line.trim();
-        if let Some(inner) = l.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
-            let name = inner.trim().to_string();
+    for (name, double) in before.lines().filter_map(header_line) {
+        if double {
             let n = counts.entry(name.clone()).or_insert(0);
             header = Some(format!("{name}[{n}]"));
             *n += 1;
-        } else if let Some(inner) = l.strip_prefix('[').and_then(|r| r.split(']').next()) {
-            header = Some(inner.trim().to_string());
+        } else {
+            header = Some(name);
         }
     }
     Some(match header {

@@ -167,21 +167,12 @@ fn available(kernels: Kernels) -> u8 {
 }
 
 /// The build `OCP_KERNELS` asks for (`portable`, `wide` or `fused`), else the default. Any
-/// other value is named on standard error, once a process, and the default taken (a value that
-/// is not Unicode as well).
+/// other value (one that is not Unicode too) is named on standard error, once a process, and
+/// the default taken.
 fn detect() -> u8 {
-    let wanted = match std::env::var("OCP_KERNELS") {
-        Err(std::env::VarError::NotPresent) => Kernels::Wide,
-        Err(std::env::VarError::NotUnicode(v)) => {
-            static WARNED: std::sync::Once = std::sync::Once::new();
-            WARNED.call_once(|| {
-                eprintln!(
-                    "warning: OCP_KERNELS={v:?} is not one of portable, wide, fused: using the default"
-                )
-            });
-            Kernels::Wide
-        }
-        Ok(v) => match v.trim().to_ascii_lowercase().as_str() {
+    let wanted = match std::env::var_os("OCP_KERNELS") {
+        None => Kernels::Wide,
+        Some(raw) => match raw.to_string_lossy().trim().to_ascii_lowercase().as_str() {
             "portable" => Kernels::Portable,
             "fused" => Kernels::Fused,
             "wide" | "" => Kernels::Wide,
@@ -190,7 +181,7 @@ fn detect() -> u8 {
                 static WARNED: std::sync::Once = std::sync::Once::new();
                 WARNED.call_once(|| {
                     eprintln!(
-                        "warning: OCP_KERNELS={v:?} is not one of portable, wide, fused: using the default (wide where the CPU has AVX2, else portable)"
+                        "warning: OCP_KERNELS={raw:?} is not one of portable, wide, fused: using the default (wide where the CPU has AVX2, else portable)"
                     )
                 });
                 Kernels::Wide
