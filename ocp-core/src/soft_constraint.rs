@@ -43,9 +43,8 @@ pub struct SoftConstraintBuffers {
     rows: Vec<f64>,
     /// The penalty of each row at the last linearisation.
     penalties: Vec<PenaltyValue>,
-    /// Indices of that row's non-zero entries (the first `count` of them; fixed length, so a
-    /// clone keeps its storage).
-    nonzero: Vec<usize>,
+    /// `scale P''(h_i)` of each row at the last linearisation, the Gauss-Newton weights.
+    curvatures: Vec<f64>,
     /// The rows' scales ([`Constraint::frozen_row_scales`]) of the last refresh, or of the
     /// last linearisation while none was made, kept for
     /// [`SoftConstraint::value_at_frozen_scales`].
@@ -135,7 +134,7 @@ impl SoftConstraint {
                 nh
             ],
             rows: vec![0.0; nh * (nx + nu)],
-            nonzero: vec![0; nx + nu],
+            curvatures: vec![0.0; nh],
             scales: vec![1.0; nh],
             scaled: false,
             frozen: false,
@@ -297,11 +296,17 @@ impl SoftConstraint {
         }
         self.apply_row_scales(ctx, x, u, buf, n);
         let mut any_curvature = false;
-        // Gauss-Newton accumulation `P'' g g^T`, one rank-one update per row. A row with more
-        // than half its entries non-zero updates whole rows of the blocks (contiguous,
-        // vectorised); a sparser one only its index pairs. Either way every cell receives the
-        // same non-zero products in the same order: the dense kernel's extra products are
-        // zeros, and adding a zero changes no sum but a -0 (to +0).
+        self.penalty
+            .evaluate_rows(buf.lin.h.as_slice(), &mut buf.penalties);
+        for i in 0..nh {
+            let (d1, d2) =
+                Self::row_penalty(buf.penalties[i], scale, &mut out.value, &mut buf.weights[i]);
+            any_curvature |= d1 != 0.0;
+            buf.curvatures[i] = d2;
+        }
+        // Gauss-Newton accumulation `P'' g g^T` of all rows at once, a column of the blocks at
+        // a time (each cell receives the rows' products in the rows' order, as one rank-one
+        // update per row would give it, but the column stays in registers across the rows).
         let mut sums = RowSums {
             gx: out.dfdx.as_mut_slice(),
             gu: out.dfdu.as_mut_slice(),
@@ -309,31 +314,12 @@ impl SoftConstraint {
             hux: out.dfdux.as_mut_slice(),
             huu: out.dfduu.as_mut_slice(),
         };
-        self.penalty
-            .evaluate_rows(buf.lin.h.as_slice(), &mut buf.penalties);
-        for i in 0..nh {
-            let (d1, d2) =
-                Self::row_penalty(buf.penalties[i], scale, &mut out.value, &mut buf.weights[i]);
-            any_curvature |= d1 != 0.0;
-            let row = &buf.rows[i * n..(i + 1) * n];
-            let (gx, gu) = row.split_at(nx);
-            let count = row.iter().filter(|&&g| g != 0.0).count();
-            if 2 * count > n {
-                sums.add_dense(d1, d2, gx, gu);
-            } else {
-                // The non-zero entries' indices, those of x first.
-                let mut k = 0;
-                for (a, &g) in row.iter().enumerate() {
-                    if g != 0.0 {
-                        buf.nonzero[k] = a;
-                        k += 1;
-                    }
-                }
-                let nz = &buf.nonzero[..k];
-                let (nz_x, nz_u) = nz.split_at(nz.partition_point(|&a| a < nx));
-                sums.add_sparse(d1, d2, gx, gu, nz_x, nz_u);
-            }
-        }
+        sums.add_rows(
+            nx,
+            buf.weights.as_slice(),
+            &buf.curvatures,
+            &buf.rows[..nh * n],
+        );
         self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
     }
 
@@ -446,18 +432,20 @@ struct RowSums<'a> {
 }
 
 impl RowSums<'_> {
-    /// Adds `d1 g` and `d2 g g^T` for the row `g = [gx, gu]` over whole rows of the blocks:
-    /// for a dense row. Stages of up to 16 states and 8 inputs take a kernel compiled for
-    /// their size (unrolled, no loop bookkeeping: 7 % of the planner's Gauss-Newton iteration,
-    /// docs/performance.md, session 14); larger ones the general loops. Both do the same
-    /// operations in the same order.
+    /// Adds `sum_i d1_i g_i` and `sum_i d2_i g_i g_i^T` for the rows `g_i = [gx_i, gu_i]`
+    /// (`rows`, row-major, `nx + nu` entries each). Every cell receives the rows' products in
+    /// the rows' order, and a column `a` skips the rows with `d2_i g_ia = 0`: the sums of one
+    /// rank-one update per row, formed a column at a time. Stages of up to 16 states and 8
+    /// inputs take a kernel compiled for their size (the column in registers across the
+    /// rows); larger ones the general loops, which do the same operations in the same order.
     #[inline]
-    fn add_dense(&mut self, d1: f64, d2: f64, gx: &[f64], gu: &[f64]) {
+    fn add_rows(&mut self, nx: usize, d1: &[f64], d2: &[f64], rows: &[f64]) {
+        let nu = self.gu.len();
         macro_rules! sizes {
             ($(($nx:literal, [$($nu:literal),*])),*) => {
-                match (gx.len(), gu.len()) {
-                    $($(($nx, $nu) => self.add_dense_fixed::<$nx, $nu>(d1, d2, gx, gu),)*)*
-                    _ => self.add_dense_any(d1, d2, gx, gu),
+                match (nx, nu) {
+                    $($(($nx, $nu) => self.add_rows_fixed::<$nx, $nu>(d1, d2, rows),)*)*
+                    _ => self.add_rows_any(nx, d1, d2, rows),
                 }
             };
         }
@@ -481,127 +469,140 @@ impl RowSums<'_> {
         )
     }
 
-    /// [`RowSums::add_dense`] for `NX` states and `NU` inputs.
+    /// [`RowSums::add_rows`] for `NX` states and `NU` inputs.
     #[inline(always)]
-    fn add_dense_fixed<const NX: usize, const NU: usize>(
+    fn add_rows_fixed<const NX: usize, const NU: usize>(
         &mut self,
-        d1: f64,
-        d2: f64,
-        gx: &[f64],
-        gu: &[f64],
+        d1: &[f64],
+        d2: &[f64],
+        rows: &[f64],
     ) {
-        let gx: &[f64; NX] = gx.try_into().unwrap();
-        let gu: &[f64; NU] = gu.try_into().unwrap();
+        let n = NX + NU;
         let gxo: &mut [f64; NX] = (&mut *self.gx).try_into().unwrap();
         let guo: &mut [f64; NU] = (&mut *self.gu).try_into().unwrap();
-        for a in 0..NX {
-            gxo[a] += d1 * gx[a];
-        }
-        for a in 0..NU {
-            guo[a] += d1 * gu[a];
-        }
-        for a in 0..NX {
-            let s = d2 * gx[a];
-            if s != 0.0 {
-                let rx: &mut [f64; NX] = (&mut self.hxx[a * NX..(a + 1) * NX]).try_into().unwrap();
-                for b in 0..NX {
-                    rx[b] += s * gx[b];
-                }
-                let ru: &mut [f64; NU] = (&mut self.hux[a * NU..(a + 1) * NU]).try_into().unwrap();
-                for b in 0..NU {
-                    ru[b] += s * gu[b];
-                }
+        // The sums in registers across the rows (through the references they were loaded and
+        // stored at every row).
+        let (mut sx, mut su) = (*gxo, *guo);
+        for (row, &w) in rows.chunks_exact(n).zip(d1) {
+            let (gx, gu) = split_row::<NX, NU>(row);
+            for a in 0..NX {
+                sx[a] += w * gx[a];
+            }
+            for a in 0..NU {
+                su[a] += w * gu[a];
             }
         }
-        for a in 0..NU {
-            let s = d2 * gu[a];
-            if s != 0.0 {
-                let r: &mut [f64; NU] = (&mut self.huu[a * NU..(a + 1) * NU]).try_into().unwrap();
-                for b in 0..NU {
-                    r[b] += s * gu[b];
-                }
-            }
+        *gxo = sx;
+        *guo = su;
+        // Two columns at a time (then one): each row's entries are loaded once for both (four
+        // at a time measured the same).
+        let mut a = 0;
+        while a + 2 <= NX {
+            self.state_columns::<NX, NU, 2>(a, d2, rows);
+            a += 2;
         }
-    }
-
-    /// [`RowSums::add_dense`] for any size.
-    #[inline]
-    fn add_dense_any(&mut self, d1: f64, d2: f64, gx: &[f64], gu: &[f64]) {
-        let (nx, nu) = (gx.len(), gu.len());
-        axpy_slice(self.gx, d1, gx);
-        axpy_slice(self.gu, d1, gu);
-        if nu == 0 {
-            for (row, &ga) in self.hxx.chunks_exact_mut(nx).zip(gx) {
-                let s = d2 * ga;
+        while a < NX {
+            self.state_columns::<NX, NU, 1>(a, d2, rows);
+            a += 1;
+        }
+        // The input block: all its columns at once (at most 8 x 8).
+        let huu = &mut self.huu[..NU * NU];
+        let mut suu = [[0.0f64; NU]; NU];
+        for (a, col) in suu.iter_mut().enumerate() {
+            col.copy_from_slice(&huu[a * NU..(a + 1) * NU]);
+        }
+        for (row, &c) in rows.chunks_exact(n).zip(d2) {
+            let (_, gu) = split_row::<NX, NU>(row);
+            for a in 0..NU {
+                let s = c * gu[a];
                 if s != 0.0 {
-                    axpy_slice(row, s, gx);
+                    for b in 0..NU {
+                        suu[a][b] += s * gu[b];
+                    }
                 }
             }
-            return;
         }
-        for ((row_xx, row_ux), &ga) in self
-            .hxx
-            .chunks_exact_mut(nx)
-            .zip(self.hux.chunks_exact_mut(nu))
-            .zip(gx)
-        {
-            let s = d2 * ga;
-            if s != 0.0 {
-                axpy_slice(row_xx, s, gx);
-                axpy_slice(row_ux, s, gu);
-            }
-        }
-        for (row, &ga) in self.huu.chunks_exact_mut(nu).zip(gu) {
-            let s = d2 * ga;
-            if s != 0.0 {
-                axpy_slice(row, s, gu);
-            }
+        for (a, col) in suu.iter().enumerate() {
+            huu[a * NU..(a + 1) * NU].copy_from_slice(col);
         }
     }
 
-    /// As [`RowSums::add_dense`] on the non-zero entries of `g` only (`nz_x` those of `gx`,
-    /// `nz_u` those of `gu`, offset by `nx`): for a sparse row.
-    #[inline]
-    fn add_sparse(
+    /// The state columns `a..a + T` of the blocks `hxx`, `hux` of [`RowSums::add_rows_fixed`],
+    /// their sums in registers across the rows.
+    #[inline(always)]
+    fn state_columns<const NX: usize, const NU: usize, const T: usize>(
         &mut self,
-        d1: f64,
-        d2: f64,
-        gx: &[f64],
-        gu: &[f64],
-        nz_x: &[usize],
-        nz_u: &[usize],
+        a: usize,
+        d2: &[f64],
+        rows: &[f64],
     ) {
-        let (nx, nu) = (gx.len(), gu.len());
-        for &a in nz_x {
-            self.gx[a] += d1 * gx[a];
-            let s = d2 * gx[a];
-            if s == 0.0 {
-                continue;
-            }
-            let (cxx, cux) = (
-                &mut self.hxx[a * nx..(a + 1) * nx],
-                &mut self.hux[a * nu..(a + 1) * nu],
-            );
-            for &b in nz_x {
-                cxx[b] += s * gx[b];
-            }
-            for &b in nz_u {
-                cux[b - nx] += s * gu[b - nx];
+        let n = NX + NU;
+        let mut sxx = [[0.0f64; NX]; T];
+        let mut sux = [[0.0f64; NU]; T];
+        for t in 0..T {
+            sxx[t].copy_from_slice(&self.hxx[(a + t) * NX..(a + t + 1) * NX]);
+            sux[t].copy_from_slice(&self.hux[(a + t) * NU..(a + t + 1) * NU]);
+        }
+        for (row, &c) in rows.chunks_exact(n).zip(d2) {
+            let (gx, gu) = split_row::<NX, NU>(row);
+            for t in 0..T {
+                let s = c * gx[a + t];
+                if s != 0.0 {
+                    for b in 0..NX {
+                        sxx[t][b] += s * gx[b];
+                    }
+                    for b in 0..NU {
+                        sux[t][b] += s * gu[b];
+                    }
+                }
             }
         }
-        for &a in nz_u {
-            let au = a - nx;
-            self.gu[au] += d1 * gu[au];
-            let s = d2 * gu[au];
-            if s == 0.0 {
-                continue;
+        for t in 0..T {
+            self.hxx[(a + t) * NX..(a + t + 1) * NX].copy_from_slice(&sxx[t]);
+            self.hux[(a + t) * NU..(a + t + 1) * NU].copy_from_slice(&sux[t]);
+        }
+    }
+
+    /// [`RowSums::add_rows`] for any size.
+    #[inline]
+    fn add_rows_any(&mut self, nx: usize, d1: &[f64], d2: &[f64], rows: &[f64]) {
+        let nu = self.gu.len();
+        let n = nx + nu;
+        for (row, &w) in rows.chunks_exact(n).zip(d1) {
+            let (gx, gu) = row.split_at(nx);
+            axpy_slice(self.gx, w, gx);
+            axpy_slice(self.gu, w, gu);
+        }
+        for a in 0..nx {
+            let cxx = &mut self.hxx[a * nx..(a + 1) * nx];
+            let cux = &mut self.hux[a * nu..(a + 1) * nu];
+            for (row, &c) in rows.chunks_exact(n).zip(d2) {
+                let (gx, gu) = row.split_at(nx);
+                let s = c * gx[a];
+                if s != 0.0 {
+                    axpy_slice(cxx, s, gx);
+                    axpy_slice(cux, s, gu);
+                }
             }
-            let cuu = &mut self.huu[au * nu..(au + 1) * nu];
-            for &b in nz_u {
-                cuu[b - nx] += s * gu[b - nx];
+        }
+        for a in 0..nu {
+            let cuu = &mut self.huu[a * nu..(a + 1) * nu];
+            for (row, &c) in rows.chunks_exact(n).zip(d2) {
+                let gu = &row[nx..];
+                let s = c * gu[a];
+                if s != 0.0 {
+                    axpy_slice(cuu, s, gu);
+                }
             }
         }
     }
+}
+
+/// A row `[gx, gu]` of `NX + NU` entries as its two parts.
+#[inline(always)]
+fn split_row<const NX: usize, const NU: usize>(row: &[f64]) -> (&[f64; NX], &[f64; NU]) {
+    let (gx, gu) = row.split_at(NX);
+    (gx.try_into().unwrap(), gu.try_into().unwrap())
 }
 
 /// `c += s g` entry by entry.
