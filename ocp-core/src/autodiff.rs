@@ -324,6 +324,15 @@ struct IntoRows<'a> {
 impl TakeJets for IntoRows<'_> {
     #[inline(always)]
     fn take<const N: usize>(&mut self, start: usize, width: usize, out: &[crate::jet::Jet<N>]) {
+        if start == 0 && width == N && self.n == N {
+            // Every direction in one pass of full width (the planner's 8 + 4): whole-array
+            // copies, which compile to vector moves instead of a `memcpy` call a row.
+            for (row, o) in self.rows.chunks_exact_mut(N).zip(out.iter()) {
+                let row: &mut [f64; N] = row.try_into().unwrap();
+                *row = o.eps;
+            }
+            return;
+        }
         for (row, o) in self.rows.chunks_exact_mut(self.n).zip(out.iter()) {
             row[start..start + width].copy_from_slice(&o.eps[..width]);
         }

@@ -1450,7 +1450,16 @@ impl SqpSolver {
             }
             for (k, node) in nodes {
                 for (j, r) in reports.iter_mut().enumerate() {
-                    for (i, &h) in node.buffers.h[j].iter().enumerate() {
+                    let h = node.buffers.h[j].as_slice();
+                    // A branch-free pass first: most nodes neither hold a NaN nor beat the
+                    // minimum so far, and then the scan below would change nothing.
+                    let (least, nan) = h.iter().fold((f64::INFINITY, false), |(m, nan), &v| {
+                        (if v < m { v } else { m }, nan | v.is_nan())
+                    });
+                    if !nan && !(least < r.min_value) {
+                        continue;
+                    }
+                    for (i, &h) in h.iter().enumerate() {
                         if h < r.min_value || (h.is_nan() && !r.min_value.is_nan()) {
                             r.min_value = h;
                             r.node = k;
