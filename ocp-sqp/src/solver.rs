@@ -1456,7 +1456,7 @@ impl SqpSolver {
                     let (least, nan) = h.iter().fold((f64::INFINITY, false), |(m, nan), &v| {
                         (if v < m { v } else { m }, nan | v.is_nan())
                     });
-                    if !nan && !(least < r.min_value) {
+                    if !nan && least >= r.min_value {
                         continue;
                     }
                     for (i, &h) in h.iter().enumerate() {
