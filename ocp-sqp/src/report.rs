@@ -209,6 +209,10 @@ pub struct SqpReport {
     /// infinity from a user function), over the whole solve. Such trials only shorten the step;
     /// a count that grows tick after tick points at a model that is not defined everywhere.
     pub nonfinite_trials: usize,
+    /// Line-search trial points evaluated over the whole solve (at least one an iteration
+    /// that reached the line search): more than the iterations means full steps were
+    /// rejected and shortened. Each costs one trajectory evaluation.
+    pub trial_points: usize,
     /// Time per phase.
     pub timings: SqpTimings,
     /// Worst value of every stage soft constraint (in the problem's order).
@@ -264,6 +268,7 @@ impl SqpReport {
             failure: None,
             converged_by: None,
             nonfinite_trials: 0,
+            trial_points: 0,
             timings: SqpTimings::default(),
             constraints: make(stage_names),
             terminal_constraints: make(terminal_names),

@@ -677,6 +677,7 @@ impl SqpSolver {
             let mut nonfinite = None;
             while alpha >= s.min_step_length {
                 let trial = self.evaluate_candidate(alpha);
+                self.report.trial_points += 1;
                 values_current = false;
                 match trial {
                     Err(f) => {
@@ -1014,6 +1015,7 @@ impl SqpSolver {
         report.failure = None;
         report.converged_by = None;
         report.nonfinite_trials = 0;
+        report.trial_points = 0;
         report.regularizations = 0;
         report.projected_eigenvalues = 0;
         report.qp_iterations = 0;

@@ -613,3 +613,45 @@ fn hard_rows_are_reported_with_their_scales_at_every_node() {
         "{end:?}"
     );
 }
+
+/// `SqpReport::trial_points` counts every trial point of the line searches: the solve's count
+/// equals the sum over its iterations of `1 + log2(1 / alpha_i)` (halving from the full step),
+/// each `alpha_i` read from a fresh solve stopped after `i` iterations (the same iterates up to
+/// there). The unicycle's cold solve shortens some of its steps; with full steps
+/// (`LineSearch::FullStep`) there is one trial point an iteration.
+#[test]
+fn trial_points_count_every_point_the_line_search_tried() {
+    let hessian = HessianMode::Exact;
+    let solve = |max_iterations: usize, line_search: LineSearch| {
+        let (problem, mut settings, x0) = unicycle::build(hessian);
+        settings.max_iterations = max_iterations;
+        settings.line_search = line_search;
+        let mut solver = SqpSolver::new(problem, settings).unwrap();
+        solver.solve(0.0, &x0).unwrap().clone()
+    };
+    let full = solve(200, LineSearch::Filter);
+    assert_eq!(full.status, SqpStatus::Converged, "{full:?}");
+    assert_eq!(full.nonfinite_trials, 0);
+    let mut expected = 0;
+    let mut shortened = 0;
+    for i in 1..=full.iterations {
+        let r = solve(i, LineSearch::Filter);
+        assert_eq!(r.iterations, i, "{r:?}");
+        let halvings = (1.0 / r.step_length).log2().round() as usize;
+        assert_eq!(
+            r.step_length,
+            0.5f64.powi(halvings as i32),
+            "iteration {i}: {r:?}"
+        );
+        expected += 1 + halvings;
+        shortened += usize::from(halvings > 0);
+    }
+    assert!(
+        shortened > 0,
+        "no step was shortened: the test shows nothing"
+    );
+    assert_eq!(full.trial_points, expected, "{full:?}");
+
+    let r = solve(10, LineSearch::FullStep);
+    assert_eq!(r.trial_points, r.iterations, "{r:?}");
+}

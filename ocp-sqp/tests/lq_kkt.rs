@@ -66,6 +66,7 @@ fn lq_problem_matches_dense_kkt_solution() {
         let report = solver.solve(0.0, &x0).unwrap().clone();
         assert_eq!(report.status, SqpStatus::Converged, "{report:?}");
         assert_eq!(report.iterations, 1, "an LQ problem takes one step");
+        assert_eq!(report.trial_points, 1, "its full step is accepted");
 
         // Dense KKT: z = [x_1..x_N, u_0..u_{N-1}], constraints x_{k+1} - A x_k - B u_k = 0.
         let (ad, bd) = rk4_matrices(&ac, &bc, dt);
