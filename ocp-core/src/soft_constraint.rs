@@ -39,7 +39,7 @@ pub struct SoftConstraintBuffers {
     /// `P'(h_i)` (times the row's frozen scale, where the constraint scales its rows and the
     /// exact curvature was formed), the weights of that sum.
     pub weights: DVector<f64>,
-    /// The rows `[dh_i/dx, dh_i/du]`, contiguous (row-major), for the rank-one updates.
+    /// The rows `[dh_i/dx, dh_i/du]`, contiguous (row-major), for the Gauss-Newton sums.
     rows: Vec<f64>,
     /// The penalty of each row at the last linearisation.
     penalties: Vec<PenaltyValue>,

@@ -654,10 +654,12 @@ impl ConstraintFn for VaryingSparsity {
 }
 
 /// The Gauss-Newton accumulation is, bit for bit, the plain sum over the rows in order of
-/// `P'(h_i) g_i` and `(P''(h_i) g_ia) g_ib` into a sum that starts at zero, whether a row takes
-/// the dense or the sparse kernel (the rows' sparsity changes from call to call here, with
-/// and without inputs, with buffers reused) and whether the rows come from the constraint
-/// ([`Constraint::gradient_rows`]) or are gathered from its Jacobians.
+/// `P'(h_i) g_i` and `(P''(h_i) g_ia) g_ib` into a sum that starts at zero, whatever the rows'
+/// sparsity (it changes from call to call here, so the columns' skips of zero entries vary;
+/// with and without inputs, with buffers reused), for a fixed-size kernel with an odd state
+/// count (two-column tiles and a single last column) and for the general one, and whether the
+/// rows come from the constraint ([`Constraint::gradient_rows`]) or are gathered from its
+/// Jacobians.
 #[test]
 fn gauss_newton_accumulation_is_the_plain_sum_of_the_rows_outer_products() {
     let penalty = || RelaxedBarrier::new(0.1, 0.05).unwrap();
