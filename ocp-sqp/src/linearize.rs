@@ -2,10 +2,13 @@
 
 use crate::riccati::{LqStage, LqTerminal};
 use crate::settings::HessianMode;
-use crate::workspace::{NodeEval, NodeValues, TermClock};
+use crate::workspace::{NodeEval, NodeReference, NodeValues, TermClock};
 use nalgebra::DVector;
 use ocp_core::linalg::{all_finite, axpy_matrix, copy, project_to_min_eigenvalue};
-use ocp_core::{discrete_jacobian, discrete_step, Curvature, OcpProblem, StageContext};
+use ocp_core::{
+    discrete_jacobian, discrete_step, AdScratch, Curvature, OcpProblem, SoftConstraint,
+    StageContext, Term,
+};
 use std::time::{Duration, Instant};
 
 /// What a node evaluation needs besides the node's own storage.
@@ -53,49 +56,93 @@ fn curvature(mode: HessianMode) -> Curvature {
     }
 }
 
-/// Linearises stage `k`: dynamics sensitivities, defect, cost and penalty gradients and
-/// Hessians, written into `lq` (scaled by `dt`). Returns the node's values.
-pub(crate) fn linearize_stage<const P: bool>(
-    input: &NodeInput,
+/// The stage context of node `input.k` against its reference.
+fn stage_context<'a>(input: &NodeInput<'a>, reference: &'a NodeReference) -> StageContext<'a> {
+    StageContext {
+        t: input.t,
+        k: input.k,
+        dt: input.dt,
+        params: &input.problem.parameters,
+        x_ref: reference.x_ref.as_slice(),
+        u_ref: reference.u_ref.as_slice(),
+    }
+}
+
+/// Linearises stages `k0..k0 + nodes.len()`: dynamics sensitivities, defect, cost and penalty
+/// gradients and Hessians of each stage written into its `lq` (scaled by `dt`), its values
+/// into `node.values`. One part at a time over the whole block (the dynamics at every stage,
+/// then the costs, then each soft constraint in turn, then the checks), with one
+/// automatic-differentiation scratch for the block: each term's code stays in the
+/// instruction cache, and the scratch in the data cache, over the block instead of being
+/// fetched again at every stage (session 33: 92 % fewer instruction-cache misses, 7 % less
+/// time on B1's real-time iteration). Each stage gets the same operations in the same order
+/// whatever the block, so the same bits (the thread tests compare blockings).
+pub(crate) fn linearize_stages_by_term<'a, const P: bool>(
+    input: impl Fn(usize) -> NodeInput<'a>,
+    k0: usize,
     mode: HessianMode,
+    nodes: &mut [NodeEval],
+    lq: &mut [LqStage],
+) {
+    let Some(first) = nodes.first_mut() else {
+        return;
+    };
+    let problem = input(k0).problem;
+    let mut shared = std::mem::take(&mut first.buffers.scratch);
+    for (i, (node, lq)) in nodes.iter_mut().zip(lq.iter_mut()).enumerate() {
+        linearize_dynamics::<P>(&input(k0 + i), node, lq, &mut shared);
+    }
+    let ok = |node: &NodeEval| node.values.failure.is_none();
+    for (i, node) in nodes.iter_mut().enumerate() {
+        if ok(node) {
+            linearize_costs::<P>(&input(k0 + i), node, &mut shared);
+        }
+    }
+    let curv = curvature(mode);
+    for (j, term) in problem.stage_constraints.iter().enumerate() {
+        for (i, node) in nodes.iter_mut().enumerate() {
+            if ok(node) {
+                linearize_constraint::<P>(&input(k0 + i), curv, j, term, node, &mut shared);
+            }
+        }
+    }
+    for (node, lq) in nodes.iter_mut().zip(lq.iter_mut()) {
+        if ok(node) {
+            finish_stage(node, lq);
+        }
+    }
+    nodes[0].buffers.scratch = shared;
+}
+
+/// The dynamics' part of [`linearize_stages_by_term`]: `A`, `B` and the defect into `lq`, the node's
+/// values started. `false` (and the failure noted) when the step is not finite.
+fn linearize_dynamics<const P: bool>(
+    input: &NodeInput,
     node: &mut NodeEval,
     lq: &mut LqStage,
-) -> NodeValues {
-    let NodeInput {
-        problem,
-        k,
-        t,
-        dt,
-        x,
-        u,
-        x_next,
-    } = *input;
+    scratch: &mut AdScratch,
+) -> bool {
     let NodeEval {
         reference,
         buffers: b,
         times,
+        values,
         ..
     } = node;
-    let ctx = StageContext {
-        t,
-        k,
-        dt,
-        params: &problem.parameters,
-        x_ref: reference.x_ref.as_slice(),
-        u_ref: reference.u_ref.as_slice(),
-    };
-    let mut values = NodeValues::default();
+    let ctx = stage_context(input, reference);
+    let (x, u, x_next) = (input.x, input.u, input.x_next);
+    *values = NodeValues::default();
     let start = clock::<P>();
     discrete_jacobian(
-        problem.dynamics(),
-        problem.integrator,
+        input.problem.dynamics(),
+        input.problem.integrator,
         &ctx,
-        dt,
+        input.dt,
         x,
         u,
         &mut b.step,
         &mut b.disc,
-        &mut b.scratch,
+        scratch,
     );
     lap(start, times, 0, false);
     if !all_finite(b.step.f.as_slice())
@@ -103,7 +150,7 @@ pub(crate) fn linearize_stage<const P: bool>(
         || !all_finite(b.step.dfdu.as_slice())
     {
         values.failure = Some("dynamics");
-        return values;
+        return false;
     }
     copy(&mut lq.A, &b.step.dfdx);
     copy(&mut lq.B, &b.step.dfdu);
@@ -113,44 +160,83 @@ pub(crate) fn linearize_stage<const P: bool>(
         values.defect_inf = values.defect_inf.max(d.abs());
         values.defect_l1 += d.abs();
     }
+    true
+}
+
+/// The costs' part of [`linearize_stages_by_term`]: the node's total approximation restarted with them.
+fn linearize_costs<const P: bool>(input: &NodeInput, node: &mut NodeEval, scratch: &mut AdScratch) {
+    let NodeEval {
+        reference,
+        buffers: b,
+        times,
+        values,
+        ..
+    } = node;
+    let ctx = stage_context(input, reference);
+    let (x, u, dt) = (input.x, input.u, input.dt);
     b.total.set_zero();
-    let n_costs = problem.stage_costs.len();
-    for (i, term) in problem.stage_costs.iter().enumerate() {
+    for (i, term) in input.problem.stage_costs.iter().enumerate() {
         let w = term.effective_weight();
         if w == 0.0 {
             continue;
         }
         let start = clock::<P>();
         term.term()
-            .quadratic_approximation(&ctx, x, u, &mut b.term, &mut b.scratch);
+            .quadratic_approximation(&ctx, x, u, &mut b.term, scratch);
         b.total.add_scaled(w * dt, &b.term);
         lap(start, times, 1 + i, false);
     }
     values.cost = b.total.value;
-    let curv = curvature(mode);
-    for (j, term) in problem.stage_constraints.iter().enumerate() {
-        let w = term.effective_weight();
-        let soft = term.term();
-        let start = clock::<P>();
-        if w == 0.0 {
-            // Still report its values (scaled where it was evaluated: it has no frozen scales).
-            soft.value(&ctx, x, u, b.h[j].as_mut_slice(), &mut b.scratch);
-            lap(start, times, 1 + n_costs + j, false);
-            continue;
-        }
-        soft.add_quadratic_approximation(
-            &ctx,
-            x,
-            u,
-            curv,
-            w * dt,
-            &mut b.soft[j],
-            &mut b.total,
-            &mut b.scratch,
-        );
-        copy(&mut b.h[j], &b.soft[j].lin.h);
+}
+
+/// Soft constraint `j`'s part of [`linearize_stages_by_term`]: its penalty's approximation added to the
+/// node's total, its values kept.
+fn linearize_constraint<const P: bool>(
+    input: &NodeInput,
+    curv: Curvature,
+    j: usize,
+    term: &Term<SoftConstraint>,
+    node: &mut NodeEval,
+    scratch: &mut AdScratch,
+) {
+    let NodeEval {
+        reference,
+        buffers: b,
+        times,
+        ..
+    } = node;
+    let ctx = stage_context(input, reference);
+    let (x, u, dt) = (input.x, input.u, input.dt);
+    let n_costs = input.problem.stage_costs.len();
+    let w = term.effective_weight();
+    let soft = term.term();
+    let start = clock::<P>();
+    if w == 0.0 {
+        // Still report its values (scaled where it was evaluated: it has no frozen scales).
+        soft.value(&ctx, x, u, b.h[j].as_mut_slice(), scratch);
         lap(start, times, 1 + n_costs + j, false);
+        return;
     }
+    soft.add_quadratic_approximation(
+        &ctx,
+        x,
+        u,
+        curv,
+        w * dt,
+        &mut b.soft[j],
+        &mut b.total,
+        scratch,
+    );
+    copy(&mut b.h[j], &b.soft[j].lin.h);
+    lap(start, times, 1 + n_costs + j, false);
+}
+
+/// The last part of [`linearize_stages_by_term`]: the penalty total, the finiteness check and the
+/// node's Hessians and gradients into `lq`.
+fn finish_stage(node: &mut NodeEval, lq: &mut LqStage) {
+    let NodeEval {
+        buffers: b, values, ..
+    } = node;
     values.penalty = b.total.value - values.cost;
     let t = &b.total;
     if !t.value.is_finite()
@@ -161,14 +247,13 @@ pub(crate) fn linearize_stage<const P: bool>(
         || !all_finite(t.dfduu.as_slice())
     {
         values.failure = Some("cost or soft constraint");
-        return values;
+        return;
     }
     copy(&mut lq.Q, &t.dfdxx);
     copy(&mut lq.S, &t.dfdux);
     copy(&mut lq.R, &t.dfduu);
     copy(&mut lq.q, &t.dfdx);
     copy(&mut lq.r, &t.dfdu);
-    values
 }
 
 /// Exact-Hessian mode, second pass of stage `k`: adds `lambda' grad^2 F` with the adjoint
@@ -353,40 +438,54 @@ pub(crate) fn linearize_terminal<const P: bool>(
     values
 }
 
-/// Values only (no derivatives) of stage `k`: the line search's merit evaluation.
-pub(crate) fn evaluate_stage<const P: bool>(input: &NodeInput, node: &mut NodeEval) -> NodeValues {
-    let NodeInput {
-        problem,
-        k,
-        t,
-        dt,
-        x,
-        u,
-        x_next,
-    } = *input;
+/// Values only of stages `k0..k0 + nodes.len()` (dynamics defect, costs, penalties at the
+/// frozen row scales) into each `node.values`: the line search's merit evaluation, one part at
+/// a time over the block as [`linearize_stages_by_term`].
+pub(crate) fn evaluate_stages_by_term<'a, const P: bool>(
+    input: impl Fn(usize) -> NodeInput<'a>,
+    k0: usize,
+    nodes: &mut [NodeEval],
+) {
+    let Some(first) = nodes.first_mut() else {
+        return;
+    };
+    let problem = input(k0).problem;
+    let mut shared = std::mem::take(&mut first.buffers.scratch);
+    for (i, node) in nodes.iter_mut().enumerate() {
+        evaluate_dynamics::<P>(&input(k0 + i), node);
+    }
+    for (i, node) in nodes.iter_mut().enumerate() {
+        evaluate_costs::<P>(&input(k0 + i), node, &mut shared);
+    }
+    for (j, term) in problem.stage_constraints.iter().enumerate() {
+        for (i, node) in nodes.iter_mut().enumerate() {
+            evaluate_constraint::<P>(&input(k0 + i), j, term, node, &mut shared);
+        }
+    }
+    nodes[0].buffers.scratch = shared;
+    nodes.iter_mut().for_each(finish_evaluation);
+}
+
+/// The dynamics' part of [`evaluate_stages_by_term`]: the node's values restarted with the defect.
+fn evaluate_dynamics<const P: bool>(input: &NodeInput, node: &mut NodeEval) {
     let NodeEval {
         reference,
         buffers: b,
         times,
+        values,
         ..
     } = node;
-    let ctx = StageContext {
-        t,
-        k,
-        dt,
-        params: &problem.parameters,
-        x_ref: reference.x_ref.as_slice(),
-        u_ref: reference.u_ref.as_slice(),
-    };
-    let mut values = NodeValues::default();
+    let ctx = stage_context(input, reference);
+    let (x, x_next) = (input.x, input.x_next);
+    *values = NodeValues::default();
     let start = clock::<P>();
     discrete_step(
-        problem.dynamics(),
-        problem.integrator,
+        input.problem.dynamics(),
+        input.problem.integrator,
         &ctx,
-        dt,
+        input.dt,
         x,
-        u,
+        input.u,
         b.f_value.as_mut_slice(),
         &mut b.disc,
     );
@@ -399,36 +498,69 @@ pub(crate) fn evaluate_stage<const P: bool>(input: &NodeInput, node: &mut NodeEv
     if !values.defect_l1.is_finite() {
         values.failure = Some("dynamics");
     }
-    let n_costs = problem.stage_costs.len();
-    for (i, term) in problem.stage_costs.iter().enumerate() {
+}
+
+/// The costs' part of [`evaluate_stages_by_term`].
+fn evaluate_costs<const P: bool>(input: &NodeInput, node: &mut NodeEval, scratch: &mut AdScratch) {
+    let NodeEval {
+        reference,
+        times,
+        values,
+        ..
+    } = node;
+    let ctx = stage_context(input, reference);
+    let (x, u, dt) = (input.x, input.u, input.dt);
+    for (i, term) in input.problem.stage_costs.iter().enumerate() {
         let w = term.effective_weight();
         if w != 0.0 {
             let start = clock::<P>();
-            values.cost += w * dt * term.term().value(&ctx, x, u, &mut b.scratch);
+            values.cost += w * dt * term.term().value(&ctx, x, u, scratch);
             lap(start, times, 1 + i, true);
         }
     }
-    for (j, term) in problem.stage_constraints.iter().enumerate() {
-        let w = term.effective_weight();
-        // The row scales frozen for this solve: the objective its steps are made for.
-        let h = b.h[j].as_mut_slice();
-        let start = clock::<P>();
-        if w == 0.0 {
-            // Switched off: reported only, with no frozen scales of its own.
-            term.term().value(&ctx, x, u, h, &mut b.scratch);
-        } else {
-            values.penalty += w
-                * dt
-                * term
-                    .term()
-                    .value_at_frozen_scales(&ctx, x, u, h, &b.soft[j], &mut b.scratch);
-        }
-        lap(start, times, 1 + n_costs + j, true);
+}
+
+/// Soft constraint `j`'s part of [`evaluate_stages_by_term`]: its values kept, its penalty added.
+fn evaluate_constraint<const P: bool>(
+    input: &NodeInput,
+    j: usize,
+    term: &Term<SoftConstraint>,
+    node: &mut NodeEval,
+    scratch: &mut AdScratch,
+) {
+    let NodeEval {
+        reference,
+        buffers: b,
+        times,
+        values,
+        ..
+    } = node;
+    let ctx = stage_context(input, reference);
+    let (x, u, dt) = (input.x, input.u, input.dt);
+    let n_costs = input.problem.stage_costs.len();
+    let w = term.effective_weight();
+    // The row scales frozen for this solve: the objective its steps are made for.
+    let h = b.h[j].as_mut_slice();
+    let start = clock::<P>();
+    if w == 0.0 {
+        // Switched off: reported only, with no frozen scales of its own.
+        term.term().value(&ctx, x, u, h, scratch);
+    } else {
+        values.penalty += w
+            * dt
+            * term
+                .term()
+                .value_at_frozen_scales(&ctx, x, u, h, &b.soft[j], scratch);
     }
+    lap(start, times, 1 + n_costs + j, true);
+}
+
+/// The last part of [`evaluate_stages_by_term`]: a non-finite objective noted.
+fn finish_evaluation(node: &mut NodeEval) {
+    let values = &mut node.values;
     if !(values.cost + values.penalty).is_finite() && values.failure.is_none() {
         values.failure = Some("cost or soft constraint");
     }
-    values
 }
 
 /// Values only of the terminal node.

@@ -2,8 +2,8 @@
 
 use crate::hard::{HardConstraints, INFEASIBLE_QP};
 use crate::linearize::{
-    add_dynamics_curvature, evaluate_stage, evaluate_terminal, find_culprit, linearize_stage,
-    linearize_terminal, project_stage, project_terminal, NodeInput,
+    add_dynamics_curvature, evaluate_stages_by_term, evaluate_terminal, find_culprit,
+    linearize_stages_by_term, linearize_terminal, project_stage, project_terminal, NodeInput,
 };
 use crate::linesearch::{armijo_accepts, updated_penalty, Filter, MeritPoint};
 use crate::report::{
@@ -170,6 +170,21 @@ where
             for (k, (n, l)) in nodes.iter_mut().zip(lq.iter_mut()).enumerate() {
                 f(k, n, l);
             }
+        }
+    }
+}
+
+/// [`run_stages`] a block of consecutive stages at a time: `f(k0, nodes, lq)` on blocks that
+/// cover every stage once (the whole horizon in one block without helpers).
+fn run_blocks<F>(pool: Option<&Workers>, nodes: &mut [NodeEval], lq: &mut [LqStage], f: F)
+where
+    F: Fn(usize, &mut [NodeEval], &mut [LqStage]) + Send + Sync,
+{
+    match pool {
+        Some(pool) => pool.for_each_block(nodes, lq, f),
+        None => {
+            let n = nodes.len();
+            f(0, nodes, &mut lq[..n]);
         }
     }
 }
@@ -1131,21 +1146,21 @@ impl SqpSolver {
         let problem = &*problem;
         let (xs_r, us_r) = (&*xs, &*us);
         let t0 = *t0;
-        run_stages(pool, nodes, lq, |k, node, lq| {
-            let input = NodeInput {
-                problem,
-                k,
-                t: t0 + k as f64 * dt,
-                dt,
-                x: xs_r[k].as_slice(),
-                u: us_r[k].as_slice(),
-                x_next: xs_r[k + 1].as_slice(),
-            };
-            node.values = if profile {
-                linearize_stage::<true>(&input, mode, node, lq)
+        let input = |k: usize| NodeInput {
+            problem,
+            k,
+            t: t0 + k as f64 * dt,
+            dt,
+            x: xs_r[k].as_slice(),
+            u: us_r[k].as_slice(),
+            x_next: xs_r[k + 1].as_slice(),
+        };
+        run_blocks(pool, nodes, lq, |k0, nodes, lq| {
+            if profile {
+                linearize_stages_by_term::<true>(input, k0, mode, nodes, lq)
             } else {
-                linearize_stage::<false>(&input, mode, node, lq)
-            };
+                linearize_stages_by_term::<false>(input, k0, mode, nodes, lq)
+            }
         });
         let input = NodeInput {
             problem,
@@ -1338,21 +1353,21 @@ impl SqpSolver {
         let profile = settings.profile_terms;
         let problem = &*problem;
         let t0 = *t0;
-        run_stages(pool, nodes, lq, |k, node, _| {
-            let input = NodeInput {
-                problem,
-                k,
-                t: t0 + k as f64 * dt,
-                dt,
-                x: xs[k].as_slice(),
-                u: us[k].as_slice(),
-                x_next: xs[k + 1].as_slice(),
-            };
-            node.values = if profile {
-                evaluate_stage::<true>(&input, node)
+        let input = |k: usize| NodeInput {
+            problem,
+            k,
+            t: t0 + k as f64 * dt,
+            dt,
+            x: xs[k].as_slice(),
+            u: us[k].as_slice(),
+            x_next: xs[k + 1].as_slice(),
+        };
+        run_blocks(pool, nodes, lq, |k0, nodes, _| {
+            if profile {
+                evaluate_stages_by_term::<true>(input, k0, nodes)
             } else {
-                evaluate_stage::<false>(&input, node)
-            };
+                evaluate_stages_by_term::<false>(input, k0, nodes)
+            }
         });
         let input = NodeInput {
             problem,

@@ -131,13 +131,33 @@ impl Workers {
         B: Send,
         F: Fn(usize, &mut A, &mut B) + Sync,
     {
+        self.for_each_block(a, b, |k0, a, b| {
+            for (i, (x, y)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+                f(k0 + i, x, y);
+            }
+        });
+    }
+
+    /// Runs `f(k0, &mut a[k0..k1], &mut b[k0..k1])` over blocks of consecutive stages that
+    /// together cover `0..a.len()` once (`b` at least as long; no block, no call, when `a` is empty), each block on whichever thread
+    /// claims it: [`Workers::for_each`] for work that runs better a block at a time (one term
+    /// over every stage of the block before the next term, say). The blocks shrink as the
+    /// stages run out; with one thread, or one stage, it is one block. Panics as
+    /// [`Workers::for_each`].
+    pub fn for_each_block<A, B, F>(&self, a: &mut [A], b: &mut [B], f: F)
+    where
+        A: Send,
+        B: Send,
+        F: Fn(usize, &mut [A], &mut [B]) + Sync,
+    {
         let n = a.len();
         let b = &mut b[..n];
         let helpers = &self.helpers[..self.helpers.len().min(n.saturating_sub(1))];
+        if n == 0 {
+            return;
+        }
         if helpers.is_empty() {
-            for (k, (x, y)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
-                f(k, x, y);
-            }
+            f(0, a, b);
             return;
         }
         let region = Region {
@@ -177,7 +197,7 @@ struct Region<'a, A, B, F> {
     f: &'a F,
 }
 
-impl<A, B, F: Fn(usize, &mut A, &mut B)> Region<'_, A, B, F> {
+impl<A, B, F: Fn(usize, &mut [A], &mut [B])> Region<'_, A, B, F> {
     /// Claims and runs stages until none is left.
     ///
     /// # Safety
@@ -197,12 +217,14 @@ impl<A, B, F: Fn(usize, &mut A, &mut B)> Region<'_, A, B, F> {
                 Ordering::Relaxed,
             ) {
                 Ok(_) => {
-                    for k in start..start + size {
-                        // SAFETY: stages `start..start + size` were claimed by this thread
-                        // alone.
-                        let (x, y) = unsafe { (&mut *self.a.add(k), &mut *self.b.add(k)) };
-                        (self.f)(k, x, y);
-                    }
+                    // SAFETY: stages `start..start + size` were claimed by this thread alone.
+                    let (x, y) = unsafe {
+                        (
+                            std::slice::from_raw_parts_mut(self.a.add(start), size),
+                            std::slice::from_raw_parts_mut(self.b.add(start), size),
+                        )
+                    };
+                    (self.f)(start, x, y);
                     start = self.next.load(Ordering::Relaxed);
                 }
                 Err(now) => start = now,
@@ -217,7 +239,7 @@ impl<A, B, F: Fn(usize, &mut A, &mut B)> Region<'_, A, B, F> {
 /// `data` points to a live `Region<A, B, F>` whose poster waits for this helper's `DONE`.
 unsafe fn run_region<A, B, F>(data: *const ())
 where
-    F: Fn(usize, &mut A, &mut B),
+    F: Fn(usize, &mut [A], &mut [B]),
 {
     // SAFETY: see above.
     unsafe { (*(data as *const Region<'_, A, B, F>)).claim_all() };
@@ -363,6 +385,42 @@ mod tests {
                 for (i, y) in b.iter().enumerate() {
                     let want = if i < n { 2.0 * i as f64 } else { i as f64 };
                     assert_eq!(*y, want);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn blocks_cover_every_stage_once_in_order_with_their_own_items() {
+        for threads in 1..=4 {
+            let w = Workers::new(threads).unwrap();
+            for n in [0usize, 1, 2, 3, 7, 50, 51] {
+                let mut a: Vec<usize> = vec![usize::MAX; n];
+                let mut b: Vec<f64> = (0..n + 2).map(|i| i as f64).collect();
+                let blocks = AtomicUsize::new(0);
+                w.for_each_block(&mut a, &mut b, |k0, x, y| {
+                    assert_eq!(x.len(), y.len());
+                    assert!(!x.is_empty(), "an empty block at {k0}");
+                    blocks.fetch_add(1, Ordering::Relaxed);
+                    for (i, (x, y)) in x.iter_mut().zip(y.iter_mut()).enumerate() {
+                        assert_eq!(*x, usize::MAX, "stage {} visited twice", k0 + i);
+                        assert_eq!(
+                            *y,
+                            (k0 + i) as f64,
+                            "block at {k0}: item {i} is not its own"
+                        );
+                        *x = k0 + i;
+                        *y *= 2.0;
+                    }
+                });
+                assert_eq!(a, (0..n).collect::<Vec<_>>());
+                for (i, y) in b.iter().enumerate() {
+                    let want = if i < n { 2.0 * i as f64 } else { i as f64 };
+                    assert_eq!(*y, want);
+                }
+                let blocks = blocks.into_inner();
+                if threads == 1 || n <= 1 {
+                    assert_eq!(blocks, n.min(1), "{threads} threads, {n} stages");
                 }
             }
         }
