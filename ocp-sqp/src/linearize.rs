@@ -23,6 +23,30 @@ pub(crate) struct NodeInput<'a> {
     pub x_next: &'a [f64],
 }
 
+impl<'a> NodeInput<'a> {
+    /// Node `k` of the trajectory `xs`, `us` whose first node is at `t0`: a stage, or the
+    /// terminal node (no input, no successor) when `k == us.len()`.
+    pub fn at(
+        problem: &'a OcpProblem,
+        xs: &'a [DVector<f64>],
+        us: &'a [DVector<f64>],
+        t0: f64,
+        dt: f64,
+        k: usize,
+    ) -> Self {
+        let at_end = k == us.len();
+        NodeInput {
+            problem,
+            k,
+            t: t0 + k as f64 * dt,
+            dt,
+            x: xs[k].as_slice(),
+            u: if at_end { &[] } else { us[k].as_slice() },
+            x_next: if at_end { &[] } else { xs[k + 1].as_slice() },
+        }
+    }
+}
+
 /// A clock started when the evaluation is profiled (`P`, [`crate::SqpSettings::profile_terms`]),
 /// else nothing: the unprofiled build of each evaluation has no clock code at all.
 #[inline(always)]

@@ -1146,15 +1146,7 @@ impl SqpSolver {
         let problem = &*problem;
         let (xs_r, us_r) = (&*xs, &*us);
         let t0 = *t0;
-        let input = |k: usize| NodeInput {
-            problem,
-            k,
-            t: t0 + k as f64 * dt,
-            dt,
-            x: xs_r[k].as_slice(),
-            u: us_r[k].as_slice(),
-            x_next: xs_r[k + 1].as_slice(),
-        };
+        let input = |k: usize| NodeInput::at(problem, xs_r, us_r, t0, dt, k);
         run_blocks(pool, nodes, lq, |k0, nodes, lq| {
             if profile {
                 linearize_stages_by_term::<true>(input, k0, mode, nodes, lq)
@@ -1162,15 +1154,7 @@ impl SqpSolver {
                 linearize_stages_by_term::<false>(input, k0, mode, nodes, lq)
             }
         });
-        let input = NodeInput {
-            problem,
-            k: n,
-            t: t0 + n as f64 * dt,
-            dt,
-            x: xs[n].as_slice(),
-            u: &[],
-            x_next: &[],
-        };
+        let input = NodeInput::at(problem, xs, us, t0, dt, n);
         terminal.values = if profile {
             linearize_terminal::<true>(&input, mode, terminal, lq_terminal)
         } else {
@@ -1203,15 +1187,7 @@ impl SqpSolver {
         if mode == HessianMode::Exact {
             let adj = &*adjoint;
             run_stages(pool, nodes, lq, |k, node, lq| {
-                let input = NodeInput {
-                    problem,
-                    k,
-                    t: t0 + k as f64 * dt,
-                    dt,
-                    x: xs_r[k].as_slice(),
-                    u: us_r[k].as_slice(),
-                    x_next: xs_r[k + 1].as_slice(),
-                };
+                let input = NodeInput::at(problem, xs_r, us_r, t0, dt, k);
                 if profile {
                     add_dynamics_curvature::<true>(&input, &adj[k + 1], node, lq);
                 } else {
@@ -1278,15 +1254,7 @@ impl SqpSolver {
             (&*xs, &*us)
         };
         let at_end = k == n;
-        let input = NodeInput {
-            problem,
-            k,
-            t: *t0 + k as f64 * settings.dt,
-            dt: settings.dt,
-            x: xs[k].as_slice(),
-            u: if at_end { &[] } else { us[k].as_slice() },
-            x_next: if at_end { &[] } else { xs[k + 1].as_slice() },
-        };
+        let input = NodeInput::at(problem, xs, us, *t0, settings.dt, k);
         let node = if at_end { terminal } else { &mut nodes[k] };
         if let Some(c) = find_culprit(&input, at_end, node) {
             f.what = c.what;
@@ -1353,15 +1321,7 @@ impl SqpSolver {
         let profile = settings.profile_terms;
         let problem = &*problem;
         let t0 = *t0;
-        let input = |k: usize| NodeInput {
-            problem,
-            k,
-            t: t0 + k as f64 * dt,
-            dt,
-            x: xs[k].as_slice(),
-            u: us[k].as_slice(),
-            x_next: xs[k + 1].as_slice(),
-        };
+        let input = |k: usize| NodeInput::at(problem, xs, us, t0, dt, k);
         run_blocks(pool, nodes, lq, |k0, nodes, _| {
             if profile {
                 evaluate_stages_by_term::<true>(input, k0, nodes)
@@ -1369,15 +1329,7 @@ impl SqpSolver {
                 evaluate_stages_by_term::<false>(input, k0, nodes)
             }
         });
-        let input = NodeInput {
-            problem,
-            k: n,
-            t: t0 + n as f64 * dt,
-            dt,
-            x: xs[n].as_slice(),
-            u: &[],
-            x_next: &[],
-        };
+        let input = NodeInput::at(problem, xs, us, t0, dt, n);
         terminal.values = if profile {
             evaluate_terminal::<true>(&input, terminal)
         } else {
