@@ -448,43 +448,51 @@ pub fn weighted_hessian<G: VectorFn>(
         *value = weighted_sum(vals, w).re;
         return;
     }
+    // Every diagonal block first, then every off-diagonal one: each pass writes its own
+    // entries, so the order changes no number, and the passes of one scalar type run back to
+    // back with their code still in the instruction cache (the two types' code of a large
+    // term does not fit in it together: B1's objective-exact iteration missed it 70 000
+    // times with the blocks in row order, session 33).
     let mut a = 0;
     while a < n {
         let wa = HESSIAN_CHUNK.min(n - a);
         // The diagonal block (a, a) in symmetric jets: value, gradient and upper triangle.
-        {
-            let buf = scratch.sym(n + m + t);
-            let (zd, rest) = buf.split_at_mut(n);
-            let (vals, tmp) = rest.split_at_mut(m);
-            for (i, zi) in zd.iter_mut().enumerate() {
-                let mut v = SymJet::from(input(x, u, i));
-                if i >= a && i < a + wa {
-                    v = v.derivative(i - a);
-                }
-                *zi = v;
+        let buf = scratch.sym(n + m + t);
+        let (zd, rest) = buf.split_at_mut(n);
+        let (vals, tmp) = rest.split_at_mut(m);
+        for (i, zi) in zd.iter_mut().enumerate() {
+            let mut v = SymJet::from(input(x, u, i));
+            if i >= a && i < a + wa {
+                v = v.derivative(i - a);
             }
-            g.eval(zd, vals, tmp);
-            let s = weighted_sum(vals, w);
-            if a == 0 {
-                *value = s.re;
-            }
-            for l in 0..wa {
-                let d = s.eps[l];
-                if a + l < nx {
-                    if let Some(gx) = gx.as_deref_mut() {
-                        gx[a + l] = d;
-                    }
-                } else if let Some(gu) = gu.as_deref_mut() {
-                    gu[a + l - nx] = d;
+            *zi = v;
+        }
+        g.eval(zd, vals, tmp);
+        let s = weighted_sum(vals, w);
+        if a == 0 {
+            *value = s.re;
+        }
+        for l in 0..wa {
+            let d = s.eps[l];
+            if a + l < nx {
+                if let Some(gx) = gx.as_deref_mut() {
+                    gx[a + l] = d;
                 }
-            }
-            for p in 0..wa {
-                for q in p..wa {
-                    put(a + p, a + q, s.second(p, q));
-                }
+            } else if let Some(gu) = gu.as_deref_mut() {
+                gu[a + l - nx] = d;
             }
         }
-        // The blocks (a, b), b > a, in hyper-dual numbers.
+        for p in 0..wa {
+            for q in p..wa {
+                put(a + p, a + q, s.second(p, q));
+            }
+        }
+        a += wa;
+    }
+    // The blocks (a, b), b > a, in hyper-dual numbers.
+    let mut a = 0;
+    while a < n {
+        let wa = HESSIAN_CHUNK.min(n - a);
         let mut b = a + wa;
         while b < n {
             let wb = HESSIAN_CHUNK.min(n - b);
