@@ -176,8 +176,10 @@ fn linearize_dynamics<const P: bool>(
         values.failure = Some("dynamics");
         return false;
     }
-    copy(&mut lq.A, &b.step.dfdx);
-    copy(&mut lq.B, &b.step.dfdu);
+    // Swapped, not copied: the step's buffers are rewritten whole at the next linearisation
+    // (and receive the previous linearisation's A and B, the same sizes).
+    std::mem::swap(&mut lq.A, &mut b.step.dfdx);
+    std::mem::swap(&mut lq.B, &mut b.step.dfdu);
     for i in 0..x.len() {
         let d = b.step.f[i] - x_next[i];
         lq.b[i] = d;
@@ -273,11 +275,13 @@ fn finish_stage(node: &mut NodeEval, lq: &mut LqStage) {
         values.failure = Some("cost or soft constraint");
         return;
     }
-    copy(&mut lq.Q, &t.dfdxx);
-    copy(&mut lq.S, &t.dfdux);
-    copy(&mut lq.R, &t.dfduu);
-    copy(&mut lq.q, &t.dfdx);
-    copy(&mut lq.r, &t.dfdu);
+    // Swapped, not copied: `total` is zeroed before its next accumulation.
+    let t = &mut b.total;
+    std::mem::swap(&mut lq.Q, &mut t.dfdxx);
+    std::mem::swap(&mut lq.S, &mut t.dfdux);
+    std::mem::swap(&mut lq.R, &mut t.dfduu);
+    std::mem::swap(&mut lq.q, &mut t.dfdx);
+    std::mem::swap(&mut lq.r, &mut t.dfdu);
 }
 
 /// Exact-Hessian mode, second pass of stage `k`: adds `lambda' grad^2 F` with the adjoint
