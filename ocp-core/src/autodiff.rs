@@ -407,16 +407,63 @@ pub fn weighted_hessian<G: VectorFn>(
     x: &[f64],
     u: &[f64],
     w: &[f64],
-    out: SecondOrderOut<'_>,
+    mut out: SecondOrderOut<'_>,
+    scratch: &mut AdScratch,
+) {
+    let n = g.nx() + g.nu();
+    if n == 0 {
+        let (m, t) = (g.n_out(), g.n_tmp());
+        let buf = scratch.hyper(m + t);
+        let (vals, tmp) = buf.split_at_mut(m);
+        g.eval(&[], vals, tmp);
+        *out.value = weighted_sum(vals, w).re;
+        return;
+    }
+    // Every diagonal block first, then every off-diagonal one: each pass writes its own
+    // entries, so the order changes no number, and the passes of one scalar type run back to
+    // back with their code still in the instruction cache (the two types' code of a large
+    // term does not fit in it together: B1's objective-exact iteration missed it 70 000
+    // times with the blocks in row order, session 33).
+    for block in 0..hessian_blocks(n) {
+        weighted_hessian_block(g, x, u, w, block, &mut out, scratch);
+    }
+}
+
+/// The number of blocks [`weighted_hessian`] takes a Hessian of `n` variables in:
+/// `nc (nc + 1) / 2` with `nc = ceil(n / HESSIAN_CHUNK)` (0 without variables).
+pub fn hessian_blocks(n: usize) -> usize {
+    let nc = n.div_ceil(HESSIAN_CHUNK);
+    nc * (nc + 1) / 2
+}
+
+/// Block `block` (`< hessian_blocks(nx + nu)`) of [`weighted_hessian`]: the diagonal blocks
+/// come first (`block < nc`, in symmetric jets; block 0 also writes the value, and each
+/// diagonal block its share of the gradient), then the off-diagonal ones row by row (in
+/// hyper-dual numbers). Each block writes only its own entries of `out` (both triangles), so
+/// the blocks may run in any order, each over many points before the next (the solver runs
+/// each block of a term over a horizon's stages: one scalar type's code in the instruction
+/// cache at a time), and together they write what [`weighted_hessian`] writes.
+pub fn weighted_hessian_block<G: VectorFn>(
+    g: &G,
+    x: &[f64],
+    u: &[f64],
+    w: &[f64],
+    block: usize,
+    out: &mut SecondOrderOut<'_>,
     scratch: &mut AdScratch,
 ) {
     let (nx, nu, m, t) = (g.nx(), g.nu(), g.n_out(), g.n_tmp());
     let n = nx + nu;
     debug_assert_eq!((x.len(), u.len(), w.len()), (nx, nu, m));
+    debug_assert!(
+        block < hessian_blocks(n),
+        "block {block} of {}",
+        hessian_blocks(n)
+    );
     let SecondOrderOut {
         value,
-        mut gx,
-        mut gu,
+        gx,
+        gu,
         hxx,
         hux,
         huu,
@@ -441,22 +488,11 @@ pub fn weighted_hessian<G: VectorFn>(
             }
         }
     };
-    if n == 0 {
-        let buf = scratch.hyper(m + t);
-        let (vals, tmp) = buf.split_at_mut(m);
-        g.eval(&[], vals, tmp);
-        *value = weighted_sum(vals, w).re;
-        return;
-    }
-    // Every diagonal block first, then every off-diagonal one: each pass writes its own
-    // entries, so the order changes no number, and the passes of one scalar type run back to
-    // back with their code still in the instruction cache (the two types' code of a large
-    // term does not fit in it together: B1's objective-exact iteration missed it 70 000
-    // times with the blocks in row order, session 33).
-    let mut a = 0;
-    while a < n {
-        let wa = HESSIAN_CHUNK.min(n - a);
+    let nc = n.div_ceil(HESSIAN_CHUNK);
+    if block < nc {
         // The diagonal block (a, a) in symmetric jets: value, gradient and upper triangle.
+        let a = block * HESSIAN_CHUNK;
+        let wa = HESSIAN_CHUNK.min(n - a);
         let buf = scratch.sym(n + m + t);
         let (zd, rest) = buf.split_at_mut(n);
         let (vals, tmp) = rest.split_at_mut(m);
@@ -470,7 +506,7 @@ pub fn weighted_hessian<G: VectorFn>(
         g.eval(zd, vals, tmp);
         let s = weighted_sum(vals, w);
         if a == 0 {
-            *value = s.re;
+            **value = s.re;
         }
         for l in 0..wa {
             let d = s.eps[l];
@@ -487,38 +523,37 @@ pub fn weighted_hessian<G: VectorFn>(
                 put(a + p, a + q, s.second(p, q));
             }
         }
-        a += wa;
+        return;
     }
-    // The blocks (a, b), b > a, in hyper-dual numbers.
-    let mut a = 0;
-    while a < n {
-        let wa = HESSIAN_CHUNK.min(n - a);
-        let mut b = a + wa;
-        while b < n {
-            let wb = HESSIAN_CHUNK.min(n - b);
-            let buf = scratch.hyper(n + m + t);
-            let (zd, rest) = buf.split_at_mut(n);
-            let (vals, tmp) = rest.split_at_mut(m);
-            for (i, zi) in zd.iter_mut().enumerate() {
-                let mut v = HyperJet::from(input(x, u, i));
-                if i >= a && i < a + wa {
-                    v = v.derivative1(i - a);
-                }
-                if i >= b && i < b + wb {
-                    v = v.derivative2(i - b);
-                }
-                *zi = v;
-            }
-            g.eval(zd, vals, tmp);
-            let s = weighted_sum(vals, w);
-            for p in 0..wa {
-                for q in 0..wb {
-                    put(a + p, b + q, s.eps1eps2[p][q]);
-                }
-            }
-            b += wb;
+    // The off-diagonal block number `block - nc` in row order: (a, b), b > a.
+    let mut k = block - nc;
+    let mut ai = 0;
+    while k >= nc - 1 - ai {
+        k -= nc - 1 - ai;
+        ai += 1;
+    }
+    let bi = ai + 1 + k;
+    let (a, b) = (ai * HESSIAN_CHUNK, bi * HESSIAN_CHUNK);
+    let (wa, wb) = (HESSIAN_CHUNK.min(n - a), HESSIAN_CHUNK.min(n - b));
+    let buf = scratch.hyper(n + m + t);
+    let (zd, rest) = buf.split_at_mut(n);
+    let (vals, tmp) = rest.split_at_mut(m);
+    for (i, zi) in zd.iter_mut().enumerate() {
+        let mut v = HyperJet::from(input(x, u, i));
+        if i >= a && i < a + wa {
+            v = v.derivative1(i - a);
         }
-        a += wa;
+        if i >= b && i < b + wb {
+            v = v.derivative2(i - b);
+        }
+        *zi = v;
+    }
+    g.eval(zd, vals, tmp);
+    let s = weighted_sum(vals, w);
+    for p in 0..wa {
+        for q in 0..wb {
+            put(a + p, b + q, s.eps1eps2[p][q]);
+        }
     }
 }
 

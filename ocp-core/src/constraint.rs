@@ -2,8 +2,8 @@
 
 use crate::approx::{ConstraintApprox, HessianBlock};
 use crate::autodiff::{
-    jacobian, jacobian_rows, weighted_hessian, AdScratch, AutoDiff, Scalar, SecondOrderOut,
-    VectorFn,
+    hessian_blocks, jacobian, jacobian_rows, weighted_hessian_block, AdScratch, AutoDiff, Scalar,
+    SecondOrderOut, VectorFn,
 };
 use crate::context::StageContext;
 use crate::error::OcpError;
@@ -105,6 +105,39 @@ pub trait Constraint: Send + Sync {
         _scratch: &mut AdScratch,
     ) -> bool {
         false
+    }
+
+    /// How many passes [`Constraint::weighted_hessian_pass`] takes the Hessian of
+    /// [`Constraint::weighted_hessian`] in, at points of `n` variables (`x` and `u` together:
+    /// a terminal node has no inputs). 1, the default: the whole of it in one.
+    fn hessian_passes(&self, n: usize) -> usize {
+        let _ = n;
+        1
+    }
+
+    /// Pass `pass` (`< hessian_passes(x.len() + u.len())`) of [`Constraint::weighted_hessian`]: each pass
+    /// writes its own entries of `out`, and all of them together what
+    /// [`Constraint::weighted_hessian`] writes, the same numbers. A solver may run one pass
+    /// over many points before the next (the automatic derivatives' passes are the Hessian's
+    /// blocks, each in one dual-number type, whose code then stays in the instruction cache).
+    /// Returns what [`Constraint::weighted_hessian`] returns, at every pass. The default runs
+    /// the whole Hessian at pass 0 and nothing at the others.
+    #[allow(clippy::too_many_arguments)]
+    fn weighted_hessian_pass(
+        &self,
+        pass: usize,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        w: &[f64],
+        out: &mut HessianBlock,
+        scratch: &mut AdScratch,
+    ) -> bool {
+        if pass == 0 {
+            self.weighted_hessian(ctx, x, u, w, out, scratch)
+        } else {
+            true
+        }
     }
 
     /// Scales `s_i` of the rows at `(x, u)`: the term is `s_i h_i`, with `s_i` held constant
@@ -252,18 +285,38 @@ impl<T: ConstraintFn> Constraint for AutoDiff<T> {
         out: &mut HessianBlock,
         scratch: &mut AdScratch,
     ) -> bool {
+        // The passes in turn: `autodiff::weighted_hessian`'s blocks in its order.
+        for pass in 0..self.hessian_passes(x.len() + u.len()) {
+            self.weighted_hessian_pass(pass, ctx, x, u, w, out, scratch);
+        }
+        true
+    }
+    fn hessian_passes(&self, n: usize) -> usize {
+        hessian_blocks(n)
+    }
+    fn weighted_hessian_pass(
+        &self,
+        pass: usize,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        w: &[f64],
+        out: &mut HessianBlock,
+        scratch: &mut AdScratch,
+    ) -> bool {
         let g = ConstraintAsVectorFn {
             f: &self.0,
             ctx,
             nu: u.len(),
         };
         let mut value = 0.0;
-        weighted_hessian(
+        weighted_hessian_block(
             &g,
             x,
             u,
             w,
-            SecondOrderOut {
+            pass,
+            &mut SecondOrderOut {
                 value: &mut value,
                 gx: None,
                 gu: None,

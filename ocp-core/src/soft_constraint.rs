@@ -55,6 +55,13 @@ pub struct SoftConstraintBuffers {
     /// evaluating new ones. Fresh buffers are not frozen, so a standalone linearisation takes
     /// the scales at its own point.
     frozen: bool,
+    /// Whether the last [`SoftConstraint::add_gauss_newton_part`] left an exact curvature term
+    /// to form ([`SoftConstraint::exact_curvature_pass`]) and add
+    /// ([`SoftConstraint::add_exact_curvature`]).
+    curvature_pending: bool,
+    /// Whether every pass so far formed its share of `hess` (the constraint gives second
+    /// derivatives).
+    curvature_given: bool,
 }
 
 impl SoftConstraintBuffers {
@@ -138,6 +145,8 @@ impl SoftConstraint {
             scales: vec![1.0; nh],
             scaled: false,
             frozen: false,
+            curvature_pending: false,
+            curvature_given: false,
         }
     }
 
@@ -254,7 +263,34 @@ impl SoftConstraint {
 
     /// Adds `scale` times the value, gradient and Hessian of the penalty total to `out` (the
     /// solver accumulates every term of a node this way, without intermediate copies).
+    ///
+    /// The same as [`SoftConstraint::add_gauss_newton_part`], then every
+    /// [`SoftConstraint::exact_curvature_pass`] and [`SoftConstraint::add_exact_curvature`],
+    /// which a solver may instead run one part at a time over many points.
     pub fn add_quadratic_approximation(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        curvature: Curvature,
+        scale: f64,
+        buf: &mut SoftConstraintBuffers,
+        out: &mut CostApprox,
+        scratch: &mut AdScratch,
+    ) {
+        self.add_gauss_newton_part(ctx, x, u, curvature, scale, buf, out, scratch);
+        for pass in 0..self.exact_curvature_passes(buf, x.len() + u.len()) {
+            self.exact_curvature_pass(pass, ctx, x, u, buf, scratch);
+        }
+        self.add_exact_curvature(buf, out);
+    }
+
+    /// The first part of [`SoftConstraint::add_quadratic_approximation`]: the values, the
+    /// gradient and the Gauss-Newton term `P'' g g^T` added to `out`, and with
+    /// [`Curvature::Exact`] the weights of the exact curvature term kept in `buf` for the
+    /// passes that form it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_gauss_newton_part(
         &self,
         ctx: &StageContext,
         x: &[f64],
@@ -320,7 +356,7 @@ impl SoftConstraint {
             &buf.curvatures,
             &buf.rows[..nh * n],
         );
-        self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
+        self.prepare_exact_curvature(curvature, any_curvature, buf);
     }
 
     /// [`SoftConstraint::add_quadratic_approximation`] for a constraint whose rows each read one
@@ -370,7 +406,7 @@ impl SoftConstraint {
                 BoundTarget::Input(_) => {}
             }
         }
-        self.add_exact_curvature(ctx, x, u, curvature, any_curvature, buf, out, scratch);
+        self.prepare_exact_curvature(curvature, any_curvature, buf);
     }
 
     /// One row's penalty `p = P(h)`: adds `scale P(h)` to `value`, sets `weight = scale P'(h)`
@@ -382,42 +418,72 @@ impl SoftConstraint {
         (scale * p.d1, scale * p.d2)
     }
 
-    /// In the exact mode, adds the constraint's own curvature `sum_i P'(h_i) grad^2 h_i` (the
-    /// weights `P'(h_i)` already in `buf.weights`).
-    #[allow(clippy::too_many_arguments)]
+    /// Whether an exact curvature term is to be formed after the Gauss-Newton part, and its
+    /// weights: `P'(s_i h_i) s_i` where the rows are `s_i h_i` with `s_i` constant.
     #[inline(always)]
-    fn add_exact_curvature(
+    fn prepare_exact_curvature(
         &self,
-        ctx: &StageContext,
-        x: &[f64],
-        u: &[f64],
         curvature: Curvature,
         any_curvature: bool,
         buf: &mut SoftConstraintBuffers,
-        out: &mut CostApprox,
-        scratch: &mut AdScratch,
     ) {
-        if !(curvature == Curvature::Exact && self.exact_curvature && any_curvature) {
-            return;
-        }
-        if buf.scaled {
+        buf.curvature_pending =
+            curvature == Curvature::Exact && self.exact_curvature && any_curvature;
+        buf.curvature_given = false;
+        if buf.curvature_pending && buf.scaled {
             // The rows are `s_i h_i` with `s_i` constant: `sum_i P'(s_i h_i) s_i grad^2 h_i`.
             for (w, s) in buf.weights.iter_mut().zip(&buf.scales) {
                 *w *= s;
             }
         }
-        if self.constraint.weighted_hessian(
+    }
+
+    /// How many [`SoftConstraint::exact_curvature_pass`]es the last
+    /// [`SoftConstraint::add_gauss_newton_part`] into `buf` left, at a point of `n` variables
+    /// (0 when it left no exact curvature term: Gauss-Newton, a term without it, or no row
+    /// with `P' != 0`).
+    pub fn exact_curvature_passes(&self, buf: &SoftConstraintBuffers, n: usize) -> usize {
+        if buf.curvature_pending {
+            self.constraint.hessian_passes(n)
+        } else {
+            0
+        }
+    }
+
+    /// Pass `pass` of the exact curvature term `sum_i P'(h_i) grad^2 h_i`, into `buf` (at the
+    /// point of the last [`SoftConstraint::add_gauss_newton_part`] into it; see
+    /// [`Constraint::weighted_hessian_pass`]).
+    pub fn exact_curvature_pass(
+        &self,
+        pass: usize,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        buf: &mut SoftConstraintBuffers,
+        scratch: &mut AdScratch,
+    ) {
+        let given = self.constraint.weighted_hessian_pass(
+            pass,
             ctx,
             x,
             u,
             buf.weights.as_slice(),
             &mut buf.hess,
             scratch,
-        ) {
+        );
+        buf.curvature_given = given && (pass == 0 || buf.curvature_given);
+    }
+
+    /// The last part of [`SoftConstraint::add_quadratic_approximation`]: the exact curvature
+    /// term its passes formed in `buf`, added to `out` (nothing when none was left to form or
+    /// the constraint gives no second derivatives).
+    pub fn add_exact_curvature(&self, buf: &mut SoftConstraintBuffers, out: &mut CostApprox) {
+        if buf.curvature_pending && buf.curvature_given {
             axpy_matrix(&mut out.dfdxx, 1.0, &buf.hess.dfdxx);
             axpy_matrix(&mut out.dfdux, 1.0, &buf.hess.dfdux);
             axpy_matrix(&mut out.dfduu, 1.0, &buf.hess.dfduu);
         }
+        buf.curvature_pending = false;
     }
 }
 

@@ -302,6 +302,50 @@ fn weighted_hessians_across_chunks_match_finite_differences() {
     check::<14, 16>(&mut rng, &ctx);
 }
 
+/// The passes of `Constraint::weighted_hessian_pass` (the Hessian's blocks), run in any order
+/// (here backwards, over stale contents), write bitwise what `weighted_hessian` writes in one
+/// call, with one pass or several (terminal nodes: no inputs), and a pass count of 1 without
+/// variables' blocks to split.
+#[test]
+fn weighted_hessian_passes_in_any_order_are_the_whole_hessian() {
+    let mut rng = StdRng::seed_from_u64(33);
+    let ctx = StageContext::at_time(0.0);
+    fn check<const NX: usize, const NU: usize>(rng: &mut StdRng, ctx: &StageContext, nu: usize) {
+        let term = AutoDiff(Coupled::<NX, NU>);
+        let x = random_vec(rng, NX, 1.0);
+        let u = random_vec(rng, nu, 1.0);
+        let w = random_vec(rng, 2, 1.0);
+        let mut scratch = AdScratch::for_sizes(NX + NU, 2, 0);
+        let mut whole = HessianBlock::zeros(NX, nu);
+        assert!(term.weighted_hessian(ctx, &x, &u, &w, &mut whole, &mut scratch));
+        let passes = term.hessian_passes(NX + nu);
+        let nc = (NX + nu).div_ceil(6);
+        assert_eq!(passes, nc * (nc + 1) / 2, "{NX} + {nu}");
+        let mut split = HessianBlock::zeros(NX, nu);
+        for m in [&mut split.dfdxx, &mut split.dfdux, &mut split.dfduu] {
+            m.fill(f64::NAN);
+        }
+        for pass in (0..passes).rev() {
+            assert!(term.weighted_hessian_pass(pass, ctx, &x, &u, &w, &mut split, &mut scratch));
+        }
+        for (a, b) in [
+            (&whole.dfdxx, &split.dfdxx),
+            (&whole.dfdux, &split.dfdux),
+            (&whole.dfduu, &split.dfduu),
+        ] {
+            assert!(
+                linalg::same_bits(a.as_slice(), b.as_slice()),
+                "{NX} + {nu}: {a} against {b}"
+            );
+        }
+    }
+    check::<4, 1>(&mut rng, &ctx, 1);
+    check::<8, 4>(&mut rng, &ctx, 4);
+    check::<8, 4>(&mut rng, &ctx, 0);
+    check::<9, 4>(&mut rng, &ctx, 4);
+    check::<14, 16>(&mut rng, &ctx, 16);
+}
+
 /// Jacobians of more than `JACOBIAN_CHUNK` inputs (one wide pass up to
 /// `JACOBIAN_CHUNK_WIDE`, several beyond) are bitwise those of passes of `JACOBIAN_CHUNK`
 /// directions, computed here by hand: each lane's derivative comes from the same operations.

@@ -129,6 +129,9 @@ pub(crate) fn linearize_stages_by_term<'a, const P: bool>(
                 linearize_constraint::<P>(&input(k0 + i), curv, j, term, node, &mut shared);
             }
         }
+        if curv == Curvature::Exact && term.effective_weight() != 0.0 {
+            exact_curvature_by_pass::<P>(&input, k0, j, term, nodes, &mut shared);
+        }
     }
     for (node, lq) in nodes.iter_mut().zip(lq.iter_mut()) {
         if ok(node) {
@@ -216,7 +219,7 @@ fn linearize_costs<const P: bool>(input: &NodeInput, node: &mut NodeEval, scratc
 }
 
 /// Soft constraint `j`'s part of [`linearize_stages_by_term`]: its penalty's approximation added to the
-/// node's total, its values kept.
+/// node's total (but for an exact curvature term, [`exact_curvature_by_pass`]), its values kept.
 fn linearize_constraint<const P: bool>(
     input: &NodeInput,
     curv: Curvature,
@@ -243,7 +246,9 @@ fn linearize_constraint<const P: bool>(
         lap(start, times, 1 + n_costs + j, false);
         return;
     }
-    soft.add_quadratic_approximation(
+    // The exact curvature term, if any, follows over the whole block
+    // (`exact_curvature_by_pass`).
+    soft.add_gauss_newton_part(
         &ctx,
         x,
         u,
@@ -255,6 +260,55 @@ fn linearize_constraint<const P: bool>(
     );
     copy(&mut b.h[j], &b.soft[j].lin.h);
     lap(start, times, 1 + n_costs + j, false);
+}
+
+/// Soft constraint `j`'s exact curvature term at every stage of the block, one pass
+/// ([`SoftConstraint::exact_curvature_pass`]: a block of the Hessian in one dual-number type)
+/// over all the stages before the next, then added to each stage's total: the same numbers
+/// as [`SoftConstraint::add_quadratic_approximation`] stage by stage, with one type's code in
+/// the instruction cache at a time.
+fn exact_curvature_by_pass<'a, const P: bool>(
+    input: &impl Fn(usize) -> NodeInput<'a>,
+    k0: usize,
+    j: usize,
+    term: &Term<SoftConstraint>,
+    nodes: &mut [NodeEval],
+    scratch: &mut AdScratch,
+) {
+    let soft = term.term();
+    let clock_of = 1 + input(k0).problem.stage_costs.len() + j;
+    for pass in 0.. {
+        let mut any = false;
+        for (i, node) in nodes.iter_mut().enumerate() {
+            if node.values.failure.is_some() {
+                continue;
+            }
+            let inp = input(k0 + i);
+            let NodeEval {
+                reference,
+                buffers: b,
+                times,
+                ..
+            } = node;
+            if pass >= soft.exact_curvature_passes(&b.soft[j], inp.x.len() + inp.u.len()) {
+                continue;
+            }
+            any = true;
+            let start = clock::<P>();
+            let ctx = stage_context(&inp, reference);
+            soft.exact_curvature_pass(pass, &ctx, inp.x, inp.u, &mut b.soft[j], scratch);
+            lap(start, times, clock_of, false);
+        }
+        if !any {
+            break;
+        }
+    }
+    for node in nodes.iter_mut() {
+        if node.values.failure.is_none() {
+            let b = &mut node.buffers;
+            soft.add_exact_curvature(&mut b.soft[j], &mut b.total);
+        }
+    }
 }
 
 /// The last part of [`linearize_stages_by_term`]: the penalty total, the finiteness check and the
