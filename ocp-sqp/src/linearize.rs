@@ -1,4 +1,5 @@
-//! Evaluation and linearisation of one node: the stage-wise work that may run in parallel.
+//! Evaluation and linearisation of the nodes: the stage-wise work, a term at a time over a
+//! block of stages (blocks may run in parallel), and the terminal node.
 
 use crate::riccati::{LqStage, LqTerminal};
 use crate::settings::HessianMode;
@@ -80,6 +81,11 @@ fn curvature(mode: HessianMode) -> Curvature {
     }
 }
 
+/// The profiling clock of stage soft constraint `j` (after the dynamics' and the costs').
+fn constraint_clock(problem: &OcpProblem, j: usize) -> usize {
+    1 + problem.stage_costs.len() + j
+}
+
 /// The stage context of node `input.k` against its reference.
 fn stage_context<'a>(input: &NodeInput<'a>, reference: &'a NodeReference) -> StageContext<'a> {
     StageContext {
@@ -98,8 +104,8 @@ fn stage_context<'a>(input: &NodeInput<'a>, reference: &'a NodeReference) -> Sta
 /// then the costs, then each soft constraint in turn, then the checks), with one
 /// automatic-differentiation scratch for the block: each term's code stays in the
 /// instruction cache, and the scratch in the data cache, over the block instead of being
-/// fetched again at every stage (session 33: 92 % fewer instruction-cache misses, 7 % less
-/// time on B1's real-time iteration). Each stage gets the same operations in the same order
+/// fetched again at every stage (session 33: 91 % fewer instruction-cache misses, about 5 %
+/// less time on B1's real-time iteration). Each stage gets the same operations in the same order
 /// whatever the block, so the same bits (the thread tests compare blockings).
 pub(crate) fn linearize_stages_by_term<'a, const P: bool>(
     input: impl Fn(usize) -> NodeInput<'a>,
@@ -236,14 +242,14 @@ fn linearize_constraint<const P: bool>(
     } = node;
     let ctx = stage_context(input, reference);
     let (x, u, dt) = (input.x, input.u, input.dt);
-    let n_costs = input.problem.stage_costs.len();
+    let clock_of = constraint_clock(input.problem, j);
     let w = term.effective_weight();
     let soft = term.term();
     let start = clock::<P>();
     if w == 0.0 {
         // Still report its values (scaled where it was evaluated: it has no frozen scales).
         soft.value(&ctx, x, u, b.h[j].as_mut_slice(), scratch);
-        lap(start, times, 1 + n_costs + j, false);
+        lap(start, times, clock_of, false);
         return;
     }
     // The exact curvature term, if any, follows over the whole block
@@ -259,7 +265,7 @@ fn linearize_constraint<const P: bool>(
         scratch,
     );
     copy(&mut b.h[j], &b.soft[j].lin.h);
-    lap(start, times, 1 + n_costs + j, false);
+    lap(start, times, clock_of, false);
 }
 
 /// Soft constraint `j`'s exact curvature term at every stage of the block, one pass
@@ -276,7 +282,7 @@ fn exact_curvature_by_pass<'a, const P: bool>(
     scratch: &mut AdScratch,
 ) {
     let soft = term.term();
-    let clock_of = 1 + input(k0).problem.stage_costs.len() + j;
+    let clock_of = constraint_clock(input(k0).problem, j);
     for pass in 0.. {
         let mut any = false;
         for (i, node) in nodes.iter_mut().enumerate() {
@@ -619,7 +625,7 @@ fn evaluate_constraint<const P: bool>(
     } = node;
     let ctx = stage_context(input, reference);
     let (x, u, dt) = (input.x, input.u, input.dt);
-    let n_costs = input.problem.stage_costs.len();
+    let clock_of = constraint_clock(input.problem, j);
     let w = term.effective_weight();
     // The row scales frozen for this solve: the objective its steps are made for.
     let h = b.h[j].as_mut_slice();
@@ -634,7 +640,7 @@ fn evaluate_constraint<const P: bool>(
                 .term()
                 .value_at_frozen_scales(&ctx, x, u, h, &b.soft[j], scratch);
     }
-    lap(start, times, 1 + n_costs + j, true);
+    lap(start, times, clock_of, true);
 }
 
 /// The last part of [`evaluate_stages_by_term`]: a non-finite objective noted.

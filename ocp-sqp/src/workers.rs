@@ -139,11 +139,11 @@ impl Workers {
     }
 
     /// Runs `f(k0, &mut a[k0..k1], &mut b[k0..k1])` over blocks of consecutive stages that
-    /// together cover `0..a.len()` once (`b` at least as long; no block, no call, when `a` is empty), each block on whichever thread
-    /// claims it: [`Workers::for_each`] for work that runs better a block at a time (one term
-    /// over every stage of the block before the next term, say). The blocks shrink as the
-    /// stages run out; with one thread, or one stage, it is one block. Panics as
-    /// [`Workers::for_each`].
+    /// together cover `0..a.len()` once (`b` at least as long; no call when `a` is empty),
+    /// each block on whichever thread claims it: [`Workers::for_each`] for work that runs
+    /// better a block at a time (one term over every stage of the block before the next
+    /// term, say). The blocks shrink as the stages run out; with one thread, or one stage, it
+    /// is one block. Panics as [`Workers::for_each`].
     pub fn for_each_block<A, B, F>(&self, a: &mut [A], b: &mut [B], f: F)
     where
         A: Send,
