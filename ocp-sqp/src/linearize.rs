@@ -3,7 +3,7 @@
 
 use crate::riccati::{LqStage, LqTerminal};
 use crate::settings::HessianMode;
-use crate::workspace::{NodeEval, NodeReference, NodeValues, TermClock};
+use crate::workspace::{NodeBuffers, NodeEval, NodeValues, TermClock};
 use nalgebra::DVector;
 use ocp_core::linalg::{all_finite, axpy_matrix, copy, project_to_min_eigenvalue};
 use ocp_core::{
@@ -86,15 +86,35 @@ fn constraint_clock(problem: &OcpProblem, j: usize) -> usize {
     1 + problem.stage_costs.len() + j
 }
 
-/// The stage context of node `input.k` against its reference.
-fn stage_context<'a>(input: &NodeInput<'a>, reference: &'a NodeReference) -> StageContext<'a> {
-    StageContext {
-        t: input.t,
-        k: input.k,
-        dt: input.dt,
-        params: &input.problem.parameters,
-        x_ref: reference.x_ref.as_slice(),
-        u_ref: reference.u_ref.as_slice(),
+/// A stage's context (time, parameters, its reference) and the parts of its storage that
+/// each part of its evaluation writes.
+struct StageParts<'c> {
+    ctx: StageContext<'c>,
+    b: &'c mut NodeBuffers,
+    times: &'c mut [TermClock],
+    values: &'c mut NodeValues,
+}
+
+fn stage_parts<'c>(input: &NodeInput<'c>, node: &'c mut NodeEval) -> StageParts<'c> {
+    let NodeEval {
+        reference,
+        buffers,
+        values,
+        times,
+        ..
+    } = node;
+    StageParts {
+        ctx: StageContext {
+            t: input.t,
+            k: input.k,
+            dt: input.dt,
+            params: &input.problem.parameters,
+            x_ref: reference.x_ref.as_slice(),
+            u_ref: reference.u_ref.as_slice(),
+        },
+        b: buffers,
+        times,
+        values,
     }
 }
 
@@ -155,14 +175,12 @@ fn linearize_dynamics<const P: bool>(
     lq: &mut LqStage,
     scratch: &mut AdScratch,
 ) -> bool {
-    let NodeEval {
-        reference,
-        buffers: b,
+    let StageParts {
+        ctx,
+        b,
         times,
         values,
-        ..
-    } = node;
-    let ctx = stage_context(input, reference);
+    } = stage_parts(input, node);
     let (x, u, x_next) = (input.x, input.u, input.x_next);
     *values = NodeValues::default();
     let start = clock::<P>();
@@ -200,14 +218,12 @@ fn linearize_dynamics<const P: bool>(
 
 /// The costs' part of [`linearize_stages_by_term`]: the node's total approximation restarted with them.
 fn linearize_costs<const P: bool>(input: &NodeInput, node: &mut NodeEval, scratch: &mut AdScratch) {
-    let NodeEval {
-        reference,
-        buffers: b,
+    let StageParts {
+        ctx,
+        b,
         times,
         values,
-        ..
-    } = node;
-    let ctx = stage_context(input, reference);
+    } = stage_parts(input, node);
     let (x, u, dt) = (input.x, input.u, input.dt);
     b.total.set_zero();
     for (i, term) in input.problem.stage_costs.iter().enumerate() {
@@ -234,13 +250,7 @@ fn linearize_constraint<const P: bool>(
     node: &mut NodeEval,
     scratch: &mut AdScratch,
 ) {
-    let NodeEval {
-        reference,
-        buffers: b,
-        times,
-        ..
-    } = node;
-    let ctx = stage_context(input, reference);
+    let StageParts { ctx, b, times, .. } = stage_parts(input, node);
     let (x, u, dt) = (input.x, input.u, input.dt);
     let clock_of = constraint_clock(input.problem, j);
     let w = term.effective_weight();
@@ -290,18 +300,12 @@ fn exact_curvature_by_pass<'a, const P: bool>(
                 continue;
             }
             let inp = input(k0 + i);
-            let NodeEval {
-                reference,
-                buffers: b,
-                times,
-                ..
-            } = node;
+            let StageParts { ctx, b, times, .. } = stage_parts(&inp, node);
             if pass >= soft.exact_curvature_passes(&b.soft[j], inp.x.len() + inp.u.len()) {
                 continue;
             }
             any = true;
             let start = clock::<P>();
-            let ctx = stage_context(&inp, reference);
             soft.exact_curvature_pass(pass, &ctx, inp.x, inp.u, &mut b.soft[j], scratch);
             lap(start, times, clock_of, false);
         }
@@ -556,14 +560,12 @@ pub(crate) fn evaluate_stages_by_term<'a, const P: bool>(
 
 /// The dynamics' part of [`evaluate_stages_by_term`]: the node's values restarted with the defect.
 fn evaluate_dynamics<const P: bool>(input: &NodeInput, node: &mut NodeEval) {
-    let NodeEval {
-        reference,
-        buffers: b,
+    let StageParts {
+        ctx,
+        b,
         times,
         values,
-        ..
-    } = node;
-    let ctx = stage_context(input, reference);
+    } = stage_parts(input, node);
     let (x, x_next) = (input.x, input.x_next);
     *values = NodeValues::default();
     let start = clock::<P>();
@@ -590,13 +592,9 @@ fn evaluate_dynamics<const P: bool>(input: &NodeInput, node: &mut NodeEval) {
 
 /// The costs' part of [`evaluate_stages_by_term`].
 fn evaluate_costs<const P: bool>(input: &NodeInput, node: &mut NodeEval, scratch: &mut AdScratch) {
-    let NodeEval {
-        reference,
-        times,
-        values,
-        ..
-    } = node;
-    let ctx = stage_context(input, reference);
+    let StageParts {
+        ctx, times, values, ..
+    } = stage_parts(input, node);
     let (x, u, dt) = (input.x, input.u, input.dt);
     for (i, term) in input.problem.stage_costs.iter().enumerate() {
         let w = term.effective_weight();
@@ -616,14 +614,12 @@ fn evaluate_constraint<const P: bool>(
     node: &mut NodeEval,
     scratch: &mut AdScratch,
 ) {
-    let NodeEval {
-        reference,
-        buffers: b,
+    let StageParts {
+        ctx,
+        b,
         times,
         values,
-        ..
-    } = node;
-    let ctx = stage_context(input, reference);
+    } = stage_parts(input, node);
     let (x, u, dt) = (input.x, input.u, input.dt);
     let clock_of = constraint_clock(input.problem, j);
     let w = term.effective_weight();
