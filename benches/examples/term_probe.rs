@@ -21,6 +21,7 @@ fn main() {
         params: &problem.parameters,
         x_ref: &xr,
         u_ref: &ur,
+        node_flow: None,
     };
     let mut scratch = problem.make_scratch();
     let reps = 200_000;

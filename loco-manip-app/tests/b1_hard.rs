@@ -70,6 +70,7 @@ fn b1_with_hard_input_bounds() {
             params: &problem.parameters,
             x_ref: &x_ref,
             u_ref: &u_ref,
+            node_flow: None,
         };
         discrete_step(
             problem.dynamics(),

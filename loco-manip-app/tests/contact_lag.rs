@@ -61,6 +61,7 @@ fn the_sliding_speeds_follow_the_command_through_a_first_order_lag() {
         params: &p,
         x_ref: &r,
         u_ref: &[],
+        node_flow: None,
     };
     let mut buffers = DiscretizationBuffers::new(10, 4);
     let mut x = X0.to_vec();
@@ -117,6 +118,7 @@ fn the_robot_barriers_read_the_lagged_speed() {
         params: &p,
         x_ref: &r,
         u_ref: &[],
+        node_flow: None,
     };
     let cbf = |model: ObjectModel| RobotCbf {
         model,
@@ -193,6 +195,7 @@ fn the_planner_starts_the_sliding_speeds_from_the_previous_plan() {
         params: &problem.parameters,
         x_ref: &r,
         u_ref: &[],
+        node_flow: None,
     };
     let mut scratch = problem.make_scratch();
     let tracking = problem

@@ -39,6 +39,7 @@ fn acceleration(model: &ObjectModel, x: &[f64], r: &[f64], dt: f64) -> [f64; 3] 
         params: &params,
         x_ref: r,
         u_ref: &[],
+        node_flow: None,
     };
     let mut xdot = vec![0.0; x.len()];
     PlannerDynamics(model.clone()).flow(&ctx, x, &[0.0; 4], &mut xdot);
@@ -126,6 +127,7 @@ fn damped_readings_derivatives_match_finite_differences() {
         params: &params,
         x_ref: &r,
         u_ref: &[],
+        node_flow: None,
     };
     let x = [0.25, 0.08, 0.1, 0.05, 0.02, -0.1, 0.05, -0.1];
     let u = [30.0, 20.0, 0.2, -0.3];
@@ -184,6 +186,7 @@ fn the_motion_reading_has_no_stiffness_and_damps() {
             params: &params,
             x_ref: &r,
             u_ref: &[],
+            node_flow: None,
         };
         let mut out = FlowJacobian::zeros(8, 4);
         let mut scratch = AdScratch::for_sizes(12, 8, 40);

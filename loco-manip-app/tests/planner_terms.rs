@@ -45,6 +45,7 @@ fn simulate(
                 params,
                 x_ref: &r,
                 u_ref: &[],
+                node_flow: None,
             };
             let mut out = vec![0.0; nx];
             dynamics.flow(&ctx, x, u, &mut out);
@@ -105,6 +106,7 @@ fn object_cbf_matches_derivatives_of_b_along_a_trajectory() {
             params: &params,
             x_ref: &r,
             u_ref: &[],
+            node_flow: None,
         };
         let mut hv = [0.0; 2];
         cbf.constraint(&ctx, &xs[k], &U, &mut hv);
@@ -163,6 +165,7 @@ fn robot_cbf_matches_derivative_of_b_along_a_trajectory() {
             params: &params,
             x_ref: &r,
             u_ref: &[],
+            node_flow: None,
         };
         let mut hv = [0.0; 4];
         cbf.constraint(&ctx, &xs[k], &U, &mut hv);
@@ -227,6 +230,7 @@ fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
             params: &params,
             x_ref: &r,
             u_ref: &[],
+            node_flow: None,
         };
         let s = model.tracking(&ctx, &xs[k]).s;
         let hm = loco_manip_app::object::mass_matrix(
@@ -254,6 +258,7 @@ fn clf_is_minus_vdot_minus_decay_along_a_trajectory() {
             params: &params,
             x_ref: &r,
             u_ref: &[],
+            node_flow: None,
         };
         let mut hv = [0.0];
         clf.constraint(&ctx, &xs[k], &U, &mut hv);
@@ -278,6 +283,7 @@ fn check_every_term(model: &ObjectModel, x: &[f64], u: &[f64], r: &[f64]) {
         params: &params,
         x_ref: r,
         u_ref: &[],
+        node_flow: None,
     };
     let clf = AutoDiff(ClfConstraint {
         model: model.clone(),
@@ -369,6 +375,7 @@ fn clf_yields_to_the_barriers_node_by_node() {
         params: &params,
         x_ref: &r,
         u_ref: &[],
+        node_flow: None,
     };
     let x = [1.25, 0.0, 0.0, 0.1, 0.2, 0.05, 0.0, 0.0];
     let u = [10.0, 5.0, 0.0, 0.0];
@@ -431,6 +438,7 @@ fn robot_barriers_saturate_without_changing_their_sign() {
             params: &params,
             x_ref: &[],
             u_ref: &[],
+            node_flow: None,
         };
         let (mut h, mut hs) = ([0.0; 4], [0.0; 4]);
         plain.constraint(&ctx, &X0, &U, &mut h);
@@ -466,6 +474,7 @@ fn robot_barriers_saturate_without_changing_their_sign() {
         params: &params,
         x_ref: &[],
         u_ref: &[],
+        node_flow: None,
     };
     let (mut h, mut hs) = ([0.0; 4], [0.0; 4]);
     plain.constraint(&ctx, &X0, &U, &mut h);

@@ -17,8 +17,8 @@ use num_dual::DualNum;
 ///
 /// Write arithmetic with `f64` data as `x * 2.0` (not `2.0 * x`), lift a constant with
 /// `D::from(c)`, and read a value with `x.re()`.
-pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
-impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
+pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync + 'static {}
+impl<T: DualNum<Primitive = f64> + Copy + Send + Sync + 'static> Scalar for T {}
 
 /// Directions of each side of a Hessian block: a [`SymJet`]'s on the diagonal, a
 /// [`HyperJet`]'s off it. Six (session 13, with [`SymJet`] on the diagonal: the planner's
@@ -107,6 +107,27 @@ impl AdScratch {
     /// As [`AdScratch::seeds_and_jets`] for wide jets (`n <= JACOBIAN_CHUNK_WIDE`).
     fn wide_seeds_and_jets(&mut self, n: usize, len: usize) -> (&mut [WideJet], &mut [WideJet]) {
         seeds_and_buffer(&mut self.wide_seeds, &mut self.wide, n, len)
+    }
+
+    /// The temporaries (`t` of them after `m` outputs) of the last Jacobian pass this scratch
+    /// ran for a function of `n` inputs: narrow jets for one narrow pass, wide jets for one
+    /// wide pass or the last of several (whose derivative lanes are that pass's directions
+    /// only), nothing without inputs.
+    pub(crate) fn last_pass_temporaries(
+        &self,
+        n: usize,
+        m: usize,
+        t: usize,
+    ) -> PassTemporaries<'_> {
+        if n == 0 {
+            PassTemporaries::None
+        } else if n <= JACOBIAN_CHUNK {
+            PassTemporaries::Narrow(&self.jets[m..m + t])
+        } else if n <= JACOBIAN_CHUNK_WIDE {
+            PassTemporaries::Wide(&self.wide[m..m + t])
+        } else {
+            PassTemporaries::Wide(&self.wide[n + m..n + m + t])
+        }
     }
 
     fn wide(&mut self, len: usize) -> &mut [WideJet] {
@@ -277,6 +298,13 @@ fn one_pass<G: VectorFn, T: TakeJets, const N: usize>(
         *v = o.re;
     }
     take.take(0, zd.len(), out);
+}
+
+/// [`AdScratch::last_pass_temporaries`].
+pub(crate) enum PassTemporaries<'a> {
+    None,
+    Narrow(&'a [Jet]),
+    Wide(&'a [WideJet]),
 }
 
 /// What a Jacobian pass does with its outputs, for jets of any width.

@@ -3,7 +3,7 @@
 
 use crate::approx::FlowJacobian;
 use crate::autodiff::{AdScratch, Scalar};
-use crate::context::StageContext;
+use crate::context::{NodeFlow, StageContext};
 use crate::dynamics::Dynamics;
 use crate::linalg::{axpy_matrix, copy, gemm, scale, zero, Op};
 use nalgebra::{DMatrix, DVector};
@@ -131,6 +131,64 @@ pub fn discrete_step(
     step_generic(integrator, dt, x, u, out, tmp, |off, s, k| {
         dynamics.flow(&ctx.with_time(ctx.t + off), s, u, k)
     });
+}
+
+/// [`discrete_step`], also recording the flow at the step's start (the integrator's first
+/// stage, `f(x, u, t)`) into `flow` as values, for the node's costs and constraints
+/// ([`StageContext::flow`]).
+///
+/// # Panics
+/// As [`discrete_step`]; and when `flow` was not made for `nx` states.
+#[allow(clippy::too_many_arguments)]
+pub fn discrete_step_recording_flow(
+    dynamics: &dyn Dynamics,
+    integrator: Integrator,
+    ctx: &StageContext,
+    dt: f64,
+    x: &[f64],
+    u: &[f64],
+    out: &mut [f64],
+    buffers: &mut DiscretizationBuffers,
+    flow: &mut NodeFlow,
+) {
+    discrete_step(dynamics, integrator, ctx, dt, x, u, out, buffers);
+    // Both integrators keep their first stage, `k1 = f(x, u, t)`, first in the temporaries.
+    flow.set_values(&buffers.tmp[..x.len()]);
+}
+
+/// [`discrete_jacobian`], also recording the flow at the step's start into `flow`: the
+/// dynamics' own record ([`Dynamics::discrete_step_jacobian_recording_flow`]: jets for
+/// [`crate::AutoDiff`]), or, on the chain rule's path, jets made of the first stage's flow and
+/// its Jacobian.
+///
+/// # Panics
+/// As [`discrete_jacobian`]; and when `flow` was not made for `nx` states.
+#[allow(clippy::too_many_arguments)]
+pub fn discrete_jacobian_recording_flow(
+    dynamics: &dyn Dynamics,
+    integrator: Integrator,
+    ctx: &StageContext,
+    dt: f64,
+    x: &[f64],
+    u: &[f64],
+    out: &mut FlowJacobian,
+    buffers: &mut DiscretizationBuffers,
+    scratch: &mut AdScratch,
+    flow: &mut NodeFlow,
+) {
+    flow.clear();
+    if dynamics.discrete_step_jacobian_recording_flow(ctx, integrator, dt, x, u, out, flow, scratch)
+    {
+        return;
+    }
+    discrete_jacobian(dynamics, integrator, ctx, dt, x, u, out, buffers, scratch);
+    let b = buffers;
+    match integrator {
+        Integrator::Euler => {
+            flow.set_from_jacobian(b.flow.f.as_slice(), &b.flow.dfdx, &b.flow.dfdu)
+        }
+        Integrator::Rk4 => flow.set_from_jacobian(b.k[0].as_slice(), &b.dkx[0], &b.dku[0]),
+    }
 }
 
 /// `F(x, u)` and its exact sensitivities `dF/dx`, `dF/du` (stored in `out.f`, `out.dfdx`,

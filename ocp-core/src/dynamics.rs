@@ -2,9 +2,10 @@
 
 use crate::approx::{FlowJacobian, HessianBlock};
 use crate::autodiff::{
-    jacobian, weighted_hessian, AdScratch, AutoDiff, Scalar, SecondOrderOut, VectorFn,
+    jacobian, weighted_hessian, AdScratch, AutoDiff, PassTemporaries, Scalar, SecondOrderOut,
+    VectorFn,
 };
-use crate::context::StageContext;
+use crate::context::{NodeFlow, StageContext};
 use crate::discretization::{step_generic, Integrator};
 
 /// Dynamics written once, generic over the scalar: the user-facing trait.
@@ -87,6 +88,28 @@ pub trait Dynamics: Send + Sync {
         _scratch: &mut AdScratch,
     ) -> bool {
         false
+    }
+
+    /// [`Dynamics::discrete_step_jacobian`], also recording into `flow` the flow `f(x, u, t)`
+    /// at the step's start, for the node's costs and constraints ([`StageContext::flow`]):
+    /// its values, and its jets where the step's Jacobian was taken in one pass of jets (the
+    /// seeds the node's other terms use). Called with `flow` cleared; the default records
+    /// nothing and returns what `discrete_step_jacobian` returns (with `false`,
+    /// [`crate::discrete_jacobian_recording_flow`] records the flow from the chain rule's
+    /// first stage instead). [`crate::AutoDiff`] records the jets its pass computed anyway.
+    #[allow(clippy::too_many_arguments)]
+    fn discrete_step_jacobian_recording_flow(
+        &self,
+        ctx: &StageContext,
+        integrator: Integrator,
+        dt: f64,
+        x: &[f64],
+        u: &[f64],
+        out: &mut FlowJacobian,
+        _flow: &mut NodeFlow,
+        scratch: &mut AdScratch,
+    ) -> bool {
+        self.discrete_step_jacobian(ctx, integrator, dt, x, u, out, scratch)
     }
 
     /// Second derivatives of `lambda' F(x, u)`, `F` the discretised step of `integrator` over
@@ -218,6 +241,28 @@ impl<T: DynamicsFn> Dynamics for AutoDiff<T> {
             &mut out.dfdu,
             scratch,
         );
+        true
+    }
+    fn discrete_step_jacobian_recording_flow(
+        &self,
+        ctx: &StageContext,
+        integrator: Integrator,
+        dt: f64,
+        x: &[f64],
+        u: &[f64],
+        out: &mut FlowJacobian,
+        flow: &mut NodeFlow,
+        scratch: &mut AdScratch,
+    ) -> bool {
+        self.discrete_step_jacobian(ctx, integrator, dt, x, u, out, scratch);
+        // The integrator's first temporaries are the flow at the step's start (`k1`), as the
+        // pass computed them.
+        let (nx, n) = (x.len(), x.len() + u.len());
+        match scratch.last_pass_temporaries(n, nx, integrator.temporaries(nx)) {
+            PassTemporaries::Narrow(tmp) => flow.set_jets(&tmp[..nx], n),
+            PassTemporaries::Wide(tmp) => flow.set_jets(&tmp[..nx], n),
+            PassTemporaries::None => {}
+        }
         true
     }
     fn discrete_weighted_hessian(

@@ -74,9 +74,12 @@ pub use approx::{ConstraintApprox, CostApprox, FlowJacobian, HessianBlock};
 pub use autodiff::{AdScratch, AutoDiff, Scalar, VectorFn};
 pub use collection::{Term, TermSet};
 pub use constraint::{BoundTarget, BoxConstraint, Constraint, ConstraintFn, SingleEntryRow};
-pub use context::StageContext;
+pub use context::{NodeFlow, StageContext};
 pub use cost::{Cost, CostFn, QuadraticTrackingCost};
-pub use discretization::{discrete_jacobian, discrete_step, DiscretizationBuffers, Integrator};
+pub use discretization::{
+    discrete_jacobian, discrete_jacobian_recording_flow, discrete_step,
+    discrete_step_recording_flow, DiscretizationBuffers, Integrator,
+};
 pub use dynamics::{Dynamics, DynamicsFn};
 pub use error::OcpError;
 pub use penalty::{

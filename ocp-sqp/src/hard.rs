@@ -243,6 +243,7 @@ impl HardConstraints {
                 params: &problem.parameters,
                 x_ref: node.reference.x_ref.as_slice(),
                 u_ref: node.reference.u_ref.as_slice(),
+                node_flow: None,
             };
             let x = xs[k].as_slice();
             let u: &[f64] = if k < n { us[k].as_slice() } else { &[] };

@@ -7,7 +7,8 @@ use crate::workspace::{NodeBuffers, NodeEval, NodeValues, TermClock};
 use nalgebra::DVector;
 use ocp_core::linalg::{all_finite, axpy_matrix, copy, project_to_min_eigenvalue};
 use ocp_core::{
-    discrete_jacobian, discrete_step, AdScratch, Curvature, OcpProblem, SoftConstraint,
+    discrete_jacobian, discrete_jacobian_recording_flow, discrete_step,
+    discrete_step_recording_flow, AdScratch, Curvature, NodeFlow, OcpProblem, SoftConstraint,
     StageContext, Term,
 };
 use std::time::{Duration, Instant};
@@ -95,26 +96,58 @@ struct StageParts<'c> {
     values: &'c mut NodeValues,
 }
 
+/// The parts of a stage for its costs and soft constraints: the context carries the flow the
+/// stage's dynamics recorded in this pass ([`StageContext::flow`]).
 fn stage_parts<'c>(input: &NodeInput<'c>, node: &'c mut NodeEval) -> StageParts<'c> {
     let NodeEval {
         reference,
         buffers,
         values,
         times,
-        ..
+        flow,
     } = node;
     StageParts {
-        ctx: StageContext {
-            t: input.t,
-            k: input.k,
-            dt: input.dt,
-            params: &input.problem.parameters,
-            x_ref: reference.x_ref.as_slice(),
-            u_ref: reference.u_ref.as_slice(),
-        },
+        ctx: stage_context(input, reference, Some(flow)),
         b: buffers,
         times,
         values,
+    }
+}
+
+/// The parts of a stage for its dynamics, which record the flow (so the context has none).
+fn dynamics_parts<'c>(
+    input: &NodeInput<'c>,
+    node: &'c mut NodeEval,
+) -> (StageParts<'c>, &'c mut NodeFlow) {
+    let NodeEval {
+        reference,
+        buffers,
+        values,
+        times,
+        flow,
+    } = node;
+    let parts = StageParts {
+        ctx: stage_context(input, reference, None),
+        b: buffers,
+        times,
+        values,
+    };
+    (parts, flow)
+}
+
+fn stage_context<'c>(
+    input: &NodeInput<'c>,
+    reference: &'c crate::workspace::NodeReference,
+    flow: Option<&'c NodeFlow>,
+) -> StageContext<'c> {
+    StageContext {
+        t: input.t,
+        k: input.k,
+        dt: input.dt,
+        params: &input.problem.parameters,
+        x_ref: reference.x_ref.as_slice(),
+        u_ref: reference.u_ref.as_slice(),
+        node_flow: flow,
     }
 }
 
@@ -163,6 +196,7 @@ pub(crate) fn linearize_stages_by_term<'a, const P: bool>(
         if ok(node) {
             finish_stage(node, lq);
         }
+        node.flow.clear();
     }
     nodes[0].buffers.scratch = shared;
 }
@@ -175,16 +209,19 @@ fn linearize_dynamics<const P: bool>(
     lq: &mut LqStage,
     scratch: &mut AdScratch,
 ) -> bool {
-    let StageParts {
-        ctx,
-        b,
-        times,
-        values,
-    } = stage_parts(input, node);
+    let (
+        StageParts {
+            ctx,
+            b,
+            times,
+            values,
+        },
+        flow,
+    ) = dynamics_parts(input, node);
     let (x, u, x_next) = (input.x, input.u, input.x_next);
     *values = NodeValues::default();
     let start = clock::<P>();
-    discrete_jacobian(
+    discrete_jacobian_recording_flow(
         input.problem.dynamics(),
         input.problem.integrator,
         &ctx,
@@ -194,6 +231,7 @@ fn linearize_dynamics<const P: bool>(
         &mut b.step,
         &mut b.disc,
         scratch,
+        flow,
     );
     lap(start, times, 0, false);
     if !all_finite(b.step.f.as_slice())
@@ -378,6 +416,7 @@ pub(crate) fn add_dynamics_curvature<const P: bool>(
         params: &problem.parameters,
         x_ref: reference.x_ref.as_slice(),
         u_ref: reference.u_ref.as_slice(),
+        node_flow: None,
     };
     let start = clock::<P>();
     let provided = problem.dynamics().discrete_weighted_hessian(
@@ -478,6 +517,7 @@ pub(crate) fn linearize_terminal<const P: bool>(
         params: &problem.parameters,
         x_ref: reference.x_ref.as_slice(),
         u_ref: &[],
+        node_flow: None,
     };
     let mut values = NodeValues::default();
     b.total.set_zero();
@@ -560,16 +600,19 @@ pub(crate) fn evaluate_stages_by_term<'a, const P: bool>(
 
 /// The dynamics' part of [`evaluate_stages_by_term`]: the node's values restarted with the defect.
 fn evaluate_dynamics<const P: bool>(input: &NodeInput, node: &mut NodeEval) {
-    let StageParts {
-        ctx,
-        b,
-        times,
-        values,
-    } = stage_parts(input, node);
+    let (
+        StageParts {
+            ctx,
+            b,
+            times,
+            values,
+        },
+        flow,
+    ) = dynamics_parts(input, node);
     let (x, x_next) = (input.x, input.x_next);
     *values = NodeValues::default();
     let start = clock::<P>();
-    discrete_step(
+    discrete_step_recording_flow(
         input.problem.dynamics(),
         input.problem.integrator,
         &ctx,
@@ -578,6 +621,7 @@ fn evaluate_dynamics<const P: bool>(input: &NodeInput, node: &mut NodeEval) {
         input.u,
         b.f_value.as_mut_slice(),
         &mut b.disc,
+        flow,
     );
     lap(start, times, 0, true);
     for i in 0..x.len() {
@@ -641,6 +685,7 @@ fn evaluate_constraint<const P: bool>(
 
 /// The last part of [`evaluate_stages_by_term`]: a non-finite objective noted.
 fn finish_evaluation(node: &mut NodeEval) {
+    node.flow.clear();
     let values = &mut node.values;
     if !(values.cost + values.penalty).is_finite() && values.failure.is_none() {
         values.failure = Some("cost or soft constraint");
@@ -673,6 +718,7 @@ pub(crate) fn evaluate_terminal<const P: bool>(
         params: &problem.parameters,
         x_ref: reference.x_ref.as_slice(),
         u_ref: &[],
+        node_flow: None,
     };
     let mut values = NodeValues::default();
     let n_costs = problem.terminal_costs.len();
@@ -750,6 +796,7 @@ pub(crate) fn find_culprit(
         } else {
             reference.u_ref.as_slice()
         },
+        node_flow: None,
     };
     let culprit = |what: &'static str, name: &str, derivative: bool| {
         Some(Culprit {

@@ -1077,6 +1077,7 @@ impl SqpSolver {
                     params: &problem.parameters,
                     x_ref: node.reference.x_ref.as_slice(),
                     u_ref: node.reference.u_ref.as_slice(),
+                    node_flow: None,
                 };
                 let (x, u) = (self.xs[k].as_slice(), self.us[k].as_slice());
                 soft.refresh_row_scales(&ctx, x, u, &mut node.buffers.soft[j]);
@@ -1090,6 +1091,7 @@ impl SqpSolver {
             params: &problem.parameters,
             x_ref: node.reference.x_ref.as_slice(),
             u_ref: &[],
+            node_flow: None,
         };
         let x = self.xs[n].as_slice();
         for (term, buf) in problem

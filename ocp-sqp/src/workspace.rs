@@ -3,7 +3,7 @@
 use nalgebra::{DMatrix, DVector};
 use ocp_core::linalg::EigenWork;
 use ocp_core::{
-    AdScratch, CostApprox, DiscretizationBuffers, FlowJacobian, HessianBlock, OcpProblem,
+    AdScratch, CostApprox, DiscretizationBuffers, FlowJacobian, HessianBlock, NodeFlow, OcpProblem,
     SingleEntryRow, SoftConstraintBuffers,
 };
 
@@ -66,6 +66,10 @@ pub(crate) struct NodeEval {
     /// Each term's time in this solve when profiling: a stage node's dynamics, costs and soft
     /// constraints, a terminal node's costs and soft constraints, in the problem's order.
     pub times: Vec<TermClock>,
+    /// The dynamics' flow at the stage's start as its step's evaluation or linearisation left
+    /// it, for the stage's costs and soft constraints in the same pass
+    /// ([`ocp_core::StageContext::flow`]); cleared when the pass is over.
+    pub flow: NodeFlow,
 }
 
 impl NodeEval {
@@ -106,6 +110,7 @@ impl NodeEval {
             },
             values: NodeValues::default(),
             times: vec![TermClock::default(); clocks],
+            flow: NodeFlow::new(nx, nu),
         }
     }
 }

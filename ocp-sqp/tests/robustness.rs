@@ -109,6 +109,7 @@ fn nan_met_along_the_way_is_survived() {
             params: &problem.parameters,
             x_ref: &[],
             u_ref: &[],
+            node_flow: None,
         };
         let mut next = [0.0];
         let mut buffers = DiscretizationBuffers::new(1, 1);

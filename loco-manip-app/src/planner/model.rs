@@ -472,6 +472,11 @@ pub fn distance_barrier<D: Scalar>(
 /// Object CBFs of relative degree 2 (eqs. 45a, 46a), one per obstacle:
 /// `B = |O_j - p| - R_jm`, `h = Bddot + beta Bdot + alpha B`, `Bddot` through the predicted
 /// `qddot(x, u)` and the obstacle's constant-velocity motion.
+///
+/// `qddot` is the planner dynamics' flow where the solver hands it over
+/// ([`ocp_core::StageContext::flow`]), else [`ObjectModel::acceleration`] of `model`: the two
+/// are the same numbers only if `model` is the problem's dynamics' model, as
+/// [`crate::planner::build_problem`] makes it.
 #[derive(Debug, Clone)]
 pub struct ObjectCbf {
     /// The shared object model.
@@ -501,12 +506,20 @@ impl ConstraintFn for ObjectCbf {
         self.radii.len()
     }
     fn constraint<D: Scalar>(&self, ctx: &StageContext, x: &[D], u: &[D], h: &mut [D]) {
-        let a = self.model.acceleration(ctx, &Rotation::new(x[2]), x, u);
+        // The predicted acceleration: the planner dynamics' own (`xdot[3..6]`, the same
+        // function at the same point), where the solver hands their flow over.
+        let a = match ctx.flow::<D>() {
+            Some(xdot) => [xdot[3], xdot[4]],
+            None => {
+                let a = self.model.acceleration(ctx, &Rotation::new(x[2]), x, u);
+                [a[0], a[1]]
+            }
+        };
         for (j, &radius) in self.radii.iter().enumerate() {
             let (o, v) = ParamLayout::obstacle_at(ctx.params, j, ctx.t);
             let e = [x[0] - o[0], x[1] - o[1]];
             let edot = [x[3] - v[0], x[4] - v[1]];
-            let (b, bd, bdd) = distance_barrier(e, edot, [a[0], a[1]], radius);
+            let (b, bd, bdd) = distance_barrier(e, edot, a, radius);
             h[j] = bdd + bd * self.beta + b * self.alpha;
         }
     }
