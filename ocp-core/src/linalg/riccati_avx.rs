@@ -18,9 +18,9 @@ use super::riccati::{
     RiccatiStage,
 };
 use std::arch::x86_64::{
-    __m256d, _mm256_add_pd, _mm256_blend_pd, _mm256_loadu_pd, _mm256_mul_pd,
-    _mm256_permute2f128_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
-    _mm256_unpackhi_pd, _mm256_unpacklo_pd,
+    __m256d, _mm256_add_pd, _mm256_blend_pd, _mm256_cvtsd_f64, _mm256_loadu_pd, _mm256_mul_pd,
+    _mm256_permute2f128_pd, _mm256_permute4x64_pd, _mm256_set1_pd, _mm256_setzero_pd,
+    _mm256_storeu_pd, _mm256_sub_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd, _mm256_xor_pd,
 };
 
 type V = __m256d;
@@ -413,18 +413,22 @@ unsafe fn cols4(m: &[f64], rows: usize, o: usize, blk: usize) -> [V; 4] {
 /// As [`step_8x4`].
 #[inline(always)]
 unsafe fn factor_inputs<M: MulAdd>(h: &mut [f64; Z * Z], inv: &mut [f64; U]) -> Result<(), usize> {
+    // The factored columns stay in registers too: each pivot reads the earlier columns' entries
+    // and its own diagonal from them, not from the stores just made (the same values).
+    let mut l = [[_mm256_setzero_pd(); 3]; U];
     for j in 0..U {
         let mut c = [ld(h, Z * j), ld(h, Z * j + 4), ld(h, Z * j + 8)];
         for k in 0..j {
-            let s = bc(-h[Z * k + j]);
+            // `-L(j, k)` in every lane: lane `j` of the factored column `k`'s first register.
+            let s = _mm256_xor_pd(splat_lane(l[k][0], j), _mm256_set1_pd(-0.0));
             for v in 0..3 {
-                c[v] = M::vmadd(s, ld(h, Z * k + 4 * v), c[v]);
+                c[v] = M::vmadd(s, l[k][v], c[v]);
             }
         }
         for v in 0..3 {
             st(h, Z * j + 4 * v, c[v]);
         }
-        let d = h[Z * j + j];
+        let d = _mm256_cvtsd_f64(splat_lane(c[0], j));
         if !(d > 0.0 && d.is_finite()) {
             return Err(j);
         }
@@ -432,12 +436,27 @@ unsafe fn factor_inputs<M: MulAdd>(h: &mut [f64; Z * Z], inv: &mut [f64; U]) -> 
         let r = 1.0 / d;
         let s = bc(r);
         for v in 0..3 {
-            st(h, Z * j + 4 * v, _mm256_mul_pd(c[v], s));
+            l[j][v] = _mm256_mul_pd(c[v], s);
+            st(h, Z * j + 4 * v, l[j][v]);
         }
         h[Z * j + j] = d;
         inv[j] = r;
     }
     Ok(())
+}
+
+/// Lane `lane` (`< 4`) of `v` in every lane.
+///
+/// # Safety
+/// AVX2.
+#[inline(always)]
+unsafe fn splat_lane(v: V, lane: usize) -> V {
+    match lane {
+        0 => _mm256_permute4x64_pd::<0x00>(v),
+        1 => _mm256_permute4x64_pd::<0x55>(v),
+        2 => _mm256_permute4x64_pd::<0xAA>(v),
+        _ => _mm256_permute4x64_pd::<0xFF>(v),
+    }
 }
 
 /// The forward node of [`super::riccati_rollout_step`] for `nx = 8`, `nu = 4` (the matrix-vector
