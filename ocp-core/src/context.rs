@@ -122,9 +122,10 @@ impl NodeFlow {
         }
         // The pass's jet type is the narrow one up to `JACOBIAN_CHUNK` inputs, the wide one up
         // to `JACOBIAN_CHUNK_WIDE`; beyond, several passes of other seeds, not recorded.
-        let fits = |width: usize| N == width && n_inputs <= width;
+        let fits = |width: usize| N == width && n_inputs >= 1 && n_inputs <= width;
+        // Every lane as the pass left it (those past the inputs are the term's own pass's too).
         self.record_jets(
-            n_inputs,
+            N,
             fits(JACOBIAN_CHUNK),
             fits(JACOBIAN_CHUNK_WIDE),
             |i| xdot[i].re,
@@ -159,9 +160,9 @@ impl NodeFlow {
         );
     }
 
-    /// With the values recorded: the jets of `n` inputs (`re(i)`, lane `l` of output `i`
-    /// `lane(i, l)`, the lanes past `n` zero) into the narrow or the wide record, as `narrow`
-    /// or `wide` says and the storage was made for; neither: the values only.
+    /// With the values recorded: the jets (`re(i)`, lane `l < n` of output `i` `lane(i, l)`,
+    /// the lanes past `n` zero) into the narrow or the wide record, as `narrow` or `wide` says
+    /// and the storage was made for; neither (or no lanes): the values only.
     fn record_jets(
         &mut self,
         n: usize,
