@@ -451,6 +451,23 @@ impl FrictionPatch {
     /// multiply-adds, so they give the same bits (test `wide_evaluation_is_bitwise_the_scalar_one`).
     fn eval(&self, m: &Matrix3<f64>, nu_star: &Vector3<f64>, nu: &Vector3<f64>, eps: f64) -> Eval {
         #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            /// # Safety
+            /// The CPU supports AVX-512F (and so AVX2).
+            #[target_feature(enable = "avx512f")]
+            unsafe fn wider(
+                patch: &FrictionPatch,
+                m: &Matrix3<f64>,
+                nu_star: &Vector3<f64>,
+                nu: &Vector3<f64>,
+                eps: f64,
+            ) -> Eval {
+                patch.eval_impl::<true, true>(m, nu_star, nu, eps)
+            }
+            // SAFETY: detection found AVX-512F.
+            return unsafe { wider(self, m, nu_star, nu, eps) };
+        }
+        #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             /// # Safety
             /// The CPU supports AVX2.
@@ -462,18 +479,19 @@ impl FrictionPatch {
                 nu: &Vector3<f64>,
                 eps: f64,
             ) -> Eval {
-                patch.eval_impl::<true>(m, nu_star, nu, eps)
+                patch.eval_impl::<true, false>(m, nu_star, nu, eps)
             }
             // SAFETY: detection found AVX2.
             return unsafe { wide(self, m, nu_star, nu, eps) };
         }
-        self.eval_impl::<false>(m, nu_star, nu, eps)
+        self.eval_impl::<false, false>(m, nu_star, nu, eps)
     }
 
     /// `AVX`: the smoothed terms through [`smoothed_sums_avx2`] (call only where the CPU has
-    /// AVX2).
+    /// AVX2); `AVX512` as well: the whole groups of eight points first through
+    /// [`smoothed_sums_avx512`] (only where it has AVX-512F).
     #[inline(always)]
-    fn eval_impl<const AVX: bool>(
+    fn eval_impl<const AVX: bool, const AVX512: bool>(
         &self,
         m: &Matrix3<f64>,
         nu_star: &Vector3<f64>,
@@ -498,10 +516,25 @@ impl FrictionPatch {
             let mut acc = [[0.0; 4]; 10];
             let mut start = 0;
             #[cfg(target_arch = "x86_64")]
-            if AVX {
-                // SAFETY: `AVX` is set only on the AVX2 path of `eval`.
+            if AVX512 {
+                // SAFETY: `AVX512` is set only on the AVX-512F path of `eval`.
                 start = unsafe {
-                    smoothed_sums_avx2(&self.xs, &self.ys, &self.weights, nu, eps2, &mut acc)
+                    smoothed_sums_avx512(&self.xs, &self.ys, &self.weights, nu, eps2, &mut acc)
+                };
+            }
+            #[cfg(target_arch = "x86_64")]
+            if AVX {
+                // SAFETY: `AVX` is set only on the AVX2 and AVX-512F paths of `eval`. The points
+                // from `start` (a multiple of four) go into the lanes they would have anyway.
+                start += unsafe {
+                    smoothed_sums_avx2(
+                        &self.xs[start..],
+                        &self.ys[start..],
+                        &self.weights[start..],
+                        nu,
+                        eps2,
+                        &mut acc,
+                    )
                 };
             }
             while start < n {
@@ -941,6 +974,85 @@ unsafe fn smoothed_sums_avx2(
     4 * groups
 }
 
+/// [`smoothed_sums_avx2`] eight points at a time: each group's terms in 512-bit registers, then
+/// added into `acc` as the 256-bit routine adds them, its first four points and then its last
+/// four (point `c` into lane `c % 4`, in point order), so the sums are bitwise the scalar
+/// code's too. Returns how many points it took (a multiple of eight).
+///
+/// # Safety
+/// The CPU supports AVX-512F; `xs`, `ys`, `ws` have the same length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn smoothed_sums_avx512(
+    xs: &[f64],
+    ys: &[f64],
+    ws: &[f64],
+    nu: &Vector3<f64>,
+    eps2: f64,
+    acc: &mut [[f64; 4]; 10],
+) -> usize {
+    use std::arch::x86_64::*;
+    debug_assert!(xs.len() == ys.len() && xs.len() == ws.len());
+    let groups = xs.len() / 8;
+    let (n0, n1, n2) = (
+        _mm512_set1_pd(nu[0]),
+        _mm512_set1_pd(nu[1]),
+        _mm512_set1_pd(nu[2]),
+    );
+    let (one, two, e2) = (
+        _mm512_set1_pd(1.0),
+        _mm512_set1_pd(2.0),
+        _mm512_set1_pd(eps2),
+    );
+    // The sign bit, flipped with an integer exclusive or (AVX-512F has no `xor_pd`).
+    let sign = _mm512_set1_epi64(i64::MIN);
+    let mut a = [_mm256_setzero_pd(); 10];
+    for (q, lane) in a.iter_mut().enumerate() {
+        *lane = _mm256_loadu_pd(acc[q].as_ptr());
+    }
+    let (mul, add, sub) = (_mm512_mul_pd, _mm512_add_pd, _mm512_sub_pd);
+    for g in 0..groups {
+        let i = 8 * g;
+        let x = _mm512_loadu_pd(xs.as_ptr().add(i));
+        let y = _mm512_loadu_pd(ys.as_ptr().add(i));
+        let w = _mm512_loadu_pd(ws.as_ptr().add(i));
+        let vx = sub(n0, mul(n2, y));
+        let vy = add(n1, mul(n2, x));
+        let v2 = add(mul(vx, vx), mul(vy, vy));
+        let s = _mm512_sqrt_pd(add(v2, e2));
+        let inv_s = _mm512_div_pd(one, s);
+        let (ux, uy) = (mul(vx, inv_s), mul(vy, inv_s));
+        let k = mul(w, inv_s);
+        let p11 = mul(k, sub(one, mul(ux, ux)));
+        let minus_k = _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(k), sign));
+        let p12 = mul(mul(minus_k, ux), uy);
+        let p22 = mul(k, sub(one, mul(uy, uy)));
+        let t = [
+            mul(w, s),
+            mul(w, ux),
+            mul(w, uy),
+            mul(w, sub(mul(x, uy), mul(y, ux))),
+            p11,
+            p12,
+            sub(mul(x, p12), mul(y, p11)),
+            p22,
+            sub(mul(x, p22), mul(y, p12)),
+            add(
+                sub(mul(mul(y, y), p11), mul(mul(mul(two, x), y), p12)),
+                mul(mul(x, x), p22),
+            ),
+        ];
+        for q in 0..10 {
+            a[q] = _mm256_add_pd(a[q], _mm512_castpd512_pd256(t[q]));
+            a[q] = _mm256_add_pd(a[q], _mm512_extractf64x4_pd::<1>(t[q]));
+        }
+    }
+    for (q, lane) in a.iter().enumerate() {
+        _mm256_storeu_pd(acc[q].as_mut_ptr(), *lane);
+    }
+    8 * groups
+}
+
 /// A grid of equal cells: point `i gy + j` at `(x_i, y_j)`, each with area fraction `a`. The
 /// clipped-pressure solve sums `max(0, z)` terms of a linear `z = t0 + t1 x + t2 y` over the
 /// points; along one row (`x_i` fixed) `z` is monotone in `j`, so the points where `z > 0` are
@@ -1143,7 +1255,7 @@ mod tests {
         }
         let mut rng = rand::rngs::StdRng::seed_from_u64(11);
         let m = Matrix3::new(8.0, 0.0, 0.3, 0.0, 8.0, -0.2, 0.3, -0.2, 0.4);
-        for grid in [[20, 20], [7, 5], [3, 1], [1, 1]] {
+        for grid in [[20, 20], [9, 5], [7, 5], [3, 4], [3, 1], [1, 1]] {
             let mut p =
                 FrictionPatch::new([0.5, 0.4], grid, PressureModel::Balanced, 0.5, 80.0).unwrap();
             p.set_pressure_centre([0.02, -0.01]);
@@ -1152,8 +1264,11 @@ mod tests {
                 let nu = Vector3::new(r(), r(), 3.0 * r());
                 let nu_star = Vector3::new(r(), r(), r());
                 let eps = if rng.random_bool(0.2) { 0.0 } else { 1e-3 };
-                let scalar = p.eval_impl::<false>(&m, &nu_star, &nu, eps);
+                let scalar = p.eval_impl::<false, false>(&m, &nu_star, &nu, eps);
+                // The best build here (the 512-bit one where the CPU has it), and the 256-bit
+                // one alone.
                 let wide = p.eval(&m, &nu_star, &nu, eps);
+                let avx2 = p.eval_impl::<true, false>(&m, &nu_star, &nu, eps);
                 let bits = |e: &Eval| {
                     let mut v = vec![e.f.to_bits()];
                     v.extend(e.grad.iter().map(|x| x.to_bits()));
@@ -1161,6 +1276,7 @@ mod tests {
                     v
                 };
                 assert_eq!(bits(&scalar), bits(&wide), "grid {grid:?}, nu {nu:?}");
+                assert_eq!(bits(&scalar), bits(&avx2), "grid {grid:?}, nu {nu:?}");
             }
         }
     }
