@@ -128,7 +128,7 @@ pub fn b1_obstacle(j: usize) -> [f64; 2] {
     }
     let k = j - 2;
     let along = 1.0 + 0.5 * (k / 2) as f64;
-    let side = if k % 2 == 0 { 1.6 } else { -1.6 };
+    let side = if k.is_multiple_of(2) { 1.6 } else { -1.6 };
     // Points along the diagonal (the path), moved off it perpendicular by `side`.
     let s = std::f64::consts::FRAC_1_SQRT_2;
     [along - side * s, along + side * s]

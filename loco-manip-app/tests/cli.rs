@@ -476,7 +476,7 @@ fn assert_animation(path: &Path, header: &[String], data: &[Vec<f64>], robots: u
     let stride = 4; // 100 Hz ticks, 25 Hz frames
     assert_eq!(
         t.len(),
-        (data.len() - 1) / stride + 1 + usize::from((data.len() - 1) % stride != 0)
+        (data.len() - 1) / stride + 1 + usize::from(!(data.len() - 1).is_multiple_of(stride))
     );
     let c = |name: &str| column(header, name);
     for (k, &tk) in t.iter().enumerate() {

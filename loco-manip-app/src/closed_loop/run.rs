@@ -304,7 +304,7 @@ pub fn run_scenario(scenario: &Scenario, options: RunOptions) -> Result<RunLog, 
     let mut step = 0usize;
     while step <= total_steps {
         let t = step as f64 * dt;
-        if step % steps_per_tick == 0 {
+        if step.is_multiple_of(steps_per_tick) {
             // Planner tick on the (noisy) estimate.
             let q = body.q();
             let qd = body.qdot();

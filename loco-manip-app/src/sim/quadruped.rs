@@ -99,7 +99,7 @@ impl Quadruped {
         external: &[PointForce],
     ) -> Option<Result<QpInfo, MpcError>> {
         let mut result = None;
-        if self.steps % self.mpc_every == 0 {
+        if self.steps.is_multiple_of(self.mpc_every) {
             result = Some(self.controller.update_mpc(t, estimate, cmd));
         }
         self.controller.update_legs(t, estimate, cmd);
