@@ -77,9 +77,16 @@ pub struct NodeFlow {
     values: Vec<f64>,
     jets: Vec<Jet>,
     wide: Vec<WideJet>,
-    /// Which record holds: 0 none, 1 the values, 2 the jets (and values), 3 the wide jets (and
-    /// values).
-    holds: u8,
+    holds: Record,
+}
+
+/// Which of [`NodeFlow`]'s records holds the flow (the jets come with their values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Record {
+    None,
+    Values,
+    Jets,
+    WideJets,
 }
 
 impl NodeFlow {
@@ -94,19 +101,19 @@ impl NodeFlow {
                 WideJet::from(0.0);
                 jets(n > JACOBIAN_CHUNK && n <= JACOBIAN_CHUNK_WIDE, nx)
             ],
-            holds: 0,
+            holds: Record::None,
         }
     }
 
     /// Forgets what it held.
     pub fn clear(&mut self) {
-        self.holds = 0;
+        self.holds = Record::None;
     }
 
     /// Records the flow's values (`nx` of them); forgets any jets.
     pub fn set_values(&mut self, xdot: &[f64]) {
         self.values.copy_from_slice(xdot);
-        self.holds = 1;
+        self.holds = Record::Values;
     }
 
     /// Records the flow as the jets of a Jacobian pass over `n_inputs` inputs (each `xdot_i`
@@ -183,26 +190,26 @@ impl NodeFlow {
             }
         }
         let nx = self.values.len();
-        self.holds = 1;
+        self.holds = Record::Values;
         if n == 0 {
             return;
         }
         if narrow && self.jets.len() == nx {
             fill(&mut self.jets, n, re, lane);
-            self.holds = 2;
+            self.holds = Record::Jets;
         } else if wide && self.wide.len() == nx {
             fill(&mut self.wide, n, re, lane);
-            self.holds = 3;
+            self.holds = Record::WideJets;
         }
     }
 
     /// The recorded flow in the scalar type `D`, if it holds one of that type.
     pub fn as_scalars<D: Scalar>(&self) -> Option<&[D]> {
         let jets: &dyn Any = match self.holds {
-            0 => return None,
-            2 => &self.jets,
-            3 => &self.wide,
-            _ => &(),
+            Record::None => return None,
+            Record::Jets => &self.jets,
+            Record::WideJets => &self.wide,
+            Record::Values => &(),
         };
         let values: &dyn Any = &self.values;
         jets.downcast_ref::<Vec<D>>()

@@ -181,7 +181,7 @@ pub fn discrete_jacobian_recording_flow(
     {
         return;
     }
-    discrete_jacobian(dynamics, integrator, ctx, dt, x, u, out, buffers, scratch);
+    chain_rule_jacobian(dynamics, integrator, ctx, dt, x, u, out, buffers, scratch);
     let b = buffers;
     match integrator {
         Integrator::Euler => {
@@ -212,6 +212,23 @@ pub fn discrete_jacobian(
     if dynamics.discrete_step_jacobian(ctx, integrator, dt, x, u, out, scratch) {
         return;
     }
+    chain_rule_jacobian(dynamics, integrator, ctx, dt, x, u, out, buffers, scratch);
+}
+
+/// [`discrete_jacobian`]'s chain rule through the integrator's stages from the continuous
+/// Jacobians (the stages' flows and Jacobians left in `buffers`).
+#[allow(clippy::too_many_arguments)]
+fn chain_rule_jacobian(
+    dynamics: &dyn Dynamics,
+    integrator: Integrator,
+    ctx: &StageContext,
+    dt: f64,
+    x: &[f64],
+    u: &[f64],
+    out: &mut FlowJacobian,
+    buffers: &mut DiscretizationBuffers,
+    scratch: &mut AdScratch,
+) {
     let nx = x.len();
     let b = buffers;
     match integrator {

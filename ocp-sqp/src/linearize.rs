@@ -395,13 +395,7 @@ pub(crate) fn add_dynamics_curvature<const P: bool>(
     lq: &mut LqStage,
 ) {
     let NodeInput {
-        problem,
-        k,
-        t,
-        dt,
-        x,
-        u,
-        ..
+        problem, dt, x, u, ..
     } = *input;
     let NodeEval {
         reference,
@@ -409,15 +403,7 @@ pub(crate) fn add_dynamics_curvature<const P: bool>(
         times,
         ..
     } = node;
-    let ctx = StageContext {
-        t,
-        k,
-        dt,
-        params: &problem.parameters,
-        x_ref: reference.x_ref.as_slice(),
-        u_ref: reference.u_ref.as_slice(),
-        node_flow: None,
-    };
+    let ctx = stage_context(input, reference, None);
     let start = clock::<P>();
     let provided = problem.dynamics().discrete_weighted_hessian(
         &ctx,

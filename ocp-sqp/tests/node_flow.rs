@@ -231,34 +231,12 @@ fn a_barrier_reading_the_flow_takes_the_same_iterates_as_one_computing_it() {
 /// recorded from the first stage's Jacobian, and equals the automatic one's jets.
 #[test]
 fn analytic_dynamics_hand_over_their_flow_as_jets_of_the_first_stage() {
-    struct Analytic(DraggedMass);
-    impl Dynamics for Analytic {
-        fn nx(&self) -> usize {
-            4
-        }
-        fn nu(&self) -> usize {
-            2
-        }
-        fn flow(&self, ctx: &StageContext, x: &[f64], u: &[f64], xdot: &mut [f64]) {
-            self.0.flow(ctx, x, u, xdot)
-        }
-        fn flow_jacobian(
-            &self,
-            ctx: &StageContext,
-            x: &[f64],
-            u: &[f64],
-            out: &mut FlowJacobian,
-            scratch: &mut AdScratch,
-        ) {
-            AutoDiff(self.0).flow_jacobian(ctx, x, u, out, scratch)
-        }
-    }
     let model = DraggedMass { drag: 0.3 };
     let (x, u) = ([0.3, -0.2, 0.7, -0.4], [0.5, 1.5]);
     let ctx = StageContext::at_time(0.2);
     let mut flows = Vec::new();
     for dynamics in [
-        Box::new(Analytic(model)) as Box<dyn Dynamics>,
+        Box::new(ByStages(model)) as Box<dyn Dynamics>,
         Box::new(AutoDiff(model)),
     ] {
         let mut out = FlowJacobian::zeros(4, 2);
@@ -310,6 +288,7 @@ fn analytic_dynamics_hand_over_their_flow_as_jets_of_the_first_stage() {
 }
 
 /// A coupled chain of `nx` states driven by `nu` inputs, for the wide and the chunked passes.
+#[derive(Clone)]
 struct Chain {
     nx: usize,
     nu: usize,
@@ -329,15 +308,16 @@ impl DynamicsFn for Chain {
     }
 }
 
-/// The same chain through the chain rule's path (its Jacobians from `AutoDiff`'s flow pass).
-struct ChainByStages(Chain);
+/// Dynamics through the chain rule's path: `Dynamics` implemented by hand, the continuous
+/// Jacobians taken from `AutoDiff`'s flow pass, no jets of their own for the step.
+struct ByStages<T>(T);
 
-impl Dynamics for ChainByStages {
+impl<T: DynamicsFn + Clone> Dynamics for ByStages<T> {
     fn nx(&self) -> usize {
-        self.0.nx
+        self.0.nx()
     }
     fn nu(&self) -> usize {
-        self.0.nu
+        self.0.nu()
     }
     fn flow(&self, ctx: &StageContext, x: &[f64], u: &[f64], xdot: &mut [f64]) {
         self.0.flow(ctx, x, u, xdot)
@@ -350,11 +330,7 @@ impl Dynamics for ChainByStages {
         out: &mut FlowJacobian,
         scratch: &mut AdScratch,
     ) {
-        AutoDiff(Chain {
-            nx: self.0.nx,
-            nu: self.0.nu,
-        })
-        .flow_jacobian(ctx, x, u, out, scratch)
+        AutoDiff(self.0.clone()).flow_jacobian(ctx, x, u, out, scratch)
     }
 }
 
@@ -373,7 +349,7 @@ fn wide_passes_hand_over_wide_jets_and_longer_ones_the_values() {
         let mut recorded = Vec::new();
         for by_stages in [false, true] {
             let dynamics: Box<dyn Dynamics> = if by_stages {
-                Box::new(ChainByStages(Chain { nx, nu }))
+                Box::new(ByStages(Chain { nx, nu }))
             } else {
                 Box::new(AutoDiff(Chain { nx, nu }))
             };

@@ -895,6 +895,46 @@ impl FrictionPatch {
     }
 }
 
+/// The ten smoothed terms of [`FrictionPatch::eval`]'s scalar loop for a register of points
+/// (`x`, `y`, `w`), written once for both vector widths with their operations passed in: the
+/// same expressions, operation for operation (`neg` flips the sign bit, as `-k` does).
+#[cfg(target_arch = "x86_64")]
+macro_rules! smoothed_terms {
+    ($x:expr, $y:expr, $w:expr, [$n0:ident, $n1:ident, $n2:ident], [$one:ident, $two:ident, $e2:ident],
+     [$mul:ident, $add:ident, $sub:ident], $sqrt:path, $div:path, $neg:expr) => {{
+        let (x, y, w) = ($x, $y, $w);
+        let (mul, add, sub) = ($mul, $add, $sub);
+        let neg = $neg;
+        let vx = sub($n0, mul($n2, y));
+        let vy = add($n1, mul($n2, x));
+        let v2 = add(mul(vx, vx), mul(vy, vy));
+        let s = $sqrt(add(v2, $e2));
+        let inv_s = $div($one, s);
+        let (ux, uy) = (mul(vx, inv_s), mul(vy, inv_s));
+        let k = mul(w, inv_s);
+        let p11 = mul(k, sub($one, mul(ux, ux)));
+        // -k * ux * uy = ((-k) * ux) * uy, the negation exact.
+        let p12 = mul(mul(neg(k), ux), uy);
+        let p22 = mul(k, sub($one, mul(uy, uy)));
+        [
+            mul(w, s),
+            mul(w, ux),
+            mul(w, uy),
+            mul(w, sub(mul(x, uy), mul(y, ux))),
+            p11,
+            p12,
+            sub(mul(x, p12), mul(y, p11)),
+            p22,
+            sub(mul(x, p22), mul(y, p12)),
+            // y * y * p11 - 2.0 * x * y * p12 + x * x * p22, as Rust groups it.
+            add(
+                sub(mul(mul(y, y), p11), mul(mul(mul($two, x), y), p12)),
+                mul(mul(x, x), p22),
+            ),
+        ]
+    }};
+}
+
 /// [`FrictionPatch::eval`]'s smoothed terms for the points in whole groups of four, added
 /// into lane `c % 4` of `acc` in point order; returns how many points it took (the rest go
 /// through the scalar loop). Every term is the scalar loop's expression, operation for
@@ -934,36 +974,17 @@ unsafe fn smoothed_sums_avx2(
     let (mul, add, sub) = (_mm256_mul_pd, _mm256_add_pd, _mm256_sub_pd);
     for g in 0..groups {
         let i = 4 * g;
-        let x = _mm256_loadu_pd(xs.as_ptr().add(i));
-        let y = _mm256_loadu_pd(ys.as_ptr().add(i));
-        let w = _mm256_loadu_pd(ws.as_ptr().add(i));
-        let vx = sub(n0, mul(n2, y));
-        let vy = add(n1, mul(n2, x));
-        let v2 = add(mul(vx, vx), mul(vy, vy));
-        let s = _mm256_sqrt_pd(add(v2, e2));
-        let inv_s = _mm256_div_pd(one, s);
-        let (ux, uy) = (mul(vx, inv_s), mul(vy, inv_s));
-        let k = mul(w, inv_s);
-        let p11 = mul(k, sub(one, mul(ux, ux)));
-        // -k * ux * uy = ((-k) * ux) * uy, the negation exact.
-        let p12 = mul(mul(_mm256_xor_pd(k, sign), ux), uy);
-        let p22 = mul(k, sub(one, mul(uy, uy)));
-        let t = [
-            mul(w, s),
-            mul(w, ux),
-            mul(w, uy),
-            mul(w, sub(mul(x, uy), mul(y, ux))),
-            p11,
-            p12,
-            sub(mul(x, p12), mul(y, p11)),
-            p22,
-            sub(mul(x, p22), mul(y, p12)),
-            // y * y * p11 - 2.0 * x * y * p12 + x * x * p22, as Rust groups it.
-            add(
-                sub(mul(mul(y, y), p11), mul(mul(mul(two, x), y), p12)),
-                mul(mul(x, x), p22),
-            ),
-        ];
+        let t = smoothed_terms!(
+            _mm256_loadu_pd(xs.as_ptr().add(i)),
+            _mm256_loadu_pd(ys.as_ptr().add(i)),
+            _mm256_loadu_pd(ws.as_ptr().add(i)),
+            [n0, n1, n2],
+            [one, two, e2],
+            [mul, add, sub],
+            _mm256_sqrt_pd,
+            _mm256_div_pd,
+            |k| _mm256_xor_pd(k, sign)
+        );
         for q in 0..10 {
             a[q] = add(a[q], t[q]);
         }
@@ -1013,35 +1034,17 @@ unsafe fn smoothed_sums_avx512(
     let (mul, add, sub) = (_mm512_mul_pd, _mm512_add_pd, _mm512_sub_pd);
     for g in 0..groups {
         let i = 8 * g;
-        let x = _mm512_loadu_pd(xs.as_ptr().add(i));
-        let y = _mm512_loadu_pd(ys.as_ptr().add(i));
-        let w = _mm512_loadu_pd(ws.as_ptr().add(i));
-        let vx = sub(n0, mul(n2, y));
-        let vy = add(n1, mul(n2, x));
-        let v2 = add(mul(vx, vx), mul(vy, vy));
-        let s = _mm512_sqrt_pd(add(v2, e2));
-        let inv_s = _mm512_div_pd(one, s);
-        let (ux, uy) = (mul(vx, inv_s), mul(vy, inv_s));
-        let k = mul(w, inv_s);
-        let p11 = mul(k, sub(one, mul(ux, ux)));
-        let minus_k = _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(k), sign));
-        let p12 = mul(mul(minus_k, ux), uy);
-        let p22 = mul(k, sub(one, mul(uy, uy)));
-        let t = [
-            mul(w, s),
-            mul(w, ux),
-            mul(w, uy),
-            mul(w, sub(mul(x, uy), mul(y, ux))),
-            p11,
-            p12,
-            sub(mul(x, p12), mul(y, p11)),
-            p22,
-            sub(mul(x, p22), mul(y, p12)),
-            add(
-                sub(mul(mul(y, y), p11), mul(mul(mul(two, x), y), p12)),
-                mul(mul(x, x), p22),
-            ),
-        ];
+        let t = smoothed_terms!(
+            _mm512_loadu_pd(xs.as_ptr().add(i)),
+            _mm512_loadu_pd(ys.as_ptr().add(i)),
+            _mm512_loadu_pd(ws.as_ptr().add(i)),
+            [n0, n1, n2],
+            [one, two, e2],
+            [mul, add, sub],
+            _mm512_sqrt_pd,
+            _mm512_div_pd,
+            |k| _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(k), sign))
+        );
         for q in 0..10 {
             a[q] = _mm256_add_pd(a[q], _mm512_castpd512_pd256(t[q]));
             a[q] = _mm256_add_pd(a[q], _mm512_extractf64x4_pd::<1>(t[q]));
