@@ -83,6 +83,16 @@ pub struct ImplicitOutcome {
 /// Points per chunk of [`FrictionPatch::eval`]'s inner loop.
 const CHUNK: usize = 16;
 
+/// Partial sums of the pressure distribution's sums over the points (point `c` into sum
+/// `c % LANES`): eight independent chains of additions instead of one.
+const LANES: usize = 8;
+
+/// The partial sums `s` added in a fixed order (pairwise).
+#[inline(always)]
+fn lane_sum(s: &[f64; LANES]) -> f64 {
+    ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]))
+}
+
 /// The footprint's friction points with their normal forces.
 #[derive(Debug, Clone)]
 pub struct FrictionPatch {
@@ -217,7 +227,7 @@ impl FrictionPatch {
             k: Matrix3::zeros(),
             k_inv: None,
         };
-        patch.update_stiffness();
+        patch.scale_normal_and_update_stiffness(1.0);
         Ok(patch)
     }
 
@@ -307,25 +317,33 @@ impl FrictionPatch {
             theta = self.clipped_linear_pressure(cop, theta);
         }
         self.pressure_theta = theta;
-        let mut total = 0.0;
-        for ((p, af), n) in self
-            .points
-            .iter()
-            .zip(&self.area_fraction)
-            .zip(self.normal.iter_mut())
-        {
-            *n = af * (theta[0] + theta[1] * p[0] + theta[2] * p[1]).max(0.0);
-            total += *n;
+        // The normal forces before scaling, and their total in `LANES` partial sums.
+        let mut total = [0.0; LANES];
+        let t = theta;
+        let point_force = |af: f64, x: f64, y: f64| af * (t[0] + t[1] * x + t[2] * y).max(0.0);
+        let mut points = self
+            .normal
+            .chunks_exact_mut(LANES)
+            .zip(self.area_fraction.chunks_exact(LANES))
+            .zip(self.xs.chunks_exact(LANES).zip(self.ys.chunks_exact(LANES)));
+        for ((normal, af), (xs, ys)) in &mut points {
+            for l in 0..LANES {
+                normal[l] = point_force(af[l], xs[l], ys[l]);
+                total[l] += normal[l];
+            }
         }
+        let tail = self.normal.len() / LANES * LANES;
+        for i in tail..self.normal.len() {
+            self.normal[i] = point_force(self.area_fraction[i], self.xs[i], self.ys[i]);
+            total[i - tail] += self.normal[i];
+        }
+        let total = lane_sum(&total);
         let scale = if total > 0.0 {
             self.load_n / total
         } else {
             0.0
         };
-        for n in self.normal.iter_mut() {
-            *n *= scale;
-        }
-        self.update_stiffness();
+        self.scale_normal_and_update_stiffness(scale);
     }
 
     /// Solves `sum_c a_c max(0, theta . phi_c) phi_c = [1, cop_x, cop_y]`, `phi_c = [1, x_c,
@@ -396,19 +414,53 @@ impl FrictionPatch {
         [t[0], t[1], t[2]]
     }
 
-    fn update_stiffness(&mut self) {
-        for (w, n) in self.weights.iter_mut().zip(&self.normal) {
-            *w = self.mu * n;
+    /// Multiplies the normal forces by `scale`, then sets the friction weights `mu N_c` and
+    /// `K = sum_c mu N_c J_c^T J_c` with its inverse. `K`'s sums run in `LANES` partial sums
+    /// (added in a fixed order at the end: the same numbers on every machine), so each chain of
+    /// additions over the grid is `LANES` times shorter than one accumulator's.
+    fn scale_normal_and_update_stiffness(&mut self, scale: f64) {
+        // Lanes of sum w, sum w y, sum w x and sum w (x^2 + y^2).
+        let (mut sw, mut swy, mut swx, mut swr) =
+            ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+        let mu = self.mu;
+        let n = self.normal.len();
+        let tail = n / LANES * LANES;
+        let mut points = self
+            .normal
+            .chunks_exact_mut(LANES)
+            .zip(self.weights.chunks_exact_mut(LANES))
+            .zip(self.xs.chunks_exact(LANES).zip(self.ys.chunks_exact(LANES)));
+        for ((normal, weights), (xs, ys)) in &mut points {
+            let normal: &mut [f64; LANES] = normal.try_into().unwrap();
+            let weights: &mut [f64; LANES] = weights.try_into().unwrap();
+            let xs: &[f64; LANES] = xs.try_into().unwrap();
+            let ys: &[f64; LANES] = ys.try_into().unwrap();
+            for l in 0..LANES {
+                normal[l] *= scale;
+                weights[l] = mu * normal[l];
+            }
+            for l in 0..LANES {
+                let w = weights[l];
+                sw[l] += w;
+                swy[l] += w * ys[l];
+                swx[l] += w * xs[l];
+                swr[l] += w * (xs[l] * xs[l] + ys[l] * ys[l]);
+            }
         }
-        let mut k = [0.0; 6];
-        for ((&x, &y), &w) in self.xs.iter().zip(&self.ys).zip(&self.weights) {
-            k[0] += w;
-            k[2] -= w * y;
-            k[3] += w;
-            k[4] += w * x;
-            k[5] += w * (x * x + y * y);
+        for i in tail..n {
+            let l = i - tail;
+            self.normal[i] *= scale;
+            let w = mu * self.normal[i];
+            self.weights[i] = w;
+            let (x, y) = (self.xs[i], self.ys[i]);
+            sw[l] += w;
+            swy[l] += w * y;
+            swx[l] += w * x;
+            swr[l] += w * (x * x + y * y);
         }
-        self.k = sym3(k);
+        let sums = [sw, swy, swx, swr];
+        let [w, wy, wx, wr] = sums.map(|s| lane_sum(&s));
+        self.k = sym3([w, 0.0, -wy, w, wx, wr]);
         self.k_inv = self.k.cholesky().map(|c| c.inverse());
     }
 
@@ -669,12 +721,8 @@ impl FrictionPatch {
             let slope = ev.grad.dot(&d);
             let size = scale(&d);
             if size <= settings.tolerance_mps {
-                let xt = x + d;
-                let et = self.eval(&m, &nu_star_v, &xt, eps);
-                if et.f <= ev.f {
-                    x = xt;
-                    ev = et;
-                }
+                // The step would move no point by more than the tolerance: `x` is the answer
+                // (taking the step would cost one more evaluation for no velocity that counts).
                 converged = true;
                 break;
             }
@@ -1192,6 +1240,7 @@ fn invalid(key: &'static str, reason: &str) -> SimError {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix2x3;
 
     const SPIN_UNIFORM: f64 = 0.382_597_858_232_106; // (sqrt 2 + ln(1 + sqrt 2)) / 6
 
@@ -1244,6 +1293,39 @@ mod tests {
         p.set_pressure_centre([0.5, 0.0]);
         let c = p.centre_of_pressure();
         assert!(c[0] > 0.2 && c[0] < 0.25, "{c:?}");
+    }
+
+    /// The stiffness `K = sum_c mu N_c J_c^T J_c` and the friction weights after a pressure
+    /// update (summed in `LANES` partial sums) against the plain point-by-point sums, on grids
+    /// whose point counts leave every remainder modulo `LANES`, clipped and not.
+    #[test]
+    fn stiffness_sums_equal_the_point_sums() {
+        for grid in [[20, 20], [3, 5], [7, 9], [1, 1], [2, 4], [5, 5]] {
+            let mu = 0.4;
+            let mut p =
+                FrictionPatch::new([0.5, 0.4], grid, PressureModel::Balanced, mu, 80.0).unwrap();
+            for cop in [[0.0, 0.0], [0.03, -0.02], [0.15, 0.1], [-0.2, 0.05]] {
+                p.set_pressure_centre(cop);
+                let mut k = Matrix3::zeros();
+                for (pt, n) in p.points().iter().zip(p.normal_forces()) {
+                    let j = Matrix2x3::new(1.0, 0.0, -pt[1], 0.0, 1.0, pt[0]);
+                    k += j.transpose() * j * (mu * n);
+                }
+                // The error bound of summing the points' terms one after the other.
+                let bound = p.points().len() as f64 * f64::EPSILON * k.abs().max();
+                assert!(
+                    (p.k - k).abs().max() <= bound,
+                    "grid {grid:?}, cop {cop:?}: {:?} against {:?}",
+                    p.k.as_slice(),
+                    k.as_slice()
+                );
+                for (w, n) in p.weights.iter().zip(p.normal_forces()) {
+                    assert_eq!(*w, mu * n);
+                }
+                let total: f64 = p.normal_forces().iter().sum();
+                assert!((total - 80.0).abs() < 1e-12, "grid {grid:?}: {total}");
+            }
+        }
     }
 
     /// The AVX2 evaluation (four points to a register) is bitwise the scalar one, on grids
