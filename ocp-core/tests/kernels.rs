@@ -525,6 +525,57 @@ fn the_fixed_size_riccati_step_is_bitwise_the_general_one() {
     }
 }
 
+/// Input pivots whose reciprocal is not a normal number (3e-309 and 1e-300 below, 1.7e308
+/// above: the factor takes `1 / sqrt(d)` as `sqrt(d) * (1 / d)` only where `1 / d` is normal)
+/// on every path (the 8 x 4 kernel, the fixed and padded ones, the general one): `Quu` diagonal
+/// (no `B`), each input's cross terms and gradient scaled by `sqrt(d)`, so each row of `K` and
+/// `k` is of size `1 / sqrt(d)` and `P` of size one; each row against the textbook recursion.
+fn check_extreme_pivots(seed: u64) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let pivots = [1.7e308, 2.0, 3e-309, 0.5, 1e-300, 7.0];
+    for &(nx, nu) in &[(8, 4), (3, 3), (13, 6)] {
+        let mut st = Step::random(&mut rng, nx, nu);
+        st.b.fill(0.0);
+        let d: Vec<f64> = (0..nu).map(|i| pivots[(i + nu) % pivots.len()]).collect();
+        st.r = DMatrix::from_diagonal(&DVector::from_column_slice(&d));
+        for (i, di) in d.iter().enumerate() {
+            let root = di.sqrt();
+            st.rv[i] *= root;
+            for j in 0..nx {
+                st.s[(i, j)] *= root;
+            }
+        }
+        let what = format!("{nx} x {nu}, {:?}", active_kernels());
+        let (p, _, k, kv, tries) = st.run(REG).unwrap();
+        assert_eq!(tries, 0, "{what}");
+        // The textbook step with `Quu = diag(d)` and `B = 0` (nalgebra's inverse overflows on
+        // these pivots): `K_i = -S_i / d_i`, `k_i = -r_i / d_i`, `P = Q + A' P' A + S' K`.
+        let mut rk = st.s.clone();
+        let mut rkv = st.rv.clone();
+        for (i, di) in d.iter().enumerate() {
+            rk.row_mut(i).iter_mut().for_each(|v| *v = -*v / di);
+            rkv[i] = -rkv[i] / di;
+        }
+        let rp = &st.q + st.a.transpose() * &st.p1 * &st.a + st.s.transpose() * &rk;
+        close(&format!("P {what}"), &p, &rp, 1e-12);
+        for i in 0..nu {
+            let row = |m: &DMatrix<f64>| m.rows(i, 1).into_owned();
+            let scale = rk.row(i).amax().max(rkv[i].abs());
+            let err = (row(&k) - row(&rk)).amax().max((kv[i] - rkv[i]).abs()) / scale;
+            assert!(err < 1e-12, "{what}: row {i} (pivot {:e}) error {err:e}", d[i]);
+        }
+    }
+}
+
+#[test]
+fn every_build_takes_pivots_whose_reciprocal_is_not_normal() {
+    let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());
+    for k in [Kernels::Portable, Kernels::Wide, Kernels::Fused] {
+        set_kernels(k);
+        check_extreme_pivots(21);
+    }
+}
+
 #[test]
 fn every_build_of_the_riccati_step_matches_the_textbook_recursion() {
     let _one = KERNELS.lock().unwrap_or_else(|e| e.into_inner());

@@ -807,8 +807,12 @@ fn factor_fixed<M: MulAdd, const FU: usize, const FZ: usize>(
         if d.is_nan() || d <= 0.0 || d.is_infinite() {
             return Err(j);
         }
+        // 1 / sqrt(d) as sqrt(d) * (1 / d): the root and the division run side by side
+        // instead of one after the other on the step's dependency chain (where `1 / d` is not a
+        // normal number, `d` outside about [5.6e-309, 4.5e307], the plain `1 / sqrt(d)`).
+        let rd = 1.0 / d;
         let d = d.sqrt();
-        let r = 1.0 / d;
+        let r = if rd.is_normal() { d * rd } else { 1.0 / d };
         h[j][j] = d;
         for i in j + 1..FZ {
             h[j][i] *= r;
@@ -839,8 +843,12 @@ fn factor_input_columns<M: MulAdd>(
         if d.is_nan() || d <= 0.0 || d.is_infinite() {
             return Err(j);
         }
+        // 1 / sqrt(d) as sqrt(d) * (1 / d): the root and the division run side by side
+        // instead of one after the other on the step's dependency chain (where `1 / d` is not a
+        // normal number, `d` outside about [5.6e-309, 4.5e307], the plain `1 / sqrt(d)`).
+        let rd = 1.0 / d;
         let d = d.sqrt();
-        let r = 1.0 / d;
+        let r = if rd.is_normal() { d * rd } else { 1.0 / d };
         cj[0] = d;
         cj[1..].iter_mut().for_each(|v| *v *= r);
         inv[j] = r;
