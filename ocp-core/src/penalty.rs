@@ -66,6 +66,8 @@ pub trait Penalty: Send + Sync {
 pub struct RelaxedBarrier {
     rho: f64,
     eps: f64,
+    /// `ln(eps)`, for the quadratic extension's value (computed once, by the same `ln`).
+    ln_eps: f64,
 }
 
 impl RelaxedBarrier {
@@ -86,7 +88,11 @@ impl RelaxedBarrier {
                 format!("must be positive and finite, got {eps}"),
             ));
         }
-        Ok(Self { rho, eps })
+        Ok(Self {
+            rho,
+            eps,
+            ln_eps: ln(eps),
+        })
     }
 
     /// Scale `rho > 0`.
@@ -114,7 +120,7 @@ impl RelaxedBarrier {
         } else {
             let r = (h - 2.0 * eps) / eps;
             PenaltyValue {
-                value: 0.5 * rho * (r * r - 1.0) - rho * ln(eps),
+                value: 0.5 * rho * (r * r - 1.0) - rho * self.ln_eps,
                 d1: rho * r / eps,
                 d2: rho / (eps * eps),
             }
