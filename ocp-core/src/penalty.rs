@@ -107,20 +107,34 @@ impl RelaxedBarrier {
 }
 
 impl RelaxedBarrier {
+    /// The penalty's value alone at `h` given `ln_h = ln(h)` when `h >= eps` (read only then):
+    /// the value of [`RelaxedBarrier::evaluate_with`] without the derivatives' divisions.
+    #[inline(always)]
+    fn value_with(&self, h: f64, ln_h: f64) -> f64 {
+        let (rho, eps) = (self.rho, self.eps);
+        if h >= eps {
+            -rho * ln_h
+        } else {
+            let r = (h - 2.0 * eps) / eps;
+            0.5 * rho * (r * r - 1.0) - rho * self.ln_eps
+        }
+    }
+
     /// The penalty at `h` given `ln_h = ln(h)` when `h >= eps` (read only then).
     #[inline(always)]
     fn evaluate_with(&self, h: f64, ln_h: f64) -> PenaltyValue {
         let (rho, eps) = (self.rho, self.eps);
+        let value = self.value_with(h, ln_h);
         if h >= eps {
             PenaltyValue {
-                value: -rho * ln_h,
+                value,
                 d1: -rho / h,
                 d2: rho / (h * h),
             }
         } else {
             let r = (h - 2.0 * eps) / eps;
             PenaltyValue {
-                value: 0.5 * rho * (r * r - 1.0) - rho * self.ln_eps,
+                value,
                 d1: rho * r / eps,
                 d2: rho / (eps * eps),
             }
@@ -142,6 +156,10 @@ impl RelaxedBarrier {
 const BATCH_MIN_ROWS: usize = 4;
 
 impl Penalty for RelaxedBarrier {
+    fn value(&self, h: f64) -> f64 {
+        self.value_with(h, if h >= self.eps { ln(h) } else { 0.0 })
+    }
+
     fn evaluate(&self, h: f64) -> PenaltyValue {
         self.evaluate_with(h, if h >= self.eps { ln(h) } else { 0.0 })
     }
@@ -149,13 +167,13 @@ impl Penalty for RelaxedBarrier {
     fn values(&self, h: &[f64], out: &mut [f64]) {
         if h.len() < BATCH_MIN_ROWS {
             for (o, &hi) in out.iter_mut().zip(h) {
-                *o = self.evaluate(hi).value;
+                *o = self.value(hi);
             }
             return;
         }
         self.logs(h, out);
         for (o, &hi) in out.iter_mut().zip(h) {
-            *o = self.evaluate_with(hi, *o).value;
+            *o = self.value_with(hi, *o);
         }
     }
 
@@ -264,6 +282,57 @@ impl Penalty for SquaredHinge {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The relaxed barrier's value-only paths (`value`, `values` on short and long batches)
+    /// give bitwise the value of `evaluate` and `evaluate_rows`, on both sides of `eps`, at
+    /// it, far out and at non-finite `h`.
+    #[test]
+    fn relaxed_barrier_values_are_bitwise_the_evaluations() {
+        let p = RelaxedBarrier::new(0.8, 0.05).unwrap();
+        let hs = [
+            -3.0,
+            -1e-9,
+            0.0,
+            0.01,
+            0.05,
+            0.05 * (1.0 + f64::EPSILON),
+            0.3,
+            1.0,
+            7.5,
+            1e300,
+            f64::MIN_POSITIVE,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        let want: Vec<u64> = hs.iter().map(|&h| p.evaluate(h).value.to_bits()).collect();
+        let one: Vec<u64> = hs.iter().map(|&h| p.value(h).to_bits()).collect();
+        assert_eq!(one, want, "value");
+        let mut batch = vec![0.0; hs.len()];
+        p.values(&hs, &mut batch);
+        let batch: Vec<u64> = batch.iter().map(|v| v.to_bits()).collect();
+        assert_eq!(batch, want, "values, long batch");
+        for (c, w) in hs
+            .chunks(BATCH_MIN_ROWS - 1)
+            .zip(want.chunks(BATCH_MIN_ROWS - 1))
+        {
+            let mut short = vec![0.0; c.len()];
+            p.values(c, &mut short);
+            let short: Vec<u64> = short.iter().map(|v| v.to_bits()).collect();
+            assert_eq!(short, w, "values, short batch");
+        }
+        let mut rows = vec![
+            PenaltyValue {
+                value: 0.0,
+                d1: 0.0,
+                d2: 0.0
+            };
+            hs.len()
+        ];
+        p.evaluate_rows(&hs, &mut rows);
+        let rows: Vec<u64> = rows.iter().map(|r| r.value.to_bits()).collect();
+        assert_eq!(rows, want, "evaluate_rows");
+    }
 
     #[test]
     fn relaxed_barrier_is_c2_at_eps_and_a_log_above() {

@@ -562,7 +562,11 @@ fn check_extreme_pivots(seed: u64) {
             let row = |m: &DMatrix<f64>| m.rows(i, 1).into_owned();
             let scale = rk.row(i).amax().max(rkv[i].abs());
             let err = (row(&k) - row(&rk)).amax().max((kv[i] - rkv[i]).abs()) / scale;
-            assert!(err < 1e-12, "{what}: row {i} (pivot {:e}) error {err:e}", d[i]);
+            assert!(
+                err < 1e-12,
+                "{what}: row {i} (pivot {:e}) error {err:e}",
+                d[i]
+            );
         }
     }
 }
