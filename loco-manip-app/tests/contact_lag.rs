@@ -219,16 +219,17 @@ fn the_planner_starts_the_sliding_speeds_from_the_previous_plan() {
     );
 }
 
-/// A closed loop with the lag: 8 s of the scenario at ideal fidelity run, every tick solves, and
+/// A closed loop with the lag: 12 s of the scenario at ideal fidelity run, every tick solves, and
 /// the box stays until the friction estimate has grown, then moves. When it breaks free is
 /// sensitive to rounding (the robots bump the box at rest, and the trajectories of two builds
-/// part within a second): its first centimetre came at 6.00-6.53 s and the path by 8 s was
-/// 0.25-0.44 m over three builds with and without the lag (session 36), so the window asked
-/// for is 4.5-7.5 s, and the path more than 0.05 m.
+/// part within a second): over four builds of sessions 34-36, with and without the lag, its
+/// first centimetre came at 6.00-6.53 s, and the path by 12 s was 2.05-2.30 m (by 8 s
+/// 0.25-0.44 m, too close to the start to test). So the window asked for is 4.5-7.5 s, and the
+/// path by 12 s more than 1.5 m.
 #[test]
 fn a_closed_loop_runs_with_the_lag() {
     let mut s = parse_scenario_str(&scenario_text(), "lag").expect("valid scenario");
-    s.duration_s = 8.0;
+    s.duration_s = 12.0;
     let log = run_scenario(&s, RunOptions::default()).expect("runs");
     assert_eq!(log.summary.planner.failures, 0);
     let start = log.ticks[0].q;
@@ -242,7 +243,7 @@ fn a_closed_loop_runs_with_the_lag() {
         "first centimetre at {breakaway:?} s"
     );
     assert!(
-        log.summary.path_length_m > 0.05,
+        log.summary.path_length_m > 1.5,
         "moved {} m",
         log.summary.path_length_m
     );

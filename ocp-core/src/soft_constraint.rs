@@ -182,13 +182,36 @@ impl SoftConstraint {
         buf: &SoftConstraintBuffers,
         scratch: &mut AdScratch,
     ) -> f64 {
+        self.rows_at_frozen_scales(ctx, x, u, h, buf, scratch);
+        self.penalty_total(h, scratch)
+    }
+
+    /// The first half of [`SoftConstraint::value_at_frozen_scales`]: `h` receives the rows it
+    /// penalises (the constraint values times the frozen row scales in `buf`), and no penalty
+    /// is evaluated. With [`SoftConstraint::penalty_values`] over the rows of many nodes at
+    /// once, the sum of each node's part is bitwise its `value_at_frozen_scales`.
+    pub fn rows_at_frozen_scales(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        h: &mut [f64],
+        buf: &SoftConstraintBuffers,
+        scratch: &mut AdScratch,
+    ) {
         self.constraint.value(ctx, x, u, h, scratch);
         if buf.scaled {
             for (h, s) in h.iter_mut().zip(&buf.scales) {
                 *h *= s;
             }
         }
-        self.penalty_total(h, scratch)
+    }
+
+    /// `out[i] = P(h[i])` for every row (`out` as long as `h`): the rows may be those of many
+    /// nodes, so that a penalty with a batched elementary function (the relaxed barrier's
+    /// logarithm) takes them together; bitwise the penalty of each row on its own.
+    pub fn penalty_values(&self, h: &[f64], out: &mut [f64]) {
+        self.penalty.values(h, out);
     }
 
     /// `sum_i P(h_i)` of the values `h`.

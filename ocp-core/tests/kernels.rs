@@ -525,18 +525,23 @@ fn the_fixed_size_riccati_step_is_bitwise_the_general_one() {
     }
 }
 
-/// Input pivots whose reciprocal is not a normal number (3e-309 and 1e-300 below, 1.7e308
-/// above: the factor takes `1 / sqrt(d)` as `sqrt(d) * (1 / d)` only where `1 / d` is normal)
-/// on every path (the 8 x 4 kernel, the fixed and padded ones, the general one): `Quu` diagonal
-/// (no `B`), each input's cross terms and gradient scaled by `sqrt(d)`, so each row of `K` and
-/// `k` is of size `1 / sqrt(d)` and `P` of size one; each row against the textbook recursion.
+/// Input pivots at the ends of the range: 3e-309 (its reciprocal overflows: the plain
+/// `1 / sqrt(d)` must be taken, the case that fails without the factor's guard), 1.7e308 (its
+/// reciprocal is subnormal) and 1e-300, with ordinary ones, in every shape and so on every path
+/// (the 8 x 4 kernel, the fixed 2- and 4-input ones, the padded and the general one): `Quu`
+/// diagonal (no `B`), each input's cross terms and gradient scaled by `sqrt(d)`, so each row of
+/// `K` and `k` is of size `1 / sqrt(d)` and `P` of size one; each row against the textbook
+/// recursion.
 fn check_extreme_pivots(seed: u64) {
     let mut rng = StdRng::seed_from_u64(seed);
     let pivots = [1.7e308, 2.0, 3e-309, 0.5, 1e-300, 7.0];
-    for &(nx, nu) in &[(8, 4), (3, 3), (13, 6)] {
+    for &(nx, nu) in &[(8, 4), (3, 3), (5, 2), (13, 6)] {
         let mut st = Step::random(&mut rng, nx, nu);
         st.b.fill(0.0);
-        let d: Vec<f64> = (0..nu).map(|i| pivots[(i + nu) % pivots.len()]).collect();
+        // Every shape's pivots include 3e-309 (`pivots[2]`).
+        let offset = 3 - nu.min(3);
+        let d: Vec<f64> = (0..nu).map(|i| pivots[(i + offset) % pivots.len()]).collect();
+        assert!(d.contains(&3e-309));
         st.r = DMatrix::from_diagonal(&DVector::from_column_slice(&d));
         for (i, di) in d.iter().enumerate() {
             let root = di.sqrt();

@@ -579,9 +579,70 @@ pub(crate) fn evaluate_stages_by_term<'a, const P: bool>(
         for (i, node) in nodes.iter_mut().enumerate() {
             evaluate_constraint::<P>(&input(k0 + i), j, term, node, &mut shared);
         }
+        if term.effective_weight() != 0.0 {
+            add_block_penalties::<P>(&input, k0, j, term, nodes, &mut shared);
+        }
     }
     nodes[0].buffers.scratch = shared;
     nodes.iter_mut().for_each(finish_evaluation);
+}
+
+/// Rows of penalties evaluated together by [`add_block_penalties`] (on the stack).
+const PENALTY_BATCH: usize = 64;
+
+/// Soft constraint `j`'s penalties over the block, from the rows [`evaluate_constraint`] left in
+/// each node: consecutive nodes' rows, up to [`PENALTY_BATCH`] at a time, in one
+/// [`SoftConstraint::penalty_values`] call (so that a logarithm runs four rows to a register
+/// even where a node has fewer), then each node's sum over its own rows, added to its penalty as
+/// [`SoftConstraint::value_at_frozen_scales`] would have (the same bits). A node with more rows
+/// than a batch takes its own call.
+fn add_block_penalties<'a, const P: bool>(
+    input: &impl Fn(usize) -> NodeInput<'a>,
+    k0: usize,
+    j: usize,
+    term: &Term<SoftConstraint>,
+    nodes: &mut [NodeEval],
+    scratch: &mut AdScratch,
+) {
+    let start = clock::<P>();
+    let w = term.effective_weight();
+    let (mut hs, mut ps) = ([0.0; PENALTY_BATCH], [0.0; PENALTY_BATCH]);
+    let mut first = 0;
+    while first < nodes.len() {
+        // The nodes `first..last` whose rows fit in one batch (at least one node).
+        let (mut last, mut rows) = (first, 0);
+        while last < nodes.len() && rows + nodes[last].buffers.h[j].len() <= PENALTY_BATCH {
+            let h = nodes[last].buffers.h[j].as_slice();
+            hs[rows..rows + h.len()].copy_from_slice(h);
+            rows += h.len();
+            last += 1;
+        }
+        if last == first {
+            // More rows than a batch: this node alone (as `value_at_frozen_scales` does).
+            let node = &mut nodes[first];
+            let h = node.buffers.h[j].as_slice();
+            let p = scratch.reals(h.len());
+            term.term().penalty_values(h, p);
+            let sum: f64 = p.iter().sum();
+            node.values.penalty += w * input(k0 + first).dt * sum;
+            first += 1;
+            continue;
+        }
+        term.term().penalty_values(&hs[..rows], &mut ps[..rows]);
+        let mut at = 0;
+        for (i, node) in nodes.iter_mut().enumerate().take(last).skip(first) {
+            let len = node.buffers.h[j].len();
+            let sum: f64 = ps[at..at + len].iter().sum();
+            node.values.penalty += w * input(k0 + i).dt * sum;
+            at += len;
+        }
+        first = last;
+    }
+    // The batches' time goes to the block's first node (the report sums the nodes' clocks).
+    if let Some(node) = nodes.first_mut() {
+        let clock_of = constraint_clock(input(k0).problem, j);
+        lap(start, &mut node.times, clock_of, true);
+    }
 }
 
 /// The dynamics' part of [`evaluate_stages_by_term`]: the node's values restarted with the defect.
@@ -636,7 +697,8 @@ fn evaluate_costs<const P: bool>(input: &NodeInput, node: &mut NodeEval, scratch
     }
 }
 
-/// Soft constraint `j`'s part of [`evaluate_stages_by_term`]: its values kept, its penalty added.
+/// Soft constraint `j`'s part of [`evaluate_stages_by_term`] at one node: its rows kept (its
+/// penalty follows in [`add_block_penalties`]).
 fn evaluate_constraint<const P: bool>(
     input: &NodeInput,
     j: usize,
@@ -644,13 +706,8 @@ fn evaluate_constraint<const P: bool>(
     node: &mut NodeEval,
     scratch: &mut AdScratch,
 ) {
-    let StageParts {
-        ctx,
-        b,
-        times,
-        values,
-    } = stage_parts(input, node);
-    let (x, u, dt) = (input.x, input.u, input.dt);
+    let StageParts { ctx, b, times, .. } = stage_parts(input, node);
+    let (x, u) = (input.x, input.u);
     let clock_of = constraint_clock(input.problem, j);
     let w = term.effective_weight();
     // The row scales frozen for this solve: the objective its steps are made for.
@@ -660,11 +717,9 @@ fn evaluate_constraint<const P: bool>(
         // Switched off: reported only, with no frozen scales of its own.
         term.term().value(&ctx, x, u, h, scratch);
     } else {
-        values.penalty += w
-            * dt
-            * term
-                .term()
-                .value_at_frozen_scales(&ctx, x, u, h, &b.soft[j], scratch);
+        // The rows only: their penalties follow over the block (`add_block_penalties`).
+        term.term()
+            .rows_at_frozen_scales(&ctx, x, u, h, &b.soft[j], scratch);
     }
     lap(start, times, clock_of, true);
 }

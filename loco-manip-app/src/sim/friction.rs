@@ -1300,7 +1300,20 @@ mod tests {
     /// whose point counts leave every remainder modulo `LANES`, clipped and not.
     #[test]
     fn stiffness_sums_equal_the_point_sums() {
-        for grid in [[20, 20], [3, 5], [7, 9], [1, 1], [2, 4], [5, 5]] {
+        // 400, 15, 63, 1, 8, 25, 10, 3, 4, 5 and 6 points: every remainder modulo `LANES`.
+        for grid in [
+            [20, 20],
+            [3, 5],
+            [7, 9],
+            [1, 1],
+            [2, 4],
+            [5, 5],
+            [2, 5],
+            [3, 1],
+            [1, 4],
+            [5, 1],
+            [2, 3],
+        ] {
             let mu = 0.4;
             let mut p =
                 FrictionPatch::new([0.5, 0.4], grid, PressureModel::Balanced, mu, 80.0).unwrap();

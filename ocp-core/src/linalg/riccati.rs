@@ -788,6 +788,23 @@ fn step_fixed<M: MulAdd, const FX: usize, const FU: usize, const FZ: usize>(
     Ok(regularizations)
 }
 
+/// A positive pivot's square root and its reciprocal, `(sqrt(d), 1 / sqrt(d))`, for every
+/// path of the input factor (so that they round alike). The reciprocal is `sqrt(d) * (1 / d)`:
+/// the root and the division run side by side instead of one after the other on the step's
+/// dependency chain (within two ulps of `1 / sqrt(d)`). Where `1 / d` is not a normal number
+/// (`d` outside about [5.6e-309, 4.5e307]) it is the plain `1 / sqrt(d)`.
+#[inline(always)]
+pub(super) fn pivot_root(d: f64) -> (f64, f64) {
+    let rd = 1.0 / d;
+    let root = d.sqrt();
+    let r = if rd.is_normal() {
+        root * rd
+    } else {
+        1.0 / root
+    };
+    (root, r)
+}
+
 /// [`factor_input_columns`] on the fixed-size stacked matrix (all `FU` input columns: the
 /// padded ones are unit pivots).
 #[allow(clippy::needless_range_loop)]
@@ -807,12 +824,7 @@ fn factor_fixed<M: MulAdd, const FU: usize, const FZ: usize>(
         if d.is_nan() || d <= 0.0 || d.is_infinite() {
             return Err(j);
         }
-        // 1 / sqrt(d) as sqrt(d) * (1 / d): the root and the division run side by side
-        // instead of one after the other on the step's dependency chain (where `1 / d` is not a
-        // normal number, `d` outside about [5.6e-309, 4.5e307], the plain `1 / sqrt(d)`).
-        let rd = 1.0 / d;
-        let d = d.sqrt();
-        let r = if rd.is_normal() { d * rd } else { 1.0 / d };
+        let (d, r) = pivot_root(d);
         h[j][j] = d;
         for i in j + 1..FZ {
             h[j][i] *= r;
@@ -843,12 +855,7 @@ fn factor_input_columns<M: MulAdd>(
         if d.is_nan() || d <= 0.0 || d.is_infinite() {
             return Err(j);
         }
-        // 1 / sqrt(d) as sqrt(d) * (1 / d): the root and the division run side by side
-        // instead of one after the other on the step's dependency chain (where `1 / d` is not a
-        // normal number, `d` outside about [5.6e-309, 4.5e307], the plain `1 / sqrt(d)`).
-        let rd = 1.0 / d;
-        let d = d.sqrt();
-        let r = if rd.is_normal() { d * rd } else { 1.0 / d };
+        let (d, r) = pivot_root(d);
         cj[0] = d;
         cj[1..].iter_mut().for_each(|v| *v *= r);
         inv[j] = r;

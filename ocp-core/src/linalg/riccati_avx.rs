@@ -14,8 +14,8 @@
 
 use super::arith::MulAdd;
 use super::riccati::{
-    factor_with_retries, write_input_factor, NotPositiveDefinite, Regularization, RiccatiPolicy,
-    RiccatiStage,
+    factor_with_retries, pivot_root, write_input_factor, NotPositiveDefinite, Regularization,
+    RiccatiPolicy, RiccatiStage,
 };
 use std::arch::x86_64::{
     __m256d, _mm256_add_pd, _mm256_blend_pd, _mm256_cvtsd_f64, _mm256_loadu_pd, _mm256_mul_pd,
@@ -432,12 +432,7 @@ unsafe fn factor_inputs<M: MulAdd>(h: &mut [f64; Z * Z], inv: &mut [f64; U]) -> 
         if !(d > 0.0 && d.is_finite()) {
             return Err(j);
         }
-        // 1 / sqrt(d) as sqrt(d) * (1 / d): the root and the division run side by side
-        // instead of one after the other on the step's dependency chain (where `1 / d` is not a
-        // normal number, `d` outside about [5.6e-309, 4.5e307], the plain `1 / sqrt(d)`).
-        let rd = 1.0 / d;
-        let d = d.sqrt();
-        let r = if rd.is_normal() { d * rd } else { 1.0 / d };
+        let (d, r) = pivot_root(d);
         let s = bc(r);
         for v in 0..3 {
             l[j][v] = _mm256_mul_pd(c[v], s);
