@@ -540,7 +540,9 @@ fn check_extreme_pivots(seed: u64) {
         st.b.fill(0.0);
         // Every shape's pivots include 3e-309 (`pivots[2]`).
         let offset = 3 - nu.min(3);
-        let d: Vec<f64> = (0..nu).map(|i| pivots[(i + offset) % pivots.len()]).collect();
+        let d: Vec<f64> = (0..nu)
+            .map(|i| pivots[(i + offset) % pivots.len()])
+            .collect();
         assert!(d.contains(&3e-309));
         st.r = DMatrix::from_diagonal(&DVector::from_column_slice(&d));
         for (i, di) in d.iter().enumerate() {
