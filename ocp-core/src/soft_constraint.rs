@@ -77,6 +77,15 @@ impl SoftConstraintBuffers {
     pub fn scaled(&self) -> bool {
         self.scaled
     }
+
+    /// The rows [`SoftConstraint::gauss_newton_rows`] left (`lin.h`) and the slots for their
+    /// penalties, which [`SoftConstraint::add_gauss_newton_from_penalties`] reads: for a
+    /// solver that evaluates the penalties of many nodes' rows at once
+    /// ([`SoftConstraint::penalty_rows`]).
+    pub fn rows_and_penalties(&mut self) -> (&[f64], &mut [PenaltyValue]) {
+        let nh = self.lin.h.len();
+        (&self.lin.h.as_slice()[..nh], &mut self.penalties[..nh])
+    }
 }
 
 impl SoftConstraint {
@@ -311,7 +320,10 @@ impl SoftConstraint {
     /// The first part of [`SoftConstraint::add_quadratic_approximation`]: the values, the
     /// gradient and the Gauss-Newton term `P'' g g^T` added to `out`, and with
     /// [`Curvature::Exact`] the weights of the exact curvature term kept in `buf` for the
-    /// passes that form it.
+    /// passes that form it. The same as [`SoftConstraint::gauss_newton_rows`], the penalties of
+    /// the rows it leaves in `buf` ([`SoftConstraint::penalty_rows`]) and
+    /// [`SoftConstraint::add_gauss_newton_from_penalties`] in turn, which a solver may run over
+    /// many nodes a phase at a time.
     #[allow(clippy::too_many_arguments)]
     pub fn add_gauss_newton_part(
         &self,
@@ -324,10 +336,28 @@ impl SoftConstraint {
         out: &mut CostApprox,
         scratch: &mut AdScratch,
     ) {
-        if let Some(rows) = self.constraint.single_entry_rows() {
-            self.add_single_entry_approximation(
-                ctx, x, u, curvature, scale, rows, buf, out, scratch,
-            );
+        self.gauss_newton_rows(ctx, x, u, buf, scratch);
+        let nh = buf.lin.h.len();
+        self.penalty
+            .evaluate_rows(&buf.lin.h.as_slice()[..nh], &mut buf.penalties[..nh]);
+        self.add_gauss_newton_from_penalties(x, u, curvature, scale, buf, out);
+    }
+
+    /// The rows' phase of [`SoftConstraint::add_gauss_newton_part`]: the values `buf.lin.h`
+    /// (times their row scales) and, unless each row reads one entry
+    /// ([`Constraint::single_entry_rows`]), their gradients, in `buf`.
+    pub fn gauss_newton_rows(
+        &self,
+        ctx: &StageContext,
+        x: &[f64],
+        u: &[f64],
+        buf: &mut SoftConstraintBuffers,
+        scratch: &mut AdScratch,
+    ) {
+        if self.constraint.single_entry_rows().is_some() {
+            self.constraint
+                .value(ctx, x, u, buf.lin.h.as_mut_slice(), scratch);
+            self.apply_row_scales(ctx, x, u, buf, 0);
             return;
         }
         let (nx, nu) = (x.len(), u.len());
@@ -354,9 +384,35 @@ impl SoftConstraint {
             }
         }
         self.apply_row_scales(ctx, x, u, buf, n);
+    }
+
+    /// `out[i] = (P(h_i), P'(h_i), P''(h_i))` for rows `h` of any number of nodes (bitwise the
+    /// penalty of each row on its own): the middle phase of
+    /// [`SoftConstraint::add_gauss_newton_part`], whose rows [`SoftConstraint::gauss_newton_rows`]
+    /// leaves in `buf.lin.h` and whose results go to `buf.penalties`.
+    pub fn penalty_rows(&self, h: &[f64], out: &mut [PenaltyValue]) {
+        self.penalty.evaluate_rows(h, out);
+    }
+
+    /// The last phase of [`SoftConstraint::add_gauss_newton_part`], from the rows
+    /// [`SoftConstraint::gauss_newton_rows`] left in `buf` and their penalties in
+    /// `buf.penalties`: the value, the gradient and the Gauss-Newton term added to `out`.
+    pub fn add_gauss_newton_from_penalties(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        curvature: Curvature,
+        scale: f64,
+        buf: &mut SoftConstraintBuffers,
+        out: &mut CostApprox,
+    ) {
+        if let Some(rows) = self.constraint.single_entry_rows() {
+            self.add_single_entry_approximation(u.len(), curvature, scale, rows, buf, out);
+            return;
+        }
+        let n = x.len() + u.len();
+        let nh = buf.lin.h.len();
         let mut any_curvature = false;
-        self.penalty
-            .evaluate_rows(buf.lin.h.as_slice(), &mut buf.penalties);
         for i in 0..nh {
             let (d1, d2) =
                 Self::row_penalty(buf.penalties[i], scale, &mut out.value, &mut buf.weights[i]);
@@ -374,7 +430,7 @@ impl SoftConstraint {
             huu: out.dfduu.as_mut_slice(),
         };
         sums.add_rows(
-            nx,
+            x.len(),
             buf.weights.as_slice(),
             &buf.curvatures,
             &buf.rows[..nh * n],
@@ -382,31 +438,21 @@ impl SoftConstraint {
         self.prepare_exact_curvature(curvature, any_curvature, buf);
     }
 
-    /// [`SoftConstraint::add_quadratic_approximation`] for a constraint whose rows each read one
-    /// entry (`rows`, from [`Constraint::single_entry_rows`]): the gradient and the diagonal of
-    /// the Gauss-Newton term row by row, no Jacobian (the same sums, in the same order, as the
-    /// general path's rank-one updates of one non-zero). `buf.lin.h` gets the values; its
-    /// Jacobians are not written.
-    #[allow(clippy::too_many_arguments)]
+    /// [`SoftConstraint::add_gauss_newton_from_penalties`] for a constraint whose rows each
+    /// read one entry (`rows`, from [`Constraint::single_entry_rows`]): the gradient and the
+    /// diagonal of the Gauss-Newton term row by row, no Jacobian (the same sums, in the same
+    /// order, as the general path's rank-one updates of one non-zero). `buf.lin.h` has the
+    /// values; its Jacobians are not written.
     fn add_single_entry_approximation(
         &self,
-        ctx: &StageContext,
-        x: &[f64],
-        u: &[f64],
+        nu: usize,
         curvature: Curvature,
         scale: f64,
         rows: &[SingleEntryRow],
         buf: &mut SoftConstraintBuffers,
         out: &mut CostApprox,
-        scratch: &mut AdScratch,
     ) {
-        let nu = u.len();
-        self.constraint
-            .value(ctx, x, u, buf.lin.h.as_mut_slice(), scratch);
-        self.apply_row_scales(ctx, x, u, buf, 0);
         let mut any_curvature = false;
-        self.penalty
-            .evaluate_rows(buf.lin.h.as_slice(), &mut buf.penalties);
         for (i, row) in rows.iter().enumerate() {
             let (d1, d2) =
                 Self::row_penalty(buf.penalties[i], scale, &mut out.value, &mut buf.weights[i]);

@@ -8,8 +8,8 @@ use nalgebra::DVector;
 use ocp_core::linalg::{all_finite, axpy_matrix, copy, project_to_min_eigenvalue};
 use ocp_core::{
     discrete_jacobian, discrete_jacobian_recording_flow, discrete_step,
-    discrete_step_recording_flow, AdScratch, Curvature, NodeFlow, OcpProblem, SoftConstraint,
-    StageContext, Term,
+    discrete_step_recording_flow, AdScratch, Curvature, NodeFlow, OcpProblem, PenaltyValue,
+    SoftConstraint, StageContext, Term,
 };
 use std::time::{Duration, Instant};
 
@@ -185,7 +185,15 @@ pub(crate) fn linearize_stages_by_term<'a, const P: bool>(
     for (j, term) in problem.stage_constraints.iter().enumerate() {
         for (i, node) in nodes.iter_mut().enumerate() {
             if ok(node) {
-                linearize_constraint::<P>(&input(k0 + i), curv, j, term, node, &mut shared);
+                linearize_constraint_rows::<P>(&input(k0 + i), j, term, node, &mut shared);
+            }
+        }
+        if term.effective_weight() != 0.0 {
+            penalty_rows_over_block::<P>(input(k0).problem, j, term, nodes);
+            for (i, node) in nodes.iter_mut().enumerate() {
+                if ok(node) {
+                    linearize_constraint_finish::<P>(&input(k0 + i), curv, j, term, node);
+                }
             }
         }
         if curv == Curvature::Exact && term.effective_weight() != 0.0 {
@@ -278,42 +286,113 @@ fn linearize_costs<const P: bool>(input: &NodeInput, node: &mut NodeEval, scratc
     values.cost = b.total.value;
 }
 
-/// Soft constraint `j`'s part of [`linearize_stages_by_term`]: its penalty's approximation added to the
-/// node's total (but for an exact curvature term, [`exact_curvature_by_pass`]), its values kept.
-fn linearize_constraint<const P: bool>(
+/// Soft constraint `j`'s rows at one node, the first phase of its part of
+/// [`linearize_stages_by_term`]: values and gradients at the frozen row scales
+/// ([`SoftConstraint::gauss_newton_rows`]), or the values alone for a term switched off.
+fn linearize_constraint_rows<const P: bool>(
     input: &NodeInput,
-    curv: Curvature,
     j: usize,
     term: &Term<SoftConstraint>,
     node: &mut NodeEval,
     scratch: &mut AdScratch,
 ) {
     let StageParts { ctx, b, times, .. } = stage_parts(input, node);
-    let (x, u, dt) = (input.x, input.u, input.dt);
+    let (x, u) = (input.x, input.u);
     let clock_of = constraint_clock(input.problem, j);
-    let w = term.effective_weight();
     let soft = term.term();
     let start = clock::<P>();
-    if w == 0.0 {
+    if term.effective_weight() == 0.0 {
         // Still report its values (scaled where it was evaluated: it has no frozen scales).
         soft.value(&ctx, x, u, b.h[j].as_mut_slice(), scratch);
-        lap(start, times, clock_of, false);
-        return;
+    } else {
+        soft.gauss_newton_rows(&ctx, x, u, &mut b.soft[j], scratch);
     }
-    // The exact curvature term, if any, follows over the whole block
-    // (`exact_curvature_by_pass`).
-    soft.add_gauss_newton_part(
-        &ctx,
-        x,
-        u,
+    lap(start, times, clock_of, false);
+}
+
+/// The penalties of soft constraint `j`'s rows at every stage of the block that has them
+/// ([`linearize_constraint_rows`] left them in `buf.lin.h`), consecutive stages' rows up to
+/// [`PENALTY_BATCH`] at a time in one [`SoftConstraint::penalty_rows`] call (a logarithm a
+/// register of four rows even where a stage has fewer), into each stage's `buf.penalties`:
+/// bitwise the penalties of each row on its own. A stage with more rows than a batch, or a
+/// failed one, takes its own (or no) call.
+fn penalty_rows_over_block<const P: bool>(
+    problem: &OcpProblem,
+    j: usize,
+    term: &Term<SoftConstraint>,
+    nodes: &mut [NodeEval],
+) {
+    let start = clock::<P>();
+    let soft = term.term();
+    let zero = PenaltyValue {
+        value: 0.0,
+        d1: 0.0,
+        d2: 0.0,
+    };
+    let (mut hs, mut ps) = ([0.0; PENALTY_BATCH], [zero; PENALTY_BATCH]);
+    let rows_of = |node: &NodeEval| {
+        if node.values.failure.is_none() {
+            node.buffers.soft[j].lin.h.len()
+        } else {
+            0
+        }
+    };
+    let mut first = 0;
+    while first < nodes.len() {
+        let (mut last, mut rows) = (first, 0);
+        while last < nodes.len() && rows + rows_of(&nodes[last]) <= PENALTY_BATCH {
+            let len = rows_of(&nodes[last]);
+            hs[rows..rows + len]
+                .copy_from_slice(&nodes[last].buffers.soft[j].lin.h.as_slice()[..len]);
+            rows += len;
+            last += 1;
+        }
+        if last == first {
+            // More rows than a batch: this stage alone, in place.
+            let (h, p) = nodes[first].buffers.soft[j].rows_and_penalties();
+            soft.penalty_rows(h, p);
+            first += 1;
+            continue;
+        }
+        soft.penalty_rows(&hs[..rows], &mut ps[..rows]);
+        let mut at = 0;
+        for node in &mut nodes[first..last] {
+            let len = rows_of(node);
+            let (_, p) = node.buffers.soft[j].rows_and_penalties();
+            p[..len].copy_from_slice(&ps[at..at + len]);
+            at += len;
+        }
+        first = last;
+    }
+    if let Some(node) = nodes.first_mut() {
+        lap(start, &mut node.times, constraint_clock(problem, j), false);
+    }
+}
+
+/// The last phase of soft constraint `j`'s part of [`linearize_stages_by_term`] at one node:
+/// its value, gradient and Gauss-Newton term into the stage's total from the rows and their
+/// penalties ([`SoftConstraint::add_gauss_newton_from_penalties`]), its values kept for the
+/// report. The exact curvature term, if any, follows over the whole block
+/// (`exact_curvature_by_pass`).
+fn linearize_constraint_finish<const P: bool>(
+    input: &NodeInput,
+    curv: Curvature,
+    j: usize,
+    term: &Term<SoftConstraint>,
+    node: &mut NodeEval,
+) {
+    let StageParts { b, times, .. } = stage_parts(input, node);
+    let start = clock::<P>();
+    term.term().add_gauss_newton_from_penalties(
+        input.x,
+        input.u,
         curv,
-        w * dt,
+        term.effective_weight() * input.dt,
         &mut b.soft[j],
         &mut b.total,
-        scratch,
     );
     copy(&mut b.h[j], &b.soft[j].lin.h);
-    lap(start, times, clock_of, false);
+    lap(start, times, constraint_clock(input.problem, j), false);
 }
 
 /// Soft constraint `j`'s exact curvature term at every stage of the block, one pass
