@@ -337,9 +337,8 @@ impl SoftConstraint {
         scratch: &mut AdScratch,
     ) {
         self.gauss_newton_rows(ctx, x, u, buf, scratch);
-        let nh = buf.lin.h.len();
-        self.penalty
-            .evaluate_rows(&buf.lin.h.as_slice()[..nh], &mut buf.penalties[..nh]);
+        let (h, p) = buf.rows_and_penalties();
+        self.penalty.evaluate_rows(h, p);
         self.add_gauss_newton_from_penalties(x, u, curvature, scale, buf, out);
     }
 

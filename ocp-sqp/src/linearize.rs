@@ -286,6 +286,22 @@ fn linearize_costs<const P: bool>(input: &NodeInput, node: &mut NodeEval, scratc
     values.cost = b.total.value;
 }
 
+/// Rows of penalties evaluated together by [`add_block_penalties`] and
+/// [`penalty_rows_over_block`] (on the stack).
+const PENALTY_BATCH: usize = 64;
+
+/// The end of the batch of consecutive nodes that starts at `first` (of `n`): the nodes
+/// `first..end` whose rows (`rows_of`) fit in [`PENALTY_BATCH`] together. `end == first` when
+/// node `first` alone has more rows than that (it then takes its own call).
+fn batch_end(first: usize, n: usize, rows_of: impl Fn(usize) -> usize) -> usize {
+    let (mut end, mut rows) = (first, 0);
+    while end < n && rows + rows_of(end) <= PENALTY_BATCH {
+        rows += rows_of(end);
+        end += 1;
+    }
+    end
+}
+
 /// Soft constraint `j`'s rows at one node, the first phase of its part of
 /// [`linearize_stages_by_term`]: values and gradients at the frozen row scales
 /// ([`SoftConstraint::gauss_newton_rows`]), or the values alone for a term switched off.
@@ -339,30 +355,29 @@ fn penalty_rows_over_block<const P: bool>(
     };
     let mut first = 0;
     while first < nodes.len() {
-        let (mut last, mut rows) = (first, 0);
-        while last < nodes.len() && rows + rows_of(&nodes[last]) <= PENALTY_BATCH {
-            let len = rows_of(&nodes[last]);
-            hs[rows..rows + len]
-                .copy_from_slice(&nodes[last].buffers.soft[j].lin.h.as_slice()[..len]);
-            rows += len;
-            last += 1;
-        }
-        if last == first {
+        let end = batch_end(first, nodes.len(), |k| rows_of(&nodes[k]));
+        if end == first {
             // More rows than a batch: this stage alone, in place.
             let (h, p) = nodes[first].buffers.soft[j].rows_and_penalties();
             soft.penalty_rows(h, p);
             first += 1;
             continue;
         }
+        let mut rows = 0;
+        for node in &nodes[first..end] {
+            let len = rows_of(node);
+            hs[rows..rows + len].copy_from_slice(&node.buffers.soft[j].lin.h.as_slice()[..len]);
+            rows += len;
+        }
         soft.penalty_rows(&hs[..rows], &mut ps[..rows]);
         let mut at = 0;
-        for node in &mut nodes[first..last] {
+        for node in &mut nodes[first..end] {
             let len = rows_of(node);
             let (_, p) = node.buffers.soft[j].rows_and_penalties();
             p[..len].copy_from_slice(&ps[at..at + len]);
             at += len;
         }
-        first = last;
+        first = end;
     }
     if let Some(node) = nodes.first_mut() {
         lap(start, &mut node.times, constraint_clock(problem, j), false);
@@ -666,9 +681,6 @@ pub(crate) fn evaluate_stages_by_term<'a, const P: bool>(
     nodes.iter_mut().for_each(finish_evaluation);
 }
 
-/// Rows of penalties evaluated together by [`add_block_penalties`] (on the stack).
-const PENALTY_BATCH: usize = 64;
-
 /// Soft constraint `j`'s penalties over the block, from the rows [`evaluate_constraint`] left in
 /// each node: consecutive nodes' rows, up to [`PENALTY_BATCH`] at a time, in one
 /// [`SoftConstraint::penalty_values`] call (so that a logarithm runs four rows to a register
@@ -688,15 +700,8 @@ fn add_block_penalties<'a, const P: bool>(
     let (mut hs, mut ps) = ([0.0; PENALTY_BATCH], [0.0; PENALTY_BATCH]);
     let mut first = 0;
     while first < nodes.len() {
-        // The nodes `first..last` whose rows fit in one batch (at least one node).
-        let (mut last, mut rows) = (first, 0);
-        while last < nodes.len() && rows + nodes[last].buffers.h[j].len() <= PENALTY_BATCH {
-            let h = nodes[last].buffers.h[j].as_slice();
-            hs[rows..rows + h.len()].copy_from_slice(h);
-            rows += h.len();
-            last += 1;
-        }
-        if last == first {
+        let end = batch_end(first, nodes.len(), |k| nodes[k].buffers.h[j].len());
+        if end == first {
             // More rows than a batch: this node alone (as `value_at_frozen_scales` does).
             let node = &mut nodes[first];
             let h = node.buffers.h[j].as_slice();
@@ -707,15 +712,21 @@ fn add_block_penalties<'a, const P: bool>(
             first += 1;
             continue;
         }
+        let mut rows = 0;
+        for node in &nodes[first..end] {
+            let h = node.buffers.h[j].as_slice();
+            hs[rows..rows + h.len()].copy_from_slice(h);
+            rows += h.len();
+        }
         term.term().penalty_values(&hs[..rows], &mut ps[..rows]);
         let mut at = 0;
-        for (i, node) in nodes.iter_mut().enumerate().take(last).skip(first) {
+        for (i, node) in nodes.iter_mut().enumerate().take(end).skip(first) {
             let len = node.buffers.h[j].len();
             let sum: f64 = ps[at..at + len].iter().sum();
             node.values.penalty += w * input(k0 + i).dt * sum;
             at += len;
         }
-        first = last;
+        first = end;
     }
     // The batches' time goes to the block's first node (the report sums the nodes' clocks).
     if let Some(node) = nodes.first_mut() {
